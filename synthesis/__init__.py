@@ -1,0 +1,18 @@
+"""Motion synthesis: BVH in, gait cycles, registration, PCA gait space, exaggeration, BVH out.
+
+Knows motion and maths only; nothing here opens a window.
+"""
+__version__ = "0.1.0"
+
+from . import datasets
+from .bvh import BVHError, read_bvh, write_bvh
+from .demo import demo_walkers
+from .gait_events import GaitCycleError
+from .motion import Motion
+from .pose import Pose
+from .skeleton import Skeleton
+from .space import GaitSpace, PreparedWalk
+from .timing import StrideFit
+
+__all__ = ["BVHError", "GaitCycleError", "GaitSpace", "Motion", "Pose", "PreparedWalk", "Skeleton", "StrideFit",
+           "datasets", "demo_walkers", "read_bvh", "write_bvh", "__version__"]

@@ -1,0 +1,82 @@
+"""`exaggerate`: fit the gait space on sample walks and write exaggerated walks as BVH."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .bvh import BVHError, read_bvh, write_bvh
+from .gait_events import GaitCycleError
+from .motion import Motion
+from .space import GaitSpace
+
+
+def load_walks(dataset: str | None, motions: str | None) -> list[Motion]:
+    """Sample walks from a folder of BVH files, or from a named data set ('demo', 'bandai-namco')."""
+    if motions:
+        paths = sorted(Path(motions).glob("*.bvh"))
+        if not paths:
+            raise SystemExit(f"error: no .bvh files in {motions}")
+        return [read_bvh(p) for p in paths]
+    if dataset == "demo":
+        from .demo import demo_walkers
+        return demo_walkers()
+    from .datasets import fetch
+    folder = fetch(dataset)
+    return [read_bvh(p) for p in sorted(folder.glob("*.bvh"))]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="exaggerate", description=__doc__)
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--dataset", default="demo", choices=["demo", "bandai-namco"],
+                     help="sample walks: the built-in synthetic population (default) or the real data set")
+    src.add_argument("--motions", help="folder of BVH sample walks (one skeleton topology)")
+    ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all)")
+    ap.add_argument("--m", nargs="*", type=float, default=[float(m) for m in range(-4, 5)],
+                    help="exaggeration levels (default -4..4; -4 = mean walk, 4 = double deviation)")
+    ap.add_argument("--out", default="out/exaggerated", help="output folder (default out/exaggerated)")
+    ap.add_argument("--pose", default="tangent", choices=["tangent", "euler"])
+    ap.add_argument("--timing", default="stride", choices=["stride", "pca"])
+    ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
+    args = ap.parse_args(argv)
+    try:
+        walks = load_walks(None if args.motions else args.dataset, args.motions)
+        n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
+        space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip").fit(walks)
+    except (BVHError, GaitCycleError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    by_name = {w.name: w for w in walks}
+    names = args.walkers or space.names_
+    missing = [n for n in names if n not in by_name]
+    if missing:
+        print(f"error: no walk named {', '.join(missing)}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        for m in args.m:
+            write_bvh(space.exaggerate(by_name[name], m), out / f"{name}_m{m:+g}.bvh")
+    summary = {
+        "version": __version__, "walks": space.names_, "skipped": space.skipped_,
+        "reference": space.names_[space.reference_], "components": len(space.components_),
+        "explained_variance_ratio": np.round(space.explained_variance_ratio_, 6).tolist(),
+        "stride_fit": {"slope_s_per_cm": space.stride_fit_.slope, "intercept_s": space.stride_fit_.intercept,
+                       "r2": space.stride_fit_.r2},
+    }
+    (out / "space.json").write_text(json.dumps(summary, indent=2))
+    print(f"fitted {len(space.names_)} walks ({len(space.skipped_)} skipped), reference {summary['reference']}, "
+          f"PC1-3 explain {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
+          f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "
+          f"(r2 {space.stride_fit_.r2:.2f})")
+    print(f"wrote {len(names) * len(args.m)} BVH files to {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""Time synchronisation of walks after Kovar & Gleicher (2003), "Flexible automatic motion blending
+with registration curves".
+
+Two frames are compared as point clouds: every joint over a short window of frames around each.
+The clouds are first aligned by the rigid 2-D transform (rotation about the vertical, translation
+on the floor) that best fits them (closed form), and the distance is the mean squared distance
+between matched points after that alignment. Dynamic time warping with a slope limit finds the
+frame correspondence; it is smoothed into a strictly increasing time-warp curve.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .dtw import dtw_path
+
+
+def _windowed(positions: np.ndarray, window: int) -> np.ndarray:
+    """(F, J, 3) -> (F, (2 window + 1) J, 3): each frame's cloud with its neighbours (clamped at the ends)."""
+    n = len(positions)
+    idx = np.clip(np.arange(n)[:, None] + np.arange(-window, window + 1)[None, :], 0, n - 1)
+    return positions[idx].reshape(n, -1, 3)
+
+
+def frame_distances(a: np.ndarray, b: np.ndarray, window: int = 2) -> np.ndarray:
+    """(n, m) Kovar-Gleicher frame distances between two walks.
+
+    a: (n, J, 3), b: (m, J, 3) global joint positions, +Y up. Entry (i, k) is the mean squared
+    distance (units^2) between the windowed clouds of a[i] and b[k] after the optimal rotation about
+    +Y and floor translation of the b cloud. All pairs at once through matrix products.
+    """
+    pa, pb = _windowed(a, window), _windowed(b, window)
+    k = pa.shape[1]
+    xa, ya, za = pa[..., 0], pa[..., 1], pa[..., 2]
+    xb, yb, zb = pb[..., 0], pb[..., 1], pb[..., 2]
+    mxa, mza, mxb, mzb = xa.mean(1), za.mean(1), xb.mean(1), zb.mean(1)
+    # centred cross terms of the 2-D Procrustes problem; the best rotation makes the cross term
+    # equal to the norm of (cos-part, sin-part)
+    cos_part = (xa @ xb.T + za @ zb.T) / k - (np.outer(mxa, mxb) + np.outer(mza, mzb))
+    sin_part = (xa @ zb.T - za @ xb.T) / k - (np.outer(mxa, mzb) - np.outer(mza, mxb))
+    var_a = (xa ** 2 + za ** 2).mean(1) - mxa ** 2 - mza ** 2
+    var_b = (xb ** 2 + zb ** 2).mean(1) - mxb ** 2 - mzb ** 2
+    floor = var_a[:, None] + var_b[None, :] - 2 * np.hypot(cos_part, sin_part)
+    vertical = (ya ** 2).mean(1)[:, None] + (yb ** 2).mean(1)[None, :] - 2 * (ya @ yb.T) / k
+    return np.maximum(floor + vertical, 0.0)
+
+
+def warp_from_path(path: np.ndarray, n_ref: int, n: int, smooth: int = 2) -> np.ndarray:
+    """A smooth, strictly increasing time warp from a DTW path.
+
+    path: (k, 2) (reference frame, sample frame) pairs from (0, 0) to (n_ref-1, n-1).
+    Returns (n_ref,) fractional sample frames, from 0 to n - 1. Each reference frame takes the
+    mean of the sample frames it is matched with; a centred moving average of 2 smooth + 1 frames
+    (monotone-preserving) smooths the steps; blending in 2 % of the straight line makes the curve
+    strictly increasing while keeping the ends fixed.
+    """
+    sums = np.bincount(path[:, 0], weights=path[:, 1], minlength=n_ref)
+    counts = np.bincount(path[:, 0], minlength=n_ref)
+    w = sums / counts
+    if smooth > 0 and n_ref > 2:
+        padded = np.concatenate([2 * w[0] - w[smooth:0:-1], w, 2 * w[-1] - w[-2:-smooth - 2:-1]])
+        w = np.convolve(padded, np.ones(2 * smooth + 1) / (2 * smooth + 1), mode="valid")
+    line = np.linspace(0.0, n - 1, n_ref)
+    w = 0.98 * w + 0.02 * line
+    w = w - w[0]
+    w = w * ((n - 1) / w[-1]) if w[-1] > 0 else line
+    return w
+
+
+def register(reference: np.ndarray, sample: np.ndarray, window: int = 2, slope_limit: int | None = 2,
+             smooth: int = 2) -> np.ndarray:
+    """Time warp (n_ref,) of a sample walk onto a reference, in fractional sample frames.
+
+    reference: (n_ref, J, 3), sample: (n, J, 3) joint positions of walks in place.
+    """
+    cost = frame_distances(reference, sample, window)
+    limit = slope_limit
+    if limit is not None:
+        # the end must stay reachable however different the lengths are
+        longer, shorter = max(cost.shape), min(cost.shape)
+        limit = max(limit, int(np.ceil(longer / shorter)))
+    path, _ = dtw_path(cost, limit)
+    return warp_from_path(path, len(reference), len(sample), smooth)
