@@ -49,21 +49,31 @@ def body_track(pose: Pose, root: int) -> np.ndarray:
     return a_pos + a_rot.apply(pose.translations[:, root])
 
 
-def face_forward(pose: Pose, root: int) -> Pose:
-    """Rotate the walk about the vertical so its mean floor velocity points along +Z."""
-    vel, _ = travel_fit(body_track(pose, root), pose.fps)
-    return move_body(pose, root, -np.arctan2(vel[0], vel[1]), np.zeros((pose.n_frames, 3)))
+def face_forward(pose: Pose, root: int, velocity: np.ndarray | None = None) -> Pose:
+    """Rotate the walk about the vertical so it heads along +Z.
+
+    velocity: floor-plane (x, z) direction of travel; default: the least-squares line through
+    the body root's floor track.
+    """
+    if velocity is None:
+        velocity, _ = travel_fit(body_track(pose, root), pose.fps)
+    return move_body(pose, root, -np.arctan2(velocity[0], velocity[1]), np.zeros((pose.n_frames, 3)))
 
 
 def walk_in_place(pose: Pose, root: int) -> Pose:
-    """Face +Z and subtract the body root's straight-line floor track.
+    """Face +Z and take out the steady travel of a walk cut at equal gait phases.
 
-    Vertical bob and the sway about the mean path stay; the mean floor position becomes the origin.
-    Returns the pose and the forward speed taken out (units per second).
+    The travel is the chord from the body root's first to its last floor position: for a cut
+    that starts and ends at the same phase (heel strike to heel strike) this removes exactly the
+    progression and keeps the periodic sway, so the first and last frames meet and the clip
+    loops. Vertical bob stays; the mean floor position becomes the origin.
     """
-    faced = face_forward(pose, root)
-    vel, icpt = travel_fit(body_track(faced, root), faced.fps)
-    t = np.arange(faced.n_frames) / faced.fps
+    track = body_track(pose, root)
+    chord = (track[-1] - track[0])[[0, 2]]
+    faced = face_forward(pose, root, chord)
+    track = body_track(faced, root)
+    t = np.arange(faced.n_frames) / (faced.n_frames - 1)
     shift = np.zeros((faced.n_frames, 3))
-    shift[:, [0, 2]] = -(icpt + t[:, None] * vel)
+    shift[:, [0, 2]] = -(track[0, [0, 2]] + t[:, None] * (track[-1, [0, 2]] - track[0, [0, 2]]))
+    shift[:, [0, 2]] -= (track[:, [0, 2]] + shift[:, [0, 2]]).mean(axis=0)
     return move_body(faced, root, 0.0, shift)

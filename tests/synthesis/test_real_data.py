@@ -1,0 +1,76 @@
+"""The pipeline on the 175 real Bandai-Namco takes (../shared/data/bandai-namco-walks)."""
+import numpy as np
+import pytest
+
+from synthesis import GaitCycleError, GaitSpace, Pose
+
+
+def test_every_take_loads(real_motions):
+    assert len(real_motions) == 175
+    for m in real_motions:
+        assert m.n_frames >= 150 and len(m.joint_names) == 22
+        assert np.isfinite(m.positions()).all()
+
+
+def test_at_least_95_percent_give_two_steady_cycles(real_space, real_motions):
+    ok = 0
+    for m in real_motions:
+        try:
+            real_space.prepare(m)
+            ok += 1
+        except GaitCycleError:
+            pass
+    assert ok / len(real_motions) >= 0.95
+    for w in real_space.walks_:
+        assert 1.4 < w.duration < 3.2  # seconds for two cycles
+        assert 60 < w.stride < 180  # cm
+
+
+def test_registration_beats_linear_time_normalisation(real_space):
+    ref = real_space.reference_positions_
+    registered, linear = [], []
+    for w in real_space.walks_:
+        registered.append(np.linalg.norm(w.aligned.positions() - ref, axis=-1).mean())
+        lin = w.cut.sample(np.linspace(0, w.cut.n_frames - 1, len(ref))).positions()
+        linear.append(np.linalg.norm(lin - ref, axis=-1).mean())
+    registered, linear = np.array(registered), np.array(linear)
+    print(f"mean joint distance to the reference: registered {registered.mean():.3f} cm, "
+          f"linear {linear.mean():.3f} cm; better for {np.mean(registered < linear):.0%} of takes")
+    assert registered.mean() < linear.mean()
+    assert np.mean(registered <= linear + 1e-9) > 0.8
+
+
+def test_m0_reproduces_each_aligned_sample(real_space, real_motions):
+    by_name = {m.name: m for m in real_motions}
+    worst = 0.0
+    for w in real_space.walks_:
+        out = real_space.exaggerate(by_name[w.name], 0.0, retime=False)
+        worst = max(worst, np.abs(out.positions() - w.aligned.positions()).max())
+    assert worst < 1e-6
+
+
+def test_m4_doubles_the_deviation(real_space, real_motions):
+    s = real_space
+    for m in real_motions[::25]:
+        theta = s.vector(m)
+        x = s.coder_.encode(Pose.from_motion(s.exaggerate(m, 4.0, retime=False)))
+        np.testing.assert_allclose(x - s.mean_, 2 * (theta - s.mean_), atol=1e-6)
+
+
+def test_a_left_out_walk_is_reconstructed(real_motions):
+    errors = []
+    for k in (0, 60, 120):
+        rest = real_motions[:k] + real_motions[k + 1:]
+        space = GaitSpace().fit(rest)
+        walk = space.align(space.prepare(real_motions[k]))
+        rec = space.inverse_transform(space.scores(real_motions[k]), retime=False)
+        errors.append(np.linalg.norm(rec.positions() - walk.aligned.positions(), axis=-1).mean())
+    print(f"left-out reconstruction error (mean joint distance): {np.round(errors, 2).tolist()} cm")
+    assert max(errors) < 5.0
+    assert min(errors) > 1e-3  # outside the sample, so not exact
+
+
+def test_stride_fit_is_reported(real_space):
+    fit = real_space.stride_fit_
+    print(f"T = {fit.slope:.5f} l + {fit.intercept:.3f} s, r2 = {fit.r2:.3f}, n = {fit.n}")
+    assert fit.n == len(real_space.walks_) and 0 <= fit.r2 <= 1
