@@ -15,59 +15,77 @@ _INF = np.inf
 
 
 @njit(cache=True, nogil=True)
-def _dtw_kernel(cost, limit):
+def _dtw_kernel(cost, limit, code):
     n, m = cost.shape
     s = 2 * limit + 1  # state 0: diagonal/start; 1..limit: k vertical steps; limit+1..2limit: k horizontal
-    acc = np.empty((s, n, m))
-    # cheapest over all states, over {diagonal, horizontal}, over {diagonal, vertical}
-    best_all = np.empty((n, m))
-    best_dh = np.empty((n, m))
-    best_dv = np.empty((n, m))
+    # Two rolling rows of accumulated cost per state, and of the cheapest over all states and over
+    # {diagonal, horizontal}. Column 0 is a border of infinities (cell j lives at j + 1), so the
+    # loop needs no boundary tests; a virtual start before (0, 0) costs 0.
+    # `code` (n, m) gets per cell the argmins the backtrack needs.
+    prev = np.full((m + 1, s), _INF)
+    cur = np.full((m + 1, s), _INF)
+    prev_all = np.full(m + 1, _INF)
+    prev_dh = np.full(m + 1, _INF)
+    cur_all = np.full(m + 1, _INF)
+    cur_dh = np.full(m + 1, _INF)
+    prev_all[0] = 0.0
     for i in range(n):
+        left_dv = _INF  # cheapest over {diagonal, vertical} at (i, j-1)
         for j in range(m):
             c = cost[i, j]
-            if i == 0 and j == 0:
-                d = c
-            elif i > 0 and j > 0:
-                d = best_all[i - 1, j - 1] + c
+            q = j + 1
+            d = prev_all[q - 1] + c
+            cur[q, 0] = d
+            v = prev_dh[q] + c
+            cur[q, 1] = v
+            kv = 1
+            for k in range(2, limit + 1):
+                x = prev[q, k - 1] + c
+                cur[q, k] = x
+                if x < v:
+                    v = x
+                    kv = k
+            h = left_dv + c
+            cur[q, limit + 1] = h
+            kh = limit + 1
+            for k in range(limit + 2, s):
+                x = cur[q - 1, k - 1] + c
+                cur[q, k] = x
+                if x < h:
+                    h = x
+                    kh = k
+            if d <= h:
+                dh = d
+                adh = 0
             else:
-                d = _INF
-            acc[0, i, j] = d
-            v = _INF
-            if i > 0:  # vertical step from (i-1, j)
-                x = best_dh[i - 1, j] + c
-                acc[1, i, j] = x
-                v = x
-                for k in range(2, limit + 1):
-                    x = acc[k - 1, i - 1, j] + c
-                    acc[k, i, j] = x
-                    if x < v:
-                        v = x
+                dh = h
+                adh = kh
+            if d <= v:
+                dv = d
+                adv = 0
             else:
-                for k in range(1, limit + 1):
-                    acc[k, i, j] = _INF
-            h = _INF
-            if j > 0:  # horizontal step from (i, j-1)
-                x = best_dv[i, j - 1] + c
-                acc[limit + 1, i, j] = x
-                h = x
-                for k in range(limit + 2, s):
-                    x = acc[k - 1, i, j - 1] + c
-                    acc[k, i, j] = x
-                    if x < h:
-                        h = x
+                dv = v
+                adv = kv
+            if dv <= h:
+                best = dv
+                aall = adv
             else:
-                for k in range(limit + 1, s):
-                    acc[k, i, j] = _INF
-            best_dh[i, j] = min(d, h)
-            best_dv[i, j] = min(d, v)
-            best_all[i, j] = min(d, min(v, h))
-    total = best_all[n - 1, m - 1]
+                best = h
+                aall = kh
+            cur_all[q] = best
+            cur_dh[q] = dh
+            left_dv = dv
+            code[i, j] = aall + s * (adh + s * adv)
+        prev, cur = cur, prev
+        prev_all, cur_all = cur_all, prev_all
+        prev_dh, cur_dh = cur_dh, prev_dh
+        prev_all[0] = _INF
+    total = prev_all[m]
     path = np.empty((n + m, 2), dtype=np.int64)
     if total == _INF:
         return path[:0], total
     i, j = n - 1, m - 1
-    state = _argmin_state(acc, i, j, 0, s, 0, 0)
+    state = code[i, j] % s
     length = 0
     while True:
         path[length, 0] = i
@@ -78,30 +96,14 @@ def _dtw_kernel(cost, limit):
         if state == 0:
             i -= 1
             j -= 1
-            state = _argmin_state(acc, i, j, 0, s, 0, 0)
+            state = code[i, j] % s
         elif state <= limit:
             i -= 1
-            state = _argmin_state(acc, i, j, 0, 1, limit + 1, s) if state == 1 else state - 1
+            state = (code[i, j] // s) % s if state == 1 else state - 1
         else:
             j -= 1
-            state = _argmin_state(acc, i, j, 0, 1, 1, limit + 1) if state == limit + 1 else state - 1
+            state = code[i, j] // (s * s) if state == limit + 1 else state - 1
     return path[:length][::-1].copy(), total
-
-
-@njit(cache=True, nogil=True)
-def _argmin_state(acc, i, j, a0, a1, b0, b1):
-    """The cheapest state at (i, j) among states [a0, a1) and [b0, b1), lowest index on ties."""
-    best = _INF
-    state = a0
-    for k in range(a0, a1):
-        if acc[k, i, j] < best:
-            best = acc[k, i, j]
-            state = k
-    for k in range(b0, b1):
-        if acc[k, i, j] < best:
-            best = acc[k, i, j]
-            state = k
-    return state
 
 
 @njit(cache=True, nogil=True)
@@ -163,7 +165,10 @@ def dtw_path(cost: np.ndarray, slope_limit: int | None = 2) -> tuple[np.ndarray,
     elif int(slope_limit) < 1:
         raise ValueError(f"slope_limit must be at least 1, got {slope_limit}")
     else:
-        path, total = _dtw_kernel(cost, int(slope_limit))
+        limit = int(slope_limit)
+        # a small code array keeps the kernel in cache: int16 holds (2 limit + 1)^3 up to limit 15
+        code = np.empty((n, m), dtype=np.int16 if limit <= 15 else np.int32)
+        path, total = _dtw_kernel(cost, limit, code)
     if not np.isfinite(total):
         raise ValueError(f"no path through a {n}x{m} cost matrix with slope_limit={slope_limit}")
     return path, float(total)
