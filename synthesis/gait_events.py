@@ -10,7 +10,6 @@ pelvis.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,13 +23,6 @@ class GaitCycleError(ValueError):
     """A walk has no usable gait cycles; the message names the walk."""
 
 
-_WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
-
-
-def _words(name: str) -> set[str]:
-    return {w.lower() for w in _WORD.findall(name.split(":")[-1])}
-
-
 def find_feet(skeleton: Skeleton) -> tuple[int, int]:
     """Indices of the left and right foot (ankle) joints, found by name.
 
@@ -38,19 +30,11 @@ def find_feet(skeleton: Skeleton) -> tuple[int, int]:
     'l'/'left' or 'r'/'right', in any style: 'Foot_L', 'LeftFoot', 'l_ankle', 'mixamorig:LeftFoot'.
     Raises ValueError when either side is missing or ambiguous.
     """
-    found: dict[str, list[int]] = {"left": [], "right": []}
-    for j, name in enumerate(skeleton.names):
-        words = _words(name)
-        if not words & {"foot", "ankle"} or words & {"toe", "toes"}:
-            continue
-        if words & {"l", "left"}:
-            found["left"].append(j)
-        elif words & {"r", "right"}:
-            found["right"].append(j)
-    if len(found["left"]) != 1 or len(found["right"]) != 1:
+    try:
+        return skeleton.find_pair({"foot", "ankle"}, {"toe", "toes"})
+    except ValueError:
         raise ValueError(f"cannot tell the left and right foot joints apart by name among {skeleton.names}; "
-                         "pass feet=('LeftFootName', 'RightFootName')")
-    return found["left"][0], found["right"][0]
+                         "pass feet=('LeftFootName', 'RightFootName')") from None
 
 
 def _refine_peaks(signal: np.ndarray, peaks: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """Skeleton topology, rest offsets and BVH channel layout."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -9,6 +10,12 @@ import numpy as np
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 CHANNEL_NAMES = POSITION_CHANNELS + ROTATION_CHANNELS
+_WORD = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
+
+
+def name_words(name: str) -> set[str]:
+    """Lower-case words of a joint name in any style ('LeftFoot', 'foot_l', 'mixamorig:LeftFoot')."""
+    return {w.lower() for w in _WORD.findall(name.split(":")[-1])}
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +112,22 @@ class Skeleton:
             path.append(j)
             j = int(self.parents[j])
         return path[::-1]
+
+    def find_pair(self, part: set[str], exclude: set[str] = frozenset()) -> tuple[int, int]:
+        """(left, right) indices of the joints whose names have a word in `part`, none in
+        `exclude`, and a side word ('l'/'left', 'r'/'right'). ValueError unless exactly one each."""
+        found: dict[str, list[int]] = {"left": [], "right": []}
+        for j, name in enumerate(self.names):
+            words = name_words(name)
+            if not words & part or words & exclude:
+                continue
+            if words & {"l", "left"}:
+                found["left"].append(j)
+            elif words & {"r", "right"}:
+                found["right"].append(j)
+        if len(found["left"]) != 1 or len(found["right"]) != 1:
+            raise ValueError(f"no unique left/right joints named like {sorted(part)} among {self.names}")
+        return found["left"][0], found["right"][0]
 
     def same_topology(self, other: "Skeleton") -> bool:
         return self.names == other.names and np.array_equal(self.parents, other.parents)

@@ -1,0 +1,84 @@
+"""`build_stimuli`: a protocol and sample walks in, a verified stimulus set out.
+
+    build_stimuli --protocol protocols/paper.toml [--motions DIR | --dataset demo|bandai-namco]
+                  [--targets NAME ...] [--out DIR] [--fix-feet] [--force]
+    build_stimuli preview --stimuli DIR --walker NAME [--m M | --original] [--out FILE.gif]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from synthesis import BVHError
+
+from .build import BuildError, build_set, default_set_path, walks_from_dataset, walks_from_folder
+from .protocol import ProtocolError, load_protocol
+from .store import StimulusSetError, load
+
+
+def _build(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="build_stimuli", description="Build a precomputed stimulus set.")
+    ap.add_argument("--protocol", default="protocols/paper.toml")
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--motions", help="folder of BVH sample walks")
+    src.add_argument("--dataset", choices=["demo", "bandai-namco"], help="named sample walks (default: the protocol's)")
+    ap.add_argument("--targets", nargs="+", help="target walker names (default: the protocol's choice)")
+    ap.add_argument("--out", help="output folder (default stimulus-sets/<study>-<data>)")
+    ap.add_argument("--fix-feet", action="store_true", default=None, help="pin stance feet with leg IK")
+    ap.add_argument("--force", action="store_true", help="replace a set built from other inputs")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    start = time.perf_counter()
+    try:
+        protocol = load_protocol(args.protocol)
+        walks = walks_from_folder(args.motions) if args.motions else \
+            walks_from_dataset(args.dataset or protocol.stimuli.dataset, protocol)
+        out = Path(args.out) if args.out else default_set_path(protocol, walks.label)
+        stim, status = build_set(protocol, walks, out, targets=args.targets, fix_feet=args.fix_feet,
+                                 force=args.force, progress=not args.quiet)
+    except (ProtocolError, BuildError, BVHError, StimulusSetError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    n = len(stim.manifest["stimuli"])
+    print(f"{status}: {stim.path} ({n} stimuli, {len(stim.walkers)} walkers, targets {', '.join(stim.targets)}) "
+          f"in {time.perf_counter() - start:.1f} s")
+    if status == "built":
+        print((stim.path / "quality.md").read_text())
+    return 0
+
+
+def _preview(argv: list[str]) -> int:
+    from .figures import preview
+    ap = argparse.ArgumentParser(prog="build_stimuli preview", description="Animated GIF of one stimulus.")
+    ap.add_argument("--stimuli", required=True)
+    ap.add_argument("--walker", required=True)
+    level = ap.add_mutually_exclusive_group()
+    level.add_argument("--m", type=float, default=0.0)
+    level.add_argument("--original", action="store_true")
+    ap.add_argument("--azimuth", type=float, default=45.0, help="view angle about the vertical, degrees")
+    ap.add_argument("--out", help="GIF path (default <set>/previews/<walker>_<m>.gif)")
+    args = ap.parse_args(argv)
+    try:
+        stim = load(args.stimuli)
+        m = None if args.original else args.m
+        stim.entry(args.walker, m)
+    except (StimulusSetError, KeyError) as err:
+        print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path(args.stimuli) / "previews" / f"{args.walker}_{'original' if m is None else f'm{m:+g}'}.gif"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    print(f"wrote {preview(stim, args.walker, m, out, args.azimuth)}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "preview":
+        return _preview(argv[1:])
+    return _build(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

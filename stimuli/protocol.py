@@ -1,0 +1,196 @@
+"""Study protocols: TOML files in protocols/, validated on load (every key: protocols/README.md)."""
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+from typing import Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+
+class ProtocolError(ValueError):
+    """A protocol file is invalid; the message names the file, the key and what was expected."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class Study(_Section):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+
+
+class StimuliSpec(_Section):
+    levels: list[Union[int, float]] = Field(min_length=1)
+    targets: Union[int, list[str]] = 5
+    display_rate: Union[int, float] = Field(60, ge=24, le=500)
+    dataset: Literal["demo", "bandai-namco"] = "demo"
+    demo_walkers: int = Field(26, ge=7, le=500)
+    pose: Literal["tangent", "euler"] = "tangent"
+    timing: Literal["stride", "pca"] = "stride"
+    components: Union[int, float, None] = None
+    fix_feet: bool = False
+    seed: int = Field(0, ge=0)
+
+    @field_validator("levels")
+    @classmethod
+    def _levels(cls, v):
+        for m in v:
+            if not -4 <= m <= 12:
+                raise ValueError(f"each level m must lie in [-4, 12], got {m}")
+        if len(set(v)) != len(v):
+            raise ValueError("levels must not repeat")
+        return [float(m) for m in v]
+
+    @field_validator("targets")
+    @classmethod
+    def _targets(cls, v):
+        if isinstance(v, int) and v < 1:
+            raise ValueError("targets must be at least 1 (a count) or a list of walker names")
+        if isinstance(v, list) and (not v or len(set(v)) != len(v)):
+            raise ValueError("a list of targets must be non-empty, without repeats")
+        return v
+
+    @field_validator("components")
+    @classmethod
+    def _components(cls, v):
+        if v is not None and not (isinstance(v, int) and v >= 1 or isinstance(v, float) and 0 < v < 1):
+            raise ValueError("components must be a whole count >= 1 or a variance fraction in (0, 1)")
+        return v
+
+
+class Trial(_Section):
+    distractors: int = Field(5, ge=1, le=11)
+    fixation_s: Union[int, float] = Field(0.5, ge=0, le=10)
+    target_s: Union[int, float] = Field(3.0, gt=0, le=60)
+    blank_s: Union[int, float] = Field(0.5, ge=0, le=10)
+    search_timeout_s: Union[int, float] = Field(60.0, ge=0, le=600)
+    iti_s: Union[int, float] = Field(0.8, ge=0, le=30)
+    response: Literal["until_correct", "single_choice"] = "until_correct"
+    feedback: bool = False
+    feedback_s: Union[int, float] = Field(0.6, ge=0, le=10)
+
+
+class Design(_Section):
+    repetitions: int = Field(1, ge=1, le=50)
+    practice_trials: int = Field(3, ge=0, le=50)
+    break_every: int = Field(0, ge=0, le=1000)
+
+
+class Display(_Section):
+    layout: Literal["grid", "circle"] = "grid"
+    columns: int = Field(3, ge=1, le=12)
+    cell_width_deg: Union[int, float] = Field(8.0, gt=0, le=60)
+    cell_height_deg: Union[int, float] = Field(9.0, gt=0, le=60)
+    eccentricity_deg: Union[int, float] = Field(8.0, gt=0, le=40)
+    figure_height_deg: Union[int, float] = Field(6.0, gt=0, le=40)
+    view_azimuth_deg: Union[int, float] = Field(45.0, ge=-180, le=180)
+    bone_width_deg: Union[int, float] = Field(0.12, gt=0, le=2)
+    joint_size_deg: Union[int, float] = Field(0.2, ge=0, le=2)
+    boxes: bool = True
+    background: list[Union[int, float]] = Field(default_factory=lambda: [0.5, 0.5, 0.5])
+    figure_colour: list[Union[int, float]] = Field(default_factory=lambda: [1.0, 1.0, 1.0])
+    language: Literal["en", "ja"] = "en"
+
+    @field_validator("background", "figure_colour")
+    @classmethod
+    def _rgb(cls, v):
+        if len(v) != 3 or not all(0 <= c <= 1 for c in v):
+            raise ValueError("a colour is three numbers from 0 to 1 (red, green, blue)")
+        return [float(c) for c in v]
+
+
+class Monitor(_Section):
+    viewing_distance_cm: Union[int, float] = Field(57.0, gt=10, le=500)
+    screen_width_cm: Union[int, float] = Field(53.0, gt=5, le=1000)
+    expected_refresh_hz: Union[int, float, None] = Field(None, gt=20, le=500)
+
+
+class Protocol(_Section):
+    """A validated protocol. `path` and `sha256` say which file it came from."""
+
+    study: Study
+    stimuli: StimuliSpec
+    trial: Trial = Trial()
+    design: Design = Design()
+    display: Display = Display()
+    monitor: Monitor = Monitor()
+    path: str = ""
+    sha256: str = ""
+
+    @model_validator(mode="after")
+    def _layout_fits(self):
+        figures = self.trial.distractors + 1
+        if self.display.layout == "grid" and figures % self.display.columns:
+            raise ValueError(f"display.columns = {self.display.columns} does not divide the "
+                             f"{figures} figures (trial.distractors + 1)")
+        return self
+
+    @property
+    def figures(self) -> int:
+        return self.trial.distractors + 1
+
+    def content(self) -> dict:
+        """The protocol's settings (without path and hash), as plain data."""
+        return self.model_dump(exclude={"path", "sha256"})
+
+
+_TYPE_TAGS = {"int", "float", "str", "bool", "none", "list[str]", "list"}
+
+
+def _field_path(loc: tuple) -> str:
+    """The dotted key of an error, without pydantic's union-member tags (e.g. 'int', 'list[str]')."""
+    parts = []
+    for p in loc:
+        if isinstance(p, str) and (p in _TYPE_TAGS or "[" in p):
+            break
+        parts.append(str(p))
+    return ".".join(parts) or "(top level)"
+
+
+def _messages(path: Path, err: ValidationError) -> list[str]:
+    """One line per key: file, dotted key, what was expected (and what was found)."""
+    expected: dict[str, list[str]] = {}
+    found: dict[str, str] = {}
+    for e in err.errors():
+        key = _field_path(e["loc"])
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key (see protocols/README.md for the keys)"
+        elif e["type"] == "missing":
+            msg = "required key is missing"
+        elif e["type"] == "value_error":
+            msg = e["msg"].removeprefix("Value error, ")
+        else:
+            msg = e["msg"].replace("Input should be", "expected")
+            found[key] = f" (got {e['input']!r})"
+        expected.setdefault(key, [])
+        if msg not in expected[key]:
+            expected[key].append(msg)
+    return [f"{path}: {key}: {' or '.join(msgs)}{found.get(key, '')}" for key, msgs in expected.items()]
+
+
+def load_protocol(path: str | Path) -> Protocol:
+    """Read and validate a protocol TOML file. Raises ProtocolError naming file, key and expectation."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ProtocolError(f"{path}: cannot read protocol: {err.strerror or err}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ProtocolError(f"{path}: not valid TOML: {err}") from None
+    try:
+        proto = Protocol.model_validate(data)
+    except ValidationError as err:
+        raise ProtocolError("\n".join(_messages(path, err))) from None
+    digest = hashlib.sha256(raw).hexdigest()
+    return proto.model_copy(update={"path": str(path), "sha256": digest})
+
+
+def protocol_hash(proto: Protocol) -> str:
+    """SHA-256 of the protocol's validated settings (independent of comments and formatting)."""
+    return hashlib.sha256(json.dumps(proto.content(), sort_keys=True).encode()).hexdigest()

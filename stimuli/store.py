@@ -1,0 +1,115 @@
+"""The stimulus-set format on disk, and its loader.
+
+A set is a folder:
+- ``manifest.json``: what was built from what (schema below, ``FORMAT``);
+- ``walks/<walker>__m<level>.npy`` and ``walks/<walker>__original.npy``: float32 arrays
+  (frames, points, 3) of figure point positions in cm, +Y up, facing +Z, walking in place, sampled
+  at the manifest's ``display_rate``. Each is a loop: frame ``frames - 1`` is followed by frame 0
+  without a jump. ``manifest["skeleton"]`` names the points and their parents (bones);
+- ``quality.csv`` / ``quality.md``: the quality figures of every stimulus;
+- ``figures/``: the paper's Fig. 1, 2 and 4 for this set.
+
+Manifest keys: ``format``, ``software`` {name, version}, ``key`` (SHA-256 over everything the
+set is built from), ``protocol`` {path, sha256, settings_sha256, settings}, ``inputs``
+[{name, sha256, source}], ``display_rate`` (Hz), ``skeleton`` {points, parents, units, up,
+facing, root, feet, hands}, ``space`` {walkers, reference, components, explained_variance_ratio,
+pose, timing, skipped}, ``stride_fit`` {slope_s_per_cm, intercept_s, r2, n}, ``walkers``
+[{name, target, pc1, pc2, duration_s, stride_cm}], ``stimuli`` [{id, walker, kind ('original'
+or 'synthesised'), m (null for originals), file, sha256, frames, duration_s, stride_cm,
+quality {...}}], ``fix_feet``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "gait-stimuli/1"
+
+
+class StimulusSetError(ValueError):
+    """A stimulus set is missing, incomplete or modified; the message names the file."""
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def stimulus_file(walker: str, m: float | None) -> str:
+    """Relative file name of a stimulus: the original walk when m is None."""
+    return f"walks/{walker}__original.npy" if m is None else f"walks/{walker}__m{m:+g}.npy"
+
+
+@dataclass(frozen=True)
+class StimulusSet:
+    """A verified stimulus set. positions(walker, m) gives (frames, points, 3) float32 arrays."""
+
+    path: Path
+    manifest: dict
+
+    @property
+    def display_rate(self) -> float:
+        return float(self.manifest["display_rate"])
+
+    @property
+    def walkers(self) -> list[str]:
+        return [w["name"] for w in self.manifest["walkers"]]
+
+    @property
+    def targets(self) -> list[str]:
+        return [w["name"] for w in self.manifest["walkers"] if w["target"]]
+
+    @property
+    def levels(self) -> list[float]:
+        return sorted({s["m"] for s in self.manifest["stimuli"] if s["m"] is not None})
+
+    @property
+    def parents(self) -> list[int]:
+        return self.manifest["skeleton"]["parents"]
+
+    def entry(self, walker: str, m: float | None) -> dict:
+        for s in self.manifest["stimuli"]:
+            if s["walker"] == walker and (s["m"] is None if m is None else s["m"] is not None and abs(s["m"] - m) < 1e-9):
+                return s
+        what = "original walk" if m is None else f"m = {m:g}"
+        raise KeyError(f"{self.path}: no stimulus for walker {walker!r} at {what}")
+
+    def positions(self, walker: str, m: float | None) -> np.ndarray:
+        """(frames, points, 3) cm of a walker's original walk (m=None) or exaggeration level m."""
+        return np.load(self.path / self.entry(walker, m)["file"], allow_pickle=False)
+
+    def manifest_sha256(self) -> str:
+        return sha256_file(self.path / "manifest.json")
+
+
+def load(path: str | Path, verify: bool = True) -> StimulusSet:
+    """Open a stimulus set, checking every file against the manifest's SHA-256.
+
+    Raises StimulusSetError naming the first missing or modified file.
+    """
+    path = Path(path)
+    manifest_path = path / "manifest.json"
+    if not manifest_path.is_file():
+        raise StimulusSetError(f"{path}: not a stimulus set (no manifest.json); build one with build_stimuli")
+    try:
+        manifest = json.loads(manifest_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise StimulusSetError(f"{manifest_path}: not valid JSON: {err}") from None
+    if manifest.get("format") != FORMAT:
+        raise StimulusSetError(f"{manifest_path}: format {manifest.get('format')!r}, expected {FORMAT!r}")
+    if verify:
+        for s in manifest["stimuli"]:
+            f = path / s["file"]
+            if not f.is_file():
+                raise StimulusSetError(f"{f}: missing from the stimulus set")
+            if sha256_file(f) != s["sha256"]:
+                raise StimulusSetError(f"{f}: modified since the set was built (SHA-256 differs from the "
+                                       "manifest); rebuild the set with build_stimuli --force")
+    return StimulusSet(path, manifest)

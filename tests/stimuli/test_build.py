@@ -1,0 +1,152 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from stimuli import BuildError, StimulusSetError, build_set, load, walks_from_folder
+from stimuli.cli import main
+
+from .conftest import ROOT
+
+
+def test_demo_set_contents(demo_set, demo_protocol):
+    man = demo_set.manifest
+    levels = demo_protocol.stimuli.levels
+    assert len(demo_set.targets) == 3 and len(demo_set.walkers) == 26
+    assert len(man["stimuli"]) == 26 + 26 + 3 * (len(levels) - 1)
+    for t in demo_set.targets:
+        for m in levels:
+            assert demo_set.positions(t, m).shape[1:] == (len(man["skeleton"]["points"]), 3)
+    for key in ("software", "protocol", "inputs", "space", "stride_fit", "display_rate", "skeleton"):
+        assert key in man
+    assert man["protocol"]["sha256"] == demo_protocol.sha256
+    assert len(man["inputs"]) == 26 and all(len(i["sha256"]) == 64 for i in man["inputs"])
+    assert 0 < man["stride_fit"]["r2"] <= 1
+    entry = demo_set.entry(demo_set.targets[0], 4.0)
+    for key in ("walker", "m", "frames", "duration_s", "stride_cm", "sha256", "quality"):
+        assert key in entry
+    assert set(entry["quality"]) >= {"foot_skate_cm", "lowest_cm", "hand_torso_cm", "loop_jump_cm"}
+    for name in ("fig1_pc_plane.png", "fig2_stride_duration.png", "fig4_exaggeration.png"):
+        assert (demo_set.path / "figures" / name).stat().st_size > 5000
+    assert "| m = +4 |" in (demo_set.path / "quality.md").read_text()
+    assert (demo_set.path / "quality.csv").read_text().count("\n") == len(man["stimuli"]) + 1
+
+
+def test_stimuli_are_loops_at_the_display_rate(demo_set):
+    rate = demo_set.display_rate
+    for s in demo_set.manifest["stimuli"][:20]:
+        pts = demo_set.positions(s["walker"], s["m"])
+        assert len(pts) == s["frames"] and s["duration_s"] == pytest.approx(len(pts) / rate)
+        steps = np.linalg.norm(np.diff(pts, axis=0), axis=-1).mean(axis=1)
+        wrap = np.linalg.norm(pts[0] - pts[-1], axis=-1).mean()
+        assert wrap < 2 * np.median(steps)  # the loop's seam is no bigger than an ordinary frame step
+
+
+def test_deterministic_and_up_to_date(tmp_path, demo_protocol, demo_walks, demo_set):
+    again, status = build_set(demo_protocol, demo_walks, tmp_path / "again", progress=False)
+    assert status == "built"
+    first = {s["file"]: s["sha256"] for s in demo_set.manifest["stimuli"]}
+    second = {s["file"]: s["sha256"] for s in again.manifest["stimuli"]}
+    assert first == second
+    assert (tmp_path / "again" / next(iter(first))).read_bytes() == (demo_set.path / next(iter(first))).read_bytes()
+    mtime = (tmp_path / "again" / "manifest.json").stat().st_mtime_ns
+    _, status = build_set(demo_protocol, demo_walks, tmp_path / "again", progress=False)
+    assert status == "up to date"
+    assert (tmp_path / "again" / "manifest.json").stat().st_mtime_ns == mtime
+
+
+def test_other_inputs_need_force(tmp_path, demo_protocol, demo_walks, demo_set):
+    out = tmp_path / "s"
+    build_set(demo_protocol, demo_walks, out, progress=False)
+    with pytest.raises(BuildError, match="--force"):
+        build_set(demo_protocol, demo_walks, out, targets=["demo_00", "demo_01", "demo_02"], progress=False)
+    stim, status = build_set(demo_protocol, demo_walks, out, targets=["demo_00", "demo_01", "demo_02"],
+                             force=True, progress=False)
+    assert status == "built" and stim.targets == ["demo_00", "demo_01", "demo_02"]
+
+
+def test_loader_refuses_a_tampered_file(tmp_path, demo_set):
+    import shutil
+    copy = tmp_path / "copy"
+    shutil.copytree(demo_set.path, copy)
+    victim = copy / demo_set.manifest["stimuli"][5]["file"]
+    data = bytearray(victim.read_bytes())
+    data[-1] ^= 1
+    victim.write_bytes(bytes(data))
+    with pytest.raises(StimulusSetError, match="modified") as info:
+        load(copy)
+    assert victim.name in str(info.value)
+    victim.unlink()
+    with pytest.raises(StimulusSetError, match="missing"):
+        load(copy)
+    with pytest.raises(StimulusSetError, match="not a stimulus set"):
+        load(tmp_path)
+
+
+def test_an_interrupted_build_leaves_no_set(tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "paper.toml"),
+           "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    partial = None
+    while time.time() < deadline and proc.poll() is None:
+        found = list(tmp_path.glob(".killed.partial-*/walks/*.npy"))
+        if len(found) >= 10:
+            partial = found[0].parents[1]
+            break
+        time.sleep(0.01)
+    assert partial is not None, "the build never started writing"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()
+    # the next build cleans the leftover and completes
+    assert main(["--protocol", str(ROOT / "protocols" / "demo.toml"), "--out", str(out), "--quiet"]) == 0
+    assert not partial.exists()
+    load(out)
+
+
+def test_foot_clean_up_lowers_skating_at_m4(tmp_path, demo_protocol, demo_walks):
+    stim, _ = build_set(demo_protocol, demo_walks, tmp_path / "fixed", fix_feet=True, progress=False)
+    entries = [s for s in stim.manifest["stimuli"] if s["m"] == 4.0]
+    before = np.mean([s["quality_before_fix"]["foot_skate_cm"] for s in entries])
+    after = np.mean([s["quality"]["foot_skate_cm"] for s in entries])
+    assert after < 0.5 * before
+    # bone lengths of the legs survive the IK
+    pts = stim.positions(entries[0]["walker"], 4.0)
+    parents = stim.parents
+    knee = stim.manifest["skeleton"]["feet"][0][0]
+    thigh = np.linalg.norm(pts[:, parents[knee]] - pts[:, parents[parents[knee]]], axis=1)
+    assert np.ptp(thigh) < 0.05
+
+
+def test_real_set_from_the_shared_takes(real_data, tmp_path):
+    from stimuli import load_protocol
+    protocol = load_protocol(ROOT / "protocols" / "paper.toml")
+    walks = walks_from_folder(real_data)
+    start = time.perf_counter()
+    stim, _ = build_set(protocol, walks, tmp_path / "real", progress=False)
+    took = time.perf_counter() - start
+    print(f"paper protocol on {len(walks.motions)} real takes: {took:.1f} s")
+    assert len(stim.walkers) >= 0.95 * 175 and len(stim.targets) == 8
+    assert len(stim.manifest["stimuli"]) == 2 * len(stim.walkers) + 8 * 8
+    assert stim.manifest["inputs"][0]["source"].endswith(".bvh")
+    pts = stim.positions(stim.targets[0], 4.0)
+    assert np.isfinite(pts).all() and pts.dtype == np.float32
+
+
+def test_cli_and_preview(tmp_path, demo_set, capsys):
+    assert main(["--protocol", str(tmp_path / "none.toml")]) == 2
+    assert "cannot read protocol" in capsys.readouterr().err
+    gif = tmp_path / "p.gif"
+    assert main(["preview", "--stimuli", str(demo_set.path), "--walker", demo_set.targets[0], "--m", "4",
+                 "--out", str(gif)]) == 0
+    from PIL import Image
+    with Image.open(gif) as im:
+        assert im.n_frames > 20
+    assert main(["preview", "--stimuli", str(demo_set.path), "--walker", "nobody"]) == 2

@@ -1,0 +1,89 @@
+from pathlib import Path
+
+import pytest
+
+from stimuli.protocol import ProtocolError, load_protocol
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = (ROOT / "protocols" / "demo.toml").read_text()
+
+
+def write(tmp_path, text):
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    return path
+
+
+def error(tmp_path, text) -> str:
+    path = write(tmp_path, text)
+    with pytest.raises(ProtocolError) as info:
+        load_protocol(path)
+    message = str(info.value)
+    assert str(path) in message
+    return message
+
+
+def test_shipped_protocols_load():
+    paper = load_protocol(ROOT / "protocols" / "paper.toml")
+    assert paper.stimuli.levels == [float(m) for m in range(-4, 5)]
+    assert paper.figures == 6 and paper.trial.response == "until_correct"
+    assert paper.trial.search_timeout_s == 0
+    demo = load_protocol(ROOT / "protocols" / "demo.toml")
+    assert len(demo.sha256) == 64
+
+
+def test_every_key_is_documented():
+    readme = (ROOT / "protocols" / "README.md").read_text()
+    from stimuli.protocol import Protocol
+    for section, model in Protocol.model_fields.items():
+        if section in ("path", "sha256"):
+            continue
+        for key in model.annotation.model_fields:
+            assert f"`{key}`" in readme, f"{section}.{key} is not in protocols/README.md"
+
+
+def test_unknown_key(tmp_path):
+    msg = error(tmp_path, DEMO.replace("[trial]", "[trial]\nfixaton_s = 1"))
+    assert "trial.fixaton_s: unknown key" in msg
+
+
+def test_unknown_section(tmp_path):
+    assert "audio: unknown key" in error(tmp_path, DEMO + "\n[audio]\nvolume = 1\n")
+
+
+def test_wrong_type(tmp_path):
+    msg = error(tmp_path, DEMO.replace("feedback = true", 'feedback = "yes"'))
+    assert "trial.feedback: expected a valid boolean" in msg and "'yes'" in msg
+
+
+def test_value_out_of_range(tmp_path):
+    assert "display_rate: expected greater than or equal to 24" in error(
+        tmp_path, DEMO.replace("display_rate = 60", "display_rate = 5"))
+
+
+def test_level_out_of_range(tmp_path):
+    assert "stimuli.levels: each level m must lie in [-4, 12], got 20" in error(
+        tmp_path, DEMO.replace("levels = [-4, -2, 0, 2, 4]", "levels = [-4, 20]"))
+
+
+def test_bad_choice(tmp_path):
+    msg = error(tmp_path, DEMO.replace('response = "until_correct"', 'response = "first"'))
+    assert "trial.response: expected 'until_correct' or 'single_choice'" in msg
+
+
+def test_missing_required_key(tmp_path):
+    assert "stimuli.levels: required key is missing" in error(tmp_path, DEMO.replace("levels = [-4, -2, 0, 2, 4]", ""))
+
+
+def test_layout_must_fit_the_figures(tmp_path):
+    assert "columns = 4 does not divide the 6 figures" in error(
+        tmp_path, DEMO.replace("columns = 3", "columns = 4"))
+
+
+def test_not_toml(tmp_path):
+    assert "not valid TOML" in error(tmp_path, DEMO + "\n[[[")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ProtocolError, match="cannot read"):
+        load_protocol(tmp_path / "none.toml")
