@@ -1,0 +1,75 @@
+"""The trial list of a session: every target x level x repetition, in an order drawn from a seed
+derived from subject and session, so a session can be rebuilt exactly."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial as planned.
+
+    trial: 1-based number in the session (practice first); block: 0 for practice, then 1, 2, ...
+    separated by breaks; target, m: the target walker and its exaggeration level in the search
+    display; distractors: the other walkers shown (m = 0 reconstructions); positions: the walker at
+    each display position 0..n-1; target_position: where the target is; phases: start phase in
+    [0, 1) of each position's loop; target_phase: start phase of the target shown alone.
+    """
+
+    trial: int
+    block: int
+    practice: bool
+    target: str
+    m: float
+    distractors: tuple[str, ...]
+    positions: tuple[str, ...]
+    target_position: int
+    phases: tuple[float, ...]
+    target_phase: float
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["distractors"], d["positions"], d["phases"] = list(self.distractors), list(self.positions), list(self.phases)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrialSpec":
+        return cls(int(d["trial"]), int(d["block"]), bool(d["practice"]), d["target"], float(d["m"]),
+                   tuple(d["distractors"]), tuple(d["positions"]), int(d["target_position"]),
+                   tuple(float(p) for p in d["phases"]), float(d["target_phase"]))
+
+
+def session_seed(subject: str, session: str, study: str) -> int:
+    """A 63-bit seed from study, subject and session labels (SHA-256), the same on every machine."""
+    digest = hashlib.sha256(f"{study}/sub-{subject}/ses-{session}".encode()).digest()
+    return int.from_bytes(digest[:8], "big") >> 1
+
+
+def make_trials(targets: list[str], walkers: list[str], levels: list[float], repetitions: int, practice: int,
+                distractors: int, break_every: int, seed: int) -> list[TrialSpec]:
+    """The session's trials: `practice` practice trials (random target and level), then every
+    target x level x repetition in random order. Distractors are drawn without replacement from
+    the walkers other than the target; positions are shuffled."""
+    rng = np.random.default_rng(seed)
+    plan = [(t, m) for t in targets for m in levels for _ in range(repetitions)]
+    order = rng.permutation(len(plan))
+    chosen = [(targets[rng.integers(len(targets))], levels[rng.integers(len(levels))]) for _ in range(practice)]
+    trials = []
+    for k, (target, m) in enumerate(chosen + [plan[i] for i in order]):
+        others = [w for w in walkers if w != target]
+        if len(others) < distractors:
+            raise ValueError(f"{len(others)} other walkers cannot give {distractors} distractors")
+        picked = [others[i] for i in rng.choice(len(others), size=distractors, replace=False)]
+        shown = [target] + picked
+        perm = rng.permutation(len(shown))
+        positions = tuple(shown[i] for i in perm)
+        is_practice = k < practice
+        main_index = k - practice
+        block = 0 if is_practice else (main_index // break_every + 1 if break_every else 1)
+        trials.append(TrialSpec(k + 1, block, is_practice, target, float(m), tuple(picked), positions,
+                                positions.index(target), tuple(float(p) for p in rng.random(len(shown))),
+                                float(rng.random())))
+    return trials

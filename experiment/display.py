@@ -1,0 +1,126 @@
+"""The window (glfw + moderngl) or an offscreen EGL framebuffer, with frame timing.
+
+Frame onsets: after each buffer swap the GPU is waited for (glFinish) and the clock is read, so a
+timestamp is the moment the frame is on its way to the screen, not when it was drawn. The clock is
+time.perf_counter, CLOCK_MONOTONIC on Linux. Where swaps do not wait for the vertical blank (no
+vsync, as under Xvfb or offscreen), frames are paced by the clock at the protocol's display rate
+and the sidecar says so.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+now = time.perf_counter
+
+
+class DisplayError(RuntimeError):
+    pass
+
+
+@dataclass
+class Display:
+    mode: str  # windowed | fullscreen | offscreen
+    size: tuple[int, int]
+    screen_width_px: int
+    ctx: moderngl.Context
+    window: object = None
+    refresh_hz: float = 0.0
+    vsync: bool = False
+    period: float = 1 / 60
+    _next: float = 0.0
+    _glfw: object = field(default=None, repr=False)
+
+    @property
+    def renderer_name(self) -> str:
+        return f"{self.ctx.info['GL_RENDERER']} / OpenGL {self.ctx.info['GL_VERSION']}"
+
+    def flip(self) -> float:
+        """Show what was drawn; returns the onset timestamp (after the swap and the GPU finishing)."""
+        if self.window is not None:
+            self._glfw.swap_buffers(self.window)
+        self.ctx.finish()
+        if not self.vsync:
+            wait = self._next - now()
+            if wait > 0:
+                time.sleep(wait)
+            t = now()
+            self._next = max(self._next + self.period, t - self.period)
+            return t
+        return now()
+
+    def poll(self) -> None:
+        if self.window is not None:
+            self._glfw.poll_events()
+
+    def window_origin(self) -> tuple[int, int]:
+        if self.window is None:
+            return 0, 0
+        return self._glfw.get_window_pos(self.window)
+
+    def close(self) -> None:
+        if self.window is not None:
+            self._glfw.destroy_window(self.window)
+            self._glfw.terminate()
+            self.window = None
+        else:
+            self.ctx.release()
+
+
+def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int] = (1280, 720),
+                 display_rate: float = 60.0) -> Display:
+    """Open the display and measure its refresh rate (median of 60 swap intervals)."""
+    if mode == "offscreen":
+        ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        fbo = ctx.simple_framebuffer(size)
+        fbo.use()
+        disp = Display("offscreen", size, size[0], ctx)
+    else:
+        import glfw
+        if not glfw.init():
+            raise DisplayError("cannot start glfw: no display? (set DISPLAY, or use --offscreen)")
+        monitors = glfw.get_monitors()
+        if not 0 <= screen < len(monitors):
+            glfw.terminate()
+            raise DisplayError(f"--screen {screen}: there are {len(monitors)} screens (0..{len(monitors) - 1})")
+        monitor = monitors[screen]
+        vidmode = glfw.get_video_mode(monitor)
+        for hint, value in ((glfw.CONTEXT_VERSION_MAJOR, 3), (glfw.CONTEXT_VERSION_MINOR, 3),
+                            (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE), (glfw.RESIZABLE, False),
+                            (glfw.SAMPLES, 0)):
+            glfw.window_hint(hint, value)
+        if mode == "fullscreen":
+            size = (vidmode.size.width, vidmode.size.height)
+            window = glfw.create_window(*size, "gait search", monitor, None)
+        else:
+            window = glfw.create_window(*size, "gait search", None, None)
+            if window:
+                mx, my = glfw.get_monitor_pos(monitor)
+                glfw.set_window_pos(window, mx, my)
+        if not window:
+            glfw.terminate()
+            raise DisplayError("glfw could not open an OpenGL 3.3 window")
+        glfw.make_context_current(window)
+        glfw.swap_interval(1)
+        ctx = moderngl.create_context(require=330)
+        disp = Display(mode, tuple(glfw.get_framebuffer_size(window)), vidmode.size.width, ctx, window, _glfw=glfw)
+        for _ in range(10):  # let the window appear and the compositor settle
+            glfw.poll_events()
+            glfw.swap_buffers(window)
+    disp.period = 1.0 / display_rate
+    stamps = []
+    for _ in range(61):
+        disp.ctx.clear(0, 0, 0)
+        if disp.window is not None:
+            disp._glfw.swap_buffers(disp.window)
+        disp.ctx.finish()
+        stamps.append(now())
+    interval = float(np.median(np.diff(stamps)))
+    disp.vsync = disp.window is not None and interval > 0.002
+    disp.refresh_hz = 1.0 / interval if disp.vsync else float(display_rate)
+    disp.period = 1.0 / disp.refresh_hz
+    disp._next = now()
+    return disp

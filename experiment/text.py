@@ -1,0 +1,81 @@
+"""Text screens in English and Japanese, rendered with Pillow into RGBA images for textures."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+STRINGS = {
+    "en": {
+        "instructions": "First one person walks alone. Remember how they walk.\n"
+                        "Then six people walk. Click the one who is the same person,\n"
+                        "as fast and as accurately as you can.\n\nPress SPACE to start.",
+        "practice_done": "Practice is over. The real trials start now.\n\nPress SPACE to continue.",
+        "break": "Take a short break.\n\nPress SPACE to continue.",
+        "end": "Thank you! The session is complete.",
+        "confirm_quit": "Quit the session?\nEverything so far is saved.\n\nY: quit    N: continue",
+        "wrong": "Not this one",
+        "right": "Correct",
+    },
+    "ja": {
+        "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
+                        "次に六人が歩きます。同じ人をできるだけ速く正確にクリックしてください。\n\n"
+                        "スペースキーで開始します。",
+        "practice_done": "練習は終わりです。これから本番です。\n\nスペースキーで続けます。",
+        "break": "少し休憩してください。\n\nスペースキーで続けます。",
+        "end": "ありがとうございました。セッションは終了です。",
+        "confirm_quit": "セッションを終了しますか？\nここまでの記録は保存されています。\n\nY: 終了    N: 続ける",
+        "wrong": "違います",
+        "right": "正解",
+    },
+}
+
+# fonts that cover Japanese, then fonts for Latin text only
+_CANDIDATES = {
+    "ja": ["/usr/share/fonts/opentype/ipafont-gothic/ipag.ttf", "/usr/share/fonts/truetype/fonts-japanese-gothic.ttf",
+           "/usr/share/fonts/opentype/noto/NotoSansCJK-Regular.ttc", "/usr/share/fonts/truetype/takao-gothic/TakaoGothic.ttf",
+           "/usr/share/fonts/truetype/vlgothic/VL-Gothic-Regular.ttf", "/System/Library/Fonts/ヒラギノ角ゴシック W3.ttc",
+           "C:/Windows/Fonts/msgothic.ttc"],
+    "en": ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+           "/System/Library/Fonts/Helvetica.ttc", "C:/Windows/Fonts/arial.ttf"],
+}
+
+
+class FontError(RuntimeError):
+    pass
+
+
+@lru_cache(maxsize=None)
+def find_font(language: str) -> str | None:
+    """Path of a font that can show `language`; None means Pillow's built-in font (Latin only)."""
+    for path in _CANDIDATES[language] + (_CANDIDATES["ja"] if language == "en" else []):
+        if Path(path).is_file():
+            return path
+    if shutil.which("fc-match"):
+        query = "sans-serif:lang=ja" if language == "ja" else "sans-serif"
+        try:
+            found = subprocess.run(["fc-match", "-f", "%{file}", query], capture_output=True, text=True, timeout=5).stdout
+        except (OSError, subprocess.TimeoutExpired):
+            found = ""
+        if found and Path(found).is_file():
+            return found
+    if language == "ja":
+        raise FontError("no Japanese font found; install one (Debian: apt-get install fonts-ipafont-gothic)")
+    return None
+
+
+def render_text(text: str, language: str, size_px: int, colour=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """(h, w, 4) uint8 RGBA image of centred multi-line text, transparent background."""
+    path = find_font(language)
+    font = ImageFont.truetype(path, size_px) if path else ImageFont.load_default(size_px)
+    probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
+    left, top, right, bottom = probe.multiline_textbbox((0, 0), text, font=font, align="center", spacing=size_px // 2)
+    img = Image.new("RGBA", (int(np.ceil(right - left)) + 8, int(np.ceil(bottom - top)) + 8), (0, 0, 0, 0))
+    fill = tuple(int(round(255 * c)) for c in colour) + (255,)
+    ImageDraw.Draw(img).multiline_text((4 - left, 4 - top), text, font=font, fill=fill, align="center",
+                                       spacing=size_px // 2)
+    return np.asarray(img)
