@@ -8,7 +8,8 @@ in: from the server's millisecond to the earlier of the next millisecond and the
 received the event. The remaining error is the server's truncation to 1 ms (at most 0.5 ms either
 way, SD about 0.29 ms), independent of the frame rate; kernel and USB latency before the server
 sees the event are not included. glfw, called once a frame, supplies where the click was; each
-glfw click is paired with the oldest raw press not yet used. Where there is no X11 connection (an
+glfw click is paired with the raw press the server stamped after the previous click was delivered
+and before this one was (waiting up to 50 ms for the listener thread to catch up). Where there is no X11 connection (an
 offscreen run, Wayland), a click's time is when glfw or the caller delivered it ('poll' clock),
 which lags the event by up to a frame.
 """
@@ -68,20 +69,22 @@ class RawButtonClock:
                 with self._lock:
                     self.presses.append((server, received))
 
-    def take(self, before: float, window: float = 0.5) -> float | None:
-        """The estimated time of the oldest unused press received up to `before` (dropping presses
-        older than `window` seconds), or None."""
+    def match(self, after: float, before: float) -> float | None:
+        """Estimated time of the latest press the server stamped in (after, before]; presses
+        stamped up to `before` are used up. None when there is none (yet)."""
         with self._lock:
-            while self.presses and self.presses[0][1] < before - window:
-                self.presses.popleft()
-            if not self.presses or self.presses[0][1] > before:
-                return None
-            server, received = self.presses.popleft()
+            found = None
+            while self.presses and self.presses[0][0] <= before + 0.0005:
+                server, received = self.presses.popleft()
+                if server > after - 0.0005:
+                    found = (server, received)
+        if found is None:
+            return None
+        server, received = found
         # the X server clock is CLOCK_MONOTONIC in ms; if it is not (received far from server), use receipt
         if not -0.002 <= received - server <= 1.0:
             return received
-        upper = min(server + 0.001, received)
-        return (server + upper) / 2
+        return (server + min(server + 0.001, received)) / 2
 
     def close(self) -> None:
         self._stop = True
@@ -94,11 +97,14 @@ class RawButtonClock:
 class Inputs:
     """Collects clicks (window pixels, session clock) and key presses for the session loop."""
 
+    WAIT = 0.05  # seconds a glfw click waits for its raw event before it falls back to the poll time
+
     def __init__(self, display):
-        self.clicks: deque[Click] = deque()
+        self._ready: deque[Click] = deque()
+        self._pending: deque[tuple[float, float, float]] = deque()
+        self._last_poll = 0.0
         self.keys: deque[tuple[str, float]] = deque()
         self.raw = None
-        self._display = display
         if display.window is not None and os.environ.get("DISPLAY"):
             try:
                 self.raw = RawButtonClock()
@@ -117,10 +123,26 @@ class Inputs:
     def _on_button(self, window, button, action, mods) -> None:
         if action != self._glfw.PRESS or button != self._glfw.MOUSE_BUTTON_LEFT:
             return
-        t_poll = now()
         x, y = self._glfw.get_cursor_pos(window)
-        t = self.raw.take(t_poll) if self.raw is not None else None
-        self.clicks.append(Click(x, y, t if t is not None else t_poll, "x-server" if t is not None else "poll"))
+        self._pending.append((x, y, now()))
+
+    def take_clicks(self) -> list[Click]:
+        """Clicks whose times are known, oldest first."""
+        while self._pending:
+            x, y, t_poll = self._pending[0]
+            t = self.raw.match(self._last_poll, t_poll) if self.raw is not None else None
+            if t is None and self.raw is not None and now() - t_poll < self.WAIT:
+                break  # the listener has not seen this press yet
+            self._pending.popleft()
+            self._last_poll = t_poll
+            self._ready.append(Click(x, y, t if t is not None else t_poll, "x-server" if t is not None else "poll"))
+        out = list(self._ready)
+        self._ready.clear()
+        return out
+
+    def discard_clicks(self) -> None:
+        self.take_clicks()
+        self._pending.clear()
 
     _KEYS = {"SPACE": "space", "ESCAPE": "escape", "Y": "y", "N": "n"}
 
@@ -133,7 +155,7 @@ class Inputs:
 
     def inject_click(self, x: float, y: float, t: float) -> None:
         """A click delivered directly (offscreen autopilot)."""
-        self.clicks.append(Click(x, y, t, "poll"))
+        self._ready.append(Click(x, y, t, "poll"))
 
     def inject_key(self, key: str) -> None:
         self.keys.append((key, now()))

@@ -84,7 +84,7 @@ class Session:
     def _check_escape(self, keys: list[str]) -> None:
         if "escape" not in keys:
             return
-        self.inputs.clicks.clear()
+        self.inputs.discard_clicks()
         while True:
             self._frame([], "confirm_quit")
             keys = self._keys()
@@ -140,7 +140,7 @@ class Session:
         def search(t):
             return [boxes, self.figures.segments([(k, c, t, ph) for k, c, ph in zip(keys, self.layout.centres, spec.phases)])]
 
-        self.inputs.clicks.clear()
+        self.inputs.discard_clicks()
         if self.screenshots is not None:
             self.renderer.clear(self.bg)
             self.renderer.segments(np.concatenate(search(0.0)))
@@ -156,8 +156,9 @@ class Session:
         while rt is None:
             t = self._frame(search(now() - onset))
             self._check_escape(self._keys())
-            while self.inputs.clicks:
-                c = self.inputs.clicks.popleft()
+            for c in self.inputs.take_clicks():
+                if rt is not None:
+                    break
                 if c.t < onset:
                     continue  # a click from before the search display: not an answer
                 pos = self.layout.hit(c.x, c.y)
@@ -165,7 +166,6 @@ class Session:
                 clock = c.clock
                 if pos == spec.target_position or (tr.response == "single_choice" and pos is not None):
                     rt = c.t - onset
-                    break
             if rt is None and tr.search_timeout_s > 0 and t - onset >= tr.search_timeout_s / self.speed:
                 timed_out = True
                 break

@@ -1,0 +1,97 @@
+import json
+import math
+
+import pytest
+
+from experiment.design import TrialSpec, make_trials, session_seed
+from experiment.layout import make_layout, pixels_per_degree
+from experiment.records import COLUMNS, RecordError, TrialLog, finished_trials, validate_label, write_json_atomic
+from stimuli.protocol import Display, Monitor
+
+WALKERS = [f"w{i:02d}" for i in range(12)]
+
+
+def trials(seed=1, **kw):
+    args = dict(targets=WALKERS[:3], walkers=WALKERS, levels=[-4.0, 0.0, 4.0], repetitions=2, practice=2,
+                distractors=5, break_every=6, seed=seed)
+    args.update(kw)
+    return make_trials(**args)
+
+
+def test_every_target_level_repetition_once():
+    t = trials()
+    main = [x for x in t if not x.practice]
+    assert len(t) == 2 + 3 * 3 * 2 and [x.trial for x in t] == list(range(1, len(t) + 1))
+    assert sorted((x.target, x.m) for x in main) == sorted((w, m) for w in WALKERS[:3] for m in (-4.0, 0.0, 4.0)
+                                                          for _ in range(2))
+    for x in t:
+        assert x.target not in x.distractors and len(set(x.distractors)) == 5
+        assert x.positions[x.target_position] == x.target and sorted(x.positions) == sorted((x.target,) + x.distractors)
+        assert all(0 <= p < 1 for p in x.phases)
+    assert [x.block for x in main] == [1] * 6 + [2] * 6 + [3] * 6
+    assert all(x.block == 0 for x in t if x.practice)
+
+
+def test_order_is_rebuilt_from_subject_and_session():
+    a = session_seed("03", "1", "paper")
+    assert a == session_seed("03", "1", "paper") and a != session_seed("03", "2", "paper")
+    assert trials(seed=a) == trials(seed=a)
+    assert [x.target for x in trials(seed=a)] != [x.target for x in trials(seed=a + 1)] or \
+           [x.positions for x in trials(seed=a)] != [x.positions for x in trials(seed=a + 1)]
+    spec = trials(seed=a)[4]
+    assert TrialSpec.from_dict(json.loads(json.dumps(spec.as_dict()))) == spec
+
+
+@pytest.mark.parametrize("label", ["03", "A7", "pilot2"])
+def test_valid_labels(label):
+    assert validate_label("subject", label) == label
+
+
+@pytest.mark.parametrize("label", ["", "03-a", "sub 3", "ß", "3_1"])
+def test_invalid_labels(label):
+    with pytest.raises(RecordError, match="letters and digits"):
+        validate_label("subject", label)
+
+
+def row(k):
+    r = {c: 0 for c in COLUMNS}
+    r.update(trial=k, clicks=[[0.5, 1]], rt=None, correct=True)
+    return r
+
+
+def test_log_appends_durably_and_survives_a_cut_row(tmp_path):
+    path = tmp_path / "s.tsv"
+    log = TrialLog(path)
+    for k in (1, 2, 3):
+        log.append(row(k))
+    log.close()
+    text = path.read_text()
+    assert text.count("\n") == 4 and "\tn/a\t" in text and "[[0.5,1]]" in text
+    with open(path, "a") as f:
+        f.write("01\t1\t4\tpartial")  # a crash in the middle of writing trial 4
+    assert finished_trials(path) == [1, 2, 3]
+    log = TrialLog(path)  # reopening drops the cut row
+    log.append(row(4))
+    log.close()
+    assert finished_trials(path) == [1, 2, 3, 4]
+
+
+def test_sidecar_is_replaced_atomically(tmp_path):
+    path = tmp_path / "s.json"
+    write_json_atomic(path, {"a": 1})
+    write_json_atomic(path, {"a": 2})
+    assert json.loads(path.read_text()) == {"a": 2}
+    assert not (tmp_path / "s.json.tmp").exists()
+
+
+def test_degrees_to_pixels():
+    # at 57 cm one degree is about 1 cm
+    assert pixels_per_degree(57, 53, 1920) == pytest.approx(2 * 57 * math.tan(math.radians(0.5)) * 1920 / 53)
+    lay = make_layout(Display(), Monitor(), 6, (1920, 1080), 1920)
+    assert lay.scale == 1.0
+    assert lay.cell[0] == pytest.approx(8 * lay.ppd)
+    for k, (x, y) in enumerate(lay.centres):
+        assert lay.hit(x, y) == k
+    assert lay.hit(5, 5) is None
+    small = make_layout(Display(), Monitor(), 6, (640, 360), 1920)
+    assert small.scale < 1 and small.centres[:, 0].max() + small.cell[0] / 2 <= 640

@@ -1,0 +1,166 @@
+"""run_session end to end under an X server (Xvfb in CI): autopilot, screenshots, xdotool, kill and resume."""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from experiment.layout import make_layout
+from experiment.records import COLUMNS, finished_trials
+from stimuli import build_set, load_protocol
+
+from ..conftest import ROOT
+
+SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -2, 0, 2, 4]", "levels = [0, 4]") \
+    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
+
+
+def run_session(*args, env=None, **kw):
+    cmd = [sys.executable, "-m", "experiment.cli", *map(str, args)]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env, **kw)
+
+
+def read_tsv(path):
+    lines = path.read_text().splitlines()
+    header = lines[0].split("\t")
+    return [dict(zip(header, line.split("\t"))) for line in lines[1:]]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory, demo_walks):
+    folder = tmp_path_factory.mktemp("small")
+    proto_path = folder / "small.toml"
+    proto_path.write_text(SMALL)
+    protocol = load_protocol(proto_path)
+    stim, _ = build_set(protocol, demo_walks, folder / "set", progress=False)
+    return proto_path, stim
+
+
+def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
+    shots = tmp_path / "shots"
+    res = run_session("--subject", "07", "--protocol", ROOT / "protocols" / "demo.toml", "--stimuli", demo_set.path,
+                      "--results", tmp_path, "--windowed", "--autopilot", "--speed", "20", "--screenshots", shots)
+    assert res.returncode == 0, res.stderr
+    tsv = tmp_path / "sub-07" / "ses-1" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
+    rows = read_tsv(tsv)
+    assert len(rows) == 2 + 3 * 5
+    assert list(rows[0]) == list(COLUMNS)
+    for r in rows:
+        positions = json.loads(r["positions"])
+        clicks = json.loads(r["clicks"])
+        assert len(positions) == 6 and positions[int(r["target_position"])] == r["target"]
+        assert float(r["rt"]) > 0 and r["correct"] in ("0", "1") and int(r["n_clicks"]) == len(clicks) >= 1
+        assert clicks[-1][1] == int(r["target_position"]) and clicks[-1][0] == pytest.approx(float(r["rt"]), abs=1e-5)
+        assert r["click_clock"] == "x-server" and r["simulated"] == "1"
+    assert sum(r["practice"] == "1" for r in rows) == 2
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    for key in ("Software", "ProtocolSHA256", "StimulusManifestSHA256", "Seed", "StartTime", "EndTime", "Columns"):
+        assert meta[key] is not None, key
+    assert meta["Status"] == "completed" and meta["Speed"] == 20
+    disp = meta["Runs"][0]["Display"]
+    assert disp["Resolution"] == [1280, 720] and disp["MeasuredRefreshHz"] > 0 and "GLRenderer" in disp
+    assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
+    assert len(list(shots.glob("*.png"))) == len(rows)
+
+
+def test_search_display_shows_six_figures_in_six_boxes(xserver, demo_set, tmp_path):
+    from PIL import Image
+    shots = tmp_path / "shots"
+    res = run_session("--subject", "08", "--protocol", ROOT / "protocols" / "demo.toml", "--stimuli", demo_set.path,
+                      "--results", tmp_path, "--windowed", "--autopilot", "--speed", "40", "--screenshots", shots)
+    assert res.returncode == 0, res.stderr
+    protocol = load_protocol(ROOT / "protocols" / "demo.toml")
+    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
+    img = np.asarray(Image.open(sorted(shots.glob("*.png"))[0]).convert("L")).astype(int)
+    figure = img > 240  # white figure pixels; boxes are mid grey, the background grey
+    counted = np.zeros_like(figure)
+    for (cx, cy) in layout.centres:
+        x0, x1 = int(cx - layout.cell[0] / 2) + 4, int(cx + layout.cell[0] / 2) - 4
+        y0, y1 = int(cy - layout.cell[1] / 2) + 4, int(cy + layout.cell[1] / 2) - 4
+        inside = figure[y0:y1, x0:x1]
+        assert inside.sum() > 500  # a figure in every box
+        counted[y0:y1, x0:x1] = True
+        box = img[int(cy - layout.cell[1] / 2) + 1, x0:x1]
+        assert np.median(box) > img[5, 5] + 10  # the box outline is drawn, brighter than the background
+    assert figure[~counted].sum() == 0  # nothing outside the boxes
+
+
+@pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
+def test_clicks_injected_with_xdotool_select_the_intended_figure(xserver, small, tmp_path):
+    proto_path, stim = small
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "09", "--protocol", proto_path,
+                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--speed", "10"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tsv = tmp_path / "sub-09" / "ses-1" / "sub-09_ses-1_task-gaitsearch_beh.tsv"
+    sidecar = tsv.with_suffix(".json")
+    protocol = load_protocol(proto_path)
+    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
+    deadline = time.time() + 120
+    while not sidecar.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    plan = json.loads(sidecar.read_text())["Design"]["Trials"]
+    wrong_of = {t["trial"]: (t["target_position"] + 1) % 6 for t in plan}
+
+    def xdo(*a):
+        subprocess.run(["xdotool", *map(str, a)], check=True, env={**os.environ})
+
+    while proc.poll() is None and time.time() < deadline:
+        done = len(finished_trials(tsv)) if tsv.exists() else 0
+        if done == len(plan):
+            xdo("key", "space")
+            time.sleep(0.05)
+            continue
+        spec = plan[done]
+        for pos in (wrong_of[spec["trial"]], spec["target_position"]):
+            x, y = layout.centres[pos]
+            xdo("mousemove", int(x), int(y), "click", "1")
+            time.sleep(0.03)
+        xdo("key", "space")
+        time.sleep(0.03)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    rows = read_tsv(tsv)
+    assert len(rows) == len(plan)
+    for r in rows:
+        clicks = json.loads(r["clicks"])
+        assert clicks[-1][1] == int(r["target_position"])  # the click on the target ended the trial
+        assert all(pos in (wrong_of[int(r["trial"])], int(r["target_position"])) for _, pos in clicks)
+        if len(clicks) > 1:
+            assert clicks[0][1] == wrong_of[int(r["trial"])] and r["correct"] == "0"
+
+
+def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_path):
+    proto_path, stim = small
+    args = ["--subject", "11", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
+            "--windowed", "--autopilot", "--speed", "6"]
+    tsv = tmp_path / "sub-11" / "ses-1" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", *map(str, args)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 2):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = read_tsv(tsv)
+    total = len(json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"])
+    assert 2 <= len(before) < total
+    refused = run_session(*args)
+    assert refused.returncode == 2 and "--resume" in refused.stderr
+    assert read_tsv(tsv) == before  # nothing overwritten
+    resumed = run_session(*args, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    rows = read_tsv(tsv)
+    assert rows[:len(before)] == before
+    assert [int(r["trial"]) for r in rows] == list(range(1, total + 1))
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert meta["Status"] == "completed" and len(meta["Runs"]) == 2
+
+
+def test_bad_subject_label_is_refused(tmp_path):
+    res = run_session("--subject", "03-x", "--results", tmp_path)
+    assert res.returncode == 2 and "letters and digits" in res.stderr
