@@ -1,0 +1,49 @@
+"""`analyze results/`: the study's answer from the recorded (or simulated) sessions."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .report import FORMATS, AnalysisError, analyze, fmt, write_report
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="analyze", description=__doc__)
+    ap.add_argument("results", help="results folder (BIDS: sub-*/ses-*/*_task-gaitsearch_beh.tsv)")
+    ap.add_argument("--out", help="report folder (default <results>/derivatives/analysis)")
+    ap.add_argument("--exclude", nargs="*", default=[], help="subjects or sessions to leave out: sub-03 or sub-03/ses-1")
+    ap.add_argument("--rt-max", type=float, default=30.0, help="RTs above this (s) are outliers (default 30)")
+    ap.add_argument("--rt-min", type=float, default=0.15, help="RTs below this (s) are outliers (default 0.15)")
+    ap.add_argument("--outliers", choices=["mad", "sd", "none"], default="mad",
+                    help="rule on log RT residuals from each subject x level median (mad, default) or mean (sd)")
+    ap.add_argument("--outlier-k", type=float, default=3.0)
+    ap.add_argument("--format", default=",".join(FORMATS), help=f"outputs, comma-separated from {','.join(FORMATS)}")
+    ap.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    formats = [f.strip() for f in args.format.split(",") if f.strip()]
+    bad = [f for f in formats if f not in FORMATS]
+    if bad:
+        print(f"error: unknown --format {', '.join(bad)}; choose from {', '.join(FORMATS)}", file=sys.stderr)
+        return 2
+    try:
+        r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
+                    args.bootstrap, args.seed)
+    except (AnalysisError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for s in r["input"]["skipped"]:
+        print(f"skipped {s['file']}: {s['reason']}", file=sys.stderr)
+    out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
+    written = write_report(r, out, formats)
+    q, b = r["quartic"], r["bootstrap"]
+    print(f"{r['sessions']} sessions, {len(r['subjects'])} subjects: lowest RT at m = {fmt(q['best_m'])} "
+          f"(95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])}){' at the end of the range' if q['best_on_boundary'] else ''}; "
+          f"paper: {r['paper_best_m']}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,225 @@
+"""The statistics of the study: mean RTs per level, the paper's quartic, and the checks beyond it.
+
+Levels are exaggeration values m. A polynomial RT(m) = c0 + c1 m + ... + cd m^d is fitted by
+ordinary least squares (statsmodels OLS) to the grand mean RT of each level; its critical points
+are the real roots of the derivative; the best level is where the polynomial is lowest within the
+tested range (a critical point, or an end of the range, which is then said).
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+
+
+@dataclass
+class PolyFit:
+    """coef, se, ci_low, ci_high, pvalues: ascending powers c0..cd (RT in seconds, m unitless)."""
+
+    degree: int
+    coef: list[float]
+    se: list[float]
+    ci_low: list[float]
+    ci_high: list[float]
+    pvalues: list[float]
+    r2: float
+    aic: float
+    bic: float
+    n_levels: int
+    critical_points: list[dict]
+    best_m: float
+    best_rt: float
+    best_on_boundary: bool
+    tested_range: tuple[float, float]
+    note: str = ""
+
+    def predict(self, m):
+        return np.polyval(self.coef[::-1], m)
+
+
+def design(m: np.ndarray, degree: int) -> np.ndarray:
+    return np.vander(np.asarray(m, dtype=float), degree + 1, increasing=True)
+
+
+def lowest_in_range(coef: np.ndarray, lo: float, hi: float) -> tuple[float, bool, list[dict]]:
+    """Where a polynomial (ascending coefficients) is lowest on [lo, hi]; whether that is an end;
+    its critical points with their kind."""
+    poly = np.polynomial.Polynomial(coef)
+    deriv, second = poly.deriv(), poly.deriv(2)
+    crit = []
+    if deriv.degree() >= 1 and np.any(deriv.coef != 0):
+        for r in deriv.roots():
+            if abs(r.imag) < 1e-9:
+                x = float(r.real)
+                curv = float(second(x))
+                kind = "minimum" if curv > 0 else "maximum" if curv < 0 else "inflection"
+                crit.append({"m": x, "rt": float(poly(x)), "kind": kind, "in_range": bool(lo <= x <= hi)})
+    candidates = [lo, hi] + [c["m"] for c in crit if c["in_range"]]
+    values = [float(poly(x)) for x in candidates]
+    k = int(np.argmin(values))
+    return float(candidates[k]), k < 2, sorted(crit, key=lambda c: c["m"])
+
+
+def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4) -> PolyFit:
+    """OLS fit of the level means; the degree drops to (levels - 1) when there are too few levels."""
+    m, rt = np.asarray(m, float), np.asarray(rt, float)
+    note = ""
+    if len(m) <= degree:
+        note = f"only {len(m)} levels: fitted a degree-{len(m) - 1} polynomial instead of degree {degree}"
+        degree = len(m) - 1
+    if degree < 1:
+        raise ValueError("a fit needs at least two levels")
+    res = sm.OLS(rt, design(m, degree)).fit()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ci = np.asarray(res.conf_int(0.05)) if res.df_resid > 0 else np.full((degree + 1, 2), np.nan)
+        se = np.asarray(res.bse) if res.df_resid > 0 else np.full(degree + 1, np.nan)
+        pv = np.asarray(res.pvalues) if res.df_resid > 0 else np.full(degree + 1, np.nan)
+    lo, hi = float(m.min()), float(m.max())
+    best, boundary, crit = lowest_in_range(res.params, lo, hi)
+    return PolyFit(degree, res.params.tolist(), se.tolist(), ci[:, 0].tolist(), ci[:, 1].tolist(), pv.tolist(),
+                   float(res.rsquared), float(res.aic), float(res.bic), len(m), crit, best,
+                   float(np.polynomial.Polynomial(res.params)(best)), boundary, (lo, hi), note)
+
+
+def leave_one_level_out(m: np.ndarray, rt: np.ndarray, degree: int) -> float:
+    """RMSE (s) of predicting each level's mean from a fit to the other levels; nan if too few."""
+    errs = []
+    for k in range(len(m)):
+        keep = np.arange(len(m)) != k
+        if keep.sum() <= degree:
+            return float("nan")
+        coef, *_ = np.linalg.lstsq(design(m[keep], degree), rt[keep], rcond=None)
+        errs.append(float((design(m[k:k + 1], degree) @ coef)[0] - rt[k]))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def bootstrap_best_m(cells: pd.DataFrame, trials: pd.DataFrame, degree: int, lo: float, hi: float,
+                     n_boot: int, rng: np.random.Generator, grid: int = 4001) -> dict:
+    """Percentile 95 % CI of the best level, and a 95 % band of the fitted curve.
+
+    cells: subject x level mean RT (NaN where missing). With two or more subjects, subjects are
+    resampled; with one, trials are resampled within each level. Each resample's grand means are
+    refitted (all resamples in one least-squares solve) and minimised over a grid of `grid` points.
+    """
+    levels = cells.columns.to_numpy(float)
+    if len(cells) >= 2:
+        values = cells.to_numpy(float)
+        idx = rng.integers(len(values), size=(n_boot, len(values)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means = np.nanmean(values[idx], axis=1)  # (B, L)
+        method = "subjects resampled"
+    else:
+        means = np.empty((n_boot, len(levels)))
+        for k, lvl in enumerate(levels):
+            rts = trials.loc[np.isclose(trials["m"], lvl), "rt"].to_numpy(float)
+            means[:, k] = rts[rng.integers(len(rts), size=(n_boot, len(rts)))].mean(axis=1)
+        method = "trials resampled within levels (one subject)"
+    ok = np.all(np.isfinite(means), axis=1)
+    means = means[ok]
+    coef, *_ = np.linalg.lstsq(design(levels, degree), means.T, rcond=None)  # (d+1, B)
+    xs = np.linspace(lo, hi, grid)
+    curves = design(xs, degree) @ coef  # (grid, B)
+    best = xs[np.argmin(curves, axis=0)]
+    # refine each grid minimum with Newton steps on the derivative (interior minima only)
+    powers = np.arange(degree + 1)[:, None]
+    d1 = coef[1:] * powers[1:]
+    d2 = d1[1:] * powers[1:-1] if degree >= 2 else np.zeros((0, coef.shape[1]))
+    interior = (best > lo) & (best < hi)
+    for _ in range(4):
+        g = np.sum(d1 * best[None, :] ** powers[:-1], axis=0)
+        h = np.sum(d2 * best[None, :] ** powers[:-2], axis=0) if degree >= 2 else np.zeros_like(best)
+        step = np.where(interior & (h > 0), g / np.where(h > 0, h, 1.0), 0.0)
+        best = np.clip(best - np.clip(step, -xs[1] + xs[0], xs[1] - xs[0]), lo, hi)
+    low, high = np.percentile(best, [2.5, 97.5])
+    band_lo, band_hi = np.percentile(curves, [2.5, 97.5], axis=1)
+    return {"ci_low": float(low), "ci_high": float(high), "n_boot": int(ok.sum()), "method": method,
+            "median": float(np.median(best)), "grid_step": float(xs[1] - xs[0]),
+            "band_m": xs[::40].tolist(), "band_low": band_lo[::40].tolist(), "band_high": band_hi[::40].tolist(),
+            "share_on_boundary": float(np.mean((best <= lo + 1e-12) | (best >= hi - 1e-12)))}
+
+
+def mixed_model(trials: pd.DataFrame, degree: int, lo: float, hi: float) -> dict:
+    """log RT ~ m + ... + m^degree with a random intercept per subject (statsmodels MixedLM)."""
+    n_subj = trials["subject"].nunique()
+    if n_subj < 2:
+        return {"fitted": False, "note": "one subject: a random intercept per subject cannot be estimated"}
+    data = trials.assign(log_rt=np.log(trials["rt"].to_numpy(float)))
+    X = pd.DataFrame(design(data["m"].to_numpy(float), degree), columns=[f"m^{k}" for k in range(degree + 1)],
+                     index=data.index)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            res = sm.MixedLM(data["log_rt"], X, groups=data["subject"]).fit(reml=True)
+        except (np.linalg.LinAlgError, ValueError) as err:
+            return {"fitted": False, "note": f"MixedLM failed: {err}"}
+    fe = res.fe_params.to_numpy()
+    best, boundary, crit = lowest_in_range(fe, lo, hi)
+    ci = res.conf_int().loc[X.columns]
+    return {"fitted": True, "n_subjects": int(n_subj), "n_trials": int(len(data)), "converged": bool(res.converged),
+            "coef": fe.tolist(), "ci_low": ci[0].tolist(), "ci_high": ci[1].tolist(),
+            "subject_sd": float(np.sqrt(max(float(res.cov_re.iloc[0, 0]), 0.0))), "residual_sd": float(np.sqrt(res.scale)),
+            "best_m": best, "best_on_boundary": boundary,
+            "warnings": sorted({str(w.message).splitlines()[0] for w in caught})[:5]}
+
+
+def _others(values: pd.Series, centre) -> np.ndarray:
+    """For each trial, the centre (median or mean) of the other trials of its cell (NaN if alone)."""
+    v = values.to_numpy(float)
+    n = len(v)
+    if n < 2:
+        return np.full(n, np.nan)
+    others = np.broadcast_to(v, (n, n)).copy()
+    np.fill_diagonal(others, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return centre(others, axis=1)
+
+
+@dataclass
+class Cleaning:
+    rule: str
+    rt_min: float
+    rt_max: float
+    k: float
+    counts: dict = field(default_factory=dict)
+
+
+def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15,
+          rt_max: float = 30.0) -> tuple[pd.DataFrame, Cleaning]:
+    """Drop practice trials and outliers; returns the trials kept for RT analyses (with column
+    `outlier` on all main trials) and what was dropped.
+
+    Rules: RTs outside [rt_min, rt_max] s are outliers; then, on log RT, each trial's residual from
+    the median ('mad') or mean ('sd') of the *other* trials of its subject x level cell is compared
+    with that subject's spread of residuals: over k robust SDs (1.4826 MAD) or k SDs is an outlier;
+    'none' skips this. Residuals, not raw RTs, so that a slow level is not taken for outliers; the
+    others' centre, so that the trial itself does not pull the centre towards it.
+    Timed-out trials (no RT) count as errors and are left out of RT means.
+    """
+    info = Cleaning(rule, rt_min, rt_max, k)
+    main = trials[~trials["practice"]].copy()
+    info.counts["practice"] = int(trials["practice"].sum())
+    no_rt = main["rt"].isna()
+    info.counts["no_rt"] = int(no_rt.sum())
+    bounds = (main["rt"] < rt_min) | (main["rt"] > rt_max)
+    main["outlier"] = bounds.fillna(False)
+    if rule != "none":
+        log_rt = np.log(main["rt"].where(~no_rt & ~main["outlier"]))
+        cell = [main["subject"], main["m"]]
+        if rule == "mad":
+            resid = log_rt - log_rt.groupby(cell).transform(lambda v: _others(v, np.nanmedian))
+            spread = 1.4826 * resid.abs().groupby(main["subject"]).transform("median")
+        elif rule == "sd":
+            resid = log_rt - log_rt.groupby(cell).transform(lambda v: _others(v, np.nanmean))
+            spread = resid.groupby(main["subject"]).transform("std")
+        else:
+            raise ValueError(f"outlier rule must be mad, sd or none, got {rule!r}")
+        far = (resid.abs() > k * spread) & (spread > 0)
+        main["outlier"] |= far.fillna(False)
+    info.counts["outliers"] = int(main["outlier"].sum())
+    return main, info

@@ -1,0 +1,48 @@
+"""Writing session files of a known RT curve, in run_session's format."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from experiment.records import COLUMNS, TrialLog, session_paths
+
+M0 = 0.821898
+LEVELS = [float(m) for m in range(-4, 5)]
+
+
+def curve(m):
+    """A quartic whose only minimum is at M0: RT = 1.2 + 0.1 (m - M0)^2 + 0.005 (m - M0)^4 seconds."""
+    d = np.asarray(m) - M0
+    return 1.2 + 0.1 * d ** 2 + 0.005 * d ** 4
+
+
+def write_session(results, subject, rts_by_level, levels=LEVELS, session="1", correct=None, practice=1,
+                  simulated=False, planned_levels=None):
+    tsv, sidecar = session_paths(results, subject, session)
+    tsv.parent.mkdir(parents=True, exist_ok=True)
+    log = TrialLog(tsv)
+    trial = 0
+    for k in range(practice):
+        trial += 1
+        log.append(_row(subject, session, trial, levels[0], 5.0, True, True, simulated))
+    for m, rts in zip(levels, rts_by_level):
+        for j, rt in enumerate(rts):
+            trial += 1
+            ok = True if correct is None else bool(correct(m, j))
+            log.append(_row(subject, session, trial, m, float(rt), ok, False, simulated))
+    log.close()
+    planned = planned_levels or levels
+    sidecar.write_text(json.dumps({"ProtocolSettings": {"stimuli": {"levels": planned}}, "Status": "completed",
+                                   "Design": {"Trials": [{}] * trial}, "simulated": simulated}))
+    return tsv
+
+
+def _row(subject, session, trial, m, rt, correct, practice, simulated):
+    r = {c: 0 for c in COLUMNS}
+    r.update(subject=subject, session=session, trial=trial, block=0 if practice else 1, practice=practice,
+             target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
+             positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
+             n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=100.0 + trial, dropped_frames=0,
+             max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", simulated=simulated)
+    return r

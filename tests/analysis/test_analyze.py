@@ -1,0 +1,144 @@
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from analysis import analyze, load_results, write_report
+from analysis.cli import main
+
+from .sessions import LEVELS, M0, curve, write_session
+
+
+def test_exact_quartic_gives_the_paper_minimum(tmp_path):
+    for s in ("01", "02", "03"):
+        write_session(tmp_path, s, [[curve(m)] * 4 for m in LEVELS])
+    r = analyze(tmp_path, n_boot=200)
+    q = r["quartic"]
+    assert q["degree"] == 4 and not q["best_on_boundary"]
+    assert q["best_m"] == pytest.approx(0.8219, abs=1e-4)
+    assert q["best_m"] == pytest.approx(M0, abs=1e-5)  # RTs are written to the microsecond
+    mins = [c for c in q["critical_points"] if c["kind"] == "minimum"]
+    assert len(mins) == 1 and mins[0]["m"] == pytest.approx(M0, abs=1e-5)
+    assert r["bootstrap"]["ci_low"] - 1e-5 <= M0 <= r["bootstrap"]["ci_high"] + 1e-5  # no noise: a point
+
+
+def noisy(results, rng, n_subjects=8, reps=6, noise=0.15, subject_sd=0.1):
+    for s in range(n_subjects):
+        offset = rng.normal(0, subject_sd)
+        write_session(results, f"{s:02d}", [curve(m) + offset + rng.normal(0, noise, reps) for m in LEVELS])
+
+
+def test_bootstrap_ci_covers_the_true_minimum_in_most_repetitions(tmp_path):
+    covered = 0
+    for rep in range(100):
+        folder = tmp_path / f"r{rep}"
+        noisy(folder, np.random.default_rng(rep))
+        b = analyze(folder, n_boot=400, seed=rep)["bootstrap"]
+        covered += b["ci_low"] <= M0 <= b["ci_high"]
+        shutil.rmtree(folder)
+    print(f"bootstrap 95 % CI covered the true minimum m = {M0} in {covered} of 100 repetitions")
+    assert covered >= 75  # measured: 85 of 100 (a percentile bootstrap over 8 subjects runs a little narrow)
+
+
+def test_malformed_empty_and_partial_files_are_reported_and_skipped(tmp_path):
+    good = write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
+    empty = write_session(tmp_path, "02", [[1.0]] * 9)
+    empty.write_text("")
+    partial = write_session(tmp_path, "03", [[curve(m)] * 3 for m in LEVELS])
+    partial.write_bytes(partial.read_bytes()[:-30])  # killed while writing the last row
+    badcol = write_session(tmp_path, "04", [[curve(m)] * 3 for m in LEVELS])
+    badcol.write_text(badcol.read_text().replace("\tcorrect\t", "\tright\t"))
+    badval = write_session(tmp_path, "05", [[curve(m)] * 3 for m in LEVELS])
+    lines = badval.read_text().split("\n")
+    lines[3] = lines[3].replace("\t1.2", "\tabc", 1) if "\t1.2" in lines[3] else lines[3].replace("\t0\t", "\tx\t", 1)
+    badval.write_text("\n".join(lines))
+    loaded = load_results(tmp_path)
+    assert loaded.files == [str(good)]
+    reasons = {f.split("/")[-1]: why for f, why in loaded.skipped}
+    assert "empty" in reasons[empty.name]
+    assert "cut short" in reasons[partial.name]
+    assert "missing columns correct" in reasons[badcol.name]
+    assert "line 4" in reasons[badval.name]
+    r = analyze(tmp_path, n_boot=100)
+    assert len(r["input"]["skipped"]) == 4 and r["subjects"] == ["01"]
+
+
+def test_one_subject_and_missing_levels(tmp_path):
+    present = [m for m in LEVELS if m not in (3.0, 4.0)]
+    rng = np.random.default_rng(3)
+    write_session(tmp_path, "01", [curve(m) + rng.normal(0, 0.05, 10) for m in present], levels=present,
+                  planned_levels=LEVELS)
+    r = analyze(tmp_path, n_boot=300)
+    assert r["levels"]["missing"] == [3.0, 4.0]
+    assert "one subject" in r["bootstrap"]["method"]
+    assert not r["mixed_model"]["fitted"]
+    assert r["quartic"]["tested_range"] == (-4.0, 2.0)
+    assert abs(r["quartic"]["best_m"] - M0) < 0.5
+
+
+def test_few_levels_lower_the_degree_and_say_so(tmp_path):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in (-4.0, 0.0, 4.0)], levels=[-4.0, 0.0, 4.0])
+    write_session(tmp_path, "02", [[curve(m) + 0.1] * 3 for m in (-4.0, 0.0, 4.0)], levels=[-4.0, 0.0, 4.0])
+    r = analyze(tmp_path, n_boot=100)
+    assert r["quartic"]["degree"] == 2 and "only 3 levels" in r["quartic"]["note"]
+
+
+def test_simulated_sessions_are_counted(tmp_path):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS], simulated=True)
+    write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS])
+    r = analyze(tmp_path, n_boot=100)
+    assert r["simulated_sessions"] == 1 and r["sessions"] == 2
+
+
+def test_outliers_and_exclusions(tmp_path):
+    rng = np.random.default_rng(2)
+    rts = [list(curve(m) * np.exp(rng.normal(0, 0.03, 5))) for m in LEVELS]
+    rts[4][0] = 25.0  # a lapse
+    write_session(tmp_path, "01", rts)
+    write_session(tmp_path, "02", [list(curve(m) * np.exp(rng.normal(0, 0.03, 5))) for m in LEVELS])
+    r = analyze(tmp_path, n_boot=100)
+    assert 1 <= r["cleaning"]["counts"]["outliers"] <= 2  # the lapse, and at most one noise draw
+    kept = [row for row in r["summary_table"] if row["subject"] == "01" and row["m"] == 0.0][0]
+    assert kept["mean_rt_correct"] < 2.0  # the 25 s lapse is not in the mean
+    assert abs(r["quartic"]["best_m"] - M0) < 0.2
+    r2 = analyze(tmp_path, exclude=["sub-02"], n_boot=100)
+    assert r2["subjects"] == ["01"]
+    r3 = analyze(tmp_path, rule="none", rt_max=100, n_boot=100)
+    assert r3["cleaning"]["counts"]["outliers"] == 0
+
+
+def test_report_files_and_their_numbers_agree(tmp_path):
+    noisy(tmp_path / "res", np.random.default_rng(1))
+    out = tmp_path / "report"
+    assert main([str(tmp_path / "res"), "--out", str(out), "--bootstrap", "300"]) == 0
+    for name in ("report.md", "report.json", "summary.csv", "fig7_rt_by_level.png", "fig7_rt_by_level.pdf",
+                 "accuracy_by_level.png", "accuracy_by_level.pdf"):
+        assert (out / name).stat().st_size > 200, name
+    r = json.loads((out / "report.json").read_text())
+    md = (out / "report.md").read_text()
+    best = float(re.search(r"\*\*m = (-?[\d.]+)\*\*", md).group(1))
+    assert best == pytest.approx(r["quartic"]["best_m"], abs=5e-5)
+    lo, hi = map(float, re.search(r"CI of the best m: \[(-?[\d.]+), (-?[\d.]+)\]", md).groups())
+    assert (lo, hi) == (pytest.approx(r["bootstrap"]["ci_low"], abs=5e-5), pytest.approx(r["bootstrap"]["ci_high"], abs=5e-5))
+    rows = re.findall(r"^\| (-?\d\.\d) \| ([\d.]+) \| ([\d.]+) \|", md, flags=re.M)
+    assert len(rows) == 9
+    for (m, mean, se), p in zip(rows, r["per_level"]):
+        assert float(m) == p["m"] and float(mean) == pytest.approx(p["mean_rt"], abs=5e-5)
+        assert float(se) == pytest.approx(p["se"], abs=5e-5)
+    mixed = float(re.search(r"random intercept per subject \(MixedLM\): lowest at m = (-?[\d.]+)", md).group(1))
+    assert mixed == pytest.approx(r["mixed_model"]["best_m"], abs=5e-5)
+    assert [c["degree"] for c in r["model_comparison"]] == [2, 3, 4]
+    import pandas as pd
+    table = pd.read_csv(out / "summary.csv")
+    assert len(table) == 8 * 9 and {"subject", "m", "mean_rt_correct", "accuracy"} <= set(table.columns)
+
+
+def test_cli_errors(tmp_path, capsys):
+    assert main([str(tmp_path / "none")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    assert main([str(tmp_path)]) == 2
+    assert "no usable session files" in capsys.readouterr().err
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
+    assert main([str(tmp_path), "--format", "docx"]) == 2
