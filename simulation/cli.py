@@ -1,0 +1,72 @@
+"""`simulate`: model observers answer a stimulus set, writing sessions as run_session does.
+
+    simulate --stimuli DIR --protocol P --subjects 20 --observer template|norm --seed S --out results-sim/
+    simulate power --stimuli DIR --protocol P --subjects 5,10,20,40 --reps 200 [--observer ...] --out DIR
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from experiment.records import RecordError
+from stimuli import ProtocolError, StimulusSetError, load, load_protocol
+
+from .observers import OBSERVERS, load_params
+from .sessions import Simulator, write_sessions
+
+
+def _common(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--stimuli", required=True, help="stimulus set folder")
+    ap.add_argument("--protocol", default="protocols/paper.toml")
+    ap.add_argument("--observer", choices=OBSERVERS, help="model observer (default template, or the --params file's)")
+    ap.add_argument("--params", help="TOML file of observer parameters (see simulation/observers.py)")
+    ap.add_argument("--seed", type=int, default=0)
+
+
+def _setup(args) -> Simulator:
+    protocol = load_protocol(args.protocol)
+    params = load_params(args.params, args.observer)
+    return Simulator.create(load(args.stimuli), protocol, params)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    power = bool(argv) and argv[0] == "power"
+    ap = argparse.ArgumentParser(prog="simulate power" if power else "simulate", description=__doc__)
+    _common(ap)
+    if power:
+        ap.add_argument("--subjects", default="5,10,20,40", help="numbers of subjects, comma-separated")
+        ap.add_argument("--reps", type=int, default=200)
+        ap.add_argument("--bootstrap", type=int, default=500, help="bootstrap resamples per analysis")
+        ap.add_argument("--out", default="power")
+    else:
+        ap.add_argument("--subjects", type=int, default=20)
+        ap.add_argument("--out", default="results-sim")
+        ap.add_argument("--force", action="store_true", help="replace existing simulated sessions")
+    args = ap.parse_args(argv[1:] if power else argv)
+    start = time.perf_counter()
+    try:
+        sim = _setup(args)
+        if power:
+            from .power import power_table, write_power
+            counts = [int(v) for v in args.subjects.split(",")]
+            if min(counts) < 2:
+                raise ValueError("power needs at least 2 subjects per study (subjects are resampled)")
+            table = power_table(sim, counts, args.reps, args.seed, args.bootstrap)
+            files = write_power(table, Path(args.out), sim.params.observer)
+            print((Path(args.out) / "power.md").read_text())
+            print(f"wrote {', '.join(map(str, files))} in {time.perf_counter() - start:.1f} s")
+        else:
+            files = write_sessions(sim, args.subjects, args.seed, Path(args.out), args.force)
+            print(f"wrote {len(files)} simulated sessions ({sim.params.observer} observer) to {args.out} "
+                  f"in {time.perf_counter() - start:.1f} s")
+    except (ProtocolError, StimulusSetError, RecordError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

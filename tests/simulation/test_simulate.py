@@ -1,0 +1,108 @@
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import analyze
+from analysis.load import read_session
+from experiment.records import COLUMNS
+from simulation.cli import main
+from simulation.observers import ObserverParams, load_params
+from simulation.sessions import Simulator, write_sessions
+from stimuli import load_protocol
+
+from ..conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def demo_protocol_m():
+    return load_protocol(ROOT / "protocols" / "demo.toml")
+
+
+def accuracy_at(sim, level, subjects=6, seed=0):
+    hits = []
+    for k in range(subjects):
+        _, specs = sim.trials(f"acc{k}")
+        specs = [s for s in specs if s.m == level]
+        hits.append(sim.answer(specs, np.random.default_rng(seed + k))["correct"])
+    return float(np.mean(np.concatenate(hits)))
+
+
+def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo_protocol_m, tmp_path):
+    sim = Simulator.create(demo_set, demo_protocol_m, ObserverParams())
+    files = write_sessions(sim, 4, seed=1, out=tmp_path)
+    assert len(files) == 4
+    for f in files:
+        df, note = read_session(f)  # the validation analyze applies to recorded sessions
+        assert note is None and len(df) == 2 + 3 * 5
+        assert f.read_text().splitlines()[0].split("\t") == list(COLUMNS)
+        assert df["simulated"].all()
+        meta = json.loads(f.with_suffix(".json").read_text())
+        assert meta["simulated"] is True and meta["Observer"]["observer"] == "template"
+        assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
+        clicks = [json.loads(c) for c in df["clicks"]]
+        assert all(c[-1][1] == tp for c, tp in zip(clicks, df["target_position"]))
+    r = analyze(tmp_path, n_boot=100)
+    assert r["simulated_sessions"] == 4 and r["quartic"]["degree"] == 4
+
+
+def test_zero_memory_noise_template_observer_is_always_right_at_m0(demo_set, demo_protocol_m):
+    sim = Simulator.create(demo_set, demo_protocol_m, ObserverParams(memory_noise=0.0, duration_noise_s=0.0))
+    assert accuracy_at(sim, 0.0, subjects=10) == 1.0
+
+
+def test_accuracy_falls_as_memory_noise_grows(demo_set, demo_protocol_m):
+    acc = []
+    for noise in (0.0, 0.1, 0.3):
+        sim = Simulator.create(demo_set, demo_protocol_m, ObserverParams(memory_noise=noise))
+        acc.append(np.mean([accuracy_at(sim, m, subjects=8) for m in (-2.0, 0.0, 2.0)]))
+    print(f"template observer accuracy at memory noise 0, 0.1, 0.3: {np.round(acc, 3).tolist()}")
+    assert acc[0] > acc[1] > acc[2]
+
+
+def test_norm_observer_accuracy_falls_with_noise_too(demo_set, demo_protocol_m):
+    acc = []
+    for noise in (0.0, 0.1, 0.3):
+        sim = Simulator.create(demo_set, demo_protocol_m, ObserverParams(observer="norm", memory_noise=noise))
+        acc.append(np.mean([accuracy_at(sim, m, subjects=8) for m in (0.0, 2.0)]))
+    print(f"norm observer accuracy at memory noise 0, 0.1, 0.3: {np.round(acc, 3).tolist()}")
+    assert acc[0] > acc[1] > acc[2]
+
+
+def test_same_seed_same_files(demo_set, tmp_path):
+    args = ["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"),
+            "--subjects", "3", "--seed", "5"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert main(args + ["--out", str(tmp_path / "b")]) == 0
+    for f in sorted((tmp_path / "a").rglob("*.tsv")):
+        twin = tmp_path / "b" / f.relative_to(tmp_path / "a")
+        assert f.read_bytes() == twin.read_bytes()
+    assert main(args + ["--out", str(tmp_path / "a")]) == 2  # no overwrite without --force
+    assert main(args[:-1] + ["6", "--out", str(tmp_path / "c")]) == 0
+    a = (tmp_path / "a" / "sub-sim01" / "ses-1" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
+    c = (tmp_path / "c" / "sub-sim01" / "ses-1" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
+    assert a != c
+
+
+def test_parameter_file(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text('observer = "norm"\nmemory_noise = 0.05\n')
+    assert load_params(good).observer == "norm" and load_params(good, "template").observer == "template"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("memory_nois = 0.05\n")
+    with pytest.raises(ValueError, match="memory_nois"):
+        load_params(bad)
+
+
+def test_power_table(demo_set, tmp_path):
+    out = tmp_path / "power"
+    args = ["power", "--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"),
+            "--subjects", "3,6", "--reps", "6", "--bootstrap", "100", "--out", str(out)]
+    assert main(args) == 0
+    table = pd.read_csv(out / "power.csv")
+    assert list(table["subjects"]) == [3, 6] and (table["reps"] == 6).all()
+    assert table["power_ci_excludes_0"].between(0, 1).all() and (table["best_m_sd"] >= 0).all()
+    assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 |" in (out / "power.md").read_text()
+    assert main(args[:-1] + [str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "power.csv").read_text() == (out / "power.csv").read_text()
