@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 from stimuli import StimulusSet
+from stimuli.store import project
 
 
 class FigureBank:
     """Projected 2-D clips, (frames, points, 2) in pixels relative to the figure's centre.
 
-    View: orthographic from `azimuth_deg` about the vertical (0: from the figure's left side,
-    90: from the front); a standing figure is `figure_px` tall (the set's median standing height
-    maps to it), feet at the bottom of its box.
+    View: :func:`stimuli.store.project` from `azimuth_deg`; a standing figure is `figure_px` tall
+    (the set's median standing height maps to it), its middle at the figure's centre.
     """
 
     def __init__(self, stim: StimulusSet, keys: set[tuple[str, float | None]], azimuth_deg: float,
@@ -20,15 +20,13 @@ class FigureBank:
         self.bones = np.array([(p, c) for c, p in enumerate(parents) if p >= 0])
         self.rate = stim.display_rate
         floor = stim.manifest["skeleton"]["floor_cm"]
-        raw = {k: stim.positions(*k) for k in keys}
-        height = float(np.median([clip[..., 1].max() - floor for clip in raw.values()]))
+        height = stim.standing_height()
         s = figure_px / height
-        a = np.radians(azimuth_deg)
         self.clips = {}
-        for key, pts in raw.items():
-            horizontal = pts[..., 2] * np.cos(a) - pts[..., 0] * np.sin(a)
-            vertical = pts[..., 1] - floor
-            self.clips[key] = np.stack([horizontal * s, -(vertical - height / 2) * s], axis=-1).astype(np.float32)
+        for key in keys:
+            view = project(stim.positions(*key), azimuth_deg)
+            self.clips[key] = np.stack([view[..., 0] * s, -(view[..., 1] - floor - height / 2) * s],
+                                       axis=-1).astype(np.float32)
         self.bone_r, self.joint_r = bone_px / 2, joint_px / 2
         self.rgba = tuple(colour) + (1.0,)
 

@@ -1,7 +1,7 @@
 """What a model observer sees: each stimulus as the participant sees it, as a feature array.
 
-A clip is projected as the display projects it (orthographic, `view_azimuth_deg` about the
-vertical), centred on its mean position and divided by the set's standing height, so units are
+A clip is projected as the display projects it (:func:`stimuli.store.project` from the
+protocol's `view_azimuth_deg`), centred on its mean position and divided by the set's standing height, so units are
 figure heights. Each loop (two gait cycles) is resampled to `samples` evenly spaced phases, so
 clips of different durations compare phase by phase; the duration (s) is kept beside it. Since
 figures start at random phases, comparisons take the best circular shift; the cross-correlations
@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stimuli import StimulusSet
+from stimuli.store import project
 
 
 @dataclass
@@ -33,17 +34,11 @@ class Features:
         return np.argmax(self.corr[i, j], axis=-1)
 
 
-def project(points: np.ndarray, azimuth_deg: float) -> np.ndarray:
-    a = np.radians(azimuth_deg)
-    return np.stack([points[..., 2] * np.cos(a) - points[..., 0] * np.sin(a), points[..., 1]], axis=-1)
-
-
 def stimulus_features(stim: StimulusSet, azimuth_deg: float, samples: int = 32) -> Features:
     keys = [(w, None) for w in stim.walkers] + [(s["walker"], s["m"]) for s in stim.manifest["stimuli"]
                                                  if s["m"] is not None]
-    floor = stim.manifest["skeleton"]["floor_cm"]
     clips = [stim.positions(*k) for k in keys]
-    height = float(np.median([c[..., 1].max() - floor for c in clips]))
+    height = stim.standing_height()
     x = np.empty((len(keys), samples, clips[0].shape[1] * 2))
     for n, clip in enumerate(clips):
         p2 = project(clip.astype(float), azimuth_deg)

@@ -10,15 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from .store import StimulusSet, stimulus_file  # noqa: E402
-
-
-def project(points: np.ndarray, azimuth_deg: float) -> np.ndarray:
-    """(..., 3) points -> (..., 2) screen coordinates of an orthographic view from `azimuth_deg`
-    degrees around the vertical (0: the figure's left side, walking to the right; 90: from the front)."""
-    a = np.radians(azimuth_deg)
-    horizontal = points[..., 2] * np.cos(a) - points[..., 0] * np.sin(a)
-    return np.stack([horizontal, points[..., 1]], axis=-1)
+from .store import StimulusSet, project, stimulus_file  # noqa: E402
 
 
 def _draw(ax, pts2d: np.ndarray, parents: list[int], **style) -> None:

@@ -42,6 +42,14 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def project(points: np.ndarray, azimuth_deg: float) -> np.ndarray:
+    """(..., 3) figure points -> (..., 2) (horizontal, up) of the orthographic view from
+    `azimuth_deg` degrees about the vertical (0: the figure's left side, walking to the right;
+    90: from the front). The one projection the previews, the experiment and the model observers use."""
+    a = np.radians(azimuth_deg)
+    return np.stack([points[..., 2] * np.cos(a) - points[..., 0] * np.sin(a), points[..., 1]], axis=-1)
+
+
 def stimulus_file(walker: str, m: float | None) -> str:
     """Relative file name of a stimulus: the original walk when m is None."""
     return f"walks/{walker}__original.npy" if m is None else f"walks/{walker}__m{m:+g}.npy"
@@ -84,6 +92,11 @@ class StimulusSet:
     def positions(self, walker: str, m: float | None) -> np.ndarray:
         """(frames, points, 3) cm of a walker's original walk (m=None) or exaggeration level m."""
         return np.load(self.path / self.entry(walker, m)["file"], allow_pickle=False)
+
+    def standing_height(self) -> float:
+        """Median over the original walks of the highest point above the floor, cm."""
+        floor = self.manifest["skeleton"]["floor_cm"]
+        return float(np.median([self.positions(w, None)[..., 1].max() - floor for w in self.walkers]))
 
     def manifest_sha256(self) -> str:
         return sha256_file(self.path / "manifest.json")

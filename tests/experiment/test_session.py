@@ -126,12 +126,16 @@ def test_clicks_injected_with_xdotool_select_the_intended_figure(xserver, small,
     assert proc.returncode == 0, err
     rows = read_tsv(tsv)
     assert len(rows) == len(plan)
+    intended = {t["trial"]: {wrong_of[t["trial"]], t["target_position"]} for t in plan}
     for r in rows:
+        k = int(r["trial"])
         clicks = json.loads(r["clicks"])
         assert clicks[-1][1] == int(r["target_position"])  # the click on the target ended the trial
-        assert all(pos in (wrong_of[int(r["trial"])], int(r["target_position"])) for _, pos in clicks)
-        if len(clicks) > 1:
-            assert clicks[0][1] == wrong_of[int(r["trial"])] and r["correct"] == "0"
+        # every click landed where the test clicked, for this trial or (a click in flight when the
+        # previous trial ended) the one before
+        assert all(pos in intended[k] | intended.get(k - 1, set()) for _, pos in clicks)
+        if clicks[0][1] != int(r["target_position"]):
+            assert r["correct"] == "0"
 
 
 def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_path):
@@ -164,3 +168,23 @@ def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_p
 def test_bad_subject_label_is_refused(tmp_path):
     res = run_session("--subject", "03-x", "--results", tmp_path)
     assert res.returncode == 2 and "letters and digits" in res.stderr
+
+
+@pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
+def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
+    proto_path, stim = small
+    tsv = tmp_path / "sub-12" / "ses-1" / "sub-12_ses-1_task-gaitsearch_beh.tsv"
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "12", "--protocol", proto_path,
+                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", "4"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 1):
+        time.sleep(0.02)
+    subprocess.run(["xdotool", "key", "Escape"], check=True)
+    time.sleep(0.5)
+    subprocess.run(["xdotool", "key", "y"], check=True)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    assert "aborted" in out
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert meta["Status"] == "aborted" and meta["TrialsFinished"] == len(finished_trials(tsv)) >= 1
