@@ -66,7 +66,8 @@ def parse(argv):
     ap.add_argument("--force", action="store_true", help="start over, keeping the old files as *.bak-<time>")
     ap.add_argument("--autopilot", action="store_true", help="a scripted participant answers (tests, demos)")
     ap.add_argument("--speed", type=float, default=1.0, help="divide every presentation and waiting time by N")
-    ap.add_argument("--screenshots", help="save each search display as PNG in this folder")
+    ap.add_argument("--screenshots", help="save each search display as PNG in this folder (for checks: saving "
+                    "takes time before the onset frame, which is then counted as dropped)")
     return ap.parse_args(argv)
 
 

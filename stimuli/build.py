@@ -223,7 +223,7 @@ def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, t
         originals[w.name] = _loop(w.cut, rate, keep)
     # the floor: the 10th percentile of the lowest point over all recorded walks' frames
     floor = float(np.percentile(np.concatenate([c[..., 1].min(axis=1) for c, _ in originals.values()]), 10))
-    stimuli, table = [], []
+    stimuli = []
     bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
     for i, w in enumerate(bar):
         levels = spec.levels if w.name in targets else [0.0]
@@ -251,8 +251,7 @@ def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, t
                      "frames": int(len(data)), "duration_s": round(len(data) / rate, 6),
                      "stride_cm": round(float(stride), 4), "quality": entry_quality, **extra}
             stimuli.append(entry)
-            table.append(entry)
-    _write_quality(folder, table, fix)
+    _write_quality(folder, stimuli, fix)
     from .figures import write_figures
     write_figures(folder / "figures", space, targets, originals, stimuli, folder, parents, spec.levels)
     fit = space.stride_fit_

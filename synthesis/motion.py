@@ -61,10 +61,6 @@ class Motion:
             mats[:, joints] = euler_matrices(seq, self.channels[:, cols])
         return mats
 
-    def rotation_matrices(self) -> np.ndarray:
-        """(frames, joints, 3, 3) local rotation matrices."""
-        return self._local_matrices.copy()
-
     def rotations(self) -> np.ndarray:
         """(frames, joints, 4) local rotations as unit quaternions, scalar last (scipy's order)."""
         sk = self.skeleton
@@ -123,9 +119,6 @@ class Motion:
         joints, axes, cols = skeleton.position_layout
         ch[:, cols] = translations[:, joints, axes]
         return cls(skeleton, ch, fps, name)
-
-    def with_channels(self, channels: np.ndarray, fps: float | None = None, name: str | None = None) -> "Motion":
-        return Motion(self.skeleton, channels, self.fps if fps is None else fps, self.name if name is None else name)
 
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
