@@ -2,7 +2,9 @@
 
 A file that cannot be read as a session (missing columns, wrong values, a row cut short) is
 reported by name and left out; the other files are read. A session that ended early (aborted) but
-whose rows are whole is read, and reported as incomplete.
+whose rows are whole is read, and reported as incomplete. A session run with `--speed N` (tests,
+demos: every presentation and the autopilot's responses N times faster) has its RTs multiplied by
+N back to real time, and is reported as such.
 """
 from __future__ import annotations
 
@@ -94,6 +96,10 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
                 note = f"{path.name}: incomplete session ({len(df)} of {planned} trials, status {meta.get('Status')})"
             if meta.get("simulated"):
                 df["simulated"] = True
+            speed = float(meta.get("Speed") or 1.0)
+            if speed != 1.0:
+                df["rt"] = df["rt"] * speed
+                note = (note + "; " if note else f"{path.name}: ") + f"run at --speed {speed:g}: RTs multiplied by {speed:g}"
         except (json.JSONDecodeError, OSError):
             note = f"{path.name}: its JSON sidecar could not be read"
     return df, note
