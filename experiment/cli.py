@@ -156,7 +156,8 @@ def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, ses
         return 2
     run_info = {"Start": _stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
                 "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
-                            "MeasuredRefreshHz": round(display.refresh_hz, 3), "VSync": display.vsync,
+                            "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
+                            "VSync": display.vsync,
                             "GLRenderer": display.renderer_name}}
     if not display.vsync:
         run_info["Display"]["Pacing"] = f"no vsync: frames paced by the clock at {display.refresh_hz:g} Hz"

@@ -29,6 +29,7 @@ class Display:
     ctx: moderngl.Context
     window: object = None
     refresh_hz: float = 0.0
+    mode_hz: float = 0.0  # the monitor's refresh rate as its video mode states it
     vsync: bool = False
     period: float = 1 / 60
     _next: float = 0.0
@@ -107,6 +108,7 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
         glfw.swap_interval(1)
         ctx = moderngl.create_context(require=330)
         disp = Display(mode, tuple(glfw.get_framebuffer_size(window)), vidmode.size.width, ctx, window, _glfw=glfw)
+        disp.mode_hz = float(vidmode.refresh_rate or 0)
         for _ in range(10):  # let the window appear and the compositor settle
             glfw.poll_events()
             glfw.swap_buffers(window)
@@ -119,7 +121,9 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
         disp.ctx.finish()
         stamps.append(now())
     interval = float(np.median(np.diff(stamps)))
-    disp.vsync = disp.window is not None and interval > 0.002
+    # swaps wait for the vertical blank when they come at the monitor's own rate; slow swaps at
+    # another rate (a software copy, as under Xvfb) are not a refresh
+    disp.vsync = disp.window is not None and disp.mode_hz > 0 and abs(1.0 / interval - disp.mode_hz) < 0.1 * disp.mode_hz
     disp.refresh_hz = 1.0 / interval if disp.vsync else float(display_rate)
     disp.period = 1.0 / disp.refresh_hz
     disp._next = now()
