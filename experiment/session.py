@@ -50,6 +50,7 @@ class Session:
         self.lang = d.language
         self.text_px = max(14, int(round(0.6 * self.layout.ppd * self.layout.scale)))
         self._last = None
+        self._texts: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ frames
     def _frame(self, segments: list[np.ndarray], text: str | None = None) -> float:
@@ -68,8 +69,6 @@ class Session:
         return t
 
     def _text(self, key: str) -> np.ndarray:
-        if not hasattr(self, "_texts"):
-            self._texts = {}
         if key not in self._texts:
             self._texts[key] = render_text(STRINGS[self.lang].get(key, key), self.lang, self.text_px,
                                            self.protocol.display.figure_colour)
