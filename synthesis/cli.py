@@ -41,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="exaggeration levels (default -4..4; -4 = mean walk, 4 = double deviation)")
     ap.add_argument("--out", default="out/exaggerated", help="output folder (default out/exaggerated)")
     ap.add_argument("--pose", default="tangent", choices=["tangent", "euler"])
-    ap.add_argument("--timing", default="stride", choices=["stride", "pca"])
+    ap.add_argument("--timing", default="registration", choices=["registration", "stride"],
+                    help="registration (default): each walker's own timing, exaggerated with its pose; "
+                         "stride: the paper's T = k l + a from the stride length")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
     args = ap.parse_args(argv)
     try:
@@ -51,17 +53,22 @@ def main(argv: list[str] | None = None) -> int:
     except (BVHError, GaitCycleError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    by_name = {w.name: w for w in walks}
+    prepared = dict(zip(space.names_, space.walks_))
     names = args.walkers or space.names_
-    missing = [n for n in names if n not in by_name]
-    if missing:
-        print(f"error: no walk named {', '.join(missing)}", file=sys.stderr)
+    skipped = dict(space.skipped_)
+    for n in names:
+        if n not in prepared:
+            print(f"error: {skipped[n]}" if n in skipped else f"error: no walk named {n}", file=sys.stderr)
+            return 2
+    bad = [m for m in args.m if not np.isfinite(m)]
+    if bad:
+        print(f"error: --m must be finite numbers, got {bad}", file=sys.stderr)
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name in names:
         for m in args.m:
-            write_bvh(space.exaggerate(by_name[name], m), out / f"{name}_m{m:+g}.bvh")
+            write_bvh(space.exaggerate(prepared[name], m), out / f"{name}_m{m:+g}.bvh")
     summary = {
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,
         "reference": space.names_[space.reference_], "components": len(space.components_),

@@ -73,8 +73,29 @@ def periodic_heel_strikes(positions: np.ndarray, root: int, feet: tuple[int, int
     n = len(positions) - 1
     tiled = np.concatenate([positions[:n]] * 3, axis=0)
     ev = heel_strikes(tiled, root, feet, fps)
-    keep = lambda s: np.sort(s[(s >= n - 0.5) & (s < 2 * n - 0.5)] - n) % n
+    keep = lambda s: np.sort((s[(s >= n - 0.5) & (s < 2 * n - 0.5)] - n) % n)
     return GaitEvents(keep(ev.left), keep(ev.right))
+
+
+def is_loop(positions: np.ndarray, root: int, tolerance: float = 6.0) -> bool:
+    """Whether a clip loops: its last frame repeats its first phase.
+
+    positions: (F, J, 3). The pose relative to the body root's floor position must come back
+    within `tolerance` (mean joint distance, file units, cm) and within 2.5 times the clip's median
+    frame step (so, at any walking speed, within a few frames of the same phase), and the body must
+    be moving at both ends (each end's step at least a quarter of the median), so that a take that
+    starts and stops standing in one pose is not taken for a loop. The loops this package writes
+    come back exactly; a two-cycle cut from a take, heel strike to heel strike, within 1-5 cm (the
+    two strikes are of different cycles); whole takes of the real data set miss by 43 cm or more.
+    """
+    if len(positions) < 4:
+        return False
+    rel = positions.copy()
+    rel[..., [0, 2]] -= positions[:, [root]][..., [0, 2]]
+    gap = np.linalg.norm(rel[-1] - rel[0], axis=-1).mean()
+    steps = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(axis=1)
+    typical = np.median(steps)
+    return bool(typical > 0 and gap < min(tolerance, 2.5 * typical) and min(steps[0], steps[-1]) > 0.25 * typical)
 
 
 @dataclass(frozen=True)
@@ -126,3 +147,35 @@ def steady_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: 
     rs = [float(right[(right > starts[k]) & (right < ends[k])][0]) for k in (i, i + 1)]
     s, e = float(starts[i]), float(ends[i + 1])
     return CycleCut(s, float(ends[i]), e, (rs[0], rs[1]), float((zi(e) - zi(s)) / (e - s) * fps))
+
+
+def loop_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "") -> CycleCut:
+    """Two gait cycles of a looping clip (last frame = first phase), from the left heel strike
+    nearest its first frame.
+
+    The cut may run past the clip's end: its frames count on through the loop played again (up
+    to three times), so a one-cycle loop gives two cycles by repeating it. The steady-cycle rule
+    does not apply: a loop is the steady walk. positions: (F, J, 3), walk facing +Z.
+    Raises GaitCycleError naming the clip when a cycle lacks its one right heel strike.
+    """
+    label = name or "walk"
+    n = len(positions) - 1
+    ev = periodic_heel_strikes(positions, root, feet, fps)
+    if len(ev.left) == 0 or len(ev.right) == 0:
+        raise GaitCycleError(f"{label}: a loop of {n} frames with {len(ev.left)} left and {len(ev.right)} right "
+                             "heel strikes; a gait cycle needs one of each")
+    # start at the left strike nearest the clip's first frame (phase-wise), so that a loop cut at a
+    # left heel strike, as this package writes them, keeps its cycles in order
+    first = int(np.argmin(np.minimum(ev.left, n - ev.left)))
+    left = np.concatenate([ev.left + k * n for k in range(3)])[first:]
+    right = np.concatenate([ev.right + k * n for k in range(3)])
+    s, mid, e = float(left[0]), float(left[1]), float(left[2])
+    rs = []
+    for a, b in ((s, mid), (mid, e)):
+        inside = right[(right > a) & (right < b)]
+        if len(inside) != 1:
+            raise GaitCycleError(f"{label}: a gait cycle of the loop (frames {a:.1f}-{b:.1f}) has {len(inside)} "
+                                 "right heel strikes; it needs exactly one")
+        rs.append(float(inside[0]))
+    speed = float((positions[n, root, 2] - positions[0, root, 2]) / n * fps)
+    return CycleCut(s, mid, e, (rs[0], rs[1]), speed)

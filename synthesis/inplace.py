@@ -1,13 +1,19 @@
 """Walking in place: face +Z and take out the mean forward progression (the paper's treadmill).
 
-The vertical axis is +Y (the BVH convention); the floor is the X-Z plane.
+The vertical axis is +Y (the BVH convention); the floor is the X-Z plane. Which way a walk faces
+comes from the body itself, the lines through its left and right hips and shoulders averaged over
+the clip, never from its travel: a treadmill take or an in-place loop has no travel to go by, and
+an overground take's travel line may be a few degrees off the way the walker faces.
 """
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .pose import Pose
+from .skeleton import Skeleton
 
 
 def travel_fit(position: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -43,34 +49,100 @@ def move_body(pose: Pose, root: int, yaw: float, shift: np.ndarray) -> Pose:
     return pose.replace(rotations=rot, translations=trans)
 
 
+def body_sides(skeleton: Skeleton, feet: tuple[int, int]) -> tuple[tuple[int, int], ...]:
+    """(left, right) joint pairs across the body: the hips (the feet's grandparents) and, where
+    hands are found by name, the shoulders (the hands' grandparents)."""
+    up2 = lambda j: int(skeleton.parents[int(skeleton.parents[j])])
+    pairs = [(up2(feet[0]), up2(feet[1]))]
+    try:
+        hands = skeleton.find_pair({"hand", "wrist"}, {"finger", "thumb", "index", "middle", "ring", "pinky"})
+        pairs.append((up2(hands[0]), up2(hands[1])))
+    except ValueError:
+        pass
+    if any(min(p) < 0 or p[0] == p[1] for p in pairs):
+        raise ValueError(f"cannot find hip joints two levels above the feet {[skeleton.names[f] for f in feet]}")
+    return tuple(pairs)
+
+
+def tile_loop(pose: Pose, root: int, repeats: int) -> Pose:
+    """A looping clip (last frame = first phase) played `repeats` times: repeats * (F - 1) + 1 frames.
+
+    The body root's floor travel over one loop (zero for a loop in place) is carried on, so an
+    overground loop keeps walking.
+    """
+    n = pose.n_frames - 1
+    idx = np.concatenate([np.tile(np.arange(n), repeats), [0]])
+    trans = pose.translations[idx].copy()
+    lap = pose.translations[n, root] - pose.translations[0, root]
+    lap[1] = 0.0
+    trans[:, root] += (np.arange(len(idx)) // n)[:, None] * lap
+    return pose.replace(rotations=pose.rotations[idx], translations=trans)
+
+
+def close_loop(pose: Pose, root: int) -> Pose:
+    """Make a clip cut at equal phases loop exactly: its last frame becomes its first.
+
+    The two ends of a cut from one heel strike to the next but one differ a little (two different
+    cycles); the difference is spread evenly over the clip, as a growing share of each joint's
+    end-to-start rotation and of the body root's end-to-start translation.
+    """
+    w = np.linspace(0.0, 1.0, pose.n_frames)
+    first, last = Rotation.from_quat(pose.rotations[0]), Rotation.from_quat(pose.rotations[-1])
+    residual = (first * last.inv()).as_rotvec()  # (J, 3)
+    n, j = pose.rotations.shape[:2]
+    spread = Rotation.from_rotvec((w[:, None, None] * residual[None]).reshape(-1, 3))
+    rot = (spread * Rotation.from_quat(pose.rotations.reshape(-1, 4))).as_quat().reshape(n, j, 4)
+    rot[-1] = pose.rotations[0]
+    trans = pose.translations.copy()
+    trans[:, root] += w[:, None] * (trans[0, root] - trans[-1, root])
+    trans[-1, root] = pose.translations[0, root]
+    return pose.replace(rotations=rot, translations=trans)
+
+
 def body_track(pose: Pose, root: int) -> np.ndarray:
     """(F, 3) global position of the body root."""
     a_rot, a_pos = _parent_frame(pose, root)
     return a_pos + a_rot.apply(pose.translations[:, root])
 
 
-def face_forward(pose: Pose, root: int, velocity: np.ndarray | None = None) -> Pose:
-    """Rotate the walk about the vertical so it heads along +Z.
+def body_heading(positions: np.ndarray, sides: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Unit floor-plane (x, z) direction the body faces, averaged over the clip.
 
-    velocity: floor-plane (x, z) direction of travel; default: the least-squares line through
-    the body root's floor track.
+    positions: (F, J, 3) global joint positions, +Y up. sides: (left, right) joint pairs whose
+    line runs across the body (hips, shoulders). The lateral axis is the mean left-minus-right
+    vector over frames and pairs; over whole gait cycles the pelvis and shoulder rotations cancel.
+    Forward is lateral x up, so that a figure whose left is +X faces +Z.
     """
-    if velocity is None:
-        velocity, _ = travel_fit(body_track(pose, root), pose.fps)
-    return move_body(pose, root, -np.arctan2(velocity[0], velocity[1]), np.zeros((pose.n_frames, 3)))
+    pairs = np.asarray(sides, dtype=int).reshape(-1, 2)
+    lateral = (positions[:, pairs[:, 0]] - positions[:, pairs[:, 1]]).mean(axis=(0, 1))
+    forward = np.array([-lateral[2], lateral[0]])
+    size = np.linalg.norm(forward)
+    if size < 1e-9:
+        raise ValueError("the left and right joints coincide: the body has no facing direction")
+    return forward / size
 
 
-def walk_in_place(pose: Pose, root: int) -> Pose:
+def heading_yaw(direction: np.ndarray) -> float:
+    """Radians about +Y that turn a floor-plane (x, z) direction onto +Z."""
+    return float(-np.arctan2(direction[0], direction[1]))
+
+
+def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Pose:
+    """Rotate the walk about the vertical so the body faces +Z (see :func:`body_heading`)."""
+    yaw = heading_yaw(body_heading(pose.positions(), sides))
+    return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3)))
+
+
+def walk_in_place(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Pose:
     """Face +Z and take out the steady travel of a walk cut at equal gait phases.
 
     The travel is the chord from the body root's first to its last floor position: for a cut
     that starts and ends at the same phase (heel strike to heel strike) this removes exactly the
     progression and keeps the periodic sway, so the first and last frames meet and the clip
-    loops. Vertical bob stays; the mean floor position becomes the origin.
+    loops. Vertical bob stays; the mean floor position becomes the origin. The heading comes from
+    the body over the cut (:func:`body_heading`).
     """
-    track = body_track(pose, root)
-    chord = (track[-1] - track[0])[[0, 2]]
-    faced = face_forward(pose, root, chord)
+    faced = face_forward(pose, root, sides)
     track = body_track(faced, root)
     t = np.arange(faced.n_frames) / (faced.n_frames - 1)
     shift = np.zeros((faced.n_frames, 3))

@@ -79,4 +79,27 @@ def register(reference: np.ndarray, sample: np.ndarray, window: int = 2, slope_l
         longer, shorter = max(cost.shape), min(cost.shape)
         limit = max(limit, int(np.ceil(longer / shorter)))
     path, _ = dtw_path(cost, limit)
-    return warp_from_path(path, len(reference), len(sample), smooth)
+    return refine_warp(warp_from_path(path, len(reference), len(sample), smooth), cost)
+
+
+def refine_warp(warp: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """A time warp moved to sub-frame precision along the cost matrix.
+
+    warp: (n_ref,) fractional sample frames; cost: (n_ref, n) frame distances. Each reference frame
+    takes the minimum of a parabola through the cost at its nearest sample frame and that frame's
+    neighbours (at most one frame away). A DTW path is whole frames, and a warp a quarter of a frame
+    off misplaces fast joints by centimetres, which shows when a walk the space made is registered
+    again. The ends stay fixed; the curve is kept strictly increasing as in :func:`warp_from_path`.
+    """
+    n_ref, n = cost.shape
+    if n < 3:
+        return warp
+    k0 = np.clip(np.round(warp).astype(int), 1, n - 2)
+    rows = np.arange(n_ref)
+    c0, c1, c2 = cost[rows, k0 - 1], cost[rows, k0], cost[rows, k0 + 1]
+    curve = c0 - 2 * c1 + c2
+    shift = np.where(curve > 1e-12, 0.5 * (c0 - c2) / np.where(curve > 1e-12, curve, 1.0), 0.0)
+    out = k0 + np.clip(shift, -1.0, 1.0)
+    out[0], out[-1] = 0.0, n - 1.0
+    out = np.maximum.accumulate(np.clip(out, 0.0, n - 1.0))
+    return 0.98 * out + 0.02 * np.linspace(0.0, n - 1, n_ref)

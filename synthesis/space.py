@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .gait_events import GaitCycleError, CycleCut, find_feet, steady_cycles
-from .inplace import face_forward, walk_in_place
+from .gait_events import CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, steady_cycles
+from .inplace import body_sides, close_loop, face_forward, tile_loop, travel_fit, walk_in_place
 from .motion import Motion
 from .pose import Pose
 from .pose_vectors import PoseCoder
@@ -17,19 +17,25 @@ from .retarget import body_root, canonical_skeleton, retarget
 from .skeleton import Skeleton
 from .timing import StrideFit, stride_length
 
-TIMINGS = ("stride", "pca")
+TIMINGS = ("registration", "stride")
+_PARAMS = ("n_components", "pose", "timing", "reference", "window", "slope_limit", "tolerance", "feet",
+           "skeleton", "loop", "on_error")
+# an overground take whose travel is faster than this (cm/s) must travel the way the body faces
+_TRAVEL_CHECK_SPEED = 20.0
+_TRAVEL_MAX_ANGLE = 45.0
 
 
 @dataclass(frozen=True, eq=False)
 class PreparedWalk:
     """A walk made ready for the space (steps 3-6 of the pipeline).
 
-    name: the walk's label. cut: the two steady cycles, on the canonical skeleton, walking in
-    place facing +Z, from one left heel strike to the next but one (last frame = same phase as
-    the first). events: where the cut lay in the take (fractional frames of the take).
-    duration: seconds of the two cycles in the take. stride: mean stride length (cm).
-    warp: (n_ref,) fractional cut frames matched to each reference frame (None before
-    registration). aligned: the cut warped onto the reference timeline.
+    name: the walk's label. cut: the two cycles, on the canonical skeleton, walking in place
+    facing +Z, from one left heel strike to the next but one (last frame = same phase as the
+    first). events: where the cut lay in the take (fractional frames of the take; for a loop,
+    frames of the loop played on, see :func:`synthesis.gait_events.loop_cycles`). loop: whether
+    the take was a loop. duration: seconds of the two cycles in the take. stride: mean stride
+    length (cm). warp: (n_ref,) fractional cut frames matched to each reference frame (None
+    before registration). aligned: the cut warped onto the reference timeline.
     """
 
     name: str
@@ -37,46 +43,63 @@ class PreparedWalk:
     events: CycleCut
     duration: float
     stride: float
+    loop: bool = False
     warp: np.ndarray | None = None
     aligned: Pose | None = None
+
+    @property
+    def times(self) -> np.ndarray:
+        """(n_ref,) seconds into the walker's own two cycles at each reference frame: its
+        registration curve in time (0 at the first frame, `duration` at the last)."""
+        if self.warp is None:
+            raise ValueError(f"{self.name}: not registered yet (GaitSpace.align)")
+        return self.warp * (self.duration / (self.cut.n_frames - 1))
 
 
 class GaitSpace:
     """Registered walks in a PCA space: theta = theta0 + alpha E.
 
-    Parameters
+    Parameters (checked by ``fit``)
     ----------
     n_components: None keeps all components; an int keeps that many; a float in (0, 1) keeps the
         fewest components whose explained variance reaches that fraction.
     pose: 'tangent' (default) or 'euler' pose vectors (see :mod:`synthesis.pose_vectors`).
-    timing: 'stride' (default, the paper's): re-time synthesised walks from their stride length
-        with T = k l + a. 'pca': the time warp (seconds of the original walk at each reference
-        frame, times `timing_weight`) joins the PCA vector, so each walker's timing is
-        exaggerated too.
+    timing: how a synthesised walk is timed.
+        'registration' (default): each walker's registration curve in seconds (:attr:`PreparedWalk.times`)
+        is exaggerated with the same factor as its pose, t = t0 + (1 + m/4) (t_w - t0), t0 the
+        samples' mean curve; so at m = 0 a walk has its recorded duration and within-cycle timing,
+        at m = -4 the mean timing (Kovar & Gleicher blend timing through the registration curve).
+        'stride' (the paper's rule, 4.2): every walk plays on the reference's frame spacing,
+        re-timed to T = k l + a from its stride length l, with k and a fitted on the samples.
     reference: 'medoid' (default: the walk nearest all others under linear time normalisation),
         or the index or name of a walk.
     window: frames either side in the Kovar-Gleicher point clouds. slope_limit: most
-        consecutive frames one walk may hold while the other moves (DTW).
+        consecutive frames one walk may hold while the other moves (DTW), or None.
     tolerance: how far (fraction) a steady cycle's speed and duration may lie from the take's median.
     feet: names of the left and right foot joints; found by name when None.
     skeleton: the canonical skeleton; the mean of the walks' skeletons when None.
-    on_error: 'raise' (default) or 'skip' walks with no two steady cycles (skipped ones are
+    loop: 'auto' (default) finds out per walk whether it loops (:func:`synthesis.gait_events.is_loop`:
+        its last frame repeats its first phase, as the walks ``exaggerate`` writes do); True or False
+        declares it for every walk. Loops are cut with periodic heel strikes; a one-cycle loop is
+        played twice.
+    on_error: 'raise' (default) or 'skip' walks with no two usable cycles (skipped ones are
         listed in ``skipped_`` with the reason, and a warning is given).
 
-    Learned attributes (after ``fit``): mean_ (D,), components_ (K, D), explained_variance_ (K,),
-    explained_variance_ratio_ (K,), scores_ (n, K), walks_ (PreparedWalk list), names_,
-    reference_ (index into walks_), skeleton_, root_, feet_, stride_fit_ (StrideFit), fps_ (output
-    frame rate: the samples' median), coder_ (PoseCoder), skipped_.
+    Learned attributes (after ``fit``; a failed fit changes none of them):
+    mean_ (D,) theta0; components_ (K, D) E, rows orthonormal; explained_variance_ (K,);
+    explained_variance_ratio_ (K,); scores_ (n, K) alpha of each sample; walks_ (n PreparedWalk,
+    registered); names_ (n,); reference_ (index into walks_); reference_pose_ (the reference's
+    cut); reference_positions_ (n_ref, J, 3) cm; skeleton_ (canonical Skeleton); root_ (body root
+    joint); feet_ (left, right foot joints); sides_ ((left, right) hip and shoulder joints that
+    give the heading); times_mean_ (n_ref,) the mean registration curve t0 in seconds;
+    stride_fit_ (StrideFit, T = k l + a); fps_ (output frame rate: the samples' median);
+    coder_ (PoseCoder); skipped_ ([(name, reason)]).
     """
 
-    def __init__(self, n_components: int | float | None = None, pose: str = "tangent", timing: str = "stride",
-                 reference: str | int = "medoid", window: int = 2, slope_limit: int | None = 2,
-                 tolerance: float = 0.15, feet: tuple[str, str] | None = None, skeleton: Skeleton | None = None,
-                 timing_weight: float = 100.0, on_error: str = "raise"):
-        if timing not in TIMINGS:
-            raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
-        if on_error not in ("raise", "skip"):
-            raise ValueError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
+    def __init__(self, n_components: int | float | None = None, pose: str = "tangent",
+                 timing: str = "registration", reference: str | int = "medoid", window: int = 2,
+                 slope_limit: int | None = 2, tolerance: float = 0.15, feet: tuple[str, str] | None = None,
+                 skeleton: Skeleton | None = None, loop: str | bool = "auto", on_error: str = "raise"):
         self.n_components = n_components
         self.pose = pose
         self.timing = timing
@@ -86,40 +109,106 @@ class GaitSpace:
         self.tolerance = tolerance
         self.feet = feet
         self.skeleton = skeleton
-        self.timing_weight = timing_weight
+        self.loop = loop
         self.on_error = on_error
-        PoseCoder(pose)  # validates the name now rather than after the heavy steps
+
+    # ------------------------------------------------------------------ parameters
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's parameters by name (scikit-learn's convention; `deep` has no effect)."""
+        return {k: getattr(self, k) for k in _PARAMS}
+
+    def set_params(self, **params) -> "GaitSpace":
+        """Set constructor parameters by name; returns self. Unknown names raise ValueError."""
+        for k, v in params.items():
+            if k not in _PARAMS:
+                raise ValueError(f"GaitSpace has no parameter {k!r}; parameters are {', '.join(_PARAMS)}")
+            setattr(self, k, v)
+        return self
+
+    def _check_params(self) -> None:
+        if self.timing not in TIMINGS:
+            raise ValueError(f"timing must be one of {TIMINGS}, got {self.timing!r}")
+        if self.on_error not in ("raise", "skip"):
+            raise ValueError(f"on_error must be 'raise' or 'skip', got {self.on_error!r}")
+        if not (isinstance(self.loop, bool) or self.loop == "auto"):
+            raise ValueError(f"loop must be 'auto', True or False, got {self.loop!r}")
+        if not (isinstance(self.window, (int, np.integer)) and 0 <= self.window <= 30):
+            raise ValueError(f"window must be a whole number of frames in 0..30, got {self.window!r}")
+        if self.slope_limit is not None and not (isinstance(self.slope_limit, (int, np.integer))
+                                                 and self.slope_limit >= 1):
+            raise ValueError(f"slope_limit must be None or a whole number >= 1, got {self.slope_limit!r}")
+        if not (isinstance(self.tolerance, (int, float)) and 0 < self.tolerance < 1):
+            raise ValueError(f"tolerance must be a fraction in (0, 1), got {self.tolerance!r}")
+        PoseCoder(self.pose)
 
     # ------------------------------------------------------------------ steps 3-6
     def prepare(self, motion: Motion | Pose) -> PreparedWalk:
-        """Retarget, find two steady cycles, cut them and make them walk in place."""
+        """Retarget, face +Z by the body, find two cycles, cut them and make them walk in place.
+
+        A take (not a loop) gives its two steady cycles nearest its middle; it must travel the way
+        the body faces when it travels at all (a sidestep or a backward walk raises GaitCycleError).
+        A loop gives two cycles from its first left heel strike.
+        """
         self._check_fitted("skeleton_")
         pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
-        pose = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_)
-        events = steady_cycles(pose.positions(), self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
+        pose = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_, self.sides_)
+        positions = pose.positions()
+        loop = is_loop(positions, self.root_) if self.loop == "auto" else bool(self.loop)
+        if loop:
+            events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)
+            pose = tile_loop(pose, self.root_, 3)
+        else:
+            self._check_travel(positions, pose.fps, pose.name)
+            events = steady_cycles(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
         n = max(3, int(round(events.end - events.start)) + 1)
-        cut = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_)
+        cut = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_, self.sides_)
+        cut = close_loop(cut, self.root_)
         duration = (events.end - events.start) / pose.fps
         cut = cut.replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
-        return PreparedWalk(pose.name, cut, events, duration, stride)
+        return PreparedWalk(pose.name, cut, events, duration, stride, loop)
+
+    def _check_travel(self, positions: np.ndarray, fps: float, name: str) -> None:
+        velocity, _ = travel_fit(positions[:, self.root_], fps)
+        speed = float(np.hypot(*velocity))
+        if speed <= _TRAVEL_CHECK_SPEED:
+            return
+        angle = float(np.degrees(np.arccos(np.clip(velocity[1] / speed, -1, 1))))
+        if angle > _TRAVEL_MAX_ANGLE:
+            what = "backwards" if angle > 135 else "sideways"
+            raise GaitCycleError(f"{name or 'walk'}: travels {what}, {angle:.0f} degrees away from where the body "
+                                 f"faces (at {speed:.0f} cm/s); the gait space takes walks forward only "
+                                 f"(at most {_TRAVEL_MAX_ANGLE:.0f} degrees off)")
 
     def align(self, walk: PreparedWalk) -> PreparedWalk:
         """Register a prepared walk onto the reference timeline."""
         self._check_fitted("reference_pose_")
         warp = register(self.reference_positions_, walk.cut.positions(), self.window, self.slope_limit)
         aligned = walk.cut.sample(warp, fps=self.reference_pose_.fps)
-        return PreparedWalk(walk.name, walk.cut, walk.events, walk.duration, walk.stride, warp, aligned)
+        return replace(walk, warp=warp, aligned=aligned)
 
     # ------------------------------------------------------------------ fit
     def fit(self, motions: Sequence[Motion | Pose]) -> "GaitSpace":
-        """Run the pipeline on sample walks and fit the PCA space. Returns self."""
-        poses = [m if isinstance(m, Pose) else Pose.from_motion(m) for m in motions]
+        """Run the pipeline on sample walks and fit the PCA space. Returns self.
+
+        The parameters are checked here; the learned attributes are set only once the whole fit
+        has succeeded.
+        """
+        self._check_params()
+        work = type(self)(**self.get_params())
+        work._fit([m if isinstance(m, Pose) else Pose.from_motion(m) for m in motions])
+        for k, v in vars(work).items():
+            if k.endswith("_"):
+                setattr(self, k, v)
+        return self
+
+    def _fit(self, poses: list[Pose]) -> None:
         if len(poses) < 2:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
         self.root_ = body_root(poses[0])
         sk0 = poses[0].skeleton
         self.feet_ = tuple(sk0.index(n) for n in self.feet) if self.feet else find_feet(sk0)
+        self.sides_ = body_sides(sk0, self.feet_)
         self.skeleton_ = self.skeleton if self.skeleton is not None else canonical_skeleton(poses)
         walks, self.skipped_ = [], []
         for p in poses:
@@ -130,19 +219,20 @@ class GaitSpace:
                     raise
                 self.skipped_.append((p.name, str(err)))
         if self.skipped_:
-            warnings.warn(f"skipped {len(self.skipped_)} walks with no two steady cycles: "
-                          + "; ".join(r for _, r in self.skipped_), stacklevel=2)
+            warnings.warn(f"skipped {len(self.skipped_)} walks with no two usable gait cycles: "
+                          + "; ".join(r for _, r in self.skipped_), stacklevel=3)
         if len(walks) < 2:
-            raise ValueError("fewer than two walks have two steady gait cycles")
+            raise ValueError("fewer than two walks have two usable gait cycles")
         self.reference_ = self._choose_reference(walks)
         self.reference_pose_ = walks[self.reference_].cut
         self.reference_positions_ = self.reference_pose_.positions()
         self.walks_ = [self.align(w) for w in walks]
+        self.coder_ = PoseCoder(self.pose).fit([w.aligned for w in self.walks_], self.skeleton_, self.root_)
         self.names_ = [w.name for w in self.walks_]
         self.fps_ = float(np.median([p.fps for p in poses]))
-        self.coder_ = PoseCoder(self.pose).fit([w.aligned for w in self.walks_], self.skeleton_, self.root_)
         self.stride_fit_ = StrideFit.fit([w.stride for w in self.walks_], [w.duration for w in self.walks_])
-        data = np.stack([self._vector(w) for w in self.walks_])
+        self.times_mean_ = np.mean([w.times for w in self.walks_], axis=0)
+        data = np.stack([self.coder_.encode(w.aligned) for w in self.walks_])
         self.mean_ = data.mean(axis=0)
         _, sing, vt = np.linalg.svd(data - self.mean_, full_matrices=False)
         var = sing ** 2 / max(len(data) - 1, 1)
@@ -151,7 +241,6 @@ class GaitSpace:
         self.explained_variance_ = var[:k]
         self.explained_variance_ratio_ = var[:k] / var.sum() if var.sum() > 0 else np.zeros(k)
         self.scores_ = (data - self.mean_) @ self.components_.T
-        return self
 
     def _n_kept(self, var: np.ndarray) -> int:
         n = self.n_components
@@ -181,44 +270,60 @@ class GaitSpace:
         return int(np.argmin(dist.sum(axis=1)))
 
     # ------------------------------------------------------------------ vectors
-    def _vector(self, walk: PreparedWalk) -> np.ndarray:
-        vec = self.coder_.encode(walk.aligned)
-        if self.timing == "pca":
-            seconds = walk.warp * (walk.duration / (walk.cut.n_frames - 1))
-            vec = np.concatenate([vec, self.timing_weight * seconds])
-        return vec
+    def _registered(self, motion: Motion | Pose | PreparedWalk) -> PreparedWalk:
+        if isinstance(motion, PreparedWalk):
+            return motion if motion.aligned is not None else self.align(motion)
+        return self.align(self.prepare(motion))
 
-    def vector(self, motion: Motion | Pose) -> np.ndarray:
-        """theta (D,): the pose vector of any walk, after the full pipeline."""
+    def vector(self, motion: Motion | Pose | PreparedWalk) -> np.ndarray:
+        """theta (D,): the pose vector of any walk, after the full pipeline (or of a prepared walk)."""
         self._check_fitted("mean_")
-        return self._vector(self.align(self.prepare(motion)))
+        return self.coder_.encode(self._registered(motion).aligned)
 
-    def scores(self, motion: Motion | Pose) -> np.ndarray:
+    def scores(self, motion: Motion | Pose | PreparedWalk) -> np.ndarray:
         """alpha (K,) = (theta - theta0) E^T for any walk, in the sample or not (eq. 3)."""
         return (self.vector(motion) - self.mean_) @ self.components_.T
 
-    def exaggerate(self, motion: Motion | Pose, m: float, retime: bool = True) -> Motion:
+    def transform(self, motions: Sequence[Motion | Pose | PreparedWalk]) -> np.ndarray:
+        """(n, K) scores of several walks (scikit-learn's name for the batch of :meth:`scores`)."""
+        self._check_fitted("mean_")
+        return np.stack([self.scores(m) for m in motions]) if len(motions) else np.zeros((0, len(self.components_)))
+
+    def exaggerate(self, motion: Motion | Pose | PreparedWalk, m: float, retime: bool = True) -> Motion:
         """x = theta0 + (1 + m/4) alpha E as a Motion (m = -4: the mean walk; m = 4: twice the deviation).
 
-        retime=False leaves the walk on the reference timeline (no stride re-timing).
+        With timing='registration' the walk's registration curve is exaggerated by the same factor.
+        retime=False leaves the walk on the reference timeline (no re-timing). The walk is a loop
+        facing +Z in place: its last frame is the first phase again.
         """
-        alpha = self.scores(motion)
-        name = getattr(motion, "name", "") or "walk"
-        return self.inverse_transform((1.0 + m / 4.0) * alpha, retime=retime, name=f"{name}_m{m:g}")
+        if not np.isfinite(m):
+            raise ValueError(f"m must be a finite number, got {m!r}")
+        self._check_fitted("mean_")
+        walk = self._registered(motion)
+        factor = 1.0 + m / 4.0
+        alpha = (self.coder_.encode(walk.aligned) - self.mean_) @ self.components_.T
+        name = walk.name or "walk"
+        return self.inverse_transform(factor * alpha, retime=retime, name=f"{name}_m{m:g}",
+                                      time_offset=factor * (walk.times - self.times_mean_))
 
-    def inverse_transform(self, alpha: np.ndarray, retime: bool = True, name: str = "") -> Motion:
-        """The walk theta0 + alpha E (alpha: (K,) scores) as a Motion on the canonical skeleton."""
+    def inverse_transform(self, alpha: np.ndarray, retime: bool = True, name: str = "",
+                          time_offset: np.ndarray | None = None) -> Motion:
+        """The walk theta0 + alpha E (alpha: (K,) scores) as a Motion on the canonical skeleton.
+
+        time_offset: (n_ref,) seconds added to the mean registration curve (timing='registration';
+        None: the mean timing). Ignored with timing='stride', which re-times from the stride length.
+        """
         self._check_fitted("mean_")
         alpha = np.asarray(alpha, dtype=float)
         if alpha.shape != (len(self.components_),):
             raise ValueError(f"alpha must have shape ({len(self.components_)},), got {alpha.shape}")
-        vec = self.mean_ + alpha @ self.components_
-        n_pose = self.coder_.n_frames_ * self.coder_.frame_dims
-        pose = self.coder_.decode(vec[:n_pose], self.reference_pose_.fps, name)
+        pose = self.coder_.decode(self.mean_ + alpha @ self.components_, self.reference_pose_.fps, name)
         if not retime:
             return pose.to_motion()
-        if self.timing == "pca":
-            times = vec[n_pose:] / self.timing_weight
+        if self.timing == "registration":
+            times = self.times_mean_ if time_offset is None else self.times_mean_ + np.asarray(time_offset, float)
+            if times.shape != self.times_mean_.shape:
+                raise ValueError(f"time_offset must have shape {self.times_mean_.shape}, got {times.shape}")
             return self._timed(pose, times - times[0]).to_motion()
         stride = stride_length(pose.positions(), self.root_, self.feet_, pose.fps)
         return self._timed(pose, np.linspace(0.0, self.stride_fit_.predict(stride), pose.n_frames)).to_motion()
@@ -227,13 +332,15 @@ class GaitSpace:
         """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_.
 
         The frame time is duration / round(duration * fps_), so the loop lasts exactly the
-        duration and its last frame is again the first phase. Steps in `times` that are not
-        increasing (possible far outside the sample, m >> 4) are raised to 10 % of the mean step.
+        duration and its last frame is again the first phase. Steps in `times` under 10 % of the
+        mean step (not increasing: possible far outside the sample, m >> 4) are raised to it and
+        the others shortened to keep the duration.
         """
-        steps = np.diff(times)
-        floor = 0.1 * max(float(np.mean(steps)), 1e-3)
-        times = np.concatenate([[0.0], np.cumsum(np.maximum(steps, floor))])
-        duration = float(times[-1])
+        duration = float(times[-1] - times[0])
+        if not duration > 0:
+            raise ValueError(f"the walk's timing has a duration of {duration:.3g} s; it must be positive")
+        steps = np.maximum(np.diff(times), 0.1 * duration / (len(times) - 1))
+        times = np.concatenate([[0.0], np.cumsum(steps)]) * (duration / steps.sum())
         n = max(2, int(round(duration * self.fps_)))
         frames = np.interp(np.linspace(0.0, duration, n + 1), times, np.arange(pose.n_frames))
         return pose.sample(frames, fps=n / duration)

@@ -45,8 +45,8 @@ def test_scores_of_a_walk_outside_the_sample():
     assert np.abs(resid @ space.components_.T).max() < 1e-6
 
 
-def test_stride_retiming(demo_space, demo):
-    s = demo_space
+def test_stride_retiming(demo):
+    s = GaitSpace(timing="stride").fit(demo)
     fit = s.stride_fit_
     assert 0 < fit.r2 <= 1 and fit.n == len(s.walks_)
     strides = np.array([w.stride for w in s.walks_])
@@ -60,15 +60,24 @@ def test_stride_retiming(demo_space, demo):
     assert walk.duration == pytest.approx(fit.predict(stride), abs=1e-9)
 
 
-def test_timing_in_pca_exaggerates_duration(demo):
-    s = GaitSpace(timing="pca").fit(demo)
+def test_registration_timing_exaggerates_each_walkers_own_timing(demo_space, demo):
+    s = demo_space
     durations = np.array([w.duration for w in s.walks_])
     i = int(np.argmax(np.abs(durations - durations.mean())))
     mean_duration = s.exaggerate(demo[i], -4.0).duration
     own = s.exaggerate(demo[i], 0.0).duration
     doubled = s.exaggerate(demo[i], 4.0).duration
-    assert own == pytest.approx(durations[i], abs=0.02)
-    assert doubled - mean_duration == pytest.approx(2 * (own - mean_duration), abs=0.03)
+    assert mean_duration == pytest.approx(s.times_mean_[-1], abs=1e-9)
+    assert mean_duration == pytest.approx(durations.mean(), abs=1e-9)
+    assert own == pytest.approx(durations[i], abs=1e-9)
+    assert doubled - mean_duration == pytest.approx(2 * (own - mean_duration), abs=1e-9)
+    # within the cycle too: at m = 0 the frames fall where the walker's own frames fell
+    walk = s.walks_[i]
+    out = s.exaggerate(walk, 0.0)
+    phase = np.linspace(0, 1, 50)
+    sample = lambda pose: pose.sample(phase * (pose.n_frames - 1)).positions()
+    from synthesis import Pose
+    assert np.linalg.norm(sample(Pose.from_motion(out)) - sample(walk.cut), axis=-1).mean() < 0.5
 
 
 def test_euler_pose_vectors_reproduce_too(demo):
@@ -79,13 +88,47 @@ def test_euler_pose_vectors_reproduce_too(demo):
 
 def test_truncated_space_and_option_errors(demo):
     s = GaitSpace(n_components=0.9).fit(demo)
-    assert np.cumsum(s.explained_variance_ratio_)[-1] >= 0.9 * 0.999 or len(s.components_) < len(demo)
+    kept = np.cumsum(GaitSpace().fit(demo).explained_variance_ratio_)
+    # the fewest components that reach 90 %: the kept ones do, one fewer does not
+    assert len(s.components_) == int(np.argmax(kept >= 0.9)) + 1
+    assert kept[len(s.components_) - 1] >= 0.9 and (len(s.components_) == 1 or kept[len(s.components_) - 2] < 0.9)
     with pytest.raises(ValueError, match="n_components"):
         GaitSpace(n_components=500).fit(demo)
-    with pytest.raises(ValueError, match="pose"):
-        GaitSpace(pose="quaternion")
+    for bad, word in (({"pose": "quaternion"}, "pose"), ({"timing": "pca"}, "timing"), ({"loop": "yes"}, "loop"),
+                      ({"window": -1}, "window"), ({"tolerance": 2.0}, "tolerance"), ({"on_error": "x"}, "on_error")):
+        space = GaitSpace(**bad)  # parameters are checked by fit, as scikit-learn does
+        with pytest.raises(ValueError, match=word):
+            space.fit(demo)
     with pytest.raises(RuntimeError, match="not fitted"):
         GaitSpace().scores(demo[0])
+
+
+def test_params_clone_and_a_failed_fit_leaves_no_state(demo):
+    s = GaitSpace(n_components=3, timing="stride")
+    params = s.get_params()
+    assert params["n_components"] == 3 and params["timing"] == "stride"
+    copy = type(s)(**s.get_params())  # what sklearn.base.clone does
+    assert copy.get_params() == params
+    assert s.set_params(n_components=4) is s and s.n_components == 4
+    with pytest.raises(ValueError, match="no parameter"):
+        s.set_params(colour="red")
+    fitted = GaitSpace().fit(demo[:6])
+    before = fitted.mean_.copy()
+    with pytest.raises(ValueError):
+        fitted.set_params(n_components=500).fit(demo[:8])
+    np.testing.assert_array_equal(fitted.mean_, before)  # the old fit is untouched
+    assert len(fitted.walks_) == 6
+    fresh = GaitSpace(n_components=500)
+    with pytest.raises(ValueError):
+        fresh.fit(demo[:6])
+    assert not [k for k in vars(fresh) if k.endswith("_")]
+
+
+def test_transform_is_scores_for_many(demo_space, demo):
+    batch = demo_space.transform(demo[:3])
+    assert batch.shape == (3, len(demo_space.components_))
+    np.testing.assert_allclose(batch[1], demo_space.scores(demo[1]))
+    np.testing.assert_allclose(demo_space.transform(demo_space.walks_[:2]), demo_space.scores_[:2], atol=1e-9)
 
 
 def test_exaggerated_walk_is_valid_bvh(demo_space, demo, tmp_path):
