@@ -16,11 +16,14 @@ from tqdm.auto import tqdm
 import synthesis
 from synthesis import GaitSpace, Motion, Pose
 from synthesis.bvh import bvh_text
+from synthesis.clearance import Arm, clear_torso
 from synthesis.contacts import Leg, pin_feet
 from synthesis.timing import stride_length
 
+from .fidelity import Fidelity, markdown as fidelity_markdown, phase_distance, reprojection, write_fidelity
+from .fidelity import summary as fidelity_summary
 from .protocol import Protocol, protocol_hash
-from .quality import FigurePoints, measure
+from .quality import TORSO_RADIUS_CM, FigurePoints, measure
 from .store import FORMAT, StimulusSet, load, sha256_file, stimulus_file
 
 
@@ -98,7 +101,15 @@ def _figure_points(space: GaitSpace) -> tuple[np.ndarray, list[str], list[int], 
         if not toes:
             raise BuildError(f"foot joint {sk.names[f]} has no toe joint below it; the foot checks need one")
         legs.append(Leg(point_of[hip], point_of[knee], point_of[f], point_of[toes[0]], tuple(below)))
-    parts = FigurePoints(point_of[root], point_of[neck_joint], hands, tuple(legs))
+    arms = []
+    for h in hands:
+        elbow = parents[h]
+        shoulder = parents[elbow] if elbow >= 0 else -1
+        if shoulder < 0:
+            raise BuildError(f"hand point {names[h]} has no elbow and shoulder above it; the torso check needs them")
+        below = tuple(i for i, p in enumerate(keep) if i != h and _descends(sk, p, keep[h]))
+        arms.append(Arm(shoulder, elbow, h, below))
+    parts = FigurePoints(point_of[root], point_of[neck_joint], hands, tuple(legs), tuple(arms))
     return np.array(keep), names, parents, parts
 
 
@@ -134,15 +145,16 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool) -> str:
+def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, fix_arms: bool) -> str:
     blob = {"format": FORMAT, "version": synthesis.__version__, "code": code_fingerprint(),
-            "protocol": protocol_hash(protocol),
-            "inputs": [(i["name"], i["sha256"]) for i in walks.inputs], "targets": targets, "fix_feet": fix_feet}
+            "protocol": protocol_hash(protocol), "inputs": [(i["name"], i["sha256"]) for i in walks.inputs],
+            "targets": targets, "fix_feet": fix_feet, "fix_arms": fix_arms}
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
 def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: list[str] | None = None,
-              fix_feet: bool | None = None, force: bool = False, progress: bool = True) -> tuple[StimulusSet, str]:
+              fix_feet: bool | None = None, fix_arms: bool | None = None, force: bool = False,
+              progress: bool = True) -> tuple[StimulusSet, str]:
     """Build (or find up to date) the stimulus set of a protocol; returns (set, 'built' | 'up to date').
 
     The set is written to a temporary folder beside `out` and renamed into place only when
@@ -151,7 +163,8 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
     """
     out = Path(out)
     fix = protocol.stimuli.fix_feet if fix_feet is None else fix_feet
-    key = _input_key(protocol, walks, targets, fix)
+    arms = protocol.stimuli.fix_arms if fix_arms is None else fix_arms
+    key = _input_key(protocol, walks, targets, fix, arms)
     if (out / "manifest.json").exists():
         try:
             old = json.loads((out / "manifest.json").read_text())
@@ -170,8 +183,7 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     tmp.mkdir()
     try:
-        manifest = _write_set(protocol, walks, tmp, key, targets, fix, progress)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        _write_set(tmp, _compute_set(protocol, walks, key, targets, fix, arms, progress))
         _fsync_tree(tmp)
         if out.exists():
             trash = out.parent / f".{out.name}.old-{os.getpid()}"
@@ -207,8 +219,35 @@ def _choose_targets(protocol: Protocol, names: list[str], targets: list[str] | N
     return list(wanted)
 
 
-def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, targets_override, fix: bool,
-               progress: bool) -> dict:
+@dataclass
+class ComputedSet:
+    """Everything a stimulus set holds, computed before anything is written.
+
+    arrays: relative file -> (N, P, 3) float32 points; stimuli: the manifest's stimulus entries;
+    fidelity: one row per target and level and per walker at m = 0.
+    """
+
+    manifest: dict
+    arrays: dict[str, np.ndarray]
+    stimuli: list[dict]
+    fidelity: list[Fidelity]
+    space: GaitSpace
+    targets: list[str]
+    originals: dict
+    parents: list[int]
+
+
+def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, speed: float, fix_feet: bool,
+           fix_arms: bool) -> np.ndarray:
+    if fix_feet:
+        pts = pin_feet(pts, list(parts.legs), speed, rate)
+    if fix_arms:
+        pts = clear_torso(pts, list(parts.arms), parts.root, parts.neck, TORSO_RADIUS_CM)
+    return pts
+
+
+def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_override, fix_feet: bool, fix_arms: bool,
+                 progress: bool) -> ComputedSet:
     spec = protocol.stimuli
     if len(walks.motions) < protocol.figures:
         raise BuildError(f"{len(walks.motions)} sample walks cannot fill {protocol.figures} figures")
@@ -217,45 +256,45 @@ def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, t
     targets = _choose_targets(protocol, names, targets_override)
     keep, point_names, parents, parts = _figure_points(space)
     rate = float(spec.display_rate)
-    (folder / "walks").mkdir()
-    originals = {}
-    for w in space.walks_:
-        originals[w.name] = _loop(w.cut, rate, keep)
+    fix = fix_feet or fix_arms
+    originals = {w.name: _loop(w.cut, rate, keep) for w in space.walks_}
     # the floor: the 10th percentile of the lowest point over all recorded walks' frames
     floor = float(np.percentile(np.concatenate([c[..., 1].min(axis=1) for c, _ in originals.values()]), 10))
-    stimuli = []
+    arrays, stimuli, fidelity = {}, [], []
     bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
-    for i, w in enumerate(bar):
+    for w in bar:
         levels = spec.levels if w.name in targets else [0.0]
-        jobs = [(None, originals[w.name], w.stride, w.duration)]
+        jobs = [(None, originals[w.name], w.stride, None)]
         for m in levels:
-            motion = space.inverse_transform((1.0 + m / 4.0) * space.scores_[i], name=f"{w.name}_m{m:+g}")
+            motion = space.exaggerate(w, m)
             stride = stride_length(motion.positions(), space.root_, space.feet_, motion.fps)
-            jobs.append((m, _loop(Pose.from_motion(motion), rate, keep), stride, motion.duration))
-        for m, (pts, jump), stride, duration in jobs:
+            jobs.append((m, _loop(Pose.from_motion(motion), rate, keep), stride, motion))
+        shipped, back = {}, {}
+        for m, (pts, jump), stride, motion in jobs:
             before = measure(pts, parts, rate, floor, jump)
-            entry_quality = before.as_dict()
+            raw = pts
             extra = {}
             if fix:
-                pts = pin_feet(pts, list(parts.legs), before.belt_speed_cm_s, rate)
-                after = measure(pts, parts, rate, floor, jump)
-                entry_quality = after.as_dict()
+                pts = _clean(pts, parts, rate, before.belt_speed_cm_s, fix_feet, fix_arms)
                 extra["quality_before_fix"] = before.as_dict()
+            quality = measure(pts, parts, rate, floor, jump) if fix else before
             rel = stimulus_file(w.name, m)
-            data = pts.astype(np.float32)
-            buf = io.BytesIO()
-            np.save(buf, data, allow_pickle=False)
-            (folder / rel).write_bytes(buf.getvalue())
-            entry = {"id": Path(rel).stem, "walker": w.name, "kind": "original" if m is None else "synthesised",
-                     "m": m, "file": rel, "sha256": hashlib.sha256(buf.getvalue()).hexdigest(),
-                     "frames": int(len(data)), "duration_s": round(len(data) / rate, 6),
-                     "stride_cm": round(float(stride), 4), "quality": entry_quality, **extra}
-            stimuli.append(entry)
-    _write_quality(folder, stimuli, fix)
-    from .figures import write_figures
-    write_figures(folder / "figures", space, targets, originals, stimuli, folder, parents, spec.levels)
+            arrays[rel] = pts.astype(np.float32)
+            shipped[m] = (raw, arrays[rel], quality)
+            stimuli.append({"id": Path(rel).stem, "walker": w.name, "kind": "original" if m is None else "synthesised",
+                            "m": m, "file": rel, "frames": int(len(pts)), "duration_s": round(len(pts) / rate, 6),
+                            "stride_cm": round(float(stride), 4), "quality": quality.as_dict(), **extra})
+            if m is not None and w.name in targets:
+                back[m] = reprojection(space, w, motion, m)
+        at_m0 = {}
+        if 0.0 in shipped:
+            # timing and pose as synthesised (the clean-up's own changes are in quality.csv); skating as shipped
+            (raw_rec, recorded, rec_quality), (raw_stim, stim, quality) = shipped[None], shipped[0.0]
+            at_m0 = {"duration_error": len(stim) / len(recorded) - 1, "joint_distance_cm": phase_distance(raw_stim, raw_rec),
+                     "skate_cm": quality.foot_skate_cm, "skate_recorded_cm": rec_quality.foot_skate_cm}
+        fidelity += [Fidelity(w.name, m, **back.get(m, {}), **(at_m0 if m == 0.0 else {})) for m in levels]
     fit = space.stride_fit_
-    return {
+    manifest = {
         "format": FORMAT,
         "software": {"name": "gait-exaggeration", "version": synthesis.__version__, "code_sha256": code_fingerprint()},
         "key": key,
@@ -264,7 +303,10 @@ def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, t
         "inputs": walks.inputs,
         "dataset": walks.label,
         "display_rate": rate,
-        "fix_feet": fix,
+        "fix_feet": fix_feet,
+        "fix_arms": fix_arms,
+        "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": 1.0, "below_floor_cm": 0.5,
+                       "floor": "10th percentile of the recorded walks' lowest point"},
         "skeleton": {"points": point_names, "parents": parents, "units": "cm", "up": "+Y", "facing": "+Z",
                      "floor_cm": round(floor, 4), "root": parts.root, "neck": parts.neck,
                      "feet": [[leg.ankle, leg.toes] for leg in parts.legs], "hands": list(parts.hands)},
@@ -272,15 +314,34 @@ def _write_set(protocol: Protocol, walks: SampleWalks, folder: Path, key: str, t
                   "explained_variance_ratio": [round(float(v), 8) for v in space.explained_variance_ratio_],
                   "pose": spec.pose, "timing": spec.timing, "skipped": space.skipped_},
         "stride_fit": {"slope_s_per_cm": fit.slope, "intercept_s": fit.intercept, "r2": fit.r2, "n": fit.n},
+        "fidelity": fidelity_summary(fidelity),
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
                      "pc2": round(float(space.scores_[i, 1]), 6) if space.scores_.shape[1] > 1 else 0.0,
                      "duration_s": round(w.duration, 6), "stride_cm": round(w.stride, 4)}
                     for i, w in enumerate(space.walks_)],
         "stimuli": stimuli,
     }
+    return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, parents)
 
 
-def _write_quality(folder: Path, table: list[dict], fix: bool) -> None:
+def _write_set(folder: Path, built: ComputedSet) -> None:
+    """Write a computed set into `folder` (a fresh temporary folder)."""
+    (folder / "walks").mkdir()
+    for entry in built.stimuli:
+        buf = io.BytesIO()
+        np.save(buf, built.arrays[entry["file"]], allow_pickle=False)
+        (folder / entry["file"]).write_bytes(buf.getvalue())
+        entry["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
+    _write_quality(folder, built.stimuli, fix, fidelity_markdown(built.fidelity))
+    write_fidelity(folder, built.fidelity)
+    from .figures import write_figures
+    write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,
+                  built.manifest["protocol"]["settings"]["stimuli"]["levels"])
+    (folder / "manifest.json").write_text(json.dumps(built.manifest, indent=1))
+
+
+def _write_quality(folder: Path, table: list[dict], fix: bool, fidelity_lines: list[str]) -> None:
     fields = list(table[0]["quality"])
     with open(folder / "quality.csv", "w", newline="") as f:
         writer = csv.writer(f)
@@ -311,4 +372,4 @@ def _write_quality(folder: Path, table: list[dict], fix: bool) -> None:
         lines.append(f"| {g} | {len(es)} | {skate} | {min(x['lowest_cm'] for x in q):.2f} | "
                      f"{sum(x['below_floor_frames'] for x in q)} | {sum(x['hand_in_torso_frames'] for x in q)} | "
                      f"{np.mean([x['loop_jump_cm'] for x in q]):.2f} |")
-    (folder / "quality.md").write_text("\n".join(lines) + "\n")
+    (folder / "quality.md").write_text("\n".join(lines + fidelity_lines) + "\n")

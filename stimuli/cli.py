@@ -1,7 +1,7 @@
 """`build_stimuli`: a protocol and sample walks in, a verified stimulus set out.
 
     build_stimuli --protocol protocols/paper.toml [--motions DIR | --dataset demo|bandai-namco]
-                  [--targets NAME ...] [--out DIR] [--fix-feet] [--force]
+                  [--targets NAME ...] [--out DIR] [--no-fix-feet] [--no-fix-arms] [--force]
     build_stimuli preview --stimuli DIR --walker NAME [--m M | --original] [--out FILE.gif]
 """
 from __future__ import annotations
@@ -13,6 +13,7 @@ from pathlib import Path
 
 from synthesis import BVHError
 
+from .fidelity import summary_line
 from .build import BuildError, build_set, default_set_path, walks_from_dataset, walks_from_folder
 from .protocol import ProtocolError, load_protocol
 from .store import StimulusSetError, load
@@ -26,7 +27,10 @@ def _build(argv: list[str]) -> int:
     src.add_argument("--dataset", choices=["demo", "bandai-namco"], help="named sample walks (default: the protocol's)")
     ap.add_argument("--targets", nargs="+", help="target walker names (default: the protocol's choice)")
     ap.add_argument("--out", help="output folder (default stimulus-sets/<study>-<data>)")
-    ap.add_argument("--fix-feet", action="store_true", default=None, help="pin stance feet with leg IK")
+    ap.add_argument("--fix-feet", action=argparse.BooleanOptionalAction, default=None,
+                    help="pin stance feet to the belt and onto the floor with leg IK (default: the protocol's, on)")
+    ap.add_argument("--fix-arms", action=argparse.BooleanOptionalAction, default=None,
+                    help="keep hands out of the torso with arm IK (default: the protocol's, on)")
     ap.add_argument("--force", action="store_true", help="replace a set built from other inputs")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
@@ -37,7 +41,7 @@ def _build(argv: list[str]) -> int:
             walks_from_dataset(args.dataset or protocol.stimuli.dataset, protocol)
         out = Path(args.out) if args.out else default_set_path(protocol, walks.label)
         stim, status = build_set(protocol, walks, out, targets=args.targets, fix_feet=args.fix_feet,
-                                 force=args.force, progress=not args.quiet)
+                                 fix_arms=args.fix_arms, force=args.force, progress=not args.quiet)
     except (ProtocolError, BuildError, BVHError, StimulusSetError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -46,6 +50,7 @@ def _build(argv: list[str]) -> int:
           f"in {time.perf_counter() - start:.1f} s")
     if status == "built":
         print((stim.path / "quality.md").read_text())
+    print(summary_line(stim.manifest["fidelity"]))
     return 0
 
 

@@ -19,7 +19,7 @@ def _draw(ax, pts2d: np.ndarray, parents: list[int], **style) -> None:
             ax.plot(pts2d[[parent, child], 0], pts2d[[parent, child], 1], solid_capstyle="round", **style)
 
 
-def write_figures(folder: Path, space, targets: list[str], originals: dict, stimuli: list[dict], set_dir: Path,
+def write_figures(folder: Path, space, targets: list[str], originals: dict, arrays: dict[str, np.ndarray],
                   parents: list[int], levels: list[float]) -> None:
     """fig1_pc_plane.png, fig2_stride_duration.png and fig4_exaggeration.png in `folder`."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -62,7 +62,7 @@ def write_figures(folder: Path, space, targets: list[str], originals: dict, stim
     original = project(originals[target][0][0], 0.0)
     height = np.ptp(original[:, 1])
     for k, m in enumerate(levels):
-        pts = np.load(set_dir / stimulus_file(target, m))[0]
+        pts = arrays[stimulus_file(target, m)][0]
         shift = np.array([k * 0.6 * height, 0.0])
         _draw(ax, original + shift - [original[:, 0].mean(), 0], parents, color="0.75", lw=2.5)
         p2 = project(pts, 0.0)

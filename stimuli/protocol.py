@@ -30,9 +30,10 @@ class StimuliSpec(_Section):
     dataset: Literal["demo", "bandai-namco"] = "demo"
     demo_walkers: int = Field(26, ge=7, le=500)
     pose: Literal["tangent", "euler"] = "tangent"
-    timing: Literal["stride", "pca"] = "stride"
+    timing: Literal["registration", "stride"] = "registration"
     components: Union[int, float, None] = None
-    fix_feet: bool = False
+    fix_feet: bool = True
+    fix_arms: bool = True
     seed: int = Field(0, ge=0)
 
     @field_validator("levels")

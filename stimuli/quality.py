@@ -5,7 +5,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from synthesis.clearance import spine_distance
 from synthesis.contacts import belt_speed, foot_points, foot_skate
+
+# a hand closer than this to the spine line (body root to neck) is inside the torso
+TORSO_RADIUS_CM = 10.0
 
 
 @dataclass(frozen=True)
@@ -16,6 +20,7 @@ class FigurePoints:
     neck: int
     hands: tuple[int, int]
     legs: tuple  # (synthesis.contacts.Leg, Leg)
+    arms: tuple = ()  # (synthesis.clearance.Arm, Arm)
 
 
 @dataclass(frozen=True)
@@ -40,15 +45,8 @@ class Quality:
         return {k: round(float(v), 4) if isinstance(v, float) else int(v) for k, v in asdict(self).items()}
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance (F,) of points p from segments a-b, all (F, 3)."""
-    ab = b - a
-    t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-9), 0, 1)
-    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
-
-
 def measure(points: np.ndarray, parts: FigurePoints, rate: float, floor: float, loop_jump: float,
-            torso_radius: float = 10.0, contact_tolerance: float = 1.0) -> Quality:
+            torso_radius: float = TORSO_RADIUS_CM, contact_tolerance: float = 1.0) -> Quality:
     """Quality of a (F, P, 3) clip in cm at `rate` Hz walking in place.
 
     floor: the floor height (cm) the walks were recorded on; torso_radius: cm around the spine line.
@@ -57,7 +55,7 @@ def measure(points: np.ndarray, parts: FigurePoints, rate: float, floor: float, 
     speed = belt_speed(feet, rate, contact_tolerance)
     skates = [foot_skate(f, speed, rate, contact_tolerance) for f in feet]
     heights = points[..., 1].min(axis=1) - floor
-    hand = np.stack([_segment_distance(points[:, h], points[:, parts.root], points[:, parts.neck]) for h in parts.hands])
+    hand = np.stack([spine_distance(points[:, h], points[:, parts.root], points[:, parts.neck])[0] for h in parts.hands])
     return Quality(
         belt_speed_cm_s=speed,
         foot_skate_cm=float(np.mean([s[0] for s in skates])),

@@ -6,7 +6,11 @@ A set is a folder:
   (frames, points, 3) of figure point positions in cm, +Y up, facing +Z, walking in place, sampled
   at the manifest's ``display_rate``. Each is a loop: frame ``frames - 1`` is followed by frame 0
   without a jump. ``manifest["skeleton"]`` names the points and their parents (bones);
-- ``quality.csv`` / ``quality.md``: the quality figures of every stimulus;
+- ``quality.csv`` / ``quality.md``: the quality figures of every stimulus, before and after the
+  clean-up, and (quality.md) the fidelity section;
+- ``fidelity.csv``: per target and level, and per walker at m = 0, how faithful the stimulus is to
+  its walker (``stimuli/fidelity.py``: scale, scale_ratio, cosine, duration_error,
+  joint_distance_cm, skate_cm, skate_recorded_cm);
 - ``figures/``: the paper's Fig. 1, 2 and 4 for this set.
 
 Manifest keys: ``format``, ``software`` {name, version}, ``key`` (SHA-256 over everything the
@@ -16,7 +20,9 @@ facing, root, feet, hands}, ``space`` {walkers, reference, components, explained
 pose, timing, skipped}, ``stride_fit`` {slope_s_per_cm, intercept_s, r2, n}, ``walkers``
 [{name, target, pc1, pc2, duration_s, stride_cm}], ``stimuli`` [{id, walker, kind ('original'
 or 'synthesised'), m (null for originals), file, sha256, frames, duration_s, stride_cm,
-quality {...}}], ``fix_feet``.
+quality {...}, quality_before_fix {...}}], ``fix_feet``, ``fix_arms``, ``thresholds``
+{torso_radius_cm, contact_tolerance_cm, below_floor_cm, floor}, ``fidelity`` (the summary of
+fidelity.csv: medians and worst cases).
 """
 from __future__ import annotations
 

@@ -108,7 +108,7 @@ def foot_skate(foot: np.ndarray, speed: float, fps: float, tolerance: float = 1.
     return float(np.mean(runs)), float(np.max(runs))
 
 
-def _two_bone(hip: np.ndarray, knee: np.ndarray, target: np.ndarray, upper: float, lower: float) -> np.ndarray:
+def two_bone(hip: np.ndarray, knee: np.ndarray, target: np.ndarray, upper: float, lower: float) -> np.ndarray:
     """Knee positions (F, 3) that put the ankle at target with fixed bone lengths, keeping each
     frame's knee in the plane of hip, target and the original knee (the pole)."""
     axis = target - hip
@@ -162,7 +162,7 @@ def pin_feet(points: np.ndarray, legs: list[Leg], speed: float, fps: float, tole
         target[:, [0, 2]] += offset
         upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
         lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
-        knee = _two_bone(points[:, leg.hip], points[:, leg.knee], target, upper, lower)
+        knee = two_bone(points[:, leg.hip], points[:, leg.knee], target, upper, lower)
         reach = target - knee
         new_ankle = knee + lower * reach / np.maximum(np.linalg.norm(reach, axis=1, keepdims=True), 1e-9)
         delta = new_ankle - ankle

@@ -10,8 +10,9 @@ rotation of a few degrees; about 2 cm of lateral pelvis travel; the vertical bob
 keeping the lowest point of the body on the floor). Individual
 variation: cadence, amplitude and offset of each curve, arm swing, trunk lean, toe-out, step width,
 pelvis motion and body size. Each walk starts from standing, walks straight on the floor in a
-random direction for several cycles and stops, like a real overground take. The forward speed is
-the backward speed of the stance foot, so feet slide little.
+random direction for several cycles and stops, like a real overground take. The body travels by
+what its weight-bearing (lowest) foot point moves backward, frame by frame, so stance feet stay
+planted on the floor.
 
 Skeleton: Y up; joint rotations Zrotation Xrotation Yrotation; centimetres; 30 fps.
 """
@@ -21,6 +22,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
+from .contacts import heel
 from .motion import Motion
 from .pose import Pose
 from .skeleton import Skeleton
@@ -131,12 +133,18 @@ def _walk(w: _Walker, fps: float, cycles: float, ramp: float, name: str) -> Moti
     trans[:, 0, 0] = amp * w.sway * np.sin(2 * np.pi * phase) * w.size
     pose = Pose(sk, quat, trans, fps, name)
     pos = pose.positions(end_sites=True)
-    # forward speed: how fast the stance foot moves backward in place (mid stance, full amplitude)
-    foot = _NAMES.index("Foot_L")
-    steady = (amp > 0.999) & (phase > 0.1) & (phase < 0.45)
-    vz = np.gradient(pos[:, foot, 2], t)
-    speed = -np.mean(vz[steady]) if steady.any() else 0.0
-    travel = np.concatenate([[0.0], np.cumsum((amp[1:] + amp[:-1]) / 2 * np.diff(t))]) * speed
+    # the body travels forward by exactly what the lowest foot point (the one bearing weight) moves
+    # backward in place, so that point stands still on the floor: planted feet, and a body that
+    # surges a little over them as real walkers do
+    points = [pos[:, len(_NAMES) + _END_SITES.index(_NAMES.index(f"Toes_{side}"))] for side in "LR"]
+    for side in "LR":
+        ankle, toes = pos[:, _NAMES.index(f"Foot_{side}")], pos[:, _NAMES.index(f"Toes_{side}")]
+        points += [heel(ankle, toes), toes]
+    points = np.stack(points, axis=1)  # (F, 6, 3): toe tips, heels, toes
+    lowest = np.argmin(points[:-1, :, 1], axis=1)
+    frames = np.arange(n - 1)
+    step = -(points[frames + 1, lowest, 2] - points[frames, lowest, 2])
+    travel = np.concatenate([[0.0], np.cumsum(np.maximum(step, 0.0))])
     # the lowest point of the body touches the floor in every frame; that gives the vertical bob
     trans[:, 0, 1] -= pos[:, :, 1].min(axis=1)
     heading = Rotation.from_rotvec([0.0, w.heading, 0.0])

@@ -83,7 +83,7 @@ def is_loop(positions: np.ndarray, root: int, tolerance: float = 6.0) -> bool:
     positions: (F, J, 3). The pose relative to the body root's floor position must come back
     within `tolerance` (mean joint distance, file units, cm) and within 2.5 times the clip's median
     frame step (so, at any walking speed, within a few frames of the same phase), and the body must
-    be moving at both ends (each end's step at least a quarter of the median), so that a take that
+    be moving at its ends (their mean step at least a quarter of the median), so that a take that
     starts and stops standing in one pose is not taken for a loop. The loops this package writes
     come back exactly; a two-cycle cut from a take, heel strike to heel strike, within 1-5 cm (the
     two strikes are of different cycles); whole takes of the real data set miss by 43 cm or more.
@@ -95,7 +95,7 @@ def is_loop(positions: np.ndarray, root: int, tolerance: float = 6.0) -> bool:
     gap = np.linalg.norm(rel[-1] - rel[0], axis=-1).mean()
     steps = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(axis=1)
     typical = np.median(steps)
-    return bool(typical > 0 and gap < min(tolerance, 2.5 * typical) and min(steps[0], steps[-1]) > 0.25 * typical)
+    return bool(typical > 0 and gap < min(tolerance, 2.5 * typical) and (steps[0] + steps[-1]) / 2 > 0.25 * typical)
 
 
 @dataclass(frozen=True)

@@ -183,7 +183,8 @@ class GaitSpace:
     def align(self, walk: PreparedWalk) -> PreparedWalk:
         """Register a prepared walk onto the reference timeline."""
         self._check_fitted("reference_pose_")
-        warp = register(self.reference_positions_, walk.cut.positions(), self.window, self.slope_limit)
+        # every cut is closed into a loop (close_loop), the reference's too
+        warp = register(self.reference_positions_, walk.cut.positions(), self.window, self.slope_limit, loop=True)
         aligned = walk.cut.sample(warp, fps=self.reference_pose_.fps)
         return replace(walk, warp=warp, aligned=aligned)
 

@@ -137,3 +137,12 @@ def test_a_sidestep_or_backward_take_gets_a_clear_error(real_space, real_motions
     rot[:, root] = (Rotation.from_rotvec([0, np.radians(turn), 0]) * Rotation.from_quat(rot[:, root])).as_quat()
     with pytest.raises(GaitCycleError, match=f"{real_motions[3].name}: travels {word}"):
         real_space.prepare(take.replace(rotations=rot))
+
+
+def test_the_built_in_walkers_plant_their_feet_like_real_takes(real_space, demo_space):
+    """Mean foot skating per contact of the recorded two-cycle loops: built-in walkers below real people."""
+    real = np.array([_skate(real_space, w.cut) for w in real_space.walks_])
+    demo = np.array([_skate(demo_space, w.cut) for w in demo_space.walks_])
+    print(f"foot skating per contact: built-in walkers mean {demo.mean():.2f} (median {np.median(demo):.2f}) cm, "
+          f"real takes mean {real.mean():.2f} (median {np.median(real):.2f}) cm")
+    assert demo.mean() < real.mean()
