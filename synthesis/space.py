@@ -147,7 +147,8 @@ class GaitSpace:
 
         A take (not a loop) gives its two steady cycles nearest its middle; it must travel the way
         the body faces when it travels at all (a sidestep or a backward walk raises GaitCycleError).
-        A loop gives two cycles from its first left heel strike.
+        A loop gives two cycles from the left heel strike nearest its first frame (played on past
+        its end; a one-cycle loop twice).
         """
         self._check_fitted("skeleton_")
         pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
