@@ -99,12 +99,6 @@ def close_loop(pose: Pose, root: int) -> Pose:
     return pose.replace(rotations=rot, translations=trans)
 
 
-def body_track(pose: Pose, root: int) -> np.ndarray:
-    """(F, 3) global position of the body root."""
-    a_rot, a_pos = _parent_frame(pose, root)
-    return a_pos + a_rot.apply(pose.translations[:, root])
-
-
 def body_heading(positions: np.ndarray, sides: Sequence[tuple[int, int]]) -> np.ndarray:
     """Unit floor-plane (x, z) direction the body faces, averaged over the clip.
 
@@ -122,15 +116,29 @@ def body_heading(positions: np.ndarray, sides: Sequence[tuple[int, int]]) -> np.
     return forward / size
 
 
-def heading_yaw(direction: np.ndarray) -> float:
-    """Radians about +Y that turn a floor-plane (x, z) direction onto +Z."""
-    return float(-np.arctan2(direction[0], direction[1]))
+def _subtree(parents: np.ndarray, root: int) -> np.ndarray:
+    """(J,) True for the root and every joint below it (parents before children, BVH order)."""
+    inside = np.zeros(len(parents), dtype=bool)
+    inside[root] = True
+    for j in range(root + 1, len(parents)):
+        inside[j] = parents[j] >= 0 and inside[parents[j]]
+    return inside
 
 
-def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Pose:
-    """Rotate the walk about the vertical so the body faces +Z (see :func:`body_heading`)."""
-    yaw = heading_yaw(body_heading(pose.positions(), sides))
-    return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3)))
+def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> tuple[Pose, np.ndarray]:
+    """Rotate the walk about the vertical so the body faces +Z (see :func:`body_heading`).
+
+    Returns the turned walk and its (F, J, 3) global joint positions, turned from the input's
+    rather than computed again by forward kinematics.
+    """
+    positions = pose.positions()
+    forward = body_heading(positions, sides)
+    yaw = float(-np.arctan2(forward[0], forward[1]))
+    turned = positions.copy()
+    moved = _subtree(pose.skeleton.parents, root)
+    turned[:, moved] = Rotation.from_rotvec([0.0, yaw, 0.0]).apply(positions[:, moved].reshape(-1, 3)).reshape(
+        len(positions), -1, 3)
+    return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3))), turned
 
 
 def walk_in_place(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Pose:
@@ -142,8 +150,8 @@ def walk_in_place(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Po
     loops. Vertical bob stays; the mean floor position becomes the origin. The heading comes from
     the body over the cut (:func:`body_heading`).
     """
-    faced = face_forward(pose, root, sides)
-    track = body_track(faced, root)
+    faced, positions = face_forward(pose, root, sides)
+    track = positions[:, root]
     t = np.arange(faced.n_frames) / (faced.n_frames - 1)
     shift = np.zeros((faced.n_frames, 3))
     shift[:, [0, 2]] = -(track[0, [0, 2]] + t[:, None] * (track[-1, [0, 2]] - track[0, [0, 2]]))

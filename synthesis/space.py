@@ -152,8 +152,8 @@ class GaitSpace:
         """
         self._check_fitted("skeleton_")
         pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
-        pose = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_, self.sides_)
-        positions = pose.positions()
+        pose, positions = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_,
+                                       self.sides_)
         loop = is_loop(positions, self.root_) if self.loop == "auto" else bool(self.loop)
         if loop:
             events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)

@@ -26,7 +26,7 @@ def test_find_feet_refuses_ambiguous_names():
 
 def test_heel_strikes_of_a_demo_walk_fall_at_phase_zero():
     walk = demo_walkers(1, seed=3)[0]
-    pose = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
+    pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
     ev = heel_strikes(pose.positions(), 0, find_feet(walk.skeleton), walk.fps)
     from synthesis.demo import _Walker
     cycle = _Walker(np.random.default_rng(3)).cycle * walk.fps  # frames per cycle
@@ -43,7 +43,7 @@ def test_heel_strikes_of_a_demo_walk_fall_at_phase_zero():
 
 def test_steady_cycles_avoid_start_and_stop():
     walk = demo_walkers(1, seed=1, cycles=7)[0]
-    pose = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
+    pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
     cut = steady_cycles(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, walk.name)
     from synthesis.demo import _Walker
     cycle = _Walker(np.random.default_rng(1)).cycle * walk.fps
@@ -53,6 +53,6 @@ def test_steady_cycles_avoid_start_and_stop():
 
 def test_a_take_without_two_steady_cycles_is_named():
     walk = demo_walkers(1, seed=2, cycles=2.5)[0]
-    pose = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
+    pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
     with pytest.raises(GaitCycleError, match="demo_00"):
         steady_cycles(pose.positions(), body_root(pose), find_feet(walk.skeleton), walk.fps, walk.name)

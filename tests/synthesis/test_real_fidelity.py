@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, Pose
 from synthesis.contacts import belt_speed, foot_skate, heel
-from synthesis.inplace import body_heading, close_loop, move_body, tile_loop
+from synthesis.inplace import body_heading, close_loop, face_forward, move_body, tile_loop
 
 
 def cosine(a, b):
@@ -146,3 +146,14 @@ def test_the_built_in_walkers_plant_their_feet_like_real_takes(real_space, demo_
     print(f"foot skating per contact: built-in walkers mean {demo.mean():.2f} (median {np.median(demo):.2f}) cm, "
           f"real takes mean {real.mean():.2f} (median {np.median(real):.2f}) cm")
     assert demo.mean() < real.mean()
+
+
+def test_face_forward_turns_the_positions_it_returns(real_space, real_motions):
+    """The positions face_forward hands back (turned, not recomputed) are those of the turned walk,
+    the still dummy root above the Hips included."""
+    from synthesis.retarget import retarget
+    take = retarget(Pose.from_motion(real_motions[10]), real_space.skeleton_, real_space.root_, real_space.feet_[0])
+    turned = move_body(take, real_space.root_, 2.0, np.zeros((take.n_frames, 3)))
+    faced, positions = face_forward(turned, real_space.root_, real_space.sides_)
+    np.testing.assert_allclose(positions, faced.positions(), atol=1e-6)
+    assert abs(np.degrees(np.arctan2(*body_heading(positions, real_space.sides_)))) < 1e-6
