@@ -1,37 +1,81 @@
-"""The whole synthesis pipeline: BVH files -> fitted gait space.
+"""The whole synthesis pipeline: BVH files -> fitted gait space, ours against another version.
 
-Run: python benchmarks/bench_pipeline.py   (real takes from ../shared/data, and the demo population)
-Prints wall times for reading, fitting (retarget, in place, gait cycles, registration, PCA, stride
-fit) and one exaggerated walk per level.
+Run: python benchmarks/bench_pipeline.py [--rounds 5] [--reference DIR]
+  (real takes from ../shared/data; DIR: a checkout of another version of this project, e.g. made
+  with `git worktree add /tmp/ref <rev>`, timed the same way).
+Each round times, in a fresh Python process so that nothing is cached between rounds: reading the
+175 BVH files, fitting the space (retarget, face, gait cycles, registration, PCA, stride fit), and
+9 exaggerated walks (m = -4..4). With --reference the two versions alternate round by round. Prints
+every round, then the median and range of each step and the ratio of medians.
 """
 from __future__ import annotations
 
-import time
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+
+ROUND = r"""
+import json, time, warnings
+warnings.simplefilter("ignore")
 import numpy as np
-
-from common import real_files
-from synthesis import GaitSpace, demo_walkers, read_bvh
+from pathlib import Path
+from synthesis import GaitSpace, read_bvh
 from synthesis.dtw import dtw_path
-
-dtw_path(np.ones((3, 3)), 2)  # load the compiled kernel from numba's cache before timing
-
+dtw_path(np.ones((3, 3)), 2)  # the compiled kernel from numba's cache, before timing
+files = sorted(Path(%r).glob("*.bvh"))
 t0 = time.perf_counter()
-motions = [read_bvh(p) for p in real_files()]
+motions = [read_bvh(p) for p in files]
 t1 = time.perf_counter()
 space = GaitSpace().fit(motions)
 t2 = time.perf_counter()
 walks = [space.exaggerate(motions[0], m) for m in range(-4, 5)]
 t3 = time.perf_counter()
-print(f"real takes: {len(motions)} files, read {t1 - t0:.2f} s, fit {t2 - t1:.2f} s, "
-      f"total {t2 - t0:.2f} s; 9 exaggerated walks {1e3 * (t3 - t2):.0f} ms")
-print(f"  reference {space.names_[space.reference_]}, {len(space.components_)} components, "
-      f"PC1-3 {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
-      f"stride fit T = {space.stride_fit_.slope:.5f} l + {space.stride_fit_.intercept:.3f} s (r2 {space.stride_fit_.r2:.3f})")
+print(json.dumps({"read_s": t1 - t0, "fit_s": t2 - t1, "exaggerate_9_s": t3 - t2, "walks": len(space.walks_)}))
+"""
 
-t0 = time.perf_counter()
-demo = demo_walkers()
-t1 = time.perf_counter()
-dspace = GaitSpace().fit(demo)
-t2 = time.perf_counter()
-print(f"demo population: {len(demo)} walkers generated in {t1 - t0:.2f} s, fit {t2 - t1:.2f} s")
+
+def one_round(checkout: Path, data: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(checkout))
+    out = subprocess.run([sys.executable, "-c", ROUND % str(data)], env=env, cwd=checkout, capture_output=True,
+                         text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def summary(rounds: list[dict], key: str) -> tuple[float, float, float]:
+    values = [r[key] for r in rounds]
+    return statistics.median(values), min(values), max(values)
+
+
+def main() -> None:
+    from common import REAL_DATA, real_files
+    real_files()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--reference", type=Path, help="a checkout of another version to time alongside")
+    args = ap.parse_args()
+    versions = {"ours": ROOT} | ({"reference": args.reference.resolve()} if args.reference else {})
+    results = {name: [] for name in versions}
+    for k in range(args.rounds):
+        for name, checkout in versions.items():
+            r = one_round(checkout, REAL_DATA)
+            results[name].append(r)
+            print(f"round {k + 1} {name:9s}: read {r['read_s']:.2f} s, fit {r['fit_s']:.2f} s, "
+                  f"9 walks {1e3 * r['exaggerate_9_s']:.0f} ms ({r['walks']} walks fitted)")
+    for key in ("read_s", "fit_s", "exaggerate_9_s"):
+        line = []
+        for name in versions:
+            med, lo, hi = summary(results[name], key)
+            line.append(f"{name} median {med:.3f} s ({lo:.3f}-{hi:.3f})")
+        if args.reference:
+            line.append(f"ratio of medians ours / reference {summary(results['ours'], key)[0] / summary(results['reference'], key)[0]:.2f}")
+        print(f"{key}: " + "; ".join(line))
+
+
+if __name__ == "__main__":
+    main()
