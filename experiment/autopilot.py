@@ -1,11 +1,13 @@
-"""A scripted participant, so tests and demos run the real experiment loop end to end.
+"""The scripted participant: a model observer at the controls, so tests and demos run the real
+experiment loop end to end with answers that come from the figures on the screen.
 
-It is not a model observer (see `simulate` for those): it knows where the target is and answers
-with made-up reaction times, RT = 0.7 s + 0.05 s (m - 0.82)^2 + a log-normal part (median 0.3 s),
-all divided by --speed, and a first click on a wrong figure with probability 0.15. Under X11 it
+Each search display is answered by an `observers.ModelParticipant` (the same model `simulate`
+uses): it scores the six figures it is shown against its memory of the target's recorded walk and
+clicks them in order of score until the target (or once, in single-choice mode), at the times its
+evidence model gives, divided by --speed. Nothing about the answer is written here. Under X11 it
 moves the pointer and clicks through the XTest extension, so its clicks travel the same path as a
-mouse's (X server, glfw, the raw-event clock); offscreen it hands clicks and keys to the session
-directly.
+mouse's (X server, glfw, the raw-event clock); offscreen it hands clicks to the session directly,
+stamped with the moment the model clicked ('scheduled' clock), so its RTs are not rounded to frames.
 """
 from __future__ import annotations
 
@@ -15,9 +17,12 @@ from .inputs import now
 
 
 class Autopilot:
-    def __init__(self, display, inputs, seed: int, speed: float):
+    """participant: an observers.ModelParticipant; seed: its random stream (recorded in the sidecar)."""
+
+    def __init__(self, display, inputs, participant, seed: int, speed: float):
         self.display = display
         self.inputs = inputs
+        self.participant = participant
         self.rng = np.random.default_rng(seed)
         self.speed = speed
         self.queue: list[tuple[float, str, tuple]] = []
@@ -37,27 +42,25 @@ class Autopilot:
         self.queue.append((now() + delay / self.speed, "key", (key,)))
 
     def search(self, spec, layout, onset: float) -> None:
-        """Plan the clicks of one search display that began at `onset`."""
-        rt = (0.7 + 0.05 * (spec.m - 0.82) ** 2 + float(self.rng.lognormal(np.log(0.3), 0.35))) / self.speed
-        others = [p for p in range(len(layout.centres)) if p != spec.target_position]
-        if self.rng.random() < 0.15:
-            wrong = int(self.rng.choice(others))
-            self.queue.append((onset + 0.6 * rt, "click", tuple(layout.centres[wrong])))
-        self.queue.append((onset + rt, "click", tuple(layout.centres[spec.target_position])))
+        """Plan the clicks of one search display that began at `onset`: the model's answer."""
+        res = self.participant.answer([spec], self.rng)
+        for c in range(int(res["n_clicks"][0])):
+            at = onset + float(res["click_times"][0, c]) / self.speed
+            self.queue.append((at, "click", tuple(layout.centres[int(res["order"][0, c])])))
 
     def tick(self) -> None:
         t = now()
         due = [a for a in self.queue if a[0] <= t]
         self.queue = [a for a in self.queue if a[0] > t]
-        for _, kind, args in sorted(due):
+        for at, kind, args in sorted(due):
             if kind == "key":
                 self._key(args[0])
             else:
-                self._click(*args)
+                self._click(at, *args)
 
-    def _click(self, x: float, y: float) -> None:
+    def _click(self, at: float, x: float, y: float) -> None:
         if self.xtest is None:
-            self.inputs.inject_click(x, y, now())
+            self.inputs.inject_click(x, y, at)
             return
         ox, oy = self.display.window_origin()
         root = self.xtest.screen().root

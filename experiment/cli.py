@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import synthesis
+from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
 from stimuli import (BuildError, ProtocolError, StimulusSetError, build_set, default_set_path, load,
                      load_protocol, walks_from_dataset)
 from stimuli.protocol import protocol_hash
@@ -64,7 +65,11 @@ def parse(argv):
     ap.add_argument("--screen", type=int, default=0, help="monitor index for the window")
     ap.add_argument("--resume", action="store_true", help="continue an aborted or killed session")
     ap.add_argument("--force", action="store_true", help="start over, keeping the old files as *.bak-<time>")
-    ap.add_argument("--autopilot", action="store_true", help="a scripted participant answers (tests, demos)")
+    ap.add_argument("--autopilot", action="store_true",
+                    help="a model observer answers from the figures on the screen (tests, demos)")
+    ap.add_argument("--observer", choices=OBSERVERS, default="template",
+                    help="with --autopilot: which model observer (default template; see observers/models.py)")
+    ap.add_argument("--observer-params", help="with --autopilot: TOML file of observer parameters")
     ap.add_argument("--speed", type=float, default=1.0, help="divide every presentation and waiting time by N")
     ap.add_argument("--screenshots", help="save each search display as PNG in this folder (for checks: saving "
                     "takes time before the onset frame, which is then counted as dropped)")
@@ -89,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume and not tsv.exists():
             raise RecordError(f"--resume: there is no session at {tsv}")
         stim = stimulus_set_for(protocol, args.stimuli)
+        observer = load_params(args.observer_params, args.observer) if args.autopilot else None
     except (RecordError, ProtocolError, StimulusSetError, BuildError, synthesis.BVHError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -131,16 +137,17 @@ def main(argv: list[str] | None = None) -> int:
             "Seed": seed, "SeedFrom": "SHA-256 of '<study>/sub-<subject>/ses-<session>', first 63 bits",
             "Design": {"Trials": [t.as_dict() for t in trials]},
             "Speed": args.speed, "Autopilot": args.autopilot, "simulated": bool(args.autopilot),
+            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
             "Runs": [], "Status": "running", "StartTime": _stamp(), "EndTime": None,
             "Columns": {k: {"Description": v} for k, v in COLUMNS.items()},
         }
         meta["Columns"]["rt"]["Units"] = "s"
         meta["Columns"]["onset_time"]["Units"] = "s"
     remaining = [t for t in trials if t.trial not in done]
-    return _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed)
+    return _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed, observer)
 
 
-def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed) -> int:
+def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed, observer) -> int:
     from .autopilot import Autopilot
     from .display import DisplayError, open_display
     from .figures import FigureBank
@@ -175,7 +182,12 @@ def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, ses
     keys |= {(w, 0.0) for t in remaining for w in t.distractors}
     figures = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px, d.bone_width_deg * layout.ppd * layout.scale,
                          d.joint_size_deg * layout.ppd * layout.scale, d.figure_colour)
-    autopilot = Autopilot(display, inputs, seed, args.speed) if args.autopilot else None
+    autopilot = None
+    if args.autopilot:
+        # a resumed session's observer continues from its own stream: seed + the trials already done
+        participant = ModelParticipant.create(stim, protocol, observer)
+        autopilot = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
+                              args.speed)
     log = TrialLog(tsv)
     sess = Session(protocol, display, inputs, layout, figures, subject, session, args.speed, autopilot,
                    Path(args.screenshots) if args.screenshots else None, log.append, bool(args.autopilot))
@@ -208,6 +220,8 @@ def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, ses
                     EndTime=_stamp(), TrialsFinished=finished)
         write_json_atomic(sidecar, meta)
     print(f"{status}: {tsv} ({len(finished_trials(tsv))} of {len(meta['Design']['Trials'])} trials)")
+    if observer is not None:
+        print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
     return 0 if status == "completed" else 1
 
 

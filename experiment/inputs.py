@@ -29,7 +29,7 @@ class Click:
     x: float
     y: float
     t: float  # seconds, session clock
-    clock: str  # 'x-server' or 'poll'
+    clock: str  # 'x-server', 'poll' or 'scheduled' (the offscreen autopilot's own click times)
 
 
 class RawButtonClock:
@@ -154,8 +154,8 @@ class Inputs:
                 self.keys.append((label, now()))
 
     def inject_click(self, x: float, y: float, t: float) -> None:
-        """A click delivered directly (offscreen autopilot)."""
-        self._ready.append(Click(x, y, t, "poll"))
+        """A click delivered directly (offscreen autopilot), at the time `t` it was made ('scheduled' clock)."""
+        self._ready.append(Click(x, y, t, "scheduled"))
 
     def inject_key(self, key: str) -> None:
         self.keys.append((key, now()))

@@ -32,7 +32,8 @@ COLUMNS = {
     "dropped_frames": "frames of this trial's displays that took over 1.5 refresh periods",
     "max_frame_interval_ms": "longest frame interval of the trial, milliseconds",
     "timed_out": "1 if the search ended at trial.search_timeout_s without a click on the target",
-    "click_clock": "how click times were taken: x-server (event timestamps) or poll (when glfw delivered the event)",
+    "click_clock": "how click times were taken: x-server (event timestamps), poll (when glfw delivered the event), "
+                   "scheduled (the offscreen autopilot's click times) or simulated (simulate, no display)",
     "simulated": "1 when a model observer or the autopilot answered, 0 for a person",
 }
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from experiment.records import RecordError
 from stimuli import ProtocolError, StimulusSetError, load, load_protocol
 
-from .observers import OBSERVERS, load_params
+from observers import OBSERVERS, load_params
 from .sessions import Simulator, write_sessions
 
 
@@ -21,7 +21,7 @@ def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--stimuli", required=True, help="stimulus set folder")
     ap.add_argument("--protocol", default="protocols/paper.toml")
     ap.add_argument("--observer", choices=OBSERVERS, help="model observer (default template, or the --params file's)")
-    ap.add_argument("--params", help="TOML file of observer parameters (see simulation/observers.py)")
+    ap.add_argument("--params", help="TOML file of observer parameters (see observers/models.py)")
     ap.add_argument("--seed", type=int, default=0)
 
 

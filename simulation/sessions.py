@@ -13,28 +13,21 @@ from experiment.records import COLUMNS, TASK, RecordError, TrialLog, session_pat
 from stimuli import Protocol, StimulusSet
 from stimuli.protocol import protocol_hash
 
-from .features import Features, stimulus_features
-from .observers import Observer, ObserverParams, respond
+from observers import ModelParticipant, ObserverParams
 
 
 @dataclass
 class Simulator:
-    """A stimulus set, a protocol and an observer, ready to answer trials."""
+    """A protocol and a model participant, ready to answer a subject's trials."""
 
     stim: StimulusSet
     protocol: Protocol
     params: ObserverParams
-    features: Features
-    observer: Observer
+    participant: ModelParticipant
 
     @classmethod
     def create(cls, stim: StimulusSet, protocol: Protocol, params: ObserverParams) -> "Simulator":
-        missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
-        if missing:
-            raise ValueError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-        feats = stimulus_features(stim, protocol.display.view_azimuth_deg)
-        zero = [feats.index[(w, 0.0)] for w in stim.walkers]
-        return cls(stim, protocol, params, feats, Observer(feats, params, zero))
+        return cls(stim, protocol, params, ModelParticipant.create(stim, protocol, params))
 
     def trials(self, subject: str, session: str = "1"):
         p = self.protocol
@@ -44,12 +37,7 @@ class Simulator:
 
     def answer(self, specs, rng: np.random.Generator) -> dict:
         """Responses to a list of TrialSpec, vectorised over trials."""
-        idx = self.features.index
-        target = np.array([idx[(s.target, None)] for s in specs])
-        figures = np.array([[idx[(w, s.m if w == s.target else 0.0)] for w in s.positions] for s in specs])
-        cols = np.array([s.target_position for s in specs])
-        scores = self.observer.score(target, figures, rng)
-        return respond(scores, cols, self.params, self.observer.unit, self.protocol.trial.response == "until_correct", rng)
+        return self.participant.answer(specs, rng)
 
 
 def _stamp() -> str:

@@ -16,7 +16,7 @@ from stimuli import build_set, load_protocol
 
 from ..conftest import ROOT
 
-SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -2, 0, 2, 4]", "levels = [0, 4]") \
+SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
     .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
 
 
@@ -48,7 +48,7 @@ def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
     assert res.returncode == 0, res.stderr
     tsv = tmp_path / "sub-07" / "ses-1" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
     rows = read_tsv(tsv)
-    assert len(rows) == 2 + 3 * 5
+    assert len(rows) == 2 + 3 * 9
     assert list(rows[0]) == list(COLUMNS)
     for r in rows:
         positions = json.loads(r["positions"])

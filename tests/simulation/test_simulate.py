@@ -8,7 +8,7 @@ from analysis import analyze
 from analysis.load import read_session
 from experiment.records import COLUMNS
 from simulation.cli import main
-from simulation.observers import ObserverParams, load_params
+from observers import ObserverParams, load_params
 from simulation.sessions import Simulator, write_sessions
 from stimuli import load_protocol
 

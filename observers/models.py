@@ -33,6 +33,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from .features import Features
 
 OBSERVERS = ("template", "norm")
+# what each observer predicts, in words, for reports and the command line (measured: BENCHMARKS.md)
+PREDICTS = {
+    "template": "it compares each figure with a noisy memory of the target's recorded walk, so it finds the "
+                "figure that is closest to that walk fastest: its reaction times are lowest near m = 0",
+    "norm": "it codes each figure by its deviation from the average walk and compares directions and sizes, so "
+            "larger deviations in the remembered direction stand out: its reaction times keep falling towards "
+            "large m",
+}
 
 
 class ObserverParams(BaseModel):

@@ -1,0 +1,41 @@
+"""--autopilot is a model observer at the controls: the recorded answers are the observer's."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from experiment.design import TrialSpec
+from observers import ModelParticipant, ObserverParams
+from stimuli import load_protocol
+
+from ..conftest import ROOT
+
+
+@pytest.mark.parametrize("observer", ["template", "norm"])
+def test_the_recorded_clicks_are_the_model_observers(demo_set, tmp_path, observer):
+    speed = 20.0
+    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "11", "--protocol",
+                          str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results",
+                          str(tmp_path), "--offscreen", "--autopilot", "--observer", observer, "--speed", str(speed)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"answered by the {observer} model observer" in res.stdout
+    tsv = tmp_path / "sub-11" / "ses-1" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert meta["Observer"]["observer"] == observer
+    # replay the observer with the recorded parameters and seed, one search display at a time
+    participant = ModelParticipant.create(demo_set, load_protocol(ROOT / "protocols" / "demo.toml"),
+                                          ObserverParams(**meta["Observer"]))
+    rng = np.random.default_rng(meta["ObserverSeed"])
+    rows = pd.read_csv(tsv, sep="\t")
+    specs = [TrialSpec.from_dict(t) for t in meta["Design"]["Trials"]]
+    assert len(rows) == len(specs)
+    for spec, (_, row) in zip(specs, rows.iterrows()):
+        want = participant.answer([spec], rng)
+        clicks = json.loads(row["clicks"])
+        assert [c[1] for c in clicks] == [int(x) for x in want["order"][0, :want["n_clicks"][0]]]
+        assert row["rt"] * speed == pytest.approx(float(want["rt"][0]), abs=1e-4)
+        assert bool(row["correct"]) == bool(want["correct"][0]) and row["click_clock"] == "scheduled"
