@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .report import FORMATS, AnalysisError, analyze, fmt, write_report
+from .report import FORMATS, AnalysisError, analyze, data_label, fmt, write_report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,6 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--format", default=",".join(FORMATS), help=f"outputs, comma-separated from {','.join(FORMATS)}")
     ap.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--include-simulated", action="store_true",
+                    help="fit simulated sessions together with human ones (default: human only when both are present)")
     args = ap.parse_args(argv)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     bad = [f for f in formats if f not in FORMATS]
@@ -29,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
-                    args.bootstrap, args.seed)
+                    args.bootstrap, args.seed, args.include_simulated)
     except (AnalysisError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -38,9 +40,19 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
     written = write_report(r, out, formats)
     q, b = r["quartic"], r["bootstrap"]
-    print(f"{r['sessions']} sessions, {len(r['subjects'])} subjects: lowest RT at m = {fmt(q['best_m'])} "
-          f"(95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])}){' at the end of the range' if q['best_on_boundary'] else ''}; "
-          f"paper: {r['paper_best_m']}")
+    label = data_label(r)
+    if label:
+        print(label)
+    for note in r["input"]["notes"]:
+        if "simulated sessions" in note:
+            print(note)
+    head = f"{r['sessions']} sessions, {len(r['subjects'])} subjects: "
+    if q["saturated"]:
+        print(head + f"no answer: the degree-{q['degree']} polynomial interpolates the {q['n_levels']} level means "
+                     "(no residual degrees of freedom, no test)")
+    else:
+        print(head + f"lowest RT at m = {fmt(q['best_m'])} (95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])})"
+                     f"{' at the end of the range' if q['best_on_boundary'] else ''}; paper: {r['paper_best_m']}")
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

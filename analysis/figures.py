@@ -10,24 +10,32 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _title(r: dict, text: str) -> str:
+    kind = {"simulated": "SIMULATED: ", "human and simulated": "HUMAN + SIMULATED: "}.get(r["data"], "")
+    return kind + text
+
+
 def plot_rt(r: dict, path: Path) -> Path:
     q, b = r["quartic"], r["bootstrap"]
     lv = r["per_level"]
     m = np.array([p["m"] for p in lv])
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    ax.fill_between(b["band_m"], b["band_low"], b["band_high"], color="C0", alpha=0.15, label="95 % bootstrap band")
+    if b is not None:
+        ax.fill_between(b["band_m"], b["band_low"], b["band_high"], color="C0", alpha=0.15, label="95 % bootstrap band")
     xs = np.linspace(*q["tested_range"], 400)
-    ax.plot(xs, np.polyval(q["coef"][::-1], xs), c="C0", label=f"degree-{q['degree']} fit")
+    ax.plot(xs, np.polyval(q["coef"][::-1], xs), c="C0",
+            label=f"degree-{q['degree']} fit" + (" (interpolates the means: no test)" if q["saturated"] else ""))
     ax.errorbar(m, [p["mean_rt"] for p in lv], yerr=[p["se"] or 0 for p in lv], fmt="o", c="k", capsize=3,
                 label="mean RT ± SE")
-    ax.axvline(q["best_m"], c="C3", ls="--", lw=1)
-    ax.plot([q["best_m"]], [q["best_rt"]], "v", c="C3", ms=9, label=f"lowest: m = {q['best_m']:.3f}")
-    y0 = ax.get_ylim()[0]
-    ax.plot([b["ci_low"], b["ci_high"]], [y0, y0], c="C3", lw=5, alpha=0.6, solid_capstyle="butt",
-            label=f"95 % CI [{b['ci_low']:.2f}, {b['ci_high']:.2f}]")
+    if not q["saturated"]:
+        ax.axvline(q["best_m"], c="C3", ls="--", lw=1)
+        ax.plot([q["best_m"]], [q["best_rt"]], "v", c="C3", ms=9, label=f"lowest: m = {q['best_m']:.3f}")
+        y0 = ax.get_ylim()[0]
+        ax.plot([b["ci_low"], b["ci_high"]], [y0, y0], c="C3", lw=5, alpha=0.6, solid_capstyle="butt",
+                label=f"95 % CI [{b['ci_low']:.2f}, {b['ci_high']:.2f}]")
     ax.set_xlabel("exaggeration level m")
     ax.set_ylabel("reaction time (s)")
-    ax.set_title("Fig. 7: mean reaction time per exaggeration level")
+    ax.set_title(_title(r, "Fig. 7: mean reaction time per exaggeration level"), fontsize=10)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
@@ -43,7 +51,7 @@ def plot_accuracy(r: dict, path: Path) -> Path:
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("exaggeration level m")
     ax.set_ylabel("first click on the target (proportion)")
-    ax.set_title("Accuracy per exaggeration level")
+    ax.set_title(_title(r, "Accuracy per exaggeration level"), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 
 from .load import load_results
-from .stats import bootstrap_best_m, clean, fit_polynomial, leave_one_level_out, mixed_model
+from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
+from .stats import per_level as per_level_table
 
 PAPER_BEST_M = 0.821898
 FORMATS = ("md", "json", "csv", "png", "pdf")
@@ -47,23 +48,25 @@ def _planned_levels(files: list[str]) -> list[float]:
     return sorted(levels)
 
 
-def _per_level(cells: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
-    """Grand mean and SE per level: over subject means (SE = SD / sqrt(n)), over trials for one subject."""
-    rows = []
-    for m in cells.columns:
-        vals = cells[m].dropna().to_numpy()
-        t = trials.loc[np.isclose(trials["m"], m), "rt"].to_numpy()
-        if len(vals) >= 2:
-            se = vals.std(ddof=1) / np.sqrt(len(vals))
-        else:
-            se = t.std(ddof=1) / np.sqrt(len(t)) if len(t) >= 2 else float("nan")
-        rows.append({"m": float(m), "mean_rt": float(vals.mean()), "se": float(se), "n_subjects": int(len(vals)),
-                     "n_trials": int(len(t))})
-    return pd.DataFrame(rows)
+def _split_simulated(trials: pd.DataFrame, include_simulated: bool) -> tuple[pd.DataFrame, str, list[str]]:
+    """Which sessions the fit uses: human ones only when both kinds are present, unless asked.
+    Returns the trials, what they are ('human', 'simulated' or 'human and simulated') and notes."""
+    sim = trials["simulated"].astype(bool)
+    if not sim.any():
+        return trials, "human", []
+    if sim.all():
+        return trials, "simulated", []
+    n_sim = trials.loc[sim].groupby(["subject", "session"]).ngroups
+    if include_simulated:
+        return trials, "human and simulated", [f"{n_sim} simulated sessions are fitted together with the human ones "
+                                               "(--include-simulated)"]
+    return trials[~sim], "human", [f"{n_sim} simulated sessions left out of the fit: human sessions only "
+                                   "(--include-simulated fits both)"]
 
 
 def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, rt_min: float = 0.15,
-            rule: str = "mad", k: float = 3.0, n_boot: int = 2000, seed: int = 0) -> dict:
+            rule: str = "mad", k: float = 3.0, n_boot: int = 2000, seed: int = 0,
+            include_simulated: bool = False) -> dict:
     """Everything the report says, as plain data (see the module notes and report.md)."""
     loaded = load_results(folder)
     if loaded.trials.empty:
@@ -72,15 +75,16 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     trials, dropped = _exclude(loaded.trials, list(exclude))
     if trials.empty:
         raise AnalysisError("every session was excluded")
-    main, cleaning = clean(trials, rule, k, rt_min, rt_max)
-    usable = main[main["rt"].notna() & ~main["outlier"]]
-    correct = usable[usable["correct"]]
-    if correct.empty:
-        raise AnalysisError("no correct trials with a reaction time remain after cleaning")
-    cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
+    rng = np.random.default_rng(seed)
+    try:
+        est = estimate(trials, rule, k, rt_min, rt_max, n_boot, rng)
+    except ValueError as err:
+        raise AnalysisError(str(err)) from None
+    main, usable, correct, cells, per_level, quartic = est.main, est.usable, est.correct, est.cells, est.levels, est.fit
     cells_all = usable.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
-    per_level = _per_level(cells, correct)
-    per_all = _per_level(cells_all, usable).set_index("m")
+    per_all = per_level_table(cells_all, usable).set_index("m")
     acc_cells = main.pivot_table(index="subject", columns="m", values="correct", aggfunc="mean")
     acc = acc_cells.mean(axis=0)
     acc_se = acc_cells.std(axis=0, ddof=1) / np.sqrt(acc_cells.count(axis=0)) if len(acc_cells) > 1 else acc * np.nan
@@ -89,40 +93,59 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     per_level["accuracy"] = per_level["m"].map(acc)
     per_level["accuracy_se"] = per_level["m"].map(acc_se)
     m = per_level["m"].to_numpy()
-    quartic = fit_polynomial(m, per_level["mean_rt"].to_numpy(), 4)
     quartic_all = fit_polynomial(m, per_level["mean_rt_all"].to_numpy(), 4)
-    rng = np.random.default_rng(seed)
     lo, hi = quartic.tested_range
-    boot = bootstrap_best_m(cells, correct, quartic.degree, lo, hi, n_boot, rng)
     comparison = []
     for degree in (2, 3, 4):
         if degree < len(m):
             f = fit_polynomial(m, per_level["mean_rt"].to_numpy(), degree)
-            comparison.append({"degree": degree, "aic": f.aic, "bic": f.bic, "r2": f.r2,
+            comparison.append({"degree": degree, "aic": None if f.saturated else f.aic,
+                               "bic": None if f.saturated else f.bic, "r2": f.r2, "saturated": f.saturated,
                                "loo_rmse_s": leave_one_level_out(m, per_level["mean_rt"].to_numpy(), degree),
                                "best_m": f.best_m})
+    ranked = [c for c in comparison if not c["saturated"]]
+    best_aic = min(ranked, key=lambda c: c["aic"])["degree"] if ranked else None
     planned = _planned_levels(loaded.files) or sorted(m.tolist())
     missing = [x for x in planned if not np.any(np.isclose(m, x))]
     sessions = trials.groupby(["subject", "session"])["simulated"].any()
     result = {
-        "input": {"folder": str(folder), "files": loaded.files, "notes": loaded.notes,
+        "data": data_kind,
+        "input": {"folder": str(folder), "files": loaded.files, "notes": loaded.notes + split_notes,
                   "skipped": [{"file": f, "reason": r} for f, r in loaded.skipped], "excluded": dropped},
         "subjects": sorted(trials["subject"].unique().tolist()),
         "sessions": int(len(sessions)),
         "simulated_sessions": int(sessions.sum()),
-        "cleaning": {**asdict(cleaning), "main_trials": int(len(main)), "rt_trials": int(len(usable)),
+        "sessions_found": int(len(all_sessions)),
+        "simulated_sessions_found": int(all_sessions.sum()),
+        "observers": _observers(loaded.files) if data_kind != "human" else [],
+        "cleaning": {**asdict(est.cleaning), "main_trials": int(len(main)), "rt_trials": int(len(usable)),
                      "correct_rt_trials": int(len(correct))},
         "levels": {"tested": sorted(m.tolist()), "planned": planned, "missing": missing},
         "per_level": per_level.replace({np.nan: None}).to_dict(orient="records"),
         "quartic": asdict(quartic),
         "quartic_all_trials": asdict(quartic_all),
-        "bootstrap": boot,
-        "mixed_model": mixed_model(correct, quartic.degree, lo, hi),
+        "bootstrap": est.bootstrap,
+        "mixed_model": mixed_model(correct, quartic.degree, lo, hi) if not quartic.saturated else
+        {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
         "model_comparison": comparison,
+        "best_degree_by_aic": best_aic,
         "paper_best_m": PAPER_BEST_M,
         "summary_table": _summary(main, usable, correct),
     }
     return result
+
+
+def _observers(files: list[str]) -> list[str]:
+    """The model observers named in the sidecars of simulated sessions."""
+    names = set()
+    for f in files:
+        try:
+            meta = json.loads(Path(f).with_suffix(".json").read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(meta.get("Observer"), dict) and meta.get("simulated"):
+            names.add(str(meta["Observer"].get("observer")))
+    return sorted(names)
 
 
 def _summary(main: pd.DataFrame, usable: pd.DataFrame, correct: pd.DataFrame) -> list[dict]:
@@ -143,20 +166,40 @@ def fmt(x, digits: int = 4) -> str:
     return f"{x:.{digits}f}"
 
 
-def markdown(r: dict) -> str:
-    q, b, mm = r["quartic"], r["bootstrap"], r["mixed_model"]
-    where = "at the end of the tested range" if q["best_on_boundary"] else "inside the tested range"
+def data_label(r: dict) -> str:
+    """What the fitted sessions are, in words, for the report's first line and figure titles."""
+    if r["data"] == "human":
+        return ""
+    who = f"model observer{'s' if len(r['observers']) != 1 else ''} {', '.join(r['observers']) or '(unnamed)'}"
+    if r["data"] == "simulated":
+        return f"SIMULATED DATA: every session was answered by the {who}, not by people."
+    return f"HUMAN AND SIMULATED DATA: the fit includes sessions answered by the {who}."
+
+
+def answer_line(r: dict) -> str:
+    """The study's answer in one sentence, or why there is none."""
+    q, b = r["quartic"], r["bootstrap"]
     curve = "quartic" if q["degree"] == 4 else f"degree-{q['degree']} polynomial"
-    lines = [
+    if q["saturated"]:
+        return (f"No answer: the {curve} has as many coefficients as there are levels ({q['n_levels']}), so it "
+                f"interpolates the level means; no test is possible and its lowest point (m = {fmt(q['best_m'])}) is "
+                f"not an estimate. Test at least {q['degree'] + 2} levels (the paper: 9).")
+    where = "at the end of the tested range" if q["best_on_boundary"] else "inside the tested range"
+    return (f"The fitted {curve} is lowest at **m = {fmt(q['best_m'])}** ({where} [{fmt(q['tested_range'][0], 1)}, "
+            f"{fmt(q['tested_range'][1], 1)}]), predicted RT {fmt(q['best_rt'])} s. Bootstrap 95 % CI of the best m: "
+            f"[{fmt(b['ci_low'])}, {fmt(b['ci_high'])}] ({b['method']}, {b['n_boot']} resamples). "
+            f"The paper found m = {r['paper_best_m']}.")
+
+
+def markdown(r: dict) -> str:
+    q, mm = r["quartic"], r["mixed_model"]
+    label = data_label(r)
+    lines = ([f"**{label}**", ""] if label else []) + [
         "# Gait search: which exaggeration is recognised fastest", "",
-        f"Sessions: {r['sessions']} ({r['simulated_sessions']} simulated) from {len(r['subjects'])} subjects "
-        f"({', '.join(r['subjects'])}), folder `{r['input']['folder']}`.", "",
-        "## Answer", "",
-        f"The fitted {curve} is lowest at "
-        f"**m = {fmt(q['best_m'])}** ({where} [{fmt(q['tested_range'][0], 1)}, {fmt(q['tested_range'][1], 1)}]), "
-        f"predicted RT {fmt(q['best_rt'])} s. Bootstrap 95 % CI of the best m: "
-        f"[{fmt(b['ci_low'])}, {fmt(b['ci_high'])}] ({b['method']}, {b['n_boot']} resamples). "
-        f"The paper found m = {r['paper_best_m']}.", "",
+        f"Sessions fitted: {r['sessions']} ({r['simulated_sessions']} simulated) from {len(r['subjects'])} subjects "
+        f"({', '.join(r['subjects'])}), folder `{r['input']['folder']}`; found {r['sessions_found']} "
+        f"({r['simulated_sessions_found']} simulated).", "",
+        "## Answer", "", answer_line(r), "",
     ]
     if q["note"]:
         lines += [f"Note: {q['note']}.", ""]
@@ -187,8 +230,10 @@ def markdown(r: dict) -> str:
     lines += ["", "Is a quartic justified? Polynomials of degree 2-4 on the level means:", "",
               "| degree | AIC | BIC | R² | leave-one-level-out RMSE s | best m |", "|---|---|---|---|---|---|"]
     for c in r["model_comparison"]:
-        lines.append(f"| {c['degree']} | {fmt(c['aic'], 2)} | {fmt(c['bic'], 2)} | {fmt(c['r2'])} | {fmt(c['loo_rmse_s'])} | "
-                     f"{fmt(c['best_m'])} |")
+        aic, bic = ("saturated, not ranked",) * 2 if c["saturated"] else (fmt(c["aic"], 2), fmt(c["bic"], 2))
+        lines.append(f"| {c['degree']} | {aic} | {bic} | {fmt(c['r2'])} | {fmt(c['loo_rmse_s'])} | {fmt(c['best_m'])} |")
+    lines += ["", f"Lowest AIC among the fits that leave residual degrees of freedom: "
+                  f"{'degree ' + str(r['best_degree_by_aic']) if r['best_degree_by_aic'] else 'none'}."]
     cl = r["cleaning"]
     lines += ["", "## Data", "",
               f"Practice trials dropped: {cl['counts']['practice']}. Main trials: {cl['main_trials']}; without an RT "

@@ -35,6 +35,7 @@ class PolyFit:
     best_on_boundary: bool
     tested_range: tuple[float, float]
     note: str = ""
+    saturated: bool = False  # as many coefficients as levels: the curve interpolates the means, nothing is tested
 
     def predict(self, m):
         return np.polyval(self.coef[::-1], m)
@@ -64,7 +65,12 @@ def lowest_in_range(coef: np.ndarray, lo: float, hi: float) -> tuple[float, bool
 
 
 def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4) -> PolyFit:
-    """OLS fit of the level means; the degree drops to (levels - 1) when there are too few levels."""
+    """OLS fit of the level means; the degree drops to (levels - 1) when there are too few levels.
+
+    A fit with as many coefficients as levels (5 levels for the quartic) passes through every mean:
+    it is marked `saturated`, has no AIC/BIC (NaN; its likelihood is unbounded) and no SEs, and
+    its lowest point is no estimate of anything.
+    """
     m, rt = np.asarray(m, float), np.asarray(rt, float)
     note = ""
     if len(m) <= degree:
@@ -80,9 +86,14 @@ def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4) -> PolyFit:
         pv = np.asarray(res.pvalues) if res.df_resid > 0 else np.full(degree + 1, np.nan)
     lo, hi = float(m.min()), float(m.max())
     best, boundary, crit = lowest_in_range(res.params, lo, hi)
+    saturated = degree + 1 >= len(m)
+    if saturated:
+        note = (note + "; " if note else "") + (f"the degree-{degree} polynomial has as many coefficients as there are "
+                                                 f"levels ({len(m)}): it interpolates the means; no test possible")
     return PolyFit(degree, res.params.tolist(), se.tolist(), ci[:, 0].tolist(), ci[:, 1].tolist(), pv.tolist(),
-                   float(res.rsquared), float(res.aic), float(res.bic), len(m), crit, best,
-                   float(np.polynomial.Polynomial(res.params)(best)), boundary, (lo, hi), note)
+                   float(res.rsquared), float("nan") if saturated else float(res.aic),
+                   float("nan") if saturated else float(res.bic), len(m), crit, best,
+                   float(np.polynomial.Polynomial(res.params)(best)), boundary, (lo, hi), note, saturated)
 
 
 def leave_one_level_out(m: np.ndarray, rt: np.ndarray, degree: int) -> float:
@@ -223,3 +234,60 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
         main["outlier"] |= far.fillna(False)
     info.counts["outliers"] = int(main["outlier"].sum())
     return main, info
+
+
+def per_level(cells: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
+    """Grand mean and SE per level: over subject means (SE = SD / sqrt(n)), over trials for one subject."""
+    rows = []
+    for m in cells.columns:
+        vals = cells[m].dropna().to_numpy()
+        t = trials.loc[np.isclose(trials["m"], m), "rt"].to_numpy()
+        if len(vals) >= 2:
+            se = vals.std(ddof=1) / np.sqrt(len(vals))
+        else:
+            se = t.std(ddof=1) / np.sqrt(len(t)) if len(t) >= 2 else float("nan")
+        rows.append({"m": float(m), "mean_rt": float(vals.mean()), "se": float(se), "n_subjects": int(len(vals)),
+                     "n_trials": int(len(t))})
+    return pd.DataFrame(rows)
+
+
+@dataclass
+class Estimate:
+    """The study's answer from a trial table: cleaned trials, level means, the polynomial, bootstrap.
+
+    main: main trials with `outlier`; usable: with an RT and no outlier; correct: of those, first
+    click correct; cells: subject x level mean RT of correct trials; levels: per-level table;
+    fit: the polynomial on the level means; bootstrap: CI of the best m (None for a saturated fit).
+    """
+
+    main: pd.DataFrame
+    cleaning: Cleaning
+    usable: pd.DataFrame
+    correct: pd.DataFrame
+    cells: pd.DataFrame
+    levels: pd.DataFrame
+    fit: PolyFit
+    bootstrap: dict | None
+
+
+def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15, rt_max: float = 30.0,
+             n_boot: int = 2000, rng: np.random.Generator | None = None, degree: int = 4) -> Estimate:
+    """Clean, average and fit exactly as `analyze` does; `simulate power` calls this too.
+
+    trials: one row per trial with subject, m, rt (s), correct, practice. Raises ValueError when no
+    correct trial with an RT is left.
+    """
+    main, cleaning = clean(trials, rule, k, rt_min, rt_max)
+    usable = main[main["rt"].notna() & ~main["outlier"]]
+    correct = usable[usable["correct"]]
+    if correct.empty:
+        raise ValueError("no correct trials with a reaction time remain after cleaning")
+    cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    levels = per_level(cells, correct)
+    m = levels["m"].to_numpy()
+    fit = fit_polynomial(m, levels["mean_rt"].to_numpy(), degree)
+    boot = None
+    if not fit.saturated:
+        boot = bootstrap_best_m(cells, correct, fit.degree, *fit.tested_range, n_boot,
+                                rng if rng is not None else np.random.default_rng(0))
+    return Estimate(main, cleaning, usable, correct, cells, levels, fit, boot)

@@ -1,8 +1,10 @@
 """Power analysis: how many participants find the best exaggeration reliably?
 
-For each number of subjects and each repetition, simulated subjects answer the protocol's trials;
-per-level mean RTs of correct first clicks are fitted with the quartic and the best m's bootstrap
-95 % CI is computed (subjects resampled) exactly as `analyze` does. Reported per number of
+For each number of subjects and each repetition, simulated subjects answer the protocol's trials,
+and the study goes through `analysis.stats.estimate`, the one function `analyze` uses: practice
+dropped, the outlier rule, per-level mean RTs of correct first clicks, the quartic and the best
+m's bootstrap 95 % CI (subjects resampled). A study that loses a level to cleaning so that the
+quartic would be saturated counts as no test (`studies_without_a_test`); power counts it as a miss. Reported per number of
 subjects: how often the CI excludes m = 0 (the walker as recorded, i.e. exaggeration or
 anti-caricature helps), and the spread of the estimated best m.
 """
@@ -13,47 +15,60 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis.stats import bootstrap_best_m, fit_polynomial
+from analysis.stats import estimate
 
 from .sessions import Simulator
 
+DEGREE = 4
 
-def _subject_means(sim: Simulator, subject: str, rng: np.random.Generator, levels: np.ndarray) -> np.ndarray:
+
+def _subject_trials(sim: Simulator, subject: str, rng: np.random.Generator) -> pd.DataFrame:
+    """One simulated subject's trials in the columns `analysis.stats.estimate` reads."""
     _, specs = sim.trials(subject)
-    main = [s for s in specs if not s.practice]
-    res = sim.answer(main, rng)
-    m = np.array([s.m for s in main])
-    rt, ok = res["rt"], res["correct"]
-    out = np.full(len(levels), np.nan)
-    for k, lvl in enumerate(levels):
-        sel = (m == lvl) & ok
-        if sel.any():
-            out[k] = rt[sel].mean()
-    return out
+    res = sim.answer(specs, rng)
+    return pd.DataFrame({"subject": subject, "m": [float(s.m) for s in specs], "rt": res["rt"],
+                         "correct": res["correct"].astype(bool), "practice": [s.practice for s in specs]})
 
 
 def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boot: int = 500) -> pd.DataFrame:
-    levels = np.array(sorted(sim.protocol.stimuli.levels))
+    """Per number of subjects: how often the best m's CI excludes 0, and the estimate's spread.
+
+    Every simulated study goes through `analysis.stats.estimate`, the cleaning, outlier rule, level
+    means, quartic and bootstrap of `analyze`. A protocol whose levels would make the quartic
+    saturated (as many coefficients as levels) is refused: such a fit tests nothing.
+    """
+    levels = sorted(sim.protocol.stimuli.levels)
+    if len(levels) <= DEGREE + 1:
+        raise ValueError(f"{sim.protocol.path}: {len(levels)} levels; a quartic through them has no residual degrees "
+                         f"of freedom (it interpolates the means), so there is no power to compute. Use at least "
+                         f"{DEGREE + 2} levels (the paper: 9)")
     rows = []
     root = np.random.SeedSequence(seed)
     for n, child in zip(subjects, root.spawn(len(subjects))):
-        best, excludes, boundary = [], 0, 0
+        best, excludes, boundary, failed = [], 0, 0, 0
         for r, stream in enumerate(child.spawn(reps)):
             rng = np.random.default_rng(stream)
-            cells = np.stack([_subject_means(sim, f"pw{n}r{r}s{k}", rng, levels) for k in range(n)])
-            frame = pd.DataFrame(cells, columns=levels)
-            usable = frame.columns[frame.notna().all(axis=0)]
-            frame = frame[usable]
-            fit = fit_polynomial(usable.to_numpy(float), frame.mean(axis=0).to_numpy(), 4)
-            boot = bootstrap_best_m(frame, None, fit.degree, *fit.tested_range, n_boot, rng)
-            best.append(fit.best_m)
-            excludes += not (boot["ci_low"] <= 0.0 <= boot["ci_high"])
-            boundary += fit.best_on_boundary
+            trials = pd.concat([_subject_trials(sim, f"pw{n}r{r}s{k}", rng) for k in range(n)], ignore_index=True)
+            try:
+                est = estimate(trials, n_boot=n_boot, rng=rng, degree=DEGREE)
+            except ValueError:
+                failed += 1
+                continue
+            if est.fit.saturated:  # levels lost to cleaning: no test in this study
+                failed += 1
+                continue
+            best.append(est.fit.best_m)
+            excludes += not (est.bootstrap["ci_low"] <= 0.0 <= est.bootstrap["ci_high"])
+            boundary += est.fit.best_on_boundary
         best = np.array(best)
-        rows.append({"subjects": n, "reps": reps, "power_ci_excludes_0": excludes / reps,
-                     "best_m_mean": best.mean(), "best_m_sd": best.std(ddof=1) if reps > 1 else 0.0,
-                     "best_m_q25": np.percentile(best, 25), "best_m_q75": np.percentile(best, 75),
-                     "share_best_on_boundary": boundary / reps})
+        done = max(len(best), 1)
+        rows.append({"subjects": n, "reps": reps, "studies_without_a_test": failed,
+                     "power_ci_excludes_0": excludes / reps,
+                     "best_m_mean": best.mean() if best.size else np.nan,
+                     "best_m_sd": best.std(ddof=1) if best.size > 1 else 0.0,
+                     "best_m_q25": np.percentile(best, 25) if best.size else np.nan,
+                     "best_m_q75": np.percentile(best, 75) if best.size else np.nan,
+                     "share_best_on_boundary": boundary / done})
     return pd.DataFrame(rows)
 
 

@@ -85,11 +85,45 @@ def test_few_levels_lower_the_degree_and_say_so(tmp_path):
     assert r["quartic"]["degree"] == 2 and "only 3 levels" in r["quartic"]["note"]
 
 
-def test_simulated_sessions_are_counted(tmp_path):
-    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS], simulated=True)
+def test_human_and_simulated_sessions_are_kept_apart(tmp_path):
+    # the simulated session's curve bottoms out at m = -2, the human one's at M0
+    write_session(tmp_path, "01", [[curve(m + 2.8219)] * 3 for m in LEVELS], simulated=True)
     write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS])
     r = analyze(tmp_path, n_boot=100)
-    assert r["simulated_sessions"] == 1 and r["sessions"] == 2
+    assert r["data"] == "human" and r["sessions"] == 1 and r["simulated_sessions"] == 0
+    assert r["sessions_found"] == 2 and r["simulated_sessions_found"] == 1
+    assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-4)
+    assert any("1 simulated sessions left out" in n for n in r["input"]["notes"])
+    both = analyze(tmp_path, n_boot=100, include_simulated=True)
+    assert both["data"] == "human and simulated" and both["sessions"] == 2 and both["simulated_sessions"] == 1
+    assert abs(both["quartic"]["best_m"] - M0) > 0.3
+
+
+def test_an_all_simulated_folder_is_labelled_simulated(tmp_path, capsys):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS], simulated=True)
+    write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS], simulated=True)
+    assert main([str(tmp_path), "--bootstrap", "100", "--format", "md,json"]) == 0
+    assert capsys.readouterr().out.startswith("SIMULATED DATA")
+    report = (tmp_path / "derivatives" / "analysis" / "report.md").read_text()
+    assert report.splitlines()[0].startswith("**SIMULATED DATA")
+
+
+def test_a_saturated_quartic_is_not_presented_as_a_result(tmp_path, capsys):
+    five = [-4.0, -2.0, 0.0, 2.0, 4.0]
+    rng = np.random.default_rng(3)
+    for s in ("01", "02", "03"):
+        write_session(tmp_path, s, [list(curve(m) + rng.normal(0, 0.05, 3)) for m in five], levels=five)
+    r = analyze(tmp_path, n_boot=100)
+    q = r["quartic"]
+    assert q["degree"] == 4 and q["saturated"] and "interpolates the means; no test possible" in q["note"]
+    assert r["bootstrap"] is None and not r["mixed_model"]["fitted"]
+    comparison = {c["degree"]: c for c in r["model_comparison"]}
+    assert comparison[4]["saturated"] and comparison[4]["aic"] is None
+    assert r["best_degree_by_aic"] in (2, 3)
+    assert main([str(tmp_path), "--bootstrap", "100", "--format", "md,json,png"]) == 0
+    assert "no answer" in capsys.readouterr().out
+    report = (tmp_path / "derivatives" / "analysis" / "report.md").read_text()
+    assert "No answer" in report and "saturated, not ranked" in report and "**m = " not in report
 
 
 def test_outliers_and_exclusions(tmp_path):

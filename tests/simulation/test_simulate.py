@@ -35,7 +35,7 @@ def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo
     assert len(files) == 4
     for f in files:
         df, note = read_session(f)  # the validation analyze applies to recorded sessions
-        assert note is None and len(df) == 2 + 3 * 5
+        assert note is None and len(df) == 2 + 3 * 9  # the demo: 2 practice, 3 targets x 9 levels
         assert f.read_text().splitlines()[0].split("\t") == list(COLUMNS)
         assert df["simulated"].all()
         meta = json.loads(f.with_suffix(".json").read_text())
@@ -106,3 +106,14 @@ def test_power_table(demo_set, tmp_path):
     assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 |" in (out / "power.md").read_text()
     assert main(args[:-1] + [str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "power.csv").read_text() == (out / "power.csv").read_text()
+
+
+def test_power_refuses_levels_that_make_the_quartic_saturated(demo_set, tmp_path, capsys):
+    five = tmp_path / "five.toml"
+    five.write_text((ROOT / "protocols" / "demo.toml").read_text().replace(
+        "levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [-4, -2, 0, 2, 4]"))
+    args = ["power", "--stimuli", str(demo_set.path), "--protocol", str(five), "--subjects", "3", "--reps", "2",
+            "--bootstrap", "50", "--out", str(tmp_path / "power")]
+    assert main(args) == 2
+    assert "interpolates the means" in capsys.readouterr().err
+    assert not (tmp_path / "power" / "power.csv").exists()
