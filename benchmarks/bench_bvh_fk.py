@@ -1,17 +1,27 @@
 """BVH read + forward kinematics of real takes: this package against fairmotion and bvhio.
 
-Run: python benchmarks/bench_bvh_fk.py   (needs `pip install -e .[bench]`)
-Prints the median time per take and the ratio against each library, over the same files.
+Run: python benchmarks/bench_bvh_fk.py [--rounds 5]
+Reference libraries: `pip install bvhio`; fairmotion 0.0.4 pins torch==1.4.0, for which no wheel
+exists on Python 3.11 or later, so it can only be installed without its dependencies
+(`pip install --no-deps fairmotion`); its BVH reader and FK use only numpy and scipy, which are
+here, so the figure is its reader's as its users run it, on this interpreter.
+The three readers alternate call by call in every round; per take the median over rounds (range).
 """
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
-from common import real_files, timed
+from common import alternate, emit, med, real_files, spread, table
 from synthesis import read_bvh
 
+ap = argparse.ArgumentParser()
+ap.add_argument("--rounds", type=int, default=5)
+args = ap.parse_args()
+
 files = real_files()
-# a take near 250 frames (the issue's reference size) and the longest one
+# a take near 250 frames and the longest one
 sizes = {p: read_bvh(p).n_frames for p in files}
 chosen = [min(files, key=lambda p: abs(sizes[p] - 250)), max(files, key=sizes.get)]
 
@@ -38,42 +48,49 @@ def bvhio_fk(path):
     return out
 
 
-print(f"{'take':40s} {'frames':>6s} {'ours ms':>8s} {'fairmotion ms':>14s} {'ratio':>6s} {'bvhio ms':>9s} {'ratio':>7s}")
+available = {"ours": ours}
+missing = []
+for name, fn, module in (("fairmotion 0.0.4", fairmotion_fk, "fairmotion"), ("bvhio", bvhio_fk, "bvhio")):
+    try:
+        __import__(module)
+        available[name] = fn
+    except ImportError:
+        missing.append(module)
+
+rows = []
 for path in chosen:
-    t_ours = timed(lambda: ours(path))
-    try:
-        t_fm = timed(lambda: fairmotion_fk(path), repeat=10)
-    except ImportError:
-        t_fm = float("nan")
-    try:
-        t_bio = timed(lambda: bvhio_fk(path), repeat=3, warmup=1)
-    except ImportError:
-        t_bio = float("nan")
-    print(f"{path.name:40s} {sizes[path]:6d} {t_ours:8.2f} {t_fm:14.2f} {t_fm / t_ours:5.1f}x {t_bio:9.1f} {t_bio / t_ours:6.1f}x")
+    times = alternate({k: (lambda f=f: f(path)) for k, f in available.items()}, rounds=args.rounds, inner=3, warmup=1)
+    row = [path.name, sizes[path], spread(times["ours"], 2)]
+    for name in available:
+        if name != "ours":
+            row += [spread(times[name], 1), f"{med(times[name]) / med(times['ours']):.0f}x"]
+    rows.append(row)
+    print(path.name, {k: [round(x, 2) for x in v] for k, v in times.items()})
+header = ["take", "frames", "ours ms"]
+for name in available:
+    if name != "ours":
+        header += [f"{name} ms", "ratio of medians"]
+lines = [f"`python benchmarks/bench_bvh_fk.py --rounds {args.rounds}`: read a real take and compute every joint's "
+         f"global position; {args.rounds} rounds, each the median of 3 calls per reader, the readers taking turns. "
+         "ms per take, median over rounds (range).", "", table(header, rows), ""]
 
-try:
-    from fairmotion.data import bvh as fm_bvh
-    path = chosen[0]
-    loaded = fm_bvh.load(str(path))
-    print(f"fairmotion split on {path.name}: parse {timed(lambda: fm_bvh.load(str(path)), repeat=10):.1f} ms, "
-          f"FK {timed(lambda: loaded.to_matrix(local=False), repeat=10):.1f} ms")
-except ImportError:
-    pass
-
-# agreement: fairmotion adds the OFFSET to position channels (the root-offset bug), so compare
-# bone vectors, which do not depend on it
 path = chosen[0]
 a = ours(path)
-try:
+if "fairmotion 0.0.4" in available:
+    from fairmotion.data import bvh as fm_bvh
+    loaded = fm_bvh.load(str(path))
+    split = alternate({"parse": lambda: fm_bvh.load(str(path)), "fk": lambda: loaded.to_matrix(local=False)},
+                      rounds=args.rounds, inner=3, warmup=1)
     b = fairmotion_fk(path)
-    bones_a = a[:, 2:] - a[:, 1:2]
-    bones_b = b[:, 2:] - b[:, 1:2]
-    print(f"fairmotion: max difference of joint positions relative to the Hips {np.abs(bones_a - bones_b).max():.2e} cm; "
-          f"Hips differ by {np.abs(a[:, 1] - b[:, 1]).max():.1f} cm (its OFFSET added to the position channels)")
-except ImportError:
-    pass
-try:
-    c = bvhio_fk(path)
-    print(f"bvhio: max difference of joint positions {np.abs(a - c).max():.2e} cm")
-except ImportError:
-    pass
+    lines.append(f"fairmotion on {path.name}: parse {spread(split['parse'], 1)} ms, FK {spread(split['fk'], 1)} ms. Its "
+                 "parser builds a 4x4 transform in Python for every channel of every joint in every frame "
+                 f"({sizes[path]} frames x 22 joints x 6 channels here), so its time grows with frames x channels. "
+                 "Its positions are wrong on these files: it adds each joint's OFFSET to the joint's position "
+                 "channels, and every joint here has them, so relative to the Hips its joints lie up to "
+                 f"{np.abs((a[:, 2:] - a[:, 1:2]) - (b[:, 2:] - b[:, 1:2])).max():.0f} cm from ours and the Hips "
+                 f"{np.abs(a[:, 1] - b[:, 1]).max():.0f} cm away.")
+if "bvhio" in available:
+    lines.append(f"bvhio: joint positions agree with ours within {np.abs(a - bvhio_fk(path)).max():.1e} cm.")
+if missing:
+    lines.append(f"Not installed, not timed: {', '.join(missing)}.")
+emit("bvh_fk", "\n".join(lines))

@@ -1,6 +1,6 @@
 """Reaction-time measurement error: clicks injected through XTest at known times.
 
-Run under an X server (Xvfb is fine): DISPLAY=:99 python benchmarks/bench_click_timing.py [--clicks 300]
+Run under an X server (Xvfb is fine): DISPLAY=:99 python benchmarks/bench_click_timing.py [--clicks 300] [--rounds 5]
 A window runs the experiment's frame loop at 60 Hz while a separate process injects left clicks
 with python-xlib's XTest at random moments, reading the clock (time.perf_counter, CLOCK_MONOTONIC,
 the same clock in every process) just before each; a separate process, so that the true times are
@@ -17,11 +17,13 @@ import time
 
 import numpy as np
 
+from common import emit, spread, table
 from experiment.display import open_display
 from experiment.inputs import Inputs
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--clicks", type=int, default=300)
+ap.add_argument("--rounds", type=int, default=5, help="the clicks in this many consecutive blocks")
 ap.add_argument("--size", default="320x240", help="window size; under Xvfb every frame is copied into the X server")
 args = ap.parse_args()
 
@@ -30,37 +32,49 @@ inputs = Inputs(disp)
 if inputs.raw is None:
     raise SystemExit("no XInput2 raw events on this display")
 ox, oy = disp.window_origin()
+w, h = disp.size
+# every click at its own pixel, so logged and true clicks pair by identity (position), never by index
+spots = [(8 + 6 * (k % ((w - 16) // 6)), 8 + 6 * (k // ((w - 16) // 6))) for k in range(args.clicks)]
+if max(y for _, y in spots) >= h - 8:
+    raise SystemExit(f"{args.clicks} clicks do not fit at distinct pixels in a {w}x{h} window")
 INJECTOR = r"""
 import sys, time
 import numpy as np
 from Xlib import X, display as xdisplay
 from Xlib.ext import xtest
-n, x0, y0 = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+ox, oy = int(sys.argv[1]), int(sys.argv[2])
+spots = [tuple(int(v) for v in s.split(",")) for s in sys.argv[3:]]
 x = xdisplay.Display()
-x.screen().root.warp_pointer(x0, y0)
-x.flush()
+root = x.screen().root
 rng = np.random.default_rng(1)
 time.sleep(0.5)
 out = []
-for _ in range(n):
+for sx, sy in spots:
+    root.warp_pointer(ox + sx, oy + sy)
+    x.sync()
     time.sleep(0.05 + 0.05 * rng.random())  # random phase relative to the frames
     t = time.perf_counter()
     xtest.fake_input(x, X.ButtonPress, 1)
     x.sync()  # a round trip: returns once the server has processed the press
-    out.append((t, time.perf_counter()))
+    out.append((sx, sy, t, time.perf_counter()))
     xtest.fake_input(x, X.ButtonRelease, 1)
-    x.flush()
-print(" ".join(f"{a!r},{b!r}" for a, b in out))
+    x.sync()
+    # glfw reads the pointer position when the frame loop handles the press (up to a frame later):
+    # stay on this pixel until then
+    time.sleep(0.04)
+print(" ".join(f"{a},{b},{c!r},{d!r}" for a, b, c, d in out))
 """
-injector = subprocess.Popen([sys.executable, "-c", INJECTOR, str(args.clicks), str(ox + disp.size[0] // 2), str(oy + disp.size[1] // 2)],
+injector = subprocess.Popen([sys.executable, "-c", INJECTOR, str(ox), str(oy)] + [f"{a},{b}" for a, b in spots],
                             stdout=subprocess.PIPE, text=True)
-polled: list[float] = []
+polled: dict[tuple[int, int], float] = {}
 orig = inputs._on_button
 
 
 def on_button(window, button, action, mods):
     if action == 1 and button == 0:
-        polled.append(time.perf_counter())
+        t = time.perf_counter()
+        x, y = glfw.get_cursor_pos(window)
+        polled[(int(round(x)), int(round(y)))] = t
     orig(window, button, action, mods)
 
 
@@ -74,25 +88,48 @@ while injector.poll() is None:
     clicks += inputs.take_clicks()
 time.sleep(0.1)
 clicks += inputs.take_clicks()
-pairs = [tuple(float(x) for x in v.split(",")) for v in injector.stdout.read().split()]
-truth = [a for a, _ in pairs]
-sent = np.array([b for _, b in pairs])
+truth = [v.split(",") for v in injector.stdout.read().split()]
 inputs.close()
 disp.close()
-n = min(len(clicks), len(truth))
-logged = np.array([c.t for c in clicks[:n]])
-true = np.array(truth[:n])
-err = (logged - true) * 1e3
-poll = (np.array(polled[:n]) - true) * 1e3
-print(f"{n} clicks ({sum(c.clock == 'x-server' for c in clicks[:n])} stamped from X server event times), "
-      f"frame loop at {disp.refresh_hz:.0f} Hz")
-round_trip = (sent[:n] - true) * 1e3
-keep = round_trip <= 1
-print(f"{np.sum(~keep)} clicks took the X server over 1 ms to process (round trip from reading the clock; "
-      f"Xvfb busy, or the injector descheduled): their server timestamps are late by as much, whatever the software")
-print(f"clicks the server processed within 1 ms ({keep.sum()}): run_session error mean {err[keep].mean():+.3f} ms, "
-      f"SD {err[keep].std(ddof=1):.3f} ms, range [{err[keep].min():+.3f}, {err[keep].max():+.3f}] ms")
-for label, e in (("run_session timestamps", err), ("once-per-frame poll", poll)):
-    p50, p99 = np.percentile(e, [50, 99])
-    print(f"{label:23s} error mean {e.mean():+.3f} ms, SD {e.std(ddof=1):.3f} ms, median {p50:+.3f}, "
-          f"99th pct {p99:+.3f}, range [{e.min():+.3f}, {e.max():+.3f}] ms, over 1 ms: {np.sum(np.abs(e) > 1)}")
+logged = {(int(round(c.x)), int(round(c.y))): c for c in clicks}
+rows = []  # (true time, round trip ms, our error ms, poll error ms, clock)
+for sx, sy, t, after in truth:
+    key = (int(sx), int(sy))
+    if key in logged and key in polled:
+        c = logged[key]
+        rows.append((float(t), (float(after) - float(t)) * 1e3, (c.t - float(t)) * 1e3, (polled[key] - float(t)) * 1e3,
+                     c.clock))
+lost = len(truth) - len(rows)
+data = np.array([r[:4] for r in rows])
+round_trip, err, poll = data[:, 1], data[:, 2], data[:, 3]
+keep = round_trip <= 1.0
+blocks = np.array_split(np.arange(len(rows)), args.rounds)
+
+
+def per_round(values, mask):
+    return [float(np.std(values[b][mask[b]], ddof=1)) for b in blocks if mask[b].sum() > 1]
+
+
+def row(label, e, mask):
+    sds = per_round(e, mask)
+    return [label, int(mask.sum()), f"{e[mask].mean():+.3f}", f"{np.std(e[mask], ddof=1):.3f}", spread(sds),
+            f"{np.median(e[mask]):+.3f}", f"{np.percentile(e[mask], 99):+.3f}", f"[{e[mask].min():+.2f}, {e[mask].max():+.2f}]"]
+
+
+every = np.ones(len(rows), bool)
+table_rows = [row("run_session timestamps, all clicks", err, every),
+              row("run_session timestamps, server round trip <= 1 ms", err, keep),
+              row("once-per-frame poll, all clicks", poll, every),
+              row("once-per-frame poll, server round trip <= 1 ms", poll, keep)]
+print(f"{len(truth)} clicks injected, {len(rows)} paired by position, {lost} lost; "
+      f"{sum(r[4] == 'x-server' for r in rows)} stamped from X server event times")
+lines = [f"`DISPLAY=:99 python benchmarks/bench_click_timing.py --clicks {args.clicks} --rounds {args.rounds}` under Xvfb: "
+         f"{len(truth)} XTest clicks at random moments, each at its own pixel so that every logged click is paired "
+         f"with its true click by position ({len(rows)} paired, {lost} lost), error = logged minus true time in ms. "
+         f"The per-round SD is over {args.rounds} consecutive blocks of clicks: median (range). The filtered rows "
+         f"keep the clicks that the X server processed within 1 ms of the true time ({int(keep.sum())} of {len(rows)}); "
+         "the others waited in a busy Xvfb before it stamped them, which no software after the server can see.", "",
+         table(["clock", "clicks", "mean", "SD", "SD per round", "median", "99th pct", "range"], table_rows), "",
+         f"Ratio of SDs over all clicks, poll / run_session: {np.std(poll, ddof=1) / np.std(err, ddof=1):.1f}x; "
+         f"over the filtered clicks: {np.std(poll[keep], ddof=1) / np.std(err[keep], ddof=1):.1f}x."]
+emit("click_timing", "\n".join(lines))

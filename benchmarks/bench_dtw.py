@@ -1,56 +1,67 @@
 """DTW on a precomputed 300 x 300 cost matrix: this package against dtw-python and tslearn.
 
-Run: python benchmarks/bench_dtw.py   (needs `pip install -e .[bench]`)
+Run: python benchmarks/bench_dtw.py [--rounds 7]   (reference libraries: pip install dtw-python tslearn)
 dtw-python's symmetricP1 step pattern is the only slope-constrained DTW among the libraries;
 tslearn's dtw_path_from_metric(..., metric="precomputed") is unconstrained. The cost matrix is
 the Kovar-Gleicher frame distance between two real walks (resampled to 300 frames), so the
-paths are those of real registration work.
+paths are those of real registration work. All functions alternate call by call in every round.
 """
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
-from common import real_files, timed
+from common import alternate, emit, med, real_files, spread, table
 from synthesis import GaitSpace, read_bvh
 from synthesis.dtw import dtw_path
 from synthesis.registration import frame_distances
 
+ap = argparse.ArgumentParser()
+ap.add_argument("--rounds", type=int, default=7)
+args = ap.parse_args()
+
 motions = [read_bvh(p) for p in real_files()[:2]]
 space = GaitSpace().fit(motions)
-walks = [w.cut.sample(np.linspace(0, w.cut.n_frames - 1, n)) for w, n in zip(space.walks_, (300, 300))]
+walks = [w.cut.sample(np.linspace(0, w.cut.n_frames - 1, 300)) for w in space.walks_]
 cost = frame_distances(walks[0].positions(), walks[1].positions())
 print(f"cost matrix {cost.shape}, Kovar-Gleicher distances of {motions[0].name} and {motions[1].name}")
 
 dtw_path(cost, 2)  # compile (cached on disk after the first run)
-t_one = timed(lambda: dtw_path(cost, 1), repeat=50)
-t_ours = timed(lambda: dtw_path(cost, 2), repeat=50)
-t_free = timed(lambda: dtw_path(cost, None), repeat=50)
-# slope limit 1 allows long-run slopes 1/2..2, the range of dtw-python's symmetricP1
-print(f"ours, slope limit 1:           {t_one:7.3f} ms")
-print(f"ours, slope limit 2 (default): {t_ours:7.3f} ms")
-print(f"ours, unconstrained:           {t_free:7.3f} ms")
-
+fns = {"ours, slope limit 1": lambda: dtw_path(cost, 1),
+       "ours, slope limit 2 (default)": lambda: dtw_path(cost, 2),
+       "ours, unconstrained": lambda: dtw_path(cost, None)}
+missing = []
 try:
     from dtw import dtw, symmetricP1
-    t_dp = timed(lambda: dtw(cost, step_pattern=symmetricP1), repeat=10)
-    print(f"dtw-python symmetricP1:        {t_dp:7.3f} ms   -> ours is {t_dp / t_one:.1f}x faster at limit 1, "
-          f"{t_dp / t_ours:.1f}x at limit 2")
+    fns["dtw-python symmetricP1"] = lambda: dtw(cost, step_pattern=symmetricP1)
 except ImportError:
-    print("dtw-python not installed")
-
+    missing.append("dtw-python")
 try:
     from tslearn.metrics import dtw_path_from_metric
-    dtw_path_from_metric(cost, metric="precomputed")
-    t_ts = timed(lambda: dtw_path_from_metric(cost, metric="precomputed"), repeat=50)
-    print(f"tslearn (unconstrained):       {t_ts:7.3f} ms   -> ours (slope 2) {t_ts / t_ours:.2f}x, "
-          f"ours unconstrained {t_ts / t_free:.2f}x its speed")
-    ts_path = np.array(dtw_path_from_metric(cost, metric="precomputed")[0])
-    free, _ = dtw_path(cost, None)
-    steps = np.diff(ts_path, axis=0)
-    straight = (steps != [1, 1]).any(axis=1)
-    longest = max((len(r) for r in "".join("1" if s else "0" for s in straight).split("0")), default=0)
-    limited, _ = dtw_path(cost, max(longest, 1))
-    print(f"same path as tslearn: unconstrained {np.array_equal(free, ts_path)}; with a slope limit of {longest} "
-          f"(not binding on its path) {np.array_equal(limited, ts_path)}")
+    fns["tslearn (unconstrained)"] = lambda: dtw_path_from_metric(cost, metric="precomputed")
 except ImportError:
-    print("tslearn not installed")
+    missing.append("tslearn")
+times = alternate(fns, rounds=args.rounds, inner=20)
+for name, t in times.items():
+    print(f"{name:30s} per-round medians (ms): {', '.join(f'{x:.3f}' for x in t)}")
+
+rows = [[name, spread(t)] for name, t in times.items()]
+lines = [f"`python benchmarks/bench_dtw.py --rounds {args.rounds}`: {args.rounds} rounds, each the median of 20 calls "
+         "per function, the functions taking turns call by call. Time per call in ms, median over rounds (range).", "",
+         table(["function", "ms per call"], rows), ""]
+ours1, ours2, free = (med(times[k]) for k in ("ours, slope limit 1", "ours, slope limit 2 (default)",
+                                              "ours, unconstrained"))
+if "dtw-python symmetricP1" in times:
+    dp = med(times["dtw-python symmetricP1"])
+    lines.append(f"Ratio of medians: dtw-python symmetricP1 / ours = {dp / ours1:.1f}x at slope limit 1 (its range of "
+                 f"slopes), {dp / ours2:.1f}x at slope limit 2.")
+if "tslearn (unconstrained)" in times:
+    ts = med(times["tslearn (unconstrained)"])
+    lines.append(f"Ratio of medians: tslearn / ours = {ts / free:.2f}x unconstrained against unconstrained, "
+                 f"{ts / ours2:.2f}x against ours at slope limit 2.")
+    ts_path = np.array(dtw_path_from_metric(cost, metric="precomputed")[0])
+    lines.append(f"Same path as tslearn when unconstrained: {np.array_equal(dtw_path(cost, None)[0], ts_path)}.")
+if missing:
+    lines.append(f"Not installed, not timed: {', '.join(missing)}.")
+emit("dtw", "\n".join(lines))

@@ -52,8 +52,13 @@ def summary(rounds: list[dict], key: str) -> tuple[float, float, float]:
     return statistics.median(values), min(values), max(values)
 
 
+def spread(rounds: list[dict], key: str) -> str:
+    med, lo, hi = summary(rounds, key)
+    return f"{med:.3f} ({lo:.3f}-{hi:.3f})"
+
+
 def main() -> None:
-    from common import REAL_DATA, real_files
+    from common import REAL_DATA, emit, real_files, table
     real_files()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
@@ -67,14 +72,19 @@ def main() -> None:
             results[name].append(r)
             print(f"round {k + 1} {name:9s}: read {r['read_s']:.2f} s, fit {r['fit_s']:.2f} s, "
                   f"9 walks {1e3 * r['exaggerate_9_s']:.0f} ms ({r['walks']} walks fitted)")
-    for key in ("read_s", "fit_s", "exaggerate_9_s"):
-        line = []
-        for name in versions:
-            med, lo, hi = summary(results[name], key)
-            line.append(f"{name} median {med:.3f} s ({lo:.3f}-{hi:.3f})")
+    labels = {"read_s": "read 175 BVH files", "fit_s": "fit", "exaggerate_9_s": "9 exaggerated walks"}
+    rows = []
+    for key, label in labels.items():
+        row = [label] + [spread(results[name], key) for name in versions]
         if args.reference:
-            line.append(f"ratio of medians ours / reference {summary(results['ours'], key)[0] / summary(results['reference'], key)[0]:.2f}")
-        print(f"{key}: " + "; ".join(line))
+            row.append(f"{summary(results['ours'], key)[0] / summary(results['reference'], key)[0]:.2f}")
+        rows.append(row)
+    header = ["step", "ours s"] + (["reference s", "ratio of medians ours / reference"] if args.reference else [])
+    text = (f"`python benchmarks/bench_pipeline.py --rounds {args.rounds}"
+            + (" --reference DIR" if args.reference else "") + f"`: {args.rounds} rounds, each in a fresh process"
+            + (", the versions alternating" if args.reference else "") + "; median over rounds (range).\n\n"
+            + table(header, rows))
+    emit("pipeline", text)
 
 
 if __name__ == "__main__":

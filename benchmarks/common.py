@@ -1,9 +1,15 @@
-"""Shared helpers for the benchmark scripts (timing, data location)."""
+"""Shared helpers for the benchmark scripts: data location, alternating rounds, Markdown tables.
+
+Every comparison runs ours and the reference in the same process, alternating within each round;
+a round's figure for one function is its median over `inner` calls; the report gives the median and
+range over rounds, and a headline ratio is the ratio of medians.
+"""
 from __future__ import annotations
 
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-walks"
@@ -16,13 +22,41 @@ def real_files() -> list[Path]:
     return files
 
 
-def timed(fn, repeat: int = 20, warmup: int = 2) -> float:
-    """Median wall time of fn() in milliseconds."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times)
+def alternate(fns: dict[str, Callable[[], object]], rounds: int = 7, inner: int = 20,
+              warmup: int = 2) -> dict[str, list[float]]:
+    """{name: [per-round median ms]}: in each round every function is timed `inner` times, the
+    functions taking turns call by call, so drifts of the machine hit them alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    out: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(rounds):
+        times: dict[str, list[float]] = {name: [] for name in fns}
+        for _ in range(inner):
+            for name, fn in fns.items():
+                t = time.perf_counter()
+                fn()
+                times[name].append((time.perf_counter() - t) * 1e3)
+        for name in fns:
+            out[name].append(statistics.median(times[name]))
+    return out
+
+
+def med(values: list[float]) -> float:
+    return statistics.median(values)
+
+
+def spread(values: list[float], digits: int = 3) -> str:
+    """'median (min-max)' of per-round figures."""
+    return f"{med(values):.{digits}f} ({min(values):.{digits}f}-{max(values):.{digits}f})"
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def emit(name: str, markdown: str) -> None:
+    """Print a section for benchmarks/run_all to put into BENCHMARKS.md."""
+    print(f"<!-- begin: {name} -->\n{markdown.strip()}\n<!-- end: {name} -->")
