@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .report import FORMATS, AnalysisError, analyze, data_label, fmt, write_report
+from .render import FORMATS, data_label, fmt, write_report
+from .study import AnalysisError, analyze
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,24 +36,24 @@ def main(argv: list[str] | None = None) -> int:
     except (AnalysisError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    for s in r["input"]["skipped"]:
+    for s in r.input.skipped:
         print(f"skipped {s['file']}: {s['reason']}", file=sys.stderr)
     out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
     written = write_report(r, out, formats)
-    q, b = r["quartic"], r["bootstrap"]
+    q, b = r.quartic, r.bootstrap
     label = data_label(r)
     if label:
         print(label)
-    for note in r["input"]["notes"]:
+    for note in r.input.notes:
         if "simulated sessions" in note:
             print(note)
-    head = f"{r['sessions']} sessions, {len(r['subjects'])} subjects: "
-    if q["saturated"]:
-        print(head + f"no answer: the degree-{q['degree']} polynomial interpolates the {q['n_levels']} level means "
+    head = f"{r.sessions} sessions, {len(r.subjects)} subjects: "
+    if q.saturated:
+        print(head + f"no answer: the degree-{q.degree} polynomial interpolates the {q.n_levels} level means "
                      "(no residual degrees of freedom, no test)")
     else:
-        print(head + f"lowest RT at m = {fmt(q['best_m'])} (95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])})"
-                     f"{' at the end of the range' if q['best_on_boundary'] else ''}; paper: {r['paper_best_m']}")
+        print(head + f"lowest RT at m = {fmt(q.best_m)} (95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])})"
+                     f"{' at the end of the range' if q.best_on_boundary else ''}; paper: {r.paper_best_m}")
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

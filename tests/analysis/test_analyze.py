@@ -14,7 +14,7 @@ from .sessions import LEVELS, M0, curve, write_session
 def test_exact_quartic_gives_the_paper_minimum(tmp_path):
     for s in ("01", "02", "03"):
         write_session(tmp_path, s, [[curve(m)] * 4 for m in LEVELS])
-    r = analyze(tmp_path, n_boot=200)
+    r = analyze(tmp_path, n_boot=200).as_dict()
     q = r["quartic"]
     assert q["degree"] == 4 and not q["best_on_boundary"]
     assert q["best_m"] == pytest.approx(0.8219, abs=1e-4)
@@ -35,7 +35,7 @@ def test_bootstrap_ci_covers_the_true_minimum_in_most_repetitions(tmp_path):
     for rep in range(100):
         folder = tmp_path / f"r{rep}"
         noisy(folder, np.random.default_rng(rep))
-        b = analyze(folder, n_boot=400, seed=rep)["bootstrap"]
+        b = analyze(folder, n_boot=400, seed=rep).as_dict()["bootstrap"]
         covered += b["ci_low"] <= M0 <= b["ci_high"]
         shutil.rmtree(folder)
     print(f"bootstrap 95 % CI covered the true minimum m = {M0} in {covered} of 100 repetitions")
@@ -61,7 +61,7 @@ def test_malformed_empty_and_partial_files_are_reported_and_skipped(tmp_path):
     assert "cut short" in reasons[partial.name]
     assert "missing columns correct" in reasons[badcol.name]
     assert "line 4" in reasons[badval.name]
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     assert len(r["input"]["skipped"]) == 4 and r["subjects"] == ["01"]
 
 
@@ -70,7 +70,7 @@ def test_one_subject_and_missing_levels(tmp_path):
     rng = np.random.default_rng(3)
     write_session(tmp_path, "01", [curve(m) + rng.normal(0, 0.05, 10) for m in present], levels=present,
                   planned_levels=LEVELS)
-    r = analyze(tmp_path, n_boot=300)
+    r = analyze(tmp_path, n_boot=300).as_dict()
     assert r["levels"]["missing"] == [3.0, 4.0]
     assert "one subject" in r["bootstrap"]["method"]
     assert not r["mixed_model"]["fitted"]
@@ -81,7 +81,7 @@ def test_one_subject_and_missing_levels(tmp_path):
 def test_few_levels_lower_the_degree_and_say_so(tmp_path):
     write_session(tmp_path, "01", [[curve(m)] * 3 for m in (-4.0, 0.0, 4.0)], levels=[-4.0, 0.0, 4.0])
     write_session(tmp_path, "02", [[curve(m) + 0.1] * 3 for m in (-4.0, 0.0, 4.0)], levels=[-4.0, 0.0, 4.0])
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     assert r["quartic"]["degree"] == 2 and "only 3 levels" in r["quartic"]["note"]
 
 
@@ -89,12 +89,12 @@ def test_human_and_simulated_sessions_are_kept_apart(tmp_path):
     # the simulated session's curve bottoms out at m = -2, the human one's at M0
     write_session(tmp_path, "01", [[curve(m + 2.8219)] * 3 for m in LEVELS], simulated=True)
     write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS])
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     assert r["data"] == "human" and r["sessions"] == 1 and r["simulated_sessions"] == 0
     assert r["sessions_found"] == 2 and r["simulated_sessions_found"] == 1
     assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-4)
     assert any("1 simulated sessions left out" in n for n in r["input"]["notes"])
-    both = analyze(tmp_path, n_boot=100, include_simulated=True)
+    both = analyze(tmp_path, n_boot=100, include_simulated=True).as_dict()
     assert both["data"] == "human and simulated" and both["sessions"] == 2 and both["simulated_sessions"] == 1
     assert abs(both["quartic"]["best_m"] - M0) > 0.3
 
@@ -113,7 +113,7 @@ def test_a_saturated_quartic_is_not_presented_as_a_result(tmp_path, capsys):
     rng = np.random.default_rng(3)
     for s in ("01", "02", "03"):
         write_session(tmp_path, s, [list(curve(m) + rng.normal(0, 0.05, 3)) for m in five], levels=five)
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     q = r["quartic"]
     assert q["degree"] == 4 and q["saturated"] and "interpolates the means; no test possible" in q["note"]
     assert r["bootstrap"] is None and not r["mixed_model"]["fitted"]
@@ -132,14 +132,14 @@ def test_outliers_and_exclusions(tmp_path):
     rts[4][0] = 25.0  # a lapse
     write_session(tmp_path, "01", rts)
     write_session(tmp_path, "02", [list(curve(m) * np.exp(rng.normal(0, 0.03, 5))) for m in LEVELS])
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     assert 1 <= r["cleaning"]["counts"]["outliers"] <= 2  # the lapse, and at most one noise draw
     kept = [row for row in r["summary_table"] if row["subject"] == "01" and row["m"] == 0.0][0]
     assert kept["mean_rt_correct"] < 2.0  # the 25 s lapse is not in the mean
     assert abs(r["quartic"]["best_m"] - M0) < 0.2
-    r2 = analyze(tmp_path, exclude=["sub-02"], n_boot=100)
+    r2 = analyze(tmp_path, exclude=["sub-02"], n_boot=100).as_dict()
     assert r2["subjects"] == ["01"]
-    r3 = analyze(tmp_path, rule="none", rt_max=100, n_boot=100)
+    r3 = analyze(tmp_path, rule="none", rt_max=100, n_boot=100).as_dict()
     assert r3["cleaning"]["counts"]["outliers"] == 0
 
 
@@ -176,3 +176,14 @@ def test_cli_errors(tmp_path, capsys):
     assert "no usable session files" in capsys.readouterr().err
     write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
     assert main([str(tmp_path), "--format", "docx"]) == 2
+
+
+def test_the_result_is_typed_and_report_json_is_its_dict(tmp_path):
+    from analysis import AnalysisResult
+    from analysis.result import LevelMean
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
+    r = analyze(tmp_path, n_boot=50)
+    assert isinstance(r, AnalysisResult) and all(isinstance(lv, LevelMean) for lv in r.per_level)
+    assert r.quartic.best_m == pytest.approx(M0, abs=1e-4) and r.data == "human" and r.levels.missing == []
+    write_report(r, tmp_path / "out", ["json"])
+    assert json.loads((tmp_path / "out" / "report.json").read_text()) == json.loads(json.dumps(r.as_dict(), default=float))

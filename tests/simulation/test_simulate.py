@@ -43,7 +43,7 @@ def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo
         assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
         clicks = [json.loads(c) for c in df["clicks"]]
         assert all(c[-1][1] == tp for c, tp in zip(clicks, df["target_position"]))
-    r = analyze(tmp_path, n_boot=100)
+    r = analyze(tmp_path, n_boot=100).as_dict()
     assert r["simulated_sessions"] == 4 and r["quartic"]["degree"] == 4
 
 

@@ -1,0 +1,127 @@
+"""The report files of an analysis: report.md, report.json, summary.csv and the figures."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .result import AnalysisResult
+
+FORMATS = ("md", "json", "csv", "png", "pdf")
+
+
+def fmt(x, digits: int = 4) -> str:
+    """How report.md writes a number (report.json keeps full precision)."""
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "n/a"
+    return f"{x:.{digits}f}"
+
+
+def data_label(r: AnalysisResult | dict) -> str:
+    """What the fitted sessions are, in words, for the report's first line and figure titles."""
+    r = r.as_dict() if isinstance(r, AnalysisResult) else r
+    if r["data"] == "human":
+        return ""
+    who = f"model observer{'s' if len(r['observers']) != 1 else ''} {', '.join(r['observers']) or '(unnamed)'}"
+    if r["data"] == "simulated":
+        return f"SIMULATED DATA: every session was answered by the {who}, not by people."
+    return f"HUMAN AND SIMULATED DATA: the fit includes sessions answered by the {who}."
+
+
+def _answer_line(r: dict) -> str:
+    """The study's answer in one sentence, or why there is none."""
+    q, b = r["quartic"], r["bootstrap"]
+    curve = "quartic" if q["degree"] == 4 else f"degree-{q['degree']} polynomial"
+    if q["saturated"]:
+        return (f"No answer: the {curve} has as many coefficients as there are levels ({q['n_levels']}), so it "
+                f"interpolates the level means; no test is possible and its lowest point (m = {fmt(q['best_m'])}) is "
+                f"not an estimate. Test at least {q['degree'] + 2} levels (the paper: 9).")
+    where = "at the end of the tested range" if q["best_on_boundary"] else "inside the tested range"
+    return (f"The fitted {curve} is lowest at **m = {fmt(q['best_m'])}** ({where} [{fmt(q['tested_range'][0], 1)}, "
+            f"{fmt(q['tested_range'][1], 1)}]), predicted RT {fmt(q['best_rt'])} s. Bootstrap 95 % CI of the best m: "
+            f"[{fmt(b['ci_low'])}, {fmt(b['ci_high'])}] ({b['method']}, {b['n_boot']} resamples). "
+            f"The paper found m = {r['paper_best_m']}.")
+
+
+def markdown(result: AnalysisResult) -> str:
+    """report.md."""
+    r = result.as_dict()
+    q, mm = r["quartic"], r["mixed_model"]
+    label = data_label(r)
+    lines = ([f"**{label}**", ""] if label else []) + [
+        "# Gait search: which exaggeration is recognised fastest", "",
+        f"Sessions fitted: {r['sessions']} ({r['simulated_sessions']} simulated) from {len(r['subjects'])} subjects "
+        f"({', '.join(r['subjects'])}), folder `{r['input']['folder']}`; found {r['sessions_found']} "
+        f"({r['simulated_sessions_found']} simulated).", "",
+        "## Answer", "", _answer_line(r), "",
+    ]
+    if q["note"]:
+        lines += [f"Note: {q['note']}.", ""]
+    if r["levels"]["missing"]:
+        lines += [f"Missing levels (planned, no usable data): {', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
+    lines += ["## Mean RT per level (correct first clicks)", "",
+              "| m | mean RT s | SE s | subjects | trials | mean RT s, all trials | accuracy |", "|---|---|---|---|---|---|---|"]
+    for p in r["per_level"]:
+        lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {p['n_trials']} | "
+                     f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} |")
+    lines += ["", "## The quartic (OLS on the level means)", "",
+              f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", "",
+              "| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
+    for k, c in enumerate(q["coef"]):
+        lines.append(f"| m^{k} | {fmt(c, 6)} | {fmt(q['se'][k], 6)} | [{fmt(q['ci_low'][k], 6)}, {fmt(q['ci_high'][k], 6)}] | "
+                     f"{fmt(q['pvalues'][k])} |")
+    lines += ["", "Critical points: " + ("; ".join(f"{c['kind']} at m = {fmt(c['m'])} (RT {fmt(c['rt'])} s"
+                                                  f"{'' if c['in_range'] else ', outside the range'})"
+                                                  for c in q["critical_points"]) or "none") + ".", ""]
+    qa = r["quartic_all_trials"]
+    lines += [f"All trials (RT to the click on the target, first click right or wrong): lowest at m = {fmt(qa['best_m'])}.", ""]
+    lines += ["## Robustness", "", "Mixed model, log RT ~ polynomial in m, random intercept per subject (MixedLM): "]
+    if mm["fitted"]:
+        lines[-1] += (f"lowest at m = {fmt(mm['best_m'])}; subject SD {fmt(mm['subject_sd'])}, residual SD "
+                      f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials, converged: {mm['converged']}.")
+    else:
+        lines[-1] += mm["note"] + "."
+    lines += ["", "Is a quartic justified? Polynomials of degree 2-4 on the level means:", "",
+              "| degree | AIC | BIC | R² | leave-one-level-out RMSE s | best m |", "|---|---|---|---|---|---|"]
+    for c in r["model_comparison"]:
+        aic, bic = ("saturated, not ranked",) * 2 if c["saturated"] else (fmt(c["aic"], 2), fmt(c["bic"], 2))
+        lines.append(f"| {c['degree']} | {aic} | {bic} | {fmt(c['r2'])} | {fmt(c['loo_rmse_s'])} | {fmt(c['best_m'])} |")
+    lines += ["", f"Lowest AIC among the fits that leave residual degrees of freedom: "
+                  f"{'degree ' + str(r['best_degree_by_aic']) if r['best_degree_by_aic'] else 'none'}."]
+    cl = r["cleaning"]
+    lines += ["", "## Data", "",
+              f"Practice trials dropped: {cl['counts']['practice']}. Main trials: {cl['main_trials']}; without an RT "
+              f"(timed out): {cl['counts']['no_rt']}; outliers: {cl['counts']['outliers']} (RT outside "
+              f"[{cl['rt_min']}, {cl['rt_max']}] s, then rule '{cl['rule']}' with k = {cl['k']}: log RT residuals from the other trials of each subject x level cell against the subject's spread). "
+              f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']}.", ""]
+    for s in r["input"]["skipped"]:
+        lines.append(f"- skipped `{s['file']}`: {s['reason']}")
+    for n in r["input"]["notes"]:
+        lines.append(f"- {n}")
+    if r["input"]["excluded"]:
+        lines.append(f"- excluded: {', '.join(r['input']['excluded'])}")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(result: AnalysisResult, out: Path, formats=FORMATS) -> list[Path]:
+    """Write the chosen report files into `out`; returns their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    r = result.as_dict()
+    written = []
+    if "json" in formats:
+        (out / "report.json").write_text(json.dumps(r, indent=1, default=float))
+        written.append(out / "report.json")
+    if "md" in formats:
+        (out / "report.md").write_text(markdown(result))
+        written.append(out / "report.md")
+    if "csv" in formats:
+        pd.DataFrame(r["summary_table"]).to_csv(out / "summary.csv", index=False)
+        written.append(out / "summary.csv")
+    figure_formats = [f for f in ("png", "pdf") if f in formats]
+    if figure_formats:
+        from .figures import plot_accuracy, plot_rt
+        for f in figure_formats:
+            written += [plot_rt(r, out / f"fig7_rt_by_level.{f}"), plot_accuracy(r, out / f"accuracy_by_level.{f}")]
+    return written

@@ -1,0 +1,97 @@
+"""The study's answer as typed data: what `analyze` returns and the renderers read.
+
+`AnalysisResult.as_dict()` is report.json: the same names, nested the same way. Times in seconds,
+levels m unitless.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from .stats import PolyFit
+
+
+@dataclass
+class Inputs:
+    """folder: the results folder; files: session TSVs read; notes: what was adjusted or left out,
+    in words; skipped: [{file, reason}] files not used; excluded: --exclude items applied."""
+
+    folder: str
+    files: list[str]
+    notes: list[str]
+    skipped: list[dict]
+    excluded: list[str]
+
+
+@dataclass
+class Levels:
+    """tested: levels with correct RTs; planned: the protocols' levels; missing: planned, not tested."""
+
+    tested: list[float]
+    planned: list[float]
+    missing: list[float]
+
+
+@dataclass
+class LevelMean:
+    """One level: mean RT (s) of correct first clicks and its SE, over subject means (over trials
+    for one subject); the same for all trials with an RT; accuracy of the first click and its SE.
+    None where a figure cannot be computed."""
+
+    m: float
+    mean_rt: float
+    se: float | None
+    n_subjects: int
+    n_trials: int
+    mean_rt_all: float | None
+    se_all: float | None
+    accuracy: float | None
+    accuracy_se: float | None
+
+
+@dataclass
+class DegreeFit:
+    """A polynomial of one degree on the level means; aic/bic None when saturated (not ranked)."""
+
+    degree: int
+    aic: float | None
+    bic: float | None
+    r2: float
+    saturated: bool
+    loo_rmse_s: float
+    best_m: float
+
+
+@dataclass
+class AnalysisResult:
+    """Everything the report says. data: 'human', 'simulated' or 'human and simulated' (what the fit
+    used); observers: the model observers of the simulated sessions; cleaning: rule, bounds and
+    counts; bootstrap: CI of the best m (None for a saturated fit); mixed_model: the MixedLM check."""
+
+    data: str
+    input: Inputs
+    subjects: list[str]
+    sessions: int
+    simulated_sessions: int
+    sessions_found: int
+    simulated_sessions_found: int
+    observers: list[str]
+    cleaning: dict
+    levels: Levels
+    per_level: list[LevelMean]
+    quartic: PolyFit
+    quartic_all_trials: PolyFit
+    bootstrap: dict | None
+    mixed_model: dict
+    model_comparison: list[DegreeFit]
+    best_degree_by_aic: int | None
+    paper_best_m: float
+    summary_table: list[dict]
+
+    def as_dict(self) -> dict:
+        """report.json's content."""
+        return asdict(self)
+
+
+def finite_or_none(x) -> float | None:
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)

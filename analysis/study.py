@@ -1,0 +1,160 @@
+"""The analysis of a results folder: read, validate, keep human and simulated sessions apart,
+clean, fit, check; returns an `AnalysisResult` (analysis/result.py). Rendering is analysis/render.py."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .load import load_results
+from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
+from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
+from .stats import per_level as per_level_table
+
+PAPER_BEST_M = 0.821898
+
+
+class AnalysisError(ValueError):
+    pass
+
+
+def _exclude(trials: pd.DataFrame, exclude: list[str]) -> tuple[pd.DataFrame, list[str]]:
+    """Drop 'sub-03', '03' or 'sub-03/ses-1' (session of a subject)."""
+    keep = np.ones(len(trials), bool)
+    dropped = []
+    for item in exclude:
+        parts = item.replace("sub-", "").replace("ses-", "").split("/")
+        hit = trials["subject"] == parts[0]
+        if len(parts) > 1:
+            hit &= trials["session"] == parts[1]
+        if not hit.any():
+            raise AnalysisError(f"--exclude {item}: no such subject or session in the results")
+        keep &= ~hit.to_numpy()
+        dropped.append(item)
+    return trials[keep], dropped
+
+
+def _planned_levels(files: list[str]) -> list[float]:
+    levels = set()
+    for f in files:
+        sidecar = Path(f).with_suffix(".json")
+        try:
+            meta = json.loads(sidecar.read_text())
+            levels |= {float(m) for m in meta["ProtocolSettings"]["stimuli"]["levels"]}
+        except (OSError, KeyError, TypeError, json.JSONDecodeError):
+            continue
+    return sorted(levels)
+
+
+def _split_simulated(trials: pd.DataFrame, include_simulated: bool) -> tuple[pd.DataFrame, str, list[str]]:
+    """Which sessions the fit uses: human ones only when both kinds are present, unless asked.
+    Returns the trials, what they are ('human', 'simulated' or 'human and simulated') and notes."""
+    sim = trials["simulated"].astype(bool)
+    if not sim.any():
+        return trials, "human", []
+    if sim.all():
+        return trials, "simulated", []
+    n_sim = trials.loc[sim].groupby(["subject", "session"]).ngroups
+    if include_simulated:
+        return trials, "human and simulated", [f"{n_sim} simulated sessions are fitted together with the human ones "
+                                               "(--include-simulated)"]
+    return trials[~sim], "human", [f"{n_sim} simulated sessions left out of the fit: human sessions only "
+                                   "(--include-simulated fits both)"]
+
+
+def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, rt_min: float = 0.15,
+            rule: str = "mad", k: float = 3.0, n_boot: int = 2000, seed: int = 0,
+            include_simulated: bool = False) -> AnalysisResult:
+    """The study's answer from a results folder (see analysis/result.py for what it holds)."""
+    loaded = load_results(folder)
+    if loaded.trials.empty:
+        why = "; ".join(f"{Path(f).name}: {r}" for f, r in loaded.skipped) or "no session files found"
+        raise AnalysisError(f"{folder}: no usable session files ({why})")
+    trials, dropped = _exclude(loaded.trials, list(exclude))
+    if trials.empty:
+        raise AnalysisError("every session was excluded")
+    all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
+    try:
+        est = estimate(trials, rule, k, rt_min, rt_max, n_boot, np.random.default_rng(seed))
+    except ValueError as err:
+        raise AnalysisError(str(err)) from None
+    quartic = est.fit
+    levels = _level_means(est)
+    m = np.array([lv.m for lv in levels])
+    rt = np.array([lv.mean_rt for lv in levels])
+    lo, hi = quartic.tested_range
+    comparison = []
+    for degree in (2, 3, 4):
+        if degree < len(m):
+            f = fit_polynomial(m, rt, degree)
+            comparison.append(DegreeFit(degree, None if f.saturated else f.aic, None if f.saturated else f.bic, f.r2,
+                                        f.saturated, leave_one_level_out(m, rt, degree), f.best_m))
+    ranked = [c for c in comparison if not c.saturated]
+    planned = _planned_levels(loaded.files) or sorted(m.tolist())
+    sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    return AnalysisResult(
+        data=data_kind,
+        input=Inputs(str(folder), loaded.files, loaded.notes + split_notes,
+                     [{"file": f, "reason": r} for f, r in loaded.skipped], dropped),
+        subjects=sorted(trials["subject"].unique().tolist()),
+        sessions=int(len(sessions)), simulated_sessions=int(sessions.sum()),
+        sessions_found=int(len(all_sessions)), simulated_sessions_found=int(all_sessions.sum()),
+        observers=_observers(loaded.files) if data_kind != "human" else [],
+        cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
+                  "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct))},
+        levels=Levels(sorted(m.tolist()), planned, [x for x in planned if not np.any(np.isclose(m, x))]),
+        per_level=levels,
+        quartic=quartic,
+        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels], float), 4),
+        bootstrap=est.bootstrap,
+        mixed_model=mixed_model(est.correct, quartic.degree, lo, hi) if not quartic.saturated else
+        {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
+        model_comparison=comparison,
+        best_degree_by_aic=min(ranked, key=lambda c: c.aic).degree if ranked else None,
+        paper_best_m=PAPER_BEST_M,
+        summary_table=_summary(est.main, est.usable, est.correct),
+    )
+
+
+def _level_means(est) -> list[LevelMean]:
+    """Per level: correct-trial means (the fitted ones), all-trial means, accuracy."""
+    cells_all = est.usable.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    per_all = per_level_table(cells_all, est.usable).set_index("m")
+    acc_cells = est.main.pivot_table(index="subject", columns="m", values="correct", aggfunc="mean")
+    acc = acc_cells.mean(axis=0)
+    acc_se = acc_cells.std(axis=0, ddof=1) / np.sqrt(acc_cells.count(axis=0)) if len(acc_cells) > 1 else acc * np.nan
+    out = []
+    for row in est.levels.itertuples():
+        get = lambda series: finite_or_none(series.get(row.m, np.nan))
+        out.append(LevelMean(float(row.m), float(row.mean_rt), finite_or_none(row.se), int(row.n_subjects),
+                             int(row.n_trials), get(per_all["mean_rt"]), get(per_all["se"]), get(acc), get(acc_se)))
+    return out
+
+
+def _observers(files: list[str]) -> list[str]:
+    """The model observers named in the sidecars of simulated sessions."""
+    names = set()
+    for f in files:
+        try:
+            meta = json.loads(Path(f).with_suffix(".json").read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(meta.get("Observer"), dict) and meta.get("simulated"):
+            names.add(str(meta["Observer"].get("observer")))
+    return sorted(names)
+
+
+def _summary(main: pd.DataFrame, usable: pd.DataFrame, correct: pd.DataFrame) -> list[dict]:
+    keys = ["subject", "m"]
+    table = main.groupby(keys).agg(n_trials=("trial", "size"), accuracy=("correct", "mean"))
+    table["mean_rt_correct"] = correct.groupby(keys)["rt"].mean()
+    table["n_correct_rt"] = correct.groupby(keys)["rt"].size()
+    table["mean_rt_all"] = usable.groupby(keys)["rt"].mean()
+    table = table.reset_index().fillna({"n_correct_rt": 0})
+    table["n_correct_rt"] = table["n_correct_rt"].astype(int)
+    return table.replace({np.nan: None}).to_dict(orient="records")
+
+
