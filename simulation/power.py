@@ -79,11 +79,13 @@ def write_power(table: pd.DataFrame, out: Path, observer: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "power.csv", index=False)
     lines = [f"# Power: {observer} observer", "",
-             "| subjects | reps | P(CI of best m excludes 0) | best m mean | SD | IQR | best m at a range end |",
-             "|---|---|---|---|---|---|---|"]
+             "| subjects | reps | studies without a test | P(CI of best m excludes 0) | best m mean | SD | IQR | "
+             "best m at a range end |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
-        lines.append(f"| {r.subjects} | {r.reps} | {r.power_ci_excludes_0:.3f} | {r.best_m_mean:.3f} | {r.best_m_sd:.3f} | "
-                     f"{r.best_m_q25:.3f} to {r.best_m_q75:.3f} | {r.share_best_on_boundary:.3f} |")
+        lines.append(f"| {r.subjects} | {r.reps} | {r.studies_without_a_test} | {r.power_ci_excludes_0:.3f} | "
+                     f"{r.best_m_mean:.3f} | {r.best_m_sd:.3f} | {r.best_m_q25:.3f} to {r.best_m_q75:.3f} | "
+                     f"{r.share_best_on_boundary:.3f} |")
     (out / "power.md").write_text("\n".join(lines) + "\n")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     a1.plot(table["subjects"], table["power_ci_excludes_0"], "o-")

@@ -103,7 +103,7 @@ def test_power_table(demo_set, tmp_path):
     table = pd.read_csv(out / "power.csv")
     assert list(table["subjects"]) == [3, 6] and (table["reps"] == 6).all()
     assert table["power_ci_excludes_0"].between(0, 1).all() and (table["best_m_sd"] >= 0).all()
-    assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 |" in (out / "power.md").read_text()
+    assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 | 0 |" in (out / "power.md").read_text()
     assert main(args[:-1] + [str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "power.csv").read_text() == (out / "power.csv").read_text()
 
