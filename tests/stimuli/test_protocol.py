@@ -63,7 +63,7 @@ def test_value_out_of_range(tmp_path):
 
 def test_level_out_of_range(tmp_path):
     assert "stimuli.levels: each level m must lie in [-4, 12], got 20" in error(
-        tmp_path, DEMO.replace("levels = [-4, -2, 0, 2, 4]", "levels = [-4, 20]"))
+        tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [-4, 20]"))
 
 
 def test_bad_choice(tmp_path):
@@ -72,7 +72,7 @@ def test_bad_choice(tmp_path):
 
 
 def test_missing_required_key(tmp_path):
-    assert "stimuli.levels: required key is missing" in error(tmp_path, DEMO.replace("levels = [-4, -2, 0, 2, 4]", ""))
+    assert "stimuli.levels: required key is missing" in error(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", ""))
 
 
 def test_layout_must_fit_the_figures(tmp_path):
