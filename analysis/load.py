@@ -1,10 +1,14 @@
 """Reading session files: find every session TSV under a folder, validate it, collect the trials.
 
+Current records (experiment/records.py) are a BIDS dataset: sub-<label>/ses-<label>/beh/*_beh.tsv
+with the columns of experiment/schema.py; the subject and session come from the path and stay
+strings ("01" is "01"); `rt` is already in the protocol's time. Records of the earlier layout (no
+beh/ folder, `subject` and `session` columns, RTs of a `--speed N` session stored N times too
+short with the speed only in the sidecar) are still read, with a note that says so.
+
 A file that cannot be read as a session (missing columns, wrong values, a row cut short) is
-reported by name and left out; the other files are read. A session that ended early (aborted) but
-whose rows are whole is read, and reported as incomplete. A session run with `--speed N` (tests,
-demos: every presentation and the autopilot's responses N times faster) has its RTs multiplied by
-N back to real time, and is reported as such.
+reported by name and line and left out; the other files are read. A session that ended early
+(aborted) but whose rows are whole is read, and reported as incomplete.
 """
 from __future__ import annotations
 
@@ -15,8 +19,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
-            "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
+from experiment.schema import BY_NAME, SchemaError, check_table
+
+LEGACY_REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
+                   "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
 PATTERN = "*_task-gaitsearch_beh.tsv"
 
 
@@ -32,48 +38,63 @@ class SessionFileError(ValueError):
     pass
 
 
-def _check(df: pd.DataFrame, path: Path) -> pd.DataFrame:
-    missing = [c for c in REQUIRED if c not in df.columns]
-    if missing:
-        raise SessionFileError(f"missing columns {', '.join(missing)}")
-    if df.empty:
-        raise SessionFileError("no trials")
+def _typed(df: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
+    """Schema columns from strings to their types (already checked)."""
     out = df.copy()
-    for col, kind in (("trial", int), ("block", int), ("target_position", int), ("n_clicks", int),
-                      ("dropped_frames", int)):
-        vals = pd.to_numeric(out[col], errors="coerce")
-        if vals.isna().any() or (vals % 1 != 0).any():
-            bad = out.index[vals.isna() | (vals % 1 != 0)][0]
-            raise SessionFileError(f"line {bad + 2}: column {col} must be a whole number, got {df[col][bad]!r}")
-        out[col] = vals.astype(int)
-    for col in ("m", "onset_time"):
-        vals = pd.to_numeric(out[col], errors="coerce")
-        if vals.isna().any():
-            bad = out.index[vals.isna()][0]
-            raise SessionFileError(f"line {bad + 2}: column {col} must be a number, got {df[col][bad]!r}")
-        out[col] = vals.astype(float)
-    rt = pd.to_numeric(out["rt"].replace("n/a", np.nan), errors="coerce")
-    bad_rt = rt.isna() & (out["rt"] != "n/a")
-    if bad_rt.any() or (rt < 0).any():
-        bad = out.index[bad_rt | (rt < 0)][0]
-        raise SessionFileError(f"line {bad + 2}: column rt must be seconds >= 0 or n/a, got {df['rt'][bad]!r}")
-    out["rt"] = rt
-    for col in ("practice", "correct"):
-        if not out[col].isin(["0", "1"]).all():
-            bad = out.index[~out[col].isin(["0", "1"])][0]
-            raise SessionFileError(f"line {bad + 2}: column {col} must be 0 or 1, got {df[col][bad]!r}")
-        out[col] = out[col] == "1"
-    out["simulated"] = (out["simulated"] == "1") if "simulated" in out.columns else False
-    if "timed_out" in out.columns:
-        out["timed_out"] = out["timed_out"] == "1"
-    if out["trial"].duplicated().any():
-        raise SessionFileError(f"trial {int(out['trial'][out['trial'].duplicated()].iloc[0])} appears twice")
-    out["file"] = str(path)
+    for name in columns:
+        c = BY_NAME.get(name)
+        if c is None:
+            continue
+        if c.kind == "int":
+            out[name] = pd.to_numeric(out[name]).astype(int)
+        elif c.kind == "float":
+            out[name] = pd.to_numeric(out[name].replace("n/a", np.nan), errors="coerce").astype(float)
+        elif c.kind == "bool":
+            out[name] = out[name] == "1"
     return out
 
 
+def _check_legacy(df: pd.DataFrame) -> pd.DataFrame:
+    missing = [c for c in LEGACY_REQUIRED if c not in df.columns]
+    if missing:
+        raise SessionFileError(f"missing columns {', '.join(missing)}")
+    for col, kind in (("trial", "int"), ("block", "int"), ("target_position", "int"), ("n_clicks", "int"),
+                      ("dropped_frames", "int"), ("m", "float"), ("onset_time", "float")):
+        vals = pd.to_numeric(df[col], errors="coerce")
+        bad = vals.isna() | ((vals % 1 != 0) if kind == "int" else False)
+        if bad.any():
+            k = df.index[bad][0]
+            raise SessionFileError(f"line {k + 2}: column {col} must be a {'whole ' if kind == 'int' else ''}number, "
+                                   f"got {df[col][k]!r}")
+    rt = pd.to_numeric(df["rt"].replace("n/a", np.nan), errors="coerce")
+    bad = (rt.isna() & (df["rt"] != "n/a")) | (rt < 0) | np.isinf(rt)
+    if bad.any():
+        k = df.index[bad][0]
+        raise SessionFileError(f"line {k + 2}: column rt must be seconds >= 0 or n/a, got {df['rt'][k]!r}")
+    for col in ("practice", "correct"):
+        if not df[col].isin(["0", "1"]).all():
+            k = df.index[~df[col].isin(["0", "1"])][0]
+            raise SessionFileError(f"line {k + 2}: column {col} must be 0 or 1, got {df[col][k]!r}")
+    out = _typed(df, [c for c in LEGACY_REQUIRED if c not in ("subject", "session")] + ["timed_out", "simulated"])
+    if "simulated" not in df.columns:
+        out["simulated"] = False
+    return out
+
+
+def _sidecar(path: Path) -> tuple[dict | None, str | None]:
+    sidecar = path.with_suffix(".json")
+    if not sidecar.exists():
+        return None, None
+    try:
+        return json.loads(sidecar.read_text()), None
+    except (json.JSONDecodeError, OSError):
+        return None, f"{path.name}: its JSON sidecar could not be read"
+
+
 def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
-    """One session's trials, and a note when the session is incomplete. Raises SessionFileError."""
+    """One session's trials (with string `subject` and `session`), and a note when the session is
+    incomplete or of the earlier layout. Raises SessionFileError naming the line."""
+    path = Path(path)
     raw = path.read_bytes()
     if not raw.strip():
         raise SessionFileError("empty file")
@@ -85,24 +106,41 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
         if len(line.split("\t")) != len(header):
             raise SessionFileError(f"line {k}: expected {len(header)} columns, found {len(line.split(chr(9)))}")
     df = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False)
-    df = _check(df, path)
-    note = None
-    sidecar = path.with_suffix(".json")
-    if sidecar.exists():
+    if df.empty:
+        raise SessionFileError("no trials")
+    meta, note = _sidecar(path)
+    notes = [note] if note else []
+    if path.parent.name == "beh":
         try:
-            meta = json.loads(sidecar.read_text())
-            planned = len(meta.get("Design", {}).get("Trials", []))
-            if planned and len(df) < planned:
-                note = f"{path.name}: incomplete session ({len(df)} of {planned} trials, status {meta.get('Status')})"
-            if meta.get("simulated"):
-                df["simulated"] = True
-            speed = float(meta.get("Speed") or 1.0)
-            if speed != 1.0:
-                df["rt"] = df["rt"] * speed
-                note = (note + "; " if note else f"{path.name}: ") + f"run at --speed {speed:g}: RTs multiplied by {speed:g}"
-        except (json.JSONDecodeError, OSError):
-            note = f"{path.name}: its JSON sidecar could not be read"
-    return df, note
+            check_table(df)
+        except SchemaError as err:
+            raise SessionFileError(str(err)) from None
+        out = _typed(df, list(df.columns))
+        out.insert(0, "subject", path.parts[-4].removeprefix("sub-"))
+        out.insert(1, "session", path.parts[-3].removeprefix("ses-"))
+        if (out["rt"] < 0).any():
+            k = out.index[out["rt"] < 0][0]
+            raise SessionFileError(f"line {k + 2}: column rt must be seconds >= 0 or n/a, got {df['rt'][k]!r}")
+    else:
+        out = _check_legacy(df)
+        notes.append(f"{path.name}: earlier record layout (no beh/ folder); read as such")
+        speed = float((meta or {}).get("Speed") or 1.0)
+        if speed != 1.0:
+            out["rt"] = out["rt"] * speed
+            notes.append(f"{path.name}: run at --speed {speed:g}: RTs multiplied by {speed:g}")
+    if out["trial"].duplicated().any():
+        raise SessionFileError(f"trial {int(out['trial'][out['trial'].duplicated()].iloc[0])} appears twice")
+    if meta:
+        planned = len(meta.get("Design", {}).get("Trials", []))
+        if planned and len(out) < planned:
+            notes.insert(0, f"{path.name}: incomplete session ({len(out)} of {planned} trials, status {meta.get('Status')})")
+        if meta.get("Simulated", meta.get("simulated")):  # the earlier layout's key was lower case
+            out["simulated"] = True
+    speeds = sorted(set(out["speed"])) if "speed" in out.columns else []
+    if any(v != 1.0 for v in speeds):
+        notes.append(f"{path.name}: run at --speed {', '.join(f'{v:g}' for v in speeds)} (RTs stored in the protocol's time)")
+    out["file"] = str(path)
+    return out, "; ".join(notes) or None
 
 
 def load_results(folder: str | Path) -> Loaded:

@@ -105,11 +105,26 @@ def markdown(result: AnalysisResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _derivative_description(result: AnalysisResult, out: Path) -> Path:
+    """The report folder is a BIDS derivative dataset of the results folder it analyses."""
+    from experiment.records import software, write_json_atomic
+    from experiment.schema import BIDS_VERSION
+    sw = software()
+    source = Path(result.input.folder).resolve()
+    path = out / "dataset_description.json"
+    write_json_atomic(path, {
+        "Name": f"analysis of {source.name}", "BIDSVersion": BIDS_VERSION, "DatasetType": "derivative",
+        "GeneratedBy": [{"Name": f"{sw['Name']} analyze", "Version": sw["Version"],
+                         "Description": f"code SHA-256 {sw['CodeSHA256']}"}],
+        "SourceDatasets": [{"URL": source.as_uri()}]})
+    return path
+
+
 def write_report(result: AnalysisResult, out: Path, formats=FORMATS) -> list[Path]:
     """Write the chosen report files into `out`; returns their paths."""
     out.mkdir(parents=True, exist_ok=True)
     r = result.as_dict()
-    written = []
+    written = [_derivative_description(result, out)]
     if "json" in formats:
         (out / "report.json").write_text(json.dumps(r, indent=1, default=float))
         written.append(out / "report.json")

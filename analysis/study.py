@@ -142,7 +142,7 @@ def _observers(files: list[str]) -> list[str]:
             meta = json.loads(Path(f).with_suffix(".json").read_text())
         except (OSError, json.JSONDecodeError):
             continue
-        if isinstance(meta.get("Observer"), dict) and meta.get("simulated"):
+        if isinstance(meta.get("Observer"), dict) and meta.get("Simulated", meta.get("simulated")):
             names.add(str(meta["Observer"].get("observer")))
     return sorted(names)
 

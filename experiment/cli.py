@@ -7,10 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import datetime as dt
-import json
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -18,23 +14,9 @@ import synthesis
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
 from stimuli import (BuildError, ProtocolError, StimulusSetError, build_set, default_set_path, load,
                      load_protocol, walks_from_dataset)
-from stimuli.protocol import protocol_hash
 
-from .design import TrialSpec, make_trials, session_seed
-from .records import COLUMNS, TASK, RecordError, TrialLog, finished_trials, session_paths, validate_label, write_json_atomic
-
-
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True,
-                             timeout=5)
-        return out.stdout.strip() or None if out.returncode == 0 else None
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-
-
-def _stamp() -> str:
-    return dt.datetime.now(dt.timezone.utc).astimezone().isoformat(timespec="seconds")
+from .design import session_seed
+from .records import RecordError, TrialLog, finished_trials, stamp, start_session, validate_label, write_json_atomic
 
 
 def stimulus_set_for(protocol, path: str | None):
@@ -76,78 +58,45 @@ def parse(argv):
     return ap.parse_args(argv)
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise RecordError(f"--size must be WIDTHxHEIGHT in pixels, e.g. 1280x720, got {text!r}") from None
+    if not (64 <= width <= 16384 and 64 <= height <= 16384):
+        raise RecordError(f"--size {text}: each side must be 64-16384 pixels")
+    return width, height
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     mode = args.mode or "fullscreen"
     try:
         subject = validate_label("subject", args.subject)
         session = validate_label("session", args.session)
-        if args.speed <= 0:
-            raise RecordError(f"--speed must be positive, got {args.speed}")
+        if not (args.speed > 0 and args.speed < float("inf")):
+            raise RecordError(f"--speed must be a positive number, got {args.speed}")
+        args.size = _size(args.size)
         if mode == "offscreen" and not args.autopilot:
             raise RecordError("--offscreen has no participant input; use it with --autopilot")
         protocol = load_protocol(args.protocol)
-        tsv, sidecar = session_paths(Path(args.results), subject, session)
-        if tsv.exists() and not (args.resume or args.force):
-            raise RecordError(f"{tsv} exists: pass --resume to continue that session, or --force to start over "
-                              "(the old files are kept as *.bak-<time>)")
-        if args.resume and not tsv.exists():
-            raise RecordError(f"--resume: there is no session at {tsv}")
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
+        seed = session_seed(subject, session, protocol.study.name)
+        start = start_session(
+            Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
+            simulated=bool(args.autopilot), Speed=args.speed, Autopilot=args.autopilot,
+            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
+            Runs=[], Status="running", StartTime=stamp(), EndTime=None)
     except (RecordError, ProtocolError, StimulusSetError, BuildError, synthesis.BVHError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-
-    seed = session_seed(subject, session, protocol.study.name)
-    if args.resume:
-        meta = json.loads(sidecar.read_text())
-        problems = []
-        if meta["ProtocolSettingsSHA256"] != protocol_hash(protocol):
-            problems.append("the protocol's settings differ")
-        if meta["StimulusManifestSHA256"] != stim.manifest_sha256():
-            problems.append("the stimulus set differs")
-        if problems:
-            print(f"error: cannot resume {tsv}: {' and '.join(problems)} from the session's start", file=sys.stderr)
-            return 2
-        trials = [TrialSpec.from_dict(t) for t in meta["Design"]["Trials"]]
-        done = set(finished_trials(tsv))
-    else:
-        if args.force and tsv.exists():
-            suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-            for p in (tsv, sidecar):
-                if p.exists():
-                    shutil.move(p, p.with_name(p.name + f".bak-{suffix}"))
-        tsv.parent.mkdir(parents=True, exist_ok=True)
-        missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
-        if missing:
-            print(f"error: the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for",
-                  file=sys.stderr)
-            return 2
-        trials = make_trials(stim.targets, stim.walkers, protocol.stimuli.levels,
-                             protocol.design.repetitions, protocol.design.practice_trials, protocol.trial.distractors,
-                             protocol.design.break_every, seed)
-        done = set()
-        meta = {
-            "TaskName": TASK,
-            "Software": {"name": "gait-exaggeration", "version": synthesis.__version__, "git_commit": _git_commit()},
-            "Protocol": protocol.path, "ProtocolSHA256": protocol.sha256,
-            "ProtocolSettingsSHA256": protocol_hash(protocol), "ProtocolSettings": protocol.content(),
-            "StimulusSet": str(stim.path), "StimulusManifestSHA256": stim.manifest_sha256(),
-            "Seed": seed, "SeedFrom": "SHA-256 of '<study>/sub-<subject>/ses-<session>', first 63 bits",
-            "Design": {"Trials": [t.as_dict() for t in trials]},
-            "Speed": args.speed, "Autopilot": args.autopilot, "simulated": bool(args.autopilot),
-            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
-            "Runs": [], "Status": "running", "StartTime": _stamp(), "EndTime": None,
-            "Columns": {k: {"Description": v} for k, v in COLUMNS.items()},
-        }
-        meta["Columns"]["rt"]["Units"] = "s"
-        meta["Columns"]["onset_time"]["Units"] = "s"
-    remaining = [t for t in trials if t.trial not in done]
-    return _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed, observer)
+    return _run(args, mode, protocol, stim, start, subject, session, seed, observer)
 
 
-def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, session, seed, observer) -> int:
+def _run(args, mode, protocol, stim, start, subject, session, seed, observer) -> int:
+    meta, sidecar, tsv = start.meta, start.sidecar, start.tsv
+    remaining = [t for t in start.trials if t.trial not in start.done]
     from .autopilot import Autopilot
     from .display import DisplayError, open_display
     from .figures import FigureBank
@@ -155,13 +104,13 @@ def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, ses
     from .layout import make_layout
     from .session import Aborted, Session
 
-    width, height = (int(v) for v in args.size.lower().split("x"))
+    width, height = args.size
     try:
         display = open_display(mode, args.screen, (width, height), stim.display_rate)
     except DisplayError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    run_info = {"Start": _stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
+    run_info = {"Start": stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
                 "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
                             "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
                             "VSync": display.vsync,
@@ -214,10 +163,10 @@ def _run(args, mode, protocol, stim, meta, sidecar, tsv, remaining, subject, ses
         if autopilot is not None:
             autopilot.close()
         display.close()
-        run_info.update(End=_stamp(), Status=status)
+        run_info.update(End=stamp(), Status=status)
         finished = len(finished_trials(tsv))
         meta.update(Status="completed" if finished == len(meta["Design"]["Trials"]) else status.split(":")[0],
-                    EndTime=_stamp(), TrialsFinished=finished)
+                    EndTime=stamp(), TrialsFinished=finished)
         write_json_atomic(sidecar, meta)
     print(f"{status}: {tsv} ({len(finished_trials(tsv))} of {len(meta['Design']['Trials'])} trials)")
     if observer is not None:

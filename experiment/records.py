@@ -1,41 +1,29 @@
-"""Session records, BIDS-style: one TSV row per finished trial, written durably, plus a JSON sidecar.
+"""Session records as a BIDS dataset, written durably.
 
-results/sub-<label>/ses-<label>/sub-<label>_ses-<label>_task-gaitsearch_beh.tsv and .json.
-Each row is appended, flushed and fsynced before the next trial starts, so a crash or kill loses
-at most the trial in progress. A row cut short by a crash (no final newline) is dropped on resume.
+A results folder is a BIDS raw dataset:
+- dataset_description.json (Name: the protocol's study, GeneratedBy: this software and its code
+  fingerprint), README, participants.tsv + participants.json (a row per subject, kept up to date
+  atomically), task-gaitsearch_beh.json (the column descriptions, inherited by every session);
+- sub-<label>/ses-<label>/beh/sub-<label>_ses-<label>_task-gaitsearch_beh.tsv: one row per finished
+  trial, columns in experiment/schema.py, each row appended, flushed and fsynced before the next
+  trial starts, so a crash or kill loses at most the trial in progress (a row cut short by a crash,
+  no final newline, is dropped on resume); and its .json sidecar with the session's own keys.
 """
 from __future__ import annotations
 
+import datetime as dt
+import hashlib
 import json
 import os
 import re
+import shutil
+import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
-TASK = "gaitsearch"
+import synthesis
 
-COLUMNS = {
-    "subject": "participant label (BIDS sub-<label>)",
-    "session": "session label (BIDS ses-<label>)",
-    "trial": "trial number in the session, 1-based, practice trials first",
-    "block": "0 for practice trials, then 1, 2, ... (a break between blocks)",
-    "practice": "1 for a practice trial, 0 otherwise",
-    "target": "the target walker",
-    "m": "exaggeration level of the target in the search display (m = -4 mean walk, 0 the walker, 4 double)",
-    "distractors": "JSON list of the distractor walkers (their m = 0 reconstructions)",
-    "positions": "JSON list: the walker at each display position 0..n-1",
-    "target_position": "display position of the target",
-    "rt": "seconds from the search display's onset to the click on the target (n/a when it timed out)",
-    "correct": "1 if the first click hit the target, else 0",
-    "n_clicks": "clicks during the search",
-    "clicks": "JSON list of [time_s, position] per click, time from the search onset, position null outside the figures",
-    "onset_time": "search display onset, seconds on the session clock (CLOCK_MONOTONIC)",
-    "dropped_frames": "frames of this trial's displays that took over 1.5 refresh periods",
-    "max_frame_interval_ms": "longest frame interval of the trial, milliseconds",
-    "timed_out": "1 if the search ended at trial.search_timeout_s without a click on the target",
-    "click_clock": "how click times were taken: x-server (event timestamps), poll (when glfw delivered the event), "
-                   "scheduled (the offscreen autopilot's click times) or simulated (simulate, no display)",
-    "simulated": "1 when a model observer or the autopilot answered, 0 for a person",
-}
+from .schema import BIDS_VERSION, NAMES, PARTICIPANT_COLUMNS, TASK, cells, column_sidecar
 
 _LABEL = re.compile(r"^[A-Za-z0-9]+$")
 
@@ -45,31 +33,120 @@ class RecordError(ValueError):
 
 
 def validate_label(kind: str, label: str) -> str:
-    """BIDS labels are letters and digits only."""
-    if not _LABEL.match(label or ""):
-        raise RecordError(f"{kind} label {label!r} must be letters and digits only (BIDS), e.g. 03")
+    """BIDS labels are letters and digits only (here at most 64 of them)."""
+    if not _LABEL.fullmatch(label or "") or len(label) > 64:
+        raise RecordError(f"{kind} label {label!r} must be 1-64 letters and digits only (BIDS), e.g. 03")
     return label
+
+
+def session_sidecar(protocol, stim, seed: int, trials: list, simulated: bool, **extra) -> dict:
+    """A session's own sidecar (keys: experiment/schema.SESSION_KEYS), for run_session and simulate."""
+    from stimuli.protocol import protocol_hash
+    return {"TaskName": TASK, "Software": software(), "Protocol": protocol.path, "ProtocolSHA256": protocol.sha256,
+            "ProtocolSettingsSHA256": protocol_hash(protocol), "ProtocolSettings": protocol.content(),
+            "StimulusSet": str(stim.path), "StimulusManifestSHA256": stim.manifest_sha256(),
+            "Seed": seed, "SeedFrom": "SHA-256 of '<study>/sub-<subject>/ses-<session>', first 63 bits",
+            "Design": {"Trials": [t.as_dict() for t in trials]}, "Simulated": bool(simulated), **extra}
 
 
 def session_paths(results: Path, subject: str, session: str) -> tuple[Path, Path]:
     stem = f"sub-{subject}_ses-{session}_task-{TASK}_beh"
-    folder = Path(results) / f"sub-{subject}" / f"ses-{session}"
+    folder = Path(results) / f"sub-{subject}" / f"ses-{session}" / "beh"
     return folder / f"{stem}.tsv", folder / f"{stem}.json"
 
 
-def _cell(value) -> str:
-    if value is None:
-        return "n/a"
-    if isinstance(value, bool):
-        return "1" if value else "0"
-    if isinstance(value, float):
-        return f"{value:.6f}"
-    if isinstance(value, (list, tuple, dict)):
-        return json.dumps(value, separators=(",", ":"))
-    text = str(value)
-    if "\t" in text or "\n" in text:
-        raise RecordError(f"a value may not contain tabs or newlines: {text!r}")
-    return text
+def stamp() -> str:
+    """Now, as an ISO 8601 local time with its offset."""
+    return dt.datetime.now(dt.timezone.utc).astimezone().isoformat(timespec="seconds")
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True,
+                             timeout=5)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+
+
+def software() -> dict:
+    """Name, version and a SHA-256 over the source of the packages that make records."""
+    h = hashlib.sha256()
+    root = Path(synthesis.__file__).parent.parent
+    for pkg in ("synthesis", "stimuli", "observers", "experiment", "simulation"):
+        for f in sorted((root / pkg).glob("*.py")):
+            h.update(f"{pkg}/{f.name}".encode())
+            h.update(f.read_bytes())
+    return {"Name": "gait-exaggeration", "Version": synthesis.__version__, "CodeSHA256": h.hexdigest()}
+
+
+_README = """# {name}: gait search sessions
+
+Sessions of the gait search task (Nakamura & Morishima, exaggerated gait), written by
+gait-exaggeration {version} (run_session, or simulate for model observers). One row per trial in
+sub-<label>/ses-<label>/beh/*_task-gaitsearch_beh.tsv; the columns are described in
+task-gaitsearch_beh.json; each session's design, protocol, stimulus set and runs are in its own
+.json sidecar. participants.tsv says which participants are model observers. Analyse with
+`analyze <this folder>` (the report goes to derivatives/analysis/).
+"""
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+TASK_DESCRIPTION = ("Gait search (Nakamura & Morishima): a target walker is shown alone as a stick figure, then six "
+                    "walkers at once: the target at an exaggeration level m and five other walkers. The participant "
+                    "clicks the figure that is the same person; the reaction time to the click on the target is "
+                    "recorded.")
+
+
+def prepare_dataset(results: Path, protocol, stim) -> None:
+    """Make `results` a BIDS raw dataset: its description (Name: the protocol's study, the stimulus
+    set as its source), README, participants.json and the inherited task sidecar (task description,
+    the participant's instructions, the column descriptions). Existing description and README are
+    kept (the lab may have filled in authors, licence, ethics); the task sidecar is rewritten."""
+    from .text import STRINGS
+    results = Path(results)
+    results.mkdir(parents=True, exist_ok=True)
+    sw = software()
+    description = results / "dataset_description.json"
+    if not description.exists():
+        write_json_atomic(description, {
+            "Name": protocol.study.name, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
+            "GeneratedBy": [{"Name": sw["Name"], "Version": sw["Version"],
+                             "Description": f"code SHA-256 {sw['CodeSHA256']}"}],
+            "SourceDatasets": [{"URL": Path(stim.path).resolve().as_uri(),
+                                "Version": f"stimulus manifest SHA-256 {stim.manifest_sha256()}"}]})
+    if not (results / "README").exists():
+        _write_text_atomic(results / "README", _README.format(name=protocol.study.name, version=sw["Version"]))
+    write_json_atomic(results / f"task-{TASK}_beh.json", {
+        "TaskName": TASK, "TaskDescription": TASK_DESCRIPTION,
+        "Instructions": STRINGS[protocol.display.language]["instructions"], **column_sidecar()})
+    if not (results / "participants.json").exists():
+        write_json_atomic(results / "participants.json", PARTICIPANT_COLUMNS)
+    if not (results / ".bidsignore").exists():
+        # the copies run_session --force keeps of a replaced session
+        _write_text_atomic(results / ".bidsignore", "*.bak-*\n")
+
+
+def add_participant(results: Path, subject: str, simulated: bool) -> None:
+    """Add sub-<subject> to participants.tsv (atomically: a new file renamed over the old one)."""
+    path = Path(results) / "participants.tsv"
+    rows = {}
+    if path.exists():
+        for line in path.read_text().splitlines()[1:]:
+            parts = line.split("\t")
+            if parts and parts[0]:
+                rows[parts[0]] = parts[1] if len(parts) > 1 else "n/a"
+    rows[f"sub-{subject}"] = "1" if simulated else "0"
+    _write_text_atomic(path, "participant_id\tsimulated\n" + "".join(f"{k}\t{v}\n" for k, v in sorted(rows.items())))
 
 
 def fsync_dir(path: Path) -> None:
@@ -92,17 +169,17 @@ def write_json_atomic(path: Path, data: dict) -> None:
 
 
 class TrialLog:
-    """The TSV of one session, opened for appending finished trials."""
+    """The TSV of one session, opened for appending finished trials (columns: experiment/schema.py)."""
 
-    def __init__(self, path: Path, columns: list[str] = list(COLUMNS)):
+    def __init__(self, path: Path):
         self.path = Path(path)
-        self.columns = columns
+        self.columns = list(NAMES)
         new = not self.path.exists()
         if not new:
             self._drop_partial_row()
         self._file = open(self.path, "a", newline="")
         if new:
-            self._write_line("\t".join(columns))
+            self._write_line("\t".join(self.columns))
             fsync_dir(self.path.parent)
 
     def _drop_partial_row(self) -> None:
@@ -120,10 +197,11 @@ class TrialLog:
 
     def append(self, row: dict) -> None:
         """Write one finished trial durably (flushed and fsynced) before returning."""
-        missing = [c for c in self.columns if c not in row]
-        if missing:
-            raise RecordError(f"{self.path}: row lacks {', '.join(missing)}")
-        self._write_line("\t".join(_cell(row[c]) for c in self.columns))
+        try:
+            line = "\t".join(cells(row))
+        except ValueError as err:
+            raise RecordError(f"{self.path}: {err}") from None
+        self._write_line(line)
 
     def close(self) -> None:
         self._file.close()
@@ -146,3 +224,67 @@ def finished_trials(path: Path) -> list[int]:
             raise RecordError(f"{path}:{number}: expected {len(header)} columns, found {len(cells)}")
         out.append(int(cells[k]))
     return out
+
+
+@dataclass
+class SessionStart:
+    """A session ready to run: its files, sidecar (meta), whole trial list and the trials done."""
+
+    tsv: Path
+    sidecar: Path
+    meta: dict
+    trials: list
+    done: set
+
+
+def start_session(results: Path, protocol, stim, subject: str, session: str, *, resume: bool = False,
+                  force: bool = False, simulated: bool = False, **sidecar_extra) -> SessionStart:
+    """New, resumed or restarted (force) session of `subject`; the one place that decides.
+
+    A session that exists is refused without resume or force; resume continues the recorded trial
+    list if the protocol's settings and the stimulus set are the ones it started with; force keeps
+    the old files as *.bak-<time> (after every check, so a refused start moves nothing). A new
+    session makes the results folder a BIDS dataset and adds the subject to participants.tsv.
+    sidecar_extra: further keys of a new session's sidecar. Raises RecordError saying why.
+    """
+    from stimuli.protocol import protocol_hash
+
+    from .design import TrialSpec, make_trials, session_seed
+    results = Path(results)
+    tsv, sidecar = session_paths(results, subject, session)
+    if tsv.exists() and not (resume or force):
+        raise RecordError(f"{tsv} exists: pass --resume to continue that session, or --force to start over "
+                          "(the old files are kept as *.bak-<time>)")
+    if resume:
+        if not tsv.exists():
+            raise RecordError(f"--resume: there is no session at {tsv}")
+        try:
+            meta = json.loads(sidecar.read_text())
+            trials = [TrialSpec.from_dict(t) for t in meta["Design"]["Trials"]]
+            settings, manifest = meta["ProtocolSettingsSHA256"], meta["StimulusManifestSHA256"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise RecordError(f"cannot resume {tsv}: its sidecar {sidecar.name} is missing or unreadable ({err}); "
+                              "the trials recorded so far are in the TSV") from None
+        problems = [what for what, same in (("the protocol's settings differ", settings == protocol_hash(protocol)),
+                                            ("the stimulus set differs", manifest == stim.manifest_sha256())) if not same]
+        if problems:
+            raise RecordError(f"cannot resume {tsv}: {' and '.join(problems)} from the session's start")
+        return SessionStart(tsv, sidecar, meta, trials, set(finished_trials(tsv)))
+    missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
+    if missing:
+        raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
+    if tsv.exists():  # force
+        suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
+        for path in (tsv, sidecar):
+            if path.exists():
+                shutil.move(path, path.with_name(path.name + f".bak-{suffix}"))
+    prepare_dataset(results, protocol, stim)
+    add_participant(results, subject, simulated)
+    tsv.parent.mkdir(parents=True, exist_ok=True)
+    seed = session_seed(subject, session, protocol.study.name)
+    p = protocol
+    trials = make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions, p.design.practice_trials,
+                         p.trial.distractors, p.design.break_every, seed)
+    meta = session_sidecar(protocol, stim, seed, trials, simulated, **sidecar_extra)
+    meta["Software"]["GitCommit"] = _git_commit()
+    return SessionStart(tsv, sidecar, meta, trials, set())

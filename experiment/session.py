@@ -15,6 +15,7 @@ from .figures import FigureBank
 from .inputs import now
 from .layout import Layout
 from .render import Renderer, box_segments, cross_segments
+from .schema import trial_row
 from .text import STRINGS, render_text
 
 
@@ -161,7 +162,7 @@ class Session:
                 if c.t < onset:
                     continue  # a click from before the search display: not an answer
                 pos = self.layout.hit(c.x, c.y)
-                clicks.append([round(c.t - onset, 6), pos])
+                clicks.append([c.t - onset, pos])  # seconds; stored rounded, in the protocol's time
                 clock = c.clock
                 if pos == spec.target_position or (tr.response == "single_choice" and pos is not None):
                     rt = c.t - onset
@@ -175,18 +176,11 @@ class Session:
                                                                     4.0, (0.1, 0.8, 0.2, 1.0) if ok else (0.9, 0.15, 0.1, 1.0))])
         intervals = np.array(self.intervals[first:])
         limit = 1.5 * self.display.period
-        row = {
-            "subject": self.subject, "session": self.session, "trial": spec.trial, "block": spec.block,
-            "practice": spec.practice, "target": spec.target, "m": spec.m, "distractors": list(spec.distractors),
-            "positions": list(spec.positions), "target_position": spec.target_position,
-            "rt": None if rt is None else float(rt),
-            "correct": bool(answered) and answered[0][1] == spec.target_position and (
-                tr.response == "until_correct" or rt is not None),
-            "n_clicks": len(clicks), "clicks": clicks, "onset_time": float(onset),
-            "dropped_frames": int(np.sum(intervals > limit)),
-            "max_frame_interval_ms": float(1e3 * intervals.max()) if intervals.size else 0.0,
-            "timed_out": timed_out, "click_clock": clock, "simulated": self.simulated,
-        }
+        row = trial_row(spec, rt=rt, correct=bool(answered) and answered[0][1] == spec.target_position and (
+                            tr.response == "until_correct" or rt is not None),
+                        clicks=clicks, onset_time=onset, speed=self.speed, dropped_frames=int(np.sum(intervals > limit)),
+                        max_frame_interval_ms=float(1e3 * intervals.max()) if intervals.size else 0.0,
+                        timed_out=timed_out, click_clock=clock, simulated=self.simulated)
         if self.on_trial is not None:
             self.on_trial(row)
         self._hold(tr.iti_s, lambda t: [])

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-import synthesis
 from experiment.design import make_trials, session_seed
-from experiment.records import COLUMNS, TASK, RecordError, TrialLog, session_paths, write_json_atomic
+from experiment.records import (RecordError, TrialLog, add_participant, prepare_dataset, session_paths, session_sidecar,
+                                write_json_atomic)
+from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
-from stimuli.protocol import protocol_hash
 
 from observers import ModelParticipant, ObserverParams
 
@@ -54,7 +54,8 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
     out = Path(out)
     streams = np.random.SeedSequence(seed).spawn(subjects)
     written = []
-    p, tr = sim.protocol, sim.protocol.trial
+    tr = sim.protocol.trial
+    prepare_dataset(out, sim.protocol, sim.stim)
     for k in range(subjects):
         subject = f"{prefix}{k + 1:02d}"
         tsv, sidecar = session_paths(out, subject, "1")
@@ -63,6 +64,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
         tsv.parent.mkdir(parents=True, exist_ok=True)
         if tsv.exists():
             tsv.unlink()
+        add_participant(out, subject, True)
         trial_seed, specs = sim.trials(subject)
         res = sim.answer(specs, np.random.default_rng(streams[k]))
         log = TrialLog(tsv)
@@ -70,24 +72,14 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
         for j, s in enumerate(specs):
             clock += tr.fixation_s + tr.target_s + tr.blank_s
             n = int(res["n_clicks"][j])
-            clicks = [[round(float(res["click_times"][j, c]), 6), int(res["order"][j, c])] for c in range(n)]
-            log.append({"subject": subject, "session": "1", "trial": s.trial, "block": s.block, "practice": s.practice,
-                        "target": s.target, "m": s.m, "distractors": list(s.distractors), "positions": list(s.positions),
-                        "target_position": s.target_position, "rt": float(res["rt"][j]), "correct": bool(res["correct"][j]),
-                        "n_clicks": n, "clicks": clicks, "onset_time": round(clock, 6), "dropped_frames": 0,
-                        "max_frame_interval_ms": 0.0, "timed_out": False, "click_clock": "simulated", "simulated": True})
+            clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
+            log.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
+                                 onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
+                                 timed_out=False, click_clock="simulated", simulated=True))
             clock += float(res["rt"][j]) + tr.iti_s
         log.close()
-        write_json_atomic(sidecar, {
-            "TaskName": TASK, "Software": {"name": "gait-exaggeration", "version": synthesis.__version__},
-            "Protocol": p.path, "ProtocolSHA256": p.sha256, "ProtocolSettingsSHA256": protocol_hash(p),
-            "ProtocolSettings": p.content(), "StimulusSet": str(sim.stim.path),
-            "StimulusManifestSHA256": sim.stim.manifest_sha256(), "Seed": trial_seed,
-            "SeedFrom": "SHA-256 of '<study>/sub-<subject>/ses-<session>', first 63 bits",
-            "Design": {"Trials": [s.as_dict() for s in specs]}, "simulated": True,
-            "Observer": sim.params.model_dump(), "ObserverSeed": seed, "ObserverStream": k,
-            "Status": "completed", "StartTime": _stamp(), "EndTime": _stamp(), "TrialsFinished": len(specs),
-            "Columns": {c: {"Description": d} for c, d in COLUMNS.items()},
-        })
+        write_json_atomic(sidecar, session_sidecar(
+            sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(), ObserverSeed=seed,
+            ObserverStream=k, Status="completed", StartTime=_stamp(), EndTime=_stamp(), TrialsFinished=len(specs)))
         written.append(tsv)
     return written

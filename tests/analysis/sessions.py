@@ -5,7 +5,8 @@ import json
 
 import numpy as np
 
-from experiment.records import COLUMNS, TrialLog, session_paths
+from experiment.records import TrialLog, session_paths
+from experiment.schema import NAMES
 
 M0 = 0.821898
 LEVELS = [float(m) for m in range(-4, 5)]
@@ -39,8 +40,8 @@ def write_session(results, subject, rts_by_level, levels=LEVELS, session="1", co
 
 
 def _row(subject, session, trial, m, rt, correct, practice, simulated):
-    r = {c: 0 for c in COLUMNS}
-    r.update(subject=subject, session=session, trial=trial, block=0 if practice else 1, practice=practice,
+    r = {c: 0 for c in NAMES}
+    r.update(trial=trial, speed=1.0, block=0 if practice else 1, practice=practice,
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
              n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=100.0 + trial, dropped_frames=0,

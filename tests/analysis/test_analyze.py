@@ -187,3 +187,31 @@ def test_the_result_is_typed_and_report_json_is_its_dict(tmp_path):
     assert r.quartic.best_m == pytest.approx(M0, abs=1e-4) and r.data == "human" and r.levels.missing == []
     write_report(r, tmp_path / "out", ["json"])
     assert json.loads((tmp_path / "out" / "report.json").read_text()) == json.loads(json.dumps(r.as_dict(), default=float))
+
+
+def test_folders_of_the_earlier_layout_are_still_read(tmp_path):
+    """No beh/ folder, subject and session columns, a --speed 10 session's RTs unscaled in the file."""
+    old_columns = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
+                   "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames",
+                   "max_frame_interval_ms", "timed_out", "click_clock", "simulated"]
+    for subject in ("01", "02"):
+        folder = tmp_path / f"sub-{subject}" / "ses-1"
+        folder.mkdir(parents=True)
+        lines = ["\t".join(old_columns)]
+        trial = 0
+        for m in LEVELS:
+            for _ in range(3):
+                trial += 1
+                rt = curve(m) / 10  # run at --speed 10
+                lines.append("\t".join([subject, "1", str(trial), "1", "0", "w1", f"{m:.6f}", "[]", "[]", "0",
+                                        f"{rt:.6f}", "1", "1", f"[[{rt:.6f},0]]", "1.0", "0", "16.7", "0", "x-server", "0"]))
+        (folder / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv").write_text("\n".join(lines) + "\n")
+        (folder / f"sub-{subject}_ses-1_task-gaitsearch_beh.json").write_text(json.dumps(
+            {"Speed": 10, "Status": "completed", "Design": {"Trials": [{}] * trial},
+             "ProtocolSettings": {"stimuli": {"levels": LEVELS}}}))
+    r = analyze(tmp_path, n_boot=50).as_dict()
+    assert r["subjects"] == ["01", "02"] and r["sessions"] == 2
+    assert any("earlier record layout" in n for n in r["input"]["notes"])
+    assert any("RTs multiplied by 10" in n for n in r["input"]["notes"])
+    assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-3)
+    assert r["per_level"][4]["mean_rt"] == pytest.approx(curve(0.0), abs=1e-4)

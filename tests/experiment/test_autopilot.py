@@ -23,7 +23,7 @@ def test_the_recorded_clicks_are_the_model_observers(demo_set, tmp_path, observe
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert f"answered by the {observer} model observer" in res.stdout
-    tsv = tmp_path / "sub-11" / "ses-1" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
+    tsv = tmp_path / "sub-11" / "ses-1" / "beh" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert meta["Observer"]["observer"] == observer
     # replay the observer with the recorded parameters and seed, one search display at a time
@@ -37,5 +37,7 @@ def test_the_recorded_clicks_are_the_model_observers(demo_set, tmp_path, observe
         want = participant.answer([spec], rng)
         clicks = json.loads(row["clicks"])
         assert [c[1] for c in clicks] == [int(x) for x in want["order"][0, :want["n_clicks"][0]]]
-        assert row["rt"] * speed == pytest.approx(float(want["rt"][0]), abs=1e-4)
+        # stored in the protocol's time: the measured interval times --speed, in every row
+        assert row["speed"] == speed and row["rt"] == pytest.approx(float(want["rt"][0]), abs=1e-4)
+        assert clicks[-1][0] == pytest.approx(float(want["rt"][0]), abs=1e-4)
         assert bool(row["correct"]) == bool(want["correct"][0]) and row["click_clock"] == "scheduled"

@@ -5,7 +5,8 @@ import pytest
 
 from experiment.design import TrialSpec, make_trials, session_seed
 from experiment.layout import make_layout, pixels_per_degree
-from experiment.records import COLUMNS, RecordError, TrialLog, finished_trials, validate_label, write_json_atomic
+from experiment.records import RecordError, TrialLog, finished_trials, validate_label, write_json_atomic
+from experiment.schema import NAMES
 from stimuli.protocol import Display, Monitor
 
 WALKERS = [f"w{i:02d}" for i in range(12)]
@@ -47,14 +48,14 @@ def test_valid_labels(label):
     assert validate_label("subject", label) == label
 
 
-@pytest.mark.parametrize("label", ["", "03-a", "sub 3", "ß", "3_1"])
+@pytest.mark.parametrize("label", ["", "03-a", "sub 3", "ß", "3_1", "01\n", "1" * 65])
 def test_invalid_labels(label):
     with pytest.raises(RecordError, match="letters and digits"):
         validate_label("subject", label)
 
 
 def row(k):
-    r = {c: 0 for c in COLUMNS}
+    r = {c: 0 for c in NAMES}
     r.update(trial=k, clicks=[[0.5, 1]], rt=None, correct=True)
     return r
 
@@ -74,6 +75,15 @@ def test_log_appends_durably_and_survives_a_cut_row(tmp_path):
     log.append(row(4))
     log.close()
     assert finished_trials(path) == [1, 2, 3, 4]
+
+
+def test_a_writer_cannot_add_a_column_the_schema_lacks(tmp_path):
+    log = TrialLog(tmp_path / "s.tsv")
+    with pytest.raises(RecordError, match="not in the record schema"):
+        log.append({**row(1), "mood": "happy"})
+    with pytest.raises(RecordError, match="row lacks speed"):
+        log.append({k: v for k, v in row(1).items() if k != "speed"})
+    log.close()
 
 
 def test_sidecar_is_replaced_atomically(tmp_path):

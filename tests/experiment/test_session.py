@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from experiment.layout import make_layout
-from experiment.records import COLUMNS, finished_trials
+from experiment.records import finished_trials
+from experiment.schema import NAMES
 from stimuli import build_set, load_protocol
 
 from ..conftest import ROOT
@@ -46,10 +47,10 @@ def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
     res = run_session("--subject", "07", "--protocol", ROOT / "protocols" / "demo.toml", "--stimuli", demo_set.path,
                       "--results", tmp_path, "--windowed", "--autopilot", "--speed", "20", "--screenshots", shots)
     assert res.returncode == 0, res.stderr
-    tsv = tmp_path / "sub-07" / "ses-1" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
+    tsv = tmp_path / "sub-07" / "ses-1" / "beh" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
     rows = read_tsv(tsv)
     assert len(rows) == 2 + 3 * 9
-    assert list(rows[0]) == list(COLUMNS)
+    assert list(rows[0]) == list(NAMES)
     for r in rows:
         positions = json.loads(r["positions"])
         clicks = json.loads(r["clicks"])
@@ -59,8 +60,11 @@ def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
         assert r["click_clock"] == "x-server" and r["simulated"] == "1"
     assert sum(r["practice"] == "1" for r in rows) == 2
     meta = json.loads(tsv.with_suffix(".json").read_text())
-    for key in ("Software", "ProtocolSHA256", "StimulusManifestSHA256", "Seed", "StartTime", "EndTime", "Columns"):
+    for key in ("Software", "ProtocolSHA256", "StimulusManifestSHA256", "Seed", "StartTime", "EndTime"):
         assert meta[key] is not None, key
+    # the column descriptions sit at the dataset root, where BIDS inheritance hands them to every session
+    columns = json.loads((tmp_path / "task-gaitsearch_beh.json").read_text())
+    assert all("Description" in columns[c] for c in NAMES) and columns["rt"]["Units"] == "s"
     assert meta["Status"] == "completed" and meta["Speed"] == 20
     disp = meta["Runs"][0]["Display"]
     assert disp["Resolution"] == [1280, 720] and disp["MeasuredRefreshHz"] > 0 and "GLRenderer" in disp
@@ -96,7 +100,7 @@ def test_clicks_injected_with_xdotool_select_the_intended_figure(xserver, small,
     proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "09", "--protocol", proto_path,
                              "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--speed", "10"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    tsv = tmp_path / "sub-09" / "ses-1" / "sub-09_ses-1_task-gaitsearch_beh.tsv"
+    tsv = tmp_path / "sub-09" / "ses-1" / "beh" / "sub-09_ses-1_task-gaitsearch_beh.tsv"
     sidecar = tsv.with_suffix(".json")
     protocol = load_protocol(proto_path)
     layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
@@ -142,7 +146,7 @@ def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_p
     proto_path, stim = small
     args = ["--subject", "11", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
             "--windowed", "--autopilot", "--speed", "6"]
-    tsv = tmp_path / "sub-11" / "ses-1" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
+    tsv = tmp_path / "sub-11" / "ses-1" / "beh" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
     proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", *map(str, args)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
@@ -173,7 +177,7 @@ def test_bad_subject_label_is_refused(tmp_path):
 @pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
 def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
     proto_path, stim = small
-    tsv = tmp_path / "sub-12" / "ses-1" / "sub-12_ses-1_task-gaitsearch_beh.tsv"
+    tsv = tmp_path / "sub-12" / "ses-1" / "beh" / "sub-12_ses-1_task-gaitsearch_beh.tsv"
     proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "12", "--protocol", proto_path,
                              "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", "4"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

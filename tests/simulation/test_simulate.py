@@ -6,7 +6,7 @@ import pytest
 
 from analysis import analyze
 from analysis.load import read_session
-from experiment.records import COLUMNS
+from experiment.schema import NAMES
 from simulation.cli import main
 from observers import ObserverParams, load_params
 from simulation.sessions import Simulator, write_sessions
@@ -36,10 +36,10 @@ def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo
     for f in files:
         df, note = read_session(f)  # the validation analyze applies to recorded sessions
         assert note is None and len(df) == 2 + 3 * 9  # the demo: 2 practice, 3 targets x 9 levels
-        assert f.read_text().splitlines()[0].split("\t") == list(COLUMNS)
+        assert f.read_text().splitlines()[0].split("\t") == list(NAMES)
         assert df["simulated"].all()
         meta = json.loads(f.with_suffix(".json").read_text())
-        assert meta["simulated"] is True and meta["Observer"]["observer"] == "template"
+        assert meta["Simulated"] is True and meta["Observer"]["observer"] == "template"  # key renamed: BIDS column "simulated" is inherited
         assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
         clicks = [json.loads(c) for c in df["clicks"]]
         assert all(c[-1][1] == tp for c, tp in zip(clicks, df["target_position"]))
@@ -80,8 +80,8 @@ def test_same_seed_same_files(demo_set, tmp_path):
         assert f.read_bytes() == twin.read_bytes()
     assert main(args + ["--out", str(tmp_path / "a")]) == 2  # no overwrite without --force
     assert main(args[:-1] + ["6", "--out", str(tmp_path / "c")]) == 0
-    a = (tmp_path / "a" / "sub-sim01" / "ses-1" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
-    c = (tmp_path / "c" / "sub-sim01" / "ses-1" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
+    a = (tmp_path / "a" / "sub-sim01" / "ses-1" / "beh" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
+    c = (tmp_path / "c" / "sub-sim01" / "ses-1" / "beh" / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
     assert a != c
 
 

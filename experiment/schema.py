@@ -1,0 +1,199 @@
+"""The one schema of the session records: the trial table's columns and the sidecars' keys.
+
+`run_session` and `simulate` write through it (`trial_row`, `cells`), `analyze` reads and checks
+through it (`check_table`), the BIDS column descriptions (task-gaitsearch_beh.json at the dataset
+root, inherited by every session's table) are generated from it (`column_sidecar`), and so is the
+column table in README.md (`markdown_table`).
+
+Times are seconds of the protocol's time: a session run with `--speed N` (demos, tests) ran every
+presentation and wait N times faster, and its `rt` and click times are the measured intervals times
+N, with N in the `speed` column; for every session a person takes at the experiment speed = 1 and
+nothing is scaled. The subject and session are not columns: they are the path's entities
+(sub-<label>/ses-<label>/beh/) and participants.tsv, and stay strings.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+TASK = "gaitsearch"
+BIDS_VERSION = "1.10.0"
+
+
+@dataclass(frozen=True)
+class Column:
+    """name; kind: 'int', 'float', 'bool' (0/1), 'str', 'json'; description; units (BIDS Units);
+    levels: {value: meaning} for categorical columns; nullable: 'n/a' allowed."""
+
+    name: str
+    kind: str
+    description: str
+    units: str | None = None
+    levels: dict = field(default_factory=dict)
+    nullable: bool = False
+
+
+_BOOL = {"0": "no", "1": "yes"}
+
+COLUMNS: tuple[Column, ...] = (
+    Column("trial", "int", "trial number in the session, 1-based, practice trials first"),
+    Column("block", "int", "0 for practice trials, then 1, 2, ... (a break between blocks)"),
+    Column("practice", "bool", "whether the trial is a practice trial (not analysed)",
+           levels={"0": "main trial", "1": "practice trial"}),
+    Column("target", "str", "the target walker (its name in the stimulus set)"),
+    Column("m", "float", "exaggeration level of the target in the search display: x = theta0 + (1 + m/4) alpha E "
+           "(-4 the mean walk, 0 the walker, 4 twice its deviation)", units="arbitrary"),
+    Column("distractors", "json", "JSON list of the distractor walkers (shown as their m = 0 reconstructions)"),
+    Column("positions", "json", "JSON list: the walker shown at each display position 0..n-1"),
+    Column("target_position", "int", "display position of the target (index into positions)"),
+    Column("rt", "float", "time from the search display's onset to the click on the target, in the protocol's "
+           "time (the measured interval times speed); n/a when the search timed out", units="s", nullable=True),
+    Column("correct", "bool", "whether the first click hit the target", levels={"0": "first click wrong",
+                                                                             "1": "first click on the target"}),
+    Column("n_clicks", "int", "clicks during the search"),
+    Column("clicks", "json", "JSON list of [time, position] per click: time from the search onset in the protocol's "
+           "time (s, the measured interval times speed), position null outside the figures"),
+    Column("onset_time", "float", "search display onset on the session clock (CLOCK_MONOTONIC; simulated sessions: "
+           "a clock that starts at 0)", units="s"),
+    Column("speed", "float", "how many times faster than the protocol the trial ran (run_session --speed); 1 for "
+           "every session a person takes at the experiment", units="arbitrary"),
+    Column("dropped_frames", "int", "frames of this trial's displays that took over 1.5 refresh periods"),
+    Column("max_frame_interval_ms", "float", "longest frame interval of the trial", units="ms"),
+    Column("timed_out", "bool", "whether the search ended at trial.search_timeout_s without a click on the target",
+           levels={"0": "answered", "1": "timed out"}),
+    Column("click_clock", "str", "how click times were taken",
+           levels={"x-server": "the X server's event timestamps (XInput2 raw events)",
+                   "poll": "when glfw delivered the event to the frame loop",
+                   "scheduled": "the offscreen autopilot's own click times",
+                   "simulated": "simulate: no display, times from the model observer"}),
+    Column("simulated", "bool", "whether a model observer answered (run_session --autopilot or simulate)",
+           levels={"0": "a person answered", "1": "a model observer answered"}),
+)
+NAMES: tuple[str, ...] = tuple(c.name for c in COLUMNS)
+BY_NAME = {c.name: c for c in COLUMNS}
+
+PARTICIPANT_COLUMNS = {
+    "participant_id": {"Description": "participant label, sub-<label>"},
+    "simulated": {"Description": "whether this participant is a model observer (run_session --autopilot or simulate)",
+                  "Levels": {"0": "a person", "1": "a model observer"}},
+}
+
+# the keys of each session's own sidecar (sub-*_ses-*_task-gaitsearch_beh.json), beside the inherited
+# column descriptions
+SESSION_KEYS = {
+    "TaskName": "the BIDS task label, gaitsearch",
+    "Software": "name, version and code fingerprint of the program that wrote the session",
+    "Protocol": "the protocol file's path", "ProtocolSHA256": "SHA-256 of the protocol file",
+    "ProtocolSettingsSHA256": "SHA-256 of the protocol's settings", "ProtocolSettings": "the settings themselves",
+    "StimulusSet": "the stimulus set's folder", "StimulusManifestSHA256": "SHA-256 of its manifest",
+    "Seed": "the design seed", "SeedFrom": "how the seed was made from study, subject and session",
+    "Design": "the trial list (every trial's target, level, positions, phases)",
+    "Speed": "--speed of the session's first run (each row has its own speed)",
+    "Autopilot": "whether run_session's autopilot answered", "Simulated": "whether a model observer answered",
+    "Observer": "the model observer's parameters", "ObserverSeed": "its random seed",
+    "Runs": "one entry per start or resume: times, status, display", "Status": "running, completed or aborted",
+    "StartTime": "first start", "EndTime": "last end", "TrialsFinished": "rows in the table",
+}
+
+
+class SchemaError(ValueError):
+    """A value or table does not fit the schema; the message names the column (and line)."""
+
+
+def column_sidecar() -> dict:
+    """The BIDS column descriptions: one top-level key per column (Description, Units, Levels)."""
+    out = {}
+    for c in COLUMNS:
+        entry = {"Description": c.description}
+        if c.units:
+            entry["Units"] = c.units
+        if c.levels:
+            entry["Levels"] = dict(c.levels)
+        out[c.name] = entry
+    return out
+
+
+def _cell(column: Column, value) -> str:
+    import json
+    if value is None:
+        if not column.nullable:
+            raise SchemaError(f"column {column.name}: a value is required, got None")
+        return "n/a"
+    if column.kind == "bool":
+        return "1" if value else "0"
+    if column.kind == "int":
+        return str(int(value))
+    if column.kind == "float":
+        return f"{float(value):.6f}"
+    if column.kind == "json":
+        return json.dumps(value, separators=(",", ":"))
+    text = str(value)
+    if "\t" in text or "\n" in text:
+        raise SchemaError(f"column {column.name}: a value may not contain tabs or newlines: {text!r}")
+    return text
+
+
+def cells(row: dict) -> list[str]:
+    """A row (one value per column) as TSV cells. A key outside the schema, or a missing one, is an error."""
+    extra = [k for k in row if k not in BY_NAME]
+    if extra:
+        raise SchemaError(f"columns {', '.join(extra)} are not in the record schema (experiment/schema.py)")
+    missing = [n for n in NAMES if n not in row]
+    if missing:
+        raise SchemaError(f"row lacks {', '.join(missing)}")
+    return [_cell(c, row[c.name]) for c in COLUMNS]
+
+
+def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
+              dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
+              simulated: bool) -> dict:
+    """The row of one finished trial. spec: an experiment.design.TrialSpec. rt and click times are
+    measured seconds; they are stored times `speed` (see the module notes)."""
+    return {"trial": spec.trial, "block": spec.block, "practice": spec.practice, "target": spec.target, "m": spec.m,
+            "distractors": list(spec.distractors), "positions": list(spec.positions),
+            "target_position": spec.target_position, "rt": None if rt is None else float(rt) * speed,
+            "correct": bool(correct), "n_clicks": len(clicks),
+            "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),
+            "speed": float(speed), "dropped_frames": int(dropped_frames),
+            "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
+            "click_clock": click_clock, "simulated": bool(simulated)}
+
+
+def check_table(df, where: str = "") -> None:
+    """Check a table read as strings (pandas, dtype=str, keep_default_na=False) against the schema.
+    Raises SchemaError naming the column and the file line of the first bad value."""
+    import pandas as pd
+    missing = [n for n in NAMES if n not in df.columns]
+    if missing:
+        raise SchemaError(f"{where}missing columns {', '.join(missing)}")
+    for c in COLUMNS:
+        values = df[c.name]
+        ok = values == "n/a" if c.nullable else pd.Series(False, index=values.index)
+        if c.kind in ("int", "float"):
+            num = pd.to_numeric(values.where(~ok), errors="coerce")
+            good = num.notna() & (num % 1 == 0 if c.kind == "int" else True)
+            good &= pd.Series(num.to_numpy(), index=num.index).abs() != float("inf")
+            ok |= good
+            expected = "a whole number" if c.kind == "int" else "a number"
+        elif c.kind == "bool":
+            ok |= values.isin(["0", "1"])
+            expected = "0 or 1"
+        elif c.levels:
+            ok |= values.isin(list(c.levels))
+            expected = f"one of {', '.join(c.levels)}"
+        else:
+            ok |= values != ""
+            expected = "a value"
+        if not ok.all():
+            bad = values.index[~ok][0]
+            raise SchemaError(f"{where}line {bad + 2}: column {c.name} must be {expected}"
+                              f"{' or n/a' if c.nullable else ''}, got {values[bad]!r}")
+
+
+def markdown_table() -> str:
+    """The columns as a Markdown table (README.md holds exactly this)."""
+    lines = ["| column | type | units | meaning |", "|---|---|---|---|"]
+    for c in COLUMNS:
+        meaning = c.description + (" (" + "; ".join(f"`{k}`: {v}" for k, v in c.levels.items()) + ")" if c.levels
+                                   and c.kind != "bool" else "")
+        lines.append(f"| `{c.name}` | {c.kind}{', n/a allowed' if c.nullable else ''} | {c.units or ''} | {meaning} |")
+    return "\n".join(lines)
