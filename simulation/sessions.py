@@ -1,7 +1,6 @@
 """Simulated participants: sessions in exactly run_session's format, answered by a model observer."""
 from __future__ import annotations
 
-import datetime as dt
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,7 +8,7 @@ import numpy as np
 
 from experiment.design import make_trials, session_seed
 from experiment.records import (RecordError, TrialLog, add_participant, prepare_dataset, session_paths, session_sidecar,
-                                write_json_atomic)
+                                stamp, write_json_atomic)
 from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
 
@@ -38,10 +37,6 @@ class Simulator:
     def answer(self, specs, rng: np.random.Generator) -> dict:
         """Responses to a list of TrialSpec, vectorised over trials."""
         return self.participant.answer(specs, rng)
-
-
-def _stamp() -> str:
-    return dt.datetime.now(dt.timezone.utc).astimezone().isoformat(timespec="seconds")
 
 
 def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: bool = False,
@@ -80,6 +75,6 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
         log.close()
         write_json_atomic(sidecar, session_sidecar(
             sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(), ObserverSeed=seed,
-            ObserverStream=k, Status="completed", StartTime=_stamp(), EndTime=_stamp(), TrialsFinished=len(specs)))
+            ObserverStream=k, Status="completed", StartTime=stamp(), EndTime=stamp(), TrialsFinished=len(specs)))
         written.append(tsv)
     return written
