@@ -29,7 +29,7 @@ class Click:
     x: float
     y: float
     t: float  # seconds, session clock
-    clock: str  # 'x-server', 'poll' or 'scheduled' (the offscreen autopilot's own click times)
+    clock: str  # 'x-server', 'receipt', 'poll' or 'scheduled' (the offscreen autopilot's own click times)
 
 
 class RawButtonClock:
@@ -69,22 +69,23 @@ class RawButtonClock:
                 with self._lock:
                     self.presses.append((server, received))
 
-    def match(self, after: float, before: float) -> float | None:
-        """Estimated time of the latest press the server stamped in (after, before]; presses
-        stamped up to `before` are used up. None when there is none (yet)."""
+    def match(self, after: float, before: float) -> tuple[float, str] | None:
+        """(estimated time, clock) of the earliest unused press the server stamped in (after, before];
+        that press is used up, and so is any older one. None when there is none (yet).
+
+        The earliest, one at a time: two clicks handled in the same frame each get their own press.
+        The clock is 'x-server', or 'receipt' when the server's timestamps are not on the session's
+        clock (far from when the event was received), in which case the receipt time is returned.
+        """
         with self._lock:
-            found = None
-            while self.presses and self.presses[0][0] <= before + 0.0005:
-                server, received = self.presses.popleft()
-                if server > after - 0.0005:
-                    found = (server, received)
-        if found is None:
-            return None
-        server, received = found
-        # the X server clock is CLOCK_MONOTONIC in ms; if it is not (received far from server), use receipt
+            while self.presses and self.presses[0][0] <= after - 0.0005:
+                self.presses.popleft()
+            if not self.presses or self.presses[0][0] > before + 0.0005:
+                return None
+            server, received = self.presses.popleft()
         if not -0.002 <= received - server <= 1.0:
-            return received
-        return (server + min(server + 0.001, received)) / 2
+            return received, "receipt"
+        return (server + min(server + 0.001, received)) / 2, "x-server"
 
     def close(self) -> None:
         self._stop = True
@@ -130,12 +131,13 @@ class Inputs:
         """Clicks whose times are known, oldest first."""
         while self._pending:
             x, y, t_poll = self._pending[0]
-            t = self.raw.match(self._last_poll, t_poll) if self.raw is not None else None
-            if t is None and self.raw is not None and now() - t_poll < self.WAIT:
+            found = self.raw.match(self._last_poll, t_poll) if self.raw is not None else None
+            if found is None and self.raw is not None and now() - t_poll < self.WAIT:
                 break  # the listener has not seen this press yet
             self._pending.popleft()
             self._last_poll = t_poll
-            self._ready.append(Click(x, y, t if t is not None else t_poll, "x-server" if t is not None else "poll"))
+            t, clock = found if found is not None else (t_poll, "poll")
+            self._ready.append(Click(x, y, t, clock))
         out = list(self._ready)
         self._ready.clear()
         return out

@@ -62,6 +62,7 @@ COLUMNS: tuple[Column, ...] = (
            levels={"0": "answered", "1": "timed out"}),
     Column("click_clock", "str", "how click times were taken",
            levels={"x-server": "the X server's event timestamps (XInput2 raw events)",
+                   "receipt": "when the X event arrived (the server's timestamps were off the session's clock)",
                    "poll": "when glfw delivered the event to the frame loop",
                    "scheduled": "the offscreen autopilot's own click times",
                    "simulated": "simulate: no display, times from the model observer"}),
