@@ -183,5 +183,8 @@ class Session:
                         timed_out=timed_out, click_clock=clock, simulated=self.simulated)
         if self.on_trial is not None:
             self.on_trial(row)
-        self._hold(tr.iti_s, lambda t: [])
+        try:
+            self._hold(tr.iti_s, lambda t: [])
+        except _Restart:
+            pass  # the trial is on disk: Escape then N in the pause after it goes on to the next trial
         return row

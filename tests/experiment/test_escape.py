@@ -1,0 +1,35 @@
+"""Escape then N in the pause after a trial carries on; it does not run (and record) the trial again."""
+import json
+
+from experiment import autopilot, cli
+from experiment.records import finished_trials
+
+from ..conftest import ROOT
+
+
+def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(demo_set, tmp_path, monkeypatch):
+    protocol = tmp_path / "pause.toml"
+    protocol.write_text((ROOT / "protocols" / "demo.toml").read_text()
+                        .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
+                        .replace("practice_trials = 2", "practice_trials = 1")
+                        .replace("iti_s = 0.7", "iti_s = 20").replace("feedback = true", "feedback = false"))
+    assert "levels = [0, 4]" in protocol.read_text() and "iti_s = 20" in protocol.read_text()
+    original = autopilot.Autopilot.search
+    pressed = []
+
+    def search(self, spec, layout, onset):
+        original(self, spec, layout, onset)
+        if spec.trial == 1 and not pressed:  # once: Escape, then N, 0.1 and 0.2 s into the 1 s pause after trial 1
+            clicked = max(at for at, kind, _ in self.queue if kind == "click")
+            self.queue += [(clicked + 0.1, "key", ("escape",)), (clicked + 0.2, "key", ("n",))]
+            pressed.append(spec.trial)
+
+    monkeypatch.setattr(autopilot.Autopilot, "search", search)
+    args = ["--subject", "13", "--protocol", str(protocol), "--stimuli", str(demo_set.path), "--results", str(tmp_path),
+            "--offscreen", "--autopilot", "--speed", "20"]
+    assert cli.main(args) == 0
+    tsv = tmp_path / "sub-13" / "ses-1" / "beh" / "sub-13_ses-1_task-gaitsearch_beh.tsv"
+    trials = finished_trials(tsv)
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert trials == list(range(1, len(meta["Design"]["Trials"]) + 1))  # each trial once, in order
+    assert meta["Status"] == "completed"
