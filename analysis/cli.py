@@ -25,6 +25,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--include-simulated", action="store_true",
                     help="fit simulated sessions together with human ones (default: human only when both are present)")
     args = ap.parse_args(argv)
+    import math
+    problems = []
+    if args.bootstrap < 10:
+        problems.append(f"--bootstrap must be at least 10 resamples, got {args.bootstrap}")
+    if not (math.isfinite(args.outlier_k) and args.outlier_k > 0):
+        problems.append(f"--outlier-k must be a positive number, got {args.outlier_k}")
+    if not (math.isfinite(args.rt_min) and math.isfinite(args.rt_max) and 0 <= args.rt_min < args.rt_max):
+        problems.append(f"--rt-min and --rt-max must be numbers with 0 <= rt-min < rt-max, got {args.rt_min}, {args.rt_max}")
+    if problems:
+        print("error: " + "; ".join(problems), file=sys.stderr)
+        return 2
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     bad = [f for f in formats if f not in FORMATS]
     if bad:

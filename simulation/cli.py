@@ -48,12 +48,20 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv[1:] if power else argv)
     start = time.perf_counter()
     try:
+        if power:
+            try:
+                counts = [int(v) for v in args.subjects.split(",")]
+            except ValueError:
+                raise ValueError(f"--subjects must be whole numbers separated by commas, got {args.subjects!r}") from None
+            if min(counts) < 2:
+                raise ValueError("power needs at least 2 subjects per study (subjects are resampled)")
+            if args.reps < 1 or args.bootstrap < 10:
+                raise ValueError(f"--reps must be at least 1 and --bootstrap at least 10, got {args.reps} and {args.bootstrap}")
+        elif args.subjects < 1:
+            raise ValueError(f"--subjects must be at least 1, got {args.subjects}")
         sim = _setup(args)
         if power:
             from .power import power_table, write_power
-            counts = [int(v) for v in args.subjects.split(",")]
-            if min(counts) < 2:
-                raise ValueError("power needs at least 2 subjects per study (subjects are resampled)")
             table = power_table(sim, counts, args.reps, args.seed, args.bootstrap)
             files = write_power(table, Path(args.out), sim.params.observer)
             print((Path(args.out) / "power.md").read_text())

@@ -215,3 +215,11 @@ def test_folders_of_the_earlier_layout_are_still_read(tmp_path):
     assert any("RTs multiplied by 10" in n for n in r["input"]["notes"])
     assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-3)
     assert r["per_level"][4]["mean_rt"] == pytest.approx(curve(0.0), abs=1e-4)
+
+
+@pytest.mark.parametrize("extra,word", [(["--bootstrap", "0"], "--bootstrap"), (["--outlier-k", "nan"], "--outlier-k"),
+                                        (["--rt-max", "inf"], "--rt-max")])
+def test_analyze_refuses_settings_that_cannot_work(tmp_path, capsys, extra, word):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
+    assert main([str(tmp_path), *extra]) == 2
+    assert word in capsys.readouterr().err and not (tmp_path / "derivatives").exists()

@@ -117,3 +117,10 @@ def test_power_refuses_levels_that_make_the_quartic_saturated(demo_set, tmp_path
     assert main(args) == 2
     assert "interpolates the means" in capsys.readouterr().err
     assert not (tmp_path / "power" / "power.csv").exists()
+
+
+@pytest.mark.parametrize("extra,word", [(["--subjects", "0"], "at least 1"), (["--subjects", "-3"], "at least 1")])
+def test_simulate_refuses_no_subjects(demo_set, tmp_path, capsys, extra, word):
+    assert main(["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"),
+                 "--out", str(tmp_path / "x"), *extra]) == 2
+    assert word in capsys.readouterr().err and not (tmp_path / "x").exists()
