@@ -6,13 +6,17 @@ strings ("01" is "01"); `rt` is already in the protocol's time. Records of the e
 beh/ folder, `subject` and `session` columns, RTs of a `--speed N` session stored N times too
 short with the speed only in the sidecar) are still read, with a note that says so.
 
-A file that cannot be read as a session (missing columns, wrong values, a row cut short) is
-reported by name and line and left out; the other files are read. A session that ended early
+A file that cannot be read as a session (missing columns, wrong values) is reported by name and
+line and left out; the other files are read. A last row cut short by a crash is left out with a
+note, as `run_session --resume` does. A session that ended early
 (aborted) but whose rows are whole is read, and reported as incomplete.
 """
 from __future__ import annotations
 
+import hashlib
+import io
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,18 +102,27 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
     raw = path.read_bytes()
     if not raw.strip():
         raise SessionFileError("empty file")
+    notes = []
     if not raw.endswith(b"\n"):
-        raise SessionFileError("the last row is cut short (the session was interrupted while writing)")
+        # what --resume does too: the trial being written when the session stopped is not a trial
+        raw = raw[: raw.rfind(b"\n") + 1]
+        notes.append(f"{path.name}: its last row was cut short (interrupted while writing) and is left out")
+        if not raw.strip():
+            raise SessionFileError("no complete row (the header itself is cut short)")
     lines = raw.decode("utf-8", errors="replace").split("\n")[:-1]
     header = lines[0].split("\t")
     for k, line in enumerate(lines[1:], start=2):
         if len(line.split("\t")) != len(header):
             raise SessionFileError(f"line {k}: expected {len(header)} columns, found {len(line.split(chr(9)))}")
-    df = pd.read_csv(path, sep="\t", dtype=str, keep_default_na=False)
+    df = pd.read_csv(io.BytesIO(raw), sep="\t", dtype=str, keep_default_na=False)
     if df.empty:
         raise SessionFileError("no trials")
     meta, note = _sidecar(path)
-    notes = [note] if note else []
+    if note:
+        notes.append(note)
+    elif meta is None:
+        notes.append(f"{path.name}: no JSON sidecar, so whether the session is complete is unknown "
+                     "(a run killed before it wrote one?)")
     if path.parent.name == "beh":
         try:
             check_table(df)
@@ -143,15 +156,67 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
     return out, "; ".join(notes) or None
 
 
+BIDS_PATH = re.compile(r"sub-(?P<sub>[A-Za-z0-9]+)/ses-(?P<ses>[A-Za-z0-9]+)/(?:beh/)?"
+                       r"sub-(?P=sub)_ses-(?P=ses)_task-gaitsearch_beh\.tsv")
+
+
+def _study(path: Path) -> tuple[str, str] | None:
+    """(protocol settings hash, stimulus manifest hash) from a session's sidecar, None if unknown."""
+    try:
+        meta = json.loads(path.with_suffix(".json").read_text())
+        return meta["ProtocolSettingsSHA256"], meta["StimulusManifestSHA256"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def load_results(folder: str | Path) -> Loaded:
-    """Every session TSV under `folder` (BIDS layout sub-*/ses-*/...), validated."""
+    """Every session of the dataset `folder`, validated: sub-<label>/ses-<label>/beh/ (or the earlier
+    layout without beh/) directly under `folder`, each file named for its folders.
+
+    Session files anywhere else (a backup copy of a subject's folder, another dataset below this
+    one) and files with the same trials as another (a copy under another label) are reported and
+    not read: pooling them would count one participant twice. Sessions of different protocol
+    settings or stimulus sets cannot be pooled either: SessionFileError names the files of each.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no such folder")
-    frames, loaded = [], Loaded(pd.DataFrame())
+    loaded = Loaded(pd.DataFrame())
+    bodies: dict[str, list[Path]] = {}
     for path in sorted(folder.rglob(PATTERN)):
-        if "derivatives" in path.parts:
+        rel = path.relative_to(folder)
+        if rel.parts[0] == "derivatives":
             continue
+        if not BIDS_PATH.fullmatch(rel.as_posix()):
+            loaded.skipped.append((str(path), "not at sub-<label>/ses-<label>/beh/ of this dataset under its own "
+                                   "labels (a copy, or another dataset inside this one?): not read"))
+            continue
+        try:
+            body = path.read_bytes().partition(b"\n")[2]
+        except OSError as err:
+            loaded.skipped.append((str(path), f"cannot be read ({err.strerror})"))
+            continue
+        bodies.setdefault(hashlib.sha256(body).hexdigest(), []).append(path)
+    candidates = []
+    for paths in bodies.values():
+        if len(paths) > 1:
+            names = ", ".join(str(p.relative_to(folder)) for p in paths)
+            for p in paths:
+                loaded.skipped.append((str(p), f"the same trials are in {names}: one is a copy; none of them is "
+                                       "read until the copies are removed"))
+        else:
+            candidates.append(paths[0])
+    studies: dict[tuple[str, str] | None, list[Path]] = {}
+    for path in sorted(candidates):
+        studies.setdefault(_study(path), []).append(path)
+    known = [k for k in studies if k is not None]
+    if len(known) > 1:
+        groups = "; ".join(f"protocol settings {k[0][:12]}, stimulus set {k[1][:12]}: "
+                           + ", ".join(str(p.relative_to(folder)) for p in studies[k]) for k in known)
+        raise SessionFileError(f"{folder} holds sessions of {len(known)} different protocols or stimulus sets, which "
+                               f"cannot be pooled ({groups}); put each study's sessions in a dataset of its own")
+    frames = []
+    for path in sorted(candidates):
         try:
             df, note = read_session(path)
         except (SessionFileError, UnicodeDecodeError, pd.errors.ParserError) as err:

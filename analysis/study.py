@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .load import load_results
+from .load import SessionFileError, load_results
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
@@ -68,7 +68,10 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
             rule: str = "mad", k: float = 3.0, n_boot: int = 2000, seed: int = 0,
             include_simulated: bool = False) -> AnalysisResult:
     """The study's answer from a results folder (see analysis/result.py for what it holds)."""
-    loaded = load_results(folder)
+    try:
+        loaded = load_results(folder)
+    except SessionFileError as err:
+        raise AnalysisError(str(err)) from None
     if loaded.trials.empty:
         why = "; ".join(f"{Path(f).name}: {r}" for f, r in loaded.skipped) or "no session files found"
         raise AnalysisError(f"{folder}: no usable session files ({why})")

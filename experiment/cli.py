@@ -2,7 +2,7 @@
 
     run_session --subject 03 [--session 1] [--protocol protocols/paper.toml] [--stimuli DIR]
                 [--results DIR] [--windowed | --fullscreen | --offscreen] [--screen N]
-                [--resume] [--force] [--autopilot] [--speed N] [--screenshots DIR]
+                [--resume] [--force] [--autopilot] [--speed N] [--allow-shrink] [--screenshots DIR]
 """
 from __future__ import annotations
 
@@ -53,6 +53,9 @@ def parse(argv):
                     help="with --autopilot: which model observer (default template; see observers/models.py)")
     ap.add_argument("--observer-params", help="with --autopilot: TOML file of observer parameters")
     ap.add_argument("--speed", type=float, default=1.0, help="divide every presentation and waiting time by N")
+    ap.add_argument("--allow-shrink", action="store_true",
+                    help="run even when the search display does not fit the window at the protocol's sizes: "
+                    "everything is drawn smaller, by a factor recorded in the sidecar (Display.FigureScale)")
     ap.add_argument("--screenshots", help="save each search display as PNG in this folder (for checks: saving "
                     "takes time before the onset frame, which is then counted as dropped)")
     return ap.parse_args(argv)
@@ -110,10 +113,21 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     except DisplayError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, display.size, display.screen_width_px)
+    if layout.scale < 1.0:
+        need = f"the search display does not fit the {display.size[0]}x{display.size[1]} window at {layout.ppd:.1f} px/degree: " \
+               f"figures would be drawn at {100 * layout.scale:.1f} % of the protocol's sizes"
+        if not args.allow_shrink:
+            display.close()
+            print(f"error: {need}. Use a larger screen or window, or smaller sizes or a shorter viewing distance in "
+                  f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded", file=sys.stderr)
+            return 2
+        print(f"warning: {need} (--allow-shrink; recorded as Display.FigureScale)", file=sys.stderr)
+    start.begin()
     run_info = {"Start": stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
                 "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
                             "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
-                            "VSync": display.vsync,
+                            "VSync": display.vsync, "FigureScale": round(layout.scale, 4),
                             "GLRenderer": display.renderer_name}}
     if not display.vsync:
         run_info["Display"]["Pacing"] = f"no vsync: frames paced by the clock at {display.refresh_hz:g} Hz"
@@ -125,7 +139,6 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     write_json_atomic(sidecar, meta)
 
     inputs = Inputs(display)
-    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, display.size, display.screen_width_px)
     d = protocol.display
     keys = {(t.target, None) for t in remaining} | {(t.target, t.m) for t in remaining}
     keys |= {(w, 0.0) for t in remaining for w in t.distractors}

@@ -33,7 +33,7 @@ class Click:
 
 
 class RawButtonClock:
-    """Background listener for XInput2 raw button presses; gives (event time, receipt time) pairs."""
+    """Background listener for XInput2 raw button presses, each timed on the session clock."""
 
     def __init__(self, display_name: str | None = None):
         from Xlib import display as xdisplay
@@ -50,10 +50,9 @@ class RawButtonClock:
         self._d.ge_add_event_data(info.major_opcode, xinput.RawButtonPress, raw)
         self._d.screen().root.xinput_select_events([(xinput.AllMasterDevices, xinput.RawButtonPressMask)])
         self._d.flush()
-        self.presses: deque[tuple[float, float]] = deque()
+        self.presses: deque[tuple[float, str]] = deque()  # (time, clock) of each unused press
         self._lock = threading.Lock()
         self._stop = False
-        self.offset_ms: float | None = None
         self._thread = threading.Thread(target=self._loop, name="x-raw-buttons", daemon=True)
         self._thread.start()
 
@@ -65,27 +64,46 @@ class RawButtonClock:
                 return
             received = now()
             if getattr(ev, "evtype", None) == self._xinput.RawButtonPress and ev.data.detail == 1:
-                server = ev.data.time / 1000.0
+                press = self.press_time(ev.data.time, received)
                 with self._lock:
-                    self.presses.append((server, received))
+                    self.presses.append(press)
+
+    WRAP_MS = 2 ** 32  # the X server's timestamps are a 32-bit count of milliseconds
+
+    @classmethod
+    def press_time(cls, server_ms: int, received: float) -> tuple[float, str]:
+        """(estimated time in seconds on the session clock, clock label) of one raw press.
+
+        The server's counter wraps after 2**32 ms (49.7 days of uptime); it is unwrapped to the
+        period that puts it nearest the receipt time. When even the unwrapped time is not on the
+        session's clock (received before it, or over a second after), the receipt time is used
+        and labelled 'receipt'.
+        """
+        lag_ms = received * 1000.0 - server_ms
+        server = (server_ms + round(lag_ms / cls.WRAP_MS) * cls.WRAP_MS) / 1000.0
+        if not -0.002 <= received - server <= 1.0:
+            return received, "receipt"
+        return (server + min(server + 0.001, received)) / 2, "x-server"
+
+    RECEIPT_SLACK = 0.05  # s: a press timed by its receipt may be received after glfw delivered it
 
     def match(self, after: float, before: float) -> tuple[float, str] | None:
-        """(estimated time, clock) of the earliest unused press the server stamped in (after, before];
-        that press is used up, and so is any older one. None when there is none (yet).
+        """(estimated time, clock) of the earliest unused press timed in (after, before]; that press
+        is used up, and so is any older one. None when there is none (yet).
 
         The earliest, one at a time: two clicks handled in the same frame each get their own press.
-        The clock is 'x-server', or 'receipt' when the server's timestamps are not on the session's
-        clock (far from when the event was received), in which case the receipt time is returned.
+        A press timed by its receipt ('receipt' clock) may lie up to RECEIPT_SLACK after `before`,
+        since the listener thread can receive it after glfw has delivered the click.
         """
         with self._lock:
             while self.presses and self.presses[0][0] <= after - 0.0005:
                 self.presses.popleft()
-            if not self.presses or self.presses[0][0] > before + 0.0005:
+            if not self.presses:
                 return None
-            server, received = self.presses.popleft()
-        if not -0.002 <= received - server <= 1.0:
-            return received, "receipt"
-        return (server + min(server + 0.001, received)) / 2, "x-server"
+            t, clock = self.presses[0]
+            if t > before + (self.RECEIPT_SLACK if clock == "receipt" else 0.0005):
+                return None
+            return self.presses.popleft()
 
     def close(self) -> None:
         self._stop = True

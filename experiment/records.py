@@ -18,7 +18,7 @@ import os
 import re
 import shutil
 import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import synthesis
@@ -235,6 +235,17 @@ class SessionStart:
     meta: dict
     trials: list
     done: set
+    replaces: list = field(default_factory=list)  # the old session's files that --force moves aside
+
+    def begin(self) -> None:
+        """Move the replaced session's files to *.bak-<time>: only once the new session really starts,
+        so a start refused after start_session (no display, figures that do not fit) leaves the old
+        session where --resume finds it."""
+        suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
+        for path in self.replaces:
+            if path.exists():
+                shutil.move(path, path.with_name(path.name + f".bak-{suffix}"))
+        self.replaces = []
 
 
 def start_session(results: Path, protocol, stim, subject: str, session: str, *, resume: bool = False,
@@ -243,7 +254,7 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
 
     A session that exists is refused without resume or force; resume continues the recorded trial
     list if the protocol's settings and the stimulus set are the ones it started with; force keeps
-    the old files as *.bak-<time> (after every check, so a refused start moves nothing). A new
+    the old files as *.bak-<time>, moved by SessionStart.begin when the new session starts. A new
     session makes the results folder a BIDS dataset and adds the subject to participants.tsv.
     sidecar_extra: further keys of a new session's sidecar. Raises RecordError saying why.
     """
@@ -273,11 +284,6 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-    if tsv.exists():  # force
-        suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-        for path in (tsv, sidecar):
-            if path.exists():
-                shutil.move(path, path.with_name(path.name + f".bak-{suffix}"))
     prepare_dataset(results, protocol, stim)
     add_participant(results, subject, simulated)
     tsv.parent.mkdir(parents=True, exist_ok=True)
@@ -287,4 +293,4 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
                          p.trial.distractors, p.design.break_every, seed)
     meta = session_sidecar(protocol, stim, seed, trials, simulated, **sidecar_extra)
     meta["Software"]["GitCommit"] = _git_commit()
-    return SessionStart(tsv, sidecar, meta, trials, set())
+    return SessionStart(tsv, sidecar, meta, trials, set(), [p for p in (tsv, sidecar) if p.exists()])

@@ -19,7 +19,7 @@ def curve(m):
 
 
 def write_session(results, subject, rts_by_level, levels=LEVELS, session="1", correct=None, practice=1,
-                  simulated=False, planned_levels=None):
+                  simulated=False, planned_levels=None, study=None):
     tsv, sidecar = session_paths(results, subject, session)
     tsv.parent.mkdir(parents=True, exist_ok=True)
     log = TrialLog(tsv)
@@ -34,9 +34,18 @@ def write_session(results, subject, rts_by_level, levels=LEVELS, session="1", co
             log.append(_row(subject, session, trial, m, float(rt), ok, False, simulated))
     log.close()
     planned = planned_levels or levels
-    sidecar.write_text(json.dumps({"ProtocolSettings": {"stimuli": {"levels": planned}}, "Status": "completed",
-                                   "Design": {"Trials": [{}] * trial}, "simulated": simulated}))
+    meta = {"ProtocolSettings": {"stimuli": {"levels": planned}}, "Status": "completed",
+            "Design": {"Trials": [{}] * trial}, "simulated": simulated}
+    if study is not None:  # (protocol settings hash, stimulus manifest hash)
+        meta.update(ProtocolSettingsSHA256=study[0], StimulusManifestSHA256=study[1])
+    sidecar.write_text(json.dumps(meta))
     return tsv
+
+
+def _clock(subject, session):
+    """Where a session's clock stood at its start: each session's own, as on a real machine (two
+    sessions with identical rows are copies of one, and analyze reads neither)."""
+    return 100.0 + sum(ord(c) * 31 ** k for k, c in enumerate(f"{subject}/{session}")) % 100000 / 7.0
 
 
 def _row(subject, session, trial, m, rt, correct, practice, simulated):
@@ -44,6 +53,6 @@ def _row(subject, session, trial, m, rt, correct, practice, simulated):
     r.update(trial=trial, speed=1.0, block=0 if practice else 1, practice=practice,
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
-             n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=100.0 + trial, dropped_frames=0,
+             n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=_clock(subject, session) + trial, dropped_frames=0,
              max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", simulated=simulated)
     return r

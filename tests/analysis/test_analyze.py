@@ -1,11 +1,12 @@
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from analysis import analyze, load_results, write_report
+from analysis import AnalysisError, analyze, load_results, write_report
 from analysis.cli import main
 
 from .sessions import LEVELS, M0, curve, write_session
@@ -55,14 +56,54 @@ def test_malformed_empty_and_partial_files_are_reported_and_skipped(tmp_path):
     lines[3] = lines[3].replace("\t1.2", "\tabc", 1) if "\t1.2" in lines[3] else lines[3].replace("\t0\t", "\tx\t", 1)
     badval.write_text("\n".join(lines))
     loaded = load_results(tmp_path)
-    assert loaded.files == [str(good)]
+    assert loaded.files == [str(good), str(partial)]
     reasons = {f.split("/")[-1]: why for f, why in loaded.skipped}
     assert "empty" in reasons[empty.name]
-    assert "cut short" in reasons[partial.name]
     assert "missing columns correct" in reasons[badcol.name]
     assert "line 4" in reasons[badval.name]
+    # a row cut short by a crash: that trial is left out, as --resume does, and the rest is read
+    assert (loaded.trials["subject"] == "03").sum() == 1 + 9 * 3 - 1
+    assert any(partial.name in n and "cut short" in n for n in loaded.notes)
     r = analyze(tmp_path, n_boot=100).as_dict()
-    assert len(r["input"]["skipped"]) == 4 and r["subjects"] == ["01"]
+    assert len(r["input"]["skipped"]) == 3 and r["subjects"] == ["01", "03"]
+
+
+def test_copies_of_sessions_are_named_and_not_pooled(tmp_path):
+    for subject in ("01", "02", "03"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    backup = tmp_path / "sub-03-backup"
+    shutil.copytree(tmp_path / "sub-03", backup)  # a backup copy of one subject's folder
+    nested = tmp_path / "old" / "sub-01"
+    shutil.copytree(tmp_path / "sub-01", nested)  # another dataset's copy, one level down
+    renamed = tmp_path / "sub-13" / "ses-1" / "beh"
+    renamed.mkdir(parents=True)  # the same session under another label
+    for f in (tmp_path / "sub-02" / "ses-1" / "beh").iterdir():
+        (renamed / f.name.replace("sub-02", "sub-13")).write_bytes(f.read_bytes())
+    loaded = load_results(tmp_path)
+    assert sorted({Path(f).parts[-4] for f in loaded.files}) == ["sub-01", "sub-03"]
+    reasons = dict(loaded.skipped)
+    assert all("not at sub-<label>/ses-<label>/beh/" in reasons[str(p)] for p in
+               list(backup.rglob("*.tsv")) + list(nested.rglob("*.tsv")))
+    copies = [f for f, why in loaded.skipped if "one is a copy" in why]
+    assert len(copies) == 2 and all("sub-02" in reasons[f] and "sub-13" in reasons[f] for f in copies)
+    assert analyze(tmp_path, n_boot=50).as_dict()["sessions"] == 2
+
+
+def test_sessions_of_different_protocols_are_refused_with_their_files(tmp_path, capsys):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS], study=("a" * 64, "c" * 64))
+    write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS], study=("a" * 64, "c" * 64))
+    write_session(tmp_path, "03", [[curve(m)] * 3 for m in LEVELS], study=("b" * 64, "c" * 64))
+    with pytest.raises(AnalysisError, match=r"2 different protocols.*aaaaaaaaaaaa.*sub-01.*sub-02.*bbbbbbbbbbbb.*sub-03"):
+        analyze(tmp_path, n_boot=50)
+    assert main([str(tmp_path)]) == 2 and "cannot be pooled" in capsys.readouterr().err
+
+
+def test_a_session_without_its_sidecar_is_read_with_a_note(tmp_path):
+    write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
+    tsv = write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS])
+    tsv.with_suffix(".json").unlink()
+    notes = analyze(tmp_path, n_boot=50).as_dict()["input"]["notes"]
+    assert any(tsv.name in n and "no JSON sidecar" in n for n in notes)
 
 
 def test_one_subject_and_missing_levels(tmp_path):

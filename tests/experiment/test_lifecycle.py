@@ -28,7 +28,9 @@ def test_new_resume_force(demo_set, demo_protocol, tmp_path):
     again = start_session(tmp_path, demo_protocol, demo_set, "05", "1", resume=True)
     assert again.done == {1} and [t.trial for t in again.trials] == [t.trial for t in first.trials]
     fresh = start_session(tmp_path, demo_protocol, demo_set, "05", "1", force=True)
-    assert fresh.done == set() and len(list(first.tsv.parent.glob("*.bak-*"))) == 2
+    assert fresh.done == set() and not list(first.tsv.parent.glob("*.bak-*"))  # nothing moved until it starts
+    fresh.begin()
+    assert len(list(first.tsv.parent.glob("*.bak-*"))) == 2 and not first.tsv.exists()
 
 
 def test_resume_with_a_broken_sidecar_says_so_and_keeps_the_trials(demo_set, demo_protocol, tmp_path):

@@ -192,3 +192,25 @@ def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
     assert "aborted" in out
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert meta["Status"] == "aborted" and meta["TrialsFinished"] == len(finished_trials(tsv)) >= 1
+
+
+def test_figures_that_do_not_fit_are_refused_and_a_refused_force_keeps_the_session(small, tmp_path):
+    proto_path, stim = small
+    res = run_session("--subject", "31", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
+                      "--offscreen", "--autopilot", "--speed", "20")
+    assert res.returncode == 0, res.stderr
+    tsv = tmp_path / "sub-31" / "ses-1" / "beh" / "sub-31_ses-1_task-gaitsearch_beh.tsv"
+    before = tsv.read_bytes(), tsv.with_suffix(".json").read_bytes()
+    assert json.loads(before[1])["Runs"][0]["Display"]["FigureScale"] == 1.0
+    huge = tmp_path / "huge.toml"
+    huge.write_text(proto_path.read_text().replace('layout = "grid"', 'layout = "grid"\ncell_width_deg = 60'))
+    res = run_session("--subject", "31", "--protocol", huge, "--stimuli", stim.path, "--results", tmp_path,
+                      "--offscreen", "--autopilot", "--speed", "20", "--force")
+    assert res.returncode == 2 and "does not fit the 1280x720 window" in res.stderr and "--allow-shrink" in res.stderr
+    assert (tsv.read_bytes(), tsv.with_suffix(".json").read_bytes()) == before  # still where --resume looks
+    assert not list(tsv.parent.glob("*.bak-*"))
+    res = run_session("--subject", "31", "--protocol", huge, "--stimuli", stim.path, "--results", tmp_path,
+                      "--offscreen", "--autopilot", "--speed", "20", "--force", "--allow-shrink")
+    assert res.returncode == 0, res.stderr
+    scale = json.loads(tsv.with_suffix(".json").read_text())["Runs"][0]["Display"]["FigureScale"]
+    assert 0.1 < scale < 0.5 and len(list(tsv.parent.glob("*.bak-*"))) == 2
