@@ -136,8 +136,8 @@ def prepare_dataset(results: Path, protocol, stim) -> None:
         _write_text_atomic(results / ".bidsignore", "*.bak-*\n")
 
 
-def add_participant(results: Path, subject: str, simulated: bool) -> None:
-    """Add sub-<subject> to participants.tsv (atomically: a new file renamed over the old one)."""
+def participants(results: Path) -> dict[str, str]:
+    """participants.tsv as {participant_id: simulated ('1', '0' or 'n/a')}; empty when there is none."""
     path = Path(results) / "participants.tsv"
     rows = {}
     if path.exists():
@@ -145,8 +145,38 @@ def add_participant(results: Path, subject: str, simulated: bool) -> None:
             parts = line.split("\t")
             if parts and parts[0]:
                 rows[parts[0]] = parts[1] if len(parts) > 1 else "n/a"
+    return rows
+
+
+def _write_participants(results: Path, rows: dict[str, str]) -> None:
+    _write_text_atomic(Path(results) / "participants.tsv",
+                       "participant_id\tsimulated\n" + "".join(f"{k}\t{v}\n" for k, v in sorted(rows.items())))
+
+
+def add_participant(results: Path, subject: str, simulated: bool) -> None:
+    """Add sub-<subject> to participants.tsv (atomically: a new file renamed over the old one)."""
+    rows = participants(results)
     rows[f"sub-{subject}"] = "1" if simulated else "0"
-    _write_text_atomic(path, "participant_id\tsimulated\n" + "".join(f"{k}\t{v}\n" for k, v in sorted(rows.items())))
+    _write_participants(results, rows)
+
+
+def remove_simulated_participants(results: Path, subjects: list[str]) -> None:
+    """Delete simulated participants' folders and rows. Refused (RecordError, before anything is
+    deleted) if any of their sessions is not marked simulated: a person's records are never deleted."""
+    folders = [Path(results) / f"sub-{subject}" for subject in subjects]
+    for folder in folders:
+        for sidecar in folder.glob("ses-*/beh/*_beh.json"):
+            try:
+                simulated = json.loads(sidecar.read_text()).get("Simulated") is True
+            except (OSError, ValueError, AttributeError):
+                simulated = False
+            if not simulated:
+                raise RecordError(f"{sidecar} is not marked simulated; nothing is deleted")
+    rows = participants(results)
+    for subject, folder in zip(subjects, folders):
+        shutil.rmtree(folder)
+        rows.pop(f"sub-{subject}", None)
+    _write_participants(results, rows)
 
 
 def fsync_dir(path: Path) -> None:

@@ -73,6 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ProtocolError, StimulusSetError, RecordError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:
+        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}; the sessions finished "
+              "before it are complete", file=sys.stderr)
+        return 2
     return 0
 
 

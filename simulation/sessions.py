@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from experiment.design import make_trials, session_seed
-from experiment.records import (RecordError, TrialLog, add_participant, prepare_dataset, session_paths, session_sidecar,
-                                stamp, write_json_atomic)
+from experiment.records import (RecordError, TrialLog, add_participant, prepare_dataset, remove_simulated_participants,
+                                session_paths, session_sidecar, stamp, write_json_atomic)
 from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
 
@@ -44,13 +44,20 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
     """`subjects` simulated sessions sub-<prefix>01.., ses-1, in run_session's files and columns.
 
     Subject k's responses come from its own child of the seed, so adding subjects does not change
-    the earlier ones. Existing session files are refused unless force=True.
+    the earlier ones. Existing session files are refused unless force=True, which also removes the
+    simulated participants sub-<prefix>* of an earlier run that this one does not write.
     """
     out = Path(out)
     streams = np.random.SeedSequence(seed).spawn(subjects)
     written = []
     tr = sim.protocol.trial
     prepare_dataset(out, sim.protocol, sim.stim)
+    names = {f"{prefix}{k + 1:02d}" for k in range(subjects)}
+    stale = sorted(p.name.removeprefix("sub-") for p in out.glob(f"sub-{prefix}*") if p.is_dir()
+                   and p.name.removeprefix("sub-") not in names)
+    if stale and not force:
+        raise RecordError(f"{out} has simulated sessions of {', '.join(stale)}; pass --force to replace them")
+    remove_simulated_participants(out, stale)  # a --force run with fewer subjects leaves none of the last run's behind
     for k in range(subjects):
         subject = f"{prefix}{k + 1:02d}"
         tsv, sidecar = session_paths(out, subject, "1")
@@ -62,6 +69,10 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
         add_participant(out, subject, True)
         trial_seed, specs = sim.trials(subject)
         res = sim.answer(specs, np.random.default_rng(streams[k]))
+        meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(),
+                               ObserverSeed=seed, ObserverStream=k, Status="running", StartTime=stamp(), EndTime=None,
+                               TrialsFinished=0)
+        write_json_atomic(sidecar, meta)  # first: a killed run leaves a session that says it is unfinished
         log = TrialLog(tsv)
         clock = 0.0
         for j, s in enumerate(specs):
@@ -73,8 +84,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
                                  timed_out=False, click_clock="simulated", simulated=True))
             clock += float(res["rt"][j]) + tr.iti_s
         log.close()
-        write_json_atomic(sidecar, session_sidecar(
-            sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(), ObserverSeed=seed,
-            ObserverStream=k, Status="completed", StartTime=stamp(), EndTime=stamp(), TrialsFinished=len(specs)))
+        meta.update(Status="completed", EndTime=stamp(), TrialsFinished=len(specs))
+        write_json_atomic(sidecar, meta)
         written.append(tsv)
     return written

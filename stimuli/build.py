@@ -42,11 +42,9 @@ class SampleWalks:
 
 def walks_from_folder(folder: str | Path) -> SampleWalks:
     folder = Path(folder)
-    paths = sorted(folder.glob("*.bvh"))
-    if not paths:
-        raise BuildError(f"{folder}: no .bvh files")
-    inputs = [{"name": p.stem, "sha256": sha256_file(p), "source": str(p)} for p in paths]
-    return SampleWalks([synthesis.read_bvh(p) for p in paths], inputs, folder.name)
+    motions = synthesis.read_bvh_folder(folder)
+    inputs = [{"name": p.stem, "sha256": sha256_file(p), "source": str(p)} for p in sorted(folder.glob("*.bvh"))]
+    return SampleWalks(motions, inputs, folder.name)
 
 
 def walks_from_dataset(name: str, protocol: Protocol) -> SampleWalks:

@@ -5,7 +5,7 @@ Knows motion and maths only; nothing here opens a window.
 __version__ = "0.1.0"
 
 from . import datasets
-from .bvh import BVHError, read_bvh, write_bvh
+from .bvh import BVHError, read_bvh, read_bvh_folder, write_bvh
 from .demo import demo_walkers
 from .gait_events import GaitCycleError
 from .motion import Motion
@@ -15,4 +15,4 @@ from .space import GaitSpace, PreparedWalk
 from .timing import StrideFit
 
 __all__ = ["BVHError", "GaitCycleError", "GaitSpace", "Motion", "Pose", "PreparedWalk", "Skeleton", "StrideFit",
-           "datasets", "demo_walkers", "read_bvh", "write_bvh", "__version__"]
+           "datasets", "demo_walkers", "read_bvh", "read_bvh_folder", "write_bvh", "__version__"]

@@ -252,9 +252,39 @@ def _format_number(x: float) -> str:
     return f"{x:.6f}"
 
 
+def read_bvh_folder(folder: str | os.PathLike) -> list[Motion]:
+    """Every *.bvh file of a folder, in name order. Raises BVHError naming every file that cannot
+    be read (not only the first), or when there is none."""
+    folder = Path(folder)
+    paths = sorted(folder.glob("*.bvh"))
+    if not paths:
+        raise BVHError(folder, None, "no .bvh files in this folder")
+    motions, errors = [], []
+    for p in paths:
+        try:
+            motions.append(read_bvh(p))
+        except BVHError as err:
+            errors.append(str(err))
+    if errors:
+        raise BVHError(folder, None, f"{len(errors)} of {len(paths)} BVH files cannot be read: " + "; ".join(errors))
+    return motions
+
+
 def write_bvh(motion: Motion, path: str | os.PathLike) -> None:
-    """Write a motion as BVH, keeping each joint's channel order; numbers to 1e-6."""
-    Path(path).write_text(bvh_text(motion), newline="\n")
+    """Write a motion as BVH, keeping each joint's channel order; numbers to 1e-6.
+
+    Written under a temporary name in the same folder and renamed when complete, so a full disk or
+    a kill never leaves a truncated file under the final name."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "w", newline="\n") as f:
+            f.write(bvh_text(motion))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def bvh_text(motion: Motion) -> str:

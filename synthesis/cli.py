@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .bvh import BVHError, read_bvh, write_bvh
+from .bvh import BVHError, read_bvh_folder, write_bvh
 from .gait_events import GaitCycleError
 from .motion import Motion
 from .space import GaitSpace
@@ -18,16 +19,12 @@ from .space import GaitSpace
 def load_walks(dataset: str | None, motions: str | None) -> list[Motion]:
     """Sample walks from a folder of BVH files, or from a named data set ('demo', 'bandai-namco')."""
     if motions:
-        paths = sorted(Path(motions).glob("*.bvh"))
-        if not paths:
-            raise SystemExit(f"error: no .bvh files in {motions}")
-        return [read_bvh(p) for p in paths]
+        return read_bvh_folder(motions)
     if dataset == "demo":
         from .demo import demo_walkers
         return demo_walkers()
     from .datasets import fetch
-    folder = fetch(dataset)
-    return [read_bvh(p) for p in sorted(folder.glob("*.bvh"))]
+    return read_bvh_folder(fetch(dataset))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,10 +62,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --m must be finite numbers, got {bad}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        for m in args.m:
-            write_bvh(space.exaggerate(prepared[name], m), out / f"{name}_m{m:+g}.bvh")
     summary = {
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,
         "reference": space.names_[space.reference_], "components": len(space.components_),
@@ -76,7 +69,18 @@ def main(argv: list[str] | None = None) -> int:
         "stride_fit": {"slope_s_per_cm": space.stride_fit_.slope, "intercept_s": space.stride_fit_.intercept,
                        "r2": space.stride_fit_.r2},
     }
-    (out / "space.json").write_text(json.dumps(summary, indent=2))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            for m in args.m:
+                write_bvh(space.exaggerate(prepared[name], m), out / f"{name}_m{m:+g}.bvh")
+        tmp = out / f".space.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(summary, indent=2))
+        os.replace(tmp, out / "space.json")
+    except OSError as err:
+        print(f"error: cannot write to {out}: {err.strerror or err} ({err.filename or out}); the files written "
+              "before it are complete (each is renamed into place only when whole)", file=sys.stderr)
+        return 2
     print(f"fitted {len(space.names_)} walks ({len(space.skipped_)} skipped), reference {summary['reference']}, "
           f"PC1-3 explain {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
           f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "

@@ -23,6 +23,14 @@ _PARAMS = ("n_components", "pose", "timing", "reference", "window", "slope_limit
 # an overground take whose travel is faster than this (cm/s) must travel the way the body faces
 _TRAVEL_CHECK_SPEED = 20.0
 _TRAVEL_MAX_ANGLE = 45.0
+# What a human walk's numbers can be. A take outside them has a wrong Frame Time (milliseconds, a
+# frame count) or scale, or is not a walk; it would drag the stride fit and every walk synthesised.
+FRAME_RATE_HZ = (10.0, 1000.0)
+CYCLE_S = (0.5, 3.0)  # one gait cycle (two steps)
+STRIDE_CM = (30.0, 300.0)  # one gait cycle's length
+# and how far one take may lie from the sample's median (a factor either way, from 5 takes on);
+# the 175 real takes lie within 0.78-1.25 (cycle duration) and 0.55-1.26 (stride) of theirs
+CYCLE_FACTOR, STRIDE_FACTOR, FACTOR_FROM = 2.0, 2.5, 5
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,8 +90,10 @@ class GaitSpace:
         its last frame repeats its first phase, as the walks ``exaggerate`` writes do); True or False
         declares it for every walk. Loops are cut with periodic heel strikes; a one-cycle loop is
         played twice.
-    on_error: 'raise' (default) or 'skip' walks with no two usable cycles (skipped ones are
-        listed in ``skipped_`` with the reason, and a warning is given).
+    on_error: 'raise' (default) or 'skip' walks with no two usable cycles, or whose frame rate,
+        cycle duration or stride is not a person's (FRAME_RATE_HZ, CYCLE_S, STRIDE_CM) or lies far
+        from the other walks' (CYCLE_FACTOR, STRIDE_FACTOR) (skipped ones are listed in
+        ``skipped_`` with the reason, and a warning is given).
 
     Learned attributes (after ``fit``; a failed fit changes none of them):
     mean_ (D,) theta0; components_ (K, D) E, rows orthonormal; explained_variance_ (K,);
@@ -152,6 +162,11 @@ class GaitSpace:
         """
         self._check_fitted("skeleton_")
         pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
+        lo, hi = FRAME_RATE_HZ
+        if not lo <= pose.fps <= hi:
+            raise GaitCycleError(f"{pose.name or 'walk'}: a frame rate of {pose.fps:.6g} Hz (Frame Time "
+                                 f"{1 / pose.fps:.6g} s) is not a motion capture rate ({lo:g}-{hi:g} Hz); "
+                                 "is its Frame Time in milliseconds, or a frame count?")
         pose, positions = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_,
                                        self.sides_)
         loop = is_loop(positions, self.root_) if self.loop == "auto" else bool(self.loop)
@@ -167,7 +182,9 @@ class GaitSpace:
         duration = (events.end - events.start) / pose.fps
         cut = cut.replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
-        return PreparedWalk(pose.name, cut, events, duration, stride, loop)
+        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop)
+        _check_human(walk)
+        return walk
 
     def _check_travel(self, positions: np.ndarray, fps: float, name: str) -> None:
         velocity, _ = travel_fit(positions[:, self.root_], fps)
@@ -220,8 +237,9 @@ class GaitSpace:
                 if self.on_error == "raise":
                     raise
                 self.skipped_.append((p.name, str(err)))
+        walks = self._drop_outliers(walks)
         if self.skipped_:
-            warnings.warn(f"skipped {len(self.skipped_)} walks with no two usable gait cycles: "
+            warnings.warn(f"skipped {len(self.skipped_)} walks: "
                           + "; ".join(r for _, r in self.skipped_), stacklevel=3)
         if len(walks) < 2:
             raise ValueError("fewer than two walks have two usable gait cycles")
@@ -243,6 +261,29 @@ class GaitSpace:
         self.explained_variance_ = var[:k]
         self.explained_variance_ratio_ = var[:k] / var.sum() if var.sum() > 0 else np.zeros(k)
         self.scores_ = (data - self.mean_) @ self.components_.T
+
+    def _drop_outliers(self, walks: list[PreparedWalk]) -> list[PreparedWalk]:
+        """Walks whose cycle duration or stride is far from the sample's median are refused
+        (on_error='raise') or skipped, named, with the reason."""
+        if len(walks) < FACTOR_FROM:
+            return walks
+        cycle = np.array([w.duration / 2 for w in walks])
+        stride = np.array([w.stride for w in walks])
+        keep = []
+        for w, c, l in zip(walks, cycle, stride):
+            why = [f"{what} {v:.3g} {unit} is {v / med:.2f} times the sample's median ({med:.3g} {unit})"
+                   for what, v, med, unit, f in (("a cycle of", c, np.median(cycle), "s", CYCLE_FACTOR),
+                                                 ("a stride of", l, np.median(stride), "cm", STRIDE_FACTOR))
+                   if not 1 / f <= v / med <= f]
+            if not why:
+                keep.append(w)
+                continue
+            err = GaitCycleError(f"{w.name or 'walk'}: {' and '.join(why)}; a wrong Frame Time or scale, or not "
+                                 "the same kind of walk as the others")
+            if self.on_error == "raise":
+                raise err
+            self.skipped_.append((w.name, str(err)))
+        return keep
 
     def _n_kept(self, var: np.ndarray) -> int:
         n = self.n_components
@@ -350,3 +391,14 @@ class GaitSpace:
     def _check_fitted(self, attr: str) -> None:
         if not hasattr(self, attr):
             raise RuntimeError("this GaitSpace is not fitted yet; call fit(motions) first")
+
+
+def _check_human(walk: PreparedWalk) -> None:
+    """GaitCycleError unless the walk's cycle duration and stride are a person's."""
+    cycle, stride = walk.duration / 2, walk.stride
+    problems = [f"{what} {v:.3g} {unit} (a person's: {lo:g}-{hi:g})"
+                for what, v, unit, (lo, hi) in (("a gait cycle of", cycle, "s", CYCLE_S),
+                                               ("a stride of", stride, "cm", STRIDE_CM)) if not lo <= v <= hi]
+    if problems:
+        raise GaitCycleError(f"{walk.name or 'walk'}: {' and '.join(problems)}; is its Frame Time or its "
+                             "length unit wrong?")

@@ -102,7 +102,12 @@ def test_power_table(demo_set, tmp_path):
     assert main(args) == 0
     table = pd.read_csv(out / "power.csv")
     assert list(table["subjects"]) == [3, 6] and (table["reps"] == 6).all()
-    assert table["power_ci_excludes_0"].between(0, 1).all() and (table["best_m_sd"] >= 0).all()
+    # power is a count of the 6 studies; the estimates vary between studies, inside the tested range,
+    # and the template observer (best at the walker as recorded) puts them near m = 0
+    assert np.allclose(table["power_ci_excludes_0"] * 6, np.round(table["power_ci_excludes_0"] * 6))
+    assert (table["best_m_sd"] > 0).all()
+    assert ((-4 <= table["best_m_q25"]) & (table["best_m_q25"] <= table["best_m_q75"]) & (table["best_m_q75"] <= 4)).all()
+    assert abs(table["best_m_mean"].iloc[-1]) < 2
     assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 | 0 |" in (out / "power.md").read_text()
     assert main(args[:-1] + [str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "power.csv").read_text() == (out / "power.csv").read_text()
@@ -124,3 +129,42 @@ def test_simulate_refuses_no_subjects(demo_set, tmp_path, capsys, extra, word):
     assert main(["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"),
                  "--out", str(tmp_path / "x"), *extra]) == 2
     assert word in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_a_killed_simulate_leaves_sessions_that_say_so(demo_set, tmp_path, monkeypatch):
+    import simulation.sessions as sessions
+    from experiment.records import TrialLog
+    out = tmp_path / "sim"
+    real_append, count = TrialLog.append, [0]
+
+    def append(self, row):
+        count[0] += 1
+        if count[0] == 40:  # the second subject's 11th trial (29 per subject)
+            raise KeyboardInterrupt
+        real_append(self, row)
+    monkeypatch.setattr(TrialLog, "append", append)
+    sim = sessions.Simulator.create(demo_set, load_protocol(ROOT / "protocols" / "demo.toml"), load_params(None))
+    with pytest.raises(KeyboardInterrupt):
+        sessions.write_sessions(sim, 3, 0, out)
+    monkeypatch.undo()
+    meta = json.loads((out / "sub-sim02" / "ses-1" / "beh" / "sub-sim02_ses-1_task-gaitsearch_beh.json").read_text())
+    assert meta["Status"] == "running" and meta["TrialsFinished"] == 0
+    from analysis.load import load_results
+    notes = load_results(out).notes
+    assert any("sub-sim02" in n and "incomplete session (10 of 29 trials, status running)" in n for n in notes)
+
+
+def test_force_with_fewer_subjects_leaves_no_stale_sessions(demo_set, tmp_path, capsys):
+    args = ["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"), "--out", str(tmp_path)]
+    assert main(args + ["--subjects", "3"]) == 0
+    assert main(args + ["--subjects", "2", "--observer", "norm"]) == 2
+    assert "pass --force" in capsys.readouterr().err
+    assert main(args + ["--subjects", "2", "--observer", "norm", "--force"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("sub-*")) == ["sub-sim01", "sub-sim02"]
+    assert "sub-sim03" not in (tmp_path / "participants.tsv").read_text()
+    human = tmp_path / "sub-sim05" / "ses-1" / "beh"  # a person's session under a label like the simulated ones
+    human.mkdir(parents=True)
+    (human / "sub-sim05_ses-1_task-gaitsearch_beh.json").write_text(json.dumps({"Simulated": False}))
+    assert main(args + ["--subjects", "1", "--force"]) == 2
+    assert "not marked simulated" in capsys.readouterr().err and human.exists()
+    assert (tmp_path / "sub-sim02").exists()  # refused before anything was deleted

@@ -1,4 +1,5 @@
 import json
+import os
 
 from synthesis import read_bvh
 from synthesis.cli import main
@@ -26,3 +27,69 @@ def test_folder_of_bvh(real_data, tmp_path):
         (src / p.name).write_bytes(p.read_bytes())
     assert main(["--motions", str(src), "--m", "2", "--out", str(tmp_path / "out")]) == 0
     assert len(list((tmp_path / "out").glob("*.bvh"))) == 6
+
+
+def _with_frame_time(path, frame_time):
+    text = path.read_text()
+    start = text.index("Frame Time:")
+    end = text.index("\n", start)
+    path.write_text(text[:start] + f"Frame Time: {frame_time}" + text[end:])
+
+
+def test_a_take_with_a_wrong_frame_time_is_skipped_and_named_not_fitted(tmp_path, capsys):
+    from synthesis import demo_walkers, write_bvh
+    src = tmp_path / "in"
+    src.mkdir()
+    for m in demo_walkers(n=8, seed=3):
+        write_bvh(m, src / f"{m.name}.bvh")
+    ft = float(read_bvh(src / "demo_00.bvh").fps) ** -1
+    _with_frame_time(src / "demo_01.bvh", ft * 1000)  # milliseconds
+    _with_frame_time(src / "demo_02.bvh", 1000)  # a frame count
+    _with_frame_time(src / "demo_03.bvh", ft * 2.6)  # a plausible rate, but 2.6 times the others' cycle
+    assert main(["--motions", str(src), "--m", "0", "4", "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "space.json").read_text())
+    skipped = dict(summary["skipped"])
+    assert sorted(skipped) == ["demo_01", "demo_02", "demo_03"]
+    assert "Frame Time" in skipped["demo_01"] and "milliseconds" in skipped["demo_01"]
+    assert "Frame Time" in skipped["demo_02"]
+    assert "times the sample's median" in skipped["demo_03"]
+    assert 0 < summary["stride_fit"]["slope_s_per_cm"] < 0.05  # the fit is the five good takes'
+    for f in (tmp_path / "out").glob("*.bvh"):
+        assert 20 < read_bvh(f).n_frames < 200
+    assert main(["--motions", str(src), "--walkers", "demo_02", "--out", str(tmp_path / "o2")]) == 2
+    assert "not a motion capture rate" in capsys.readouterr().err
+
+
+def test_every_unreadable_file_of_a_folder_is_named(tmp_path, capsys):
+    from synthesis import demo_walkers, write_bvh
+    for m in demo_walkers(n=4, seed=3):
+        write_bvh(m, tmp_path / f"{m.name}.bvh")
+    (tmp_path / "demo_01.bvh").write_text("HIERARCHY\nROOT x\n")
+    (tmp_path / "demo_03.bvh").write_text("nothing")
+    assert main(["--motions", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "2 of 4 BVH files cannot be read" in err and "demo_01.bvh" in err and "demo_03.bvh" in err
+
+
+def test_an_unwritable_output_folder_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    assert main(["--walkers", "demo_03", "--m", "0", "--out", str(tmp_path / "file" / "out")]) == 2
+    assert "cannot write to" in capsys.readouterr().err
+
+
+def test_a_full_disk_leaves_no_truncated_bvh(tmp_path, capsys, monkeypatch):
+    import errno
+
+    import synthesis.bvh
+    real_fsync, calls = os.fsync, []
+
+    def fsync(fd):  # the disk fills up while the second file is written
+        calls.append(fd)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+    monkeypatch.setattr(synthesis.bvh.os, "fsync", fsync)
+    assert main(["--walkers", "demo_03", "--m", "0", "4", "--out", str(tmp_path)]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo_03_m+0.bvh"]  # whole; no temporary left
+    assert read_bvh(tmp_path / "demo_03_m+0.bvh").n_frames > 30

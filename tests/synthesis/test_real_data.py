@@ -70,7 +70,34 @@ def test_a_left_out_walk_is_reconstructed(real_motions):
     assert min(errors) > 1e-3  # outside the sample, so not exact
 
 
-def test_stride_fit_is_reported(real_space):
+def test_stride_fit_is_the_least_squares_line_of_the_takes(real_space):
     fit = real_space.stride_fit_
+    stride = np.array([w.stride for w in real_space.walks_])
+    duration = np.array([w.duration for w in real_space.walks_])
     print(f"T = {fit.slope:.5f} l + {fit.intercept:.3f} s, r2 = {fit.r2:.3f}, n = {fit.n}")
-    assert fit.n == len(real_space.walks_) and 0 <= fit.r2 <= 1
+    assert fit.n == len(real_space.walks_)
+    # no other line does better in squared error, and r2 is the squared correlation of a line fit
+    sse = np.sum((duration - fit.predict(stride)) ** 2)
+    for ds, di in ((1e-4, 0), (-1e-4, 0), (0, 1e-3), (0, -1e-3)):
+        assert np.sum((duration - ((fit.slope + ds) * stride + fit.intercept + di)) ** 2) > sse
+    assert fit.r2 == pytest.approx(np.corrcoef(stride, duration)[0, 1] ** 2, rel=1e-9)
+    assert fit.predict(np.median(stride)) == pytest.approx(np.median(duration), rel=0.1)
+
+
+def test_a_take_with_a_wrong_frame_time_is_skipped_not_fitted(real_motions):
+    from dataclasses import replace
+    takes = real_motions[::15]
+    good = GaitSpace(on_error="skip").fit(takes)
+    bad = replace(takes[3], fps=takes[3].fps / 1000, name="frame-time-in-ms")
+    slow = replace(takes[5], fps=takes[5].fps / 2.5, name="slow-by-2.5")
+    space = GaitSpace(on_error="skip")
+    with pytest.warns(UserWarning, match="skipped 2 walks"):
+        space.fit(takes + [bad, slow])
+    reasons = dict(space.skipped_)
+    assert "not a motion capture rate" in reasons["frame-time-in-ms"]
+    assert "times the sample's median" in reasons["slow-by-2.5"]
+    assert space.names_ == good.names_  # the skeleton averages every take's bones, so the numbers differ a little
+    assert space.stride_fit_.slope == pytest.approx(good.stride_fit_.slope, rel=0.02)
+    assert space.stride_fit_.intercept == pytest.approx(good.stride_fit_.intercept, rel=0.02)
+    with pytest.raises(GaitCycleError, match="frame-time-in-ms"):
+        GaitSpace().fit(takes + [bad])
