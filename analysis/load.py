@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from experiment.schema import BY_NAME, SchemaError, check_table
+from experiment.schema import BY_NAME, COLUMNS, SchemaError, check_table
 
 LEGACY_REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
                    "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
@@ -124,6 +124,12 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
         notes.append(f"{path.name}: no JSON sidecar, so whether the session is complete is unknown "
                      "(a run killed before it wrote one?)")
     if path.parent.name == "beh":
+        older = [c for c in COLUMNS if c.added and c.name not in df.columns]
+        for c in older:  # a table written before these columns existed
+            df[c.name] = "n/a"
+        if older:
+            notes.append(f"{path.name}: written before column {', '.join(c.name for c in older)} "
+                         f"(version {older[0].added}); read as n/a")
         try:
             check_table(df)
         except SchemaError as err:

@@ -198,6 +198,17 @@ def write_json_atomic(path: Path, data: dict) -> None:
     fsync_dir(path.parent)
 
 
+def check_header(path: Path) -> None:
+    """RecordError unless the session table's header is this version's columns (a resumed session
+    is appended to; rows of another layout would not fit its header)."""
+    header = Path(path).read_text().partition("\n")[0].split("\t")
+    if header != list(NAMES):
+        lacking = [n for n in NAMES if n not in header]
+        how = f"it lacks {', '.join(lacking)}" if lacking else "another order or more columns"
+        raise RecordError(f"{path}: its columns are not this version's ({how}); finish the session with the "
+                          "version that began it, or start a new session")
+
+
 class TrialLog:
     """The TSV of one session, opened for appending finished trials (columns: experiment/schema.py)."""
 
@@ -207,6 +218,7 @@ class TrialLog:
         new = not self.path.exists()
         if not new:
             self._drop_partial_row()
+            check_header(self.path)
         self._file = open(self.path, "a", newline="")
         if new:
             self._write_line("\t".join(self.columns))
@@ -310,6 +322,7 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
                                             ("the stimulus set differs", manifest == stim.manifest_sha256())) if not same]
         if problems:
             raise RecordError(f"cannot resume {tsv}: {' and '.join(problems)} from the session's start")
+        check_header(tsv)
         return SessionStart(tsv, sidecar, meta, trials, set(finished_trials(tsv)))
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:

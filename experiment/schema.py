@@ -22,7 +22,8 @@ BIDS_VERSION = "1.10.0"
 @dataclass(frozen=True)
 class Column:
     """name; kind: 'int', 'float', 'bool' (0/1), 'str', 'json'; description; units (BIDS Units);
-    levels: {value: meaning} for categorical columns; nullable: 'n/a' allowed."""
+    levels: {value: meaning} for categorical columns; nullable: 'n/a' allowed; added: the version
+    that added the column (tables written before it lack it, and read it as n/a)."""
 
     name: str
     kind: str
@@ -30,6 +31,7 @@ class Column:
     units: str | None = None
     levels: dict = field(default_factory=dict)
     nullable: bool = False
+    added: str | None = None
 
 
 _BOOL = {"0": "no", "1": "yes"}
@@ -66,6 +68,11 @@ COLUMNS: tuple[Column, ...] = (
                    "poll": "when glfw delivered the event to the frame loop",
                    "scheduled": "the offscreen autopilot's own click times",
                    "simulated": "simulate: no display, times from the model observer"}),
+    Column("frame_timing", "str", "how the trial's holds and animation were timed (n/a: recorded before this "
+           "column existed)", nullable=True, added="0.2.0",
+           levels={"frames": "counted in display frames (swaps locked to the vertical blank)",
+                   "clock": "by the session clock (no vsync: Xvfb, offscreen)",
+                   "simulated": "simulate: no display"}),
     Column("simulated", "bool", "whether a model observer answered (run_session --autopilot or simulate)",
            levels={"0": "a person answered", "1": "a model observer answered"}),
 )
@@ -146,7 +153,7 @@ def cells(row: dict) -> list[str]:
 
 def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
               dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
-              simulated: bool) -> dict:
+              frame_timing: str, simulated: bool) -> dict:
     """The row of one finished trial. spec: an experiment.design.TrialSpec. rt and click times are
     measured seconds; they are stored times `speed` (see the module notes)."""
     return {"trial": spec.trial, "block": spec.block, "practice": spec.practice, "target": spec.target, "m": spec.m,
@@ -156,7 +163,7 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
             "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),
             "speed": float(speed), "dropped_frames": int(dropped_frames),
             "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
-            "click_clock": click_clock, "simulated": bool(simulated)}
+            "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
 
 
 def check_table(df, where: str = "") -> None:

@@ -2,6 +2,12 @@
 
 Every finished trial is written (flushed and fsynced) before the next one starts. Escape asks for
 confirmation: Y ends the session cleanly, N goes on, restarting the trial that was interrupted.
+
+Timing. Where the display's swaps wait for its vertical blank (Display.vsync: they came at the
+monitor's own rate when measured), every hold is a whole number of frames and the figures' animation
+time is frames counted times the refresh period, as PsychoPy does: a hold can neither gain nor lose
+a frame to clock jitter. Without vsync (Xvfb, offscreen) holds and animation follow the clock. Each
+row's `frame_timing` says which.
 """
 from __future__ import annotations
 
@@ -52,6 +58,7 @@ class Session:
         self.text_px = max(14, int(round(0.6 * self.layout.ppd * self.layout.scale)))
         self._last = None
         self._texts: dict[str, np.ndarray] = {}
+        self.frame_timing = "frames" if self.display.vsync else "clock"
 
     # ------------------------------------------------------------------ frames
     def _frame(self, segments: list[np.ndarray], text: str | None = None) -> float:
@@ -110,6 +117,12 @@ class Session:
 
     # ------------------------------------------------------------------ a trial
     def _hold(self, seconds: float, draw) -> None:
+        """Show draw(elapsed seconds) for `seconds` of the protocol (divided by speed)."""
+        if self.frame_timing == "frames":
+            for k in range(max(1, int(round(seconds / self.speed / self.display.period)))):
+                self._frame(draw(k * self.display.period))
+                self._check_escape(self._keys())
+            return
         start = now()
         while True:
             t = self._frame(draw(now() - start))
@@ -153,8 +166,10 @@ class Session:
         if self.autopilot is not None:
             self.autopilot.search(spec, self.layout, onset)
         clicks, rt, timed_out, clock = [], None, False, self.inputs.clock
+        frames = 0
         while rt is None:
-            t = self._frame(search(now() - onset))
+            frames += 1
+            t = self._frame(search(frames * self.display.period if self.frame_timing == "frames" else now() - onset))
             self._check_escape(self._keys())
             for c in self.inputs.take_clicks():
                 if rt is not None:
@@ -180,7 +195,8 @@ class Session:
                             tr.response == "until_correct" or rt is not None),
                         clicks=clicks, onset_time=onset, speed=self.speed, dropped_frames=int(np.sum(intervals > limit)),
                         max_frame_interval_ms=float(1e3 * intervals.max()) if intervals.size else 0.0,
-                        timed_out=timed_out, click_clock=clock, simulated=self.simulated)
+                        timed_out=timed_out, click_clock=clock, frame_timing=self.frame_timing,
+                        simulated=self.simulated)
         if self.on_trial is not None:
             self.on_trial(row)
         try:

@@ -81,7 +81,8 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
             clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
             log.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
                                  onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
-                                 timed_out=False, click_clock="simulated", simulated=True))
+                                 timed_out=False, click_clock="simulated", frame_timing="simulated",
+                                 simulated=True))
             clock += float(res["rt"][j]) + tr.iti_s
         log.close()
         meta.update(Status="completed", EndTime=stamp(), TrialsFinished=len(specs))

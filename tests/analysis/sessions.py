@@ -54,5 +54,5 @@ def _row(subject, session, trial, m, rt, correct, practice, simulated):
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
              n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=_clock(subject, session) + trial, dropped_frames=0,
-             max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", simulated=simulated)
+             max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", frame_timing="frames", simulated=simulated)
     return r

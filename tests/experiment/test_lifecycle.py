@@ -14,7 +14,7 @@ def _one_trial(start):
     log = TrialLog(start.tsv)
     log.append(trial_row(start.trials[0], rt=1.0, correct=True, clicks=[[1.0, 0]], onset_time=0.0, speed=1.0,
                          dropped_frames=0, max_frame_interval_ms=16.7, timed_out=False, click_clock="poll",
-                         simulated=False))
+                         frame_timing="clock", simulated=False))
     log.close()
     start.sidecar.write_text(json.dumps(start.meta))
 

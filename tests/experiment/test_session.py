@@ -202,6 +202,7 @@ def test_figures_that_do_not_fit_are_refused_and_a_refused_force_keeps_the_sessi
     tsv = tmp_path / "sub-31" / "ses-1" / "beh" / "sub-31_ses-1_task-gaitsearch_beh.tsv"
     before = tsv.read_bytes(), tsv.with_suffix(".json").read_bytes()
     assert json.loads(before[1])["Runs"][0]["Display"]["FigureScale"] == 1.0
+    assert {r["frame_timing"] for r in read_tsv(tsv)} == {"clock"}  # offscreen: no vsync to count frames by
     huge = tmp_path / "huge.toml"
     huge.write_text(proto_path.read_text().replace('layout = "grid"', 'layout = "grid"\ncell_width_deg = 60'))
     res = run_session("--subject", "31", "--protocol", huge, "--stimuli", stim.path, "--results", tmp_path,
