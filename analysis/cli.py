@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -41,6 +42,17 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: unknown --format {', '.join(bad)}; choose from {', '.join(FORMATS)}", file=sys.stderr)
         return 2
+    out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
+    if Path(args.results).is_dir():
+        try:  # before the computation, not after it
+            out.mkdir(parents=True, exist_ok=True)
+            probe = out / f".write-test-{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as err:
+            print(f"error: cannot write the report to {out}: {err.strerror or err}; pass --out to put it elsewhere",
+                  file=sys.stderr)
+            return 2
     try:
         r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
                     args.bootstrap, args.seed, args.include_simulated)
@@ -49,8 +61,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for s in r.input.skipped:
         print(f"skipped {s['file']}: {s['reason']}", file=sys.stderr)
-    out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
-    written = write_report(r, out, formats)
+    try:
+        written = write_report(r, out, formats)
+    except OSError as err:
+        print(f"error: cannot write the report to {out}: {err.strerror or err} ({err.filename})", file=sys.stderr)
+        return 2
     q, b = r.quartic, r.bootstrap
     label = data_label(r)
     if label:

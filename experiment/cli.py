@@ -71,6 +71,10 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def _cannot(err: OSError, where) -> str:
+    return f"cannot write {err.filename or where}: {err.strerror or err}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     mode = args.mode or "fullscreen"
@@ -93,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
             Runs=[], Status="running", StartTime=stamp(), EndTime=None)
     except (RecordError, ProtocolError, StimulusSetError, BuildError, synthesis.BVHError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: {_cannot(err, args.results)}", file=sys.stderr)
         return 2
     return _run(args, mode, protocol, stim, start, subject, session, seed, observer)
 
@@ -123,7 +130,6 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
                   f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded", file=sys.stderr)
             return 2
         print(f"warning: {need} (--allow-shrink; recorded as Display.FigureScale)", file=sys.stderr)
-    start.begin()
     run_info = {"Start": stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
                 "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
                             "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
@@ -136,7 +142,14 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
         print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)
     meta["Runs"].append(run_info)
     meta["Status"] = "running"
-    write_json_atomic(sidecar, meta)
+    try:
+        start.begin()
+        write_json_atomic(sidecar, meta)
+        log = TrialLog(tsv)
+    except (OSError, RecordError) as err:
+        display.close()
+        print(f"error: {_cannot(err, sidecar) if isinstance(err, OSError) else err}; nothing was run", file=sys.stderr)
+        return 2
 
     inputs = Inputs(display)
     d = protocol.display
@@ -150,7 +163,6 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
         participant = ModelParticipant.create(stim, protocol, observer)
         autopilot = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
                               args.speed)
-    log = TrialLog(tsv)
     sess = Session(protocol, display, inputs, layout, figures, subject, session, args.speed, autopilot,
                    Path(args.screenshots) if args.screenshots else None, log.append, bool(args.autopilot))
     status = "completed"
@@ -167,6 +179,9 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
         sess.wait_screen("end", timeout=2.0 / args.speed)
     except Aborted:
         status = "aborted"
+    except (RecordError, OSError) as err:  # the disk: a clear message, the sidecar says aborted
+        status = f"aborted: {_cannot(err, tsv) if isinstance(err, OSError) else err}; once it can be written to, " \
+                 "continue with --resume"
     except BaseException as err:
         status = f"aborted: {type(err).__name__}: {err}"
         raise
@@ -180,8 +195,14 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
         finished = len(finished_trials(tsv))
         meta.update(Status="completed" if finished == len(meta["Design"]["Trials"]) else status.split(":")[0],
                     EndTime=stamp(), TrialsFinished=finished)
-        write_json_atomic(sidecar, meta)
-    print(f"{status}: {tsv} ({len(finished_trials(tsv))} of {len(meta['Design']['Trials'])} trials)")
+        try:
+            write_json_atomic(sidecar, meta)
+        except OSError as err:
+            print(f"error: the sidecar could not be updated ({_cannot(err, sidecar)}); it still says running. "
+                  f"The {finished} finished trials are in {tsv}; --resume continues", file=sys.stderr)
+    if status.startswith("aborted: "):
+        print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
+    print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)")
     if observer is not None:
         print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
     return 0 if status == "completed" else 1

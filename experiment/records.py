@@ -32,6 +32,10 @@ class RecordError(ValueError):
     """A session's files are missing, clash or do not match; the message says which file."""
 
 
+class WriteError(RecordError):
+    """A record could not be written (a full or read-only disk); what was written before is intact."""
+
+
 def validate_label(kind: str, label: str) -> str:
     """BIDS labels are letters and digits only (here at most 64 of them)."""
     if not _LABEL.fullmatch(label or "") or len(label) > 64:
@@ -210,7 +214,10 @@ def check_header(path: Path) -> None:
 
 
 class TrialLog:
-    """The TSV of one session, opened for appending finished trials (columns: experiment/schema.py)."""
+    """The TSV of one session, opened for appending finished trials (columns: experiment/schema.py).
+
+    Written with unbuffered system calls (O_APPEND, write, fsync): no library buffer can hold part
+    of a row and flush it later."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
@@ -219,10 +226,15 @@ class TrialLog:
         if not new:
             self._drop_partial_row()
             check_header(self.path)
-        self._file = open(self.path, "a", newline="")
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         if new:
-            self._write_line("\t".join(self.columns))
-            fsync_dir(self.path.parent)
+            try:
+                self._write_line("\t".join(self.columns))
+                fsync_dir(self.path.parent)
+            except OSError:
+                self.close()
+                self.path.unlink(missing_ok=True)  # no headerless table for --resume to trip over
+                raise
 
     def _drop_partial_row(self) -> None:
         data = self.path.read_bytes()
@@ -233,20 +245,37 @@ class TrialLog:
                 os.fsync(f.fileno())
 
     def _write_line(self, line: str) -> None:
-        self._file.write(line + "\n")
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        size = os.fstat(self._fd).st_size
+        data = memoryview((line + "\n").encode())
+        try:
+            while data:
+                data = data[os.write(self._fd, data):]
+            os.fsync(self._fd)
+        except OSError:
+            try:
+                os.ftruncate(self._fd, size)  # no partial row left behind, where the system still allows it
+                os.fsync(self._fd)
+            except OSError:
+                pass  # --resume and analyze drop a row cut short
+            raise
 
     def append(self, row: dict) -> None:
-        """Write one finished trial durably (flushed and fsynced) before returning."""
+        """Write one finished trial durably (flushed and fsynced) before returning. A failed write
+        (a full disk, a removed drive) raises RecordError saying what is on disk."""
         try:
             line = "\t".join(cells(row))
         except ValueError as err:
             raise RecordError(f"{self.path}: {err}") from None
-        self._write_line(line)
+        try:
+            self._write_line(line)
+        except OSError as err:
+            raise WriteError(f"cannot write trial {row.get('trial')} to {self.path}: {err.strerror or err}; the trials "
+                              "before it are on disk") from None
 
     def close(self) -> None:
-        self._file.close()
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 def finished_trials(path: Path) -> list[int]:

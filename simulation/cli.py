@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from experiment.records import RecordError
+from experiment.records import RecordError, WriteError
 from stimuli import ProtocolError, StimulusSetError, load, load_protocol
 
 from observers import OBSERVERS, load_params
@@ -70,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
             files = write_sessions(sim, args.subjects, args.seed, Path(args.out), args.force)
             print(f"wrote {len(files)} simulated sessions ({sim.params.observer} observer) to {args.out} "
                   f"in {time.perf_counter() - start:.1f} s")
+    except WriteError as err:
+        print(f"error: {err}; the sessions before it are complete (rerun with --force once there is space)",
+              file=sys.stderr)
+        return 2
     except (ProtocolError, StimulusSetError, RecordError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

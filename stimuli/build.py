@@ -1,12 +1,15 @@
 """Build a stimulus set: fit the gait space, synthesise every stimulus, check it, write it safely."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import hashlib
 import io
 import json
 import os
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +27,7 @@ from .fidelity import Fidelity, markdown as fidelity_markdown, phase_distance, r
 from .fidelity import summary as fidelity_summary
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, FigurePoints, measure
-from .store import FORMAT, StimulusSet, load, sha256_file, stimulus_file
+from .store import FORMAT, StimulusSet, load, seal_of, sha256_file, stimulus_file
 
 
 class BuildError(RuntimeError):
@@ -157,12 +160,36 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
 
     The set is written to a temporary folder beside `out` and renamed into place only when
     complete. An existing set built from the same inputs is left alone; one built from other
-    inputs is replaced only with force=True.
+    inputs is replaced only with force=True. Builds of one `out` run one at a time (a lock file
+    beside it), so concurrent builds neither clash nor delete each other's temporary folder.
     """
     out = Path(out)
     fix = protocol.stimuli.fix_feet if fix_feet is None else fix_feet
     arms = protocol.stimuli.fix_arms if fix_arms is None else fix_arms
     key = _input_key(protocol, walks, targets, fix, arms)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _build_lock(out):
+        return _build_locked(protocol, walks, out, key, targets, fix, arms, force, progress)
+
+
+@contextlib.contextmanager
+def _build_lock(out: Path):
+    """One build of `out` at a time: a second waits (and then usually finds the set up to date).
+    The lock is released by the system when a build is killed."""
+    with open(out.parent / f".{out.name}.lock", "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"waiting for another build of {out} to finish", file=sys.stderr)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms: bool, force: bool,
+                  progress: bool) -> tuple[StimulusSet, str]:
     if (out / "manifest.json").exists():
         try:
             old = json.loads((out / "manifest.json").read_text())
@@ -175,8 +202,7 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
                              "pass --force to replace it, or choose another --out")
     elif out.exists() and any(out.iterdir()) and not force:
         raise BuildError(f"{out} exists and is not a stimulus set; pass --force to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f".{out.name}.partial-*"):
+    for stale in out.parent.glob(f".{out.name}.partial-*"):  # a killed build's (the lock says none is running)
         shutil.rmtree(stale, ignore_errors=True)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     tmp.mkdir()
@@ -336,6 +362,7 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     from .figures import write_figures
     write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,
                   built.manifest["protocol"]["settings"]["stimuli"]["levels"])
+    built.manifest["seal"] = seal_of(built.manifest)
     (folder / "manifest.json").write_text(json.dumps(built.manifest, indent=1))
 
 

@@ -45,6 +45,10 @@ def _build(argv: list[str]) -> int:
     except (ProtocolError, BuildError, BVHError, StimulusSetError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:
+        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}; an existing set there is "
+              "unchanged (a set is written to a temporary folder and renamed into place)", file=sys.stderr)
+        return 2
     n = len(stim.manifest["stimuli"])
     print(f"{status}: {stim.path} ({n} stimuli, {len(stim.walkers)} walkers, targets {', '.join(stim.targets)}) "
           f"in {time.perf_counter() - start:.1f} s")

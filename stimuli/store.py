@@ -22,7 +22,12 @@ pose, timing, skipped}, ``stride_fit`` {slope_s_per_cm, intercept_s, r2, n}, ``w
 or 'synthesised'), m (null for originals), file, sha256, frames, duration_s, stride_cm,
 quality {...}, quality_before_fix {...}}], ``fix_feet``, ``fix_arms``, ``thresholds``
 {torso_radius_cm, contact_tolerance_cm, below_floor_cm, floor}, ``fidelity`` (the summary of
-fidelity.csv: medians and worst cases).
+fidelity.csv: medians and worst cases), ``seal`` (SHA-256 of the rest of the manifest, as
+``seal_of`` computes it).
+
+``load`` checks the manifest against ``Manifest`` (the keys the experiment and the observers use,
+with their types and ranges), that every stimulus file lies inside the set, the seal (an edited
+manifest, e.g. another display_rate, is refused) and every file's SHA-256.
 """
 from __future__ import annotations
 
@@ -32,12 +37,53 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-FORMAT = "gait-stimuli/1"
+FORMAT = "gait-stimuli/2"  # 2: the manifest is sealed
 
 
 class StimulusSetError(ValueError):
     """A stimulus set is missing, incomplete or modified; the message names the file."""
+
+
+class _Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class SkeletonEntry(_Open):
+    points: list[str] = Field(min_length=2)
+    parents: list[int]
+    floor_cm: float
+
+
+class WalkerEntry(_Open):
+    name: str = Field(pattern=r"^[^/\\]+$")
+    target: bool
+
+
+class StimulusEntry(_Open):
+    walker: str
+    m: float | None = Field(allow_inf_nan=False)
+    file: str = Field(pattern=r"^walks/[^/\\]+\.npy$")  # inside the set's walks/ folder, nowhere else
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    frames: int = Field(gt=0)
+
+
+class Manifest(_Open):
+    """The manifest keys that readers rely on; the others are kept as they are."""
+
+    format: str
+    display_rate: float = Field(gt=0, le=1000, allow_inf_nan=False)
+    skeleton: SkeletonEntry
+    walkers: list[WalkerEntry] = Field(min_length=2)
+    stimuli: list[StimulusEntry] = Field(min_length=1)
+    seal: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+def seal_of(manifest: dict) -> str:
+    """SHA-256 over the manifest's content except its seal (sorted keys, the JSON json.dumps writes)."""
+    rest = {k: v for k, v in manifest.items() if k != "seal"}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()
 
 
 def sha256_file(path: Path) -> str:
@@ -121,8 +167,24 @@ def load(path: str | Path, verify: bool = True) -> StimulusSet:
         manifest = json.loads(manifest_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise StimulusSetError(f"{manifest_path}: not valid JSON: {err}") from None
-    if manifest.get("format") != FORMAT:
-        raise StimulusSetError(f"{manifest_path}: format {manifest.get('format')!r}, expected {FORMAT!r}")
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        got = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise StimulusSetError(f"{manifest_path}: format {got!r}, expected {FORMAT!r}")
+    try:
+        Manifest.model_validate(manifest)
+    except ValidationError as err:
+        e = err.errors()[0]
+        where = ".".join(str(p) for p in e["loc"])
+        raise StimulusSetError(f"{manifest_path}: {where}: {e['msg']} (the set is damaged or was edited; rebuild it "
+                               "with build_stimuli --force)") from None
+    if manifest["seal"] != seal_of(manifest):
+        raise StimulusSetError(f"{manifest_path}: changed since the set was built (its content no longer matches "
+                               "its seal); a hand-edited manifest, e.g. another display_rate, would change what "
+                               "is shown: rebuild the set with build_stimuli --force")
+    names = {w["name"] for w in manifest["walkers"]}
+    for s in manifest["stimuli"]:
+        if s["walker"] not in names:
+            raise StimulusSetError(f"{manifest_path}: stimulus {s['file']} belongs to {s['walker']!r}, not a walker of the set")
     if verify:
         for s in manifest["stimuli"]:
             f = path / s["file"]

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
-from .motion import Motion
 from .skeleton import Skeleton
 
 

@@ -88,6 +88,54 @@ def test_loader_refuses_a_tampered_file(tmp_path, demo_set):
         load(tmp_path)
 
 
+def _edited_copy(tmp_path, demo_set, edit, reseal):
+    import shutil
+
+    from stimuli.store import seal_of
+    copy = tmp_path / f"copy-{len(list(tmp_path.iterdir()))}"
+    shutil.copytree(demo_set.path, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    edit(manifest)
+    if reseal:  # as someone who knows the format would: then the schema must catch it
+        manifest["seal"] = seal_of(manifest)
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    return copy
+
+
+def test_an_edited_manifest_is_refused(tmp_path, demo_set):
+    double = _edited_copy(tmp_path, demo_set, lambda m: m.update(display_rate=120), reseal=False)
+    with pytest.raises(StimulusSetError, match="changed since the set was built.*display_rate"):
+        load(double)
+
+    def escape(m):
+        m["stimuli"][0]["file"] = "../../../../etc/hostname"
+    with pytest.raises(StimulusSetError, match=r"stimuli\.0\.file: String should match pattern"):
+        load(_edited_copy(tmp_path, demo_set, escape, reseal=True))
+    with pytest.raises(StimulusSetError, match="walkers: Field required"):
+        load(_edited_copy(tmp_path, demo_set, lambda m: m.pop("walkers"), reseal=True))
+    with pytest.raises(StimulusSetError, match="display_rate: Input should be greater than 0"):
+        load(_edited_copy(tmp_path, demo_set, lambda m: m.update(display_rate=-60), reseal=True))
+    with pytest.raises(StimulusSetError, match="not valid JSON|format"):
+        (double / "manifest.json").write_text("[1, 2]")
+        load(double)
+
+
+def test_concurrent_builds_of_one_set_take_turns(tmp_path):
+    proto = tmp_path / "small.toml"
+    proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("targets = 3", "targets = 1"))
+    out = tmp_path / "set"
+    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
+    procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    results = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [r[1] for r in results]
+    firsts = sorted(r[0].split(":")[0] for r in results)
+    assert firsts == ["built", "up to date"]
+    assert any("waiting for another build" in r[1] for r in results)
+    load(out)
+    assert not list(tmp_path.glob(".set.partial-*"))
+
+
 def test_an_interrupted_build_leaves_no_set(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "paper.toml"),

@@ -1,0 +1,194 @@
+"""Fault injection across the commands: read-only and full file systems, SIGKILL at random moments.
+
+After each fault the data that was on disk is intact, the command says what happened in one line
+(no traceback), and the next run resumes or says exactly why not. (Cross-package, so here rather
+than under one package's folder; the faults themselves are in tests/faults.py.)
+"""
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from analysis.cli import main as analyze_main
+from experiment.cli import main as session_main
+from experiment.records import finished_trials
+from simulation.cli import main as simulate_main
+from stimuli.cli import main as build_main
+
+from .conftest import ROOT
+from .faults import FullDisk, read_only
+
+SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
+    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory, demo_walks):
+    from stimuli import build_set, load_protocol
+    folder = tmp_path_factory.mktemp("faults")
+    proto = folder / "small.toml"
+    proto.write_text(SMALL)
+    stim, _ = build_set(load_protocol(proto), demo_walks, folder / "set", progress=False)
+    return proto, stim
+
+
+def _session(proto, stim, results, *extra):
+    return ["--subject", "01", "--protocol", str(proto), "--stimuli", str(stim.path), "--results", str(results),
+            "--offscreen", "--autopilot", "--speed", "20", *extra]
+
+
+def _tsv(results, subject="01"):
+    return results / f"sub-{subject}" / "ses-1" / "beh" / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv"
+
+
+def _no_traceback(err: str) -> None:
+    assert "Traceback" not in err and err.strip().startswith("error:"), err
+
+
+def test_run_session_into_a_read_only_results_folder(small, tmp_path, monkeypatch, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    results.mkdir()
+    read_only(monkeypatch, results)
+    assert session_main(_session(proto, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "Read-only file system" in err and str(results) in err
+
+
+def test_a_full_disk_mid_session_keeps_every_finished_trial_and_resume_completes(small, tmp_path, monkeypatch, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    tsv = _tsv(results)
+    header = len("\t".join(__import__("experiment.schema", fromlist=["NAMES"]).NAMES)) + 1
+    disk = FullDisk(monkeypatch, results, budget=header + 2 * 300 + 120)  # rows are ~250-330 bytes
+    code = session_main(_session(proto, stim, results))
+    out, err = capsys.readouterr()
+    assert code == 1 and "No space left on device" in err and "--resume" in err and "Traceback" not in err
+    done = finished_trials(tsv)
+    assert 1 <= len(done) <= 3 and tsv.read_bytes().endswith(b"\n")  # whole rows only, the cut one removed
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert meta["Status"] == "aborted" and meta["TrialsFinished"] == len(done)
+    before = tsv.read_bytes()
+    disk.free()
+    assert session_main(_session(proto, stim, results, "--resume")) == 0
+    assert tsv.read_bytes().startswith(before)  # nothing recorded was changed
+    assert finished_trials(tsv) == list(range(1, len(meta["Design"]["Trials"]) + 1))
+
+
+def test_build_stimuli_into_a_read_only_folder_changes_nothing(small, tmp_path, monkeypatch, capsys):
+    proto, _ = small
+    out = tmp_path / "sets" / "x"
+    out.parent.mkdir()
+    read_only(monkeypatch, out.parent)
+    assert build_main(["--protocol", str(proto), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "Read-only file system" in err and not out.exists()
+
+
+def test_simulate_on_a_read_only_or_full_disk(small, tmp_path, monkeypatch, capsys):
+    proto, stim = small
+    args = ["--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "3", "--out"]
+    with monkeypatch.context() as mp:
+        read_only(mp, tmp_path / "ro")
+        assert simulate_main(args + [str(tmp_path / "ro")]) == 2
+        _no_traceback(capsys.readouterr().err)
+    with monkeypatch.context() as mp:
+        FullDisk(mp, tmp_path / "full", budget=1500)
+        assert simulate_main(args + [str(tmp_path / "full")]) == 2
+        err = capsys.readouterr().err
+        _no_traceback(err)
+        assert "No space left on device" in err
+    for tsv in (tmp_path / "full").rglob("*.tsv"):
+        assert tsv.read_bytes().endswith(b"\n")  # no row cut short
+
+
+def test_analyze_with_an_unwritable_report_folder_stops_before_computing(tmp_path, monkeypatch, capsys):
+    from .analysis.sessions import LEVELS, curve, write_session
+    for subject in ("01", "02"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    read_only(monkeypatch, tmp_path / "derivatives")
+    start = time.perf_counter()
+    assert analyze_main([str(tmp_path), "--bootstrap", "5000"]) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "cannot write the report" in err and "--out" in err
+    assert time.perf_counter() - start < 5  # 5000 resamples were not drawn first
+
+
+def _kill_at_random(cmd, rng, until, deadline_s=120):
+    """Start `cmd`, SIGKILL it at a random moment once until() is true; returns whether it was killed."""
+    proc = subprocess.Popen([sys.executable, "-m", *cmd], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + deadline_s
+    while time.time() < deadline and proc.poll() is None and not until():
+        time.sleep(0.005)
+    time.sleep(rng.uniform(0, 0.3))
+    killed = proc.poll() is None
+    if killed:
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    return killed
+
+
+@pytest.mark.parametrize("round_", range(3))
+def test_sigkill_of_a_session_at_random_moments_then_resume(small, tmp_path, round_):
+    proto, stim = small
+    rng = random.Random(round_)
+    tsv = _tsv(tmp_path)
+    cmd = ["experiment.cli", *_session(proto, stim, tmp_path)]
+    _kill_at_random(cmd, rng, lambda: tsv.exists() and len(finished_trials(tsv)) >= rng.randint(0, 3))
+    before = tsv.read_bytes() if tsv.exists() else b""
+    resumed = subprocess.run([sys.executable, "-m", *cmd, "--resume"], cwd=ROOT, capture_output=True, text=True,
+                             timeout=300)
+    if not tsv.exists():  # killed before the session's files existed: there is nothing to resume, and it says so
+        assert resumed.returncode == 2 and "there is no session" in resumed.stderr
+        return
+    assert resumed.returncode == 0, resumed.stderr
+    whole = before[: before.rfind(b"\n") + 1]
+    assert tsv.read_bytes().startswith(whole)
+    plan = json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"]
+    assert finished_trials(tsv) == list(range(1, len(plan) + 1))
+
+
+@pytest.mark.parametrize("round_", range(2))
+def test_sigkill_of_simulate_then_rerun(small, tmp_path, round_):
+    proto, stim = small
+    rng = random.Random(10 + round_)
+    out = tmp_path / "sim"
+    cmd = ["simulation.cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "40", "--out", str(out)]
+    _kill_at_random(cmd, rng, lambda: len(list(out.glob("sub-*/ses-1/beh/*.tsv"))) >= rng.randint(1, 5))
+    from analysis.load import load_results
+    loaded = load_results(out)
+    for path in loaded.files:  # every session on disk reads, and an unfinished one says so
+        meta = json.loads(open(path[:-4] + ".json").read())
+        if meta["Status"] != "completed":
+            assert any(os.path.basename(path) in n and "incomplete" in n for n in loaded.notes)
+    again = subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "pass --force" in again.stderr
+    again = subprocess.run([sys.executable, "-m", *cmd, "--force"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert len(load_results(out).files) == 40
+
+
+def test_sigkill_of_analyze_leaves_the_records_and_the_next_run_works(tmp_path):
+    from .analysis.sessions import LEVELS, curve, write_session
+    for subject in ("01", "02", "03"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    records = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    report = tmp_path / "derivatives" / "analysis"
+    rng = random.Random(5)
+    _kill_at_random(["analysis.cli", str(tmp_path), "--bootstrap", "3000"], rng,
+                    lambda: report.exists(), deadline_s=60)
+    assert all(p.read_bytes() == data for p, data in records.items())
+    done = subprocess.run([sys.executable, "-m", "analysis.cli", str(tmp_path), "--bootstrap", "200"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((report / "report.json").read_text())["sessions"] == 3
