@@ -275,7 +275,8 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     spec = protocol.stimuli
     if len(walks.motions) < protocol.figures:
         raise BuildError(f"{len(walks.motions)} sample walks cannot fill {protocol.figures} figures")
-    space = GaitSpace(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip").fit(walks.motions)
+    space = GaitSpace(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip",
+                      feet=tuple(spec.feet) if spec.feet else None).fit(walks.motions)
     names = space.names_
     targets = _choose_targets(protocol, names, targets_override)
     keep, point_names, parents, parts = _figure_points(space)

@@ -5,7 +5,7 @@ import hashlib
 import json
 import tomllib
 from pathlib import Path
-from typing import Literal, Union
+from typing import Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -32,6 +32,7 @@ class StimuliSpec(_Section):
     pose: Literal["tangent", "euler"] = "tangent"
     timing: Literal["registration", "stride"] = "registration"
     components: Union[int, float, None] = None
+    feet: Optional[list[str]] = Field(None, min_length=2, max_length=2)
     fix_feet: bool = True
     fix_arms: bool = True
     seed: int = Field(0, ge=0)

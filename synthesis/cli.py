@@ -41,12 +41,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timing", default="registration", choices=["registration", "stride"],
                     help="registration (default): each walker's own timing, exaggerated with its pose; "
                          "stride: the paper's T = k l + a from the stride length")
+    ap.add_argument("--feet", nargs=2, metavar=("LEFT", "RIGHT"),
+                    help="the left and right foot (ankle) joints, where their names do not say so")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
     args = ap.parse_args(argv)
     try:
         walks = load_walks(None if args.motions else args.dataset, args.motions)
         n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
-        space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip").fit(walks)
+        space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
+                          feet=tuple(args.feet) if args.feet else None).fit(walks)
     except (BVHError, GaitCycleError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -48,6 +48,10 @@ DATASETS = {
 }
 
 
+class DatasetError(ValueError):
+    """A data set cannot be had (no network, a full disk); the message says which file and what to do."""
+
+
 def registry(name: str) -> dict[str, str]:
     """File name -> 'sha256:<hex>' for a known data set."""
     ds = _dataset(name)
@@ -118,7 +122,8 @@ def fetch(name: str = "bandai-namco", cache_dir: str | os.PathLike | None = None
     """Download (or find in the cache) a data set's files, verified; returns their folder.
 
     files: a subset of the data set's file names (default: all). progress: a tqdm bar over files.
-    Raises ValueError for an unknown name or file, or when a download does not match its hash.
+    Raises ValueError for an unknown name or file, or when a download does not match its hash, and
+    DatasetError (a ValueError) when a file cannot be downloaded.
     """
     ds = _dataset(name)
     hashes = registry(name)
@@ -131,6 +136,13 @@ def fetch(name: str = "bandai-namco", cache_dir: str | os.PathLike | None = None
     store = pooch.create(path=folder, base_url=url.rstrip("/") + "/", registry=hashes, retry_if_failed=2)
     downloader = ResumableDownloader(folder / ".partial")
     pooch.get_logger().setLevel(logging.WARNING)
-    for fname in tqdm(wanted, desc=f"{name}", unit="file", disable=not progress):
-        store.fetch(fname, downloader=downloader)
+    for k, fname in enumerate(tqdm(wanted, desc=f"{name}", unit="file", disable=not progress)):
+        try:
+            store.fetch(fname, downloader=downloader)
+        except (requests.RequestException, OSError) as err:
+            why = err.strerror if isinstance(err, OSError) and err.strerror else type(err).__name__
+            raise DatasetError(f"cannot download {fname} of the {name} data set from {url} ({why}); {k} of "
+                               f"{len(wanted)} files are in {folder} and are kept (a rerun continues). Check the "
+                               "network, or set GAIT_EXAGGERATION_DATA_URL to a mirror, or GAIT_EXAGGERATION_CACHE "
+                               "to a folder that holds the files") from None
     return folder

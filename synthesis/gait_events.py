@@ -33,7 +33,8 @@ def find_feet(skeleton: Skeleton) -> tuple[int, int]:
         return skeleton.find_pair({"foot", "ankle"}, {"toe", "toes"})
     except ValueError:
         raise ValueError(f"cannot tell the left and right foot joints apart by name among {skeleton.names}; "
-                         "pass feet=('LeftFootName', 'RightFootName')") from None
+                         "name them: exaggerate --feet LEFT RIGHT, feet = [\"LEFT\", \"RIGHT\"] in a protocol's "
+                         "[stimuli], or GaitSpace(feet=('LEFT', 'RIGHT'))") from None
 
 
 def _refine_peaks(signal: np.ndarray, peaks: np.ndarray) -> np.ndarray:

@@ -226,7 +226,10 @@ class GaitSpace:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
         self.root_ = body_root(poses[0])
         sk0 = poses[0].skeleton
-        self.feet_ = tuple(sk0.index(n) for n in self.feet) if self.feet else find_feet(sk0)
+        try:
+            self.feet_ = tuple(sk0.index(n) for n in self.feet) if self.feet else find_feet(sk0)
+        except KeyError as err:
+            raise ValueError(f"feet: {err.args[0]}") from None
         self.sides_ = body_sides(sk0, self.feet_)
         self.skeleton_ = self.skeleton if self.skeleton is not None else canonical_skeleton(poses)
         walks, self.skipped_ = [], []

@@ -95,8 +95,15 @@ def test_sidecar_is_replaced_atomically(tmp_path):
 
 
 def test_degrees_to_pixels():
-    # at 57 cm one degree is about 1 cm
-    assert pixels_per_degree(57, 53, 1920) == pytest.approx(2 * 57 * math.tan(math.radians(0.5)) * 1920 / 53)
+    # known answers: at 180/pi = 57.296 cm one degree is 1 cm wide (to 2.5e-5), so a 1920-px screen
+    # 53 cm wide has 1920 / 53 px per degree; and the pixels of one degree, seen from the viewing
+    # distance, subtend exactly one degree (atan, not the formula); ten such degrees 9.975 (tangent growth)
+    assert pixels_per_degree(180 / math.pi, 53, 1920) == pytest.approx(1920 / 53, rel=3e-5)
+    for d, width_cm, px in ((57, 53, 1920), (80, 60, 2560), (40, 34.5, 1366)):
+        cm_per_px = width_cm / px
+        ppd = pixels_per_degree(d, width_cm, px)
+        assert math.degrees(2 * math.atan(0.5 * ppd * cm_per_px / d)) == pytest.approx(1.0, abs=1e-9)
+        assert math.degrees(2 * math.atan(5 * ppd * cm_per_px / d)) == pytest.approx(9.975, abs=0.002)
     lay = make_layout(Display(), Monitor(), 6, (1920, 1080), 1920)
     assert lay.scale == 1.0
     assert lay.cell[0] == pytest.approx(8 * lay.ppd)

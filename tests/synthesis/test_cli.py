@@ -93,3 +93,20 @@ def test_a_full_disk_leaves_no_truncated_bvh(tmp_path, capsys, monkeypatch):
     assert "No space left on device" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo_03_m+0.bvh"]  # whole; no temporary left
     assert read_bvh(tmp_path / "demo_03_m+0.bvh").n_frames > 30
+
+
+def test_feet_whose_names_do_not_say_so_are_named_with_feet(tmp_path, capsys):
+    from synthesis import demo_walkers, write_bvh
+    src = tmp_path / "in"
+    src.mkdir()
+    for m in demo_walkers(n=6, seed=3):
+        write_bvh(m, src / f"{m.name}.bvh")
+        f = src / f"{m.name}.bvh"
+        f.write_text(f.read_text().replace("JOINT Foot_L", "JOINT Sole_A").replace("JOINT Foot_R", "JOINT Sole_B"))
+    assert main(["--motions", str(src), "--m", "0", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot tell the left and right foot joints apart" in err and "exaggerate --feet LEFT RIGHT" in err
+    assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Nope", "--out", str(tmp_path / "out")]) == 2
+    assert "feet: no joint named 'Nope'" in capsys.readouterr().err
+    assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Sole_B", "--out", str(tmp_path / "out")]) == 0
+    assert len(list((tmp_path / "out").glob("*.bvh"))) == 6

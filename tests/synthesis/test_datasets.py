@@ -128,3 +128,27 @@ def test_unknown_names():
         datasets.fetch("cmu")
     with pytest.raises(ValueError, match="not in data set"):
         datasets.fetch("bandai-namco", files=["nope.bvh"])
+
+
+def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_path, capsys):
+    import socket
+    _, url = server
+    datasets.fetch("bandai-namco", cache_dir=tmp_path, base_url=url, files=FILES[:1], progress=False)
+    with socket.socket() as s:  # a port nobody listens on: the connection is refused, as without a network
+        s.bind(("127.0.0.1", 0))
+        dead = f"http://127.0.0.1:{s.getsockname()[1]}/"
+    with pytest.raises(datasets.DatasetError, match=r"cannot download dataset-2_walk_normal_002.bvh .*ConnectionError"
+                                                    r".*1 of 2 files .* are kept.*GAIT_EXAGGERATION_DATA_URL"):
+        datasets.fetch("bandai-namco", cache_dir=tmp_path, base_url=dead, files=FILES, progress=False)
+    assert (tmp_path / "bandai-namco" / FILES[0]).exists()
+    # through a command: one line, no traceback
+    import os
+
+    from stimuli.cli import main
+    os.environ["GAIT_EXAGGERATION_DATA_URL"], os.environ["GAIT_EXAGGERATION_CACHE"] = dead, str(tmp_path / "empty")
+    try:
+        assert main(["--dataset", "bandai-namco", "--quiet", "--out", str(tmp_path / "set")]) == 2
+    finally:
+        del os.environ["GAIT_EXAGGERATION_DATA_URL"], os.environ["GAIT_EXAGGERATION_CACHE"]
+    err = capsys.readouterr().err
+    assert "\nerror: cannot download" in err and "Traceback" not in err
