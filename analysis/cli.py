@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     if label:
         print(label)
     for note in r.input.notes:
-        if "simulated sessions" in note:
+        if "simulated sessions" in note or "where they were recorded" in note:
             print(note)
     head = f"{r.sessions} sessions, {len(r.subjects)} subjects: "
     if q.saturated:

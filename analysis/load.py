@@ -158,8 +158,22 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
     speeds = sorted(set(out["speed"])) if "speed" in out.columns else []
     if any(v != 1.0 for v in speeds):
         notes.append(f"{path.name}: run at --speed {', '.join(f'{v:g}' for v in speeds)} (RTs stored in the protocol's time)")
+    out["origin"] = origin(meta)
     out["file"] = str(path)
     return out, "; ".join(notes) or None
+
+
+ORIGINS = {"lab": "run_session", "online": "import_online", "simulate": "simulate", "unknown": "no sidecar"}
+
+
+def origin(meta: dict | None) -> str:
+    """Where a session was recorded: 'online' (a browser, through import_online), 'lab'
+    (run_session), 'simulate', or 'unknown' (no readable sidecar)."""
+    if not meta:
+        return "unknown"
+    if meta.get("Online"):
+        return "online"
+    return "lab" if meta.get("Runs") else "simulate"
 
 
 BIDS_PATH = re.compile(r"sub-(?P<sub>[A-Za-z0-9]+)/ses-(?P<ses>[A-Za-z0-9]+)/(?:beh/)?"

@@ -6,7 +6,7 @@ levels m unitless.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 from .stats import PolyFit
 
@@ -14,13 +14,16 @@ from .stats import PolyFit
 @dataclass
 class Inputs:
     """folder: the results folder; files: session TSVs read; notes: what was adjusted or left out,
-    in words; skipped: [{file, reason}] files not used; excluded: --exclude items applied."""
+    in words; skipped: [{file, reason}] files not used; excluded: --exclude items applied;
+    origins: how many of the fitted sessions were recorded where (lab: run_session, online: a
+    browser through import_online, simulate)."""
 
     folder: str
     files: list[str]
     notes: list[str]
     skipped: list[dict]
     excluded: list[str]
+    origins: dict = field(default_factory=dict)  # sessions fitted per origin: lab, online, simulate, unknown
 
 
 @dataclass

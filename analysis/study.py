@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .load import SessionFileError, load_results
+from .load import ORIGINS, SessionFileError, load_results
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
@@ -98,10 +98,16 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     ranked = [c for c in comparison if not c.saturated]
     planned = _planned_levels(loaded.files) or sorted(m.tolist())
     sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    origins = trials.groupby(["subject", "session"])["origin"].first().value_counts().to_dict()
+    origin_notes = []
+    if set(origins) - {"lab"}:
+        origin_notes.append("sessions by where they were recorded: " + ", ".join(
+            f"{n} {o} ({ORIGINS[o]})" for o, n in sorted(origins.items())))
     return AnalysisResult(
         data=data_kind,
-        input=Inputs(str(folder), loaded.files, loaded.notes + split_notes,
-                     [{"file": f, "reason": r} for f, r in loaded.skipped], dropped),
+        input=Inputs(str(folder), loaded.files, loaded.notes + split_notes + origin_notes,
+                     [{"file": f, "reason": r} for f, r in loaded.skipped], dropped,
+                     {k: int(v) for k, v in origins.items()}),
         subjects=sorted(trials["subject"].unique().tolist()),
         sessions=int(len(sessions)), simulated_sessions=int(sessions.sum()),
         sessions_found=int(len(all_sessions)), simulated_sessions_found=int(all_sessions.sum()),

@@ -73,3 +73,12 @@ def make_trials(targets: list[str], walkers: list[str], levels: list[float], rep
                                 positions.index(target), tuple(float(p) for p in rng.random(len(shown))),
                                 float(rng.random())))
     return trials
+
+
+def session_design(protocol, stim, subject: str, session: str) -> tuple[int, list[TrialSpec]]:
+    """(seed, trials) of a subject's session: the one trial list run_session, simulate and
+    export_online all use. protocol: a stimuli.Protocol; stim: a stimuli.StimulusSet."""
+    p = protocol
+    seed = session_seed(subject, session, p.study.name)
+    return seed, make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions,
+                             p.design.practice_trials, p.trial.distractors, p.design.break_every, seed)

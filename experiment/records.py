@@ -111,7 +111,21 @@ TASK_DESCRIPTION = ("Gait search (Nakamura & Morishima): a target walker is show
                     "recorded.")
 
 
-def prepare_dataset(results: Path, protocol, stim) -> None:
+@dataclass(frozen=True)
+class DatasetSource:
+    """What a results dataset is of: the study, the instructions' language, the stimulus set."""
+
+    study: str
+    language: str
+    stimulus_set: str
+    manifest_sha256: str
+
+    @classmethod
+    def of(cls, protocol, stim) -> "DatasetSource":
+        return cls(protocol.study.name, protocol.display.language, str(stim.path), stim.manifest_sha256())
+
+
+def prepare_dataset(results: Path, source: DatasetSource) -> None:
     """Make `results` a BIDS raw dataset: its description (Name: the protocol's study, the stimulus
     set as its source), README, participants.json and the inherited task sidecar (task description,
     the participant's instructions, the column descriptions). Existing description and README are
@@ -123,16 +137,16 @@ def prepare_dataset(results: Path, protocol, stim) -> None:
     description = results / "dataset_description.json"
     if not description.exists():
         write_json_atomic(description, {
-            "Name": protocol.study.name, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
+            "Name": source.study, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
             "GeneratedBy": [{"Name": sw["Name"], "Version": sw["Version"],
                              "Description": f"code SHA-256 {sw['CodeSHA256']}"}],
-            "SourceDatasets": [{"URL": Path(stim.path).resolve().as_uri(),
-                                "Version": f"stimulus manifest SHA-256 {stim.manifest_sha256()}"}]})
+            "SourceDatasets": [{"URL": Path(source.stimulus_set).resolve().as_uri(),
+                                "Version": f"stimulus manifest SHA-256 {source.manifest_sha256}"}]})
     if not (results / "README").exists():
-        _write_text_atomic(results / "README", _README.format(name=protocol.study.name, version=sw["Version"]))
+        _write_text_atomic(results / "README", _README.format(name=source.study, version=sw["Version"]))
     write_json_atomic(results / f"task-{TASK}_beh.json", {
         "TaskName": TASK, "TaskDescription": TASK_DESCRIPTION,
-        "Instructions": STRINGS[protocol.display.language]["instructions"], **column_sidecar()})
+        "Instructions": STRINGS[source.language]["instructions"], **column_sidecar()})
     if not (results / "participants.json").exists():
         write_json_atomic(results / "participants.json", PARTICIPANT_COLUMNS)
     if not (results / ".bidsignore").exists():
@@ -331,7 +345,7 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     """
     from stimuli.protocol import protocol_hash
 
-    from .design import TrialSpec, make_trials, session_seed
+    from .design import TrialSpec, session_design
     results = Path(results)
     tsv, sidecar = session_paths(results, subject, session)
     if tsv.exists() and not (resume or force):
@@ -356,13 +370,10 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-    prepare_dataset(results, protocol, stim)
+    prepare_dataset(results, DatasetSource.of(protocol, stim))
     add_participant(results, subject, simulated)
     tsv.parent.mkdir(parents=True, exist_ok=True)
-    seed = session_seed(subject, session, protocol.study.name)
-    p = protocol
-    trials = make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions, p.design.practice_trials,
-                         p.trial.distractors, p.design.break_every, seed)
+    seed, trials = session_design(protocol, stim, subject, session)
     meta = session_sidecar(protocol, stim, seed, trials, simulated, **sidecar_extra)
     meta["Software"]["GitCommit"] = _git_commit()
     return SessionStart(tsv, sidecar, meta, trials, set(), [p for p in (tsv, sidecar) if p.exists()])

@@ -54,8 +54,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("n_clicks", "int", "clicks during the search"),
     Column("clicks", "json", "JSON list of [time, position] per click: time from the search onset in the protocol's "
            "time (s, the measured interval times speed), position null outside the figures"),
-    Column("onset_time", "float", "search display onset on the session clock (CLOCK_MONOTONIC; simulated sessions: "
-           "a clock that starts at 0)", units="s"),
+    Column("onset_time", "float", "search display onset on the session clock (CLOCK_MONOTONIC; online: the page's "
+           "performance.now() clock, the frame's requestAnimationFrame timestamp; simulated sessions: a clock that "
+           "starts at 0)", units="s"),
     Column("speed", "float", "how many times faster than the protocol the trial ran (run_session --speed); 1 for "
            "every session a person takes at the experiment", units="arbitrary"),
     Column("dropped_frames", "int", "frames of this trial's displays that took over 1.5 refresh periods"),
@@ -67,11 +68,13 @@ COLUMNS: tuple[Column, ...] = (
                    "receipt": "when the X event arrived (the server's timestamps were off the session's clock)",
                    "poll": "when glfw delivered the event to the frame loop",
                    "scheduled": "the offscreen autopilot's own click times",
+                   "browser-event": "online: the browser's event timestamp (event.timeStamp, performance.now() clock)",
                    "simulated": "simulate: no display, times from the model observer"}),
     Column("frame_timing", "str", "how the trial's holds and animation were timed (n/a: recorded before this "
            "column existed)", nullable=True, added="0.2.0",
            levels={"frames": "counted in display frames (swaps locked to the vertical blank)",
                    "clock": "by the session clock (no vsync: Xvfb, offscreen)",
+                   "raf": "online: locked to requestAnimationFrame, timed by the frames' timestamps",
                    "simulated": "simulate: no display"}),
     Column("simulated", "bool", "whether a model observer answered (run_session --autopilot or simulate)",
            levels={"0": "a person answered", "1": "a model observer answered"}),
@@ -99,6 +102,7 @@ SESSION_KEYS = {
     "Autopilot": "whether run_session's autopilot answered", "Simulated": "whether a model observer answered",
     "Observer": "the model observer's parameters", "ObserverSeed": "its random seed",
     "Runs": "one entry per start or resume: times, status, display", "Status": "running, completed or aborted",
+    "Online": "import_online: the export, the browser, the calibration and the result file the session came from",
     "StartTime": "first start", "EndTime": "last end", "TrialsFinished": "rows in the table",
 }
 

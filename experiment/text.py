@@ -20,6 +20,12 @@ STRINGS = {
         "confirm_quit": "Quit the session?\nEverything so far is saved.\n\nY: quit    N: continue",
         "wrong": "Not this one",
         "right": "Correct",
+        "calibrate": "Hold a credit card (or any card of that size) against the screen.\n"
+                     "Use the arrow keys until the box is as wide as the card, then press SPACE.",
+        "slow_display": "This display refreshes too slowly for the walking figures; please use another screen.",
+        "too_small": "The window is too small for the figures at their size; please enlarge it (or go full screen) "
+                     "and reload.",
+        "download": "Download your results and send them to the experimenter",
     },
     "ja": {
         "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
@@ -31,6 +37,11 @@ STRINGS = {
         "confirm_quit": "セッションを終了しますか？\nここまでの記録は保存されています。\n\nY: 終了    N: 続ける",
         "wrong": "違います",
         "right": "正解",
+        "calibrate": "クレジットカード（または同じ大きさのカード）を画面に当ててください。\n"
+                     "矢印キーで枠の幅をカードに合わせ、スペースキーを押してください。",
+        "slow_display": "この画面は更新が遅すぎて歩く人を表示できません。別の画面を使ってください。",
+        "too_small": "ウィンドウが小さすぎます。大きくする（または全画面にする）と再読み込みしてください。",
+        "download": "結果をダウンロードして実験者に送ってください",
     },
 }
 

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from experiment.design import make_trials, session_seed
-from experiment.records import (RecordError, TrialLog, add_participant, prepare_dataset, remove_simulated_participants,
+from experiment.design import session_design
+from experiment.records import (DatasetSource, RecordError, TrialLog, add_participant, prepare_dataset,
+                                remove_simulated_participants,
                                 session_paths, session_sidecar, stamp, write_json_atomic)
 from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
@@ -29,10 +30,7 @@ class Simulator:
         return cls(stim, protocol, params, ModelParticipant.create(stim, protocol, params))
 
     def trials(self, subject: str, session: str = "1"):
-        p = self.protocol
-        seed = session_seed(subject, session, p.study.name)
-        return seed, make_trials(self.stim.targets, self.stim.walkers, p.stimuli.levels, p.design.repetitions,
-                                 p.design.practice_trials, p.trial.distractors, p.design.break_every, seed)
+        return session_design(self.protocol, self.stim, subject, session)
 
     def answer(self, specs, rng: np.random.Generator) -> dict:
         """Responses to a list of TrialSpec, vectorised over trials."""
@@ -51,7 +49,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
     streams = np.random.SeedSequence(seed).spawn(subjects)
     written = []
     tr = sim.protocol.trial
-    prepare_dataset(out, sim.protocol, sim.stim)
+    prepare_dataset(out, DatasetSource.of(sim.protocol, sim.stim))
     names = {f"{prefix}{k + 1:02d}" for k in range(subjects)}
     stale = sorted(p.name.removeprefix("sub-") for p in out.glob(f"sub-{prefix}*") if p.is_dir()
                    and p.name.removeprefix("sub-") not in names)

@@ -1,0 +1,227 @@
+"""`export_online`: a protocol and its stimulus set as a static jsPsych experiment folder.
+
+    export_online --protocol protocols/paper.toml [--stimuli DIR] --out DIR [--subjects 01-40]
+                  [--sessions 1] [--autopilot [--observer template|norm] [--observer-params FILE]]
+                  [--force]
+
+The folder runs from any static web server and imports into JATOS as a study (index.html is its
+component):
+
+    index.html           the page (jatos.js is used when JATOS serves it)
+    jspsych/             jsPsych 8, copied from experiment/online/web/node_modules (npm, package-lock.json)
+    gait-search.js       the task as jsPsych plugins; experiment.js: the session around it
+    study.json           the protocol's presentation settings, the strings, the bones, the clip index,
+                         the files with their SHA-256, provenance (export_id, protocol, stimulus manifest)
+    designs.json         per planned subject and session, the trial list run_session would run
+    clips.bin            every clip the trials show, float32 (frames, points, 2), projected as
+                         run_session projects them, in figure heights from the figure's centre
+    autopilot.json       (--autopilot only, for tests and demos) the model observer's answers
+
+The page checks every file's SHA-256 before it starts. Results come back as JSON lines
+(experiment.js) that `import_online` turns into the BIDS records run_session writes.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from observers import OBSERVERS, ModelParticipant, load_params
+from stimuli import ProtocolError, StimulusSetError, load_protocol
+from stimuli.protocol import protocol_hash
+from stimuli.store import project
+
+from ..design import session_design
+from ..records import RecordError, session_sidecar, software, validate_label
+from ..text import STRINGS
+
+FORMAT = "gait-online/1"
+WEB = Path(__file__).parent / "web"
+JSPSYCH = WEB / "node_modules" / "jspsych"
+
+
+class ExportError(ValueError):
+    """An export cannot be made as asked; the message says why and what to do."""
+
+
+def subject_labels(text: str) -> list[str]:
+    """'01-40' (zero-padded like its first label) or '03,07,12' or a mix: the planned subject labels."""
+    labels = []
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        if "-" in part:
+            lo, _, hi = part.partition("-")
+            if not (lo.isdigit() and hi.isdigit() and int(lo) <= int(hi)):
+                raise ExportError(f"--subjects {part!r}: a range is FIRST-LAST in whole numbers, e.g. 01-40")
+            labels += [str(k).zfill(len(lo)) for k in range(int(lo), int(hi) + 1)]
+        else:
+            labels.append(part)
+    if not labels:
+        raise ExportError("--subjects names no subject")
+    for label in labels:
+        validate_label("subject", label)
+    if len(set(labels)) != len(labels):
+        raise ExportError("--subjects lists a label twice")
+    return labels
+
+
+def clip_key(walker: str, m: float | None) -> str:
+    """The name of a clip in study.json (experiment.js builds the same)."""
+    return f"{walker}|original" if m is None else f"{walker}|{m + 0.0:.6f}"
+
+
+def _clips(stim, protocol) -> tuple[dict, bytes]:
+    """Every clip a trial can show, projected and normalised: (index, bytes of clips.bin)."""
+    keys = [(t, None) for t in stim.targets] + [(t, m) for t in stim.targets for m in protocol.stimuli.levels]
+    keys += [(w, 0.0) for w in stim.walkers if (w, 0.0) not in keys]
+    floor = stim.manifest["skeleton"]["floor_cm"]
+    height = stim.standing_height()
+    index, chunks, offset = {}, [], 0
+    for walker, m in keys:
+        view = project(stim.positions(walker, m), protocol.display.view_azimuth_deg)
+        xy = np.stack([view[..., 0] / height, -(view[..., 1] - floor - height / 2) / height], axis=-1)
+        data = np.ascontiguousarray(xy, dtype="<f4").tobytes()
+        index[clip_key(walker, m)] = {"offset": offset, "frames": int(xy.shape[0]), "points": int(xy.shape[1]),
+                                      "source_sha256": stim.entry(walker, m)["sha256"],
+                                      "sha256": hashlib.sha256(data).hexdigest()}
+        chunks.append(data)
+        offset += len(data)
+    return index, b"".join(chunks)
+
+
+def _autopilot(stim, protocol, observer, sessions: dict) -> dict:
+    """The model observer's answers to every planned session, drawn as run_session --autopilot draws
+    them (one stream per session from its seed, one trial after another)."""
+    participant = ModelParticipant.create(stim, protocol, observer)
+    out = {}
+    for key, (seed, trials) in sessions.items():
+        rng = np.random.default_rng(seed)
+        plans = {}
+        for spec in trials:
+            res = participant.answer([spec], rng)
+            n = int(res["n_clicks"][0])
+            plans[str(spec.trial)] = {"order": [int(v) for v in res["order"][0, :n]],
+                                      "times": [round(float(v), 6) for v in res["click_times"][0, :n]]}
+        out[key] = {"observer": observer.model_dump(), "seed": str(seed), "trials": plans}  # 63 bits: a string for JS
+    return out
+
+
+def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], observer=None,
+           force: bool = False) -> Path:
+    """Write the export folder (to a temporary folder beside `out`, renamed into place when whole)."""
+    if not (JSPSYCH / "dist" / "index.browser.min.js").is_file():
+        raise ExportError(f"jsPsych is not installed in {WEB}: run `npm ci --prefix {WEB}` (it installs the version "
+                          "package-lock.json pins)")
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not force:
+        raise ExportError(f"{out} exists; pass --force to replace it, or choose another --out")
+    missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
+    if missing:
+        raise ExportError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
+    planned = {f"{s}/{ses}": session_design(protocol, stim, s, ses) for s in subjects for ses in sessions}
+    files = {}
+
+    def put(folder: Path, name: str, data: bytes) -> None:
+        (folder / name).write_bytes(data)
+        files[name.split(".")[0]] = {"name": name, "sha256": hashlib.sha256(data).hexdigest()}
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        index, clips = _clips(stim, protocol)
+        put(tmp, "clips.bin", clips)
+        designs = {"sessions": {k: [t.as_dict() for t in trials] for k, (_, trials) in planned.items()},
+                   "seeds": {k: seed for k, (seed, _) in planned.items()}}
+        put(tmp, "designs.json", json.dumps(designs, separators=(",", ":")).encode())
+        if observer is not None:
+            put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned)},
+                                                  separators=(",", ":")).encode())
+        d, lang = protocol.display, protocol.display.language
+        parents = stim.parents
+        sidecar = session_sidecar(protocol, stim, 0, [], False)
+        for k in ("Seed", "Design", "Simulated"):
+            sidecar.pop(k)
+        study = {
+            "format": FORMAT, "study": protocol.study.name, "software": software(),
+            "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol)},
+            "stimulus_set": {"path": str(stim.path), "manifest_sha256": stim.manifest_sha256()},
+            "display_rate": stim.display_rate, "figures": protocol.figures,
+            "trial": protocol.trial.model_dump(), "display": d.model_dump(),
+            "monitor": {"viewing_distance_cm": protocol.monitor.viewing_distance_cm},
+            "strings": STRINGS[lang], "language": lang,
+            "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
+            "clips": index, "files": files, "sidecar": sidecar,
+        }
+        # what the results must have been made with: the settings, the set, the trial lists, the clips
+        study["export_id"] = hashlib.sha256(json.dumps(
+            [study["protocol"]["settings_sha256"], study["stimulus_set"]["manifest_sha256"],
+             files["designs"]["sha256"], files["clips"]["sha256"]]).encode()).hexdigest()
+        study_text = json.dumps(study, indent=1)
+        (tmp / "study.json").write_text(study_text)
+        (tmp / "jspsych").mkdir()
+        shutil.copyfile(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
+        shutil.copyfile(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
+        for name in ("gait-search.js", "experiment.js"):
+            shutil.copyfile(WEB / name, tmp / name)
+        bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
+        (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
+            lang=lang, title=protocol.study.name, background=bg,
+            study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
+        if out.exists():
+            trash = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.replace(out, trash)
+            os.replace(tmp, out)
+            shutil.rmtree(trash)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="export_online", description="Export a protocol and its stimulus set as a "
+                                 "static jsPsych experiment (JATOS-ready).")
+    ap.add_argument("--protocol", default="protocols/paper.toml")
+    ap.add_argument("--stimuli", help="stimulus set folder (default: the protocol's set, built if needed)")
+    ap.add_argument("--out", required=True, help="the export folder")
+    ap.add_argument("--subjects", default="01-40", help="planned subject labels: a range 01-40 and/or a list 03,07")
+    ap.add_argument("--sessions", default="1", help="session labels, comma-separated (default 1)")
+    ap.add_argument("--autopilot", action="store_true",
+                    help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL)")
+    ap.add_argument("--observer", choices=OBSERVERS, default="template")
+    ap.add_argument("--observer-params", help="TOML file of observer parameters (with --autopilot)")
+    ap.add_argument("--force", action="store_true", help="replace an existing export folder")
+    args = ap.parse_args(argv)
+    from ..cli import stimulus_set_for
+    try:
+        subjects = subject_labels(args.subjects)
+        sessions = [validate_label("session", s.strip()) for s in args.sessions.split(",") if s.strip()]
+        protocol = load_protocol(args.protocol)
+        stim = stimulus_set_for(protocol, args.stimuli)
+        observer = load_params(args.observer_params, args.observer) if args.autopilot else None
+        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force)
+    except (ExportError, RecordError, ProtocolError, StimulusSetError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}", file=sys.stderr)
+        return 2
+    size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    print(f"exported {len(subjects)} subjects x {len(sessions)} sessions to {out} ({size / 1e6:.1f} MB)"
+          f"{' with the model observer answers (autopilot)' if observer is not None else ''}")
+    print(f"try it: python -m http.server --directory {out} 8000, then open "
+          f"http://127.0.0.1:8000/?subject={subjects[0]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,268 @@
+/* The online session: load and verify the export, check the display, calibrate, run the trial list
+ * run_session would run for this subject and session, and record every finished trial at once.
+ *
+ * URL parameters: subject, session (default 1); speed (as run_session --speed; default 1);
+ * pxPerCm (skip the card calibration); autopilot=1 (the model observer's answers, exported with
+ * export_online --autopilot, clicked by the page itself) or autopilot=external (the page publishes
+ * where and when to click in window.gait.pending, for a driver that clicks with real input events).
+ *
+ * Records: one JSON line per event ("start", "trial", "end"), each {body, prev, hash} with
+ * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
+ * import_online (a check against accidents and naive edits, not a signature). With JATOS (jatos.js
+ * loaded) each line is appended to the study result as soon as the trial ends; on a static host it
+ * is kept in localStorage and offered as a download at the end.
+ */
+/* global jsPsychModule, jatos */
+"use strict";
+
+(function () {
+  const gait = window.gait;
+  const params = new URLSearchParams(window.location.search);
+  const LABEL = /^[A-Za-z0-9]{1,64}$/;
+  const CARD_CM = 8.56; // ISO/IEC 7810 ID-1 card width
+
+  function fail(message) {
+    document.body.innerHTML = "";
+    const p = document.createElement("pre");
+    p.id = "gait-error";
+    p.style.cssText = "color:#fff;background:#333;padding:2em;font:16px sans-serif;white-space:pre-wrap";
+    p.textContent = message;
+    document.body.appendChild(p);
+    gait.state = "refused";
+    gait.error = message;
+    throw new Error(message);
+  }
+
+  async function sha256(data) {
+    const bytes = typeof data === "string" ? new TextEncoder().encode(data) : data;
+    const digest = await crypto.subtle.digest("SHA-256", bytes);
+    return Array.from(new Uint8Array(digest)).map((b) => b.toString(16).padStart(2, "0")).join("");
+  }
+
+  async function fetchChecked(name, expected, as) {
+    const resp = await fetch(name);
+    if (!resp.ok) fail(`${name} could not be loaded (${resp.status}); the export is incomplete`);
+    const bytes = new Uint8Array(await resp.arrayBuffer());
+    if (expected && (await sha256(bytes)) !== expected) fail(`${name} does not match its SHA-256: the export was changed`);
+    return as === "json" ? JSON.parse(new TextDecoder().decode(bytes)) : bytes;
+  }
+
+  /* ---------------------------------------------------------------- records */
+  const lines = [];
+  let prev = "";
+  let chain = Promise.resolve();
+  function record(payload) {
+    chain = chain.then(async () => {
+      const body = JSON.stringify(payload);
+      const hash = await sha256(prev + body);
+      const line = JSON.stringify({ body: body, prev: prev, hash: hash });
+      prev = hash;
+      lines.push(line);
+      if (gait.jatos) await jatos.appendResultData(line + "\n");
+      try {
+        localStorage.setItem(gait.storageKey, lines.join("\n") + "\n");
+      } catch (e) { /* storage full or disabled: JATOS or the final download still has it */ }
+    });
+    return chain;
+  }
+  gait.records = () => chain.then(() => lines.join("\n") + "\n");
+
+  function offerDownload() {
+    gait.records().then((text) => {
+      const a = document.createElement("a");
+      a.href = URL.createObjectURL(new Blob([text], { type: "application/x-ndjson" }));
+      a.download = `gait-sub-${gait.subject}_ses-${gait.session}.jsonl`;
+      a.id = "gait-download";
+      a.textContent = gait.study.strings.download;
+      a.style.cssText = "position:fixed;bottom:2em;left:50%;transform:translateX(-50%);font:20px sans-serif;color:#fff";
+      document.body.appendChild(a);
+    });
+  }
+
+  /* ---------------------------------------------------------------- the scripted participant */
+  function makeAutopilot(mode, plans) {
+    const queue = [];
+    const pilot = {
+      mode: mode,
+      pressSpaceIn(ms) {
+        queue.push({ at: performance.now() + ms / gait.speed, key: " " });
+      },
+      search(spec, onset, lay) {
+        for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
+        gait.pending = null;
+        const plan = plans[String(spec.trial)];
+        if (!plan) return;
+        plan.order.forEach((pos, k) => {
+          const [x, y] = lay.centres[pos];
+          queue.push({ at: onset + (1000 * plan.times[k]) / gait.speed, x: x, y: y, pos: pos, trial: spec.trial });
+        });
+      },
+      tick() {
+        const now = performance.now();
+        queue.sort((a, b) => a.at - b.at);
+        while (queue.length && (queue[0].key !== undefined ? queue[0].at <= now : true)) {
+          const next = queue[0];
+          if (next.key !== undefined) {
+            queue.shift();
+            gait.keys.push({ key: next.key, t: now });
+            continue;
+          }
+          if (mode === "external") {
+            // a driver clicks at (x, y) once due and then calls gait.clicked()
+            gait.pending = { x: next.x, y: next.y, due: next.at, pos: next.pos, trial: next.trial };
+            break;
+          }
+          if (next.at > now) break;
+          queue.shift();
+          document.getElementById("gait-canvas").dispatchEvent(
+            new PointerEvent("pointerdown", { clientX: next.x, clientY: next.y, button: 0, bubbles: true }));
+        }
+        requestAnimationFrame(pilot.tick);
+      },
+    };
+    gait.clicked = () => {
+      queue.sort((a, b) => a.at - b.at);
+      if (queue.length && queue[0].key === undefined) queue.shift();
+      gait.pending = null;
+    };
+    requestAnimationFrame(pilot.tick);
+    return pilot;
+  }
+
+  /* ---------------------------------------------------------------- steps before the trials */
+  async function measureRefresh() {
+    const stamps = [];
+    for (let k = 0; k < 61; k++) stamps.push(await gait.frame());
+    const intervals = stamps.slice(1).map((t, k) => t - stamps[k]).sort((a, b) => a - b);
+    return 1000 / intervals[Math.floor(intervals.length / 2)];
+  }
+
+  async function calibrate() {
+    if (params.get("pxPerCm")) {
+      const v = Number(params.get("pxPerCm"));
+      if (!(v > 5 && v < 500)) fail(`pxPerCm=${params.get("pxPerCm")}: expected CSS pixels per cm, 5-500`);
+      return { pxPerCm: v, method: "url" };
+    }
+    // the credit-card method: the participant matches a card's width with the arrow keys
+    let width = 320;
+    const box = document.createElement("div");
+    box.style.cssText = "position:fixed;left:50%;top:40%;transform:translate(-50%,-50%);border:2px solid #fff;" +
+      "border-radius:12px;background:#666";
+    const text = document.createElement("p");
+    text.style.cssText = "position:fixed;left:0;right:0;top:65%;text-align:center;color:#fff;font:20px sans-serif;white-space:pre-line";
+    text.textContent = gait.study.strings.calibrate;
+    document.body.append(box, text);
+    for (;;) {
+      box.style.width = `${width}px`;
+      box.style.height = `${(width * 5.398) / 8.56}px`;
+      await gait.frame();
+      const keys = gait.takeKeys();
+      if (keys.includes("arrowright")) width += 2;
+      if (keys.includes("arrowleft")) width = Math.max(100, width - 2);
+      if (keys.includes("arrowup")) width += 20;
+      if (keys.includes("arrowdown")) width = Math.max(100, width - 20);
+      if (keys.includes(" ")) break;
+    }
+    box.remove();
+    text.remove();
+    return { pxPerCm: width / CARD_CM, method: "credit card" };
+  }
+
+  /* ---------------------------------------------------------------- the session */
+  async function main() {
+    gait.state = "loading";
+    const subject = params.get("subject") || (window.jatos && jatos.urlQueryParameters && jatos.urlQueryParameters.subject);
+    const session = params.get("session") || "1";
+    if (!subject || !LABEL.test(subject)) fail(`The link needs ?subject=<label> (letters and digits), got ${subject}`);
+    if (!LABEL.test(session)) fail(`session=${session}: letters and digits only`);
+    gait.subject = subject;
+    gait.session = session;
+    gait.speed = Number(params.get("speed") || 1);
+    if (!(gait.speed > 0 && gait.speed < 1000)) fail(`speed=${params.get("speed")}: a positive number`);
+    const sealed = document.querySelector('meta[name="gait-study-sha256"]');
+    const index = await fetchChecked("study.json", sealed && sealed.content, "json");
+    gait.study = index;
+    const designs = await fetchChecked(index.files.designs.name, index.files.designs.sha256, "json");
+    const trials = designs.sessions[`${subject}/${session}`];
+    if (!trials) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
+      `export_online --subjects makes one per planned participant`);
+    const bin = await fetchChecked(index.files.clips.name, index.files.clips.sha256);
+    gait.clips = {};
+    for (const [key, c] of Object.entries(index.clips)) {
+      gait.clips[key] = { frames: c.frames, points: c.points, data: new Float32Array(bin.buffer, c.offset, c.frames * c.points * 2) };
+    }
+    gait.clipKey = (walker, m) => (m === null ? `${walker}|original` : `${walker}|${Number(m).toFixed(6)}`);
+    gait.storageKey = `gait-${index.export_id}-sub-${subject}_ses-${session}`;
+    gait.jatos = typeof jatos !== "undefined";
+    const mode = params.get("autopilot");
+    let plans = null;
+    if (mode) {
+      if (!index.files.autopilot) fail("autopilot: this export has no model observer answers (export_online --autopilot)");
+      const all = await fetchChecked(index.files.autopilot.name, index.files.autopilot.sha256, "json");
+      plans = all.sessions[`${subject}/${session}`];
+      if (!plans) fail(`autopilot: no answers for subject ${subject}, session ${session}`);
+      gait.autopilot = makeAutopilot(mode === "external" ? "external" : "self", plans.trials);
+    }
+
+    gait.state = "checking";
+    gait.refreshHz = await measureRefresh();
+    if (gait.refreshHz < 0.95 * index.display_rate) {
+      fail(`${index.strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`);
+    }
+    const cal = await calibrate();
+    gait.pxPerCm = cal.pxPerCm;
+    const lay = gait.layout(window.innerWidth, window.innerHeight);
+    if (lay.scale < 1) {
+      fail(`${index.strings.too_small}\n(${window.innerWidth}x${window.innerHeight} CSS px at ${lay.ppd.toFixed(1)} px/degree; ` +
+        `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`);
+    }
+    await record({
+      type: "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
+      simulated: !!plans, observer: plans ? plans.observer : null, observer_seed: plans ? plans.seed : null,
+      user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
+      window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
+      screen_px: [screen.width, screen.height], ppd: lay.ppd, jatos: gait.jatos, started: new Date().toISOString(),
+    });
+
+    const jsPsych = jsPsychModule.initJsPsych({ display_element: "gait-display" });
+    const timeline = [{ type: window.jsPsychGaitScreen, screen: "instructions" }];
+    trials.forEach((spec, k) => {
+      timeline.push({
+        type: window.jsPsychGaitSearch, spec: spec,
+        on_finish: (data) => {
+          if (data.quit) return;
+          record({ type: "trial", row: data.row, frame_intervals_ms: data.frame_intervals_ms });
+        },
+      });
+      const next = trials[k + 1];
+      if (next && spec.practice && !next.practice) timeline.push({ type: window.jsPsychGaitScreen, screen: "practice_done" });
+      else if (next && next.block !== spec.block) timeline.push({ type: window.jsPsychGaitScreen, screen: "break" });
+    });
+    timeline.push({ type: window.jsPsychGaitScreen, screen: "end", timeout_s: 2 });
+    // Escape then Y on any screen ends the session: every later node is skipped
+    const wrapped = timeline.map((node) => ({
+      timeline: [node], conditional_function: () => !gait.quit,
+      on_timeline_finish: () => {
+        const last = jsPsych.data.getLastTrialData().values()[0];
+        if (last && last.quit) gait.quit = true;
+      },
+    }));
+    gait.state = "running";
+    await jsPsych.run(wrapped);
+    const done = jsPsych.data.get().filter({ trial_type: "gait-search" }).values().filter((d) => !d.quit).length;
+    await record({ type: "end", status: gait.quit ? "aborted" : "completed", trials_finished: done,
+      ended: new Date().toISOString() });
+    gait.state = "finished";
+    if (gait.jatos) {
+      jatos.endStudy(true, gait.quit ? "aborted" : "completed");
+    } else {
+      offerDownload();
+    }
+  }
+
+  const start = () => main().catch((e) => {
+    if (gait.state !== "refused") fail(`The experiment stopped: ${e.message}`);
+  });
+  if (typeof jatos !== "undefined") jatos.onLoad(start);
+  else window.addEventListener("load", start);
+})();
