@@ -56,6 +56,7 @@ class BrowserRun:
     clicks: list[dict] = field(default_factory=list)
     state: str = ""
     error: str | None = None
+    collected: object = None  # what the `collect` expression gave at the end
 
 
 _WAIT_DUE = """async (due) => {
@@ -67,8 +68,9 @@ _WAIT_DUE = """async (due) => {
 
 def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
                         px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
-                        chromium: str | None = None, extra: str = "") -> BrowserRun:
-    """Run one whole session of an export with the model observer's clicks; returns its records."""
+                        chromium: str | None = None, collect: str | None = None) -> BrowserRun:
+    """Run one whole session of an export with the model observer's clicks; returns its records.
+    collect: a JavaScript expression evaluated in the page at the end (for checks)."""
     from playwright.sync_api import sync_playwright
     chromium = chromium or find_chromium()
     if chromium is None:
@@ -81,7 +83,7 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
         try:
             page = browser.new_page(viewport={"width": size[0], "height": size[1]})
             page.goto(f"{base}index.html?subject={subject}&session={session}&speed={speed:g}"
-                      f"&pxPerCm={px_per_cm:g}&autopilot=external{extra}")
+                      f"&pxPerCm={px_per_cm:g}&autopilot=external")
             deadline = time.time() + timeout_s
             state = {}
             while time.time() < deadline:
@@ -98,6 +100,7 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
                 else:
                     time.sleep(0.002)
             records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
-            return BrowserRun(records, clicks, state.get("state") or "", state.get("error"))
+            collected = page.evaluate(f"() => ({collect})") if collect else None
+            return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
         finally:
             browser.close()

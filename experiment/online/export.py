@@ -2,10 +2,10 @@
 
     export_online --protocol protocols/paper.toml [--stimuli DIR] --out DIR [--subjects 01-40]
                   [--sessions 1] [--autopilot [--observer template|norm] [--observer-params FILE]]
-                  [--force]
+                  [--jatos] [--force]
 
-The folder runs from any static web server and imports into JATOS as a study (index.html is its
-component):
+The folder runs from any static web server and, as `<out>.jzip` (--jatos), imports into JATOS as a
+study with one component, index.html:
 
     index.html           the page (jatos.js is used when JATOS serves it)
     jspsych/             jsPsych 8, copied from experiment/online/web/node_modules (npm, package-lock.json)
@@ -187,6 +187,35 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     return out
 
 
+def jatos_archive(folder: Path, title: str) -> Path:
+    """`<folder>.jzip`: the export as a JATOS study archive (JATOS: Import study), one component
+    (index.html, not reloadable: a reload would start the session over) and a default batch."""
+    import uuid
+    import zipfile
+    folder = Path(folder)
+    name = folder.name
+    # uuids from the export's identity, so the same export imports as the same study
+    seed = json.loads((folder / "study.json").read_text())["export_id"]
+    ids = [str(uuid.UUID(hex=hashlib.sha256(f"{seed}/{k}".encode()).hexdigest()[:32], version=4)) for k in range(3)]
+    study = {"version": "3", "data": {
+        "uuid": ids[0], "title": title, "description": "Gait search task (export_online)", "groupStudy": False,
+        "linearStudy": False, "allowPreview": False, "dirName": name, "comments": "", "jsonData": None,
+        "endRedirectUrl": "", "studyEntryMsg": None,
+        "componentList": [{"uuid": ids[1], "title": "gait search", "htmlFilePath": "index.html", "reloadable": False,
+                           "active": True, "comments": "", "jsonData": None}],
+        "batchList": [{"uuid": ids[2], "title": "Default", "active": True, "maxActiveMembers": None,
+                       "maxTotalMembers": None, "maxTotalWorkers": None, "allowedWorkerTypes": None,
+                       "comments": None, "jsonData": None}]}}
+    out = folder.with_name(name + ".jzip")
+    tmp = folder.with_name(f".{name}.jzip.partial-{os.getpid()}")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(f"{name}.jas", json.dumps(study, indent=1))
+        for f in sorted(p for p in folder.rglob("*") if p.is_file()):
+            z.write(f, f"{name}/{f.relative_to(folder).as_posix()}")
+    os.replace(tmp, out)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="export_online", description="Export a protocol and its stimulus set as a "
                                  "static jsPsych experiment (JATOS-ready).")
@@ -199,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL)")
     ap.add_argument("--observer", choices=OBSERVERS, default="template")
     ap.add_argument("--observer-params", help="TOML file of observer parameters (with --autopilot)")
+    ap.add_argument("--jatos", action="store_true", help="also write <out>.jzip, a JATOS study archive (Import study)")
     ap.add_argument("--force", action="store_true", help="replace an existing export folder")
     args = ap.parse_args(argv)
     from ..cli import stimulus_set_for
@@ -209,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
         out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force)
+        archive = jatos_archive(out, protocol.study.name) if args.jatos else None
     except (ExportError, RecordError, ProtocolError, StimulusSetError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -218,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     print(f"exported {len(subjects)} subjects x {len(sessions)} sessions to {out} ({size / 1e6:.1f} MB)"
           f"{' with the model observer answers (autopilot)' if observer is not None else ''}")
+    if archive is not None:
+        print(f"JATOS study archive: {archive} (JATOS: Study > Import; link participants with ?subject=<label>)")
     print(f"try it: python -m http.server --directory {out} 8000, then open "
           f"http://127.0.0.1:8000/?subject={subjects[0]}")
     return 0

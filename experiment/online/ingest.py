@@ -29,7 +29,7 @@ from pathlib import Path
 from ..design import TrialSpec
 from ..records import (DatasetSource, RecordError, TrialLog, add_participant, prepare_dataset, session_paths, stamp,
                        validate_label, write_json_atomic)
-from ..schema import NAMES
+from ..schema import NAMES, SchemaError, cells
 
 # the row's fields that the plan fixes; the rest are the participant's answers and the timing
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
@@ -144,9 +144,19 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         if want is None or row["trial"] in seen:
             raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
         seen.add(row["trial"])
-        bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
+        try:
+            bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
+        except (TypeError, ValueError):
+            bad = ["m"]
         if bad:
             raise OnlineImportError(f"{where}: trial {row['trial']} differs from the planned trial in {', '.join(bad)}")
+        try:
+            cells(row)
+            rt = row["rt"]
+            if rt is not None and not (isinstance(rt, (int, float)) and 0 <= rt < float("inf")):
+                raise SchemaError(f"column rt must be seconds >= 0 or null, got {rt!r}")
+        except (SchemaError, TypeError, ValueError) as err:
+            raise OnlineImportError(f"{where}: trial {row['trial']}: {err}") from None
     return specs
 
 
@@ -199,7 +209,6 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
 
 def _table(rows: list[dict]) -> str:
     """The TSV text TrialLog writes for these rows (to compare with an existing import)."""
-    from ..schema import cells
     return "\n".join(["\t".join(NAMES)] + ["\t".join(cells(r)) for r in rows]) + "\n"
 
 

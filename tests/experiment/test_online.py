@@ -2,17 +2,19 @@
 by Playwright) with real mouse clicks at the figures, import the results, and check them against
 run_session's own session for the same subject."""
 import hashlib
+import importlib.util
 import json
 import re
 import shutil
 import subprocess
 import sys
+import zipfile
 
 import pytest
 
 from experiment.design import session_design
 from experiment.online.driver import find_chromium, run_browser_session
-from experiment.online.export import export, subject_labels
+from experiment.online.export import export, jatos_archive, subject_labels
 from experiment.online.ingest import main as import_main
 from experiment.records import finished_trials, session_paths
 from observers import load_params
@@ -33,9 +35,7 @@ def _jspsych():
 def _browser():
     if find_chromium() is None:
         pytest.skip("no Chromium (apt-get install chromium; .ci/run installs it)")
-    try:
-        import playwright  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("playwright") is None:
         pytest.skip("playwright is not installed (pip install -e '.[test]')")
 
 
@@ -167,17 +167,54 @@ def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_prot
     assert subject_labels("01-03,7") == ["01", "02", "03", "7"]
 
 
-def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
-    _jspsych()
-    _browser()
-    proto = tmp_path / "fast.toml"
+JATOS_STUB = """// what the page uses of jatos.js, recording each call (JATOS itself serves the real one)
+window.jatos = {urlQueryParameters: {}, calls: [], ended: null,
+  onLoad(f) { window.addEventListener("load", f); },
+  appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
+  endStudy(ok, message) { this.ended = message; }};
+"""
+
+
+def _small(tmp_path, demo_walks, rate=60):
+    proto = tmp_path / "small.toml"
     proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
                      .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
-                     .replace("display_rate = 60", "display_rate = 200")
+                     .replace("display_rate = 60", f"display_rate = {rate}")
                      .replace("targets = 3", "targets = 1"))
     protocol = load_protocol(proto)
     stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
-    out = export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"))
+    return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"))
+
+
+def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks):
+    _jspsych()
+    _browser()
+    out = _small(tmp_path, demo_walks)
+    archive = jatos_archive(out, "small")
+    with zipfile.ZipFile(archive) as z:
+        names = z.namelist()
+        study = json.loads(z.read("export.jas"))["data"]
+    assert "export/index.html" in names and "export/clips.bin" in names
+    assert study["dirName"] == "export" and study["componentList"][0]["htmlFilePath"] == "index.html"
+    (out / "jatos.js").write_text(JATOS_STUB)
+    run = run_browser_session(out, "01", speed=10, timeout_s=120, collect="{calls: jatos.calls, ended: jatos.ended}")
+    assert run.state == "finished", run.error
+    lines = run.records.splitlines()
+    assert len(lines) == 1 + 4 + 1  # start, 2 practice and 2 main trials, end
+    # one appendResultData per record, each its line, in the order the page wrote them
+    assert run.collected["calls"] == [line + "\n" for line in lines] and run.collected["ended"] == "completed"
+    # a JATOS results archive of that study run imports like the page's own file
+    jrzip = tmp_path / "results.jrzip"
+    with zipfile.ZipFile(jrzip, "w") as z:
+        z.writestr("study_result_1/comp-result_1/data.txt", run.records)
+    assert import_main([str(jrzip), "--export", str(out), "--results", str(tmp_path / "results")]) == 0
+    assert finished_trials(session_paths(tmp_path / "results", "01", "1")[0]) == [1, 2, 3, 4]
+
+
+def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
+    _jspsych()
+    _browser()
+    out = _small(tmp_path, demo_walks, rate=200)
     run = run_browser_session(out, "01", timeout_s=60)
     assert run.state == "refused" and "refreshes too slowly" in run.error and "200 Hz needed" in run.error
     # and a tampered export is refused before anything is shown
