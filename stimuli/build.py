@@ -7,7 +7,6 @@ import fcntl
 import hashlib
 import io
 import json
-import os
 import shutil
 import sys
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from .fidelity import Fidelity, markdown as fidelity_markdown, phase_distance, r
 from .fidelity import summary as fidelity_summary
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, FigurePoints, measure
-from .store import FORMAT, StimulusSet, load, seal_of, sha256_file, stimulus_file
+from .store import FORMAT, StimulusSet, load, new_folder, seal_of, sha256_file, stimulus_file
 
 
 class BuildError(RuntimeError):
@@ -204,29 +203,9 @@ def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms
         raise BuildError(f"{out} exists and is not a stimulus set; pass --force to replace it")
     for stale in out.parent.glob(f".{out.name}.partial-*"):  # a killed build's (the lock says none is running)
         shutil.rmtree(stale, ignore_errors=True)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    tmp.mkdir()
-    try:
+    with new_folder(out) as tmp:
         _write_set(tmp, _compute_set(protocol, walks, key, targets, fix, arms, progress))
-        _fsync_tree(tmp)
-        if out.exists():
-            trash = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return load(out), "built"
-
-
-def _fsync_tree(folder: Path) -> None:
-    for p in folder.rglob("*"):
-        if p.is_file():
-            with open(p, "rb") as f:
-                os.fsync(f.fileno())
 
 
 def _choose_targets(protocol: Protocol, names: list[str], targets: list[str] | None) -> list[str]:

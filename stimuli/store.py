@@ -31,8 +31,11 @@ manifest, e.g. another display_rate, is refused) and every file's SHA-256.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,6 +81,33 @@ class Manifest(_Open):
     walkers: list[WalkerEntry] = Field(min_length=2)
     stimuli: list[StimulusEntry] = Field(min_length=1)
     seal: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+@contextlib.contextmanager
+def new_folder(out: Path):
+    """Yields a fresh temporary folder beside `out`; when the block ends without an error it is
+    fsynced and renamed to `out` (an old `out` is swapped out and removed), else removed. So `out`
+    is always either the old folder or the whole new one, never half of one."""
+    out = Path(out)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        yield tmp
+        for p in tmp.rglob("*"):
+            if p.is_file():
+                with open(p, "rb") as f:
+                    os.fsync(f.fileno())
+        if out.exists():
+            trash = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.replace(out, trash)
+            os.replace(tmp, out)
+            shutil.rmtree(trash)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def seal_of(manifest: dict) -> str:

@@ -166,9 +166,10 @@ def test_sigkill_of_simulate_then_rerun(small, tmp_path, round_):
     _kill_at_random(cmd, rng, lambda: len(list(out.glob("sub-*/ses-1/beh/*.tsv"))) >= rng.randint(1, 5))
     from analysis.load import load_results
     loaded = load_results(out)
-    for path in loaded.files:  # every session on disk reads, and an unfinished one says so
+    for path in loaded.files:  # every session on disk reads, and one with trials missing says so
         meta = json.loads(open(path[:-4] + ".json").read())
-        if meta["Status"] != "completed":
+        if len(finished_trials(path)) < len(meta["Design"]["Trials"]):
+            assert meta["Status"] == "running"
             assert any(os.path.basename(path) in n and "incomplete" in n for n in loaded.notes)
     again = subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 2 and "pass --force" in again.stderr

@@ -35,7 +35,7 @@ import numpy as np
 from observers import OBSERVERS, ModelParticipant, load_params
 from stimuli import ProtocolError, StimulusSetError, load_protocol
 from stimuli.protocol import protocol_hash
-from stimuli.store import project
+from stimuli.store import new_folder, project
 
 from ..design import session_design
 from ..records import RecordError, session_sidecar, software, validate_label
@@ -131,10 +131,7 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
         files[name.split(".")[0]] = {"name": name, "sha256": hashlib.sha256(data).hexdigest()}
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
+    with new_folder(out) as tmp:
         index, clips = _clips(stim, protocol)
         put(tmp, "clips.bin", clips)
         designs = {"sessions": {k: [t.as_dict() for t in trials] for k, (_, trials) in planned.items()},
@@ -174,16 +171,6 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
         (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
             lang=lang, title=protocol.study.name, background=bg,
             study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
-        if out.exists():
-            trash = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 

@@ -72,7 +72,8 @@ def test_dataset_files_participants_and_the_derivative(results):
     assert lines == ["participant_id\tsimulated", "sub-01\t1", "sub-sim01\t1", "sub-sim02\t1"]
     columns = json.loads((results / "task-gaitsearch_beh.json").read_text())
     assert set(NAMES) <= set(columns) and columns["max_frame_interval_ms"]["Units"] == "ms"
-    assert set(columns["click_clock"]["Levels"]) == {"x-server", "receipt", "poll", "scheduled", "simulated"}
+    assert set(columns["click_clock"]["Levels"]) == {"x-server", "receipt", "poll", "scheduled", "browser-event",
+                                                     "simulated"}
     from analysis.cli import main
     assert main([str(results), "--bootstrap", "50", "--format", "json"]) == 0
     derivative = json.loads((results / "derivatives" / "analysis" / "dataset_description.json").read_text())

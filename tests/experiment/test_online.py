@@ -21,6 +21,7 @@ from observers import load_params
 from stimuli import build_set, load_protocol
 
 from ..conftest import ROOT
+from .test_bids import LAB_ONLY, validate
 
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
 
@@ -72,6 +73,8 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     _, planned = session_design(load_protocol(ROOT / "protocols" / "demo.toml"), demo_set, "07", "1")
     assert finished_trials(tsv) == [t.trial for t in planned] == list(range(1, 30))
     assert meta["Status"] == "completed" and meta["Simulated"] is True and meta["Online"]["ExportId"]
+    _, issues = validate(online)  # the official BIDS validator: what run_session's folders get
+    assert [i for i in issues if i[0] == "error" or (i[1], i[2]) not in LAB_ONLY] == []
     # run_session's own session for subject 07, answered by the same observer from the same seed
     lab = tmp_path / "lab"
     res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "07", "--protocol",
