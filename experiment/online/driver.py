@@ -68,9 +68,11 @@ _WAIT_DUE = """async (due) => {
 
 def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
                         px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
-                        chromium: str | None = None, collect: str | None = None) -> BrowserRun:
+                        chromium: str | None = None, collect: str | None = None,
+                        reload_after_clicks: int | None = None) -> BrowserRun:
     """Run one whole session of an export with the model observer's clicks; returns its records.
-    collect: a JavaScript expression evaluated in the page at the end (for checks)."""
+    collect: a JavaScript expression evaluated in the page at the end (for checks);
+    reload_after_clicks: reload the page once after that many clicks (a participant's reload)."""
     from playwright.sync_api import sync_playwright
     chromium = chromium or find_chromium()
     if chromium is None:
@@ -97,6 +99,8 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
                     page.mouse.click(pending["x"], pending["y"])
                     page.evaluate("() => gait.clicked()")
                     clicks.append({"trial": pending["trial"], "pos": pending["pos"], "due": pending["due"], "sent": sent})
+                    if reload_after_clicks is not None and len(clicks) == reload_after_clicks:
+                        page.reload()
                 else:
                     time.sleep(0.002)
             records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""

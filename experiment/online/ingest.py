@@ -45,6 +45,7 @@ class OnlineSession:
 
     source: str
     start: dict
+    resumes: list[dict] = field(default_factory=list)  # a reload on a static host continues the chain
     rows: list[dict] = field(default_factory=list)
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
@@ -90,6 +91,11 @@ def parse(name: str, text: str) -> list[OnlineSession]:
         elif kind == "trial":
             sessions[-1].rows.append(payload.get("row"))
             sessions[-1].frame_intervals.append(payload.get("frame_intervals_ms") or [])
+        elif kind == "resume":
+            first = sessions[-1].start
+            if any(payload.get(k) != first.get(k) for k in ("export_id", "subject", "session")):
+                raise OnlineImportError(f"{where}: a resumed session that is not the one it continues")
+            sessions[-1].resumes.append(payload)
         elif kind == "end":
             sessions[-1].end = payload
         else:
@@ -188,6 +194,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     status = session.end.get("status") if session.end else None
     complete = finished == len(specs)
     meta = dict(study["sidecar"])
+    runs = [s] + session.resumes  # one run per start or reload, as run_session has one per --resume
     meta.update(
         Seed=export.designs["seeds"][session.key], Design={"Trials": [t.as_dict() for t in specs]}, Simulated=simulated,
         Speed=s.get("speed"), Autopilot=simulated,
@@ -196,11 +203,11 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
                 "ImportedAt": stamp(), "UserAgent": s.get("user_agent"), "Jatos": s.get("jatos"),
                 "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"),
                 "FrameIntervalsMs": session.frame_intervals},
-        Runs=[{"Start": s.get("started"), "End": (session.end or {}).get("ended"), "Status": status or "cut off",
-               "FirstTrial": session.rows[0]["trial"] if session.rows else None,
-               "Display": {"Mode": "browser", "Resolution": s.get("window_px"), "ScreenPx": s.get("screen_px"),
-                           "DevicePixelRatio": s.get("device_pixel_ratio"), "MeasuredRefreshHz": s.get("refresh_hz"),
-                           "PixelsPerDegree": s.get("ppd"), "FigureScale": 1.0}}],
+        Runs=[{"Start": r.get("started"), "Status": "resumed" if k + 1 < len(runs) else (status or "cut off"),
+               "Display": {"Mode": "browser", "Resolution": r.get("window_px"), "ScreenPx": r.get("screen_px"),
+                           "DevicePixelRatio": r.get("device_pixel_ratio"), "MeasuredRefreshHz": r.get("refresh_hz"),
+                           "PixelsPerDegree": r.get("ppd"), "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0}}
+              for k, r in enumerate(runs)],
         Status="completed" if complete else "incomplete", StartTime=s.get("started"),
         EndTime=(session.end or {}).get("ended"), TrialsFinished=finished)
     write_json_atomic(sidecar, meta)

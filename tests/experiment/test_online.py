@@ -224,3 +224,24 @@ def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
     (out / "clips.bin").write_bytes(b"\0" + (out / "clips.bin").read_bytes()[1:])
     run = run_browser_session(out, "01", timeout_s=60)
     assert run.state == "refused" and "clips.bin does not match its SHA-256" in run.error
+
+
+def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_path, demo_walks):
+    _jspsych()
+    _browser()
+    out = _small(tmp_path, demo_walks)
+    run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_after_clicks=2)
+    assert run.state == "finished", run.error
+    kinds = [json.loads(json.loads(line)["body"])["type"] for line in run.records.splitlines()]
+    assert kinds[0] == "start" and kinds.count("resume") == 1 and kinds[-1] == "end" and kinds.count("trial") == 4
+    assert import_main([str(_write(tmp_path / "r.jsonl", run.records)), "--export", str(out),
+                        "--results", str(tmp_path / "results")]) == 0
+    tsv, sidecar = session_paths(tmp_path / "results", "01", "1")
+    meta = json.loads(sidecar.read_text())
+    assert finished_trials(tsv) == [1, 2, 3, 4] and meta["Status"] == "completed"
+    assert [r["Status"] for r in meta["Runs"]] == ["resumed", "completed"]
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path

@@ -6,11 +6,12 @@
  * export_online --autopilot, clicked by the page itself) or autopilot=external (the page publishes
  * where and when to click in window.gait.pending, for a driver that clicks with real input events).
  *
- * Records: one JSON line per event ("start", "trial", "end"), each {body, prev, hash} with
+ * Records: one JSON line per event ("start", "trial", "resume" after a reload, "end"), each {body, prev, hash} with
  * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
  * import_online (a check against accidents and naive edits, not a signature). With JATOS (jatos.js
  * loaded) each line is appended to the study result as soon as the trial ends; on a static host it
- * is kept in localStorage and offered as a download at the end.
+ * is kept in localStorage and offered as a download at the end; a reload there continues the
+ * session after its last finished trial.
  */
 /* global jsPsychModule, jatos */
 "use strict";
@@ -204,6 +205,24 @@
       gait.autopilot = makeAutopilot(mode === "external" ? "external" : "self", plans.trials);
     }
 
+    // a reload on a static host: the records so far are in localStorage, and the session goes on
+    // after them (as run_session --resume), in the same chain; the trial in progress is run again
+    const saved = gait.jatos ? null : localStorage.getItem(gait.storageKey);
+    let done = new Set();
+    if (saved) {
+      const old = saved.split("\n").filter((l) => l);
+      const bodies = old.map((l) => JSON.parse(JSON.parse(l).body));
+      lines.push(...old);
+      prev = JSON.parse(old[old.length - 1]).hash;
+      if (bodies.some((b) => b.type === "end")) {
+        gait.state = "finished";
+        offerDownload();
+        return;
+      }
+      done = new Set(bodies.filter((b) => b.type === "trial").map((b) => b.row.trial));
+    }
+    const remaining = trials.filter((t) => !done.has(t.trial));
+
     gait.state = "checking";
     gait.refreshHz = await measureRefresh();
     if (gait.refreshHz < 0.95 * index.display_rate) {
@@ -217,7 +236,7 @@
         `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`);
     }
     await record({
-      type: "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
+      type: saved ? "resume" : "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
       simulated: !!plans, observer: plans ? plans.observer : null, observer_seed: plans ? plans.seed : null,
       user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
       window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
@@ -226,7 +245,7 @@
 
     const jsPsych = jsPsychModule.initJsPsych({ display_element: "gait-display" });
     const timeline = [{ type: window.jsPsychGaitScreen, screen: "instructions" }];
-    trials.forEach((spec, k) => {
+    remaining.forEach((spec, k) => {
       timeline.push({
         type: window.jsPsychGaitSearch, spec: spec,
         on_finish: (data) => {
@@ -234,7 +253,7 @@
           record({ type: "trial", row: data.row, frame_intervals_ms: data.frame_intervals_ms });
         },
       });
-      const next = trials[k + 1];
+      const next = remaining[k + 1];
       if (next && spec.practice && !next.practice) timeline.push({ type: window.jsPsychGaitScreen, screen: "practice_done" });
       else if (next && next.block !== spec.block) timeline.push({ type: window.jsPsychGaitScreen, screen: "break" });
     });
@@ -249,8 +268,9 @@
     }));
     gait.state = "running";
     await jsPsych.run(wrapped);
-    const done = jsPsych.data.get().filter({ trial_type: "gait-search" }).values().filter((d) => !d.quit).length;
-    await record({ type: "end", status: gait.quit ? "aborted" : "completed", trials_finished: done,
+    await gait.records();
+    const finished = lines.filter((l) => JSON.parse(JSON.parse(l).body).type === "trial").length;
+    await record({ type: "end", status: gait.quit ? "aborted" : "completed", trials_finished: finished,
       ended: new Date().toISOString() });
     gait.state = "finished";
     if (gait.jatos) {
