@@ -12,7 +12,8 @@ that fails any check is refused by name, line and reason, and nothing is written
 A session is written once: through the record schema (experiment/schema.py: TrialLog, the
 session's sidecar with Online = where it came from), in sub-<subject>/ses-<session>/beh/. A session
 already imported with the same trials is left as it is; one with other trials is refused (nothing
-already imported is changed). A participant who stopped early is kept, marked incomplete
+already imported is changed). A session reloaded on a static host continues its chain with a
+"resume" record and gets one entry in Runs per start or reload. A participant who stopped early is kept, marked incomplete
 (Status "incomplete", TrialsFinished) and so reported by analyze.
 """
 from __future__ import annotations
