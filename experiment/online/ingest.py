@@ -178,7 +178,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
         if tsv.read_text() == text:
             return "unchanged"
         raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
-                           "nothing was changed (an imported session is never overwritten)")
+                                "nothing was changed (an imported session is never overwritten)")
     study = export.study
     prepare_dataset(results, DatasetSource(study["study"], study["language"], study["stimulus_set"]["path"],
                                            study["stimulus_set"]["manifest_sha256"]))
@@ -199,7 +199,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     meta.update(
         Seed=export.designs["seeds"][session.key], Design={"Trials": [t.as_dict() for t in specs]}, Simulated=simulated,
         Speed=s.get("speed"), Autopilot=simulated,
-        **({"Observer": s.get("observer"), "ObserverSeed": int(s.get("observer_seed"))} if simulated else {}),
+        **({"Observer": s.get("observer"), "ObserverSeed": export.designs["seeds"][session.key]} if simulated else {}),
         Online={"Export": str(export.path), "ExportId": study["export_id"], "ResultFile": session.source,
                 "ImportedAt": stamp(), "UserAgent": s.get("user_agent"), "Jatos": s.get("jatos"),
                 "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"),
