@@ -214,6 +214,20 @@ def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks
     assert finished_trials(session_paths(tmp_path / "results", "01", "1")[0]) == [1, 2, 3, 4]
 
 
+def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_path, demo_walks):
+    _jspsych()
+    _browser()
+    out = _small(tmp_path, demo_walks)
+    (out / "jatos.js").write_text(JATOS_STUB.replace(
+        "appendResultData(text) { this.calls.push(text); return Promise.resolve(); }",
+        "appendResultData(text) { this.calls.push(text); return this.calls.length === 3 ? "
+        "Promise.reject(new Error('offline')) : Promise.resolve(); }"))
+    run = run_browser_session(out, "01", speed=10, timeout_s=120,
+                              collect="{ended: jatos.ended, link: !!document.getElementById('gait-download')}")
+    assert run.state == "finished" and run.collected == {"ended": None, "link": True}
+    assert len(run.records.splitlines()) == 6  # every record is still in the file offered
+
+
 def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
     _jspsych()
     _browser()

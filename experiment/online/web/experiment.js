@@ -59,7 +59,13 @@
       const line = JSON.stringify({ body: body, prev: prev, hash: hash });
       prev = hash;
       lines.push(line);
-      if (gait.jatos) await jatos.appendResultData(line + "\n");
+      if (gait.jatos) {
+        try {
+          await jatos.appendResultData(line + "\n");
+        } catch (e) {
+          gait.unsent = true; // the server did not take it: the end screen offers the whole file instead
+        }
+      }
       try {
         localStorage.setItem(gait.storageKey, lines.join("\n") + "\n");
       } catch (e) { /* storage full or disabled: JATOS or the final download still has it */ }
@@ -273,7 +279,7 @@
     await record({ type: "end", status: gait.quit ? "aborted" : "completed", trials_finished: finished,
       ended: new Date().toISOString() });
     gait.state = "finished";
-    if (gait.jatos) {
+    if (gait.jatos && !gait.unsent) {
       jatos.endStudy(true, gait.quit ? "aborted" : "completed");
     } else {
       offerDownload();
