@@ -163,17 +163,19 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
     return out, "; ".join(notes) or None
 
 
-ORIGINS = {"lab": "run_session", "online": "import_online", "simulate": "simulate", "unknown": "no sidecar"}
+ORIGINS = {"lab": "run_session", "online": "import_online", "simulate": "simulate",
+           "unknown": "the sidecar does not say"}
 
 
 def origin(meta: dict | None) -> str:
     """Where a session was recorded: 'online' (a browser, through import_online), 'lab'
-    (run_session), 'simulate', or 'unknown' (no readable sidecar)."""
-    if not meta:
-        return "unknown"
+    (run_session: its sidecar lists runs), 'simulate' (simulated, no runs), or 'unknown'."""
+    meta = meta or {}
     if meta.get("Online"):
         return "online"
-    return "lab" if meta.get("Runs") else "simulate"
+    if meta.get("Runs"):
+        return "lab"
+    return "simulate" if meta.get("Simulated", meta.get("simulated")) else "unknown"
 
 
 BIDS_PATH = re.compile(r"sub-(?P<sub>[A-Za-z0-9]+)/ses-(?P<ses>[A-Za-z0-9]+)/(?:beh/)?"
