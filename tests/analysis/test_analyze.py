@@ -264,3 +264,16 @@ def test_analyze_refuses_settings_that_cannot_work(tmp_path, capsys, extra, word
     write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS])
     assert main([str(tmp_path), *extra]) == 2
     assert word in capsys.readouterr().err and not (tmp_path / "derivatives").exists()
+
+
+def test_where_each_session_was_recorded_comes_from_its_sidecar(tmp_path):
+    from analysis.load import origin
+    assert origin({"Online": {"ExportId": "x"}, "Runs": [{}]}) == "online"
+    assert origin({"Runs": [{"Display": {"Mode": "fullscreen"}}]}) == "lab"
+    assert origin({"Simulated": True}) == "simulate" and origin({"simulated": True}) == "simulate"
+    assert origin({"Simulated": False}) == origin(None) == "unknown"  # a person's, but not where
+    for subject in ("01", "02"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    r = analyze(tmp_path, n_boot=50).as_dict()
+    assert r["input"]["origins"] == {"unknown": 2}
+    assert any("2 unknown (the sidecar does not say)" in n for n in r["input"]["notes"])
