@@ -19,14 +19,22 @@ import synthesis
 from synthesis import GaitSpace, Motion, Pose
 from synthesis.bvh import bvh_text
 from synthesis.clearance import Arm, clear_torso
-from synthesis.contacts import Leg, pin_feet
+from synthesis.contacts import Leg, follow_feet, lift_feet
 from synthesis.timing import stride_length
 
-from .fidelity import Fidelity, markdown as fidelity_markdown, phase_distance, reprojection, write_fidelity
-from .fidelity import summary as fidelity_summary
+from .fidelity import Fidelity, as_recorded, limb_difference, limbs, markdown as fidelity_markdown, phase_distance
+from .fidelity import reprojection, resample_loop
+from .fidelity import summary as fidelity_summary, write_fidelity
+from .measures import ClipMeasures, measure_clip
+from .population import BELOW_FLOOR_CM, CYCLE_FACTORS, EXTENSION_DEG, SPEED_FACTOR, Population, beyond, verdict
+from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
-from .quality import TORSO_RADIUS_CM, FigurePoints, measure
+from .quality import TORSO_RADIUS_CM, FigurePoints, Quality, measure
 from .store import FORMAT, StimulusSet, load, new_folder, seal_of, sha256_file, stimulus_file
+
+# a synthesised stance foot may stray this far (cm) from how the walker's own recorded foot moves
+# before the clean-up touches it (the m = 0 walk lies within a few millimetres of the recording)
+DEADBAND_CM = 0.5
 
 
 class BuildError(RuntimeError):
@@ -240,13 +248,70 @@ class ComputedSet:
     parents: list[int]
 
 
-def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, speed: float, fix_feet: bool,
-           fix_arms: bool) -> np.ndarray:
+@dataclass(frozen=True)
+class Walker:
+    """What the clean-up and the verdict take from a walker's original clip (the recording, (F, P, 3)
+    points): its quality (lowest point, hand's nearest approach to the spine line, belt speed) and
+    measures, and its bones' speeds (P,)."""
+
+    points: np.ndarray
+    quality: Quality
+    measures: ClipMeasures
+    speeds: np.ndarray
+
+    @classmethod
+    def of(cls, pts: np.ndarray, jump: float, parts: FigurePoints, parents: list[int], rate: float,
+           floor: float) -> "Walker":
+        quality = measure(pts, parts, rate, floor, jump)
+        measures, speeds = measure_clip(pts, parts, parents, rate)
+        return cls(pts, quality, measures, speeds)
+
+
+def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, speed: float, own: Walker, floor: float,
+           fix_feet: bool, fix_arms: bool) -> np.ndarray:
+    """The clean-up of one synthesised clip, relative to its walker's recording: stance feet move over
+    the floor as the walker's own do (within DEADBAND_CM nothing is touched; legs are swung, their
+    knees neither bent nor straightened), a foot is kept above the floor (or the walker's own lowest
+    point) and a hand out of the torso radius (or as near as the walker's own comes)."""
     if fix_feet:
-        pts = pin_feet(pts, list(parts.legs), speed, rate)
+        pts = follow_feet(pts, own.points, list(parts.legs), parts.root, speed, own.quality.belt_speed_cm_s, rate,
+                          deadband=DEADBAND_CM)
+        pts = lift_feet(pts, list(parts.legs), floor + min(0.0, own.quality.lowest_cm))
     if fix_arms:
-        pts = clear_torso(pts, list(parts.arms), parts.root, parts.neck, TORSO_RADIUS_CM)
+        # the push eases in and out over 50 ms each way
+        pts = clear_torso(pts, list(parts.arms), parts.root, parts.neck, min(TORSO_RADIUS_CM, own.quality.hand_torso_cm),
+                          smooth=max(1, int(round(0.05 * rate))))
     return pts
+
+
+def _changes(before: np.ndarray, after: np.ndarray, parts: FigurePoints) -> dict:
+    """What the clean-up changed: points moved (cm, 95th percentile and largest) and knee and elbow
+    angles (degrees, largest, :func:`stimuli.fidelity.limb_difference`)."""
+    moved = np.linalg.norm(after - before, axis=-1)
+    knees, elbows = [[float(limb_difference(after, before, limb).max()) for limb in group]
+                     for group in (limbs(parts)[:2], limbs(parts)[2:])]
+    return {"points_p95_cm": round(float(np.percentile(moved, 95)), 4), "points_max_cm": round(float(moved.max()), 4),
+            "knee_max_deg": round(max(knees), 3), "elbow_max_deg": round(max(elbows), 3)}
+
+
+def _survival(points: np.ndarray, own: np.ndarray, mean: np.ndarray, m: float) -> float | None:
+    """How much of the intended (1 + m/4) scaling of the walker's deviation from the mean walk a
+    clip's points keep, phase by phase: <clip - mean, own - mean> / ((1 + m/4) |own - mean|^2)."""
+    factor = 1.0 + m / 4.0
+    a, b, c = (resample_loop(x) for x in (points, own, mean))
+    d = (b - c).ravel()
+    if abs(factor) < 1e-9 or d @ d < 1e-12:
+        return None
+    return float((a - c).ravel() @ d / (factor * (d @ d)))
+
+
+def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float, stride: float, quality: Quality,
+           measures: ClipMeasures, speed_ratio: float, **extra) -> dict:
+    """A stimulus's manifest entry."""
+    return {"id": Path(rel).stem, "walker": walker, "kind": "original" if m is None else "synthesised", "m": m,
+            "file": rel, "frames": int(len(pts)), "duration_s": round(len(pts) / rate, 6),
+            "stride_cm": round(float(stride), 4), "quality": quality.as_dict(),
+            "measures": measures.as_dict(), "speed_ratio": round(speed_ratio, 4), **extra}
 
 
 def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_override, fix_feet: bool, fix_arms: bool,
@@ -264,39 +329,58 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     originals = {w.name: _loop(w.cut, rate, keep) for w in space.walks_}
     # the floor: the 10th percentile of the lowest point over all recorded walks' frames
     floor = float(np.percentile(np.concatenate([c[..., 1].min(axis=1) for c, _ in originals.values()]), 10))
+    recorded = {n: Walker.of(pts, jump, parts, parents, rate, floor) for n, (pts, jump) in originals.items()}
+    population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()])
     arrays, stimuli, fidelity = {}, [], []
     bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
     for w in bar:
+        own = recorded[w.name]
+        rel = stimulus_file(w.name, None)
+        arrays[rel] = own.points.astype(np.float32)
+        # the walk the participant first sees alone is the recording: never cleaned
+        stimuli.append(_entry(w.name, None, rel, own.points, rate, w.stride, own.quality, own.measures,
+                              population.speed_ratio(own.speeds)))
         levels = spec.levels if w.name in targets else [0.0]
-        jobs = [(None, originals[w.name], w.stride, None)]
-        for m in levels:
-            motion = space.exaggerate(w, m)
+        synthesised = {m: space.synthesise(w, m) for m in levels}
+        ends = {m: synthesised[m] if m in synthesised else space.synthesise(w, m) for m in (0.0, -4.0)} \
+            if w.name in targets else {}
+        end_points = {m: _loop(Pose.from_motion(syn.motion), rate, keep)[0] for m, syn in ends.items()}
+        for m, syn in synthesised.items():
+            motion = syn.motion
             stride = stride_length(motion.positions(), space.root_, space.feet_, motion.fps)
-            jobs.append((m, _loop(Pose.from_motion(motion), rate, keep), stride, motion))
-        shipped, back = {}, {}
-        for m, (pts, jump), stride, motion in jobs:
-            before = measure(pts, parts, rate, floor, jump)
+            pts, jump = _loop(Pose.from_motion(motion), rate, keep)
             raw = pts
+            before = measure(pts, parts, rate, floor, jump)
             extra = {}
-            if fix:
-                pts = _clean(pts, parts, rate, before.belt_speed_cm_s, fix_feet, fix_arms)
-                extra["quality_before_fix"] = before.as_dict()
-            quality = measure(pts, parts, rate, floor, jump) if fix else before
+            # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
+            if fix and m != 0.0:
+                pts = _clean(pts, parts, rate, before.belt_speed_cm_s, own, floor, fix_feet, fix_arms)
+                extra = {"quality_before_fix": before.as_dict(), "cleanup": _changes(raw, pts, parts),
+                         "measures_before_fix": measure_clip(raw, parts, parents, rate)[0].as_dict()}
+            quality = measure(pts, parts, rate, floor, jump) if extra else before
+            measures, speeds = measure_clip(pts, parts, parents, rate)
             rel = stimulus_file(w.name, m)
             arrays[rel] = pts.astype(np.float32)
-            shipped[m] = (raw, arrays[rel], quality)
-            stimuli.append({"id": Path(rel).stem, "walker": w.name, "kind": "original" if m is None else "synthesised",
-                            "m": m, "file": rel, "frames": int(len(pts)), "duration_s": round(len(pts) / rate, 6),
-                            "stride_cm": round(float(stride), 4), "quality": quality.as_dict(), **extra})
-            if m is not None and w.name in targets:
-                back[m] = reprojection(space, w, motion, m)
-        at_m0 = {}
-        if 0.0 in shipped:
-            # timing and pose as synthesised (the clean-up's own changes are in quality.csv); skating as shipped
-            (raw_rec, recorded, rec_quality), (raw_stim, stim, quality) = shipped[None], shipped[0.0]
-            at_m0 = {"duration_error": len(stim) / len(recorded) - 1, "joint_distance_cm": phase_distance(raw_stim, raw_rec),
-                     "skate_cm": quality.foot_skate_cm, "skate_recorded_cm": rec_quality.foot_skate_cm}
-        fidelity += [Fidelity(w.name, m, **back.get(m, {}), **(at_m0 if m == 0.0 else {})) for m in levels]
+            why = beyond(measures, speeds, quality, own.quality, population)
+            limits = {"binds": syn.binds, "joints": syn.limited.changed, "duration_factor": round(syn.duration_factor, 6),
+                      "timing_share": round(syn.timing_share, 6)}
+            stimuli.append(_entry(w.name, m, rel, pts, rate, stride, quality, measures, population.speed_ratio(speeds),
+                                  limits=limits, beyond=why, **extra))
+            row = {"measures": measures, "speed_ratio": population.speed_ratio(speeds), "beyond": why,
+                   "limits_bind": syn.binds, "cleanup": extra.get("cleanup")}
+            if w.name in targets:
+                row.update(reprojection(space, w, motion, m))
+                row["survival_positions"] = _survival(raw, end_points[0.0], end_points[-4.0], m)
+            if m == 0.0:
+                row.update(duration_error=len(pts) / len(own.points) - 1,
+                           joint_distance_cm=phase_distance(raw, own.points),
+                           skate_cm=quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
+                           **as_recorded(pts, own.points, parts))
+            fidelity.append(Fidelity.of(w.name, m, **row))
+    judged = verdict(stimuli)
+    if spec.extremes == "refuse" and judged["beyond"]:
+        raise BuildError(f"{judged['line']}; the protocol's stimuli.extremes = \"refuse\" builds no set with a stimulus "
+                         "beyond a person (\"flag\" builds it and says so)")
     fit = space.stride_fit_
     manifest = {
         "format": FORMAT,
@@ -309,8 +393,10 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "display_rate": rate,
         "fix_feet": fix_feet,
         "fix_arms": fix_arms,
-        "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": 1.0, "below_floor_cm": 0.5,
-                       "floor": "10th percentile of the recorded walks' lowest point"},
+        "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": 1.0, "below_floor_cm": BELOW_FLOOR_CM,
+                       "floor": "10th percentile of the recorded walks' lowest point",
+                       "cleanup_deadband_cm": DEADBAND_CM, "extension_deg": EXTENSION_DEG,
+                       "speed_factor": SPEED_FACTOR, "cycle_factors": list(CYCLE_FACTORS)},
         "skeleton": {"points": point_names, "parents": parents, "units": "cm", "up": "+Y", "facing": "+Z",
                      "floor_cm": round(floor, 4), "root": parts.root, "neck": parts.neck,
                      "feet": [[leg.ankle, leg.toes] for leg in parts.legs], "hands": list(parts.hands)},
@@ -319,6 +405,8 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                   "pose": spec.pose, "timing": spec.timing, "skipped": space.skipped_},
         "stride_fit": {"slope_s_per_cm": fit.slope, "intercept_s": fit.intercept, "r2": fit.r2, "n": fit.n},
         "fidelity": fidelity_summary(fidelity),
+        "population": population.as_dict(),
+        "verdict": judged,
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
                      "pc2": round(float(space.scores_[i, 1]), 6) if space.scores_.shape[1] > 1 else 0.0,
                      "duration_s": round(w.duration, 6), "stride_cm": round(w.stride, 4)}
@@ -337,7 +425,9 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
         (folder / entry["file"]).write_bytes(buf.getvalue())
         entry["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
-    _write_quality(folder, built.stimuli, fix, fidelity_markdown(built.fidelity))
+    pop = Population(**{k: tuple(v) if isinstance(v, list) else v for k, v in built.manifest["population"].items()})
+    _write_quality(folder, built.stimuli, fix, [""] + [built.manifest["verdict"]["line"]]
+                   + population_markdown(built.stimuli, pop) + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)
     from .figures import write_figures
     write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,
@@ -346,35 +436,41 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     (folder / "manifest.json").write_text(json.dumps(built.manifest, indent=1))
 
 
-def _write_quality(folder: Path, table: list[dict], fix: bool, fidelity_lines: list[str]) -> None:
+def _write_quality(folder: Path, table: list[dict], fix: bool, more_lines: list[str]) -> None:
     fields = list(table[0]["quality"])
+    measured = list(table[0]["measures"])
     with open(folder / "quality.csv", "w", newline="") as f:
         writer = csv.writer(f)
         head = ["id", "walker", "kind", "m", "frames", "duration_s", "stride_cm"] + fields
         if fix:
             head += [f"{k}_before_fix" for k in fields]
+        head += [f"measured_{k}" for k in measured] + ["speed_ratio", "beyond"]
         writer.writerow(head)
         for e in table:
             row = [e["id"], e["walker"], e["kind"], "" if e["m"] is None else e["m"], e["frames"], e["duration_s"],
                    e["stride_cm"]] + [e["quality"][k] for k in fields]
             if fix:
-                row += [e["quality_before_fix"][k] for k in fields]
+                before = e.get("quality_before_fix", e["quality"])  # originals and m = 0 are never cleaned
+                row += [before[k] for k in fields]
+            row += [e["measures"][k] for k in measured] + [e["speed_ratio"], "; ".join(e.get("beyond", []))]
             writer.writerow(row)
     groups: dict[str, list[dict]] = {}
     for e in table:
         groups.setdefault("original" if e["m"] is None else f"m = {e['m']:+g}", []).append(e)
     lines = ["# Stimulus quality", "",
-             "Per group: mean foot skating per contact (cm, overground frame), the lowest point over the floor (cm), "
-             "frames with a point below the floor, frames with a hand inside the torso radius, loop jump closed (cm)."
-             + (" Foot clean-up applied: before -> after." if fix else ""), "",
+             "Per group, by the clean-up's own rules (so not a check of it; the independent measures follow): mean "
+             "foot skating per contact (cm, overground frame, contact by height), the lowest point over the floor (cm), "
+             "frames with a point below the floor, frames with a hand inside the torso radius, loop jump closed (cm). "
+             "The original clips (the recorded walks) and m = 0 (the walker) are never cleaned."
+             + (" Clean-up applied to the other levels: before -> after." if fix else ""), "",
              "| stimuli | n | foot skate cm | lowest cm | frames below floor | hand-in-torso frames | loop jump cm |",
              "|---|---|---|---|---|---|---|"]
     for g, es in groups.items():
         q = [e["quality"] for e in es]
         skate = f"{np.mean([x['foot_skate_cm'] for x in q]):.2f}"
-        if fix:
+        if all("quality_before_fix" in e for e in es):
             skate = f"{np.mean([e['quality_before_fix']['foot_skate_cm'] for e in es]):.2f} -> {skate}"
         lines.append(f"| {g} | {len(es)} | {skate} | {min(x['lowest_cm'] for x in q):.2f} | "
                      f"{sum(x['below_floor_frames'] for x in q)} | {sum(x['hand_in_torso_frames'] for x in q)} | "
                      f"{np.mean([x['loop_jump_cm'] for x in q]):.2f} |")
-    (folder / "quality.md").write_text("\n".join(lines + fidelity_lines) + "\n")
+    (folder / "quality.md").write_text("\n".join(lines + more_lines) + "\n")

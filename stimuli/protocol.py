@@ -35,6 +35,7 @@ class StimuliSpec(_Section):
     feet: Optional[list[str]] = Field(None, min_length=2, max_length=2)
     fix_feet: bool = True
     fix_arms: bool = True
+    extremes: Literal["flag", "refuse"] = "flag"
     seed: int = Field(0, ge=0)
 
     @field_validator("levels")

@@ -7,10 +7,10 @@ A set is a folder:
   at the manifest's ``display_rate``. Each is a loop: frame ``frames - 1`` is followed by frame 0
   without a jump. ``manifest["skeleton"]`` names the points and their parents (bones);
 - ``quality.csv`` / ``quality.md``: the quality figures of every stimulus, before and after the
-  clean-up, and (quality.md) the fidelity section;
+  clean-up, its measures as a walk against the recorded walkers' range, the verdict, and
+  (quality.md) the fidelity section;
 - ``fidelity.csv``: per target and level, and per walker at m = 0, how faithful the stimulus is to
-  its walker (``stimuli/fidelity.py``: scale, scale_ratio, cosine, duration_error,
-  joint_distance_cm, skate_cm, skate_recorded_cm);
+  its walker and what it is as a walk (:class:`stimuli.fidelity.Fidelity`);
 - ``figures/``: the paper's Fig. 1, 2 and 4 for this set.
 
 Manifest keys: ``format``, ``software`` {name, version}, ``key`` (SHA-256 over everything the
@@ -20,10 +20,16 @@ facing, root, feet, hands}, ``space`` {walkers, reference, components, explained
 pose, timing, skipped}, ``stride_fit`` {slope_s_per_cm, intercept_s, r2, n}, ``walkers``
 [{name, target, pc1, pc2, duration_s, stride_cm}], ``stimuli`` [{id, walker, kind ('original'
 or 'synthesised'), m (null for originals), file, sha256, frames, duration_s, stride_cm,
-quality {...}, quality_before_fix {...}}], ``fix_feet``, ``fix_arms``, ``thresholds``
-{torso_radius_cm, contact_tolerance_cm, below_floor_cm, floor}, ``fidelity`` (the summary of
-fidelity.csv: medians and worst cases), ``seal`` (SHA-256 of the rest of the manifest, as
-``seal_of`` computes it).
+quality {...} (the clean-up's rules, :mod:`stimuli.quality`), measures {...} (the independent ones,
+:class:`stimuli.measures.ClipMeasures`), speed_ratio (its fastest bone against the fastest
+recorded), and for synthesised ones limits {binds, joints, duration_factor, timing_share} and beyond
+[reasons it lies beyond a person]; for cleaned ones (every level but m = 0) quality_before_fix,
+measures_before_fix and cleanup {points_p95_cm, points_max_cm, knee_max_deg, elbow_max_deg}}],
+``fix_feet``, ``fix_arms``, ``thresholds`` {torso_radius_cm, contact_tolerance_cm,
+below_floor_cm, floor, cleanup_deadband_cm, extension_deg, speed_factor, cycle_factors},
+``fidelity`` (the summary of fidelity.csv: medians and worst cases), ``population`` (the recorded
+walkers' range, :class:`stimuli.population.Population`), ``verdict`` {synthesised, beyond, line,
+stimuli}, ``seal`` (SHA-256 of the rest of the manifest, as ``seal_of`` computes it).
 
 ``load`` checks the manifest against ``Manifest`` (the keys the experiment and the observers use,
 with their types and ranges), that every stimulus file lies inside the set, the seal (an edited
@@ -125,11 +131,18 @@ def sha256_file(path: Path) -> str:
 
 
 def project(points: np.ndarray, azimuth_deg: float) -> np.ndarray:
-    """(..., 3) figure points -> (..., 2) (horizontal, up) of the orthographic view from
-    `azimuth_deg` degrees about the vertical (0: the figure's left side, walking to the right;
-    90: from the front). The one projection the previews, the experiment and the model observers use."""
+    """(..., 3) figure points (+Y up, the figure facing +Z, its left +X) -> (..., 2) (screen right,
+    up) of the orthographic view a camera at `azimuth_deg` degrees about the vertical sees.
+
+    The camera stands at (cos a, 0, sin a) from the figure looking at it, upright: at 0 on the
+    figure's left side, so it walks to the screen's left; at 90 in front of it, so its left hand is
+    on the screen's right; at 45 (the protocols' default) in front and to its left, so it walks
+    towards the screen's left and the viewer, its left side nearer. The one projection the
+    previews, the experiment (lab and online) and the model observers use.
+    """
     a = np.radians(azimuth_deg)
-    return np.stack([points[..., 2] * np.cos(a) - points[..., 0] * np.sin(a), points[..., 1]], axis=-1)
+    # screen right is the camera's forward (-c) crossed with up: (sin a, 0, -cos a)
+    return np.stack([points[..., 0] * np.sin(a) - points[..., 2] * np.cos(a), points[..., 1]], axis=-1)
 
 
 def stimulus_file(walker: str, m: float | None) -> str:

@@ -11,8 +11,8 @@ from .gait_events import GaitCycleError
 from .motion import Motion
 from .pose import Pose
 from .skeleton import Skeleton
-from .space import GaitSpace, PreparedWalk
+from .space import GaitSpace, PreparedWalk, Synthesis
 from .timing import StrideFit
 
-__all__ = ["BVHError", "GaitCycleError", "GaitSpace", "Motion", "Pose", "PreparedWalk", "Skeleton", "StrideFit",
+__all__ = ["BVHError", "GaitCycleError", "GaitSpace", "Motion", "Pose", "PreparedWalk", "Skeleton", "StrideFit", "Synthesis",
            "datasets", "demo_walkers", "read_bvh", "read_bvh_folder", "write_bvh", "__version__"]

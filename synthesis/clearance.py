@@ -1,7 +1,9 @@
 """Arms kept out of the torso: exaggerated arm swing can carry a hand into the body, one of the
 failures the paper names. A hand closer to the spine line (body root to neck) than the torso radius
-is pushed straight out from the line to the radius, with two-bone arm IK (upper arm and forearm keep
-their lengths, the elbow stays in its own plane), the push smoothed over neighbouring frames.
+is pushed out until it lies at the radius (along one direction for each stretch of frames it is
+inside, the way out it needs there on average), with two-bone arm IK (upper arm and forearm keep
+their lengths, the elbow stays in its own plane and never bends backwards), the push smoothed over
+neighbouring frames.
 """
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contacts import two_bone
+from .contacts import circular_runs, circular_smooth_max, two_bone
 
 
 @dataclass(frozen=True)
@@ -32,43 +34,63 @@ def spine_distance(point: np.ndarray, root: np.ndarray, neck: np.ndarray) -> tup
     return np.linalg.norm(point - nearest, axis=1), nearest
 
 
-def _circular_smooth_max(push: np.ndarray, half: int) -> np.ndarray:
-    """A smooth curve through a looping (F,) push that is never below it: a moving maximum, then a
-    moving average of the same width, then the larger of that and the push itself."""
-    n = len(push)
-    idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None, :]) % n
-    widened = push[idx].max(axis=1)
-    return np.maximum(widened[idx].mean(axis=1), push)
-
-
 def clear_torso(points: np.ndarray, arms: list[Arm], root: int, neck: int, radius: float = 10.0,
-                smooth: int = 3) -> np.ndarray:
+                smooth: int = 3, passes: int = 10) -> np.ndarray:
     """New (F, P, 3) points of a looping clip in which no hand comes closer than `radius` (cm) to
-    the spine line. Frames where no hand is inside are unchanged."""
+    the spine line. Frames where no hand is inside are unchanged. An arm that cannot bend to get
+    there (its elbow straight) is swung, which may fall short: the push is repeated on the result,
+    up to `passes` times."""
+    out = points
+    for _ in range(passes):
+        out, done = _clear_once(out, arms, root, neck, radius, smooth)
+        if done:
+            break
+    return out
+
+
+def _clear_once(points: np.ndarray, arms: list[Arm], root: int, neck: int, radius: float,
+                smooth: int) -> tuple[np.ndarray, bool]:
+    """One push of :func:`clear_torso`, and whether no hand was inside."""
     out = points.copy()
+    done = True
     for arm in arms:
         hand = points[:, arm.hand]
         dist, nearest = spine_distance(hand, points[:, root], points[:, neck])
-        # 0.1 cm past the radius, so the float32 files still measure outside it
-        push = np.maximum(radius + 0.1 - dist, 0.0) * (dist < radius + 0.1)
+        # pushed to 0.1 cm past the radius, so the float32 files still measure outside it; within 0.05 of
+        # it a hand counts as out, so a pushed hand is not pushed again
+        push = np.maximum(radius + 0.1 - dist, 0.0) * (dist < radius + 0.05)
         if not push.any():
             continue
-        push = _circular_smooth_max(push, smooth)
+        done = False
+        # out along one direction for each stretch of frames the hand is inside: the way out it needs on
+        # average there (horizontal), so a hand swinging past the body is not pushed along a turning direction
         away = hand - nearest
-        sideways = points[:, arm.shoulder] - nearest  # the way out when a hand sits on the line itself
-        direction = np.where((dist > 1e-6)[:, None], away, sideways)
-        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+        flat = away.copy()
+        flat[:, 1] = 0.0
+        direction = np.zeros_like(away)
+        for start, length in circular_runs(circular_smooth_max(push, smooth) > 0):
+            idx = (start + np.arange(length)) % len(push)
+            mean = (flat[idx] * push[idx, None]).sum(axis=0)
+            if np.linalg.norm(mean) < 1e-9:  # a hand on the line itself: out to its shoulder's side
+                mean = (points[idx, arm.shoulder] - nearest[idx]).sum(axis=0) * [1.0, 0.0, 1.0]
+            direction[idx] = mean / max(np.linalg.norm(mean), 1e-9)
+        # as far along it as puts the hand at the radius
+        along = np.sum(away * direction, axis=1)
+        across = np.linalg.norm(away - along[:, None] * direction, axis=1)
+        need = np.sqrt(np.maximum((radius + 0.1) ** 2 - np.minimum(across, radius + 0.1) ** 2, 0.0)) - along
+        push = circular_smooth_max(np.where(push > 0, np.maximum(need, 0.0), 0.0), smooth)
         moved = push > 0
         target = hand + push[:, None] * direction
         shoulder, elbow = points[:, arm.shoulder], points[:, arm.elbow]
         upper = float(np.linalg.norm(elbow - shoulder, axis=1).mean())
         lower = float(np.linalg.norm(hand - elbow, axis=1).mean())
-        new_elbow = two_bone(shoulder, elbow, target, upper, lower)
-        reach = target - new_elbow
-        new_hand = new_elbow + lower * reach / np.maximum(np.linalg.norm(reach, axis=1, keepdims=True), 1e-9)
+        # a flexed elbow lies behind the shoulder-hand line (the forearm swings forward, the figure faces +Z):
+        # the side it must bend to where it is straight or over-straight
+        behind = np.tile([0.0, 0.0, -1.0], (len(hand), 1))
+        new_elbow, new_hand = two_bone(shoulder, elbow, hand, target, upper, lower, behind)
         delta = new_hand - hand
         out[moved, arm.elbow] = new_elbow[moved]
         out[moved, arm.hand] = new_hand[moved]
         for p in arm.below:
             out[moved, p] = points[moved, p] + delta[moved]
-    return out
+    return out, done

@@ -19,6 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .gait_events import periodic_heel_strikes
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,15 @@ def circular_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [((s + shift) % n, e - s) for s, e in zip(starts, ends)]
 
 
+def circular_smooth_max(push: np.ndarray, half: int) -> np.ndarray:
+    """A smooth curve through a looping (F,) push that is never below it: a moving maximum, then a
+    moving average of the same width, then the larger of that and the push itself."""
+    n = len(push)
+    idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None, :]) % n
+    widened = push[idx].max(axis=1)
+    return np.maximum(widened[idx].mean(axis=1), push)
+
+
 def touching(foot: np.ndarray, tolerance: float = 1.0) -> np.ndarray:
     """(F, K) which of a foot's K points (foot: (F, K, 3)) touch the floor in each frame."""
     height = foot[..., 1]
@@ -108,66 +120,184 @@ def foot_skate(foot: np.ndarray, speed: float, fps: float, tolerance: float = 1.
     return float(np.mean(runs)), float(np.max(runs))
 
 
-def two_bone(hip: np.ndarray, knee: np.ndarray, target: np.ndarray, upper: float, lower: float) -> np.ndarray:
-    """Knee positions (F, 3) that put the ankle at target with fixed bone lengths, keeping each
-    frame's knee in the plane of hip, target and the original knee (the pole)."""
-    axis = target - hip
-    dist = np.clip(np.linalg.norm(axis, axis=1, keepdims=True), abs(upper - lower) + 1e-6, upper + lower - 1e-6)
-    u = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
-    pole = knee - hip
-    pole = pole - np.sum(pole * u, axis=1, keepdims=True) * u
-    pole /= np.maximum(np.linalg.norm(pole, axis=1, keepdims=True), 1e-9)
+def two_bone(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray, upper: float, lower: float,
+             bend: np.ndarray | None = None, longest: np.ndarray | None = None,
+             keep_length: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Knee (F, 3) and the ankle it reaches (F, 3), for a two-bone limb (hip, knee, ankle: (F, 3)
+    each) aimed at target (F, 3) with fixed bone lengths.
+
+    The limb is swung about the hip, whole, until it points at the target (the least rotation), so
+    its knee keeps the side it bends to; and it is bent more or straightened in its own plane to reach
+    the target's distance, at most `longest` (F,) cm from the hip, as far as its knee lies the way
+    `bend` (F, 3) points from the hip-ankle line (forward, for a knee: flexed): in full from a
+    centimetre on, not at all for a limb that is straight or extended past straight (bending that
+    would bend it further the wrong way), smoothly in between. bend None: every limb in full.
+    keep_length: only swing, every limb keeping its knee angle.
+    """
+    leg, aim = ankle - hip, target - hip
+    own = np.linalg.norm(leg, axis=1, keepdims=True)
+    a = leg / np.maximum(own, 1e-9)
+    b = aim / np.maximum(np.linalg.norm(aim, axis=1, keepdims=True), 1e-9)
+    cross = np.cross(a, b)
+    angle = np.arctan2(np.linalg.norm(cross, axis=1), np.sum(a * b, axis=1))
+    swing = Rotation.from_rotvec(cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-12) * angle[:, None])
+    along = np.sum((knee - hip) * a, axis=1, keepdims=True)
+    off = (knee - hip) - along * a  # the knee's offset from the hip-ankle line
+    # how freely the length may change: fully once the knee lies a centimetre the flexing way, not at
+    # all when it is straight or past it, in between smoothly
+    free = np.ones_like(own) if bend is None else np.clip(np.sum(off * bend, axis=1, keepdims=True) /
+                                                         np.maximum(np.linalg.norm(bend, axis=1, keepdims=True), 1e-9),
+                                                         0.0, 1.0)
+    cap = np.full_like(own, upper + lower - 1e-6)
+    if longest is not None:
+        cap = np.minimum(cap, np.asarray(longest, dtype=float).reshape(-1, 1))
+    size = np.clip(np.linalg.norm(aim, axis=1, keepdims=True), abs(upper - lower) + 1e-6,
+                   np.maximum(cap, abs(upper - lower) + 1e-6))
+    dist = own if keep_length else own + free * (size - own)
+    side = swing.apply(off) / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-9)
     cos_a = np.clip((upper ** 2 + dist ** 2 - lower ** 2) / (2 * upper * dist), -1, 1)
-    return hip + upper * (cos_a * u + np.sqrt(1 - cos_a ** 2) * pole)
+    new_knee = hip + upper * (cos_a * b + np.sqrt(1 - cos_a ** 2) * side)
+    return new_knee, hip + dist * b
 
 
-def pin_feet(points: np.ndarray, legs: list[Leg], speed: float, fps: float, tolerance: float = 1.0,
-             blend: int = 4) -> np.ndarray:
-    """Pin touching feet to the treadmill belt with two-bone leg IK; returns new (F, P, 3) points.
+DOWN_FACTOR = 3.0
 
-    During each contact (frames where any of the leg's touching points touches) the foot is moved
-    so that its touching point follows the belt exactly: its overground floor position is held at
-    the contact's start. Heights are kept. The correction fades in and out over `blend` frames
-    either side. Thigh and shank keep their lengths; the points below the ankle move with it.
+
+def loop_strikes(points: np.ndarray, root: int, ankles: tuple[int, int], fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Heel strikes of a closed loop (frame F - 1 followed by frame 0): fractional frames, sorted,
+    and their sides (0 left, 1 right)."""
+    ev = periodic_heel_strikes(np.concatenate([points, points[:1]]), root, ankles, fps)
+    frames = np.concatenate([ev.left, ev.right])
+    sides = np.concatenate([np.zeros(len(ev.left), int), np.ones(len(ev.right), int)])
+    order = np.argsort(frames)
+    return frames[order], sides[order]
+
+
+def phase_map(strikes: tuple[np.ndarray, np.ndarray], ref_strikes: tuple[np.ndarray, np.ndarray], n: int,
+              n_ref: int) -> np.ndarray:
+    """(n,) the fractional frame of a reference loop (n_ref frames) matched to each frame of a loop
+    (n frames): piecewise linear between matching heel strikes (each strike matched with the
+    reference's strike of the same foot nearest in phase), or in proportion to the loops where
+    their strikes do not match one to one."""
+    frames = np.arange(n, dtype=float)
+    (at, side), (ref_at, ref_side) = strikes, ref_strikes
+    if len(at) == 0 or len(at) != len(ref_at) or sorted(side) != sorted(ref_side):
+        return frames * n_ref / n
+    match = []
+    for a, sd in zip(at, side):
+        gap = np.abs(((ref_at / n_ref - a / n) + 0.5) % 1.0 - 0.5) + 2.0 * (ref_side != sd)
+        match.append(int(np.argmin(gap)))
+    if len(set(match)) != len(match):
+        return frames * n_ref / n
+    ref = ref_at[match]
+    ref = ref[0] + np.concatenate([[0.0], np.cumsum(np.diff(ref) % n_ref)])  # increasing round the loop
+    if ref[-1] - ref[0] >= n_ref:
+        return frames * n_ref / n
+    xp = np.concatenate([at - n, at, at + n])
+    fp = np.concatenate([ref - n_ref, ref, ref + n_ref])
+    return np.interp(frames, xp, fp) % n_ref
+
+
+def follow_feet(points: np.ndarray, reference: np.ndarray, legs: list[Leg], root: int, speed: float,
+                ref_speed: float, fps: float, tolerance: float = 1.0, blend_s: float = 0.15, deadband: float = 0.5,
+                most: float = 3.0) -> np.ndarray:
+    """Stance feet of a synthesised loop made to move over the floor as the walker's own do; returns
+    new (F, P, 3) points.
+
+    reference: (G, P, 3) the walker's recorded loop at the same rate `fps`; speed, ref_speed: the two
+    loops' belt speeds (cm/s, for the overground frame). Each frame of the loop is matched to a phase
+    of the recording (between heel strikes, :func:`phase_map`). Where the recording's foot touches
+    the floor at that phase (a heel or toe point within `tolerance` cm of its lowest) and the loop's
+    foot is down too (within DOWN_FACTOR times that), the loop's touching point is moved so that, over the floor, it travels from the
+    contact's start as the recording's does: a foot the walker plants stays planted, a roll it makes
+    is kept. Differences within `deadband` cm are left alone (corrections grow from there), so a loop
+    that already moves as the recording does is returned exactly as it was; a correction approaches
+    `most` cm smoothly and never exceeds it, fades in and out over `blend_s` seconds at a contact's
+    ends and is eased over 50 ms either way. The leg is swung about the hip to follow, its knee angle
+    kept: the clean-up never bends or straightens a knee.
     """
     out = points.copy()
-    n = points.shape[0]
-    for leg in legs:
-        foot = foot_points(points, leg)
-        touch = touching(foot, tolerance)
-        offset = np.zeros((n, 2))
-        weight = np.zeros(n)
-        for start, length in circular_runs(touch.any(axis=1)):
+    n, g = len(points), len(reference)
+    blend = max(1, int(round(blend_s * fps)))
+    ankles = tuple(leg.ankle for leg in legs)
+    lateral = points[:, legs[0].hip] - points[:, legs[1].hip] if len(legs) == 2 else np.tile([1.0, 0, 0], (n, 1))
+    forward = np.cross(lateral, [0.0, 1.0, 0.0])
+    phase = phase_map(loop_strikes(points, root, ankles, fps), loop_strikes(reference, root, ankles, fps), n, g)
+    lo = np.floor(phase).astype(int) % g
+    w = (phase - np.floor(phase))[:, None]
+    for k, leg in enumerate(legs):
+        foot, ref_foot = foot_points(points, leg), foot_points(reference, leg)
+        ref_touch = touching(ref_foot, tolerance)
+        # the loop's own foot may ride higher in its stance than at its lowest (an exaggerated bob), not in swing
+        contact = ref_touch[lo].any(axis=1) & touching(foot, DOWN_FACTOR * tolerance).any(axis=1)
+        # the point followed: the recording's first touching one (heel before toes) at that phase
+        which = np.where(ref_touch[lo].any(axis=1), np.argmax(ref_touch[lo], axis=1), 0)
+        ref_at = lambda f, p: (ref_foot[lo[f % n], p] * (1 - w[f % n]) + ref_foot[(lo[f % n] + 1) % g, p] * w[f % n])
+        offset, weight = np.zeros((n, 2)), np.zeros(n)
+        for start, length in circular_runs(contact):
             frames = np.arange(start - blend, start + length + blend)
+            a, b, p = frames[:-1], frames[1:], which[frames[:-1] % n]
+            # each step over the floor, by the same point at both of its ends
+            step = (foot[b % n, p] - foot[a % n, p])[:, [0, 2]] + [0.0, speed / fps]
+            ref_step = (ref_at(b, p) - ref_at(a, p))[:, [0, 2]]
+            ref_step[:, 1] += ref_speed * ((phase[b % n] - phase[a % n]) % g) / fps
+            diff = np.concatenate([[[0.0, 0.0]], np.cumsum(ref_step - step, axis=0)])
+            diff -= diff[blend]
+            size = np.linalg.norm(diff, axis=1, keepdims=True)
+            past = np.maximum(size - deadband, 0.0)
+            diff *= most * np.tanh(past / most) / np.maximum(size, 1e-12)
+            ramp = np.ones(len(frames))
+            r = np.arange(1, blend + 1) / (blend + 1)
+            ramp[:blend], ramp[len(frames) - blend:] = r, r[::-1]
             idx = frames % n
-            # the point followed in each frame: the first touching one (heel before toes)
-            which = np.where(touch[idx].any(axis=1), np.argmax(touch[idx], axis=1), 0)
-            xz = foot[idx, which][:, [0, 2]]
-            xz[:, 1] += speed * frames / fps
-            # where the followed point should be: held at the start; where the followed point changes
-            # (heel to toes) the target jumps with it, so the correction stays continuous
-            jumps = np.zeros_like(xz)
-            handover = np.flatnonzero(which[1:] != which[:-1]) + 1
-            handover = handover[handover > blend]
-            jumps[handover] = xz[handover] - xz[handover - 1]
-            want = xz[blend] + np.cumsum(jumps, axis=0)
-            w = np.ones(len(frames))
-            ramp = np.arange(1, blend + 1) / (blend + 1)
-            w[:blend], w[len(frames) - blend:] = ramp, ramp[::-1]
-            take = w > weight[idx]
-            offset[idx[take]] = (want[take] - xz[take]) * w[take, None]
-            weight[idx[take]] = w[take]
-        ankle = points[:, leg.ankle]
+            take = ramp > weight[idx]
+            offset[idx[take]] = diff[take] * ramp[take, None]
+            weight[idx[take]] = ramp[take]
+        # a correction that changes from frame to frame as the two feet's steps differ, eased over
+        # 50 ms either way so the leg does not jerk
+        half = max(1, int(round(0.05 * fps)))
+        idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None, :]) % n
+        for _ in range(2):
+            offset = offset[idx].mean(axis=1)
+        moved = np.flatnonzero(np.any(offset != 0, axis=1))
+        if not len(moved):
+            continue
+        hip, knee, ankle = (points[moved, j] for j in (leg.hip, leg.knee, leg.ankle))
         target = ankle.copy()
-        target[:, [0, 2]] += offset
+        target[:, [0, 2]] += offset[moved]
         upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
         lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
-        knee = two_bone(points[:, leg.hip], points[:, leg.knee], target, upper, lower)
-        reach = target - knee
-        new_ankle = knee + lower * reach / np.maximum(np.linalg.norm(reach, axis=1, keepdims=True), 1e-9)
-        delta = new_ankle - ankle
-        out[:, leg.knee] = knee
-        out[:, leg.ankle] = new_ankle
+        new_knee, new_ankle = two_bone(hip, knee, ankle, target, upper, lower, keep_length=True)
+        out[moved, leg.knee] = new_knee
+        out[moved, leg.ankle] = new_ankle
         for p in leg.foot:
-            out[:, p] = points[:, p] + delta
+            out[moved, p] = points[moved, p] + new_ankle - ankle
+    return out
+
+
+def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, smooth: int = 3) -> np.ndarray:
+    """New (F, P, 3) points of a looping clip in which no foot point (heel, ankle, toes and the
+    points below the ankle) goes below `floor` (cm): a foot that would is lifted by the shortfall,
+    smoothed over neighbouring frames, with two-bone leg IK (knees bend forward). Frames where no
+    foot is below are unchanged."""
+    out = points.copy()
+    n = points.shape[0]
+    lateral = points[:, legs[0].hip] - points[:, legs[1].hip] if len(legs) == 2 else np.tile([1.0, 0, 0], (n, 1))
+    forward = np.cross(lateral, [0.0, 1.0, 0.0])
+    for leg in legs:
+        feet = np.concatenate([foot_points(points, leg), points[:, [leg.ankle, *leg.foot]]], axis=1)
+        short = np.maximum(floor - feet[..., 1].min(axis=1), 0.0)
+        if not short.any():
+            continue
+        lift = circular_smooth_max(short, smooth)
+        moved = np.flatnonzero(lift > 0)
+        hip, knee, ankle = (points[moved, j] for j in (leg.hip, leg.knee, leg.ankle))
+        target = ankle + lift[moved, None] * [0.0, 1.0, 0.0]
+        upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
+        lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
+        new_knee, new_ankle = two_bone(hip, knee, ankle, target, upper, lower, forward[moved])
+        out[moved, leg.knee] = new_knee
+        out[moved, leg.ankle] = new_ankle
+        for p in leg.foot:
+            out[moved, p] = points[moved, p] + new_ankle - ankle
     return out

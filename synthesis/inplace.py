@@ -116,7 +116,7 @@ def body_heading(positions: np.ndarray, sides: Sequence[tuple[int, int]]) -> np.
     return forward / size
 
 
-def _subtree(parents: np.ndarray, root: int) -> np.ndarray:
+def subtree(parents: np.ndarray, root: int) -> np.ndarray:
     """(J,) True for the root and every joint below it (parents before children, BVH order)."""
     inside = np.zeros(len(parents), dtype=bool)
     inside[root] = True
@@ -135,7 +135,7 @@ def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> tup
     forward = body_heading(positions, sides)
     yaw = float(-np.arctan2(forward[0], forward[1]))
     turned = positions.copy()
-    moved = _subtree(pose.skeleton.parents, root)
+    moved = subtree(pose.skeleton.parents, root)
     turned[:, moved] = Rotation.from_rotvec([0.0, yaw, 0.0]).apply(positions[:, moved].reshape(-1, 3)).reshape(
         len(positions), -1, 3)
     return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3))), turned

@@ -9,17 +9,18 @@ import numpy as np
 
 from .gait_events import CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, steady_cycles
 from .inplace import body_sides, close_loop, face_forward, tile_loop, travel_fit, walk_in_place
+from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
 from .pose import Pose
 from .pose_vectors import PoseCoder
 from .registration import register
 from .retarget import body_root, canonical_skeleton, retarget
 from .skeleton import Skeleton
-from .timing import StrideFit, stride_length
+from .timing import DURATION_LIMIT, StrideFit, TimingModel, stride_length
 
 TIMINGS = ("registration", "stride")
 _PARAMS = ("n_components", "pose", "timing", "reference", "window", "slope_limit", "tolerance", "feet",
-           "skeleton", "loop", "on_error")
+           "skeleton", "loop", "limits", "on_error")
 # an overground take whose travel is faster than this (cm/s) must travel the way the body faces
 _TRAVEL_CHECK_SPEED = 20.0
 _TRAVEL_MAX_ANGLE = 45.0
@@ -34,12 +35,38 @@ CYCLE_FACTOR, STRIDE_FACTOR, FACTOR_FROM = 2.0, 2.5, 5
 
 
 @dataclass(frozen=True, eq=False)
+class Synthesis:
+    """One exaggerated walk and what its limits did.
+
+    motion: the walk (a loop facing +Z in place). m: the level asked for. limited: the joints the
+    range limit changed, and by how much (:class:`synthesis.limits.LimitReport`). duration_factor:
+    the exponent its duration ratio to the mean got (1 + m/4 unless the duration limit bound).
+    timing_share: the share of the within-cycle timing past the walker it kept (1 unless the speed
+    limit bound).
+    """
+
+    motion: Motion
+    m: float
+    limited: LimitReport
+    duration_factor: float
+    timing_share: float = 1.0
+
+    @property
+    def binds(self) -> bool:
+        """Whether a limit changed this walk by more than a trace (0.5 degrees, 0.5 cm, 1 % of its
+        duration's exponent or of its timing)."""
+        factor = 1.0 + self.m / 4.0
+        return (any(v > 0.5 for v in self.limited.changed.values()) or abs(self.duration_factor - factor) > 0.01
+                or self.timing_share < 0.99)
+
+
+@dataclass(frozen=True, eq=False)
 class PreparedWalk:
     """A walk made ready for the space (steps 3-6 of the pipeline).
 
     name: the walk's label. cut: the two cycles, on the canonical skeleton, walking in place
     facing +Z, from one left heel strike to the next but one (last frame = same phase as the
-    first). events: where the cut lay in the take (fractional frames of the take; for a loop,
+    first), sampled at the space's frame rate whatever the take's. events: where the cut lay in the take (fractional frames of the take; for a loop,
     frames of the loop played on, see :func:`synthesis.gait_events.loop_cycles`). loop: whether
     the take was a loop. duration: seconds of the two cycles in the take. stride: mean stride
     length (cm). warp: (n_ref,) fractional cut frames matched to each reference frame (None
@@ -90,6 +117,9 @@ class GaitSpace:
         its last frame repeats its first phase, as the walks ``exaggerate`` writes do); True or False
         declares it for every walk. Loops are cut with periodic heel strikes; a one-cycle loop is
         played twice.
+    limits: True (default) keeps every exaggeration past the walker (m > 0) within the sample's
+        range: joint rotations and the body root's translation (:mod:`synthesis.limits`) and the
+        duration (:data:`synthesis.timing.DURATION_LIMIT`); False exaggerates without them.
     on_error: 'raise' (default) or 'skip' walks with no two usable cycles, or whose frame rate,
         cycle duration or stride is not a person's (FRAME_RATE_HZ, CYCLE_S, STRIDE_CM) or lies far
         from the other walks' (CYCLE_FACTOR, STRIDE_FACTOR) (skipped ones are listed in
@@ -101,15 +131,17 @@ class GaitSpace:
     registered); names_ (n,); reference_ (index into walks_); reference_pose_ (the reference's
     cut); reference_positions_ (n_ref, J, 3) cm; skeleton_ (canonical Skeleton); root_ (body root
     joint); feet_ (left, right foot joints); sides_ ((left, right) hip and shoulder joints that
-    give the heading); times_mean_ (n_ref,) the mean registration curve t0 in seconds;
-    stride_fit_ (StrideFit, T = k l + a); fps_ (output frame rate: the samples' median);
-    coder_ (PoseCoder); skipped_ ([(name, reason)]).
+    give the heading); timing_model_ (TimingModel of the registration curves); times_mean_ (n_ref,)
+    the mean registration curve t0 in seconds; range_ (PoseRange: the sample's joint rotations);
+    stride_fit_ (StrideFit, T = k l + a); fps_ (the rate every cut is sampled at and walks are
+    written at: the samples' median); coder_ (PoseCoder); skipped_ ([(name, reason)]).
     """
 
     def __init__(self, n_components: int | float | None = None, pose: str = "tangent",
                  timing: str = "registration", reference: str | int = "medoid", window: int = 2,
                  slope_limit: int | None = 2, tolerance: float = 0.15, feet: tuple[str, str] | None = None,
-                 skeleton: Skeleton | None = None, loop: str | bool = "auto", on_error: str = "raise"):
+                 skeleton: Skeleton | None = None, loop: str | bool = "auto", limits: bool = True,
+                 on_error: str = "raise"):
         self.n_components = n_components
         self.pose = pose
         self.timing = timing
@@ -120,6 +152,7 @@ class GaitSpace:
         self.feet = feet
         self.skeleton = skeleton
         self.loop = loop
+        self.limits = limits
         self.on_error = on_error
 
     # ------------------------------------------------------------------ parameters
@@ -140,6 +173,8 @@ class GaitSpace:
             raise ValueError(f"timing must be one of {TIMINGS}, got {self.timing!r}")
         if self.on_error not in ("raise", "skip"):
             raise ValueError(f"on_error must be 'raise' or 'skip', got {self.on_error!r}")
+        if not isinstance(self.limits, bool):
+            raise ValueError(f"limits must be True or False, got {self.limits!r}")
         if not (isinstance(self.loop, bool) or self.loop == "auto"):
             raise ValueError(f"loop must be 'auto', True or False, got {self.loop!r}")
         if not (isinstance(self.window, (int, np.integer)) and 0 <= self.window <= 30):
@@ -176,10 +211,12 @@ class GaitSpace:
         else:
             self._check_travel(positions, pose.fps, pose.name)
             events = steady_cycles(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
-        n = max(3, int(round(events.end - events.start)) + 1)
+        duration = (events.end - events.start) / pose.fps
+        # every cut at one rate, so that registration's windows and steps span the same time whatever
+        # rate a take was captured at
+        n = max(3, int(round(duration * self.fps_)) + 1)
         cut = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_, self.sides_)
         cut = close_loop(cut, self.root_)
-        duration = (events.end - events.start) / pose.fps
         cut = cut.replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
         walk = PreparedWalk(pose.name, cut, events, duration, stride, loop)
@@ -232,6 +269,7 @@ class GaitSpace:
             raise ValueError(f"feet: {err.args[0]}") from None
         self.sides_ = body_sides(sk0, self.feet_)
         self.skeleton_ = self.skeleton if self.skeleton is not None else canonical_skeleton(poses)
+        self.fps_ = float(np.median([p.fps for p in poses]))
         walks, self.skipped_ = [], []
         for p in poses:
             try:
@@ -252,9 +290,10 @@ class GaitSpace:
         self.walks_ = [self.align(w) for w in walks]
         self.coder_ = PoseCoder(self.pose).fit([w.aligned for w in self.walks_], self.skeleton_, self.root_)
         self.names_ = [w.name for w in self.walks_]
-        self.fps_ = float(np.median([p.fps for p in poses]))
         self.stride_fit_ = StrideFit.fit([w.stride for w in self.walks_], [w.duration for w in self.walks_])
-        self.times_mean_ = np.mean([w.times for w in self.walks_], axis=0)
+        self.timing_model_ = TimingModel.fit(np.array([w.times for w in self.walks_]))
+        self.times_mean_ = self.timing_model_.mean_curve()
+        self.range_ = PoseRange.fit([w.aligned for w in self.walks_], [w.times for w in self.walks_], self.root_)
         data = np.stack([self.coder_.encode(w.aligned) for w in self.walks_])
         self.mean_ = data.mean(axis=0)
         _, sing, vt = np.linalg.svd(data - self.mean_, full_matrices=False)
@@ -336,28 +375,71 @@ class GaitSpace:
         return np.stack([self.scores(m) for m in motions]) if len(motions) else np.zeros((0, len(self.components_)))
 
     def exaggerate(self, motion: Motion | Pose | PreparedWalk, m: float, retime: bool = True) -> Motion:
-        """x = theta0 + (1 + m/4) alpha E as a Motion (m = -4: the mean walk; m = 4: twice the deviation).
+        """The walk at exaggeration level m as a Motion (:meth:`synthesise` says what its limits did)."""
+        return self.synthesise(motion, m, retime).motion
 
-        With timing='registration' the walk's registration curve is exaggerated by the same factor.
-        retime=False leaves the walk on the reference timeline (no re-timing). The walk is a loop
-        facing +Z in place: its last frame is the first phase again.
+    def synthesise(self, motion: Motion | Pose | PreparedWalk, m: float, retime: bool = True) -> Synthesis:
+        """A walker exaggerated to level m (m = -4: the mean walk; 0: the walker; 4: twice its deviation).
+
+        In the sample, with every component kept, this is the paper's x = theta0 + (1 + m/4) alpha E.
+        For any walk, in the sample or not: from the mean (m = -4) to the walker (m = 0) it is the
+        walk between them, x = theta0 + (1 + m/4)(theta - theta0); past the walker it is the
+        paper's second form x = theta + (m/4) alpha E, the walker plus more of its deviation as the
+        space sees it. So m = 0 is always the walker as registered, and m = -4 always the mean walk.
+        With `limits`, a walk past the walker is kept within the sample's range (joint rotations,
+        the body root's translation, the duration). With timing='registration' the duration is
+        exaggerated as a ratio to the mean and the within-cycle timing with the pose
+        (:meth:`TimingModel.exaggerate`). retime=False leaves the walk on the reference timeline.
+        The walk is a loop facing +Z in place: its last frame is the first phase again.
         """
         if not np.isfinite(m):
             raise ValueError(f"m must be a finite number, got {m!r}")
         self._check_fitted("mean_")
         walk = self._registered(motion)
         factor = 1.0 + m / 4.0
-        alpha = (self.coder_.encode(walk.aligned) - self.mean_) @ self.components_.T
-        name = walk.name or "walk"
-        return self.inverse_transform(factor * alpha, retime=retime, name=f"{name}_m{m:g}",
-                                      time_offset=factor * (walk.times - self.times_mean_))
+        theta = self.coder_.encode(walk.aligned)
+        if factor <= 1:
+            x = self.mean_ + factor * (theta - self.mean_)
+        else:
+            x = theta + (factor - 1) * ((theta - self.mean_) @ self.components_.T) @ self.components_
+        name = f"{walk.name or 'walk'}_m{m:g}"
+        fps = self.reference_pose_.fps
+        pose = self.coder_.decode(x, fps, name)
+        own = self.coder_.decode(theta, fps, name)
+        # between the mean and the walker a walk stays inside the range its two ends lie in
+        limit = self.limits and factor > 1
+        world = global_rotations(own) if limit else None
+        if self.timing == "registration":
+            shortest = self.range_.shortest_duration(world, walk.times) if limit else 0.0
+            timed = lambda share: self.timing_model_.exaggerate(walk.times, factor, self.limits, share, shortest)
+            share = self.range_.timing_share(world, walk.times, lambda u: timed(u)[0]) if limit else 1.0
+            times, got = timed(share)
+        else:
+            share = 1.0
+            times, got = np.linspace(0.0, self._stride_duration(pose), pose.n_frames), factor
+        limited = LimitReport({})
+        if limit:
+            pose, limited = self.range_.limit(own, pose, times, self.range_.speed_cap(world, walk.times))
+            if self.timing == "stride":
+                times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
+        motion = self._timed(pose, times).to_motion() if retime else pose.to_motion()
+        return Synthesis(motion, m, limited, got, share)
+
+    def _stride_duration(self, pose: Pose) -> float:
+        """The paper's duration of two cycles from the stride length, within the duration limit."""
+        duration = self.stride_fit_.predict(stride_length(pose.positions(), self.root_, self.feet_, pose.fps))
+        if self.limits:
+            lo, hi = self.timing_model_.duration_range
+            duration = float(np.clip(duration, DURATION_LIMIT[0] * lo, DURATION_LIMIT[1] * hi))
+        return duration
 
     def inverse_transform(self, alpha: np.ndarray, retime: bool = True, name: str = "",
-                          time_offset: np.ndarray | None = None) -> Motion:
+                          times: np.ndarray | None = None) -> Motion:
         """The walk theta0 + alpha E (alpha: (K,) scores) as a Motion on the canonical skeleton.
 
-        time_offset: (n_ref,) seconds added to the mean registration curve (timing='registration';
-        None: the mean timing). Ignored with timing='stride', which re-times from the stride length.
+        times: (n_ref,) its registration curve in seconds from 0 (timing='registration'; None: the
+        mean timing, ``times_mean_``). Ignored with timing='stride', which re-times from the stride
+        length.
         """
         self._check_fitted("mean_")
         alpha = np.asarray(alpha, dtype=float)
@@ -367,12 +449,11 @@ class GaitSpace:
         if not retime:
             return pose.to_motion()
         if self.timing == "registration":
-            times = self.times_mean_ if time_offset is None else self.times_mean_ + np.asarray(time_offset, float)
+            times = self.times_mean_ if times is None else np.asarray(times, dtype=float)
             if times.shape != self.times_mean_.shape:
-                raise ValueError(f"time_offset must have shape {self.times_mean_.shape}, got {times.shape}")
+                raise ValueError(f"times must have shape {self.times_mean_.shape}, got {times.shape}")
             return self._timed(pose, times - times[0]).to_motion()
-        stride = stride_length(pose.positions(), self.root_, self.feet_, pose.fps)
-        return self._timed(pose, np.linspace(0.0, self.stride_fit_.predict(stride), pose.n_frames)).to_motion()
+        return self._timed(pose, np.linspace(0.0, self._stride_duration(pose), pose.n_frames)).to_motion()
 
     def _timed(self, pose: Pose, times: np.ndarray) -> Pose:
         """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_.

@@ -25,10 +25,14 @@ def test_the_demo_set_has_a_fidelity_report(demo_set, demo_protocol):
     assert summary["m0_duration_error_max"] < 0.01 and summary["m0_walkers"] == len(walkers)
 
 
-def test_cleaned_demo_stimuli_keep_hands_out_and_feet_planted(demo_set):
+def test_cleaned_demo_stimuli_keep_hands_out_and_originals_and_m0_are_never_cleaned(demo_set):
+    by_walker = {e["walker"]: e for e in demo_set.manifest["stimuli"] if e["m"] is None}
     for e in demo_set.manifest["stimuli"]:
-        assert e["quality"]["hand_in_torso_frames"] == 0, e["id"]
-        assert e["quality"]["foot_skate_cm"] <= e["quality_before_fix"]["foot_skate_cm"] + 0.05, e["id"]
+        if e["m"] is None or e["m"] == 0.0:
+            assert "cleanup" not in e and "quality_before_fix" not in e, e["id"]
+            continue
+        own = by_walker[e["walker"]]["quality"]["hand_torso_cm"]
+        assert e["quality"]["hand_torso_cm"] >= min(10.0, own) - 0.1, e["id"]
 
 
 def test_clear_torso_pushes_hands_out_and_keeps_bones():
@@ -56,15 +60,6 @@ def test_clear_torso_pushes_hands_out_and_keeps_bones():
     assert (~moved).sum() > 10 and np.array_equal(out[~moved], points[~moved])
 
 
-@pytest.fixture(scope="module")
-def real_paper_set(real_data, tmp_path_factory):
-    from stimuli import build_set, load_protocol, walks_from_folder
-    from tests.conftest import ROOT
-    stim, _ = build_set(load_protocol(ROOT / "protocols" / "paper.toml"), walks_from_folder(real_data),
-                        tmp_path_factory.mktemp("real") / "paper", progress=False)
-    return stim
-
-
 def test_the_paper_protocol_on_the_real_takes_is_faithful(real_paper_set):
     s = real_paper_set.manifest["fidelity"]
     print({k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()})
@@ -76,8 +71,6 @@ def test_the_paper_protocol_on_the_real_takes_is_faithful(real_paper_set):
     assert s["m0_joint_distance_cm_max"] < 1.0
     assert s["m0_skate_excess_cm_median"] <= 0.5
     stimuli = real_paper_set.manifest["stimuli"]
-    assert sum(e["quality"]["hand_in_torso_frames"] for e in stimuli) == 0
     before = [e["quality_before_fix"]["hand_in_torso_frames"] for e in stimuli if e["m"] == 4.0]
     assert sum(before) > 0  # there was something to correct
-    after = np.median([e["quality"]["foot_skate_cm"] for e in stimuli])
-    assert after < 0.5 * np.median([e["quality_before_fix"]["foot_skate_cm"] for e in stimuli])
+    assert real_paper_set.manifest["verdict"]["beyond"] == 0

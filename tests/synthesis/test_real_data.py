@@ -1,4 +1,6 @@
 """The pipeline on the 175 real Bandai-Namco takes (../shared/data/bandai-namco-walks)."""
+import copy
+
 import numpy as np
 import pytest
 
@@ -49,8 +51,8 @@ def test_m0_reproduces_each_aligned_sample(real_space, real_motions):
     assert worst < 1e-6
 
 
-def test_m4_doubles_the_deviation(real_space, real_motions):
-    s = real_space
+def test_m4_doubles_the_deviation_without_limits(real_space, real_motions):
+    s = copy.copy(real_space).set_params(limits=False)
     for m in real_motions[::25]:
         theta = s.vector(m)
         x = s.coder_.encode(Pose.from_motion(s.exaggerate(m, 4.0, retime=False)))

@@ -3,6 +3,8 @@
 Treadmill takes are made from each take's two-cycle cut played 8 times, turned to a random heading,
 with noise added, and trimmed so they do not loop; one-cycle loops from each cut's first cycle.
 """
+import copy
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -67,6 +69,8 @@ def test_one_and_two_cycle_loops_are_taken(real_space, every_fourth):
 
 
 def test_the_space_takes_back_its_own_output(real_space, every_fourth):
+    """Without the limits, the maths alone: the space reads its own exaggerations back."""
+    unlimited = copy.copy(real_space).set_params(limits=False)
     scores = real_space.scores_
     median_norm = np.median(np.linalg.norm(scores, axis=1))
     index = {n: i for i, n in enumerate(real_space.names_)}
@@ -74,7 +78,7 @@ def test_the_space_takes_back_its_own_output(real_space, every_fourth):
         ratio, cos = [], []
         for w in every_fourth:
             a = scores[index[w.name]]
-            b = real_space.scores(real_space.exaggerate(w, m))
+            b = real_space.scores(unlimited.exaggerate(w, m))
             ratio.append(np.linalg.norm(b) / ((1 + m / 4) * np.linalg.norm(a)))
             cos.append(cosine(a, b))
         err = np.median(np.abs(np.array(ratio) - 1))

@@ -1,3 +1,5 @@
+import copy
+
 import numpy as np
 import pytest
 
@@ -22,7 +24,7 @@ def test_m0_reproduces_each_aligned_sample(demo_space, demo):
 
 
 def test_m4_doubles_and_m_minus4_is_the_mean(demo_space, demo):
-    s = demo_space
+    s = copy.copy(demo_space).set_params(limits=False)
     theta = s.vector(demo[2])
     for m, factor in ((4.0, 2.0), (-4.0, 0.0), (8.0, 3.0), (1.5, 1.375)):
         out = s.exaggerate(demo[2], m, retime=False)
@@ -61,16 +63,22 @@ def test_stride_retiming(demo):
 
 
 def test_registration_timing_exaggerates_each_walkers_own_timing(demo_space, demo):
-    s = demo_space
+    """The duration as a ratio to the mean: m = -4 the geometric mean, m = 0 the walker's, m = 4 its
+    ratio squared (without limits; with them, within the sample's range widened by DURATION_LIMIT)."""
+    from synthesis.timing import DURATION_LIMIT
+    s = copy.copy(demo_space).set_params(limits=False)
     durations = np.array([w.duration for w in s.walks_])
-    i = int(np.argmax(np.abs(durations - durations.mean())))
+    i = int(np.argmax(np.abs(np.log(durations) - np.log(durations).mean())))
     mean_duration = s.exaggerate(demo[i], -4.0).duration
     own = s.exaggerate(demo[i], 0.0).duration
     doubled = s.exaggerate(demo[i], 4.0).duration
     assert mean_duration == pytest.approx(s.times_mean_[-1], abs=1e-9)
-    assert mean_duration == pytest.approx(durations.mean(), abs=1e-9)
+    assert mean_duration == pytest.approx(np.exp(np.log(durations).mean()), abs=1e-9)
     assert own == pytest.approx(durations[i], abs=1e-9)
-    assert doubled - mean_duration == pytest.approx(2 * (own - mean_duration), abs=1e-9)
+    assert doubled / mean_duration == pytest.approx((own / mean_duration) ** 2, rel=1e-9)
+    for m in (4.0, 8.0, 12.0):
+        limited = demo_space.exaggerate(demo[i], m).duration
+        assert DURATION_LIMIT[0] * durations.min() - 1e-9 <= limited <= DURATION_LIMIT[1] * durations.max() + 1e-9
     # within the cycle too: at m = 0 the frames fall where the walker's own frames fell
     walk = s.walks_[i]
     out = s.exaggerate(walk, 0.0)
