@@ -6,11 +6,21 @@ import os
 import sys
 from pathlib import Path
 
-from .render import FORMATS, data_label, fmt, write_report
+from synthesis.commands import handle_signals, interrupted
+
+from .render import FORMATS, ReportFolderError, check_report_folder, data_label, fmt, write_report
 from .study import AnalysisError, analyze
 
 
 def main(argv: list[str] | None = None) -> int:
+    handle_signals()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as err:
+        return interrupted(err, "the records are untouched and the report folder as it was; run it again")
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="analyze", description=__doc__)
     ap.add_argument("results", help="results folder (BIDS: sub-*/ses-*/*_task-gaitsearch_beh.tsv)")
     ap.add_argument("--out", help="report folder (default <results>/derivatives/analysis)")
@@ -44,11 +54,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
     if Path(args.results).is_dir():
-        try:  # before the computation, not after it
-            out.mkdir(parents=True, exist_ok=True)
-            probe = out / f".write-test-{os.getpid()}"
+        try:  # before the computation, not after it (the report is written beside its folder, then put in place)
+            check_report_folder(out)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            probe = out.parent / f".write-test-{os.getpid()}"
             probe.write_text("")
             probe.unlink()
+            if out.exists():
+                probe = out / f".write-test-{os.getpid()}"
+                probe.write_text("")
+                probe.unlink()
+        except ReportFolderError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         except OSError as err:
             print(f"error: cannot write the report to {out}: {err.strerror or err}; pass --out to put it elsewhere",
                   file=sys.stderr)
@@ -64,7 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         written = write_report(r, out, formats)
     except OSError as err:
-        print(f"error: cannot write the report to {out}: {err.strerror or err} ({err.filename})", file=sys.stderr)
+        where = f" ({err.filename})" if err.filename else ""
+        print(f"error: cannot write the report to {out}: {err.strerror or err}{where}; the report folder is as it was "
+              "(written whole or not at all)", file=sys.stderr)
         return 2
     q, b = r.quartic, r.bootstrap
     label = data_label(r)

@@ -79,9 +79,12 @@ def _check_legacy(df: pd.DataFrame) -> pd.DataFrame:
         if not df[col].isin(["0", "1"]).all():
             k = df.index[~df[col].isin(["0", "1"])][0]
             raise SessionFileError(f"line {k + 2}: column {col} must be 0 or 1, got {df[col][k]!r}")
-    out = _typed(df, [c for c in LEGACY_REQUIRED if c not in ("subject", "session")] + ["timed_out", "simulated"])
+    out = _typed(df, [c for c in LEGACY_REQUIRED if c not in ("subject", "session")]
+                 + [c for c in ("timed_out", "simulated") if c in df.columns])
     if "simulated" not in df.columns:
         out["simulated"] = False
+    if "timed_out" not in df.columns:  # tables before the column: a search without an RT timed out
+        out["timed_out"] = out["rt"].isna()
     return out
 
 
@@ -209,6 +212,10 @@ def load_results(folder: str | Path) -> Loaded:
         rel = path.relative_to(folder)
         if rel.parts[0] == "derivatives":
             continue
+        if any(part.startswith(".") for part in rel.parts):
+            loaded.notes.append(f"{rel.parent}: left by a writer that was interrupted (a session is written whole "
+                                "into a hidden folder first); not read, and removed when that session is written again")
+            continue
         if not BIDS_PATH.fullmatch(rel.as_posix()):
             loaded.skipped.append((str(path), "not at sub-<label>/ses-<label>/beh/ of this dataset under its own "
                                    "labels (a copy, or another dataset inside this one?): not read"))
@@ -219,6 +226,15 @@ def load_results(folder: str | Path) -> Loaded:
             loaded.skipped.append((str(path), f"cannot be read ({err.strerror})"))
             continue
         bodies.setdefault(hashlib.sha256(body).hexdigest(), []).append(path)
+    for sidecar in sorted(folder.glob("sub-*/ses-*/beh/*_task-gaitsearch_beh.json")):
+        if not sidecar.with_suffix(".tsv").exists():
+            try:
+                meta = json.loads(sidecar.read_text())
+                said = f" (it says {meta.get('Status')}, {meta.get('TrialsFinished')} trials)" if isinstance(meta, dict) else ""
+            except (OSError, ValueError):
+                said = ""
+            loaded.skipped.append((str(sidecar), f"a session sidecar without its trial table{said}: the table was "
+                                   "deleted or never written; that session is not in the analysis"))
     candidates = []
     for paths in bodies.values():
         if len(paths) > 1:

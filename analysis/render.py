@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -120,23 +122,62 @@ def _derivative_description(result: AnalysisResult, out: Path) -> Path:
     return path
 
 
+REPORT_FILES = ("dataset_description.json", "report.json", "report.md", "summary.csv", "fig7_rt_by_level.png",
+                "fig7_rt_by_level.pdf", "accuracy_by_level.png", "accuracy_by_level.pdf")
+
+
+class ReportFolderError(ValueError):
+    """The report folder holds files analyze did not write (it is replaced whole)."""
+
+
+def check_report_folder(out: Path) -> None:
+    """ReportFolderError if `out` holds files analyze does not write: the report folder is replaced whole."""
+    foreign = sorted(p.name for p in Path(out).iterdir() if p.name not in REPORT_FILES) if Path(out).is_dir() else []
+    if foreign:
+        raise ReportFolderError(f"{out} holds files analyze did not write ({', '.join(foreign[:5])}); the report folder "
+                                "is replaced whole: pass another --out")
+
+
 def write_report(result: AnalysisResult, out: Path, formats=FORMATS) -> list[Path]:
-    """Write the chosen report files into `out`; returns their paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Write the chosen report files as the folder `out`, whole: into a temporary folder beside it,
+    which then replaces it (experiment.records.replace_folder), so a reader, or a rerun after a kill
+    or a full disk, finds the old report whole or the new one whole, never a new report.md beside old
+    figures. Returns the final paths. ReportFolderError if `out` holds files analyze does not write."""
+    from experiment.records import replace_folder
+    out = Path(out)
+    check_report_folder(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        names = _write_files(result, tmp, formats)
+        for p in tmp.iterdir():
+            with open(p, "rb") as f:
+                os.fsync(f.fileno())
+        replace_folder(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [out / n for n in names]
+
+
+def _write_files(result: AnalysisResult, folder: Path, formats) -> list[str]:
     r = result.as_dict()
-    written = [_derivative_description(result, out)]
+    written = [_derivative_description(result, folder).name]
     if "json" in formats:
-        (out / "report.json").write_text(json.dumps(r, indent=1, default=float))
-        written.append(out / "report.json")
+        (folder / "report.json").write_text(json.dumps(r, indent=1, default=float))
+        written.append("report.json")
     if "md" in formats:
-        (out / "report.md").write_text(markdown(result))
-        written.append(out / "report.md")
+        (folder / "report.md").write_text(markdown(result))
+        written.append("report.md")
     if "csv" in formats:
-        pd.DataFrame(r["summary_table"]).to_csv(out / "summary.csv", index=False)
-        written.append(out / "summary.csv")
+        pd.DataFrame(r["summary_table"]).to_csv(folder / "summary.csv", index=False)
+        written.append("summary.csv")
     figure_formats = [f for f in ("png", "pdf") if f in formats]
     if figure_formats:
         from .figures import plot_accuracy, plot_rt
         for f in figure_formats:
-            written += [plot_rt(r, out / f"fig7_rt_by_level.{f}"), plot_accuracy(r, out / f"accuracy_by_level.{f}")]
+            written += [plot_rt(r, folder / f"fig7_rt_by_level.{f}").name,
+                        plot_accuracy(r, folder / f"accuracy_by_level.{f}").name]
     return written

@@ -291,3 +291,45 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
         boot = bootstrap_best_m(cells, correct, fit.degree, *fit.tested_range, n_boot,
                                 rng if rng is not None else np.random.default_rng(0))
     return Estimate(main, cleaning, usable, correct, cells, levels, fit, boot)
+
+
+def rm_anova(cells: pd.DataFrame) -> dict:
+    """Repeated-measures ANOVA of one within-subject factor, the level m, on subject x level mean RTs
+    (subjects with every level), Greenhouse-Geisser corrected: does RT depend on m at all?
+
+    Returns F, the uncorrected and corrected degrees of freedom, epsilon, p, the subjects used and
+    the test's name. With fewer than two complete subjects: {"test": None, "note": why}.
+    """
+    full = cells.dropna(axis=0, how="any")
+    n, k = full.shape
+    if n < 2 or k < 2:
+        return {"test": None, "p": None, "note": f"{n} subjects with every level: a repeated-measures test needs 2"}
+    y = full.to_numpy(float)
+    grand = y.mean()
+    ss_m = n * np.sum((y.mean(axis=0) - grand) ** 2)
+    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + grand
+    ss_e = np.sum(resid ** 2)
+    df1, df2 = k - 1, (n - 1) * (k - 1)
+    f = (ss_m / df1) / (ss_e / df2) if ss_e > 0 else float("inf")
+    # Greenhouse-Geisser epsilon from the double-centred covariance of the levels
+    cov = np.cov(y, rowvar=False)
+    c = np.eye(k) - 1.0 / k
+    dc = c @ cov @ c
+    eps = float(np.trace(dc) ** 2 / ((k - 1) * np.trace(dc @ dc))) if np.trace(dc @ dc) > 0 else 1.0
+    eps = min(max(eps, 1.0 / (k - 1)), 1.0)
+    from scipy import stats as sstats
+    p = float(sstats.f.sf(f, eps * df1, eps * df2)) if np.isfinite(f) else 0.0
+    return {"test": "repeated-measures ANOVA (Greenhouse-Geisser)", "F": float(f), "df1": df1, "df2": df2,
+            "epsilon": eps, "p": p, "subjects": int(n), "levels": int(k)}
+
+
+def oneway_anova(trials: pd.DataFrame) -> dict:
+    """One subject: a one-way ANOVA of its correct-trial RTs across levels."""
+    from scipy import stats as sstats
+    groups = [g["rt"].to_numpy(float) for _, g in trials.groupby("m") if len(g) > 0]
+    if len(groups) < 2 or sum(len(g) for g in groups) <= len(groups):
+        return {"test": None, "p": None, "note": "too few trials for a test across levels"}
+    f, p = sstats.f_oneway(*groups)
+    return {"test": "one-way ANOVA over trials (one subject)", "F": float(f), "df1": len(groups) - 1,
+            "df2": int(sum(len(g) for g in groups) - len(groups)), "epsilon": 1.0, "p": float(p), "subjects": 1,
+            "levels": len(groups)}

@@ -11,7 +11,9 @@ import sys
 from pathlib import Path
 
 import synthesis
+import synthesis.commands
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
+from synthesis.commands import handle_signals, interrupted
 from stimuli import (BuildError, ProtocolError, StimulusSetError, build_set, default_set_path, load,
                      load_protocol, walks_from_dataset)
 
@@ -76,7 +78,16 @@ def _cannot(err: OSError, where) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    handle_signals()
     args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        return _main(args)
+    except KeyboardInterrupt as err:
+        return interrupted(err, f"every finished trial is on disk in {args.results}; continue with run_session "
+                                f"--subject {args.subject} --session {args.session} --resume")
+
+
+def _main(args) -> int:
     mode = args.mode or "fullscreen"
     try:
         subject = validate_label("subject", args.subject)
@@ -101,7 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f"error: {_cannot(err, args.results)}", file=sys.stderr)
         return 2
-    return _run(args, mode, protocol, stim, start, subject, session, seed, observer)
+    try:
+        return _run(args, mode, protocol, stim, start, subject, session, seed, observer)
+    finally:
+        start.close()
 
 
 def _run(args, mode, protocol, stim, start, subject, session, seed, observer) -> int:
@@ -182,6 +196,9 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     except (RecordError, OSError) as err:  # the disk: a clear message, the sidecar says aborted
         status = f"aborted: {_cannot(err, tsv) if isinstance(err, OSError) else err}; once it can be written to, " \
                  "continue with --resume"
+    except KeyboardInterrupt as err:
+        status = "aborted: interrupted" if not isinstance(err, synthesis.commands.Terminated) else "aborted: terminated"
+        raise
     except BaseException as err:
         status = f"aborted: {type(err).__name__}: {err}"
         raise
@@ -202,7 +219,8 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
                   f"The {finished} finished trials are in {tsv}; --resume continues", file=sys.stderr)
     if status.startswith("aborted: "):
         print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
-    print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)")
+    print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
+          + (f"; continue it with --resume" if status != "completed" and finished < len(meta["Design"]["Trials"]) else ""))
     if observer is not None:
         print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
     return 0 if status == "completed" else 1

@@ -11,8 +11,12 @@ A results folder is a BIDS raw dataset:
 """
 from __future__ import annotations
 
+import contextlib
+import csv
 import datetime as dt
+import fcntl
 import hashlib
+import io
 import json
 import os
 import re
@@ -96,12 +100,18 @@ task-gaitsearch_beh.json; each session's design, protocol, stimulus set and runs
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """Write a file so that a crash leaves either the old or the new one, never half of one. The
+    temporary file is the writing process's own (two writers never share one) and is removed if the
+    write fails or is interrupted."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     fsync_dir(path.parent)
 
 
@@ -135,7 +145,15 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
     results.mkdir(parents=True, exist_ok=True)
     sw = software()
     description = results / "dataset_description.json"
-    if not description.exists():
+    if description.exists():
+        try:
+            name = json.loads(description.read_text()).get("Name")
+        except (OSError, ValueError, AttributeError):
+            name = None
+        if isinstance(name, str) and name and name != source.study:
+            raise RecordError(f"{results} is the dataset of the study {name!r} ({description}); this protocol's study is "
+                              f"{source.study!r}: give this study its own --results folder (analyze cannot pool the two)")
+    else:
         write_json_atomic(description, {
             "Name": source.study, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
             "GeneratedBy": [{"Name": sw["Name"], "Version": sw["Version"],
@@ -147,54 +165,223 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
     write_json_atomic(results / f"task-{TASK}_beh.json", {
         "TaskName": TASK, "TaskDescription": TASK_DESCRIPTION,
         "Instructions": STRINGS[source.language]["instructions"], **column_sidecar()})
-    if not (results / "participants.json").exists():
-        write_json_atomic(results / "participants.json", PARTICIPANT_COLUMNS)
+    _describe_participant_columns(results)
     if not (results / ".bidsignore").exists():
-        # the copies run_session --force keeps of a replaced session
-        _write_text_atomic(results / ".bidsignore", "*.bak-*\n")
+        # the copies run_session --force keeps of a replaced session, and the writers' lock files
+        _write_text_atomic(results / ".bidsignore", f"*.bak-*\n{LOCKS}/\n")
+
+
+LOCKS = ".locks"  # the dataset's lock files (hidden, so BIDS tools pass over them)
+
+
+class Busy(RecordError):
+    """Another process holds the lock on what this one would write."""
+
+
+@contextlib.contextmanager
+def hold(lock: Path, what: str, wait: bool):
+    """An exclusive lock on `lock` (a file, made if missing) for the block: `wait` until it is free
+    (saying so on stderr), or raise Busy naming `what` and the process that holds it. The system
+    releases it when its holder ends, killed or not, so a crash never leaves it held."""
+    lock = Path(lock)
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            if not wait:
+                raise Busy(f"{what} is being written by {holder}; wait for it to end (a killed one frees it at once)") \
+                    from None
+            import sys
+            print(f"waiting for {holder}, which is writing {what}", file=sys.stderr)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        f.seek(0)
+        f.truncate()
+        f.write(f"process {os.getpid()} since {stamp()}")
+        f.flush()
+        try:
+            yield
+        finally:
+            f.seek(0)
+            f.truncate()
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def session_lock(results: Path, subject: str, session: str):
+    """The lock one session's writer holds while it writes (run_session, simulate, import_online):
+    a second writer of the same subject and session is refused at once."""
+    return hold(Path(results) / LOCKS / f"sub-{subject}_ses-{session}.lock", f"sub-{subject} ses-{session}", wait=False)
+
+
+def _participants_lock(results: Path):
+    return hold(Path(results) / LOCKS / "participants.lock", "participants.tsv", wait=True)
+
+
+def _read_participants(results: Path) -> tuple[list[str], list[dict]]:
+    """participants.tsv as its header and rows (every column a lab added kept, as text)."""
+    path = Path(results) / "participants.tsv"
+    if not path.exists():
+        return ["participant_id", "simulated"], []
+    reader = csv.DictReader(io.StringIO(path.read_text()), delimiter="\t")
+    header = list(reader.fieldnames or ["participant_id"])
+    rows = [{k: (v if v is not None else "n/a") for k, v in row.items() if k is not None} for row in reader]
+    return header, [r for r in rows if r.get("participant_id")]
 
 
 def participants(results: Path) -> dict[str, str]:
     """participants.tsv as {participant_id: simulated ('1', '0' or 'n/a')}; empty when there is none."""
-    path = Path(results) / "participants.tsv"
-    rows = {}
-    if path.exists():
-        for line in path.read_text().splitlines()[1:]:
-            parts = line.split("\t")
-            if parts and parts[0]:
-                rows[parts[0]] = parts[1] if len(parts) > 1 else "n/a"
-    return rows
+    return {r["participant_id"]: r.get("simulated") or "n/a" for r in _read_participants(results)[1]}
 
 
-def _write_participants(results: Path, rows: dict[str, str]) -> None:
-    _write_text_atomic(Path(results) / "participants.tsv",
-                       "participant_id\tsimulated\n" + "".join(f"{k}\t{v}\n" for k, v in sorted(rows.items())))
+def _write_participants(results: Path, header: list[str], rows: list[dict]) -> None:
+    lines = ["\t".join(header)] + ["\t".join(r.get(k) or "n/a" for k in header) for r in rows]
+    _write_text_atomic(Path(results) / "participants.tsv", "\n".join(lines) + "\n")
+
+
+def _describe_participant_columns(results: Path) -> None:
+    """participants.json describes this package's columns; a lab's own descriptions are kept."""
+    path = Path(results) / "participants.json"
+    try:
+        have = json.loads(path.read_text()) if path.exists() else {}
+    except ValueError:
+        have = {}
+    if not isinstance(have, dict):
+        have = {}
+    missing = {k: v for k, v in PARTICIPANT_COLUMNS.items() if k not in have}
+    if missing or not path.exists():
+        write_json_atomic(path, {**have, **missing})
 
 
 def add_participant(results: Path, subject: str, simulated: bool) -> None:
-    """Add sub-<subject> to participants.tsv (atomically: a new file renamed over the old one)."""
-    rows = participants(results)
-    rows[f"sub-{subject}"] = "1" if simulated else "0"
-    _write_participants(results, rows)
+    """Add sub-<subject> to participants.tsv, or set its `simulated` cell, under the dataset's lock:
+    every other row and every column a lab added (age, sex, ...) is kept, and participants.json
+    keeps the lab's descriptions. Written atomically (a new file renamed over the old one)."""
+    with _participants_lock(results):
+        header, rows = _read_participants(results)
+        if "simulated" not in header:
+            header.append("simulated")
+        pid = f"sub-{subject}"
+        row = next((r for r in rows if r["participant_id"] == pid), None)
+        if row is None:
+            row = {k: "n/a" for k in header} | {"participant_id": pid}
+            rows.append(row)
+        row["simulated"] = "1" if simulated else "0"
+        _write_participants(results, header, rows)
+        _describe_participant_columns(results)
+
+
+def session_is_simulated(results: Path, subject: str, session: str) -> bool | None:
+    """What a session's own records say about who answered: True when its sidecar, its table's
+    `simulated` column and participants.tsv all say a model observer; False when all that say
+    anything say a person. RecordError when they disagree (nothing is decided on them); None when
+    there is no such session."""
+    tsv, sidecar = session_paths(results, subject, session)
+    if not tsv.exists() and not sidecar.exists():
+        return None
+    says: dict[str, bool] = {}
+    if sidecar.exists():
+        try:
+            value = json.loads(sidecar.read_text()).get("Simulated")
+        except (OSError, ValueError, AttributeError):
+            value = None
+        if isinstance(value, bool):
+            says[str(sidecar)] = value
+    if tsv.exists():
+        lines = tsv.read_text().split("\n")
+        header = lines[0].split("\t")
+        if "simulated" in header:
+            k = header.index("simulated")
+            values = {line.split("\t")[k] for line in lines[1:-1] if len(line.split("\t")) == len(header)}
+            if values <= {"1"} and values:
+                says[str(tsv)] = True
+            elif values <= {"0"} and values:
+                says[str(tsv)] = False
+            elif values:
+                says[str(tsv)] = None
+    row = participants(results).get(f"sub-{subject}")
+    if row in ("0", "1"):
+        says["participants.tsv"] = row == "1"
+    if not says or None in says.values() or len(set(says.values())) > 1:
+        raise RecordError(f"sub-{subject} ses-{session}: its records do not agree on whether a person or a model "
+                          f"observer answered ({'; '.join(f'{k}: {v}' for k, v in says.items()) or 'none says'}); "
+                          "nothing is replaced or deleted")
+    return next(iter(says.values()))
 
 
 def remove_simulated_participants(results: Path, subjects: list[str]) -> None:
     """Delete simulated participants' folders and rows. Refused (RecordError, before anything is
-    deleted) if any of their sessions is not marked simulated: a person's records are never deleted."""
+    deleted) unless every session of theirs says, in all its records, that a model observer
+    answered: a person's records are never deleted."""
     folders = [Path(results) / f"sub-{subject}" for subject in subjects]
-    for folder in folders:
-        for sidecar in folder.glob("ses-*/beh/*_beh.json"):
-            try:
-                simulated = json.loads(sidecar.read_text()).get("Simulated") is True
-            except (OSError, ValueError, AttributeError):
-                simulated = False
-            if not simulated:
-                raise RecordError(f"{sidecar} is not marked simulated; nothing is deleted")
-    rows = participants(results)
     for subject, folder in zip(subjects, folders):
-        shutil.rmtree(folder)
-        rows.pop(f"sub-{subject}", None)
-    _write_participants(results, rows)
+        for ses in sorted(folder.glob("ses-*")):
+            if session_is_simulated(results, subject, ses.name.removeprefix("ses-")) is False:
+                raise RecordError(f"{ses} is a person's session (its records say so); nothing is deleted")
+        if not list(folder.glob("ses-*/beh/*_beh.*")) and participants(results).get(f"sub-{subject}") != "1":
+            raise RecordError(f"{folder} holds no session that says it is simulated; nothing is deleted")
+    with _participants_lock(results):
+        header, rows = _read_participants(results)
+        gone = {f"sub-{s}" for s in subjects}
+        for folder in folders:
+            shutil.rmtree(folder)
+        _write_participants(results, header, [r for r in rows if r["participant_id"] not in gone])
+
+
+def write_session(results: Path, subject: str, session: str, rows: list[dict], meta: dict) -> None:
+    """Write a whole session at once (simulate, import_online): its table (through TrialLog, the
+    one table format) and its sidecar go into a temporary folder beside beh/, which then replaces
+    beh/ (:func:`replace_folder`), so a reader, or a rerun after a kill, finds the old session whole
+    or the new one whole, never a table without its sidecar. The caller holds the session's lock."""
+    tsv, sidecar = session_paths(results, subject, session)
+    beh = tsv.parent
+    beh.parent.mkdir(parents=True, exist_ok=True)
+    for stale in beh.parent.glob(".beh.partial-*"):  # a killed writer's (the lock says none is running)
+        shutil.rmtree(stale, ignore_errors=True)
+    tmp = beh.parent / f".beh.partial-{os.getpid()}"
+    tmp.mkdir()
+    try:
+        log = TrialLog(tmp / tsv.name)
+        try:
+            for row in rows:
+                log.append(row)
+        finally:
+            log.close()
+        write_json_atomic(tmp / sidecar.name, meta)
+        replace_folder(tmp, beh)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def replace_folder(new: Path, old: Path) -> None:
+    """Put the folder `new` in the place of `old` (which may not exist) so that a reader sees the old
+    folder whole or the new one whole: the two are exchanged in one system call (renameat2,
+    RENAME_EXCHANGE) and the old is removed; where the system cannot exchange, renamed one after the
+    other (the place is then empty for an instant, never half written)."""
+    new, old = Path(new), Path(old)
+    if not old.exists():
+        os.replace(new, old)
+    elif not _exchange(new, old):
+        trash = old.with_name(f".{old.name}.old-{os.getpid()}")
+        os.replace(old, trash)
+        os.replace(new, old)
+        new = trash
+    shutil.rmtree(new, ignore_errors=True)
+    fsync_dir(old.parent)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    import ctypes
+    import ctypes.util
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(str(a)), at_fdcwd, os.fsencode(str(b)), exchange) == 0
 
 
 def fsync_dir(path: Path) -> None:
@@ -207,13 +394,7 @@ def fsync_dir(path: Path) -> None:
 
 def write_json_atomic(path: Path, data: dict) -> None:
     """Write JSON so that a crash leaves either the old or the new file, never half of one."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    _write_text_atomic(Path(path), json.dumps(data, indent=1))
 
 
 def check_header(path: Path) -> None:
@@ -313,7 +494,8 @@ def finished_trials(path: Path) -> list[int]:
 
 @dataclass
 class SessionStart:
-    """A session ready to run: its files, sidecar (meta), whole trial list and the trials done."""
+    """A session ready to run: its files, sidecar (meta), whole trial list and the trials done. It
+    holds the session's lock (:func:`session_lock`) until :meth:`close`."""
 
     tsv: Path
     sidecar: Path
@@ -321,16 +503,27 @@ class SessionStart:
     trials: list
     done: set
     replaces: list = field(default_factory=list)  # the old session's files that --force moves aside
+    participant: tuple | None = None  # (results, subject, simulated): the row a new session adds when it begins
+    lock: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
 
     def begin(self) -> None:
-        """Move the replaced session's files to *.bak-<time>: only once the new session really starts,
-        so a start refused after start_session (no display, figures that do not fit) leaves the old
-        session where --resume finds it."""
+        """Make the session's folder, add its participant and move the replaced session's files to
+        *.bak-<time>: only once the new session really starts, so a start refused after
+        start_session (no display, figures that do not fit) leaves nothing of its own behind and the
+        old session where --resume finds it."""
+        self.tsv.parent.mkdir(parents=True, exist_ok=True)
+        if self.participant is not None:
+            add_participant(*self.participant)
+            self.participant = None
         suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
         for path in self.replaces:
             if path.exists():
                 shutil.move(path, path.with_name(path.name + f".bak-{suffix}"))
         self.replaces = []
+
+    def close(self) -> None:
+        """Release the session's lock."""
+        self.lock.close()
 
 
 def start_session(results: Path, protocol, stim, subject: str, session: str, *, resume: bool = False,
@@ -341,13 +534,27 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     list if the protocol's settings and the stimulus set are the ones it started with; force keeps
     the old files as *.bak-<time>, moved by SessionStart.begin when the new session starts. A new
     session makes the results folder a BIDS dataset and adds the subject to participants.tsv.
-    sidecar_extra: further keys of a new session's sidecar. Raises RecordError saying why.
+    sidecar_extra: further keys of a new session's sidecar. Raises RecordError saying why (Busy when
+    another process is writing the same session). The returned start holds the session's lock: call
+    its close() when the session ends.
     """
+    results = Path(results)
+    tsv, sidecar = session_paths(results, subject, session)
+    lock = contextlib.ExitStack()
+    try:
+        lock.enter_context(session_lock(results, subject, session))
+        start = _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra)
+    except BaseException:
+        lock.close()
+        raise
+    start.lock = lock
+    return start
+
+
+def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra):
     from stimuli.protocol import protocol_hash
 
     from .design import TrialSpec, session_design
-    results = Path(results)
-    tsv, sidecar = session_paths(results, subject, session)
     if tsv.exists() and not (resume or force):
         raise RecordError(f"{tsv} exists: pass --resume to continue that session, or --force to start over "
                           "(the old files are kept as *.bak-<time>)")
@@ -371,9 +578,8 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     if missing:
         raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
     prepare_dataset(results, DatasetSource.of(protocol, stim))
-    add_participant(results, subject, simulated)
-    tsv.parent.mkdir(parents=True, exist_ok=True)
     seed, trials = session_design(protocol, stim, subject, session)
     meta = session_sidecar(protocol, stim, seed, trials, simulated, **sidecar_extra)
     meta["Software"]["GitCommit"] = _git_commit()
-    return SessionStart(tsv, sidecar, meta, trials, set(), [p for p in (tsv, sidecar) if p.exists()])
+    return SessionStart(tsv, sidecar, meta, trials, set(), [p for p in (tsv, sidecar) if p.exists()],
+                        (results, subject, simulated))

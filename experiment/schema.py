@@ -155,6 +155,51 @@ def cells(row: dict) -> list[str]:
     return [_cell(c, row[c.name]) for c in COLUMNS]
 
 
+_EXACT = 2 ** 53  # a whole number beyond this is not held exactly by a float, nor read back by analyze
+
+
+def validate_row(row: dict) -> None:
+    """SchemaError unless every value of a row (as JSON gives it: the online page's records) has its
+    column's type exactly: whole numbers as numbers (not true/false, not text), within 2^53; numbers
+    finite; true/false as booleans (not "false"); a categorical column one of its levels; JSON
+    columns lists; the row's own counts agreeing (n_clicks = the clicks listed)."""
+    import math
+    problems = []
+    for c in COLUMNS:
+        if c.name not in row:
+            problems.append(f"column {c.name} is missing")
+            continue
+        v = row[c.name]
+        if v is None:
+            if not c.nullable:
+                problems.append(f"column {c.name}: a value is required, got null")
+            continue
+        if c.kind == "int":
+            ok = isinstance(v, int) and not isinstance(v, bool) and abs(v) < _EXACT
+            want = "a whole number"
+        elif c.kind == "float":
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            want = "a finite number"
+        elif c.kind == "bool":
+            ok, want = isinstance(v, bool), "true or false"
+        elif c.kind == "json":
+            ok, want = isinstance(v, list), "a list"
+        else:
+            ok = isinstance(v, str) and (not c.levels or v in c.levels) and "\t" not in v and "\n" not in v
+            want = f"one of {', '.join(c.levels)}" if c.levels else "text"
+        if not ok:
+            problems.append(f"column {c.name} must be {want}, got {v!r}")
+    if problems:
+        raise SchemaError("; ".join(problems))
+    clicks = row["clicks"]
+    if not all(isinstance(k, list) and len(k) == 2 and isinstance(k[0], (int, float)) and not isinstance(k[0], bool)
+               and math.isfinite(k[0]) and (k[1] is None or (isinstance(k[1], int) and not isinstance(k[1], bool)))
+               for k in clicks):
+        raise SchemaError(f"column clicks must be [time, position or null] pairs, got {clicks!r}")
+    if row["n_clicks"] != len(clicks):
+        raise SchemaError(f"n_clicks {row['n_clicks']} but {len(clicks)} clicks listed")
+
+
 def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
               dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
               frame_timing: str, simulated: bool) -> dict:
@@ -183,7 +228,7 @@ def check_table(df, where: str = "") -> None:
         if c.kind in ("int", "float"):
             num = pd.to_numeric(values.where(~ok), errors="coerce")
             good = num.notna() & (num % 1 == 0 if c.kind == "int" else True)
-            good &= pd.Series(num.to_numpy(), index=num.index).abs() != float("inf")
+            good &= pd.Series(num.to_numpy(), index=num.index).abs() < (_EXACT if c.kind == "int" else float("inf"))
             ok |= good
             expected = "a whole number" if c.kind == "int" else "a number"
         elif c.kind == "bool":

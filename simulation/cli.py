@@ -14,6 +14,7 @@ from experiment.records import RecordError, WriteError
 from stimuli import ProtocolError, StimulusSetError, load, load_protocol
 
 from observers import OBSERVERS, load_params
+from synthesis.commands import handle_signals, interrupted
 from .sessions import Simulator, write_sessions
 
 
@@ -32,6 +33,14 @@ def _setup(args) -> Simulator:
 
 
 def main(argv: list[str] | None = None) -> int:
+    handle_signals()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as err:
+        return interrupted(err, "the sessions written before it are whole, the one in progress is not there")
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     power = bool(argv) and argv[0] == "power"
     ap = argparse.ArgumentParser(prog="simulate power" if power else "simulate", description=__doc__)

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from experiment.design import session_design
-from experiment.records import (DatasetSource, RecordError, TrialLog, add_participant, prepare_dataset,
-                                remove_simulated_participants,
-                                session_paths, session_sidecar, stamp, write_json_atomic)
+from experiment.records import (LOCKS, DatasetSource, RecordError, add_participant, hold, prepare_dataset,
+                                remove_simulated_participants, session_is_simulated, session_lock, session_paths,
+                                session_sidecar,
+                                stamp, write_session)
 from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
 
@@ -42,48 +43,48 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
     """`subjects` simulated sessions sub-<prefix>01.., ses-1, in run_session's files and columns.
 
     Subject k's responses come from its own child of the seed, so adding subjects does not change
-    the earlier ones. Existing session files are refused unless force=True, which also removes the
-    simulated participants sub-<prefix>* of an earlier run that this one does not write.
+    the earlier ones. Existing simulated sessions are refused unless force=True, which also removes
+    the simulated participants sub-<prefix>* of an earlier run that this one does not write. Whether
+    a session is simulated is what its own records say (sidecar, table, participants.tsv): a
+    person's session is never replaced or deleted, whatever its label, and records that disagree
+    are refused. Runs into one folder take turns (the second waits); each session is written whole
+    (:func:`experiment.records.write_session`) under its lock.
     """
     out = Path(out)
     streams = np.random.SeedSequence(seed).spawn(subjects)
-    written = []
     tr = sim.protocol.trial
     prepare_dataset(out, DatasetSource.of(sim.protocol, sim.stim))
-    names = {f"{prefix}{k + 1:02d}" for k in range(subjects)}
-    stale = sorted(p.name.removeprefix("sub-") for p in out.glob(f"sub-{prefix}*") if p.is_dir()
-                   and p.name.removeprefix("sub-") not in names)
-    if stale and not force:
-        raise RecordError(f"{out} has simulated sessions of {', '.join(stale)}; pass --force to replace them")
-    remove_simulated_participants(out, stale)  # a --force run with fewer subjects leaves none of the last run's behind
-    for k in range(subjects):
-        subject = f"{prefix}{k + 1:02d}"
-        tsv, sidecar = session_paths(out, subject, "1")
-        if tsv.exists() and not force:
-            raise RecordError(f"{tsv} exists; pass --force to replace simulated sessions")
-        tsv.parent.mkdir(parents=True, exist_ok=True)
-        if tsv.exists():
-            tsv.unlink()
-        add_participant(out, subject, True)
-        trial_seed, specs = sim.trials(subject)
-        res = sim.answer(specs, np.random.default_rng(streams[k]))
-        meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(),
-                               ObserverSeed=seed, ObserverStream=k, Status="running", StartTime=stamp(), EndTime=None,
-                               TrialsFinished=0)
-        write_json_atomic(sidecar, meta)  # first: a killed run leaves a session that says it is unfinished
-        log = TrialLog(tsv)
-        clock = 0.0
-        for j, s in enumerate(specs):
-            clock += tr.fixation_s + tr.target_s + tr.blank_s
-            n = int(res["n_clicks"][j])
-            clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
-            log.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
-                                 onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
-                                 timed_out=False, click_clock="simulated", frame_timing="simulated",
-                                 simulated=True))
-            clock += float(res["rt"][j]) + tr.iti_s
-        log.close()
-        meta.update(Status="completed", EndTime=stamp(), TrialsFinished=len(specs))
-        write_json_atomic(sidecar, meta)
-        written.append(tsv)
-    return written
+    with hold(out / LOCKS / "simulate.lock", f"simulated sessions into {out}", wait=True):
+        names = [f"{prefix}{k + 1:02d}" for k in range(subjects)]
+        stale = sorted(p.name.removeprefix("sub-") for p in out.glob(f"sub-{prefix}*") if p.is_dir()
+                       and p.name.removeprefix("sub-") not in names)
+        for subject in names + stale:
+            said = session_is_simulated(out, subject, "1")
+            if said is False:
+                raise RecordError(f"{out}/sub-{subject}/ses-1 is a person's session (its records say so); simulate never "
+                                  f"replaces one: choose another --out, or simulated labels that are free")
+            if said and not force:
+                raise RecordError(f"{out} has simulated sessions (sub-{subject}); pass --force to replace them")
+        remove_simulated_participants(out, stale)  # a --force run with fewer subjects leaves none of the last run's behind
+        written = []
+        for k, subject in enumerate(names):
+            trial_seed, specs = sim.trials(subject)
+            res = sim.answer(specs, np.random.default_rng(streams[k]))
+            rows, clock = [], 0.0
+            for j, s in enumerate(specs):
+                clock += tr.fixation_s + tr.target_s + tr.blank_s
+                n = int(res["n_clicks"][j])
+                clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
+                rows.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
+                                      onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
+                                      timed_out=False, click_clock="simulated", frame_timing="simulated",
+                                      simulated=True))
+                clock += float(res["rt"][j]) + tr.iti_s
+            meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(),
+                                   ObserverSeed=seed, ObserverStream=k, Status="completed", StartTime=stamp(),
+                                   EndTime=stamp(), TrialsFinished=len(specs))
+            with session_lock(out, subject, "1"):
+                write_session(out, subject, "1", rows, meta)
+                add_participant(out, subject, True)
+            written.append(session_paths(out, subject, "1")[0])
+        return written

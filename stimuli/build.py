@@ -174,9 +174,18 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
     fix = protocol.stimuli.fix_feet if fix_feet is None else fix_feet
     arms = protocol.stimuli.fix_arms if fix_arms is None else fix_arms
     key = _input_key(protocol, walks, targets, fix, arms)
+    if _manifest_key(out) == key:  # up to date: read it, with no lock (the folder may be read-only)
+        return load(out), "up to date"
     out.parent.mkdir(parents=True, exist_ok=True)
     with _build_lock(out):
         return _build_locked(protocol, walks, out, key, targets, fix, arms, force, progress)
+
+
+def _manifest_key(out: Path) -> str | None:
+    try:
+        return json.loads((out / "manifest.json").read_text()).get("key")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 @contextlib.contextmanager
@@ -198,11 +207,7 @@ def _build_lock(out: Path):
 def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms: bool, force: bool,
                   progress: bool) -> tuple[StimulusSet, str]:
     if (out / "manifest.json").exists():
-        try:
-            old = json.loads((out / "manifest.json").read_text())
-        except (OSError, json.JSONDecodeError):
-            old = {}
-        if old.get("key") == key:
+        if _manifest_key(out) == key:
             return load(out), "up to date"
         if not force:
             raise BuildError(f"{out} holds a stimulus set built from other inputs or settings; "

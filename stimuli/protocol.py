@@ -46,6 +46,11 @@ class StimuliSpec(_Section):
                 raise ValueError(f"each level m must lie in [-4, 12], got {m}")
         if len(set(v)) != len(v):
             raise ValueError("levels must not repeat")
+        if len({f"{m:+g}" for m in v}) != len(v):
+            raise ValueError("levels must differ in their first six significant digits (each names a stimulus file)")
+        if 0 not in v:
+            raise ValueError("levels must include 0: the distractors are shown as their m = 0 walks, and m = 0 is the "
+                             "target as itself")
         return [float(m) for m in v]
 
     @field_validator("targets")

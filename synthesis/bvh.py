@@ -200,7 +200,7 @@ def _header_value(lines: list[str], i: int, key: str, path: str) -> str:
 def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -> tuple[np.ndarray, float]:
     i = motion_line + 1
     frames_txt = _header_value(lines, i, "Frames:", path)
-    if not frames_txt.isdigit():
+    if not (frames_txt.isascii() and frames_txt.isdigit()):  # str.isdigit takes '²' too, which int() refuses
         raise BVHError(path, i + 1, f"expected a whole number of frames, got {frames_txt!r}")
     n_frames = int(frames_txt)
     if n_frames == 0:

@@ -11,6 +11,7 @@ import numpy as np
 
 from . import __version__
 from .bvh import BVHError, read_bvh_folder, write_bvh
+from .commands import handle_signals, interrupted
 from .gait_events import GaitCycleError
 from .motion import Motion
 from .space import GaitSpace
@@ -27,7 +28,19 @@ def load_walks(dataset: str | None, motions: str | None) -> list[Motion]:
     return read_bvh_folder(fetch(dataset))
 
 
+# the levels a walk can be asked at: the mean walk up to four times the walker's deviation (as protocols)
+M_RANGE = (-4.0, 12.0)
+
+
 def main(argv: list[str] | None = None) -> int:
+    handle_signals()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as err:
+        return interrupted(err, "every BVH file written is complete (each is renamed into place only when whole)")
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="exaggerate", description=__doc__)
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--dataset", default="demo", choices=["demo", "bandai-namco"],
@@ -35,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--motions", help="folder of BVH sample walks (one skeleton topology)")
     ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all)")
     ap.add_argument("--m", nargs="*", type=float, default=[float(m) for m in range(-4, 5)],
-                    help="exaggeration levels (default -4..4; -4 = mean walk, 4 = double deviation)")
+                    help="exaggeration levels, -4 to 12 (default -4..4; -4 = mean walk, 4 = double deviation)")
     ap.add_argument("--out", default="out/exaggerated", help="output folder (default out/exaggerated)")
     ap.add_argument("--pose", default="tangent", choices=["tangent", "euler"])
     ap.add_argument("--timing", default="registration", choices=["registration", "stride"],
@@ -45,6 +58,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="the left and right foot (ankle) joints, where their names do not say so")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
     args = ap.parse_args(argv)
+    bad = [m for m in args.m if not (np.isfinite(m) and M_RANGE[0] <= m <= M_RANGE[1])]
+    if bad:
+        print(f"error: --m must be numbers from {M_RANGE[0]:g} to {M_RANGE[1]:g} (the mean walk to four times the "
+              f"walker's deviation), got {', '.join(f'{m:g}' for m in bad)}", file=sys.stderr)
+        return 2
     try:
         walks = load_walks(None if args.motions else args.dataset, args.motions)
         n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
@@ -60,10 +78,6 @@ def main(argv: list[str] | None = None) -> int:
         if n not in prepared:
             print(f"error: {skipped[n]}" if n in skipped else f"error: no walk named {n}", file=sys.stderr)
             return 2
-    bad = [m for m in args.m if not np.isfinite(m)]
-    if bad:
-        print(f"error: --m must be finite numbers, got {bad}", file=sys.stderr)
-        return 2
     out = Path(args.out)
     summary = {
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,

@@ -166,11 +166,10 @@ def test_sigkill_of_simulate_then_rerun(small, tmp_path, round_):
     _kill_at_random(cmd, rng, lambda: len(list(out.glob("sub-*/ses-1/beh/*.tsv"))) >= rng.randint(1, 5))
     from analysis.load import load_results
     loaded = load_results(out)
-    for path in loaded.files:  # every session on disk reads, and one with trials missing says so
+    for path in loaded.files:  # every session on disk is whole: a session is written at once, table and sidecar
         meta = json.loads(open(path[:-4] + ".json").read())
-        if len(finished_trials(path)) < len(meta["Design"]["Trials"]):
-            assert meta["Status"] == "running"
-            assert any(os.path.basename(path) in n and "incomplete" in n for n in loaded.notes)
+        assert len(finished_trials(path)) == len(meta["Design"]["Trials"]) and meta["Status"] == "completed"
+    assert not loaded.skipped
     again = subprocess.run([sys.executable, "-m", *cmd], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 2 and "pass --force" in again.stderr
     again = subprocess.run([sys.executable, "-m", *cmd, "--force"], cwd=ROOT, capture_output=True, text=True,
@@ -193,3 +192,30 @@ def test_sigkill_of_analyze_leaves_the_records_and_the_next_run_works(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads((report / "report.json").read_text())["sessions"] == 3
+
+
+def test_a_read_only_folder_of_sets_is_read_when_its_set_is_up_to_date(tmp_path, monkeypatch, capsys):
+    """run_session without --stimuli builds the protocol's set, or finds it up to date: in a read-only
+    stimulus-sets/ (a shared lab drive) it reads the set without taking the build's lock."""
+    from stimuli import build_set, default_set_path, load_protocol, walks_from_dataset
+    monkeypatch.chdir(tmp_path)
+    proto = tmp_path / "small.toml"
+    proto.write_text(SMALL)
+    protocol = load_protocol(proto)
+    walks = walks_from_dataset("demo", protocol)
+    build_set(protocol, walks, default_set_path(protocol, walks.label), progress=False)
+    read_only(monkeypatch, tmp_path / "stimulus-sets")
+    assert session_main(["--subject", "01", "--protocol", str(proto), "--results", str(tmp_path / "r"), "--offscreen",
+                         "--autopilot", "--speed", "20"]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_run_session_refuses_another_studys_results_folder(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "r"
+    results.mkdir()
+    (results / "dataset_description.json").write_text(json.dumps({"Name": "another-study", "BIDSVersion": "1.10.0"}))
+    assert session_main(_session(proto, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from observers import OBSERVERS, ModelParticipant, load_params
-from stimuli import ProtocolError, StimulusSetError, load_protocol
+from synthesis.commands import handle_signals, interrupted
+from stimuli import BuildError, ProtocolError, StimulusSetError, load_protocol
 from stimuli.protocol import protocol_hash
 from stimuli.store import new_folder, project
 
@@ -111,9 +112,20 @@ def _autopilot(stim, protocol, observer, sessions: dict) -> dict:
     return out
 
 
+def _copy(src: Path, dst: Path) -> None:
+    """shutil.copyfile, with an error that names where it was writing (not the file it read)."""
+    try:
+        shutil.copyfile(src, dst)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror, str(dst)) from None
+
+
 def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], observer=None,
-           force: bool = False) -> Path:
-    """Write the export folder (to a temporary folder beside `out`, renamed into place when whole)."""
+           force: bool = False, jatos: bool = False) -> Path:
+    """Write the export folder (to a temporary folder beside `out`, renamed into place when whole) and
+    with `jatos` its JATOS archive <out>.jzip, made from the new folder before it is put in place:
+    the old archive is removed first and the new one renamed in last, so no folder ever stands beside
+    an archive of another export."""
     if not (JSPSYCH / "dist" / "index.browser.min.js").is_file():
         raise ExportError(f"jsPsych is not installed in {WEB}: run `npm ci --prefix {WEB}` (it installs the version "
                           "package-lock.json pins)")
@@ -131,6 +143,17 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
         files[name.split(".")[0]] = {"name": name, "sha256": hashlib.sha256(data).hexdigest()}
 
     out.parent.mkdir(parents=True, exist_ok=True)
+    archive_made: list[Path] = []
+    try:
+        _write_export(protocol, stim, out, planned, files, put, observer, jatos, lambda a: archive_made.append(a))
+    except BaseException:
+        for a in archive_made:
+            a.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _write_export(protocol, stim, out, planned, files, put, observer, jatos, made) -> None:
     with new_folder(out) as tmp:
         index, clips = _clips(stim, protocol)
         put(tmp, "clips.bin", clips)
@@ -163,24 +186,31 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
         study_text = json.dumps(study, indent=1)
         (tmp / "study.json").write_text(study_text)
         (tmp / "jspsych").mkdir()
-        shutil.copyfile(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
-        shutil.copyfile(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
+        _copy(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
+        _copy(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
         for name in ("gait-search.js", "experiment.js"):
-            shutil.copyfile(WEB / name, tmp / name)
+            _copy(WEB / name, tmp / name)
         bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
         (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
             lang=lang, title=protocol.study.name, background=bg,
             study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
-    return out
+        if jatos:
+            archive = jatos_archive(tmp, protocol.study.name, out)
+            made(archive)
+        out.with_name(out.name + ".jzip").unlink(missing_ok=True)
+    if jatos:
+        os.replace(archive, out.with_name(out.name + ".jzip"))
 
 
-def jatos_archive(folder: Path, title: str) -> Path:
-    """`<folder>.jzip`: the export as a JATOS study archive (JATOS: Import study), one component
-    (index.html, not reloadable: a reload would start the session over) and a default batch."""
+def jatos_archive(folder: Path, title: str, final: Path) -> Path:
+    """The export in `folder` as a JATOS study archive (JATOS: Import study) for the export folder
+    `final`: one component (index.html, not reloadable: a reload would start the session over) and a
+    default batch. Written beside `final` under a temporary name, which is returned (the caller
+    renames it to <final>.jzip)."""
     import uuid
     import zipfile
-    folder = Path(folder)
-    name = folder.name
+    folder, final = Path(folder), Path(final)
+    name = final.name
     # uuids from the export's identity, so the same export imports as the same study
     seed = json.loads((folder / "study.json").read_text())["export_id"]
     ids = [str(uuid.UUID(hex=hashlib.sha256(f"{seed}/{k}".encode()).hexdigest()[:32], version=4)) for k in range(3)]
@@ -193,14 +223,18 @@ def jatos_archive(folder: Path, title: str) -> Path:
         "batchList": [{"uuid": ids[2], "title": "Default", "active": True, "maxActiveMembers": None,
                        "maxTotalMembers": None, "maxTotalWorkers": None, "allowedWorkerTypes": None,
                        "comments": None, "jsonData": None}]}}
-    out = folder.with_name(name + ".jzip")
-    tmp = folder.with_name(f".{name}.jzip.partial-{os.getpid()}")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(f"{name}.jas", json.dumps(study, indent=1))
-        for f in sorted(p for p in folder.rglob("*") if p.is_file()):
-            z.write(f, f"{name}/{f.relative_to(folder).as_posix()}")
-    os.replace(tmp, out)
-    return out
+    tmp = final.with_name(f".{name}.jzip.partial-{os.getpid()}")
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(f"{name}.jas", json.dumps(study, indent=1))
+            for f in sorted(p for p in folder.rglob("*") if p.is_file()):
+                z.write(f, f"{name}/{f.relative_to(folder).as_posix()}")
+            z.fp.flush()
+            os.fsync(z.fp.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -219,15 +253,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="replace an existing export folder")
     args = ap.parse_args(argv)
     from ..cli import stimulus_set_for
+    handle_signals()
     try:
         subjects = subject_labels(args.subjects)
         sessions = [validate_label("session", s.strip()) for s in args.sessions.split(",") if s.strip()]
         protocol = load_protocol(args.protocol)
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
-        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force)
-        archive = jatos_archive(out, protocol.study.name) if args.jatos else None
-    except (ExportError, RecordError, ProtocolError, StimulusSetError, ValueError) as err:
+        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force, args.jatos)
+        archive = out.with_name(out.name + ".jzip") if args.jatos else None
+    except KeyboardInterrupt as err:
+        return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")
+    except (ExportError, RecordError, ProtocolError, StimulusSetError, BuildError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:

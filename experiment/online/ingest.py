@@ -9,8 +9,10 @@ must hold, the session must come from this export (export_id), and every trial r
 trial the export planned for that subject and session (target, level, positions, phases). A file
 that fails any check is refused by name, line and reason, and nothing is written for it.
 
-A session is written once: through the record schema (experiment/schema.py: TrialLog, the
-session's sidecar with Online = where it came from), in sub-<subject>/ses-<session>/beh/. A session
+Every value is checked as analyze reads it (experiment/schema.py: validate_row, then check_table on
+the table it makes), and each row against itself (the first click on a figure decides `correct`, the
+last click is at `rt`). A session is written once and whole (experiment/records.py: write_session,
+table and sidecar, with Online = where it came from), under its lock, in sub-<subject>/ses-<session>/beh/. A session
 already imported with the same trials is left as it is; one with other trials is refused (nothing
 already imported is changed). A session reloaded on a static host continues its chain with a
 "resume" record and gets one entry in Runs per start or reload. A participant who stopped early is kept, marked incomplete
@@ -27,10 +29,17 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from synthesis.commands import handle_signals, interrupted
+
 from ..design import TrialSpec
-from ..records import (DatasetSource, RecordError, TrialLog, add_participant, prepare_dataset, session_paths, stamp,
-                       validate_label, write_json_atomic)
-from ..schema import NAMES, SchemaError, cells
+from ..records import (DatasetSource, RecordError, add_participant, prepare_dataset, session_lock, session_paths, stamp,
+                       validate_label, write_session)
+from ..schema import NAMES, SchemaError, cells, check_table, validate_row
+
+# what is read from one file, and from all members of one archive (uncompressed): a result file of a
+# whole session is well under a megabyte, so these only stop a mistaken or hostile file
+MAX_FILE_BYTES = 64 * 2 ** 20
+MAX_ARCHIVE_BYTES = 256 * 2 ** 20
 
 # the row's fields that the plan fixes; the rest are the participant's answers and the timing
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
@@ -56,14 +65,37 @@ class OnlineSession:
         return f"{self.start['subject']}/{self.start['session']}"
 
 
+def _bounded(stream, name: str, limit: int) -> bytes:
+    """All of a stream, or OnlineImportError once it passes `limit` bytes (read in blocks, so a
+    compressed bomb is never inflated past the limit)."""
+    chunks, size = [], 0
+    while block := stream.read(1 << 20):
+        size += len(block)
+        if size > limit:
+            raise OnlineImportError(f"{name}: larger than {limit >> 20} MB uncompressed; a session's results are far "
+                                    "smaller: not read")
+        chunks.append(block)
+    return b"".join(chunks)
+
+
 def _texts(path: Path) -> list[tuple[str, str]]:
-    """(name, text) of each result text in a file: the file itself, or each data file of an archive."""
-    data = path.read_bytes()
-    if zipfile.is_zipfile(io.BytesIO(data)):
-        with zipfile.ZipFile(io.BytesIO(data)) as z:
-            return [(f"{path}:{n}", z.read(n).decode("utf-8")) for n in sorted(z.namelist())
-                    if not n.endswith("/") and (n.endswith(".txt") or n.endswith(".jsonl"))]
-    return [(str(path), data.decode("utf-8"))]
+    """(name, text) of each result text in a file: the file itself, or each data file of an archive
+    (each at most MAX_FILE_BYTES, an archive's together at most MAX_ARCHIVE_BYTES)."""
+    with open(path, "rb") as f:
+        if not zipfile.is_zipfile(f):
+            f.seek(0)
+            return [(str(path), _bounded(f, str(path), MAX_FILE_BYTES).decode("utf-8"))]
+    out, total = [], 0
+    with zipfile.ZipFile(path) as z:
+        for info in sorted(z.infolist(), key=lambda i: i.filename):
+            n = info.filename
+            if n.endswith("/") or not (n.endswith(".txt") or n.endswith(".jsonl")):
+                continue
+            with z.open(info) as member:
+                data = _bounded(member, f"{path}:{n}", min(MAX_FILE_BYTES, MAX_ARCHIVE_BYTES - total))
+            total += len(data)
+            out.append((f"{path}:{n}", data.decode("utf-8")))
+    return out
 
 
 def parse(name: str, text: str) -> list[OnlineSession]:
@@ -77,6 +109,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
         try:
             outer = json.loads(line)
             body, link, digest = outer["body"], outer["prev"], outer["hash"]
+            if not all(isinstance(x, str) for x in (body, link, digest)):
+                raise TypeError("body, prev and hash must be text")
             payload = json.loads(body)
         except (ValueError, KeyError, TypeError):
             raise OnlineImportError(f"{where}: not a result line of this experiment (expected JSON with body, prev, hash)") from None
@@ -138,6 +172,8 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         validate_label("session", str(s.get("session")))
     except RecordError as err:
         raise OnlineImportError(f"{where}: {err}") from None
+    if not isinstance(s.get("simulated", False), bool):
+        raise OnlineImportError(f"{where}: simulated must be true or false, got {s.get('simulated')!r}")
     plan = export.designs["sessions"].get(session.key)
     if plan is None:
         raise OnlineImportError(f"{where}: the export planned no session {session.key}")
@@ -147,6 +183,10 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     for k, row in enumerate(session.rows):
         if not isinstance(row, dict) or set(row) != set(NAMES):
             raise OnlineImportError(f"{where}: trial record {k + 1} does not have the record schema's columns")
+        try:
+            validate_row(row)  # the types first: a list or text where a number belongs is named, never a traceback
+        except SchemaError as err:
+            raise OnlineImportError(f"{where}: trial record {k + 1}: {err}") from None
         want = by_number.get(row["trial"])
         if want is None or row["trial"] in seen:
             raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
@@ -157,43 +197,66 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
             bad = ["m"]
         if bad:
             raise OnlineImportError(f"{where}: trial {row['trial']} differs from the planned trial in {', '.join(bad)}")
-        try:
-            cells(row)
-            rt = row["rt"]
-            if rt is not None and not (isinstance(rt, (int, float)) and 0 <= rt < float("inf")):
-                raise SchemaError(f"column rt must be seconds >= 0 or null, got {rt!r}")
-        except (SchemaError, TypeError, ValueError) as err:
-            raise OnlineImportError(f"{where}: trial {row['trial']}: {err}") from None
+        why = _inconsistent(row)
+        if why:
+            raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
+    try:  # what analyze will read, checked as analyze checks it
+        import pandas as pd
+        check_table(pd.read_csv(io.StringIO(_table(session.rows)), sep="\t", dtype=str, keep_default_na=False))
+    except SchemaError as err:
+        raise OnlineImportError(f"{where}: {err}") from None
     return specs
 
 
+def _inconsistent(row: dict) -> str | None:
+    """Why a trial row contradicts itself, or None: the first click on a figure decides `correct`; the
+    last click ends the trial, at `rt`; no rt exactly when the search timed out."""
+    clicks, rt = row["clicks"], row["rt"]
+    answered = [c for c in clicks if c[1] is not None]
+    first_right = bool(answered) and answered[0][1] == row["target_position"]
+    if row["correct"] != first_right:
+        return f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on the target"
+    if (rt is None) != row["timed_out"]:
+        return f"rt is {rt!r} but timed_out is {row['timed_out']}"
+    if rt is not None:
+        if rt < 0:
+            return f"column rt must be seconds >= 0 or null, got {rt!r}"
+        if not clicks or clicks[-1][1] is None or abs(clicks[-1][0] - rt) > 1e-3:
+            return f"rt {rt} is not the time of the last click, the one that ended the trial ({clicks[-1] if clicks else 'none'})"
+    return None
+
+
 def write(session: OnlineSession, export: Export, results: Path) -> str:
-    """Write one checked session; returns 'imported', 'unchanged' (already imported) or raises."""
+    """Write one checked session, whole, under its lock; returns 'imported', 'unchanged' (already
+    imported) or raises. A table an interrupted import of an earlier version left without its
+    sidecar, holding these trials or the first of them, is completed."""
     specs = check(session, export)
     s = session.start
     subject, ses = str(s["subject"]), str(s["session"])
     tsv, sidecar = session_paths(results, subject, ses)
     text = _table(session.rows)
-    if tsv.exists():
-        if tsv.read_text() == text:
-            return "unchanged"
-        raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
-                                "nothing was changed (an imported session is never overwritten)")
-    study = export.study
-    prepare_dataset(results, DatasetSource(study["study"], study["language"], study["stimulus_set"]["path"],
-                                           study["stimulus_set"]["manifest_sha256"]))
-    simulated = bool(s.get("simulated"))
-    add_participant(results, subject, simulated)
-    tsv.parent.mkdir(parents=True, exist_ok=True)
-    log = TrialLog(tsv)
-    try:
-        for row in session.rows:
-            log.append(row)
-    finally:
-        log.close()
+    with session_lock(results, subject, ses):
+        if tsv.exists():
+            old = tsv.read_text()
+            interrupted = not sidecar.exists() and text.startswith(old) and old.count("\n") >= 1
+            if old == text and sidecar.exists():
+                return "unchanged"
+            if not interrupted:
+                raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
+                                        "nothing was changed (an imported session is never overwritten)")
+        study = export.study
+        prepare_dataset(results, DatasetSource(study["study"], study["language"], study["stimulus_set"]["path"],
+                                               study["stimulus_set"]["manifest_sha256"]))
+        simulated = s.get("simulated") is True
+        write_session(results, subject, ses, session.rows, _sidecar(session, export, specs, simulated))
+        add_participant(results, subject, simulated)
+    return "imported" if len(session.rows) == len(specs) else "imported (incomplete)"
+
+
+def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], simulated: bool) -> dict:
+    s, study = session.start, export.study
     finished = len(session.rows)
     status = session.end.get("status") if session.end else None
-    complete = finished == len(specs)
     meta = dict(study["sidecar"])
     runs = [s] + session.resumes  # one run per start or reload, as run_session has one per --resume
     meta.update(
@@ -209,10 +272,9 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
                            "DevicePixelRatio": r.get("device_pixel_ratio"), "MeasuredRefreshHz": r.get("refresh_hz"),
                            "PixelsPerDegree": r.get("ppd"), "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0}}
               for k, r in enumerate(runs)],
-        Status="completed" if complete else "incomplete", StartTime=s.get("started"),
+        Status="completed" if finished == len(specs) else "incomplete", StartTime=s.get("started"),
         EndTime=(session.end or {}).get("ended"), TrialsFinished=finished)
-    write_json_atomic(sidecar, meta)
-    return "imported" if complete else "imported (incomplete)"
+    return meta
 
 
 def _table(rows: list[dict]) -> str:
@@ -239,8 +301,9 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
         where = "; ".join(f"{k}: " + ", ".join(s.source for s in sessions if s.key == k) for k in twice)
         raise OnlineImportError(f"the same session appears more than once ({where}); import one of each")
     for s in sessions:  # before anything is written
-        tsv, _ = session_paths(Path(results), str(s.start["subject"]), str(s.start["session"]))
-        if tsv.exists() and tsv.read_text() != _table(s.rows):
+        tsv, sidecar = session_paths(Path(results), str(s.start["subject"]), str(s.start["session"]))
+        text = _table(s.rows)
+        if tsv.exists() and tsv.read_text() != text and not (not sidecar.exists() and text.startswith(tsv.read_text())):
             raise OnlineImportError(f"{s.source}: {tsv} already holds other trials of sub-{s.start['subject']} "
                                     f"ses-{s.start['session']}; nothing was changed (an imported session is never "
                                     "overwritten)")
@@ -253,8 +316,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--export", required=True, help="the export_online folder the study ran from")
     ap.add_argument("--results", default="results", help="results folder (default ./results)")
     args = ap.parse_args(argv)
+    handle_signals()
     try:
         outcomes = import_files([Path(f) for f in args.files], Export.open(args.export), Path(args.results))
+    except KeyboardInterrupt as err:
+        return interrupted(err, "the sessions imported before it are whole; nothing is half written; run it again to "
+                                "import the rest")
     except (OnlineImportError, RecordError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

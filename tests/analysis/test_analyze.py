@@ -277,3 +277,59 @@ def test_where_each_session_was_recorded_comes_from_its_sidecar(tmp_path):
     r = analyze(tmp_path, n_boot=50).as_dict()
     assert r["input"]["origins"] == {"unknown": 2}
     assert any("2 unknown (the sidecar does not say)" in n for n in r["input"]["notes"])
+
+
+def test_one_huge_integer_skips_its_file_not_the_analysis(tmp_path, capsys):
+    for subject in ("01", "02"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    bad = write_session(tmp_path, "03", [[curve(m)] * 3 for m in LEVELS])
+    lines = bad.read_text().split("\n")
+    k = lines[0].split("\t").index("dropped_frames")
+    row = lines[5].split("\t")
+    row[k] = "99999999999999999999"
+    lines[5] = "\t".join(row)
+    bad.write_text("\n".join(lines))
+    loaded = load_results(tmp_path)
+    assert len(loaded.files) == 2
+    assert any("line 6: column dropped_frames must be a whole number" in why for f, why in loaded.skipped)
+    assert main([str(tmp_path), "--bootstrap", "50"]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_table_of_the_earlier_layout_without_timed_out_is_read(tmp_path):
+    cols = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
+            "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
+    folder = tmp_path / "sub-01" / "ses-1"
+    folder.mkdir(parents=True)
+    lines = ["\t".join(cols)] + ["\t".join(["01", "1", str(t + 1), "1", "0", "w1", f"{m:.6f}", "[]", "[]", "0",
+                                            "n/a" if t == 0 else f"{curve(m):.6f}", "1", "1", "[]", "1.0", "0"])
+                                 for t, m in enumerate(LEVELS * 2)]
+    (folder / "sub-01_ses-1_task-gaitsearch_beh.tsv").write_text("\n".join(lines) + "\n")
+    loaded = load_results(tmp_path)
+    assert len(loaded.files) == 1 and not loaded.skipped
+    assert loaded.trials["timed_out"].tolist()[:2] == [True, False]
+
+
+def test_the_report_folder_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch, capsys):
+    import errno
+    for subject in ("01", "02", "03"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    assert main([str(tmp_path), "--bootstrap", "50"]) == 0
+    report = tmp_path / "derivatives" / "analysis"
+    before = {p.name: p.read_bytes() for p in report.iterdir()}
+    import analysis.figures as figures
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(figures, "plot_accuracy", full)
+    write_session(tmp_path, "04", [[curve(m)] * 3 for m in LEVELS])
+    capsys.readouterr()
+    assert main([str(tmp_path), "--bootstrap", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "(None)" not in err and "as it was" in err
+    assert {p.name: p.read_bytes() for p in report.iterdir()} == before  # the old report, all of it
+    assert not list(report.parent.glob(".analysis.partial-*"))
+    (report / "my-notes.txt").write_text("mine")
+    monkeypatch.undo()
+    assert main([str(tmp_path), "--bootstrap", "50"]) == 2
+    assert "holds files analyze did not write (my-notes.txt)" in capsys.readouterr().err

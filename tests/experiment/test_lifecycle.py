@@ -11,12 +11,14 @@ from ..conftest import ROOT
 
 
 def _one_trial(start):
+    start.begin()
     log = TrialLog(start.tsv)
     log.append(trial_row(start.trials[0], rt=1.0, correct=True, clicks=[[1.0, 0]], onset_time=0.0, speed=1.0,
                          dropped_frames=0, max_frame_interval_ms=16.7, timed_out=False, click_clock="poll",
                          frame_timing="clock", simulated=False))
     log.close()
     start.sidecar.write_text(json.dumps(start.meta))
+    start.close()
 
 
 def test_new_resume_force(demo_set, demo_protocol, tmp_path):
@@ -27,6 +29,7 @@ def test_new_resume_force(demo_set, demo_protocol, tmp_path):
         start_session(tmp_path, demo_protocol, demo_set, "05", "1")
     again = start_session(tmp_path, demo_protocol, demo_set, "05", "1", resume=True)
     assert again.done == {1} and [t.trial for t in again.trials] == [t.trial for t in first.trials]
+    again.close()
     fresh = start_session(tmp_path, demo_protocol, demo_set, "05", "1", force=True)
     assert fresh.done == set() and not list(first.tsv.parent.glob("*.bak-*"))  # nothing moved until it starts
     fresh.begin()

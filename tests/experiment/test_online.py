@@ -2,19 +2,21 @@
 by Playwright) with real mouse clicks at the figures, import the results, and check them against
 run_session's own session for the same subject."""
 import hashlib
+import os
 import importlib.util
 import json
 import re
 import shutil
 import subprocess
 import sys
+import time
 import zipfile
 
 import pytest
 
 from experiment.design import session_design
 from experiment.online.driver import find_chromium, run_browser_session
-from experiment.online.export import export, jatos_archive, subject_labels
+from experiment.online.export import export, subject_labels
 from experiment.online.ingest import main as import_main
 from experiment.records import finished_trials, session_paths
 from observers import load_params
@@ -178,7 +180,7 @@ window.jatos = {urlQueryParameters: {}, calls: [], ended: null,
 """
 
 
-def _small(tmp_path, demo_walks, rate=60):
+def _small(tmp_path, demo_walks, rate=60, jatos=False):
     proto = tmp_path / "small.toml"
     proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
                      .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
@@ -186,14 +188,14 @@ def _small(tmp_path, demo_walks, rate=60):
                      .replace("targets = 3", "targets = 1"))
     protocol = load_protocol(proto)
     stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
-    return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"))
+    return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"), jatos=jatos)
 
 
 def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks):
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks)
-    archive = jatos_archive(out, "small")
+    out = _small(tmp_path, demo_walks, jatos=True)
+    archive = out.with_name("export.jzip")
     with zipfile.ZipFile(archive) as z:
         names = z.namelist()
         study = json.loads(z.read("export.jas"))["data"]
@@ -259,3 +261,126 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
 def _write(path, text):
     path.write_text(text)
     return path
+
+
+def _rechained(lines: list[str], edit) -> str:
+    """The result lines with edit(k, payload) applied to each payload (it returns the new payload or
+    None to keep it), the hash chain rebuilt: what a participant editing a file with care would make."""
+    out, prev = [], ""
+    for k, line in enumerate(lines):
+        payload = json.loads(json.loads(line)["body"])
+        payload = edit(k, payload) or payload
+        body = json.dumps(payload)
+        digest = hashlib.sha256((prev + body).encode()).hexdigest()
+        out.append(json.dumps({"body": body, "prev": prev, "hash": digest}))
+        prev = digest
+    return "\n".join(out) + "\n"
+
+
+def test_import_checks_every_value_as_analyze_reads_it_and_each_row_against_itself(exported, browser_run, tmp_path,
+                                                                                    capsys):
+    _, records = browser_run
+    lines = records.read_text().splitlines()
+    trial_at = next(k for k, line in enumerate(lines) if json.loads(json.loads(line)["body"]).get("type") == "trial")
+
+    def row_edit(**changes):
+        def edit(k, p):
+            if k == trial_at:
+                p["row"].update(changes)
+                return p
+        return edit
+
+    wrong_first = dict(json.loads(json.loads(lines[trial_at])["body"])["row"])
+    other = (wrong_first["target_position"] + 1) % 6
+    cases = {
+        "bogus-clock": (row_edit(click_clock="bogus"), "column click_clock must be one of"),
+        "nan-interval": (row_edit(max_frame_interval_ms=float("nan")), "column max_frame_interval_ms must be a finite number"),
+        "text-bool": (row_edit(correct="false"), "column correct must be true or false"),
+        "list-trial": (row_edit(trial=[1]), "column trial must be a whole number"),
+        "huge": (row_edit(dropped_frames=10 ** 30), "column dropped_frames must be a whole number"),
+        "rt-off": (row_edit(rt=wrong_first["rt"] + 5.0), "is not the time of the last click"),
+        "correct-after-wrong": (row_edit(clicks=[[0.2, other]] + wrong_first["clicks"], n_clicks=len(wrong_first["clicks"]) + 1,
+                                         correct=True), "the first click on a figure was not on the target"),
+        "simulated-no": (lambda k, p: dict(p, simulated="no") if p.get("type") == "start" else None,
+                         "simulated must be true or false"),
+    }
+    results = tmp_path / "results"
+    for name, (edit, message) in cases.items():
+        f = tmp_path / f"{name}.jsonl"
+        f.write_text(_rechained(lines, edit))
+        code = import_main([str(f), "--export", str(exported), "--results", str(results)])
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and f"{name}.jsonl" in err and "Traceback" not in err, (name, err)
+    f = tmp_path / "prev.jsonl"
+    outer = json.loads(lines[1])
+    f.write_text("\n".join(lines[:1] + [json.dumps(dict(outer, prev=5))] + lines[2:]) + "\n")
+    assert import_main([str(f), "--export", str(exported), "--results", str(results)]) == 2
+    assert "prev.jsonl:2: not a result line" in capsys.readouterr().err
+    assert not results.exists()
+
+
+def test_an_interrupted_import_completes_when_run_again(exported, browser_run, tmp_path, capsys):
+    """An import of an earlier version killed between the table and the sidecar: the rerun finishes it."""
+    _, records = browser_run
+    results = tmp_path / "results"
+    assert import_main([str(records), "--export", str(exported), "--results", str(results)]) == 0
+    tsv, sidecar = session_paths(results, "07", "1")
+    whole, meta = tsv.read_text(), sidecar.read_text()
+    for table in (whole, "".join(whole.splitlines(keepends=True)[:10])):  # the table whole, or cut after 9 trials
+        sidecar.unlink()
+        tsv.write_text(table)
+        capsys.readouterr()
+        assert import_main([str(records), "--export", str(exported), "--results", str(results)]) == 0
+        assert "imported" in capsys.readouterr().out
+        assert tsv.read_text() == whole and json.loads(sidecar.read_text())["Status"] == "completed"
+    assert import_main([str(records), "--export", str(exported), "--results", str(results)]) == 0
+    assert "unchanged" in capsys.readouterr().out
+
+
+def test_an_archive_larger_than_a_session_is_refused_without_inflating_it(exported, tmp_path, capsys):
+    import resource
+    bomb = tmp_path / "results.jrzip"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("study_result_1/comp-result_1/data.txt", b"0" * (80 * 2 ** 20))
+    assert bomb.stat().st_size < 2 ** 20
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    assert import_main([str(bomb), "--export", str(exported), "--results", str(tmp_path / "r")]) == 2
+    assert "larger than 64 MB uncompressed" in capsys.readouterr().err
+    assert time.perf_counter() - start < 10
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200 * 1024  # kB: not the 80 MB text and its copies
+
+
+def test_an_export_and_its_archive_change_together_or_not_at_all(tmp_path, demo_walks, monkeypatch, capsys):
+    import errno
+    import experiment.online.export as ex
+    _jspsych()
+    out = _small(tmp_path, demo_walks, jatos=True)
+    archive = out.with_name("export.jzip")
+    study_id = json.loads((out / "study.json").read_text())["export_id"]
+
+    def in_archive():
+        with zipfile.ZipFile(archive) as z:
+            return json.loads(z.read("export/study.json"))["export_id"]
+    assert in_archive() == study_id
+    protocol = load_protocol(tmp_path / "small.toml")
+    from stimuli import load
+    stim = load(tmp_path / "set")
+
+    def broken(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(out))
+    monkeypatch.setattr(ex, "jatos_archive", broken)
+    with pytest.raises(OSError):
+        export(protocol, stim, out, ["01", "02"], ["1"], force=True, jatos=True)
+    assert json.loads((out / "study.json").read_text())["export_id"] == study_id == in_archive()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".export")]
+    monkeypatch.undo()
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "sendfile", full)
+    monkeypatch.setattr(shutil, "_USE_CP_SENDFILE", True, raising=False)
+    code = ex.main(["--protocol", str(tmp_path / "small.toml"), "--stimuli", str(tmp_path / "set"), "--out", str(out),
+                    "--force"])
+    err = capsys.readouterr().err
+    assert code == 2 and "No space left on device" in err and "node_modules" not in err and ".export.partial-" in err

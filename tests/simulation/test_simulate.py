@@ -1,4 +1,5 @@
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -131,7 +132,7 @@ def test_simulate_refuses_no_subjects(demo_set, tmp_path, capsys, extra, word):
     assert word in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
-def test_a_killed_simulate_leaves_sessions_that_say_so(demo_set, tmp_path, monkeypatch):
+def test_an_interrupted_simulate_leaves_whole_sessions_only(demo_set, tmp_path, monkeypatch):
     import simulation.sessions as sessions
     from experiment.records import TrialLog
     out = tmp_path / "sim"
@@ -147,11 +148,14 @@ def test_a_killed_simulate_leaves_sessions_that_say_so(demo_set, tmp_path, monke
     with pytest.raises(KeyboardInterrupt):
         sessions.write_sessions(sim, 3, 0, out)
     monkeypatch.undo()
-    meta = json.loads((out / "sub-sim02" / "ses-1" / "beh" / "sub-sim02_ses-1_task-gaitsearch_beh.json").read_text())
-    assert meta["Status"] == "running" and meta["TrialsFinished"] == 0
+    # the session being written when it stopped is not there at all: no table without its sidecar, no
+    # "running" sidecar, no participant; the one before it is whole
+    assert not (out / "sub-sim02" / "ses-1" / "beh").exists() and not list(out.rglob(".beh.partial-*"))
+    assert "sub-sim02" not in (out / "participants.tsv").read_text()
     from analysis.load import load_results
-    notes = load_results(out).notes
-    assert any("sub-sim02" in n and "incomplete session (10 of 29 trials, status running)" in n for n in notes)
+    loaded = load_results(out)
+    assert [os.path.basename(f) for f in loaded.files] == ["sub-sim01_ses-1_task-gaitsearch_beh.tsv"]
+    assert not loaded.skipped and not any("incomplete" in n for n in loaded.notes)
 
 
 def test_force_with_fewer_subjects_leaves_no_stale_sessions(demo_set, tmp_path, capsys):
@@ -166,5 +170,5 @@ def test_force_with_fewer_subjects_leaves_no_stale_sessions(demo_set, tmp_path, 
     human.mkdir(parents=True)
     (human / "sub-sim05_ses-1_task-gaitsearch_beh.json").write_text(json.dumps({"Simulated": False}))
     assert main(args + ["--subjects", "1", "--force"]) == 2
-    assert "not marked simulated" in capsys.readouterr().err and human.exists()
+    assert "is a person's session" in capsys.readouterr().err and human.exists()
     assert (tmp_path / "sub-sim02").exists()  # refused before anything was deleted

@@ -87,3 +87,11 @@ def test_not_toml(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(ProtocolError, match="cannot read"):
         load_protocol(tmp_path / "none.toml")
+
+
+def test_levels_must_include_0_and_differ_in_six_digits(tmp_path):
+    """Distractors are shown at m = 0 (a protocol without it used to build and then stop every run
+    with a KeyError); each level names a stimulus file with six significant digits."""
+    for levels, word in (("[-4, -2, 2, 4]", "must include 0"), ("[0, 1.0000001, 1.0000002]", "six significant digits")):
+        with pytest.raises(ProtocolError, match=f"stimuli.levels: .*{word}"):
+            load_protocol(write(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {levels}")))

@@ -124,6 +124,7 @@ MALFORMED = {
     "bad offset": (GOOD.replace("OFFSET 0 -10 0", "OFFSET 0 x 0"), 8, "expected a number for OFFSET"),
     "bad frame time": (GOOD.replace("Frame Time: 0.04", "Frame Time: -1"), 18, "positive Frame Time"),
     "too many frames": (GOOD + "1 2 3 10 20 30 40 50 60\n", 21, "found more"),
+    "a frame count that is a digit to Python only": (GOOD.replace("Frames: 2", "Frames: \u00b2"), 17, "whole number of frames"),
 }
 
 

@@ -1,6 +1,8 @@
 import json
 import os
 
+import pytest
+
 from synthesis import read_bvh
 from synthesis.cli import main
 
@@ -110,3 +112,12 @@ def test_feet_whose_names_do_not_say_so_are_named_with_feet(tmp_path, capsys):
     assert "feet: no joint named 'Nope'" in capsys.readouterr().err
     assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Sole_B", "--out", str(tmp_path / "out")]) == 0
     assert len(list((tmp_path / "out").glob("*.bvh"))) == 6
+
+
+@pytest.mark.parametrize("m", ["30", "1e300", "-5", "nan"])
+def test_a_level_outside_the_range_is_refused_before_anything_is_written(tmp_path, capsys, m):
+    out = tmp_path / "out"
+    assert main(["--walkers", "demo_03", "--m", "0", m, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--m must be numbers from -4 to 12" in err and "Traceback" not in err
+    assert not out.exists()

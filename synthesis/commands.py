@@ -1,0 +1,30 @@
+"""What every command line of this package shares: a kill (SIGTERM: a scheduler, a closed
+terminal, `kill`) is an interrupt like Ctrl-C, so the same clean-up runs (temporary files removed,
+a session marked aborted with its end time), and either ends the command with one line."""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program was, as Ctrl-C raises KeyboardInterrupt."""
+
+
+def _raise(signum, frame):
+    raise Terminated()
+
+
+def handle_signals() -> None:
+    """From now on SIGTERM raises Terminated in the main thread (a no-op elsewhere)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise)
+
+
+def interrupted(err: KeyboardInterrupt, kept: str) -> int:
+    """Print the one line an interrupted command ends with (what it kept) and return its exit
+    status: 143 for SIGTERM, 130 for Ctrl-C, as a shell reports them."""
+    how = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted (Ctrl-C)"
+    print(f"{how}: {kept}", file=sys.stderr)
+    return 143 if isinstance(err, Terminated) else 130
