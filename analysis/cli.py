@@ -31,7 +31,7 @@ def _main(argv: list[str] | None) -> int:
                     help="rule on log RT residuals from each subject x level median (mad, default) or mean (sd)")
     ap.add_argument("--outlier-k", type=float, default=3.0)
     ap.add_argument("--format", default=",".join(FORMATS), help=f"outputs, comma-separated from {','.join(FORMATS)}")
-    ap.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    ap.add_argument("--bootstrap", type=int, default=4000, help="bootstrap resamples (default 4000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--include-simulated", action="store_true",
                     help="fit simulated sessions together with human ones (default: human only when both are present)")
@@ -97,9 +97,15 @@ def _main(argv: list[str] | None) -> int:
     if q.saturated:
         print(head + f"no answer: the degree-{q.degree} polynomial interpolates the {q.n_levels} level means "
                      "(no residual degrees of freedom, no test)")
+    elif r.answer["best_m"] is None:
+        print(head + f"no evidence that RT depends on m (p = {r.effect['p']:.3f}): no best m" if r.effect.get("p")
+              is not None else head + f"no test of an m effect: no best m ({r.effect.get('note')})")
     else:
-        print(head + f"lowest RT at m = {fmt(q.best_m)} (95 % CI {fmt(b['ci_low'])} to {fmt(b['ci_high'])})"
-                     f"{' at the end of the range' if q.best_on_boundary else ''}; paper: {r.paper_best_m}")
+        d = r.answer["digits"]
+        edge = " (the set reaches an end of the range: the minimum may lie at or beyond it)" \
+            if r.answer["reaches_low"] or r.answer["reaches_high"] else ""
+        print(head + f"lowest RT at m = {fmt(q.best_m, d)} (confidence set {fmt(b['ci_low'], d)} to "
+                     f"{fmt(b['ci_high'], d)}){edge}; paper: {r.paper_best_m}")
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

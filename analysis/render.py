@@ -32,19 +32,58 @@ def data_label(r: AnalysisResult | dict) -> str:
     return f"HUMAN AND SIMULATED DATA: the fit includes sessions answered by the {who}."
 
 
+def _effect_text(e: dict) -> str:
+    if not e.get("test"):
+        return f"no test of an m effect ({e.get('note')})"
+    df = (f"{e['epsilon'] * e['df1']:.2f}, {e['epsilon'] * e['df2']:.2f}" if e["epsilon"] < 1 else f"{e['df1']}, {e['df2']}")
+    return f"{e['test']}: F({df}) = {e['F']:.2f}, p = {_p(e['p'])}"
+
+
+def _p(p: float) -> str:
+    return "< .001" if p < 0.001 else f"{p:.3f}".lstrip("0")
+
+
 def _answer_line(r: dict) -> str:
-    """The study's answer in one sentence, or why there is none."""
-    q, b = r["quartic"], r["bootstrap"]
+    """The study's answer in words, or why there is none."""
+    q, b, a, e = r["quartic"], r["bootstrap"], r["answer"], r["effect"]
     curve = "quartic" if q["degree"] == 4 else f"degree-{q['degree']} polynomial"
     if q["saturated"]:
         return (f"No answer: the {curve} has as many coefficients as there are levels ({q['n_levels']}), so it "
                 f"interpolates the level means; no test is possible and its lowest point (m = {fmt(q['best_m'])}) is "
                 f"not an estimate. Test at least {q['degree'] + 2} levels (the paper: 9).")
-    where = "at the end of the tested range" if q["best_on_boundary"] else "inside the tested range"
-    return (f"The fitted {curve} is lowest at **m = {fmt(q['best_m'])}** ({where} [{fmt(q['tested_range'][0], 1)}, "
-            f"{fmt(q['tested_range'][1], 1)}]), predicted RT {fmt(q['best_rt'])} s. Bootstrap 95 % CI of the best m: "
-            f"[{fmt(b['ci_low'])}, {fmt(b['ci_high'])}] ({b['method']}, {b['n_boot']} resamples). "
-            f"The paper found m = {r['paper_best_m']}.")
+    d = a["digits"]
+    lo, hi = q["tested_range"]
+    if a["best_m"] is None:
+        return (f"**No evidence that RT depends on m** ({_effect_text(e)}): no best m is named. The fitted {curve} is "
+                f"lowest at m = {fmt(q['best_m'], d)}, but its confidence set [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] "
+                f"is no answer without an effect. The paper found m = {r['paper_best_m']}.")
+    edge = ""
+    if a["reaches_low"] or a["reaches_high"]:
+        ends = [fmt(x, 1) for x, hit in ((lo, a["reaches_low"]), (hi, a["reaches_high"])) if hit]
+        edge = f" The set reaches the end of the tested range at m = {' and '.join(ends)}: the minimum may lie at or beyond it."
+    where = "at an end of the tested range" if q["best_on_boundary"] else "inside the tested range"
+    paper = "inside" if a["paper_in_set"] else "outside"
+    return (f"RT depends on m ({_effect_text(e)}). The fitted {curve} is lowest at **m = {fmt(q['best_m'], d)}** "
+            f"({where} [{fmt(lo, 1)}, {fmt(hi, 1)}]), predicted RT {fmt(q['best_rt'], 3)} s; confidence set of the "
+            f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] (nominal {100 * a['level']:.1f} %: its "
+            f"measured coverage 94-99 % for 5-20 subjects, STATISTICS.md; {b['method']}, {b['n_boot']} resamples)."
+            f"{edge} The paper's m = {r['paper_best_m']} lies {paper} it.")
+
+
+def _worth(b: dict) -> list[str]:
+    lines = []
+    for key, what in (("delta_vs_0", "m = 0 (the walker as recorded)"), ("delta_vs_paper", "the paper's m")):
+        dlt = b.get(key)
+        if dlt is not None:
+            lines.append(f"- RT at the best m minus RT at {what}: {1000 * dlt['rt_s']:+.0f} ms "
+                         f"[{1000 * dlt['ci_low']:+.0f}, {1000 * dlt['ci_high']:+.0f}]")
+    lines.append(f"- resamples whose own curve is lowest at an end of the range: {100 * b['share_on_boundary']:.1f} %")
+    if b["dropped"]:
+        lines.append(f"- {b['dropped']} of {b['drawn']} resamples dropped: they drew no subject with a correct trial at "
+                     "some level, so that level had no mean in them")
+    if b["pieces"] > 1:
+        lines.append(f"- the confidence set is {b['pieces']} separate stretches; the interval given is their hull")
+    return lines
 
 
 def markdown(result: AnalysisResult) -> str:
@@ -63,12 +102,34 @@ def markdown(result: AnalysisResult) -> str:
         lines += [f"Note: {q['note']}.", ""]
     if r["levels"]["missing"]:
         lines += [f"Missing levels (planned, no usable data): {', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
+    for dl in r["levels"]["dropped"]:
+        lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']} (a level needs at least 3 correct "
+                  f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "
+                  f"{fmt(q['tested_range'][1], 1)}].", ""]
+    if r["bootstrap"] is not None:
+        lines += ["What the lowest point is worth (confidence limits at the set's level):", ""] + _worth(r["bootstrap"]) + [""]
+    if r["answer"].get("accuracy_peak_m") is not None:
+        lines += [f"Accuracy, its own estimate: first clicks on the target are most frequent at m = "
+                  f"{fmt(r['answer']['accuracy_peak_m'], 2)} (a quadratic through the levels' accuracies, weighted by "
+                  "their trials). RT is fitted on correct first clicks only: where accuracy is low, the RT mean holds "
+                  "few trials and weighs little.", ""]
+    subs = [s for s in r["per_subject"] if s["best_m"] is not None]
+    if subs:
+        inner = sum(bool(s["interior"]) for s in subs)
+        lines += [f"Each subject's own {q['degree']}-degree curve: lowest inside the range for {inner} of {len(subs)} "
+                  f"(median m = {fmt(float(np.median([s['best_m'] for s in subs])), 2)}, range "
+                  f"{fmt(min(s['best_m'] for s in subs), 2)} to {fmt(max(s['best_m'] for s in subs), 2)}).", "",
+                  "| subject | levels | lowest at m | inside the range |", "|---|---|---|---|"]
+        lines += [f"| {s['subject']} | {s['levels']} | {fmt(s['best_m'], 2)} | {'yes' if s['interior'] else 'no (an end)'} |"
+                  for s in subs] + [""]
     lines += ["## Mean RT per level (correct first clicks)", "",
+              "Levels are weighed in the fit by their correct trials. Accuracy beside RT: a level with few correct "
+              "first clicks is fast only for the trials a participant got right.", "",
               "| m | mean RT s | SE s | subjects | trials | mean RT s, all trials | accuracy |", "|---|---|---|---|---|---|---|"]
     for p in r["per_level"]:
         lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {p['n_trials']} | "
                      f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} |")
-    lines += ["", "## The quartic (OLS on the level means)", "",
+    lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",
               f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", "",
               "| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
     for k, c in enumerate(q["coef"]):
@@ -82,10 +143,13 @@ def markdown(result: AnalysisResult) -> str:
     lines += ["## Robustness", "", "Mixed model, log RT ~ polynomial in m, random intercept per subject (MixedLM): "]
     if mm["fitted"]:
         lines[-1] += (f"lowest at m = {fmt(mm['best_m'])}; subject SD {fmt(mm['subject_sd'])}, residual SD "
-                      f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials, converged: {mm['converged']}.")
+                      f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials, converged: {mm['converged']}."
+                      + (" The subject SD is at its lower bound 0: the model finds no variation between subjects beyond "
+                         "the trials' own, which with few subjects says little." if mm["subject_sd"] < 1e-6 else ""))
     else:
         lines[-1] += mm["note"] + "."
-    lines += ["", "Is a quartic justified? Polynomials of degree 2-4 on the level means:", "",
+    lines += ["", "Degree sensitivity: is a quartic justified, and does the best m depend on it? Polynomials of degree "
+                  "2-4 on the level means:", "",
               "| degree | AIC | BIC | R² | leave-one-level-out RMSE s | best m |", "|---|---|---|---|---|---|"]
     for c in r["model_comparison"]:
         aic, bic = ("saturated, not ranked",) * 2 if c["saturated"] else (fmt(c["aic"], 2), fmt(c["bic"], 2))

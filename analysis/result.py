@@ -28,11 +28,14 @@ class Inputs:
 
 @dataclass
 class Levels:
-    """tested: levels with correct RTs; planned: the protocols' levels; missing: planned, not tested."""
+    """tested: the levels the fit uses; planned: the protocols' levels; missing: planned, not
+    tested; dropped: levels with data the fit leaves out ({m, correct_trials, subjects, why},
+    analysis/inference.py: usable_levels)."""
 
     tested: list[float]
     planned: list[float]
     missing: list[float]
+    dropped: list[dict] = field(default_factory=list)
 
 
 @dataclass
@@ -69,7 +72,10 @@ class DegreeFit:
 class AnalysisResult:
     """Everything the report says. data: 'human', 'simulated' or 'human and simulated' (what the fit
     used); observers: the model observers of the simulated sessions; cleaning: rule, bounds and
-    counts; bootstrap: CI of the best m (None for a saturated fit); mixed_model: the MixedLM check."""
+    counts; effect: the test of an m effect; answer: the best m the study names (None without
+    evidence, with why), its confidence set and the digits they are worth; per_subject: each
+    subject's own lowest point; bootstrap: the lowest point's confidence set in full, and the RT
+    differences at it (None for a saturated fit); mixed_model: the MixedLM check."""
 
     data: str
     input: Inputs
@@ -81,6 +87,9 @@ class AnalysisResult:
     observers: list[str]
     cleaning: dict
     levels: Levels
+    effect: dict
+    answer: dict
+    per_subject: list[dict]
     per_level: list[LevelMean]
     quartic: PolyFit
     quartic_all_trials: PolyFit

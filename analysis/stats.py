@@ -1,9 +1,10 @@
 """The statistics of the study: mean RTs per level, the paper's quartic, and the checks beyond it.
 
 Levels are exaggeration values m. A polynomial RT(m) = c0 + c1 m + ... + cd m^d is fitted by
-ordinary least squares (statsmodels OLS) to the grand mean RT of each level; its critical points
-are the real roots of the derivative; the best level is where the polynomial is lowest within the
-tested range (a critical point, or an end of the range, which is then said).
+weighted least squares (statsmodels WLS, each level weighed by its correct trials) to the grand mean
+RT of each level; its critical points are the real roots of the derivative; the best level is where
+the polynomial is lowest within the tested range (a critical point, or an end of the range, which is
+then said). How sure that answer is: analysis/inference.py.
 """
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 import statsmodels.api as sm
+
+from .inference import PAPER_BEST_M, design, effect_test, lowest_point_set, resample, usable_levels
 
 
 @dataclass
@@ -41,10 +44,6 @@ class PolyFit:
         return np.polyval(self.coef[::-1], m)
 
 
-def design(m: np.ndarray, degree: int) -> np.ndarray:
-    return np.vander(np.asarray(m, dtype=float), degree + 1, increasing=True)
-
-
 def lowest_in_range(coef: np.ndarray, lo: float, hi: float) -> tuple[float, bool, list[dict]]:
     """Where a polynomial (ascending coefficients) is lowest on [lo, hi]; whether that is an end;
     its critical points with their kind."""
@@ -64,8 +63,9 @@ def lowest_in_range(coef: np.ndarray, lo: float, hi: float) -> tuple[float, bool
     return float(candidates[k]), k < 2, sorted(crit, key=lambda c: c["m"])
 
 
-def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4) -> PolyFit:
-    """OLS fit of the level means; the degree drops to (levels - 1) when there are too few levels.
+def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4, weights: np.ndarray | None = None) -> PolyFit:
+    """Least-squares fit of the level means, weighted by `weights` (WLS; None: ordinary least
+    squares); the degree drops to (levels - 1) when there are too few levels.
 
     A fit with as many coefficients as levels (5 levels for the quartic) passes through every mean:
     it is marked `saturated`, has no AIC/BIC (NaN; its likelihood is unbounded) and no SEs, and
@@ -78,7 +78,8 @@ def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4) -> PolyFit:
         degree = len(m) - 1
     if degree < 1:
         raise ValueError("a fit needs at least two levels")
-    res = sm.OLS(rt, design(m, degree)).fit()
+    res = (sm.OLS(rt, design(m, degree)) if weights is None else
+           sm.WLS(rt, design(m, degree), weights=np.asarray(weights, float))).fit()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ci = np.asarray(res.conf_int(0.05)) if res.df_resid > 0 else np.full((degree + 1, 2), np.nan)
@@ -106,52 +107,6 @@ def leave_one_level_out(m: np.ndarray, rt: np.ndarray, degree: int) -> float:
         coef, *_ = np.linalg.lstsq(design(m[keep], degree), rt[keep], rcond=None)
         errs.append(float((design(m[k:k + 1], degree) @ coef)[0] - rt[k]))
     return float(np.sqrt(np.mean(np.square(errs))))
-
-
-def bootstrap_best_m(cells: pd.DataFrame, trials: pd.DataFrame, degree: int, lo: float, hi: float,
-                     n_boot: int, rng: np.random.Generator, grid: int = 4001) -> dict:
-    """Percentile 95 % CI of the best level, and a 95 % band of the fitted curve.
-
-    cells: subject x level mean RT (NaN where missing). With two or more subjects, subjects are
-    resampled; with one, trials are resampled within each level. Each resample's grand means are
-    refitted (all resamples in one least-squares solve) and minimised over a grid of `grid` points.
-    """
-    levels = cells.columns.to_numpy(float)
-    if len(cells) >= 2:
-        values = cells.to_numpy(float)
-        idx = rng.integers(len(values), size=(n_boot, len(values)))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            means = np.nanmean(values[idx], axis=1)  # (B, L)
-        method = "subjects resampled"
-    else:
-        means = np.empty((n_boot, len(levels)))
-        for k, lvl in enumerate(levels):
-            rts = trials.loc[np.isclose(trials["m"], lvl), "rt"].to_numpy(float)
-            means[:, k] = rts[rng.integers(len(rts), size=(n_boot, len(rts)))].mean(axis=1)
-        method = "trials resampled within levels (one subject)"
-    ok = np.all(np.isfinite(means), axis=1)
-    means = means[ok]
-    coef, *_ = np.linalg.lstsq(design(levels, degree), means.T, rcond=None)  # (d+1, B)
-    xs = np.linspace(lo, hi, grid)
-    curves = design(xs, degree) @ coef  # (grid, B)
-    best = xs[np.argmin(curves, axis=0)]
-    # refine each grid minimum with Newton steps on the derivative (interior minima only)
-    powers = np.arange(degree + 1)[:, None]
-    d1 = coef[1:] * powers[1:]
-    d2 = d1[1:] * powers[1:-1] if degree >= 2 else np.zeros((0, coef.shape[1]))
-    interior = (best > lo) & (best < hi)
-    for _ in range(4):
-        g = np.sum(d1 * best[None, :] ** powers[:-1], axis=0)
-        h = np.sum(d2 * best[None, :] ** powers[:-2], axis=0) if degree >= 2 else np.zeros_like(best)
-        step = np.where(interior & (h > 0), g / np.where(h > 0, h, 1.0), 0.0)
-        best = np.clip(best - np.clip(step, -xs[1] + xs[0], xs[1] - xs[0]), lo, hi)
-    low, high = np.percentile(best, [2.5, 97.5])
-    band_lo, band_hi = np.percentile(curves, [2.5, 97.5], axis=1)
-    return {"ci_low": float(low), "ci_high": float(high), "n_boot": int(ok.sum()), "method": method,
-            "median": float(np.median(best)), "grid_step": float(xs[1] - xs[0]),
-            "band_m": xs[::40].tolist(), "band_low": band_lo[::40].tolist(), "band_high": band_hi[::40].tolist(),
-            "share_on_boundary": float(np.mean((best <= lo + 1e-12) | (best >= hi - 1e-12)))}
 
 
 def mixed_model(trials: pd.DataFrame, degree: int, lo: float, hi: float) -> dict:
@@ -253,11 +208,14 @@ def per_level(cells: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
 
 @dataclass
 class Estimate:
-    """The study's answer from a trial table: cleaned trials, level means, the polynomial, bootstrap.
+    """The study's answer from a trial table: cleaned trials, level means, the polynomial, how sure.
 
     main: main trials with `outlier`; usable: with an RT and no outlier; correct: of those, first
-    click correct; cells: subject x level mean RT of correct trials; levels: per-level table;
-    fit: the polynomial on the level means; bootstrap: CI of the best m (None for a saturated fit).
+    click correct, on the levels the fit uses; cells, counts: subject x level mean RT and number of
+    correct trials there; levels: per-level table; dropped_levels: levels left out and why
+    (analysis/inference.py: usable_levels); fit: the weighted polynomial on the level means; effect:
+    the test of an m effect; bootstrap: the lowest point's confidence set and what it is worth (None
+    for a saturated fit).
     """
 
     main: pd.DataFrame
@@ -265,17 +223,25 @@ class Estimate:
     usable: pd.DataFrame
     correct: pd.DataFrame
     cells: pd.DataFrame
+    counts: pd.DataFrame
     levels: pd.DataFrame
+    dropped_levels: list[dict]
     fit: PolyFit
+    effect: dict
     bootstrap: dict | None
+
+    @property
+    def answer(self) -> float | None:
+        """The best m the study names: None without evidence of an m effect, or with a saturated fit."""
+        return self.fit.best_m if self.effect.get("evidence") and not self.fit.saturated else None
 
 
 def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15, rt_max: float = 30.0,
-             n_boot: int = 2000, rng: np.random.Generator | None = None, degree: int = 4) -> Estimate:
-    """Clean, average and fit exactly as `analyze` does; `simulate power` calls this too.
+             n_boot: int = 4000, rng: np.random.Generator | None = None, degree: int = 4) -> Estimate:
+    """Clean, average, test and fit exactly as `analyze` does; `simulate power` calls this too.
 
     trials: one row per trial with subject, m, rt (s), correct, practice. Raises ValueError when no
-    correct trial with an RT is left.
+    correct trial with an RT is left, or fewer than two levels hold enough of them.
     """
     main, cleaning = clean(trials, rule, k, rt_min, rt_max)
     usable = main[main["rt"].notna() & ~main["outlier"]]
@@ -283,53 +249,21 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     if correct.empty:
         raise ValueError("no correct trials with a reaction time remain after cleaning")
     cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    counts = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="size").reindex_like(cells).fillna(0)
+    kept, dropped = usable_levels(cells, counts)
+    if len(kept) < 2:
+        why = "; ".join(f"m = {d['m']:g}: {d['why']}" for d in dropped)
+        raise ValueError(f"fewer than two levels hold enough correct trials ({why})")
+    cells, counts = cells[kept], counts[kept]
+    correct = correct[correct["m"].isin(kept)]
     levels = per_level(cells, correct)
+    weights = counts.sum(axis=0).to_numpy(float)
     m = levels["m"].to_numpy()
-    fit = fit_polynomial(m, levels["mean_rt"].to_numpy(), degree)
+    fit = fit_polynomial(m, levels["mean_rt"].to_numpy(), degree, weights)
+    effect = effect_test(cells, correct)
     boot = None
     if not fit.saturated:
-        boot = bootstrap_best_m(cells, correct, fit.degree, *fit.tested_range, n_boot,
-                                rng if rng is not None else np.random.default_rng(0))
-    return Estimate(main, cleaning, usable, correct, cells, levels, fit, boot)
-
-
-def rm_anova(cells: pd.DataFrame) -> dict:
-    """Repeated-measures ANOVA of one within-subject factor, the level m, on subject x level mean RTs
-    (subjects with every level), Greenhouse-Geisser corrected: does RT depend on m at all?
-
-    Returns F, the uncorrected and corrected degrees of freedom, epsilon, p, the subjects used and
-    the test's name. With fewer than two complete subjects: {"test": None, "note": why}.
-    """
-    full = cells.dropna(axis=0, how="any")
-    n, k = full.shape
-    if n < 2 or k < 2:
-        return {"test": None, "p": None, "note": f"{n} subjects with every level: a repeated-measures test needs 2"}
-    y = full.to_numpy(float)
-    grand = y.mean()
-    ss_m = n * np.sum((y.mean(axis=0) - grand) ** 2)
-    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + grand
-    ss_e = np.sum(resid ** 2)
-    df1, df2 = k - 1, (n - 1) * (k - 1)
-    f = (ss_m / df1) / (ss_e / df2) if ss_e > 0 else float("inf")
-    # Greenhouse-Geisser epsilon from the double-centred covariance of the levels
-    cov = np.cov(y, rowvar=False)
-    c = np.eye(k) - 1.0 / k
-    dc = c @ cov @ c
-    eps = float(np.trace(dc) ** 2 / ((k - 1) * np.trace(dc @ dc))) if np.trace(dc @ dc) > 0 else 1.0
-    eps = min(max(eps, 1.0 / (k - 1)), 1.0)
-    from scipy import stats as sstats
-    p = float(sstats.f.sf(f, eps * df1, eps * df2)) if np.isfinite(f) else 0.0
-    return {"test": "repeated-measures ANOVA (Greenhouse-Geisser)", "F": float(f), "df1": df1, "df2": df2,
-            "epsilon": eps, "p": p, "subjects": int(n), "levels": int(k)}
-
-
-def oneway_anova(trials: pd.DataFrame) -> dict:
-    """One subject: a one-way ANOVA of its correct-trial RTs across levels."""
-    from scipy import stats as sstats
-    groups = [g["rt"].to_numpy(float) for _, g in trials.groupby("m") if len(g) > 0]
-    if len(groups) < 2 or sum(len(g) for g in groups) <= len(groups):
-        return {"test": None, "p": None, "note": "too few trials for a test across levels"}
-    f, p = sstats.f_oneway(*groups)
-    return {"test": "one-way ANOVA over trials (one subject)", "F": float(f), "df1": len(groups) - 1,
-            "df2": int(sum(len(g) for g in groups) - len(groups)), "epsilon": 1.0, "p": float(p), "subjects": 1,
-            "levels": len(groups)}
+        rng = rng if rng is not None else np.random.default_rng(0)
+        boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, fit.best_m,
+                                resample(cells, counts, correct, n_boot, rng), len(cells), PAPER_BEST_M)
+    return Estimate(main, cleaning, usable, correct, cells, counts, levels, dropped, fit, effect, boot)

@@ -8,12 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .inference import PAPER_BEST_M, digits_for, per_subject
 from .load import ORIGINS, SessionFileError, load_results
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
-
-PAPER_BEST_M = 0.821898
 
 
 class AnalysisError(ValueError):
@@ -65,7 +64,7 @@ def _split_simulated(trials: pd.DataFrame, include_simulated: bool) -> tuple[pd.
 
 
 def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, rt_min: float = 0.15,
-            rule: str = "mad", k: float = 3.0, n_boot: int = 2000, seed: int = 0,
+            rule: str = "mad", k: float = 3.0, n_boot: int = 4000, seed: int = 0,
             include_simulated: bool = False) -> AnalysisResult:
     """The study's answer from a results folder (see analysis/result.py for what it holds)."""
     try:
@@ -88,11 +87,12 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     levels = _level_means(est)
     m = np.array([lv.m for lv in levels])
     rt = np.array([lv.mean_rt for lv in levels])
+    weights = est.counts.sum(axis=0).to_numpy(float)
     lo, hi = quartic.tested_range
     comparison = []
     for degree in (2, 3, 4):
         if degree < len(m):
-            f = fit_polynomial(m, rt, degree)
+            f = fit_polynomial(m, rt, degree, weights)
             comparison.append(DegreeFit(degree, None if f.saturated else f.aic, None if f.saturated else f.bic, f.r2,
                                         f.saturated, leave_one_level_out(m, rt, degree), f.best_m))
     ranked = [c for c in comparison if not c.saturated]
@@ -114,7 +114,11 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         observers=_observers(loaded.files) if data_kind != "human" else [],
         cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
                   "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct))},
-        levels=Levels(sorted(m.tolist()), planned, [x for x in planned if not np.any(np.isclose(m, x))]),
+        levels=Levels(sorted(m.tolist()), planned, [x for x in planned if not np.any(np.isclose(m, x))],
+                      est.dropped_levels),
+        effect=est.effect,
+        answer=_answer(est),
+        per_subject=per_subject(est.cells, est.counts, quartic.degree),
         per_level=levels,
         quartic=quartic,
         quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels], float), 4),
@@ -126,6 +130,26 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         paper_best_m=PAPER_BEST_M,
         summary_table=_summary(est.main, est.usable, est.correct),
     )
+
+
+def _answer(est) -> dict:
+    """What the study names: the best m (None without evidence of an m effect, or for a saturated
+    fit, with the reason), its confidence set, the digits they are worth, and whether the set reaches
+    an end of the range."""
+    q, b, e = est.fit, est.bootstrap, est.effect
+    accuracy = est.main.groupby("m")["correct"].agg(["mean", "size"])
+    peak = None
+    if len(accuracy) >= 4 and np.ptp(accuracy["mean"]) > 0:  # accuracy's own best: a quadratic through the levels
+        f = fit_polynomial(accuracy.index.to_numpy(float), -accuracy["mean"].to_numpy(float), 2,
+                           accuracy["size"].to_numpy(float))
+        peak = f.best_m
+    if q.saturated:
+        return {"best_m": None, "why": "saturated", "digits": 2, "accuracy_peak_m": peak}
+    out = {"best_m": est.answer, "ci_low": b["ci_low"], "ci_high": b["ci_high"], "level": b["level"],
+           "digits": digits_for(b["ci_high"] - b["ci_low"]), "reaches_low": b["reaches_low"],
+           "reaches_high": b["reaches_high"], "paper_in_set": b["paper_in_set"],
+           "why": None if e.get("evidence") else "no evidence that RT depends on m", "accuracy_peak_m": peak}
+    return out
 
 
 def _level_means(est) -> list[LevelMean]:

@@ -38,8 +38,9 @@ PREDICTS = {
     "template": "it compares each figure with a noisy memory of the target's recorded walk, so it finds the "
                 "figure that is closest to that walk fastest: its reaction times are lowest near m = 0",
     "norm": "it codes each figure by its deviation from the average walk and compares directions and sizes, so "
-            "larger deviations in the remembered direction stand out: its reaction times keep falling towards "
-            "large m",
+            "larger deviations in the remembered direction stand out: its reaction times fall towards "
+            "large m, to a flat lowest stretch near m = 3.5 (2.5-4.5 within 4 ms; it never finds the target at "
+            "m = -4)",
 }
 
 

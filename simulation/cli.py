@@ -48,7 +48,9 @@ def _main(argv: list[str] | None) -> int:
     if power:
         ap.add_argument("--subjects", default="5,10,20,40", help="numbers of subjects, comma-separated")
         ap.add_argument("--reps", type=int, default=200)
-        ap.add_argument("--bootstrap", type=int, default=500, help="bootstrap resamples per analysis")
+        ap.add_argument("--bootstrap", type=int, default=4000, help="bootstrap resamples per analysis (default 4000, as analyze)")
+        ap.add_argument("--truth-subjects", type=int, default=400,
+                        help="simulated subjects whose fit is the truth the coverage is judged against (default 400)")
         ap.add_argument("--out", default="power")
     else:
         ap.add_argument("--subjects", type=int, default=20)
@@ -71,7 +73,7 @@ def _main(argv: list[str] | None) -> int:
         sim = _setup(args)
         if power:
             from .power import power_table, write_power
-            table = power_table(sim, counts, args.reps, args.seed, args.bootstrap)
+            table = power_table(sim, counts, args.reps, args.seed, args.bootstrap, args.truth_subjects)
             files = write_power(table, Path(args.out), sim.params.observer)
             print((Path(args.out) / "power.md").read_text())
             print(f"wrote {', '.join(map(str, files))} in {time.perf_counter() - start:.1f} s")

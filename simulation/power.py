@@ -1,12 +1,16 @@
-"""Power analysis: how many participants find the best exaggeration reliably?
+"""Power analysis: how many participants find the best exaggeration reliably, and how honest the
+answer's uncertainty is.
 
 For each number of subjects and each repetition, simulated subjects answer the protocol's trials,
 and the study goes through `analysis.stats.estimate`, the one function `analyze` uses: practice
-dropped, the outlier rule, per-level mean RTs of correct first clicks, the quartic and the best
-m's bootstrap 95 % CI (subjects resampled). A study that loses a level to cleaning so that the
-quartic would be saturated counts as no test (`studies_without_a_test`); power counts it as a miss. Reported per number of
-subjects: how often the CI excludes m = 0 (the walker as recorded, i.e. exaggeration or
-anti-caricature helps), and the spread of the estimated best m.
+dropped, the outlier rule, the level rule, per-level mean RTs of correct first clicks, the m-effect
+test, the weighted quartic and the lowest point's confidence set (analysis/inference.py). A study
+that loses levels so that the quartic would be saturated counts as no test
+(`studies_without_a_test`). Reported per number of subjects: how often an m effect is found (and
+so a best m named); how often the confidence set covers the truth (the lowest point of the same
+fit on a large simulated sample, `truth_subjects` subjects) and its median width; how often a best
+m is named whose set excludes m = 0 (the walker as recorded: exaggeration or anti-caricature
+helps); and the spread of the estimated best m.
 """
 from __future__ import annotations
 
@@ -30,8 +34,17 @@ def _subject_trials(sim: Simulator, subject: str, rng: np.random.Generator) -> p
                          "correct": res["correct"].astype(bool), "practice": [s.practice for s in specs]})
 
 
-def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boot: int = 500) -> pd.DataFrame:
-    """Per number of subjects: how often the best m's CI excludes 0, and the estimate's spread.
+def truth(sim: Simulator, subjects: int, seed: int) -> float:
+    """The lowest point the study's fit finds on a large simulated sample: what its estimate aims at."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+    trials = pd.concat([_subject_trials(sim, f"truth{k}", rng) for k in range(subjects)], ignore_index=True)
+    return float(estimate(trials, n_boot=20, rng=rng, degree=DEGREE).fit.best_m)
+
+
+def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boot: int = 4000,
+                truth_subjects: int = 400) -> pd.DataFrame:
+    """Per number of subjects: how often an effect is found, how often the confidence set covers the
+    truth, how often a named best m's set excludes 0, and the estimate's spread.
 
     Every simulated study goes through `analysis.stats.estimate`, the cleaning, outlier rule, level
     means, quartic and bootstrap of `analyze`. A protocol whose levels would make the quartic
@@ -42,10 +55,11 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boo
         raise ValueError(f"{sim.protocol.path}: {len(levels)} levels; a quartic through them has no residual degrees "
                          f"of freedom (it interpolates the means), so there is no power to compute. Use at least "
                          f"{DEGREE + 2} levels (the paper: 9)")
+    target = truth(sim, truth_subjects, seed)
     rows = []
     root = np.random.SeedSequence(seed)
     for n, child in zip(subjects, root.spawn(len(subjects))):
-        best, excludes, boundary, failed = [], 0, 0, 0
+        best, excludes, boundary, failed, found, covers, widths = [], 0, 0, 0, 0, 0, []
         for r, stream in enumerate(child.spawn(reps)):
             rng = np.random.default_rng(stream)
             trials = pd.concat([_subject_trials(sim, f"pw{n}r{r}s{k}", rng) for k in range(n)], ignore_index=True)
@@ -57,12 +71,18 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boo
             if est.fit.saturated:  # levels lost to cleaning: no test in this study
                 failed += 1
                 continue
+            b = est.bootstrap
             best.append(est.fit.best_m)
-            excludes += not (est.bootstrap["ci_low"] <= 0.0 <= est.bootstrap["ci_high"])
+            found += est.answer is not None
+            covers += b["ci_low"] <= target <= b["ci_high"]
+            widths.append(b["ci_high"] - b["ci_low"])
+            excludes += est.answer is not None and not (b["ci_low"] <= 0.0 <= b["ci_high"])
             boundary += est.fit.best_on_boundary
         best = np.array(best)
         done = max(len(best), 1)
-        rows.append({"subjects": n, "reps": reps, "studies_without_a_test": failed,
+        rows.append({"subjects": n, "reps": reps, "studies_without_a_test": failed, "truth": target,
+                     "effect_found": found / reps, "coverage": covers / done,
+                     "ci_width_median": float(np.median(widths)) if widths else np.nan,
                      "power_ci_excludes_0": excludes / reps,
                      "best_m_mean": best.mean() if best.size else np.nan,
                      "best_m_sd": best.std(ddof=1) if best.size > 1 else 0.0,
@@ -79,19 +99,22 @@ def write_power(table: pd.DataFrame, out: Path, observer: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "power.csv", index=False)
     lines = [f"# Power: {observer} observer", "",
-             "| subjects | reps | studies without a test | P(CI of best m excludes 0) | best m mean | SD | IQR | "
-             "best m at a range end |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"Truth: the fit's lowest point on a large simulated sample, m = {table['truth'].iloc[0]:.3f}. Coverage: "
+             "how often the confidence set of the lowest point holds it (binomial SE about 1.5 points at 200 studies).",
+             "",
+             "| subjects | reps | studies without a test | P(m effect found) | coverage of the truth | median set width | "
+             "P(a best m named, its set excluding 0) | best m mean | SD | IQR | best m at a range end |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
-        lines.append(f"| {r.subjects} | {r.reps} | {r.studies_without_a_test} | {r.power_ci_excludes_0:.3f} | "
-                     f"{r.best_m_mean:.3f} | {r.best_m_sd:.3f} | {r.best_m_q25:.3f} to {r.best_m_q75:.3f} | "
-                     f"{r.share_best_on_boundary:.3f} |")
+        lines.append(f"| {r.subjects} | {r.reps} | {r.studies_without_a_test} | {r.effect_found:.3f} | {r.coverage:.3f} | "
+                     f"{r.ci_width_median:.2f} | {r.power_ci_excludes_0:.3f} | {r.best_m_mean:.3f} | {r.best_m_sd:.3f} | "
+                     f"{r.best_m_q25:.3f} to {r.best_m_q75:.3f} | {r.share_best_on_boundary:.3f} |")
     (out / "power.md").write_text("\n".join(lines) + "\n")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
     a1.plot(table["subjects"], table["power_ci_excludes_0"], "o-")
     a1.set_ylim(0, 1.02)
     a1.set_xlabel("subjects")
-    a1.set_ylabel("P(95 % CI of best m excludes 0)")
+    a1.set_ylabel("P(a best m named, its set excluding 0)")
     a1.set_title("power")
     a2.errorbar(table["subjects"], table["best_m_mean"], yerr=table["best_m_sd"], fmt="o-", capsize=3)
     a2.set_xlabel("subjects")

@@ -193,10 +193,13 @@ def test_report_files_and_their_numbers_agree(tmp_path):
         assert (out / name).stat().st_size > 200, name
     r = json.loads((out / "report.json").read_text())
     md = (out / "report.md").read_text()
-    best = float(re.search(r"\*\*m = (-?[\d.]+)\*\*", md).group(1))
-    assert best == pytest.approx(r["quartic"]["best_m"], abs=5e-5)
-    lo, hi = map(float, re.search(r"CI of the best m: \[(-?[\d.]+), (-?[\d.]+)\]", md).groups())
-    assert (lo, hi) == (pytest.approx(r["bootstrap"]["ci_low"], abs=5e-5), pytest.approx(r["bootstrap"]["ci_high"], abs=5e-5))
+    # digits to what the set supports: the same numbers, rounded to them
+    digits = r["answer"]["digits"]
+    best = re.search(r"\*\*m = (-?[\d.]+)\*\*", md).group(1)
+    assert best == f"{r['quartic']['best_m']:.{digits}f}"
+    lo, hi = re.search(r"confidence set of the lowest point \[(-?[\d.]+), (-?[\d.]+)\]", md).groups()
+    assert (lo, hi) == (f"{r['bootstrap']['ci_low']:.{digits}f}", f"{r['bootstrap']['ci_high']:.{digits}f}")
+    assert r["answer"]["best_m"] == r["quartic"]["best_m"] and r["effect"]["evidence"]
     rows = re.findall(r"^\| (-?\d\.\d) \| ([\d.]+) \| ([\d.]+) \|", md, flags=re.M)
     assert len(rows) == 9
     for (m, mean, se), p in zip(rows, r["per_level"]):

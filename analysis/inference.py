@@ -1,0 +1,230 @@
+"""How sure the answer is: whether RT depends on m at all, where its lowest point may lie, and what
+that lowest point is worth in seconds.
+
+- Levels held by too few correct trials are left out by a stated rule (`usable_levels`): at least
+  MIN_LEVEL_TRIALS correct trials with an RT, from at least half the subjects. A level that one
+  lucky correct trial would represent is not a mean.
+- The m effect first (`effect_test`): a repeated-measures ANOVA of the subjects' level means
+  (Huynh-Feldt corrected for the levels' unequal covariances; one subject: a one-way ANOVA over its
+  trials). Without evidence (p >= ALPHA) no best m is named. Greenhouse-Geisser's correction, the
+  other common one, found the template observer's effect in 23 % of 5-subject studies against
+  Huynh-Feldt's 61 %, for false positives of 0 % and 7 % on flat curves (STATISTICS.md).
+- Level means are weighed by what they hold: the polynomial is fitted by weighted least squares,
+  each level by its number of correct trials (equal numbers: ordinary least squares).
+- The lowest point's confidence set (`lowest_point_set`): every m at which the fitted curve lies no
+  further above its own minimum than the bootstrap says the curve at the true minimum may (the
+  resampled curves' height at the estimate above their own minima, subjects resampled). Small
+  studies get Student's t in place of the normal quantile for its level (n - 1 degrees of freedom:
+  99.45 % for 5 subjects, 97.6 % for 10, 96.4 % for 20, 95 % in the limit); its measured coverage,
+  94-99 % for both model observers at 5, 10 and 20 subjects (200 studies each), is in STATISTICS.md. Where the curve is
+  flat the set is wide, as it should be; it reaching an end of the tested range says the minimum
+  may lie at or beyond it.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sstats
+
+ALPHA = 0.05
+MIN_LEVEL_TRIALS = 3
+PAPER_BEST_M = 0.821898  # Nakamura & Morishima's answer
+
+
+def usable_levels(cells: pd.DataFrame, counts: pd.DataFrame) -> tuple[list[float], list[dict]]:
+    """The levels the fit uses, and those it leaves out ([{m, correct_trials, subjects, why}]).
+
+    cells: subject x level mean RT of correct trials (NaN: none); counts: the same, trial counts."""
+    n = len(cells)
+    kept, dropped = [], []
+    for m in cells.columns:
+        trials, subjects = int(counts[m].sum()), int(cells[m].notna().sum())
+        why = []
+        if trials < MIN_LEVEL_TRIALS:
+            why.append(f"{trials} correct trials (fewer than {MIN_LEVEL_TRIALS})")
+        if subjects < max(1, n / 2):
+            why.append(f"correct trials from {subjects} of {n} subjects (fewer than half)")
+        if why:
+            dropped.append({"m": float(m), "correct_trials": trials, "subjects": subjects, "why": " and ".join(why)})
+        else:
+            kept.append(float(m))
+    return kept, dropped
+
+
+def effect_test(cells: pd.DataFrame, correct: pd.DataFrame) -> dict:
+    """Does RT depend on m? {test, F, df1, df2, epsilon, p, subjects, levels, evidence} (test None
+    with a note when none can be done). cells: subject x level means; correct: the trials."""
+    if len(cells) >= 2:
+        out = rm_anova(cells)
+    else:
+        out = oneway_anova(correct)
+    out["evidence"] = out.get("p") is not None and out["p"] < ALPHA
+    return out
+
+
+def rm_anova(cells: pd.DataFrame) -> dict:
+    """Repeated-measures ANOVA of one within-subject factor, the level m, on subject x level means
+    (the subjects with every level), Huynh-Feldt corrected (its epsilon from Greenhouse-Geisser's,
+    kept within [that, 1])."""
+    full = cells.dropna(axis=0, how="any")
+    n, k = full.shape
+    if n < 2 or k < 2:
+        return {"test": None, "p": None, "note": f"{n} subjects with every level: a repeated-measures test needs 2"}
+    y = full.to_numpy(float)
+    grand = y.mean()
+    ss_m = n * np.sum((y.mean(axis=0) - grand) ** 2)
+    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + grand
+    ss_e = float(np.sum(resid ** 2))
+    df1, df2 = k - 1, (n - 1) * (k - 1)
+    f = (ss_m / df1) / (ss_e / df2) if ss_e > 0 else float("inf")
+    centre = np.eye(k) - 1.0 / k
+    dc = centre @ np.cov(y, rowvar=False) @ centre
+    denom = (k - 1) * np.trace(dc @ dc)
+    gg = float(np.clip(np.trace(dc) ** 2 / denom, 1.0 / (k - 1), 1.0)) if denom > 0 else 1.0
+    hf_den = (k - 1) * (n - 1 - (k - 1) * gg)
+    eps = float(np.clip((n * (k - 1) * gg - 2) / hf_den, gg, 1.0)) if hf_den > 0 else 1.0
+    p = float(sstats.f.sf(f, eps * df1, eps * df2)) if np.isfinite(f) else 0.0
+    return {"test": "repeated-measures ANOVA, Huynh-Feldt corrected", "F": float(f), "df1": df1, "df2": df2,
+            "epsilon": eps, "epsilon_gg": gg, "p": p, "subjects": int(n), "levels": int(k)}
+
+
+def oneway_anova(trials: pd.DataFrame) -> dict:
+    """One subject: a one-way ANOVA of its correct-trial RTs across the levels."""
+    groups = [g["rt"].to_numpy(float) for _, g in trials.groupby("m")]
+    if len(groups) < 2 or sum(len(g) for g in groups) <= len(groups):
+        return {"test": None, "p": None, "note": "too few trials for a test across levels"}
+    f, p = sstats.f_oneway(*groups)
+    return {"test": "one-way ANOVA over the trials (one subject)", "F": float(f), "df1": len(groups) - 1,
+            "df2": int(sum(len(g) for g in groups) - len(groups)), "epsilon": 1.0, "p": float(p), "subjects": 1,
+            "levels": len(groups)}
+
+
+def design(m: np.ndarray, degree: int) -> np.ndarray:
+    return np.vander(np.asarray(m, dtype=float), degree + 1, increasing=True)
+
+
+def weighted_coefficients(means: np.ndarray, weights: np.ndarray, levels: np.ndarray, degree: int) -> np.ndarray:
+    """(B, degree + 1) ascending coefficients of weighted least-squares fits of level means (B, L)
+    with weights (B, L), all at once."""
+    x = design(levels, degree)
+    a = np.einsum("lk,bl,lj->bkj", x, weights, x)
+    rhs = np.einsum("lk,bl,bl->bk", x, weights, means)
+    return np.linalg.solve(a, rhs[..., None])[..., 0]
+
+
+def tail_probability(n_subjects: int) -> float:
+    """The two-sided tail probability of the set: Student's t quantile (n - 1 degrees of freedom)
+    read as a normal one; 0.05 for one subject (its trials are resampled) and in the limit."""
+    if n_subjects < 2:
+        return ALPHA
+    return float(2 * sstats.norm.sf(sstats.t.ppf(1 - ALPHA / 2, n_subjects - 1)))
+
+
+@dataclass
+class Resamples:
+    """Bootstrap resamples of the level means: means and weights (B, L), and how many were drawn
+    and dropped (a resample missing a level: no subject drawn had a correct trial there)."""
+
+    means: np.ndarray
+    weights: np.ndarray
+    drawn: int
+    dropped: int
+    method: str
+
+
+def resample(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, n_boot: int,
+             rng: np.random.Generator) -> Resamples:
+    """Subjects resampled (two or more), else the one subject's trials within each level."""
+    levels = cells.columns.to_numpy(float)
+    if len(cells) >= 2:
+        values, weights = cells.to_numpy(float), counts.to_numpy(float)
+        idx = rng.integers(len(values), size=(n_boot, len(values)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means = np.nanmean(values[idx], axis=1)
+        w = weights[idx].sum(axis=1)
+        method = "subjects resampled"
+    else:
+        means, w = np.empty((n_boot, len(levels))), np.empty((n_boot, len(levels)))
+        for k, level in enumerate(levels):
+            rts = correct.loc[np.isclose(correct["m"], level), "rt"].to_numpy(float)
+            means[:, k] = rts[rng.integers(len(rts), size=(n_boot, len(rts)))].mean(axis=1)
+            w[:, k] = len(rts)
+        method = "trials resampled within levels (one subject)"
+    ok = np.all(np.isfinite(means), axis=1) & np.all(w > 0, axis=1)
+    return Resamples(means[ok], w[ok], n_boot, int((~ok).sum()), method)
+
+
+def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, degree: int, best_m: float,
+                     boot: Resamples, n_subjects: int, paper_m: float, grid: int = 1401) -> dict:
+    """The confidence set of the lowest point of the fitted curve on the tested range, and what the
+    lowest point is worth.
+
+    Returns: best_m (the fitted curve's lowest point), ci_low / ci_high (the set's ends: its hull when
+    it is not one interval, `pieces` says), level (its nominal confidence), reaches_low / reaches_high
+    (the set touches an end of the range: the minimum may lie at or beyond it), share_on_boundary (of
+    resamples whose own curve is lowest at an end), delta_vs_0 / delta_vs_paper ({rt_s, ci_low,
+    ci_high}: the curve at best m minus at m = 0 and at the paper's m, seconds, negative = faster),
+    paper_in_set, band (the curve's pointwise band), median (of the resamples' own lowest points).
+    """
+    lo, hi = float(levels.min()), float(levels.max())
+    xs = np.unique(np.append(np.linspace(lo, hi, grid), best_m))  # the fitted curve's exact lowest point among them
+    at = design(xs, degree).T  # (degree + 1, grid)
+    curve = (weighted_coefficients(mean[None], weight[None], levels, degree) @ at)[0]
+    k0 = int(np.argmin(np.abs(xs - best_m)))
+    curves = weighted_coefficients(boot.means, boot.weights, levels, degree) @ at  # (B, grid)
+    height = curves[:, k0] - curves.min(axis=1)
+    p = tail_probability(n_subjects)
+    q = float(np.quantile(height, 1 - p))
+    inside = curve - curve[k0] <= q
+    pieces = int(np.sum(np.diff(inside.astype(int)) == 1) + inside[0])
+    members = xs[inside]
+    own_best = xs[np.argmin(curves, axis=1)]
+    x0 = int(np.argmin(np.abs(xs - 0.0))) if lo <= 0 <= hi else None
+    xp = int(np.argmin(np.abs(xs - paper_m))) if lo <= paper_m <= hi else None
+
+    def delta(k):
+        if k is None:
+            return None
+        d = curves[:, k0] - curves[:, k]
+        low, high = np.quantile(d, [p / 2, 1 - p / 2])
+        return {"rt_s": float(curve[k0] - curve[k]), "ci_low": float(low), "ci_high": float(high)}
+    band_lo, band_hi = np.quantile(curves, [p / 2, 1 - p / 2], axis=0)
+    step = max(1, grid // 200)
+    return {"best_m": float(xs[k0]), "best_rt": float(curve[k0]), "ci_low": float(members.min()),
+            "ci_high": float(members.max()), "pieces": pieces, "level": 1 - p, "height_quantile_s": q,
+            "reaches_low": bool(inside[0]), "reaches_high": bool(inside[-1]),
+            "share_on_boundary": float(np.mean((own_best <= lo + 1e-12) | (own_best >= hi - 1e-12))),
+            "median": float(np.median(own_best)), "n_boot": int(len(boot.means)), "drawn": boot.drawn,
+            "dropped": boot.dropped, "method": boot.method, "grid_step": float(xs[1] - xs[0]),
+            "delta_vs_0": delta(x0), "delta_vs_paper": delta(xp),
+            "paper_in_set": bool(xp is not None and inside[xp]),
+            "band_m": xs[::step].tolist(), "band_low": band_lo[::step].tolist(), "band_high": band_hi[::step].tolist()}
+
+
+def digits_for(width: float) -> int:
+    """Decimals an estimate is worth with an interval this wide: two significant digits of the width."""
+    if not np.isfinite(width) or width <= 0:
+        return 2
+    return int(max(0, min(4, 1 - np.floor(np.log10(width)))))
+
+
+def per_subject(cells: pd.DataFrame, counts: pd.DataFrame, degree: int) -> list[dict]:
+    """Each subject's own curve (weighted, on the levels it has): its lowest point and whether that
+    lies inside the range; None where it holds too few levels for the degree (+ 1)."""
+    out = []
+    for subject, row in cells.iterrows():
+        have = row.notna().to_numpy()
+        levels = cells.columns.to_numpy(float)[have]
+        entry = {"subject": str(subject), "levels": int(have.sum()), "best_m": None, "interior": None}
+        if have.sum() > degree + 1:
+            coef = weighted_coefficients(row.to_numpy(float)[have][None], counts.loc[subject].to_numpy(float)[have][None],
+                                         levels, degree)[0]
+            xs = np.linspace(levels.min(), levels.max(), 801)
+            best = xs[int(np.argmin(design(xs, degree) @ coef))]
+            entry.update(best_m=float(best), interior=bool(levels.min() < best < levels.max()))
+        out.append(entry)
+    return out
