@@ -39,8 +39,8 @@ def test_bootstrap_ci_covers_the_true_minimum_in_most_repetitions(tmp_path):
         b = analyze(folder, n_boot=400, seed=rep).as_dict()["bootstrap"]
         covered += b["ci_low"] <= M0 <= b["ci_high"]
         shutil.rmtree(folder)
-    print(f"bootstrap 95 % CI covered the true minimum m = {M0} in {covered} of 100 repetitions")
-    assert covered >= 75  # measured: 85 of 100 (a percentile bootstrap over 8 subjects runs a little narrow)
+    print(f"the lowest point's confidence set covered the true minimum m = {M0} in {covered} of 100 repetitions")
+    assert covered >= 85  # measured: 92 of 100 with 400 resamples (the percentile interval before it: 85)
 
 
 def test_malformed_empty_and_partial_files_are_reported_and_skipped(tmp_path):
