@@ -220,7 +220,7 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     if status.startswith("aborted: "):
         print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
     print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
-          + (f"; continue it with --resume" if status != "completed" and finished < len(meta["Design"]["Trials"]) else ""))
+          + ("; continue it with --resume" if status != "completed" and finished < len(meta["Design"]["Trials"]) else ""))
     if observer is not None:
         print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
     return 0 if status == "completed" else 1

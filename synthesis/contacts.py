@@ -1,4 +1,4 @@
-"""Foot contacts of walks in place: how far stance feet slide, and a leg-IK clean-up that pins them.
+"""Foot contacts of walks in place: how far stance feet slide, and the clean-up of synthesised ones.
 
 A walk in place is a walk on a treadmill: during stance the foot should move backward with the
 belt at a constant speed v and not otherwise. The walk's belt speed is the median backward speed
@@ -13,6 +13,11 @@ when the foot is flat (:func:`heel`). A point touches while it is within `tolera
 toes from foot flat to toe-off. Between two frames a foot slides by the smaller floor-plane move of
 its touching points, so neither rolling over the heel nor over the toes counts as skating. Clips are
 loops (frame F-1 is followed by frame 0), so contacts may wrap around the end.
+
+The clean-up (:func:`follow_feet`, :func:`lift_feet`) works relative to the walker's own recording:
+a synthesised stance foot is made to move over the floor as the recorded one does at the same phase,
+the leg swung about the hip (its knee untouched), and a foot that would sink under the floor is
+lifted with two-bone IK that never bends a knee backwards (:func:`two_bone`).
 """
 from __future__ import annotations
 
@@ -220,8 +225,6 @@ def follow_feet(points: np.ndarray, reference: np.ndarray, legs: list[Leg], root
     n, g = len(points), len(reference)
     blend = max(1, int(round(blend_s * fps)))
     ankles = tuple(leg.ankle for leg in legs)
-    lateral = points[:, legs[0].hip] - points[:, legs[1].hip] if len(legs) == 2 else np.tile([1.0, 0, 0], (n, 1))
-    forward = np.cross(lateral, [0.0, 1.0, 0.0])
     phase = phase_map(loop_strikes(points, root, ankles, fps), loop_strikes(reference, root, ankles, fps), n, g)
     lo = np.floor(phase).astype(int) % g
     w = (phase - np.floor(phase))[:, None]

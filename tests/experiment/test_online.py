@@ -325,7 +325,7 @@ def test_an_interrupted_import_completes_when_run_again(exported, browser_run, t
     results = tmp_path / "results"
     assert import_main([str(records), "--export", str(exported), "--results", str(results)]) == 0
     tsv, sidecar = session_paths(results, "07", "1")
-    whole, meta = tsv.read_text(), sidecar.read_text()
+    whole = tsv.read_text()
     for table in (whole, "".join(whole.splitlines(keepends=True)[:10])):  # the table whole, or cut after 9 trials
         sidecar.unlink()
         tsv.write_text(table)

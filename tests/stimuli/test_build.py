@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from stimuli import BuildError, StimulusSetError, build_set, load, walks_from_folder
+from stimuli import BuildError, StimulusSetError, build_set, load
 from stimuli.cli import main
 
 from .conftest import ROOT

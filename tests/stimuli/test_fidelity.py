@@ -2,7 +2,6 @@
 import csv
 
 import numpy as np
-import pytest
 
 from synthesis.clearance import Arm, clear_torso, spine_distance
 
