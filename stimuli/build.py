@@ -20,6 +20,7 @@ from synthesis import GaitSpace, Motion, Pose
 from synthesis.bvh import bvh_text
 from synthesis.clearance import Arm, clear_torso
 from synthesis.contacts import Leg, follow_feet, lift_feet
+from synthesis.figure import capture_line
 from synthesis.timing import stride_length
 
 from .fidelity import Fidelity, as_recorded, limb_difference, limbs, markdown as fidelity_markdown, phase_distance
@@ -325,7 +326,8 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     if len(walks.motions) < protocol.figures:
         raise BuildError(f"{len(walks.motions)} sample walks cannot fill {protocol.figures} figures")
     space = GaitSpace(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip",
-                      feet=tuple(spec.feet) if spec.feet else None).fit(walks.motions)
+                      feet=tuple(spec.feet) if spec.feet else None, joint_map=spec.joint_map, unit=spec.unit,
+                      up=spec.up).fit(walks.motions)
     names = space.names_
     targets = _choose_targets(protocol, names, targets_override)
     keep, point_names, parents, parts = _figure_points(space)
@@ -393,7 +395,9 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "key": key,
         "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol),
                      "settings": protocol.content()},
-        "inputs": walks.inputs,
+        "inputs": [dict(i, capture=space.captures_[i["name"]].as_dict() if i["name"] in space.captures_ else None)
+                   for i in walks.inputs],
+        "capture": capture_line(space.captures_.values()),
         "dataset": walks.label,
         "display_rate": rate,
         "fix_feet": fix_feet,

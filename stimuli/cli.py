@@ -53,6 +53,7 @@ def _build(argv: list[str]) -> int:
     n = len(stim.manifest["stimuli"])
     print(f"{status}: {stim.path} ({n} stimuli, {len(stim.walkers)} walkers, targets {', '.join(stim.targets)}) "
           f"in {time.perf_counter() - start:.1f} s")
+    print(f"takes: {stim.manifest['capture']}")
     print(f"verdict: {stim.manifest['verdict']['line']}")
     print(summary_line(stim.manifest["fidelity"]))
     print(f"report: {stim.path / 'quality.md'} (per stimulus: quality.csv, fidelity.csv)")

@@ -33,6 +33,9 @@ class StimuliSpec(_Section):
     timing: Literal["registration", "stride"] = "registration"
     components: Union[int, float, None] = None
     feet: Optional[list[str]] = Field(None, min_length=2, max_length=2)
+    joint_map: Optional[dict[str, str]] = None
+    unit: Literal["auto", "mm", "cm", "m", "in", "cmu"] = "auto"
+    up: Literal["auto", "x", "y", "z", "-x", "-y", "-z"] = "auto"
     fix_feet: bool = True
     fix_arms: bool = True
     extremes: Literal["flag", "refuse"] = "flag"
@@ -52,6 +55,17 @@ class StimuliSpec(_Section):
             raise ValueError("levels must include 0: the distractors are shown as their m = 0 walks, and m = 0 is the "
                              "target as itself")
         return [float(m) for m in v]
+
+    @field_validator("joint_map")
+    @classmethod
+    def _joint_map(cls, v):
+        if v is not None:
+            from synthesis.joint_map import JointMapError, check_joint_map
+            try:
+                check_joint_map(v, "joint_map")
+            except JointMapError as err:
+                raise ValueError(str(err)) from None
+        return v
 
     @field_validator("targets")
     @classmethod

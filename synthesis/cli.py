@@ -12,7 +12,9 @@ import numpy as np
 from . import __version__
 from .bvh import BVHError, read_bvh_folder, write_bvh
 from .commands import handle_signals, interrupted
+from .figure import UNITS, UP_AXES, capture_line
 from .gait_events import GaitCycleError
+from .joint_map import read_joint_map
 from .motion import Motion
 from .space import GaitSpace
 
@@ -45,7 +47,7 @@ def _main(argv: list[str] | None) -> int:
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--dataset", default="demo", choices=["demo", "bandai-namco"],
                      help="sample walks: the built-in synthetic population (default) or the real data set")
-    src.add_argument("--motions", help="folder of BVH sample walks (one skeleton topology)")
+    src.add_argument("--motions", help="folder of BVH sample walks, any skeleton (README 'Your own motion capture')")
     ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all)")
     ap.add_argument("--m", nargs="*", type=float, default=[float(m) for m in range(-4, 5)],
                     help="exaggeration levels, -4 to 12 (default -4..4; -4 = mean walk, 4 = double deviation)")
@@ -56,6 +58,13 @@ def _main(argv: list[str] | None) -> int:
                          "stride: the paper's T = k l + a from the stride length")
     ap.add_argument("--feet", nargs=2, metavar=("LEFT", "RIGHT"),
                     help="the left and right foot (ankle) joints, where their names do not say so")
+    ap.add_argument("--joint-map", metavar="FILE",
+                    help="TOML file naming the takes' joints for the figure's roles where names do not say: "
+                         "[joints] Hips = \"pelvis\" ...")
+    ap.add_argument("--unit", default="auto", choices=["auto", *UNITS],
+                    help="the takes' length unit (default: found from the walker's height)")
+    ap.add_argument("--up", default="auto", choices=["auto", *UP_AXES],
+                    help="the takes' up axis (default: found from feet to head)")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
     args = ap.parse_args(argv)
     bad = [m for m in args.m if not (np.isfinite(m) and M_RANGE[0] <= m <= M_RANGE[1])]
@@ -64,10 +73,12 @@ def _main(argv: list[str] | None) -> int:
               f"walker's deviation), got {', '.join(f'{m:g}' for m in bad)}", file=sys.stderr)
         return 2
     try:
+        joint_map = read_joint_map(args.joint_map) if args.joint_map else None
         walks = load_walks(None if args.motions else args.dataset, args.motions)
         n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
-                          feet=tuple(args.feet) if args.feet else None).fit(walks)
+                          feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=args.unit,
+                          up=args.up).fit(walks)
     except (BVHError, GaitCycleError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -83,6 +94,7 @@ def _main(argv: list[str] | None) -> int:
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,
         "reference": space.names_[space.reference_], "components": len(space.components_),
         "explained_variance_ratio": np.round(space.explained_variance_ratio_, 6).tolist(),
+        "captures": {n: c.as_dict() for n, c in space.captures_.items()},
         "stride_fit": {"slope_s_per_cm": space.stride_fit_.slope, "intercept_s": space.stride_fit_.intercept,
                        "r2": space.stride_fit_.r2},
     }
@@ -102,7 +114,9 @@ def _main(argv: list[str] | None) -> int:
           f"PC1-3 explain {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
           f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "
           f"(r2 {space.stride_fit_.r2:.2f})")
-    print(f"wrote {len(names) * len(args.m)} BVH files to {out}/")
+    print(f"takes: {capture_line(space.captures_.values())}")
+    print(f"wrote {len(names) * len(args.m)} BVH files to {out}/ (on the figure: cm, Y up; space.json says what was "
+          "found in each take)")
     return 0
 
 

@@ -23,32 +23,15 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from .contacts import heel
+from .figure import END_JOINTS, TEMPLATE, TEMPLATE_ENDS, figure_skeleton
+from .joint_map import FIGURE_NAMES
 from .motion import Motion
 from .pose import Pose
 from .skeleton import Skeleton
 
-_ROT = ("Zrotation", "Xrotation", "Yrotation")
-_NAMES = ("Hips", "Spine", "Chest", "Neck", "Head",
-          "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
-          "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
-          "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
-          "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R")
-_PARENTS = (-1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19)
-# rest offsets (cm) of a 1.7 m figure, arms hanging, +X to the figure's left, +Z forward
-_OFFSETS = np.array([
-    [0, 0, 0], [0, 10, -1], [0, 15, 0], [0, 21, 0], [0, 9, 1],
-    [4, 17, 0], [13, 0, 0], [0, -28, 0], [0, -25, 0],
-    [-4, 17, 0], [-13, 0, 0], [0, -28, 0], [0, -25, 0],
-    [9, -6, 0], [0, -43, 0], [0, -42, 0], [0, -7, 13],
-    [-9, -6, 0], [0, -43, 0], [0, -42, 0], [0, -7, 13]], dtype=float)
-_END_SITES = (4, 8, 12, 16, 20)
-_END_OFFSETS = np.array([[0, 14, 1], [0, -17, 0], [0, -17, 0], [0, 0, 6], [0, 0, 6]], dtype=float)
-
-
 def demo_skeleton(scale: float = 1.0) -> Skeleton:
-    """The demo walkers' skeleton, lengths scaled by `scale`."""
-    channels = tuple(("Xposition", "Yposition", "Zposition") + _ROT if j == 0 else _ROT for j in range(len(_NAMES)))
-    return Skeleton(_NAMES, np.array(_PARENTS), _OFFSETS * scale, channels, np.array(_END_SITES), _END_OFFSETS * scale)
+    """The demo walkers' skeleton: the figure's template (a 1.7 m figure), lengths scaled by `scale`."""
+    return figure_skeleton(TEMPLATE * scale, TEMPLATE_ENDS * scale)
 
 
 def _periodic(points: list[tuple[float, float]]):
@@ -88,7 +71,7 @@ class _Walker:
 def _joint_angles(w: _Walker, phase: np.ndarray, amp: np.ndarray) -> np.ndarray:
     """(F, J, 3) local (Z, X, Y) Euler angles in degrees; amp (F,) in [0, 1] fades from standing."""
     f = len(phase)
-    ang = np.zeros((f, len(_NAMES), 3))
+    ang = np.zeros((f, len(FIGURE_NAMES), 3))
     two_pi = 2 * np.pi
     for side, shift, sign in (("L", 0.0, 1.0), ("R", 0.5, -1.0)):
         ph = (phase + shift) % 1.0
@@ -97,7 +80,7 @@ def _joint_angles(w: _Walker, phase: np.ndarray, amp: np.ndarray) -> np.ndarray:
         ankle = _ANKLE(ph) * w.ankle_amp
         arm = -15 * w.arm_amp * np.cos(two_pi * ph) + w.arm_off + 3
         elbow = w.elbow + 8 * w.arm_amp * (1 - np.cos(two_pi * ph)) / 2
-        j = {n: _NAMES.index(f"{n}_{side}") for n in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Shoulder")}
+        j = {n: FIGURE_NAMES.index(f"{n}_{side}") for n in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Shoulder")}
         # X: positive moves a downward bone backward, so flexion of hip, shoulder, elbow is negative X
         ang[:, j["UpperLeg"], 1] = -amp * hip
         ang[:, j["UpperLeg"], 0] = sign * w.width * amp - sign * 2 * (1 - amp)
@@ -107,7 +90,7 @@ def _joint_angles(w: _Walker, phase: np.ndarray, amp: np.ndarray) -> np.ndarray:
         ang[:, j["UpperArm"], 1] = -amp * arm
         ang[:, j["UpperArm"], 0] = sign * 6
         ang[:, j["LowerArm"], 1] = -(amp * elbow + (1 - amp) * 12)
-    hips, chest, neck, head = (_NAMES.index(n) for n in ("Hips", "Chest", "Neck", "Head"))
+    hips, chest, neck, head = (FIGURE_NAMES.index(n) for n in ("Hips", "Chest", "Neck", "Head"))
     ang[:, hips, 0] = amp * w.pelvis_obl * np.sin(two_pi * (phase + 0.1))
     ang[:, hips, 1] = w.pelvis_tilt + amp * 1.5 * np.cos(2 * two_pi * phase)
     ang[:, hips, 2] = -amp * w.pelvis_rot * np.cos(two_pi * phase)
@@ -128,17 +111,17 @@ def _walk(w: _Walker, fps: float, cycles: float, ramp: float, name: str) -> Moti
     amp = amp * amp * (3 - 2 * amp)  # smooth start and stop
     phase = (t / w.cycle) % 1.0
     ang = _joint_angles(w, phase, amp)
-    quat = Rotation.from_euler("ZXY", ang.reshape(-1, 3), degrees=True).as_quat().reshape(n, len(_NAMES), 4)
-    trans = np.broadcast_to(sk.offsets, (n, len(_NAMES), 3)).copy()
+    quat = Rotation.from_euler("ZXY", ang.reshape(-1, 3), degrees=True).as_quat().reshape(n, len(FIGURE_NAMES), 4)
+    trans = np.broadcast_to(sk.offsets, (n, len(FIGURE_NAMES), 3)).copy()
     trans[:, 0, 0] = amp * w.sway * np.sin(2 * np.pi * phase) * w.size
     pose = Pose(sk, quat, trans, fps, name)
     pos = pose.positions(end_sites=True)
     # the body travels forward by exactly what the lowest foot point (the one bearing weight) moves
     # backward in place, so that point stands still on the floor: planted feet, and a body that
     # surges a little over them as real walkers do
-    points = [pos[:, len(_NAMES) + _END_SITES.index(_NAMES.index(f"Toes_{side}"))] for side in "LR"]
+    points = [pos[:, len(FIGURE_NAMES) + END_JOINTS.index(FIGURE_NAMES.index(f"Toes_{side}"))] for side in "LR"]
     for side in "LR":
-        ankle, toes = pos[:, _NAMES.index(f"Foot_{side}")], pos[:, _NAMES.index(f"Toes_{side}")]
+        ankle, toes = pos[:, FIGURE_NAMES.index(f"Foot_{side}")], pos[:, FIGURE_NAMES.index(f"Toes_{side}")]
         points += [heel(ankle, toes), toes]
     points = np.stack(points, axis=1)  # (F, 6, 3): toe tips, heels, toes
     lowest = np.argmin(points[:-1, :, 1], axis=1)

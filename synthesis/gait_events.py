@@ -77,16 +77,18 @@ def periodic_heel_strikes(positions: np.ndarray, root: int, feet: tuple[int, int
     return GaitEvents(keep(ev.left), keep(ev.right))
 
 
-def is_loop(positions: np.ndarray, root: int, tolerance: float = 6.0) -> bool:
-    """Whether a clip loops: its last frame repeats its first phase.
+def is_loop(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, tolerance: float = 6.0) -> bool:
+    """Whether a clip loops: its last frame repeats its first phase, and it holds at most two
+    gait cycles (fewer than four left heel strikes), as the loops this package writes do.
 
-    positions: (F, J, 3). The pose relative to the body root's floor position must come back
+    positions: (F, J, 3), facing +Z. The pose relative to the body root's floor position must come back
     within `tolerance` (mean joint distance, file units, cm) and within 2.5 times the clip's median
     frame step (so, at any walking speed, within a few frames of the same phase), and the body must
     be moving at its ends (their mean step at least a quarter of the median), so that a take that
     starts and stops standing in one pose is not taken for a loop. The loops this package writes
     come back exactly; a two-cycle cut from a take, heel strike to heel strike, within 1-5 cm (the
-    two strikes are of different cycles); whole takes of the real data set miss by 43 cm or more.
+    two strikes are of different cycles); a whole take can come back as close by chance (its last
+    frame at its first's phase), so it is told apart by its length.
     """
     if len(positions) < 4:
         return False
@@ -95,7 +97,9 @@ def is_loop(positions: np.ndarray, root: int, tolerance: float = 6.0) -> bool:
     gap = np.linalg.norm(rel[-1] - rel[0], axis=-1).mean()
     steps = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(axis=1)
     typical = np.median(steps)
-    return bool(typical > 0 and gap < min(tolerance, 2.5 * typical) and (steps[0] + steps[-1]) / 2 > 0.25 * typical)
+    if not (typical > 0 and gap < min(tolerance, 2.5 * typical) and (steps[0] + steps[-1]) / 2 > 0.25 * typical):
+        return False
+    return len(heel_strikes(positions, root, feet, fps).left) < 4
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from .pose import Pose
@@ -27,25 +28,14 @@ def travel_fit(position: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray
     return coef[0], coef[1]
 
 
-def _parent_frame(pose: Pose, root: int) -> tuple[Rotation, np.ndarray]:
-    """Global rotation and position of the body root's parent (still by definition of body root)."""
-    parent = int(pose.skeleton.parents[root])
-    if parent < 0:
-        return Rotation.identity(), np.zeros(3)
-    glob_r, glob_p = pose.replace(rotations=pose.rotations[:1], translations=pose.translations[:1]).global_transforms()
-    return Rotation.from_matrix(glob_r[0, parent]), glob_p[0, parent]
-
-
 def move_body(pose: Pose, root: int, yaw: float, shift: np.ndarray) -> Pose:
-    """Turn the whole body by `yaw` radians about +Y, then move it by shift (F, 3) globally."""
-    a_rot, a_pos = _parent_frame(pose, root)
+    """Turn the whole body by `yaw` radians about +Y, then move it by shift (F, 3) globally.
+    The body root is the skeleton's root (the figure's Hips)."""
     turn = Rotation.from_rotvec([0.0, yaw, 0.0])
-    local = Rotation.from_quat(pose.rotations[:, root])
     rot = pose.rotations.copy()
-    rot[:, root] = (a_rot.inv() * turn * a_rot * local).as_quat()
-    glob = a_pos + a_rot.apply(pose.translations[:, root])
+    rot[:, root] = (turn * Rotation.from_quat(pose.rotations[:, root])).as_quat()
     trans = pose.translations.copy()
-    trans[:, root] = a_rot.inv().apply(turn.apply(glob) + shift - a_pos)
+    trans[:, root] = turn.apply(pose.translations[:, root]) + shift
     return pose.replace(rotations=rot, translations=trans)
 
 
@@ -116,6 +106,39 @@ def body_heading(positions: np.ndarray, sides: Sequence[tuple[int, int]]) -> np.
     return forward / size
 
 
+# a take whose heading, followed over a second, turns less than this (degrees) walks straight and
+# is left as it is (the 175 real takes drift by 6.8 median, 18.7 at most); a take that turns more
+# than TURN_LIMIT per gait cycle pivots more than it walks
+STRAIGHT_DEG = 25.0
+TURN_LIMIT_DEG = 90.0
+
+
+def heading_track(positions: np.ndarray, sides: Sequence[tuple[int, int]], fps: float) -> np.ndarray:
+    """(F,) the way the body faces at each frame, radians about +Y from +Z, unwrapped and averaged
+    over one second (about a gait cycle, over which the pelvis's and shoulders' swing cancels)."""
+    pairs = np.asarray(sides, dtype=int).reshape(-1, 2)
+    lateral = (positions[:, pairs[:, 0]] - positions[:, pairs[:, 1]]).mean(axis=1)
+    angle = np.unwrap(np.arctan2(-lateral[:, 2], lateral[:, 0]))
+    return uniform_filter1d(angle, size=max(1, int(round(fps)) | 1), mode="nearest")
+
+
+def straighten(pose: Pose, root: int, yaw: np.ndarray) -> Pose:
+    """The walk with the turn `yaw` (F,) radians about +Y taken out frame by frame: the body turned
+    back by it about the body root, and the floor travel rebuilt from the turned-back steps, so a
+    walk along a curve becomes the same walk along a line. The body root is the skeleton's root."""
+    back = Rotation.from_rotvec(np.outer(-yaw, [0.0, 1.0, 0.0]))
+    rot, trans = pose.rotations.copy(), pose.translations.copy()
+    rot[:, root] = (back * Rotation.from_quat(rot[:, root])).as_quat()
+    steps = np.diff(pose.translations[:, root], axis=0)
+    steps[:, 1] = 0.0
+    mid_yaw = (yaw[1:] + yaw[:-1]) / 2
+    steps = Rotation.from_rotvec(np.outer(-mid_yaw, [0.0, 1.0, 0.0])).apply(steps)
+    track = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    mid = len(track) // 2
+    trans[:, root, [0, 2]] = track[:, [0, 2]] - track[mid, [0, 2]] + pose.translations[mid, root, [0, 2]]
+    return pose.replace(rotations=rot, translations=trans)
+
+
 def subtree(parents: np.ndarray, root: int) -> np.ndarray:
     """(J,) True for the root and every joint below it (parents before children, BVH order)."""
     inside = np.zeros(len(parents), dtype=bool)
@@ -134,10 +157,7 @@ def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> tup
     positions = pose.positions()
     forward = body_heading(positions, sides)
     yaw = float(-np.arctan2(forward[0], forward[1]))
-    turned = positions.copy()
-    moved = subtree(pose.skeleton.parents, root)
-    turned[:, moved] = Rotation.from_rotvec([0.0, yaw, 0.0]).apply(positions[:, moved].reshape(-1, 3)).reshape(
-        len(positions), -1, 3)
+    turned = Rotation.from_rotvec([0.0, yaw, 0.0]).apply(positions.reshape(-1, 3)).reshape(positions.shape)
     return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3))), turned
 
 

@@ -8,19 +8,22 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .gait_events import CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, steady_cycles
-from .inplace import body_sides, close_loop, face_forward, tile_loop, travel_fit, walk_in_place
+from .figure import Capture, fill_joints, to_figure, typical_rotations
+from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_loop, face_forward, heading_track, straighten,
+                      tile_loop, travel_fit, walk_in_place)
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
 from .pose import Pose
 from .pose_vectors import PoseCoder
 from .registration import register
-from .retarget import body_root, canonical_skeleton, retarget
+from .joint_map import CaptureError, check_joint_map
+from .retarget import canonical_skeleton, retarget
 from .skeleton import Skeleton
 from .timing import DURATION_LIMIT, StrideFit, TimingModel, stride_length
 
 TIMINGS = ("registration", "stride")
 _PARAMS = ("n_components", "pose", "timing", "reference", "window", "slope_limit", "tolerance", "feet",
-           "skeleton", "loop", "limits", "on_error")
+           "skeleton", "loop", "limits", "joint_map", "unit", "up", "on_error")
 # an overground take whose travel is faster than this (cm/s) must travel the way the body faces
 _TRAVEL_CHECK_SPEED = 20.0
 _TRAVEL_MAX_ANGLE = 45.0
@@ -69,7 +72,8 @@ class PreparedWalk:
     first), sampled at the space's frame rate whatever the take's. events: where the cut lay in the take (fractional frames of the take; for a loop,
     frames of the loop played on, see :func:`synthesis.gait_events.loop_cycles`). loop: whether
     the take was a loop. duration: seconds of the two cycles in the take. stride: mean stride
-    length (cm). warp: (n_ref,) fractional cut frames matched to each reference frame (None
+    length (cm). turn: degrees per gait cycle the walk turned over the cut, taken out (a walk on
+    a curve; 0 for a straight one, :data:`synthesis.inplace.STRAIGHT_DEG`). warp: (n_ref,) fractional cut frames matched to each reference frame (None
     before registration). aligned: the cut warped onto the reference timeline.
     """
 
@@ -79,6 +83,7 @@ class PreparedWalk:
     duration: float
     stride: float
     loop: bool = False
+    turn: float = 0.0
     warp: np.ndarray | None = None
     aligned: Pose | None = None
 
@@ -111,8 +116,13 @@ class GaitSpace:
     window: frames either side in the Kovar-Gleicher point clouds. slope_limit: most
         consecutive frames one walk may hold while the other moves (DTW), or None.
     tolerance: how far (fraction) a steady cycle's speed and duration may lie from the take's median.
-    feet: names of the left and right foot joints; found by name when None.
-    skeleton: the canonical skeleton; the mean of the walks' skeletons when None.
+    feet: names of the left and right foot joints (short for joint_map's Foot_L and Foot_R).
+    joint_map: figure role -> joint name for joints of the takes' skeletons whose names do not say
+        what they are (:mod:`synthesis.joint_map`); every take is put on the figure
+        (:func:`synthesis.figure.to_figure`) whatever its skeleton.
+    unit: the takes' length unit ('auto': from the walker's height; or mm, cm, m, in, cmu).
+    up: the takes' up axis ('auto': from feet to head; or x, y, z, -x, -y, -z).
+    skeleton: the canonical skeleton (the figure's topology); the mean of the walks' when None.
     loop: 'auto' (default) finds out per walk whether it loops (:func:`synthesis.gait_events.is_loop`:
         its last frame repeats its first phase, as the walks ``exaggerate`` writes do); True or False
         declares it for every walk. Loops are cut with periodic heel strikes; a one-cycle loop is
@@ -120,7 +130,8 @@ class GaitSpace:
     limits: True (default) keeps every exaggeration past the walker (m > 0) within the sample's
         range: joint rotations and the body root's translation (:mod:`synthesis.limits`) and the
         duration (:data:`synthesis.timing.DURATION_LIMIT`); False exaggerates without them.
-    on_error: 'raise' (default) or 'skip' walks with no two usable cycles, or whose frame rate,
+    on_error: 'raise' (default) or 'skip' walks whose skeleton, unit or up axis cannot be told, with
+        no two usable cycles, or whose frame rate,
         cycle duration or stride is not a person's (FRAME_RATE_HZ, CYCLE_S, STRIDE_CM) or lies far
         from the other walks' (CYCLE_FACTOR, STRIDE_FACTOR) (skipped ones are listed in
         ``skipped_`` with the reason, and a warning is given).
@@ -134,13 +145,17 @@ class GaitSpace:
     give the heading); timing_model_ (TimingModel of the registration curves); times_mean_ (n_ref,)
     the mean registration curve t0 in seconds; range_ (PoseRange: the sample's joint rotations);
     stride_fit_ (StrideFit, T = k l + a); fps_ (the rate every cut is sampled at and walks are
-    written at: the samples' median); coder_ (PoseCoder); skipped_ ([(name, reason)]).
+    written at: the samples' median); coder_ (PoseCoder); captures_ ({name: Capture}: each
+    fitted take's unit, up axis, height and joint map); fill_rotations_ ((21, 4) each figure
+    joint's typical local rotation in the takes that have it, given to the joints a take lacks);
+    skipped_ ([(name, reason)]).
     """
 
     def __init__(self, n_components: int | float | None = None, pose: str = "tangent",
                  timing: str = "registration", reference: str | int = "medoid", window: int = 2,
                  slope_limit: int | None = 2, tolerance: float = 0.15, feet: tuple[str, str] | None = None,
                  skeleton: Skeleton | None = None, loop: str | bool = "auto", limits: bool = True,
+                 joint_map: dict[str, str | None] | None = None, unit: str = "auto", up: str = "auto",
                  on_error: str = "raise"):
         self.n_components = n_components
         self.pose = pose
@@ -153,6 +168,9 @@ class GaitSpace:
         self.skeleton = skeleton
         self.loop = loop
         self.limits = limits
+        self.joint_map = joint_map
+        self.unit = unit
+        self.up = up
         self.on_error = on_error
 
     # ------------------------------------------------------------------ parameters
@@ -185,6 +203,29 @@ class GaitSpace:
         if not (isinstance(self.tolerance, (int, float)) and 0 < self.tolerance < 1):
             raise ValueError(f"tolerance must be a fraction in (0, 1), got {self.tolerance!r}")
         PoseCoder(self.pose)
+        self._map()
+
+    def _map(self) -> dict[str, str | None]:
+        """The joint map with `feet` in it, checked."""
+        given = dict(check_joint_map(self.joint_map or {}, "joint_map"))
+        if self.feet is not None:
+            if len(self.feet) != 2 or not all(isinstance(f, str) for f in self.feet):
+                raise ValueError(f"feet must be the names of the left and right foot joints, got {self.feet!r}")
+            given.setdefault("Foot_L", self.feet[0])
+            given.setdefault("Foot_R", self.feet[1])
+        return given
+
+    def capture(self, motion: Motion | Pose) -> tuple[Pose, Capture]:
+        """A take on the figure (cm, +Y up) and what was found about its file; GaitCycleError (a
+        CaptureError) naming the take where its skeleton, unit or up axis cannot be told."""
+        pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
+        try:
+            figure, found = to_figure(pose, self._map(), self.unit, self.up)
+        except CaptureError as err:
+            raise FigureError(str(err)) from None
+        if found.filled and hasattr(self, "fill_rotations_"):
+            figure = fill_joints(figure, found.filled, self.fill_rotations_)
+        return figure, found
 
     # ------------------------------------------------------------------ steps 3-6
     def prepare(self, motion: Motion | Pose) -> PreparedWalk:
@@ -193,24 +234,43 @@ class GaitSpace:
         A take (not a loop) gives its two steady cycles nearest its middle; it must travel the way
         the body faces when it travels at all (a sidestep or a backward walk raises GaitCycleError).
         A loop gives two cycles from the left heel strike nearest its first frame (played on past
-        its end; a one-cycle loop twice).
+        its end; a one-cycle loop twice). A take along a curve (its heading, followed over a
+        second, turns by more than :data:`~synthesis.inplace.STRAIGHT_DEG`) is straightened first,
+        frame by frame (:func:`~synthesis.inplace.straighten`); one that turns more than
+        :data:`~synthesis.inplace.TURN_LIMIT_DEG` per gait cycle over its cut raises GaitCycleError.
         """
         self._check_fitted("skeleton_")
-        pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
+        return self._prepare(self.capture(motion)[0])
+
+    def _prepare(self, pose: Pose) -> PreparedWalk:
         lo, hi = FRAME_RATE_HZ
         if not lo <= pose.fps <= hi:
             raise GaitCycleError(f"{pose.name or 'walk'}: a frame rate of {pose.fps:.6g} Hz (Frame Time "
                                  f"{1 / pose.fps:.6g} s) is not a motion capture rate ({lo:g}-{hi:g} Hz); "
                                  "is its Frame Time in milliseconds, or a frame count?")
-        pose, positions = face_forward(retarget(pose, self.skeleton_, self.root_, self.feet_[0]), self.root_,
-                                       self.sides_)
-        loop = is_loop(positions, self.root_) if self.loop == "auto" else bool(self.loop)
+        pose = retarget(pose, self.skeleton_, self.root_, self.feet_[0])
+        yaw = heading_track(pose.positions(), self.sides_, pose.fps)
+        curved = self.loop is not True and np.ptp(yaw) > np.radians(STRAIGHT_DEG)
+        if curved:
+            yaw = yaw - yaw[len(yaw) // 2]
+            pose = straighten(pose, self.root_, yaw)
+        pose, positions = face_forward(pose, self.root_, self.sides_)
+        loop = not curved and (is_loop(positions, self.root_, self.feet_, pose.fps) if self.loop == "auto"
+                               else bool(self.loop))
         if loop:
             events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)
             pose = tile_loop(pose, self.root_, 3)
         else:
             self._check_travel(positions, pose.fps, pose.name)
             events = steady_cycles(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
+        turn = 0.0
+        if curved:
+            ends = np.interp([events.start, events.end], np.arange(len(yaw)), yaw)
+            turn = float(np.degrees(abs(ends[1] - ends[0])) / 2)
+            if turn > TURN_LIMIT_DEG:
+                raise GaitCycleError(f"{pose.name or 'walk'}: turns {turn:.0f} degrees per gait cycle over its steadiest "
+                                     f"two cycles; at most {TURN_LIMIT_DEG:g} can be straightened (a tighter turn "
+                                     "pivots more than it walks)")
         duration = (events.end - events.start) / pose.fps
         # every cut at one rate, so that registration's windows and steps span the same time whatever
         # rate a take was captured at
@@ -219,7 +279,7 @@ class GaitSpace:
         cut = close_loop(cut, self.root_)
         cut = cut.replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
-        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop)
+        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn)
         _check_human(walk)
         return walk
 
@@ -261,19 +321,31 @@ class GaitSpace:
     def _fit(self, poses: list[Pose]) -> None:
         if len(poses) < 2:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
-        self.root_ = body_root(poses[0])
-        sk0 = poses[0].skeleton
-        try:
-            self.feet_ = tuple(sk0.index(n) for n in self.feet) if self.feet else find_feet(sk0)
-        except KeyError as err:
-            raise ValueError(f"feet: {err.args[0]}") from None
-        self.sides_ = body_sides(sk0, self.feet_)
-        self.skeleton_ = self.skeleton if self.skeleton is not None else canonical_skeleton(poses)
-        self.fps_ = float(np.median([p.fps for p in poses]))
-        walks, self.skipped_ = [], []
+        self.skipped_, figures, self.captures_ = [], [], {}
         for p in poses:
             try:
-                walks.append(self.prepare(p))
+                figure, self.captures_[p.name] = self.capture(p)
+                figures.append(figure)
+            except FigureError as err:
+                if self.on_error == "raise":
+                    raise
+                self.skipped_.append((p.name, str(err)))
+        if len(figures) < 2:
+            more = f" ({len(self.skipped_) - 1} more takes cannot either)" if len(self.skipped_) > 1 else ""
+            raise ValueError(f"fewer than two walks can be put on the figure: {self.skipped_[0][1]}{more}")
+        found = [self.captures_[p.name] for p in figures]
+        self.fill_rotations_ = typical_rotations(figures, [c.filled for c in found])
+        figures = [fill_joints(p, c.filled, self.fill_rotations_) if c.filled else p for p, c in zip(figures, found)]
+        sk0 = figures[0].skeleton
+        self.root_ = 0
+        self.feet_ = find_feet(sk0)
+        self.sides_ = body_sides(sk0, self.feet_)
+        self.skeleton_ = self.skeleton if self.skeleton is not None else canonical_skeleton(figures)
+        self.fps_ = float(np.median([p.fps for p in figures]))
+        walks = []
+        for p in figures:
+            try:
+                walks.append(self._prepare(p))
             except GaitCycleError as err:
                 if self.on_error == "raise":
                     raise
@@ -475,6 +547,10 @@ class GaitSpace:
     def _check_fitted(self, attr: str) -> None:
         if not hasattr(self, attr):
             raise RuntimeError("this GaitSpace is not fitted yet; call fit(motions) first")
+
+
+class FigureError(GaitCycleError, CaptureError):
+    """A take cannot be put on the figure: its skeleton, unit or up axis cannot be told."""
 
 
 def _check_human(walk: PreparedWalk) -> None:

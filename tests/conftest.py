@@ -9,6 +9,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-walks"
+CMU_DATA = REAL_DATA.parent / "cmu-walks"
 
 
 def real_files() -> list[Path]:

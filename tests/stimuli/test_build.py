@@ -207,3 +207,28 @@ def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, demo
     with pytest.raises(BuildError, match=r"beyond a person's range.*extremes = \"refuse\""):
         build_set(refusing, demo_walks, tmp_path / "refuse", progress=False)
     assert not (tmp_path / "refuse").exists()
+
+
+def test_the_manifest_says_what_was_found_in_each_take(demo_set, demo_protocol):
+    inputs = demo_set.manifest["inputs"]
+    assert len(inputs) == demo_protocol.stimuli.demo_walkers
+    for i in inputs:
+        c = i["capture"]
+        assert (c["unit"], c["up"], c["filled"], c["folded"]) == ("cm", "y", [], [])
+        assert c["joints"]["Foot_L"] == "Foot_L" and 150 < c["height_cm"] < 200
+    assert demo_set.manifest["capture"] == f"{len(inputs)} takes; unit cm; up Y"
+
+
+def test_a_set_from_takes_of_another_skeleton_and_unit(tmp_path, demo_protocol):
+    from stimuli import walks_from_folder
+    from synthesis import demo_walkers, write_bvh
+    from tests.synthesis.test_figure import MIXAMO, renamed, scaled
+    src = tmp_path / "takes"
+    src.mkdir()
+    for m in demo_walkers(n=10, seed=4):
+        write_bvh(scaled(renamed(m, MIXAMO), 0.01), src / f"{m.name}.bvh")
+    stim, _ = build_set(demo_protocol, walks_from_folder(src), tmp_path / "set", progress=False)
+    capture = stim.manifest["inputs"][0]["capture"]
+    assert capture["unit"] == "m" and capture["joints"]["UpperLeg_L"] == "mixamorig:LeftUpLeg"
+    assert stim.manifest["capture"] == "10 takes; unit m; up Y; 10 with other joint names"
+    assert stim.manifest["skeleton"]["units"] == "cm" and len(stim.walkers) == 10

@@ -95,3 +95,12 @@ def test_levels_must_include_0_and_differ_in_six_digits(tmp_path):
     for levels, word in (("[-4, -2, 2, 4]", "must include 0"), ("[0, 1.0000001, 1.0000002]", "six significant digits")):
         with pytest.raises(ProtocolError, match=f"stimuli.levels: .*{word}"):
             load_protocol(write(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {levels}")))
+
+
+def test_a_joint_map_unit_and_up_axis_are_checked_where_they_are_written(tmp_path):
+    ok = load_protocol(write(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\nunit = "mm"\nup = "z"\n'
+                                                    'joint_map = { Hips = "pelvis", Neck = "-" }', 1)))
+    assert ok.stimuli.joint_map == {"Hips": "pelvis", "Neck": "-"} and ok.stimuli.unit == "mm"
+    assert "'Knee_L' is not a role" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Knee_L = "k" }', 1))
+    assert "Head cannot be missing" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Head = "-" }', 1))
+    assert "stimuli.unit" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\nunit = "furlong"', 1))

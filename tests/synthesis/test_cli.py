@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from synthesis import read_bvh
+from synthesis import read_bvh, write_bvh
 from synthesis.cli import main
 
 
@@ -107,9 +107,9 @@ def test_feet_whose_names_do_not_say_so_are_named_with_feet(tmp_path, capsys):
         f.write_text(f.read_text().replace("JOINT Foot_L", "JOINT Sole_A").replace("JOINT Foot_R", "JOINT Sole_B"))
     assert main(["--motions", str(src), "--m", "0", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "cannot tell the left and right foot joints apart" in err and "exaggerate --feet LEFT RIGHT" in err
+    assert "cannot tell which joints are the figure's Foot_L, Foot_R" in err and "exaggerate --feet LEFT RIGHT" in err
     assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Nope", "--out", str(tmp_path / "out")]) == 2
-    assert "feet: no joint named 'Nope'" in capsys.readouterr().err
+    assert "the joint map gives Foot_R = 'Nope', which is not a joint" in capsys.readouterr().err
     assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Sole_B", "--out", str(tmp_path / "out")]) == 0
     assert len(list((tmp_path / "out").glob("*.bvh"))) == 6
 
@@ -121,3 +121,25 @@ def test_a_level_outside_the_range_is_refused_before_anything_is_written(tmp_pat
     err = capsys.readouterr().err
     assert "--m must be numbers from -4 to 12" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_takes_of_another_skeleton_unit_and_axis_with_a_joint_map(real_data, tmp_path, capsys):
+    from tests.synthesis.test_figure import MOTIONBUILDER, renamed, scaled, z_up
+    src = tmp_path / "in"
+    src.mkdir()
+    for p in sorted(real_data.glob("*.bvh"))[:6]:
+        take = z_up(scaled(renamed(read_bvh(p), dict(MOTIONBUILDER, Head="Skull")), 0.01))
+        write_bvh(take, src / p.name)
+    out = tmp_path / "out"
+    assert main(["--motions", str(src), "--m", "0", "--out", str(out)]) == 2
+    assert "cannot tell which joints are the figure's Neck, Head from" in capsys.readouterr().err
+    (tmp_path / "map.toml").write_text('[joints]\nHead = "Skull"\n')
+    assert main(["--motions", str(src), "--m", "0", "--out", str(out), "--joint-map", str(tmp_path / "map.toml")]) == 0
+    said = capsys.readouterr().out
+    assert "takes: 6 takes; unit m; up Z; 6 with other joint names; 6 with joints folded into the figure" in said
+    summary = json.loads((out / "space.json").read_text())
+    first = summary["captures"][sorted(summary["captures"])[0]]
+    assert first["unit"] == "m" and first["up"] == "z" and first["joints"]["Head"] == "Skull"
+    assert first["folded"] == ["Reference"]
+    written = read_bvh(sorted(out.glob("*.bvh"))[0])
+    assert written.skeleton.names[:5] == ("Hips", "Spine", "Chest", "Neck", "Head")

@@ -5,7 +5,6 @@ from synthesis import GaitCycleError, Pose, demo_walkers
 from synthesis.demo import demo_skeleton
 from synthesis.gait_events import find_feet, heel_strikes, steady_cycles
 from synthesis.inplace import body_sides, face_forward
-from synthesis.retarget import body_root
 
 
 @pytest.mark.parametrize("left,right", [("Foot_L", "Foot_R"), ("LeftFoot", "RightFoot"), ("l_ankle", "r_ankle"),
@@ -55,4 +54,4 @@ def test_a_take_without_two_steady_cycles_is_named():
     walk = demo_walkers(1, seed=2, cycles=2.5)[0]
     pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
     with pytest.raises(GaitCycleError, match="demo_00"):
-        steady_cycles(pose.positions(), body_root(pose), find_feet(walk.skeleton), walk.fps, walk.name)
+        steady_cycles(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, walk.name)

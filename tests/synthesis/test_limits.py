@@ -116,13 +116,13 @@ def test_a_turned_dummy_root_does_not_change_the_walker(real_space, real_motions
     cos = []
     for m in real_motions[::25]:
         pose = Pose.from_motion(m)
-        assert real_space.skeleton_.parents[real_space.root_] == 0  # the Bandai takes' dummy root
+        assert pose.skeleton.names[0] == "joint_Root" and pose.skeleton.parents[1] == 0  # the Bandai takes' dummy root
         cos.append(cosine(real_space.scores(pose), real_space.scores(_dummy_turned(pose, degrees))))
     print(f"{degrees:g} degrees: cosine min {min(cos):.6f}")
     assert min(cos) > 0.999
 
 
-def test_a_treadmill_take_placed_at_any_angle_by_its_dummy_root_scores_as_overground(real_space):
+def test_a_treadmill_take_placed_at_any_angle_scores_as_overground(real_space):
     """Median over takes, as for the treadmill takes of test_real_fidelity: the take repeats the
     cut's two cycles, and the steady pair nearest its middle may start with the second of them,
     another walk on the two-cycle timeline (cosine 0.85 at worst)."""
@@ -133,7 +133,7 @@ def test_a_treadmill_take_placed_at_any_angle_by_its_dummy_root_scores_as_overgr
         take = _dummy_turned(take.replace(rotations=take.rotations[5:-3], translations=take.translations[5:-3]),
                              rng.uniform(-180, 180))
         cos.append(cosine(real_space.scores(take), real_space.scores(w)))
-    print(f"treadmill takes turned by the dummy root: cosine median {np.median(cos):.4f}, min {min(cos):.4f}")
+    print(f"treadmill takes turned about the vertical: cosine median {np.median(cos):.4f}, min {min(cos):.4f}")
     assert np.median(cos) > 0.95
 
 

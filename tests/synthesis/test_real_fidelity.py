@@ -135,7 +135,7 @@ def test_the_papers_stride_rule_is_still_there(real_motions):
 @pytest.mark.parametrize("turn,word", [(90.0, "sideways"), (-90.0, "sideways"), (180.0, "backwards")])
 def test_a_sidestep_or_backward_take_gets_a_clear_error(real_space, real_motions, turn, word):
     take = Pose.from_motion(real_motions[3])
-    root = real_space.root_
+    root = take.skeleton.index("Hips")  # the body root under the takes' still dummy root
     # the body turned on the spot; its travel left as it was
     rot = take.rotations.copy()
     rot[:, root] = (Rotation.from_rotvec([0, np.radians(turn), 0]) * Rotation.from_quat(rot[:, root])).as_quat()
@@ -153,10 +153,9 @@ def test_the_built_in_walkers_plant_their_feet_like_real_takes(real_space, demo_
 
 
 def test_face_forward_turns_the_positions_it_returns(real_space, real_motions):
-    """The positions face_forward hands back (turned, not recomputed) are those of the turned walk,
-    the still dummy root above the Hips included."""
+    """The positions face_forward hands back (turned, not recomputed) are those of the turned walk."""
     from synthesis.retarget import retarget
-    take = retarget(Pose.from_motion(real_motions[10]), real_space.skeleton_, real_space.root_, real_space.feet_[0])
+    take = retarget(real_space.capture(real_motions[10])[0], real_space.skeleton_, real_space.root_, real_space.feet_[0])
     turned = move_body(take, real_space.root_, 2.0, np.zeros((take.n_frames, 3)))
     faced, positions = face_forward(turned, real_space.root_, real_space.sides_)
     np.testing.assert_allclose(positions, faced.positions(), atol=1e-6)

@@ -1,0 +1,252 @@
+"""Which joints of a capture skeleton are the stick figure's (a joint map).
+
+The figure's joints are named for their roles (see :mod:`synthesis.figure`). A skeleton's joints
+are given roles by name, in the conventions of this project's data set (``UpperLeg_L``), CMU
+(``LeftHip``, ``LeftKnee``, ``LeftCollar``; ``LeftUpLeg``, ``LowerBack``), MotionBuilder/HumanIK
+and Vicon (``LeftUpLeg``, ``LeftLeg``, ``LeftShoulder``, ``LeftArm``, ``LeftForeArm``), Mixamo
+(the same with a ``mixamorig:`` prefix), Xsens MVN (``RightUpperLeg``, ``RightShoulder`` the
+clavicle, ``RightUpperArm``; its BVH ``RightCollar``, ``RightHip``), OptiTrack Motive (``LThigh``,
+``LShin``, ``LUArm``, ``LFArm``, an asset-name prefix) and Unreal or Blender rigs (``thigh_l``,
+``calf_l``, ``ball_l``, ``upperarm_l``, ``clavicle_l``, ``forearm.L``); and by structure where names
+cannot say: the pelvis is where the legs meet, the chest where the arms meet, the spine the
+pelvis's child towards the chest, the neck the chest's child towards the head (a zero-length joint
+there carries the bone above it).
+A lab's own map names any role's joint, and wins over what the names say.
+"""
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from .skeleton import Skeleton
+
+FIGURE_NAMES = ("Hips", "Spine", "Chest", "Neck", "Head",
+                "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
+                "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
+                "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
+                "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R")
+FIGURE_PARENTS = (-1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19)
+# roles a skeleton may lack: the figure places them between their neighbours (toes only where the
+# ankle has an End Site to go by)
+FILLABLE = ("Spine", "Neck", "Shoulder_L", "Shoulder_R", "Toes_L", "Toes_R")
+MISSING = "-"  # a lab's map says a role has no joint with this
+
+# a joint name's base (side, prefix and separators taken out, lower case) -> limb part
+_PARTS = {
+    "UpperLeg": {"upperleg", "upleg", "thigh", "femur", "hip", "uleg"},
+    "LowerLeg": {"lowerleg", "leg", "knee", "shin", "calf", "tibia", "lleg"},
+    "Foot": {"foot", "ankle"},
+    "Toes": {"toes", "toe", "toebase", "ball", "toe0", "toes0"},
+    "Shoulder": {"clavicle", "collar", "collarbone"},
+    "UpperArm": {"upperarm", "arm", "uarm", "humerus"},
+    "LowerArm": {"lowerarm", "forearm", "elbow", "farm", "larm", "radius"},
+    "Hand": {"hand", "wrist"},
+}
+_HEAD = {"head"}
+_PREFIX = re.compile(r"^(?:bip0*1|skeleton\d*|character\d*|actor\d*|mixamorig\d*)[ _:.-]*", re.I)
+_SIDE_FIRST = re.compile(r"^(left|right)[ _.-]?(.+)$", re.I)
+_SIDE_LAST = re.compile(r"^(.+?)[ _.-]?(left|right)$|^(.+?)[ _.-]([lr])$", re.I)
+_SIDE_LETTER = re.compile(r"^([LRlr])[ _.-]?(.+)$")
+
+
+class CaptureError(ValueError):
+    """A take's skeleton, length unit or up axis cannot be told (the message says which and why)."""
+
+
+class JointMapError(CaptureError):
+    """A skeleton's joints cannot all be given a role of the figure."""
+
+
+def _base(text: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", text.lower())
+
+
+def split_name(name: str) -> tuple[str | None, str]:
+    """(side 'L'/'R' or None, base) of a joint name: 'mixamorig:LeftUpLeg' -> ('L', 'upleg'),
+    'thigh_l' -> ('L', 'thigh'), 'LUArm' -> ('L', 'uarm'), 'Hips' -> (None, 'hips'). A one-letter
+    side is taken only where what is left names a limb part ('lowerback' is not a left 'owerback')."""
+    text = _PREFIX.sub("", name.split(":")[-1].split("|")[-1])
+    known = set().union(*_PARTS.values()) | {"hipjoint", "shoulder", "hand"}
+    m = _SIDE_FIRST.match(text)
+    if m and _base(m.group(2)):
+        return m.group(1)[0].upper(), _base(m.group(2))
+    m = _SIDE_LAST.match(text)
+    if m:
+        rest, side = (m.group(1), m.group(2)) if m.group(1) else (m.group(3), m.group(4))
+        if _base(rest):
+            return side[0].upper(), _base(rest)
+    m = _SIDE_LETTER.match(text)
+    if m and _base(m.group(2)) in known:
+        return m.group(1).upper(), _base(m.group(2))
+    return None, _base(text)
+
+
+def read_joint_map(path: str | Path) -> dict[str, str | None]:
+    """A lab's joint map: a TOML file with a [joints] table, figure role = "capture joint name"
+    ("-" for a role the skeleton has no joint for). Raises JointMapError naming the file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise JointMapError(f"{path}: cannot read the joint map ({err.strerror or err})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise JointMapError(f"{path}: not a TOML file ({err})") from None
+    table = data.get("joints")
+    if not isinstance(table, dict) or set(data) - {"joints"}:
+        raise JointMapError(f"{path}: expected one [joints] table (figure role = \"joint name\"), got "
+                            f"{', '.join(sorted(data)) or 'nothing'}")
+    return check_joint_map(table, str(path))
+
+
+def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str | None]:
+    """The map with its roles and names checked; JointMapError naming the key that is wrong."""
+    out = {}
+    for role, joint in table.items():
+        if role not in FIGURE_NAMES:
+            raise JointMapError(f"{where}: {role!r} is not a role of the figure; roles are {', '.join(FIGURE_NAMES)}")
+        if not isinstance(joint, str) or not joint:
+            raise JointMapError(f"{where}: {role} must be a joint name (or \"{MISSING}\" for none), got {joint!r}")
+        if joint == MISSING and role not in FILLABLE:
+            raise JointMapError(f"{where}: {role} cannot be missing; only {', '.join(FILLABLE)} can be filled in")
+        out[role] = None if joint == MISSING else joint
+    return out
+
+
+def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None,
+               name: str = "") -> dict[str, int | None]:
+    """Figure role -> joint index in `skeleton` (None: filled in by the figure).
+
+    given: a lab's map (role -> joint name, None for none), used before anything the names say.
+    Raises JointMapError naming the roles that could not be placed and the joints there are.
+    """
+    sk = skeleton
+    label = name or "walk"
+    given = check_joint_map(given or {}, f"{label}: joint map")
+    roles: dict[str, int | None] = {}
+    for role, joint in given.items():
+        if joint is None:
+            roles[role] = None
+            continue
+        if joint not in sk.names:
+            raise JointMapError(f"{label}: the joint map gives {role} = {joint!r}, which is not a joint of it; its "
+                                f"joints are {', '.join(sk.names)}")
+        roles[role] = sk.names.index(joint)
+    split = [split_name(n) for n in sk.names]
+    for side in "LR":
+        _limbs(sk, split, side, roles)
+    _torso(sk, split, roles)
+    _check(sk, roles, label)
+    return {r: roles.get(r) for r in FIGURE_NAMES}
+
+
+def _limbs(sk: Skeleton, split, side: str, roles: dict) -> None:
+    found: dict[str, list[int]] = {p: [] for p in _PARTS}
+    shoulders = []
+    for j, (s, base) in enumerate(split):
+        if s != side:
+            continue
+        if base == "shoulder":
+            shoulders.append(j)
+        for part, words in _PARTS.items():
+            if base in words:
+                found[part].append(j)
+    # 'LeftShoulder' is the clavicle where an arm joint follows it (MotionBuilder, Mixamo, Motive,
+    # Xsens MVN), the upper arm where a collar joint comes before it (CMU, Xsens BVH)
+    for j in shoulders:
+        below_arm = any(_descends(sk, a, j) for a in found["UpperArm"])
+        (found["Shoulder"] if below_arm or not found["Shoulder"] else found["UpperArm"]).append(j)
+    for part, joints in found.items():
+        role = f"{part}_{side}"
+        if role not in roles and joints:
+            roles[role] = min(joints)  # the first in file order: the one nearest the body
+
+
+def _torso(sk: Skeleton, split, roles: dict) -> None:
+    legs = [roles.get(f"UpperLeg_{s}") for s in "LR"]
+    if "Hips" not in roles and None not in legs:
+        roles["Hips"] = _meet(sk, *legs)
+    arms = [roles.get(f"Shoulder_{s}") if roles.get(f"Shoulder_{s}") is not None else roles.get(f"UpperArm_{s}")
+            for s in "LR"]
+    if "Chest" not in roles and None not in arms:
+        roles["Chest"] = _meet(sk, *arms)
+    hips, chest = roles.get("Hips"), roles.get("Chest")
+    if hips is None or chest is None:
+        return
+    # the joints that carry the spine and neck bones: the hips' and the chest's own children
+    # towards the chest and the head, whatever their length (CMU's lowerback and lowerneck)
+    if "Spine" not in roles and _descends(sk, chest, hips):
+        first = sk.chain(hips, chest)[0]
+        roles["Spine"] = None if first == chest else first
+    if "Head" not in roles:
+        heads = [j for j, (s, base) in enumerate(split) if base in _HEAD and _descends(sk, j, chest)]
+        if heads:
+            roles["Head"] = min(heads)
+    head = roles.get("Head")
+    if "Neck" not in roles and head is not None and _descends(sk, head, chest):
+        first = sk.chain(chest, head)[0]
+        roles["Neck"] = None if first == head else first
+    for role in ("Shoulder_L", "Shoulder_R"):
+        roles.setdefault(role, None)
+    for side in "LR":
+        if f"Toes_{side}" not in roles and roles.get(f"Foot_{side}") is not None \
+                and _has_end(sk, roles[f"Foot_{side}"]):
+            roles[f"Toes_{side}"] = None
+
+
+def _check(sk: Skeleton, roles: dict, label: str) -> None:
+    missing = [r for r in FIGURE_NAMES if r not in roles or (roles[r] is None and r not in FILLABLE)]
+    if missing:
+        raise JointMapError(f"{label}: cannot tell which joints are the figure's {', '.join(missing)} from the "
+                            f"names {', '.join(sk.names)}; name them in a joint map ([joints] role = \"joint\"; exaggerate "
+                            "--joint-map FILE or the protocol's joint_map; the feet alone: exaggerate --feet LEFT RIGHT "
+                            "or the protocol's feet; README 'Your own motion capture')")
+    wrong = []
+    for f, role in enumerate(FIGURE_NAMES):
+        j, p = roles[role], FIGURE_PARENTS[f]
+        while p >= 0 and roles[FIGURE_NAMES[p]] is None:
+            p = FIGURE_PARENTS[p]
+        if j is not None and p >= 0 and not _descends(sk, j, roles[FIGURE_NAMES[p]]):
+            wrong.append(f"{role} ({sk.names[j]}) is not below {FIGURE_NAMES[p]} ({sk.names[roles[FIGURE_NAMES[p]]]})")
+    used = [j for j in roles.values() if j is not None]
+    if len(set(used)) != len(used):
+        twice = sorted({sk.names[j] for j in used if used.count(j) > 1})
+        wrong.append(f"{', '.join(twice)} given two roles")
+    for side in "LR":
+        if roles[f"Toes_{side}"] is None and not _has_end(sk, roles[f"Foot_{side}"]):
+            wrong.append(f"Toes_{side} is missing and {sk.names[roles[f'Foot_{side}']]} has no End Site to place it by")
+    if wrong:
+        raise JointMapError(f"{label}: the joints found for the figure do not form a body: {'; '.join(wrong)}; "
+                            "correct them in a joint map (README 'Your own motion capture')")
+
+
+def _descends(sk: Skeleton, j: int, ancestor: int) -> bool:
+    """Whether joint j lies strictly below `ancestor`."""
+    j = int(sk.parents[j])
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = int(sk.parents[j])
+    return False
+
+
+def _meet(sk: Skeleton, a: int, b: int) -> int:
+    """The lowest joint both a and b lie below."""
+    up = set()
+    j = int(sk.parents[a])
+    while j >= 0:
+        up.add(j)
+        j = int(sk.parents[j])
+    j = int(sk.parents[b])
+    while j not in up:
+        j = int(sk.parents[j])
+        if j < 0:
+            return 0
+    return j
+
+
+def _has_end(sk: Skeleton, j: int) -> bool:
+    return bool(np.any(sk.end_sites == j)) or any(_has_end(sk, c) for c in sk.children(j))

@@ -1,0 +1,365 @@
+"""Walks from other skeletons, units, up axes and frame rates on the one figure (issue 21).
+
+The real takes are rewritten here into other conventions, the way another capture tool would
+write the same walk; each must score as the original take does."""
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+from synthesis import GaitCycleError, Motion, Pose, read_bvh, write_bvh
+from synthesis.figure import best_rotation, to_figure
+from synthesis.joint_map import FIGURE_NAMES, JointMapError, map_joints, read_joint_map
+from synthesis.skeleton import Skeleton
+from tests.conftest import CMU_DATA
+
+MOTIONBUILDER = {"joint_Root": "Reference", "Chest": "Spine1", "Shoulder_L": "LeftShoulder", "UpperArm_L": "LeftArm",
+                 "LowerArm_L": "LeftForeArm", "Hand_L": "LeftHand", "UpperLeg_L": "LeftUpLeg", "LowerLeg_L": "LeftLeg",
+                 "Foot_L": "LeftFoot", "Toes_L": "LeftToeBase"}
+MOTIONBUILDER.update({k.replace("_L", "_R"): v.replace("Left", "Right") for k, v in MOTIONBUILDER.items() if "_L" in k})
+MIXAMO = {k: f"mixamorig:{v}" for k, v in MOTIONBUILDER.items()}
+MOTIVE = {"joint_Root": "Skeleton_Root", "Hips": "Skeleton_Hip", "Spine": "Skeleton_Ab", "Chest": "Skeleton_Chest",
+          "Neck": "Skeleton_Neck", "Head": "Skeleton_Head"}
+for side in "LR":
+    MOTIVE.update({f"{a}_{side}": f"Skeleton_{side}{b}" for a, b in (
+        ("Shoulder", "Shoulder"), ("UpperArm", "UArm"), ("LowerArm", "FArm"), ("Hand", "Hand"),
+        ("UpperLeg", "Thigh"), ("LowerLeg", "Shin"), ("Foot", "Foot"), ("Toes", "Toe"))})
+UNREAL = {"Hips": "pelvis", "Spine": "spine_01", "Chest": "spine_02", "Neck": "neck_01", "Head": "head"}
+for side in "LR":
+    UNREAL.update({f"{a}_{side}": f"{b}_{side.lower()}" for a, b in (
+        ("Shoulder", "clavicle"), ("UpperArm", "upperarm"), ("LowerArm", "lowerarm"), ("Hand", "hand"),
+        ("UpperLeg", "thigh"), ("LowerLeg", "calf"), ("Foot", "foot"), ("Toes", "ball"))})
+XSENS = {"Hips": "Hips", "Spine": "Chest", "Chest": "Chest2"}
+for side, word in (("L", "Left"), ("R", "Right")):
+    XSENS.update({f"{a}_{side}": f"{word}{b}" for a, b in (
+        ("Shoulder", "Collar"), ("UpperArm", "Shoulder"), ("LowerArm", "Elbow"), ("Hand", "Wrist"),
+        ("UpperLeg", "Hip"), ("LowerLeg", "Knee"), ("Foot", "Ankle"), ("Toes", "Toe"))})
+
+
+def renamed(motion: Motion, names: dict) -> Motion:
+    sk = motion.skeleton
+    return Motion(sk.replace(names=tuple(names.get(n, n) for n in sk.names)), motion.channels, motion.fps, motion.name)
+
+
+def scaled(motion: Motion, factor: float) -> Motion:
+    """Every length multiplied by factor (metres: 0.01, millimetres: 10)."""
+    sk = motion.skeleton
+    ch = motion.channels.copy()
+    _, _, cols = sk.position_layout
+    ch[:, cols] *= factor
+    return Motion(sk.replace(offsets=sk.offsets * factor, end_offsets=sk.end_offsets * factor), ch, motion.fps,
+                  motion.name)
+
+
+def z_up(motion: Motion) -> Motion:
+    """The same walk written Z up, forward -Y (Blender's and 3ds Max's habit)."""
+    turn = Rotation.from_rotvec([np.pi / 2, 0, 0])  # +Y -> +Z
+    pose = Pose.from_motion(motion)
+    n, j = pose.rotations.shape[:2]
+    rot = (turn * Rotation.from_quat(pose.rotations.reshape(-1, 4)) * turn.inv()).as_quat().reshape(n, j, 4)
+    trans = turn.apply(pose.translations.reshape(-1, 3)).reshape(n, j, 3)
+    sk = motion.skeleton.replace(offsets=turn.apply(motion.skeleton.offsets),
+                                 end_offsets=turn.apply(motion.skeleton.end_offsets))
+    return Motion.from_pose(sk, rot, trans, motion.fps, motion.name)
+
+
+def resampled(motion: Motion, fps: float) -> Motion:
+    """The same walk captured at another rate: cubic splines through its quaternions and translations."""
+    pose = Pose.from_motion(motion)
+    t = np.arange(pose.n_frames) / pose.fps
+    q = pose.rotations.copy()
+    flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0), axis=0)
+    q[1:] *= flips[..., None]  # one hemisphere over time, so the spline does not cross zero
+    tt = np.arange(0, t[-1] + 1e-9, 1 / fps)
+    rq = CubicSpline(t, q, axis=0)(tt)
+    rq /= np.linalg.norm(rq, axis=-1, keepdims=True)
+    return pose.replace(rotations=rq, translations=CubicSpline(t, pose.translations, axis=0)(tt), fps=fps).to_motion()
+
+
+def turned(motion: Motion, degrees: float) -> Motion:
+    """The whole take placed at another heading (its root turned about the vertical at the origin)."""
+    pose = Pose.from_motion(motion)
+    turn = Rotation.from_rotvec([0, np.radians(degrees), 0])
+    rot, trans = pose.rotations.copy(), pose.translations.copy()
+    rot[:, 0] = (turn * Rotation.from_quat(rot[:, 0])).as_quat()
+    trans[:, 0] = turn.apply(trans[:, 0])
+    return pose.replace(rotations=rot, translations=trans).to_motion()
+
+
+def _rebuilt(motion: Motion, names, parents, offsets, channels, end_sites, end_offsets, rotations, translations):
+    sk = Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(channels), np.array(end_sites),
+                  np.array(end_offsets))
+    return Motion.from_pose(sk, np.asarray(rotations), np.asarray(translations), motion.fps, motion.name)
+
+
+def extra_spine(motion: Motion) -> Motion:
+    """A joint 'Spine1' between Spine and Chest, halfway, that does not turn: the same walk."""
+    pose, sk = Pose.from_motion(motion), motion.skeleton
+    spine, chest = sk.index("Spine"), sk.index("Chest")
+    order = list(range(chest)) + [None] + list(range(chest, sk.n_joints))
+    new_index = {old: i for i, old in enumerate(order) if old is not None}
+    names = [sk.names[o] if o is not None else "Spine1" for o in order]
+    parents = [-1 if o is not None and sk.parents[o] < 0 else
+               (new_index[spine] if o is None else (chest if o == chest else new_index[int(sk.parents[o])]))
+               for o in order]
+    half = pose.translations[:, chest] / 2
+    trans = np.stack([pose.translations[:, o] if o is not None else half for o in order], axis=1)
+    trans[:, new_index[chest]] = half
+    ident = np.zeros((pose.n_frames, 4))
+    ident[:, 3] = 1
+    rot = np.stack([pose.rotations[:, o] if o is not None else ident for o in order], axis=1)
+    offs = [sk.offsets[o] if o is not None else sk.offsets[chest] / 2 for o in order]
+    offs[new_index[chest]] = sk.offsets[chest] / 2
+    chans = [sk.channels[o] if o is not None else sk.channels[chest] for o in order]
+    ends = [new_index[int(e)] for e in sk.end_sites]
+    return _rebuilt(motion, names, parents, offs, chans, ends, sk.end_offsets, rot, trans)
+
+
+def no_neck(motion: Motion) -> Motion:
+    """The Neck joint taken out: the head hangs from the chest, keeping its world rotation and its
+    bone (its position moves by what the neck's own turn did)."""
+    pose, sk = Pose.from_motion(motion), motion.skeleton
+    neck, head = sk.index("Neck"), sk.index("Head")
+    keep = [j for j in range(sk.n_joints) if j != neck]
+    new_index = {old: i for i, old in enumerate(keep)}
+    parents = [-1 if sk.parents[j] < 0 else new_index[int(sk.parents[neck] if j == head else sk.parents[j])]
+               for j in keep]
+    rot = pose.rotations.copy()
+    rot[:, head] = (Rotation.from_quat(rot[:, neck]) * Rotation.from_quat(rot[:, head])).as_quat()
+    trans = pose.translations.copy()
+    trans[:, head] = trans[:, neck] + trans[:, head]
+    offs = sk.offsets.copy()
+    offs[head] = offs[neck] + offs[head]
+    return _rebuilt(motion, [sk.names[j] for j in keep], parents, offs[keep], [sk.channels[j] for j in keep],
+                    [new_index[int(e)] for e in sk.end_sites], sk.end_offsets, rot[:, keep], trans[:, keep])
+
+
+def cosine(a, b):
+    return float(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
+
+
+REWRITES = {
+    "MotionBuilder names": lambda m: renamed(m, MOTIONBUILDER),
+    "Mixamo names": lambda m: renamed(m, MIXAMO),
+    "Motive names": lambda m: renamed(m, MOTIVE),
+    "Unreal names": lambda m: renamed(m, UNREAL),
+    "Xsens names": lambda m: renamed(m, XSENS),
+    "an extra spine joint": extra_spine,
+    "metres": lambda m: scaled(m, 0.01),
+    "millimetres": lambda m: scaled(m, 10.0),
+    "inches": lambda m: scaled(m, 1 / 2.54),
+    "Z up": z_up,
+    "120 fps": lambda m: resampled(m, 120.0),
+    "a constant turn": lambda m: turned(m, 37.0),
+    "all at once": lambda m: resampled(z_up(turned(scaled(renamed(extra_spine(m), MOTIONBUILDER), 0.01), -120.0)),
+                                       120.0),
+}
+
+
+@pytest.mark.parametrize("what", list(REWRITES))
+def test_a_take_rewritten_in_another_convention_scores_as_the_original(real_space, real_motions, what):
+    cos, norm = [], []
+    for m in real_motions[::35]:
+        a = real_space.scores(m)
+        b = real_space.scores(REWRITES[what](m))
+        cos.append(cosine(a, b))
+        norm.append(abs(np.linalg.norm(b) / np.linalg.norm(a) - 1))
+    print(f"{what}: cosine min {min(cos):.6f}, norm off by at most {100 * max(norm):.3f} %")
+    assert min(cos) > 0.999
+    assert max(norm) < 0.01
+
+
+def test_a_take_without_a_neck_loses_only_the_neck(real_space, real_motions):
+    """A skeleton with no neck cannot hold how a walker's neck bends: the figure's neck bends as
+    the sample's typically do. The take then scores as the original with its neck held so, and
+    close to the original itself (the neck's share of a walker's deviation is what is lost)."""
+    from synthesis.figure import fill_joints
+    same, whole = [], []
+    for m in real_motions[::35]:
+        b = real_space.scores(no_neck(m))
+        held = fill_joints(to_figure(Pose.from_motion(m))[0], ("Neck",), real_space.fill_rotations_)
+        same.append(cosine(real_space.scores(held), b))
+        whole.append(cosine(real_space.scores(m), b))
+        assert real_space.capture(no_neck(m))[1].filled == ("Neck",)
+    print(f"no neck: cosine to the original with its neck held {min(same):.6f}, to the original {min(whole):.4f}")
+    assert min(same) > 0.999
+    assert min(whole) > 0.95
+
+
+def test_the_same_walk_at_24_and_240_fps_scores_as_at_30(real_space, real_motions):
+    """Within cosine 0.999 of the 30 fps take, or within what sampling it half a frame later gives
+    where that is more (1 - cosine, x 1.25)."""
+    for m in real_motions[::35]:
+        a = real_space.scores(m)
+        smooth = Pose.from_motion(resampled(m, 60.0))
+        half = cosine(a, real_space.scores(smooth.replace(rotations=smooth.rotations[1::2],
+                                                          translations=smooth.translations[1::2], fps=30.0)))
+        for fps in (24.0, 240.0):
+            off = 1 - cosine(a, real_space.scores(resampled(m, fps)))
+            print(f"{m.name} at {fps:g} fps: 1 - cosine {off:.2e} (half a frame: {1 - half:.2e})")
+            assert off <= max(1e-3, 1.25 * (1 - half))
+
+
+@pytest.mark.parametrize("what,unit,up", [("metres", "m", "y"), ("millimetres", "mm", "y"), ("inches", "in", "y"),
+                                          ("Z up", "cm", "z")])
+def test_the_unit_and_up_axis_are_found_and_said(real_motions, what, unit, up):
+    take = REWRITES[what](real_motions[0])
+    _, capture = to_figure(Pose.from_motion(take))
+    assert (capture.unit, capture.up) == (unit, up)
+    assert 110 <= capture.height_cm <= 220
+    given, said = to_figure(Pose.from_motion(take), unit="cm", up="y")
+    assert not said.detected and said.unit == "cm"
+
+
+def test_the_figure_puts_every_mapped_joint_where_the_capture_did(real_motions):
+    for m in (real_motions[0], extra_spine(real_motions[1])):
+        pose = Pose.from_motion(m)
+        figure, capture = to_figure(pose)
+        src = pose.positions()
+        for f, role in enumerate(FIGURE_NAMES):
+            j = pose.skeleton.index(capture.joints[role])
+            np.testing.assert_allclose(figure.positions()[:, f], src[:, j], atol=1e-6)
+    assert capture.folded == ("joint_Root", "Spine1")
+
+
+def test_a_missing_neck_is_filled_in_and_said(real_motions):
+    figure, capture = to_figure(Pose.from_motion(no_neck(real_motions[0])))
+    assert capture.joints["Neck"] is None and capture.filled == ("Neck",)
+    p = figure.positions()
+    chest, neck, head = (FIGURE_NAMES.index(n) for n in ("Chest", "Neck", "Head"))
+    # on the line from the chest to the head
+    along = np.cross(p[:, neck] - p[:, chest], p[:, head] - p[:, chest])
+    assert np.abs(along).max() < 1e-6
+
+
+def test_the_cmu_takes_are_read_mapped_and_refused_by_name(real_space):
+    if not CMU_DATA.is_dir():
+        pytest.skip(f"the CMU takes are not at {CMU_DATA}")
+    for path in sorted(CMU_DATA.glob("*.bvh")):
+        take = read_bvh(path)
+        figure, capture = to_figure(Pose.from_motion(take))
+        assert capture.unit == "cmu" and capture.up == "y"
+        assert (capture.joints["UpperLeg_L"], capture.joints["LowerLeg_L"], capture.joints["Foot_L"]) == \
+            ("LeftHip", "LeftKnee", "LeftAnkle")
+        assert (capture.joints["Shoulder_R"], capture.joints["UpperArm_R"], capture.joints["Hand_R"]) == \
+            ("RightCollar", "RightShoulder", "RightWrist")
+        assert {"LFingers", "RThumb", "LHipJoint"} <= set(capture.folded)
+        leg = np.linalg.norm(figure.skeleton.offsets[[14, 15]], axis=1).sum()
+        assert 60 < leg < 100  # thigh + shin in cm: CMU's unit was found
+        # start, walk, stop: not two steady cycles, said with the take's name
+        with pytest.raises(GaitCycleError, match=take.name):
+            real_space.prepare(take)
+
+
+def test_an_unmappable_skeleton_names_the_joints_it_could_not_place(real_motions):
+    names = {n: f"bone{i}" for i, n in enumerate(real_motions[0].skeleton.names) if "Leg" in n or "Foot" in n}
+    with pytest.raises(JointMapError, match="UpperLeg_L, LowerLeg_L, Foot_L"):
+        to_figure(Pose.from_motion(renamed(real_motions[0], names)))
+
+
+def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
+    sk = real_motions[0].skeleton
+    names = {n: f"bone{i}" for i, n in enumerate(sk.names) if n.startswith(("UpperLeg", "LowerLeg"))}
+    take = renamed(real_motions[0], names)
+    path = tmp_path / "map.toml"
+    path.write_text("[joints]\n" + "".join(f'{role} = "{new}"\n' for role, new in names.items()))
+    figure, capture = to_figure(Pose.from_motion(take), read_joint_map(path))
+    np.testing.assert_allclose(figure.positions(), to_figure(Pose.from_motion(real_motions[0]))[0].positions(),
+                               atol=1e-6)
+    path.write_text('[joints]\nKnee_L = "bone3"\n')
+    with pytest.raises(JointMapError, match="'Knee_L' is not a role"):
+        read_joint_map(path)
+    path.write_text('[joints]\nHead = "-"\n')
+    with pytest.raises(JointMapError, match="Head cannot be missing"):
+        read_joint_map(path)
+    with pytest.raises(JointMapError, match="'nope', which is not a joint"):
+        map_joints(sk, {"Head": "nope"}, "take")
+
+
+def test_best_rotation_finds_a_known_turn():
+    rng = np.random.default_rng(0)
+    r = Rotation.random(random_state=1).as_matrix()
+    a = rng.normal(size=(3, 3))
+    np.testing.assert_allclose(best_rotation(a, a @ r.T), r, atol=1e-9)
+    one = best_rotation(a[:1], a[:1] @ r.T)
+    np.testing.assert_allclose(one @ a[0], r @ a[0], atol=1e-9)  # the shortest arc turns the one vector
+    np.testing.assert_allclose(best_rotation(np.zeros((1, 3)), a[:1]), np.eye(3))
+
+
+def test_the_figure_is_written_and_read_back_as_itself(tmp_path, real_motions):
+    figure, _ = to_figure(Pose.from_motion(real_motions[2]))
+    write_bvh(figure.to_motion(), tmp_path / "f.bvh")
+    again, capture = to_figure(Pose.from_motion(read_bvh(tmp_path / "f.bvh")))
+    assert capture.joints == {r: r for r in FIGURE_NAMES} and capture.folded == ()
+    np.testing.assert_allclose(again.positions(), figure.positions(), atol=1e-3)
+    np.testing.assert_allclose(again.skeleton.offsets, figure.skeleton.offsets, atol=1e-4)
+
+
+def on_a_curve(motion: Motion, degrees_per_s) -> Motion:
+    """The take walked along a curve: its heading turned by the integral of degrees_per_s(t) and
+    its floor travel bent with it (a circle for a constant rate, a figure of eight for a sine)."""
+    pose = Pose.from_motion(motion)
+    root = pose.skeleton.index("Hips")
+    t = np.arange(pose.n_frames) / pose.fps
+    yaw = np.radians(np.concatenate([[0.0], np.cumsum(degrees_per_s(t[1:]) / pose.fps)]))
+    rot, trans = pose.rotations.copy(), pose.translations.copy()
+    rot[:, root] = (Rotation.from_rotvec(np.outer(yaw, [0, 1, 0])) * Rotation.from_quat(rot[:, root])).as_quat()
+    steps = np.diff(pose.translations[:, root], axis=0)
+    steps[:, 1] = 0
+    steps = Rotation.from_rotvec(np.outer((yaw[1:] + yaw[:-1]) / 2, [0, 1, 0])).apply(steps)
+    trans[1:, root, [0, 2]] = trans[0, root, [0, 2]] + np.cumsum(steps, axis=0)[:, [0, 2]]
+    return pose.replace(rotations=rot, translations=trans).to_motion()
+
+
+@pytest.mark.parametrize("path,rate", [("circle", lambda t: 35.0 + 0 * t),
+                                       ("figure of eight", lambda t: 55.0 * np.sin(2 * np.pi * t / 7.0))])
+def test_a_walk_on_a_curve_is_straightened(real_space, real_motions, path, rate):
+    cos, turns = [], []
+    for m in real_motions[::35]:
+        curved = real_space.prepare(on_a_curve(m, rate))
+        cos.append(cosine(real_space.scores(m), real_space.scores(curved)))
+        turns.append(curved.turn)
+    print(f"{path}: cosine to the straight take min {min(cos):.5f}; turn taken out {np.round(turns, 1)} degrees/cycle")
+    assert min(cos) > 0.99
+    assert max(turns) > 10
+
+
+def test_a_turn_too_tight_to_straighten_is_refused_with_how_much_it_turns(real_space, real_motions):
+    take = on_a_curve(real_motions[0], lambda t: 160.0 + 0 * t)
+    with pytest.raises(GaitCycleError, match=rf"{take.name}: turns \d+ degrees per gait cycle"):
+        real_space.prepare(take)
+
+
+def test_a_sample_of_takes_at_30_120_and_24_fps_gives_the_walks_a_30_fps_sample_does(real_motions):
+    """The same 15 walkers, a third at 120 fps and a third at 24: their m = 0 and m = 4 walks against
+    those of the all-30 fps sample, beside what sampling every take half a frame later gives."""
+    from synthesis import GaitSpace
+    from tests.synthesis.test_limits import phase_distance
+    takes = real_motions[::12]
+    later = [Pose.from_motion(resampled(m, 60.0)) for m in takes]
+    later = [p.replace(rotations=p.rotations[1::2], translations=p.translations[1::2], fps=30.0) for p in later]
+    mixed = [resampled(m, (30.0, 120.0, 24.0)[i % 3]) if i % 3 else m for i, m in enumerate(takes)]
+    base, mix, half = (GaitSpace().fit(s) for s in (takes, mixed, later))
+    assert mix.fps_ == pytest.approx(30.0, rel=1e-3)
+    for m in (0.0, 4.0):
+        d = lambda other: np.array([phase_distance(base.exaggerate(a, m).positions(), other.exaggerate(b, m).positions())
+                                    for a, b in zip(base.walks_, other.walks_)])
+        got, shifted = d(mix), d(half)
+        print(f"m = {m:g}: mixed rates {np.median(got):.3f} cm median ({got.max():.3f} max), half a frame later "
+              f"{np.median(shifted):.3f} ({shifted.max():.3f})")
+        assert np.median(got) <= 1.25 * np.median(shifted)
+        assert got.max() <= 1.5 * shifted.max()
+
+
+def test_takes_of_different_skeletons_share_one_space(real_motions):
+    from synthesis import GaitSpace
+    takes = real_motions[::20]
+    rewrites = [REWRITES[w] for w in ("MotionBuilder names", "Xsens names", "metres", "Z up", "an extra spine joint")]
+    mixed = [rewrites[i % len(rewrites)](m) if i % 2 else m for i, m in enumerate(takes)]
+    one, other = GaitSpace().fit(takes), GaitSpace().fit(mixed)
+    keep = one.explained_variance_ > 1e-9 * one.explained_variance_[0]  # the last of n walks has none
+    np.testing.assert_allclose(other.explained_variance_[keep], one.explained_variance_[keep], rtol=1e-4)
+    np.testing.assert_allclose(np.abs(other.scores_[:, keep]), np.abs(one.scores_[:, keep]),
+                               atol=1e-3 * np.abs(one.scores_).max())
+    assert {c.unit for c in other.captures_.values()} == {"cm", "m"}
+    assert {c.up for c in other.captures_.values()} == {"y", "z"}
