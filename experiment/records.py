@@ -22,6 +22,7 @@ import os
 import re
 import shutil
 import subprocess
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -189,8 +190,7 @@ def hold(lock: Path, what: str, wait: bool):
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip() or "another process"
+            holder = _holder(f)
             if not wait:
                 raise Busy(f"{what} is being written by {holder}; wait for it to end (a killed one frees it at once)") \
                     from None
@@ -207,6 +207,18 @@ def hold(lock: Path, what: str, wait: bool):
             f.seek(0)
             f.truncate()
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _holder(f) -> str:
+    """Who holds a lock, as the holder wrote it; a holder that has just taken the lock has not
+    written itself yet, so it is given a moment (up to 0.5 s)."""
+    deadline = time.monotonic() + 0.5
+    while True:
+        f.seek(0)
+        text = f.read().strip()
+        if text or time.monotonic() > deadline:
+            return text or "another process"
+        time.sleep(0.01)
 
 
 def session_lock(results: Path, subject: str, session: str):

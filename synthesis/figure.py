@@ -131,13 +131,13 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
     a unit or up axis that cannot be told.
     """
     sk = pose.skeleton
-    roles = map_joints(sk, joint_map, pose.name)
     glob_r, glob_p = pose.global_transforms()
+    roles = map_joints(sk, joint_map, pose.name, glob_p)
     rest = _rest_positions(sk, pose.translations.mean(axis=0))
     leaves = {f: roles[FIGURE_NAMES[f]] if roles[FIGURE_NAMES[f]] is not None else roles[FIGURE_NAMES[f - 1]]
               for f in END_JOINTS}
     tips = {f: _tip(pose, glob_r, glob_p, rest, j) for f, j in leaves.items()}
-    up_axis, turn = _up_axis(pose.name, glob_p, tips, roles, up)
+    up_axis, turn = _up_axis(pose.name, glob_p, roles, up)
     scale_unit, height = _unit(pose.name, glob_p @ turn.T, {f: None if t is None else t[0] @ turn.T
                                                             for f, t in tips.items()}, roles, unit)
     s = UNITS[scale_unit]
@@ -318,7 +318,7 @@ def _below(sk: Skeleton, j: int, ancestor: int) -> bool:
     return False
 
 
-def _up_axis(name: str, positions: np.ndarray, tips: dict, roles: dict, up: str) -> tuple[str, np.ndarray]:
+def _up_axis(name: str, positions: np.ndarray, roles: dict, up: str) -> tuple[str, np.ndarray]:
     """The file's up axis ('y', '-z', ...) and the (3, 3) rotation that turns it onto +Y."""
     if up == "auto":
         head = positions[:, roles["Head"]]

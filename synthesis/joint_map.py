@@ -10,7 +10,8 @@ clavicle, ``RightUpperArm``; its BVH ``RightCollar``, ``RightHip``), OptiTrack M
 ``calf_l``, ``ball_l``, ``upperarm_l``, ``clavicle_l``, ``forearm.L``); and by structure where names
 cannot say: the pelvis is where the legs meet, the chest where the arms meet, the spine the
 pelvis's child towards the chest, the neck the chest's child towards the head (a zero-length joint
-there carries the bone above it).
+there carries the bone above it); and where a limb's names say nothing, its joints by the
+hierarchy and the take's pose (:func:`by_structure`).
 A lab's own map names any role's joint, and wins over what the names say.
 """
 from __future__ import annotations
@@ -117,10 +118,12 @@ def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str |
 
 
 def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None,
-               name: str = "") -> dict[str, int | None]:
+               name: str = "", positions: np.ndarray | None = None) -> dict[str, int | None]:
     """Figure role -> joint index in `skeleton` (None: filled in by the figure).
 
     given: a lab's map (role -> joint name, None for none), used before anything the names say.
+    positions: (F, J, 3) the take's joint positions; where names leave a limb's joints unknown,
+    they are found by structure from them (:func:`by_structure`).
     Raises JointMapError naming the roles that could not be placed and the joints there are.
     """
     sk = skeleton
@@ -138,6 +141,10 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
     split = [split_name(n) for n in sk.names]
     for side in "LR":
         _limbs(sk, split, side, roles)
+    limbs = [f"{p}_{s}" for p in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Hand") for s in "LR"]
+    if positions is not None and any(r not in roles for r in limbs + ["Head"]):
+        for role, j in by_structure(sk, positions).items():
+            roles.setdefault(role, j)
     _torso(sk, split, roles)
     _check(sk, roles, label)
     return {r: roles.get(r) for r in FIGURE_NAMES}
@@ -197,8 +204,87 @@ def _torso(sk: Skeleton, split, roles: dict) -> None:
             roles[f"Toes_{side}"] = None
 
 
+def by_structure(sk: Skeleton, positions: np.ndarray) -> dict[str, int | None]:
+    """Roles found from the hierarchy and the take's median pose alone, or {} where it is not a
+    body's: the pelvis is the first joint from the root with three branches (the spine the one with
+    most joints, the legs the next two), the chest the first such joint up the spine (the head's
+    branch reaching farthest from the pelvis, the arms the next two); left is where up x forward
+    points (up: pelvis to head; forward: the feet's last bones). Along a leg from the pelvis: hip,
+    knee, ankle, toes; along an arm back from the hand (where it branches into fingers, or ends):
+    wrist, elbow, shoulder, clavicle. Joints at one place (zero-length ones) count as one."""
+    pose = np.median(positions, axis=0)
+    kids = [sk.children(j) for j in range(sk.n_joints)]
+    size = np.ones(sk.n_joints, dtype=int)
+    for j in range(sk.n_joints - 1, 0, -1):
+        size[sk.parents[j]] += size[j]
+
+    def fork(j: int) -> int | None:
+        while len(kids[j]) < 3:
+            if len(kids[j]) != 1:
+                return None
+            j = kids[j][0]
+        return j
+
+    def path(j: int, start: int) -> list[int]:
+        """From j down to the leaf of its subtree farthest from `start`."""
+        below = [k for k in range(j, sk.n_joints) if k == j or _descends(sk, k, j)]
+        leaf = max((k for k in below if not kids[k]), key=lambda k: np.linalg.norm(pose[k] - pose[start]))
+        return sk.chain(int(sk.parents[j]), leaf)
+
+    def groups(start: int, chain: list[int]) -> list[list[int]]:
+        out, here = [[start]], pose[start]
+        for k in chain:
+            if np.linalg.norm(pose[k] - here) <= 1e-6 * (1 + np.abs(here).max()):
+                out[-1].append(k)
+            else:
+                out.append([k])
+                here = pose[k]
+        return out
+
+    pelvis = fork(0)
+    if pelvis is None:
+        return {}
+    branches = sorted(kids[pelvis], key=lambda k: -size[k])
+    chest = fork(branches[0])
+    if chest is None or len(branches) < 3:
+        return {}
+    legs = [path(k, pelvis) for k in branches[1:3]]
+    tops = sorted(kids[chest], key=lambda k: -np.linalg.norm(pose[path(k, pelvis)[-1]] - pose[pelvis]))
+    head_path = path(tops[0], pelvis)
+    arms = [path(k, chest) for k in sorted(tops[1:], key=lambda k: -size[k])[:2]]
+    if len(arms) < 2:
+        return {}
+    up = pose[head_path[-1]] - pose[pelvis]
+    forward = sum(pose[p[-1]] - pose[p[-2]] for p in legs if len(p) > 1)
+    left = np.cross(up, forward - up * (forward @ up) / (up @ up))
+    side = lambda p: "L" if (pose[p[min(1, len(p) - 1)]] - pose[pelvis if p in legs else chest]) @ left > 0 else "R"
+    found: dict[str, int | None] = {"Hips": pelvis, "Chest": chest}
+    ends = [h for h in head_path if not kids[h] or np.any(sk.end_sites == h)]
+    found["Head"] = ends[0] if ends else head_path[-1]
+    for p in legs:
+        g = groups(pelvis, p)
+        s = side(p)
+        if len(g) < 4:
+            return {}
+        found.update({f"UpperLeg_{s}": g[1][-1], f"LowerLeg_{s}": g[2][-1], f"Foot_{s}": g[3][-1]})
+        found[f"Toes_{s}"] = g[4][-1] if len(g) > 4 else None
+    for p in arms:
+        s = side(p)
+        hand = next((i for i, k in enumerate(p) if len(kids[k]) > 1), len(p) - 1)
+        g = groups(chest, p[:hand + 1])
+        if len(g) < 4:
+            return {}
+        found.update({f"Hand_{s}": g[-1][0], f"LowerArm_{s}": g[-2][-1], f"UpperArm_{s}": g[-3][-1]})
+        found[f"Shoulder_{s}"] = g[-4][-1] if g[-4][-1] != chest else None
+    if len({r for r in found if r.endswith("_L")}) != len({r for r in found if r.endswith("_R")}):
+        return {}
+    return found
+
+
 def _check(sk: Skeleton, roles: dict, label: str) -> None:
-    missing = [r for r in FIGURE_NAMES if r not in roles or (roles[r] is None and r not in FILLABLE)]
+    missing = [r for r in FIGURE_NAMES if r not in FILLABLE and roles.get(r) is None]
+    for r in FILLABLE:
+        roles.setdefault(r, None)
     if missing:
         raise JointMapError(f"{label}: cannot tell which joints are the figure's {', '.join(missing)} from the "
                             f"names {', '.join(sk.names)}; name them in a joint map ([joints] role = \"joint\"; exaggerate "

@@ -97,7 +97,7 @@ def test_a_full_disk_leaves_no_truncated_bvh(tmp_path, capsys, monkeypatch):
     assert read_bvh(tmp_path / "demo_03_m+0.bvh").n_frames > 30
 
 
-def test_feet_whose_names_do_not_say_so_are_named_with_feet(tmp_path, capsys):
+def test_feet_whose_names_do_not_say_so_are_found_or_named_with_feet(tmp_path, capsys):
     from synthesis import demo_walkers, write_bvh
     src = tmp_path / "in"
     src.mkdir()
@@ -105,9 +105,9 @@ def test_feet_whose_names_do_not_say_so_are_named_with_feet(tmp_path, capsys):
         write_bvh(m, src / f"{m.name}.bvh")
         f = src / f"{m.name}.bvh"
         f.write_text(f.read_text().replace("JOINT Foot_L", "JOINT Sole_A").replace("JOINT Foot_R", "JOINT Sole_B"))
-    assert main(["--motions", str(src), "--m", "0", "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert "cannot tell which joints are the figure's Foot_L, Foot_R" in err and "exaggerate --feet LEFT RIGHT" in err
+    assert main(["--motions", str(src), "--m", "0", "--out", str(tmp_path / "out")]) == 0  # by structure
+    captures = json.loads((tmp_path / "out" / "space.json").read_text())["captures"]
+    assert {c["joints"]["Foot_L"] for c in captures.values()} == {"Sole_A"}
     assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Nope", "--out", str(tmp_path / "out")]) == 2
     assert "the joint map gives Foot_R = 'Nope', which is not a joint" in capsys.readouterr().err
     assert main(["--motions", str(src), "--m", "0", "--feet", "Sole_A", "Sole_B", "--out", str(tmp_path / "out")]) == 0
@@ -131,8 +131,9 @@ def test_takes_of_another_skeleton_unit_and_axis_with_a_joint_map(real_data, tmp
         take = z_up(scaled(renamed(read_bvh(p), dict(MOTIONBUILDER, Head="Skull")), 0.01))
         write_bvh(take, src / p.name)
     out = tmp_path / "out"
-    assert main(["--motions", str(src), "--m", "0", "--out", str(out)]) == 2
-    assert "cannot tell which joints are the figure's Neck, Head from" in capsys.readouterr().err
+    (tmp_path / "map.toml").write_text('[joints]\nHead = "Cranium"\n')
+    assert main(["--motions", str(src), "--m", "0", "--out", str(out), "--joint-map", str(tmp_path / "map.toml")]) == 2
+    assert "the joint map gives Head = 'Cranium', which is not a joint" in capsys.readouterr().err
     (tmp_path / "map.toml").write_text('[joints]\nHead = "Skull"\n')
     assert main(["--motions", str(src), "--m", "0", "--out", str(out), "--joint-map", str(tmp_path / "map.toml")]) == 0
     said = capsys.readouterr().out

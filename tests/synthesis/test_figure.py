@@ -251,10 +251,25 @@ def test_the_cmu_takes_are_read_mapped_and_refused_by_name(real_space):
             real_space.prepare(take)
 
 
-def test_an_unmappable_skeleton_names_the_joints_it_could_not_place(real_motions):
-    names = {n: f"bone{i}" for i, n in enumerate(real_motions[0].skeleton.names) if "Leg" in n or "Foot" in n}
-    with pytest.raises(JointMapError, match="UpperLeg_L, LowerLeg_L, Foot_L"):
-        to_figure(Pose.from_motion(renamed(real_motions[0], names)))
+def test_joints_whose_names_say_nothing_are_found_by_structure(real_motions):
+    for m in (real_motions[0], renamed(real_motions[1], MOTIONBUILDER)):
+        names = {n: f"bone{i}" for i, n in enumerate(m.skeleton.names)}
+        figure, capture = to_figure(Pose.from_motion(renamed(m, names)))
+        own, _ = to_figure(Pose.from_motion(m))
+        assert [capture.joints[r] for r in FIGURE_NAMES] == [names[own_j] for own_j in
+                                                              (_.joints[r] for r in FIGURE_NAMES)]
+        np.testing.assert_allclose(figure.positions(), own.positions(), atol=1e-6)
+
+
+def test_an_unmappable_skeleton_names_the_joints_it_could_not_place():
+    chain = Skeleton(("a", "b", "c", "d"), np.array([-1, 0, 1, 2]), np.array([[0, 90, 0], [0, 10, 0], [0, 10, 0],
+                                                                                [0, 10, 0]], float),
+                     (("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"),)
+                     + (("Zrotation", "Xrotation", "Yrotation"),) * 3)
+    take = Motion(chain, np.zeros((10, 15)), 30.0, "snake")
+    with pytest.raises(JointMapError, match="snake: cannot tell which joints are the figure's Hips, Chest, Head, "
+                                            "UpperArm_L, LowerArm_L, Hand_L, .* from the names a, b, c, d"):
+        to_figure(Pose.from_motion(take))
 
 
 def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
