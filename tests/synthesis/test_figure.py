@@ -29,6 +29,12 @@ for side in "LR":
     UNREAL.update({f"{a}_{side}": f"{b}_{side.lower()}" for a, b in (
         ("Shoulder", "clavicle"), ("UpperArm", "upperarm"), ("LowerArm", "lowerarm"), ("Hand", "hand"),
         ("UpperLeg", "thigh"), ("LowerLeg", "calf"), ("Foot", "foot"), ("Toes", "ball"))})
+CMU_CGSPEED = {"lowerback": "LowerBack", "Chest": "Spine", "Chest2": "Spine1", "lowerneck": "Neck", "Neck": "Neck1"}
+for side, word in (("L", "Left"), ("R", "Right")):
+    CMU_CGSPEED.update({f"{word}{a}": f"{word}{b}" for a, b in (
+        ("Hip", "UpLeg"), ("Knee", "Leg"), ("Ankle", "Foot"), ("Toe", "ToeBase"), ("Collar", "Shoulder"),
+        ("Shoulder", "Arm"), ("Elbow", "ForeArm"), ("Wrist", "Hand"))})
+    CMU_CGSPEED.update({f"{side.lower()}hand": f"{word}FingerBase", f"{side}Fingers": f"{word}HandIndex1"})
 XSENS = {"Hips": "Hips", "Spine": "Chest", "Chest": "Chest2"}
 for side, word in (("L", "Left"), ("R", "Right")):
     XSENS.update({f"{a}_{side}": f"{word}{b}" for a, b in (
@@ -246,6 +252,11 @@ def test_the_cmu_takes_are_read_mapped_and_refused_by_name(real_space):
         assert {"LFingers", "RThumb", "LHipJoint"} <= set(capture.folded)
         leg = np.linalg.norm(figure.skeleton.offsets[[14, 15]], axis=1).sum()
         assert 60 < leg < 100  # thigh + shin in cm: CMU's unit was found
+        # the other CMU conversion's names (cgspeed's: LeftUpLeg, LowerBack, Spine1, Neck1, LeftArm, ...)
+        other = renamed(take, CMU_CGSPEED)
+        again, said = to_figure(Pose.from_motion(other))
+        assert said.joints == {r: CMU_CGSPEED.get(j, j) for r, j in capture.joints.items()}
+        np.testing.assert_allclose(again.positions(), figure.positions(), atol=1e-9)
         # start, walk, stop: not two steady cycles, said with the take's name
         with pytest.raises(GaitCycleError, match=take.name):
             real_space.prepare(take)
@@ -378,3 +389,17 @@ def test_takes_of_different_skeletons_share_one_space(real_motions):
                                atol=1e-3 * np.abs(one.scores_).max())
     assert {c.unit for c in other.captures_.values()} == {"cm", "m"}
     assert {c.up for c in other.captures_.values()} == {"y", "z"}
+
+
+def test_a_lab_take_with_everything_different_at_once(real_space, real_motions):
+    """MotionBuilder names, no neck, metres, 120 fps, walked along a figure of eight: what a small
+    capture volume and another library give."""
+    cos = []
+    for m in real_motions[::35]:
+        take = resampled(scaled(renamed(no_neck(on_a_curve(m, lambda t: 50.0 * np.sin(2 * np.pi * t / 6.0))),
+                                        MOTIONBUILDER), 0.01), 120.0)
+        walk = real_space.prepare(take)
+        assert real_space.capture(take)[1].filled == ("Neck",)
+        cos.append(cosine(real_space.scores(m), real_space.scores(walk)))
+    print(f"everything at once: cosine to the original min {min(cos):.4f}")
+    assert min(cos) > 0.95
