@@ -6,18 +6,14 @@ import os
 import sys
 from pathlib import Path
 
-from synthesis.commands import handle_signals, interrupted
+from synthesis.commands import run
 
 from .render import FORMATS, ReportFolderError, check_report_folder, data_label, fmt, write_report
 from .study import AnalysisError, analyze
 
 
 def main(argv: list[str] | None = None) -> int:
-    handle_signals()
-    try:
-        return _main(argv)
-    except KeyboardInterrupt as err:
-        return interrupted(err, "the records are untouched and the report folder as it was; run it again")
+    return run(_main, argv, "the records are untouched and the report folder as it was; run it again")
 
 
 def _main(argv: list[str] | None) -> int:

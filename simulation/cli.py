@@ -14,7 +14,7 @@ from experiment.records import RecordError, WriteError
 from stimuli import ProtocolError, StimulusSetError, load, load_protocol
 
 from observers import OBSERVERS, load_params
-from synthesis.commands import handle_signals, interrupted
+from synthesis.commands import run
 from .sessions import Simulator, write_sessions
 
 
@@ -33,11 +33,7 @@ def _setup(args) -> Simulator:
 
 
 def main(argv: list[str] | None = None) -> int:
-    handle_signals()
-    try:
-        return _main(argv)
-    except KeyboardInterrupt as err:
-        return interrupted(err, "the sessions written before it are whole, the one in progress is not there")
+    return run(_main, argv, "the sessions written before it are whole, the one in progress is not there")
 
 
 def _main(argv: list[str] | None) -> int:

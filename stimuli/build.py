@@ -78,57 +78,30 @@ def default_set_path(protocol: Protocol, label: str | None = None) -> Path:
 def _figure_points(space: GaitSpace) -> tuple[np.ndarray, list[str], list[int], FigurePoints]:
     """Which of the FK points (joints then End Sites) a figure shows, their parents, and roles.
 
-    Strict ancestors of the body root (a still dummy root) and zero-length End Sites are left out.
+    Every joint of the figure (:mod:`synthesis.figure`: its root is the body root, its joints have
+    the figure's names) and its End Sites but zero-length ones; a joint's point is its index.
     """
-    sk, root = space.skeleton_, space.root_
-    ancestors = set()
-    j = int(sk.parents[root])
-    while j >= 0:
-        ancestors.add(j)
-        j = int(sk.parents[j])
-    keep = [j for j in range(sk.n_joints) if j not in ancestors]
-    names = [sk.names[j] for j in keep]
-    point_of = {j: i for i, j in enumerate(keep)}
-    parents = [point_of.get(int(sk.parents[j]), -1) for j in keep]
-    end_of = {}
+    sk = space.skeleton_
+    keep = list(range(sk.n_joints))
+    names = list(sk.names)
+    parents = [int(p) for p in sk.parents]
     for e, (par, off) in enumerate(zip(sk.end_sites, sk.end_offsets)):
-        if np.linalg.norm(off) > 1e-6 and int(par) in point_of:
-            end_of[e] = len(names)
+        if np.linalg.norm(off) > 1e-6:
             keep.append(sk.n_joints + e)
             names.append(f"{sk.names[par]}_end")
-            parents.append(point_of[int(par)])
-    hands = tuple(point_of[h] for h in sk.find_pair({"hand", "wrist"}, {"finger", "thumb"}))
-    neck_joint = next((j for j in range(sk.n_joints) if "neck" in synthesis.skeleton.name_words(sk.names[j])), None)
-    if neck_joint is None:
-        raise BuildError(f"no joint named like 'neck' among {sk.names}; the torso check needs one")
-    legs = []
-    for f in space.feet_:
-        knee = int(sk.parents[f])
-        hip = int(sk.parents[knee])
-        below = [i for i, p in enumerate(keep) if i != point_of[f] and _descends(sk, p, f)]
-        toes = [c for c in sk.children(f) if c in point_of]
-        if not toes:
-            raise BuildError(f"foot joint {sk.names[f]} has no toe joint below it; the foot checks need one")
-        legs.append(Leg(point_of[hip], point_of[knee], point_of[f], point_of[toes[0]], tuple(below)))
-    arms = []
-    for h in hands:
-        elbow = parents[h]
-        shoulder = parents[elbow] if elbow >= 0 else -1
-        if shoulder < 0:
-            raise BuildError(f"hand point {names[h]} has no elbow and shoulder above it; the torso check needs them")
-        below = tuple(i for i, p in enumerate(keep) if i != h and _descends(sk, p, keep[h]))
-        arms.append(Arm(shoulder, elbow, h, below))
-    parts = FigurePoints(point_of[root], point_of[neck_joint], hands, tuple(legs), tuple(arms))
-    return np.array(keep), names, parents, parts
+            parents.append(int(par))
+    below = lambda j: tuple(i for i, p in enumerate(keep) if i != j and sk.is_below(_joint_of(sk, p), j, inclusive=True))
+    legs = tuple(Leg(sk.index(f"UpperLeg_{s}"), sk.index(f"LowerLeg_{s}"), sk.index(f"Foot_{s}"),
+                     sk.index(f"Toes_{s}"), below(sk.index(f"Foot_{s}"))) for s in "LR")
+    arms = tuple(Arm(sk.index(f"UpperArm_{s}"), sk.index(f"LowerArm_{s}"), sk.index(f"Hand_{s}"),
+                     below(sk.index(f"Hand_{s}"))) for s in "LR")
+    hands = (sk.index("Hand_L"), sk.index("Hand_R"))
+    return np.array(keep), names, parents, FigurePoints(space.root_, sk.index("Neck"), hands, legs, arms)
 
 
-def _descends(sk, point: int, joint: int) -> bool:
-    j = point if point < sk.n_joints else int(sk.end_sites[point - sk.n_joints])
-    while j >= 0:
-        if j == joint:
-            return True
-        j = int(sk.parents[j])
-    return False
+def _joint_of(sk, point: int) -> int:
+    """The joint an FK point is (joints, then End Sites by their parent joint)."""
+    return point if point < sk.n_joints else int(sk.end_sites[point - sk.n_joints])
 
 
 def _loop(pose: Pose, rate: float, keep: np.ndarray) -> tuple[np.ndarray, float]:

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from synthesis import BVHError
-from synthesis.commands import handle_signals, interrupted
+from synthesis.commands import run
 
 from .fidelity import summary_line
 from .build import BuildError, build_set, default_set_path, walks_from_dataset, walks_from_folder
@@ -86,13 +86,8 @@ def _preview(argv: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    handle_signals()
-    try:
-        if argv and argv[0] == "preview":
-            return _preview(argv[1:])
-        return _build(argv)
-    except KeyboardInterrupt as err:
-        return interrupted(err, "no set was changed (a set is written whole, then put in place)")
+    body = (lambda a: _preview(a[1:])) if argv and argv[0] == "preview" else _build
+    return run(body, argv, "no set was changed (a set is written whole, then put in place)")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import __version__
 from .bvh import BVHError, read_bvh_folder, write_bvh
-from .commands import handle_signals, interrupted
+from .commands import run
 from .figure import UNITS, UP_AXES, capture_line
 from .gait_events import GaitCycleError
 from .joint_map import read_joint_map
@@ -35,11 +35,7 @@ M_RANGE = (-4.0, 12.0)
 
 
 def main(argv: list[str] | None = None) -> int:
-    handle_signals()
-    try:
-        return _main(argv)
-    except KeyboardInterrupt as err:
-        return interrupted(err, "every BVH file written is complete (each is renamed into place only when whole)")
+    return run(_main, argv, "every BVH file written is complete (each is renamed into place only when whole)")
 
 
 def _main(argv: list[str] | None) -> int:

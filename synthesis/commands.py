@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from collections.abc import Callable
 
 
 class Terminated(KeyboardInterrupt):
@@ -28,3 +29,13 @@ def interrupted(err: KeyboardInterrupt, kept: str) -> int:
     how = "terminated (SIGTERM)" if isinstance(err, Terminated) else "interrupted (Ctrl-C)"
     print(f"{how}: {kept}", file=sys.stderr)
     return 143 if isinstance(err, Terminated) else 130
+
+
+def run(body: Callable[[list[str] | None], int], argv: list[str] | None, kept: str) -> int:
+    """A command's main: body(argv) with SIGTERM handled, ended by an interrupt with the one line
+    that says what it kept (`kept`)."""
+    handle_signals()
+    try:
+        return body(argv)
+    except KeyboardInterrupt as err:
+        return interrupted(err, kept)

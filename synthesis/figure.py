@@ -301,21 +301,13 @@ def _tip(pose: Pose, glob_r: np.ndarray, glob_p: np.ndarray, rest: np.ndarray,
     """(F, 3) positions and (3,) rest position of the End Site below `joint` farthest from it at
     rest (a fingertip rather than a thumb, the head's top), or None when there is none."""
     sk = pose.skeleton
-    below = [e for e, j in enumerate(sk.end_sites) if j == joint or _below(sk, int(j), joint)]
+    below = [e for e, j in enumerate(sk.end_sites) if sk.is_below(j, joint, inclusive=True)]
     if not below:
         return None
     ends_rest = np.array([rest[sk.end_sites[e]] + sk.end_offsets[e] for e in below])
     e = below[int(np.argmax(np.linalg.norm(ends_rest - rest[joint], axis=1)))]
     j = int(sk.end_sites[e])
     return glob_p[:, j] + glob_r[:, j] @ sk.end_offsets[e], rest[j] + sk.end_offsets[e]
-
-
-def _below(sk: Skeleton, j: int, ancestor: int) -> bool:
-    while j >= 0:
-        if j == ancestor:
-            return True
-        j = int(sk.parents[j])
-    return False
 
 
 def _up_axis(name: str, positions: np.ndarray, roles: dict, up: str) -> tuple[str, np.ndarray]:

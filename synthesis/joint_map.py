@@ -164,7 +164,7 @@ def _limbs(sk: Skeleton, split, side: str, roles: dict) -> None:
     # 'LeftShoulder' is the clavicle where an arm joint follows it (MotionBuilder, Mixamo, Motive,
     # Xsens MVN), the upper arm where a collar joint comes before it (CMU, Xsens BVH)
     for j in shoulders:
-        below_arm = any(_descends(sk, a, j) for a in found["UpperArm"])
+        below_arm = any(sk.is_below(a, j) for a in found["UpperArm"])
         (found["Shoulder"] if below_arm or not found["Shoulder"] else found["UpperArm"]).append(j)
     for part, joints in found.items():
         role = f"{part}_{side}"
@@ -185,15 +185,15 @@ def _torso(sk: Skeleton, split, roles: dict) -> None:
         return
     # the joints that carry the spine and neck bones: the hips' and the chest's own children
     # towards the chest and the head, whatever their length (CMU's lowerback and lowerneck)
-    if "Spine" not in roles and _descends(sk, chest, hips):
+    if "Spine" not in roles and sk.is_below(chest, hips):
         first = sk.chain(hips, chest)[0]
         roles["Spine"] = None if first == chest else first
     if "Head" not in roles:
-        heads = [j for j, (s, base) in enumerate(split) if base in _HEAD and _descends(sk, j, chest)]
+        heads = [j for j, (s, base) in enumerate(split) if base in _HEAD and sk.is_below(j, chest)]
         if heads:
             roles["Head"] = min(heads)
     head = roles.get("Head")
-    if "Neck" not in roles and head is not None and _descends(sk, head, chest):
+    if "Neck" not in roles and head is not None and sk.is_below(head, chest):
         first = sk.chain(chest, head)[0]
         roles["Neck"] = None if first == head else first
     for role in ("Shoulder_L", "Shoulder_R"):
@@ -227,7 +227,7 @@ def by_structure(sk: Skeleton, positions: np.ndarray) -> dict[str, int | None]:
 
     def path(j: int, start: int) -> list[int]:
         """From j down to the leaf of its subtree farthest from `start`."""
-        below = [k for k in range(j, sk.n_joints) if k == j or _descends(sk, k, j)]
+        below = [k for k in range(j, sk.n_joints) if sk.is_below(k, j, inclusive=True)]
         leaf = max((k for k in below if not kids[k]), key=lambda k: np.linalg.norm(pose[k] - pose[start]))
         return sk.chain(int(sk.parents[j]), leaf)
 
@@ -295,7 +295,7 @@ def _check(sk: Skeleton, roles: dict, label: str) -> None:
         j, p = roles[role], FIGURE_PARENTS[f]
         while p >= 0 and roles[FIGURE_NAMES[p]] is None:
             p = FIGURE_PARENTS[p]
-        if j is not None and p >= 0 and not _descends(sk, j, roles[FIGURE_NAMES[p]]):
+        if j is not None and p >= 0 and not sk.is_below(j, roles[FIGURE_NAMES[p]]):
             wrong.append(f"{role} ({sk.names[j]}) is not below {FIGURE_NAMES[p]} ({sk.names[roles[FIGURE_NAMES[p]]]})")
     used = [j for j in roles.values() if j is not None]
     if len(set(used)) != len(used):
@@ -307,16 +307,6 @@ def _check(sk: Skeleton, roles: dict, label: str) -> None:
     if wrong:
         raise JointMapError(f"{label}: the joints found for the figure do not form a body: {'; '.join(wrong)}; "
                             "correct them in a joint map (README 'Your own motion capture')")
-
-
-def _descends(sk: Skeleton, j: int, ancestor: int) -> bool:
-    """Whether joint j lies strictly below `ancestor`."""
-    j = int(sk.parents[j])
-    while j >= 0:
-        if j == ancestor:
-            return True
-        j = int(sk.parents[j])
-    return False
 
 
 def _meet(sk: Skeleton, a: int, b: int) -> int:

@@ -102,6 +102,15 @@ class Skeleton:
     def children(self, j: int) -> list[int]:
         return [int(c) for c in np.flatnonzero(self.parents == j)]
 
+    def is_below(self, j: int, ancestor: int, inclusive: bool = False) -> bool:
+        """Whether joint j lies below `ancestor` in the hierarchy (or is it, with inclusive=True)."""
+        j = int(j) if inclusive else int(self.parents[j])
+        while j >= 0:
+            if j == ancestor:
+                return True
+            j = int(self.parents[j])
+        return False
+
     def chain(self, ancestor: int, descendant: int) -> list[int]:
         """Joints from ancestor (exclusive) down to descendant (inclusive)."""
         path = []

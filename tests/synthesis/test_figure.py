@@ -4,7 +4,6 @@ The real takes are rewritten here into other conventions, the way another captur
 write the same walk; each must score as the original take does."""
 import numpy as np
 import pytest
-from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, Motion, Pose, read_bvh, write_bvh
@@ -12,6 +11,7 @@ from synthesis.figure import best_rotation, to_figure
 from synthesis.joint_map import FIGURE_NAMES, JointMapError, map_joints, read_joint_map
 from synthesis.skeleton import Skeleton
 from tests.conftest import CMU_DATA
+from tests.synthesis.test_limits import smooth_at
 
 MOTIONBUILDER = {"joint_Root": "Reference", "Chest": "Spine1", "Shoulder_L": "LeftShoulder", "UpperArm_L": "LeftArm",
                  "LowerArm_L": "LeftForeArm", "Hand_L": "LeftHand", "UpperLeg_L": "LeftUpLeg", "LowerLeg_L": "LeftLeg",
@@ -70,16 +70,8 @@ def z_up(motion: Motion) -> Motion:
 
 
 def resampled(motion: Motion, fps: float) -> Motion:
-    """The same walk captured at another rate: cubic splines through its quaternions and translations."""
-    pose = Pose.from_motion(motion)
-    t = np.arange(pose.n_frames) / pose.fps
-    q = pose.rotations.copy()
-    flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0), axis=0)
-    q[1:] *= flips[..., None]  # one hemisphere over time, so the spline does not cross zero
-    tt = np.arange(0, t[-1] + 1e-9, 1 / fps)
-    rq = CubicSpline(t, q, axis=0)(tt)
-    rq /= np.linalg.norm(rq, axis=-1, keepdims=True)
-    return pose.replace(rotations=rq, translations=CubicSpline(t, pose.translations, axis=0)(tt), fps=fps).to_motion()
+    """The same walk captured at another rate (cubic splines through its quaternions and translations)."""
+    return smooth_at(Pose.from_motion(motion), fps).to_motion()
 
 
 def turned(motion: Motion, degrees: float) -> Motion:

@@ -137,16 +137,16 @@ def test_a_treadmill_take_placed_at_any_angle_scores_as_overground(real_space):
     assert np.median(cos) > 0.95
 
 
-def _smooth_120(pose: Pose) -> Pose:
-    """The take as a smooth 120 fps capture: cubic splines through its quaternions and translations."""
+def smooth_at(pose: Pose, fps: float) -> Pose:
+    """The take as a smooth capture at `fps`: cubic splines through its quaternions and translations."""
     t = np.arange(pose.n_frames) / pose.fps
     q = pose.rotations.copy()
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0), axis=0)
     q[1:] *= flips[..., None]  # one hemisphere over time, so the spline does not cross zero
-    tt = np.arange(0, t[-1], 1 / 120)
+    tt = np.arange(0, t[-1], 1 / fps)
     rq = CubicSpline(t, q, axis=0)(tt)
     rq /= np.linalg.norm(rq, axis=-1, keepdims=True)
-    return pose.replace(rotations=rq, translations=CubicSpline(t, pose.translations, axis=0)(tt), fps=120.0)
+    return pose.replace(rotations=rq, translations=CubicSpline(t, pose.translations, axis=0)(tt), fps=fps)
 
 
 def _every(pose: Pose, step: int, offset: int = 0) -> Pose:
@@ -163,7 +163,7 @@ def test_the_frame_rate_does_not_change_the_walk(real_space, real_motions, limit
     space = copy.copy(real_space).set_params(limits=limits)
     rows = []
     for motion in real_motions[::12]:
-        smooth = _smooth_120(Pose.from_motion(motion))
+        smooth = smooth_at(Pose.from_motion(motion), 120.0)
         base = _every(smooth, 4)
         for m in (0.0, 4.0):
             ref = space.exaggerate(base, m)
