@@ -34,12 +34,19 @@ class Autopilot:
                 self._X, self._xtest = X, xtest
                 self.xtest = xdisplay.Display()
                 self._keycodes = {k: self.xtest.keysym_to_keycode(XK.string_to_keysym(s))
-                                  for k, s in (("space", "space"), ("y", "y"), ("n", "n"))}
+                                  for k, s in (("space", "space"), ("y", "y"), ("n", "n"),
+                                                                                      ("escape", "Escape"))}
             except Exception:
                 self.xtest = None
 
-    def press(self, key: str, delay: float = 0.3) -> None:
-        self.queue.append((now() + delay / self.speed, "key", (key,)))
+    SPACE_AFTER_S = 0.4  # on every text screen it presses SPACE this long after the screen appears
+
+    def phase(self, name: str, spec, layout, t: float) -> None:
+        """Called as each screen or trial phase begins at `t` (session clock)."""
+        if name.startswith("screen:"):
+            self.queue.append((t + self.SPACE_AFTER_S / self.speed, "key", ("space",)))
+        elif name == "search":
+            self.search(spec, layout, t)
 
     def search(self, spec, layout, onset: float) -> None:
         """Plan the clicks of one search display that began at `onset`: the model's answer."""

@@ -2,11 +2,13 @@
 
     run_session --subject 03 [--session 1] [--protocol protocols/paper.toml] [--stimuli DIR]
                 [--results DIR] [--windowed | --fullscreen | --offscreen] [--screen N]
-                [--resume] [--force] [--autopilot] [--speed N] [--allow-shrink] [--screenshots DIR]
+                [--resume] [--force] [--autopilot | --replay FILE] [--speed N] [--allow-shrink]
+                [--screenshots DIR]
 """
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -18,6 +20,7 @@ from stimuli import (BuildError, ProtocolError, StimulusSetError, build_set, def
                      load_protocol, walks_from_dataset)
 
 from .design import session_seed
+from .script import ScheduleError, load_schedule
 from .records import RecordError, TrialLog, finished_trials, stamp, start_session, validate_label, write_json_atomic
 
 
@@ -34,7 +37,16 @@ def stimulus_set_for(protocol, path: str | None):
 
 
 def parse(argv):
-    ap = argparse.ArgumentParser(prog="run_session", description="Run one session of the gait search task.")
+    ap = argparse.ArgumentParser(
+        prog="run_session", description="Run one session of the gait search task (experiment/task.py), full screen "
+        "unless --windowed or --offscreen.", formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="keys at the display:\n"
+               "  SPACE      go on from a text screen (instructions, practice over, break)\n"
+               "  Escape     ask whether to quit; then Y quits (every finished trial is saved) and N goes on\n"
+               "             (a trial interrupted before its answer is shown again, and its row counts that)\n"
+               "an aborted, killed or crashed session continues with the same command and --resume.\n"
+               "without --stimuli the protocol's own set is used, built first if needed; the first line printed\n"
+               "names it and whether its walkers are motion capture or the built-in synthetic ones.")
     ap.add_argument("--subject", required=True, help="participant label, letters and digits (BIDS)")
     ap.add_argument("--session", default="1", help="session label (default 1)")
     ap.add_argument("--protocol", default="protocols/paper.toml")
@@ -44,7 +56,7 @@ def parse(argv):
     mode.add_argument("--windowed", dest="mode", action="store_const", const="windowed")
     mode.add_argument("--fullscreen", dest="mode", action="store_const", const="fullscreen")
     mode.add_argument("--offscreen", dest="mode", action="store_const", const="offscreen",
-                      help="render into an EGL framebuffer, no window (with --autopilot)")
+                      help="render into an EGL framebuffer, no window (with --autopilot or --replay)")
     ap.add_argument("--size", default="1280x720", help="window or framebuffer size WxH (windowed/offscreen)")
     ap.add_argument("--screen", type=int, default=0, help="monitor index for the window")
     ap.add_argument("--resume", action="store_true", help="continue an aborted or killed session")
@@ -54,6 +66,9 @@ def parse(argv):
     ap.add_argument("--observer", choices=OBSERVERS, default="template",
                     help="with --autopilot: which model observer (default template; see observers/models.py)")
     ap.add_argument("--observer-params", help="with --autopilot: TOML file of observer parameters")
+    ap.add_argument("--replay", metavar="FILE",
+                    help="replay a fixed schedule of keys and clicks (JSON, experiment/script.py): the conformance "
+                    "test between this and the online page; the session is marked simulated")
     ap.add_argument("--speed", type=float, default=1.0, help="divide every presentation and waiting time by N")
     ap.add_argument("--allow-shrink", action="store_true",
                     help="run even when the search display does not fit the window at the protocol's sizes: "
@@ -73,6 +88,15 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def _resume_command(args) -> str:
+    """The command line that continues this session (its own options, without --force)."""
+    out = ["run_session", "--subject", args.subject, "--session", args.session, "--protocol", args.protocol]
+    for flag, value in (("--stimuli", args.stimuli), ("--results", args.results)):
+        if value:
+            out += [flag, value]
+    return " ".join(shlex.quote(v) for v in out + ["--resume"])
+
+
 def _cannot(err: OSError, where) -> str:
     return f"cannot write {err.filename or where}: {err.strerror or err}"
 
@@ -83,8 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(args)
     except KeyboardInterrupt as err:
-        return interrupted(err, f"every finished trial is on disk in {args.results}; continue with run_session "
-                                f"--subject {args.subject} --session {args.session} --resume")
+        return interrupted(err, f"every finished trial is on disk in {args.results}; continue with: "
+                                f"{_resume_command(args)}")
 
 
 def _main(args) -> int:
@@ -95,45 +119,64 @@ def _main(args) -> int:
         if not (args.speed > 0 and args.speed < float("inf")):
             raise RecordError(f"--speed must be a positive number, got {args.speed}")
         args.size = _size(args.size)
-        if mode == "offscreen" and not args.autopilot:
-            raise RecordError("--offscreen has no participant input; use it with --autopilot")
+        if args.autopilot and args.replay:
+            raise RecordError("--autopilot and --replay each answer the session: give one")
+        if mode == "offscreen" and not (args.autopilot or args.replay):
+            raise RecordError("--offscreen has no participant input; use it with --autopilot or --replay")
         protocol = load_protocol(args.protocol)
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
+        replay = load_schedule(args.replay) if args.replay else None
         seed = session_seed(subject, session, protocol.study.name)
-        start = start_session(
-            Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
-            simulated=bool(args.autopilot), Speed=args.speed, Autopilot=args.autopilot,
-            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
-            Runs=[], Status="running", StartTime=stamp(), EndTime=None)
-    except (RecordError, ProtocolError, StimulusSetError, BuildError, synthesis.BVHError, ValueError) as err:
+    except (RecordError, ProtocolError, StimulusSetError, BuildError, ScheduleError, synthesis.BVHError,
+            ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
         print(f"error: {_cannot(err, args.results)}", file=sys.stderr)
         return 2
+    print(f"stimulus set: {stim.path} ({_walkers(stim)})")
+    # the display first: a start it refuses (no display, a window too small) leaves no records behind
+    opened = _open_display(args, mode, protocol, stim)
+    if opened is None:
+        return 2
+    display, layout = opened
+    simulated = bool(args.autopilot or args.replay)
     try:
-        return _run(args, mode, protocol, stim, start, subject, session, seed, observer)
+        start = start_session(
+            Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
+            simulated=simulated, Speed=args.speed, Autopilot=args.autopilot,
+            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
+            **({"Replay": str(args.replay)} if replay is not None else {}),
+            Runs=[], Status="running", StartTime=stamp(), EndTime=None)
+    except (RecordError, OSError) as err:
+        display.close()
+        print(f"error: {_cannot(err, args.results) if isinstance(err, OSError) else err}", file=sys.stderr)
+        return 2
+    try:
+        return _run(args, mode, protocol, stim, start, display, layout, seed, observer, replay, simulated)
     finally:
         start.close()
 
 
-def _run(args, mode, protocol, stim, start, subject, session, seed, observer) -> int:
-    meta, sidecar, tsv = start.meta, start.sidecar, start.tsv
-    remaining = [t for t in start.trials if t.trial not in start.done]
-    from .autopilot import Autopilot
-    from .display import DisplayError, open_display
-    from .figures import FigureBank
-    from .inputs import Inputs
-    from .layout import make_layout
-    from .session import Aborted, Session
+def _walkers(stim) -> str:
+    """What the set's walkers are, for the experimenter: built-in synthetic ones or a capture."""
+    dataset = stim.manifest.get("dataset")
+    n = len(stim.manifest.get("inputs", []))
+    if dataset == "demo":
+        return f"{n} built-in synthetic walkers, not motion capture"
+    return f"{n} recorded walkers from {dataset}"
 
-    width, height = args.size
+
+def _open_display(args, mode, protocol, stim):
+    """(display, layout), or None after printing why the session cannot be shown."""
+    from .display import DisplayError, open_display
+    from .layout import make_layout
     try:
-        display = open_display(mode, args.screen, (width, height), stim.display_rate)
+        display = open_display(mode, args.screen, args.size, stim.display_rate)
     except DisplayError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        print(f"error: {err}; nothing was recorded", file=sys.stderr)
+        return None
     layout = make_layout(protocol.display, protocol.monitor, protocol.figures, display.size, display.screen_width_px)
     if layout.scale < 1.0:
         need = f"the search display does not fit the {display.size[0]}x{display.size[1]} window at {layout.ppd:.1f} px/degree: " \
@@ -141,9 +184,22 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
         if not args.allow_shrink:
             display.close()
             print(f"error: {need}. Use a larger screen or window, or smaller sizes or a shorter viewing distance in "
-                  f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded", file=sys.stderr)
-            return 2
+                  f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded; nothing was recorded",
+                  file=sys.stderr)
+            return None
         print(f"warning: {need} (--allow-shrink; recorded as Display.FigureScale)", file=sys.stderr)
+    return display, layout
+
+
+def _run(args, mode, protocol, stim, start, display, layout, seed, observer, replay, simulated) -> int:
+    meta, sidecar, tsv = start.meta, start.sidecar, start.tsv
+    remaining = [t for t in start.trials if t.trial not in start.done]
+    from .autopilot import Autopilot
+    from .figures import FigureBank
+    from .inputs import Inputs
+    from .script import Replay
+    from .session import Aborted, Session
+
     run_info = {"Start": stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
                 "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
                             "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
@@ -171,26 +227,19 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     keys |= {(w, 0.0) for t in remaining for w in t.distractors}
     figures = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px, d.bone_width_deg * layout.ppd * layout.scale,
                          d.joint_size_deg * layout.ppd * layout.scale, d.figure_colour)
-    autopilot = None
+    driver = None
     if args.autopilot:
         # a resumed session's observer continues from its own stream: seed + the trials already done
         participant = ModelParticipant.create(stim, protocol, observer)
-        autopilot = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
-                              args.speed)
-    sess = Session(protocol, display, inputs, layout, figures, subject, session, args.speed, autopilot,
-                   Path(args.screenshots) if args.screenshots else None, log.append, bool(args.autopilot))
+        driver = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
+                           args.speed)
+    elif replay is not None:
+        driver = Replay(inputs, replay, args.speed)
+    sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
+                   Path(args.screenshots) if args.screenshots else None, log.append, simulated)
     status = "completed"
     try:
-        if remaining:
-            sess.wait_screen("instructions")
-        for k, spec in enumerate(remaining):
-            sess.run_trial(spec)
-            nxt = remaining[k + 1] if k + 1 < len(remaining) else None
-            if nxt is not None and spec.practice and not nxt.practice:
-                sess.wait_screen("practice_done")
-            elif nxt is not None and nxt.block != spec.block:
-                sess.wait_screen("break")
-        sess.wait_screen("end", timeout=2.0 / args.speed)
+        sess.run(remaining, resumed=len(remaining) < len(start.trials))
     except Aborted:
         status = "aborted"
     except (RecordError, OSError) as err:  # the disk: a clear message, the sidecar says aborted
@@ -205,8 +254,8 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     finally:
         log.close()
         inputs.close()
-        if autopilot is not None:
-            autopilot.close()
+        if driver is not None:
+            driver.close()
         display.close()
         run_info.update(End=stamp(), Status=status)
         finished = len(finished_trials(tsv))
@@ -220,7 +269,8 @@ def _run(args, mode, protocol, stim, start, subject, session, seed, observer) ->
     if status.startswith("aborted: "):
         print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
     print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
-          + ("; continue it with --resume" if status != "completed" and finished < len(meta["Design"]["Trials"]) else ""))
+          + (f"; continue it with: {_resume_command(args)}" if status != "completed"
+             and finished < len(meta["Design"]["Trials"]) else ""))
     if observer is not None:
         print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
     return 0 if status == "completed" else 1

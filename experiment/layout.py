@@ -40,26 +40,37 @@ class Layout:
         return int(inside[0]) if inside.size else None
 
 
-def make_layout(display, monitor, figures: int, size: tuple[int, int], screen_width_px: int) -> Layout:
-    """The layout of `figures` positions for protocol sections `display` and `monitor` in a
-    window of `size` pixels on a screen `screen_width_px` wide."""
-    ppd = pixels_per_degree(monitor.viewing_distance_cm, monitor.screen_width_cm, screen_width_px)
-    w, h = size
-    middle = (w / 2, h / 2)
-    cell = (display.cell_width_deg * ppd, display.cell_height_deg * ppd)
+def positions_deg(display, figures: int) -> dict:
+    """The search display in degrees of visual angle from the window's middle (x right, y down):
+    {"centres": (n, 2) list, "cell": [w, h], "extent": [w, h]}. Both runners scale this one geometry
+    by their pixels per degree (experiment/task.py exports it)."""
+    cell = [display.cell_width_deg, display.cell_height_deg]
     if display.layout == "grid":
         cols = display.columns
         rows = figures // cols
         col = np.arange(figures) % cols
         row = np.arange(figures) // cols
         centres = np.column_stack([(col - (cols - 1) / 2) * cell[0], (row - (rows - 1) / 2) * cell[1]])
-        extent = (cols * cell[0], rows * cell[1])
+        extent = [cols * cell[0], rows * cell[1]]
     else:
         angle = np.pi / 2 + 2 * np.pi * np.arange(figures) / figures
-        r = display.eccentricity_deg * ppd
+        r = display.eccentricity_deg
         centres = np.column_stack([r * np.cos(angle), -r * np.sin(angle)])
-        extent = (2 * r + cell[0], 2 * r + cell[1])
-    scale = min(1.0, 0.98 * w / extent[0], 0.98 * h / extent[1])
-    centres = centres * scale + middle
-    return Layout((w, h), centres, (cell[0] * scale, cell[1] * scale), middle, ppd,
+        extent = [2 * r + cell[0], 2 * r + cell[1]]
+    return {"centres": centres.tolist(), "cell": cell, "extent": extent}
+
+
+def make_layout(display, monitor, figures: int, size: tuple[int, int], screen_width_px: int) -> Layout:
+    """The layout of `figures` positions for protocol sections `display` and `monitor` in a
+    window of `size` pixels on a screen `screen_width_px` wide."""
+    from .task import LOOK
+    ppd = pixels_per_degree(monitor.viewing_distance_cm, monitor.screen_width_cm, screen_width_px)
+    w, h = size
+    middle = (w / 2, h / 2)
+    geo = positions_deg(display, figures)
+    extent = np.array(geo["extent"]) * ppd
+    scale = min(1.0, LOOK["fit"] * w / extent[0], LOOK["fit"] * h / extent[1])
+    centres = np.array(geo["centres"]) * ppd * scale + middle
+    cell = np.array(geo["cell"]) * ppd * scale
+    return Layout((w, h), centres, (float(cell[0]), float(cell[1])), middle, ppd,
                   display.figure_height_deg * ppd * scale, scale)

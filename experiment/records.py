@@ -79,13 +79,18 @@ def _git_commit() -> str | None:
 
 
 def software() -> dict:
-    """Name, version and a SHA-256 over the source of the packages that make records."""
+    """Name, version and a SHA-256 over all code that makes a record: the packages' Python source at
+    every depth (experiment/online too), the page's own files and the jsPsych version the page is
+    built with (package-lock.json); node_modules follows from that lock."""
     h = hashlib.sha256()
     root = Path(synthesis.__file__).parent.parent
-    for pkg in ("synthesis", "stimuli", "observers", "experiment", "simulation"):
-        for f in sorted((root / pkg).glob("*.py")):
-            h.update(f"{pkg}/{f.name}".encode())
-            h.update(f.read_bytes())
+    web = root / "experiment" / "online" / "web"
+    files = [f for pkg in ("synthesis", "stimuli", "observers", "experiment", "simulation")
+             for f in (root / pkg).rglob("*.py") if "node_modules" not in f.parts]
+    files += [f for f in web.iterdir() if f.suffix in (".js", ".html") or f.name == "package-lock.json"]
+    for f in sorted(files):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
     return {"Name": "gait-exaggeration", "Version": synthesis.__version__, "CodeSHA256": h.hexdigest()}
 
 
@@ -124,16 +129,17 @@ TASK_DESCRIPTION = ("Gait search (Nakamura & Morishima): a target walker is show
 
 @dataclass(frozen=True)
 class DatasetSource:
-    """What a results dataset is of: the study, the instructions' language, the stimulus set."""
+    """What a results dataset is of: the study, the participant's instructions, the stimulus set."""
 
     study: str
-    language: str
+    instructions: str
     stimulus_set: str
     manifest_sha256: str
 
     @classmethod
     def of(cls, protocol, stim) -> "DatasetSource":
-        return cls(protocol.study.name, protocol.display.language, str(stim.path), stim.manifest_sha256())
+        from .task import strings
+        return cls(protocol.study.name, strings(protocol)["instructions"], str(stim.path), stim.manifest_sha256())
 
 
 def prepare_dataset(results: Path, source: DatasetSource) -> None:
@@ -141,7 +147,6 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
     set as its source), README, participants.json and the inherited task sidecar (task description,
     the participant's instructions, the column descriptions). Existing description and README are
     kept (the lab may have filled in authors, licence, ethics); the task sidecar is rewritten."""
-    from .text import STRINGS
     results = Path(results)
     results.mkdir(parents=True, exist_ok=True)
     sw = software()
@@ -165,7 +170,7 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
         _write_text_atomic(results / "README", _README.format(name=source.study, version=sw["Version"]))
     write_json_atomic(results / f"task-{TASK}_beh.json", {
         "TaskName": TASK, "TaskDescription": TASK_DESCRIPTION,
-        "Instructions": STRINGS[source.language]["instructions"], **column_sidecar()})
+        "Instructions": source.instructions, **column_sidecar()})
     _describe_participant_columns(results)
     if not (results / ".bidsignore").exists():
         # the copies run_session --force keeps of a replaced session, and the writers' lock files

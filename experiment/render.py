@@ -115,14 +115,16 @@ class Renderer:
         if key not in self._textures:
             h, w = rgba.shape[:2]
             tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(rgba[::-1]).tobytes())
-            tex.filter = moderngl.LINEAR, moderngl.LINEAR
+            tex.filter = moderngl.NEAREST, moderngl.NEAREST  # one texel per pixel: no stroke blurred or lost
             self._textures[key] = tex
         return self._textures[key]
 
     def image(self, key: str, rgba: np.ndarray, centre: tuple[float, float]) -> None:
         tex = self.texture(key, rgba)
         w, h = tex.size
-        self.text_prog["rect"].value = (centre[0] - w / 2, centre[1] + h / 2, w, -h)
+        # on whole pixels: at a half-pixel offset every row and column would fall between two texels
+        left, top = round(centre[0] - w / 2), round(centre[1] - h / 2)
+        self.text_prog["rect"].value = (left, top + h, w, -h)
         tex.use(0)
         self.text_vao.render(moderngl.TRIANGLE_STRIP, vertices=4)
 

@@ -59,10 +59,14 @@ COLUMNS: tuple[Column, ...] = (
            "starts at 0)", units="s"),
     Column("speed", "float", "how many times faster than the protocol the trial ran (run_session --speed); 1 for "
            "every session a person takes at the experiment", units="arbitrary"),
-    Column("dropped_frames", "int", "frames of this trial's displays that took over 1.5 refresh periods"),
+    Column("dropped_frames", "int", "frames of this trial's displays up to its answer that took over 1.5 refresh "
+           "periods"),
     Column("max_frame_interval_ms", "float", "longest frame interval of the trial", units="ms"),
     Column("timed_out", "bool", "whether the search ended at trial.search_timeout_s without a click on the target",
            levels={"0": "answered", "1": "timed out"}),
+    Column("interruptions", "int", "times the trial was interrupted before its answer (Escape, then N: go on) and "
+           "shown again from its fixation; clicks and RT are those of the showing that was answered (n/a: recorded "
+           "before this column existed)", nullable=True, added="0.4.0"),
     Column("click_clock", "str", "how click times were taken",
            levels={"x-server": "the X server's event timestamps (XInput2 raw events)",
                    "receipt": "when the X event arrived (the server's timestamps were off the session's clock)",
@@ -202,7 +206,7 @@ def validate_row(row: dict) -> None:
 
 def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
               dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
-              frame_timing: str, simulated: bool) -> dict:
+              frame_timing: str, simulated: bool, interruptions: int = 0) -> dict:
     """The row of one finished trial. spec: an experiment.design.TrialSpec. rt and click times are
     measured seconds; they are stored times `speed` (see the module notes)."""
     return {"trial": spec.trial, "block": spec.block, "practice": spec.practice, "target": spec.target, "m": spec.m,
@@ -212,7 +216,7 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
             "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),
             "speed": float(speed), "dropped_frames": int(dropped_frames),
             "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
-            "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
+            "interruptions": int(interruptions), "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
 
 
 def check_table(df, where: str = "") -> None:

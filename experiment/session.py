@@ -1,7 +1,8 @@
-"""The session loop: instructions, trials (fixation, target alone, search), breaks, the end.
+"""The session loop: experiment/task.py's sequence and trial phases, executed with moderngl.
 
-Every finished trial is written (flushed and fsynced) before the next one starts. Escape asks for
-confirmation: Y ends the session cleanly, N goes on, restarting the trial that was interrupted.
+Every finished trial is written (flushed and fsynced) at the task's commit, before anything else is
+shown. Escape asks for confirmation: Y ends the session, N goes on (before the commit: the trial
+again from its fixation, the row counting the interruption; after it: the next trial).
 
 Timing. Where the display's swaps wait for its vertical blank (Display.vsync: they came at the
 monitor's own rate when measured), every hold is a whole number of frames and the figures' animation
@@ -22,30 +23,44 @@ from .inputs import now
 from .layout import Layout
 from .render import Renderer, box_segments, cross_segments
 from .schema import trial_row
-from .text import STRINGS, render_text
+from .task import COMMIT, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, strings
+from .text import render_text
 
 
 class Aborted(Exception):
     """The participant or experimenter ended the session (Escape, then Y)."""
 
 
-class _Restart(Exception):
-    """Escape then N: run the interrupted trial again."""
+class _GoOn(Exception):
+    """Escape then N: before the commit the trial is shown again, after it the next one starts."""
+
+
+@dataclass
+class _Search:
+    """What the search phase leaves for the feedback phase and the row."""
+
+    clicks: list = field(default_factory=list)
+    rt: float | None = None
+    timed_out: bool = False
+    clock: str = ""
+    onset: float = 0.0
+    elapsed: float = 0.0       # seconds of animation shown when the search ended
+    marks: list = field(default_factory=list)  # (position, kind, shown until: session clock s or None)
 
 
 @dataclass
 class Session:
+    """driver: an Autopilot or a Script (called at every phase), or None for a person."""
+
     protocol: object
     display: object
     inputs: object
     layout: Layout
     figures: FigureBank
-    subject: str
-    session: str
     speed: float = 1.0
-    autopilot: object = None
+    driver: object = None
     screenshots: Path | None = None
-    on_trial: object = None  # called with each finished row
+    on_trial: object = None  # called with each finished row, at the commit
     simulated: bool = False
     intervals: list[float] = field(default_factory=list)
 
@@ -53,34 +68,41 @@ class Session:
         self.renderer = Renderer(self.display.ctx, self.display.size)
         d = self.protocol.display
         self.bg = d.background
-        self.box_rgba = tuple(0.35 * np.array(d.figure_colour) + 0.65 * np.array(d.background)) + (1.0,)
+        share = LOOK["box_figure_share"]
+        self.box_rgba = tuple(share * np.array(d.figure_colour) + (1 - share) * np.array(d.background)) + (1.0,)
         self.lang = d.language
-        self.text_px = max(14, int(round(0.6 * self.layout.ppd * self.layout.scale)))
+        self.px = self.layout.ppd * self.layout.scale  # pixels per degree as drawn
+        self.text_px = max(LOOK["text_min_px"], int(round(LOOK["text_deg"] * self.px)))
+        self.strings = strings(self.protocol)
         self._last = None
-        self._texts: dict[str, np.ndarray] = {}
+        self._texts: dict[tuple, np.ndarray] = {}
         self.frame_timing = "frames" if self.display.vsync else "clock"
 
     # ------------------------------------------------------------------ frames
-    def _frame(self, segments: list[np.ndarray], text: str | None = None) -> float:
+    def _frame(self, segments: list[np.ndarray], texts=()) -> float:
+        """Draw one frame: segments, then texts as (key, colour, centre); returns its flip time."""
         self.renderer.clear(self.bg)
         if segments:
             self.renderer.segments(np.concatenate(segments))
-        if text is not None:
-            self.renderer.image(text, self._text(text), self.layout.middle)
+        for key, colour, centre in texts:
+            self.renderer.image(f"{key}|{colour}", self._text(key, colour), centre)
         t = self.display.flip()
         if self._last is not None:
             self.intervals.append(t - self._last)
         self._last = t
         self.display.poll()
-        if self.autopilot is not None:
-            self.autopilot.tick()
+        if self.driver is not None:
+            self.driver.tick()
         return t
 
-    def _text(self, key: str) -> np.ndarray:
-        if key not in self._texts:
-            self._texts[key] = render_text(STRINGS[self.lang].get(key, key), self.lang, self.text_px,
-                                           self.protocol.display.figure_colour)
-        return self._texts[key]
+    def _text(self, key: str, colour) -> np.ndarray:
+        if (key, colour) not in self._texts:
+            self._texts[key, colour] = render_text(self.strings.get(key, key), self.lang, self.text_px, colour,
+                                                   LOOK["line_spacing"])
+        return self._texts[key, colour]
+
+    def _screen_text(self, key: str):
+        return [(key, tuple(self.protocol.display.figure_colour), self.layout.middle)]
 
     def _keys(self) -> list[str]:
         out = []
@@ -88,119 +110,187 @@ class Session:
             out.append(self.inputs.keys.popleft()[0])
         return out
 
+    def _phase(self, name: str, spec: TrialSpec | None, t: float) -> None:
+        if self.driver is not None:
+            self.driver.phase(name, spec, self.layout, t)
+
     def _check_escape(self, keys: list[str]) -> None:
-        if "escape" not in keys:
+        if ESCAPE["key"] not in keys:
             return
         self.inputs.discard_clicks()
+        self._phase("confirm", None, now())
         while True:
-            self._frame([], "confirm_quit")
+            self._frame([], self._screen_text(ESCAPE["ask"]))
             keys = self._keys()
-            if "y" in keys:
+            if ESCAPE["yes"] in keys:
                 raise Aborted()
-            if "n" in keys:
-                raise _Restart()
+            if ESCAPE["no"] in keys:
+                raise _GoOn()
 
-    def wait_screen(self, key: str, auto_delay: float = 0.4, timeout: float | None = None) -> None:
+    def wait_screen(self, key: str, timeout: float | None = None) -> None:
         """Show a text screen until SPACE (or `timeout` seconds)."""
-        if self.autopilot is not None:
-            self.autopilot.press("space", auto_delay)
         start = now()
+        self._phase(f"screen:{key}", None, start)
         while True:
-            self._frame([], key)
+            self._frame([], self._screen_text(key))
             keys = self._keys()
             try:
                 self._check_escape(keys)
-            except _Restart:
+            except _GoOn:
                 continue
-            if "space" in keys or (timeout is not None and now() - start >= timeout):
+            if KEYS["go_on"] in keys or (timeout is not None and now() - start >= timeout):
                 return
+
+    def run(self, trials: list[TrialSpec], resumed: bool = False) -> None:
+        """The task's sequence over the trials still to do: first (or resumed) screen, the trials
+        with the screens between them, the last screen."""
+        seq = SEQUENCE
+        if trials:
+            self.wait_screen(seq["resumed" if resumed else "first"])
+        for k, spec in enumerate(trials):
+            self.run_trial(spec)
+            screen = between(spec, trials[k + 1]) if k + 1 < len(trials) else None
+            if screen:
+                self.wait_screen(screen)
+        self.wait_screen(seq["last"], timeout=seq["last_timeout_s"] / self.speed)
 
     # ------------------------------------------------------------------ a trial
     def _hold(self, seconds: float, draw) -> None:
-        """Show draw(elapsed seconds) for `seconds` of the protocol (divided by speed)."""
+        """Show draw(elapsed seconds) -> (segments, texts) for `seconds` of the protocol (divided by speed)."""
         if self.frame_timing == "frames":
             for k in range(max(1, int(round(seconds / self.speed / self.display.period)))):
-                self._frame(draw(k * self.display.period))
+                self._frame(*draw(k * self.display.period))
                 self._check_escape(self._keys())
             return
         start = now()
         while True:
-            t = self._frame(draw(now() - start))
+            t = self._frame(*draw(now() - start))
             self._check_escape(self._keys())
             if t - start >= seconds / self.speed:
                 return
 
-    def run_trial(self, spec: TrialSpec) -> dict:
+    def run_trial(self, spec: TrialSpec) -> dict | None:
+        """Run one trial; its row (committed), or None where Escape then N came after the commit."""
+        interruptions = 0
         while True:
             try:
-                return self._trial(spec)
-            except _Restart:
-                continue
+                return self._trial(spec, interruptions)
+            except _GoOn:
+                interruptions += 1
 
-    def _trial(self, spec: TrialSpec) -> dict:
+    def _marks(self, marks, now_t: float):
+        """Segments and texts of the marks still shown at `now_t`."""
+        shown = [(p, kind) for p, kind, until in marks if until is None or now_t < until]
+        if not shown:
+            return [], []
+        colours = LOOK["colours"]
+        segs, texts = [], []
+        for p, kind in shown:
+            segs.append(box_segments(self.layout.centres[[p]], self.layout.cell, LOOK["mark_line_px"],
+                                     tuple(colours[kind]) + (1.0,)))
+            x, y = self.layout.centres[p]
+            texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 + LOOK["word_gap"] * self.text_px)))
+        return segs, texts
+
+    def _trial(self, spec: TrialSpec, interruptions: int) -> dict | None:
         tr = self.protocol.trial
         d = self.protocol.display
-        cross = cross_segments(self.layout.middle, 0.4 * self.layout.ppd * self.layout.scale,
-                               max(2.0, 0.08 * self.layout.ppd * self.layout.scale), tuple(d.figure_colour) + (1.0,))
-        first = len(self.intervals)
-        self._hold(tr.fixation_s, lambda t: [cross])
-        alone = (spec.target, None)
-        self._hold(tr.target_s, lambda t: [self.figures.segments([(alone, self.layout.middle, t, spec.target_phase)])])
-        self._hold(tr.blank_s, lambda t: [])
-        boxes = box_segments(self.layout.centres, self.layout.cell, 2.0, self.box_rgba) if d.boxes else np.zeros((0, 9), "f4")
+        colour = tuple(d.figure_colour) + (1.0,)
+        cross = cross_segments(self.layout.middle, LOOK["cross_arm_deg"] * self.px,
+                               max(LOOK["cross_line_min_px"], LOOK["cross_line_deg"] * self.px), colour)
+        boxes = box_segments(self.layout.centres, self.layout.cell, LOOK["box_line_px"], self.box_rgba) \
+            if d.boxes else np.zeros((0, 9), "f4")
         keys = [(w, spec.m if w == spec.target else 0.0) for w in spec.positions]
+        alone = (spec.target, None)
 
-        def search(t):
-            return [boxes, self.figures.segments([(k, c, t, ph) for k, c, ph in zip(keys, self.layout.centres, spec.phases)])]
+        def search_segments(t):
+            return [boxes, self.figures.segments([(k, c, t, ph) for k, c, ph in zip(keys, self.layout.centres,
+                                                                                     spec.phases)])]
+        draws = {
+            "cross": lambda t: ([cross], ()),
+            "target": lambda t: ([self.figures.segments([(alone, self.layout.middle, t, spec.target_phase)])], ()),
+            "nothing": lambda t: ([], ()),
+        }
+        first = len(self.intervals)
+        found = None
+        row = None
+        for phase in PHASES:
+            if "when" in phase and not getattr(tr, phase["when"]):
+                continue
+            try:
+                if phase["name"] == "search":
+                    found = self._search(spec, search_segments)
+                else:
+                    if phase["draw"] == "search":  # the feedback: the figures walk on, the answer marked
+                        def draw(t, s=found):
+                            segs, texts = self._marks(s.marks, now())
+                            return search_segments(s.elapsed + t) + segs, texts
+                    else:
+                        draw = draws[phase["draw"]]
+                    self._phase(phase["name"], spec, now())
+                    self._hold(getattr(tr, phase["hold"]), draw)
+            except _GoOn:
+                if row is None:
+                    raise
+                return row  # after the commit: on to the next trial
+            if phase["name"] == COMMIT:
+                row = self._commit(spec, found, first, interruptions)
+        return row
 
+    def _search(self, spec: TrialSpec, search_segments) -> _Search:
+        tr = self.protocol.trial
+        s = _Search(clock=self.inputs.clock)
         self.inputs.discard_clicks()
         if self.screenshots is not None:
             self.renderer.clear(self.bg)
-            self.renderer.segments(np.concatenate(search(0.0)))
+            self.renderer.segments(np.concatenate(search_segments(0.0)))
             shot = self.renderer.read()
-        onset = self._frame(search(0.0))
+        s.onset = onset = self._frame(search_segments(0.0))
         if self.screenshots is not None:
             from PIL import Image
             self.screenshots.mkdir(parents=True, exist_ok=True)
             Image.fromarray(shot).save(self.screenshots / f"trial-{spec.trial:03d}-search.png")
-        if self.autopilot is not None:
-            self.autopilot.search(spec, self.layout, onset)
-        clicks, rt, timed_out, clock = [], None, False, self.inputs.clock
+        self._phase("search", spec, onset)
+        feedback_until = tr.feedback_s / self.speed if tr.feedback else None
         frames = 0
-        while rt is None:
+        while s.rt is None:
             frames += 1
-            t = self._frame(search(frames * self.display.period if self.frame_timing == "frames" else now() - onset))
+            s.elapsed = frames * self.display.period if self.frame_timing == "frames" else now() - onset
+            segs, texts = self._marks(s.marks, now())
+            t = self._frame(search_segments(s.elapsed) + segs, texts)
             self._check_escape(self._keys())
             for c in self.inputs.take_clicks():
-                if rt is not None:
+                if s.rt is not None:
                     break
                 if c.t < onset:
                     continue  # a click from before the search display: not an answer
                 pos = self.layout.hit(c.x, c.y)
-                clicks.append([c.t - onset, pos])  # seconds; stored rounded, in the protocol's time
-                clock = c.clock
+                s.clicks.append([c.t - onset, pos])  # seconds; stored rounded, in the protocol's time
+                s.clock = c.clock
                 if pos == spec.target_position or (tr.response == "single_choice" and pos is not None):
-                    rt = c.t - onset
-            if rt is None and tr.search_timeout_s > 0 and t - onset >= tr.search_timeout_s / self.speed:
-                timed_out = True
+                    s.rt = c.t - onset
+                elif pos is not None and feedback_until is not None:
+                    s.marks.append((pos, "wrong", c.t + feedback_until))
+            if s.rt is None and tr.search_timeout_s > 0 and t - onset >= tr.search_timeout_s / self.speed:
+                s.timed_out = True
                 break
-        answered = [c for c in clicks if c[1] is not None]
-        if tr.feedback and answered:
-            ok = answered[0][1] == spec.target_position
-            self._hold(tr.feedback_s, lambda t: [boxes, box_segments(self.layout.centres[[answered[0][1]]], self.layout.cell,
-                                                                    4.0, (0.1, 0.8, 0.2, 1.0) if ok else (0.9, 0.15, 0.1, 1.0))])
+        answer = s.clicks[-1][1] if s.rt is not None else None
+        s.marks = [(answer, "right" if answer == spec.target_position else "wrong", None)] if answer is not None \
+            else [(spec.target_position, "reveal", None)]
+        return s
+
+    def _commit(self, spec: TrialSpec, s: _Search, first: int, interruptions: int) -> dict:
+        tr = self.protocol.trial
+        answered = [c for c in s.clicks if c[1] is not None]
         intervals = np.array(self.intervals[first:])
-        limit = 1.5 * self.display.period
-        row = trial_row(spec, rt=rt, correct=bool(answered) and answered[0][1] == spec.target_position and (
-                            tr.response == "until_correct" or rt is not None),
-                        clicks=clicks, onset_time=onset, speed=self.speed, dropped_frames=int(np.sum(intervals > limit)),
+        limit = LOOK["dropped_frame_periods"] * self.display.period
+        row = trial_row(spec, rt=s.rt, correct=bool(answered) and answered[0][1] == spec.target_position and (
+                            tr.response == "until_correct" or s.rt is not None),
+                        clicks=s.clicks, onset_time=s.onset, speed=self.speed,
+                        dropped_frames=int(np.sum(intervals > limit)),
                         max_frame_interval_ms=float(1e3 * intervals.max()) if intervals.size else 0.0,
-                        timed_out=timed_out, click_clock=clock, frame_timing=self.frame_timing,
-                        simulated=self.simulated)
+                        timed_out=s.timed_out, click_clock=s.clock, frame_timing=self.frame_timing,
+                        simulated=self.simulated, interruptions=interruptions)
         if self.on_trial is not None:
             self.on_trial(row)
-        try:
-            self._hold(tr.iti_s, lambda t: [])
-        except _Restart:
-            pass  # the trial is on disk: Escape then N in the pause after it goes on to the next trial
         return row

@@ -12,36 +12,52 @@ from PIL import Image, ImageDraw, ImageFont
 STRINGS = {
     "en": {
         "instructions": "First one person walks alone. Remember how they walk.\n"
-                        "Then six people walk. Click the one who is the same person,\n"
-                        "as fast and as accurately as you can.\n\nPress SPACE to start.",
+                        "Then {figures} people walk. Click the one who is the same person,\n"
+                        "as fast and as accurately as you can.{rule}\n\nPress SPACE to start.",
+        "instructions_until_correct": "\nIf you click someone else, keep looking until you find them.",
+        "instructions_single": "\nYou have one click in each trial.",
+        "resumed": "The session goes on where it stopped.\nEverything so far is saved.\n\nPress SPACE to continue.",
         "practice_done": "Practice is over. The real trials start now.\n\nPress SPACE to continue.",
         "break": "Take a short break.\n\nPress SPACE to continue.",
         "end": "Thank you! The session is complete.",
         "confirm_quit": "Quit the session?\nEverything so far is saved.\n\nY: quit    N: continue",
         "wrong": "Not this one",
         "right": "Correct",
+        "reveal": "This was the person",
         "calibrate": "Hold a credit card (or any card of that size) against the screen.\n"
                      "Use the arrow keys until the box is as wide as the card, then press SPACE.",
         "slow_display": "This display refreshes too slowly for the walking figures; please use another screen.",
         "too_small": "The window is too small for the figures at their size; please enlarge it (or go full screen) "
                      "and reload.",
-        "download": "Download your results and send them to the experimenter",
+        "download": "Thank you! The session is complete.\nDownload your results with the link below and send the file "
+                    "to the experimenter.\nThen you can close this page.",
+        "download_link": "Download the results",
+        "sent": "Thank you! The session is complete and your results have been sent.\nYou can close this page.",
+        "loading": "Loading the experiment: {percent} %",
     },
     "ja": {
         "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
-                        "次に六人が歩きます。同じ人をできるだけ速く正確にクリックしてください。\n\n"
+                        "次に{figures}人が歩きます。同じ人をできるだけ速く正確にクリックしてください。{rule}\n\n"
                         "スペースキーで開始します。",
+        "instructions_until_correct": "\n違う人をクリックしたら、見つかるまで探し続けてください。",
+        "instructions_single": "\nクリックは一回の試行につき一回です。",
+        "resumed": "中断したところから続けます。\nここまでの記録は保存されています。\n\nスペースキーで続けます。",
         "practice_done": "練習は終わりです。これから本番です。\n\nスペースキーで続けます。",
         "break": "少し休憩してください。\n\nスペースキーで続けます。",
         "end": "ありがとうございました。セッションは終了です。",
         "confirm_quit": "セッションを終了しますか？\nここまでの記録は保存されています。\n\nY: 終了    N: 続ける",
         "wrong": "違います",
         "right": "正解",
+        "reveal": "この人でした",
         "calibrate": "クレジットカード（または同じ大きさのカード）を画面に当ててください。\n"
                      "矢印キーで枠の幅をカードに合わせ、スペースキーを押してください。",
         "slow_display": "この画面は更新が遅すぎて歩く人を表示できません。別の画面を使ってください。",
         "too_small": "ウィンドウが小さすぎます。大きくする（または全画面にする）と再読み込みしてください。",
-        "download": "結果をダウンロードして実験者に送ってください",
+        "download": "ありがとうございました。セッションは終了です。\n下のリンクから結果をダウンロードし、そのファイルを実験者に送ってください。\n"
+                    "その後このページを閉じてください。",
+        "download_link": "結果をダウンロード",
+        "sent": "ありがとうございました。セッションは終了し、結果は送信されました。\nこのページを閉じてください。",
+        "loading": "実験を読み込んでいます: {percent} %",
     },
 }
 
@@ -79,14 +95,16 @@ def find_font(language: str) -> str | None:
     return None
 
 
-def render_text(text: str, language: str, size_px: int, colour=(1.0, 1.0, 1.0)) -> np.ndarray:
-    """(h, w, 4) uint8 RGBA image of centred multi-line text, transparent background."""
+def render_text(text: str, language: str, size_px: int, colour=(1.0, 1.0, 1.0), line_spacing: float = 0.5) -> np.ndarray:
+    """(h, w, 4) uint8 RGBA image of centred multi-line text, transparent background; lines
+    `line_spacing` text heights apart beyond the font's own line height."""
     path = find_font(language)
     font = ImageFont.truetype(path, size_px) if path else ImageFont.load_default(size_px)
+    spacing = int(round(line_spacing * size_px))
     probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
-    left, top, right, bottom = probe.multiline_textbbox((0, 0), text, font=font, align="center", spacing=size_px // 2)
+    left, top, right, bottom = probe.multiline_textbbox((0, 0), text, font=font, align="center", spacing=spacing)
     img = Image.new("RGBA", (int(np.ceil(right - left)) + 8, int(np.ceil(bottom - top)) + 8), (0, 0, 0, 0))
     fill = tuple(int(round(255 * c)) for c in colour) + (255,)
     ImageDraw.Draw(img).multiline_text((4 - left, 4 - top), text, font=font, fill=fill, align="center",
-                                       spacing=size_px // 2)
+                                       spacing=spacing)
     return np.asarray(img)

@@ -1,11 +1,14 @@
 """A browser at the controls of an exported experiment: the system's Chromium, driven with
-Playwright, on a static server on 127.0.0.1. For the end-to-end test, the timing benchmark and
+Playwright, or the system's Firefox ESR, driven through WebDriver BiDi (bidi.py), on a static server
+on 127.0.0.1. For the end-to-end test, the timing benchmark and
 demos; participants use their own browser.
 
 The page runs with ?autopilot=external: it draws everything itself and publishes, for each click
 the model observer (export_online --autopilot) makes, where and when it is due (window.gait.pending);
 the driver waits in the page until that moment and clicks there with Playwright's mouse, which goes
-through Chromium's input pipeline like a real mouse's (CDP Input.dispatchMouseEvent).
+through Chromium's input pipeline like a real mouse's (CDP Input.dispatchMouseEvent). With a
+schedule (experiment/script.py) the page runs with ?autopilot=replay and publishes each screen and
+phase as it begins; the driver turns them into the schedule's keys and clicks, sent the same way.
 """
 from __future__ import annotations
 
@@ -17,6 +20,8 @@ from dataclasses import dataclass, field
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+
+from ..script import Schedule
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 
@@ -66,45 +71,125 @@ _WAIT_DUE = """async (due) => {
 }"""
 
 
-def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
-                        px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
-                        chromium: str | None = None, collect: str | None = None,
-                        reload_after_clicks: int | None = None) -> BrowserRun:
-    """Run one whole session of an export with the model observer's clicks; returns its records.
-    collect: a JavaScript expression evaluated in the page at the end (for checks);
-    reload_after_clicks: reload the page once after that many clicks (a participant's reload)."""
+# Playwright's names of the schedule's keys (experiment/script.py)
+_KEYS = {"space": "Space", "escape": "Escape", "y": "y", "n": "n"}
+BROWSERS = ("chromium", "firefox")
+
+
+class _PlaywrightPage:
+    """Chromium through Playwright, with the page methods bidi.BiDiPage has."""
+
+    def __init__(self, page):
+        self.page = page
+
+    def goto(self, url: str) -> None:
+        self.page.goto(url)
+
+    def reload(self) -> None:
+        self.page.reload()
+
+    def evaluate(self, function: str, arg=None):
+        return self.page.evaluate(function, arg) if arg is not None else self.page.evaluate(function)
+
+    def click(self, x: float, y: float) -> None:
+        self.page.mouse.click(x, y)
+
+    def press(self, key: str) -> None:
+        self.page.keyboard.press(_KEYS[key])
+
+
+@contextmanager
+def _chromium_page(size: tuple[int, int], chromium: str | None):
     from playwright.sync_api import sync_playwright
     chromium = chromium or find_chromium()
     if chromium is None:
         raise RuntimeError(f"no Chromium found (looked for {', '.join(CHROMIUM_NAMES)}); apt-get install chromium")
-    clicks = []
-    with static_server(Path(export_dir)) as base, sync_playwright() as pw:
+    with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium, headless=True,
                                      args=["--no-sandbox", "--disable-background-timer-throttling",
                                            "--disable-renderer-backgrounding"])
         try:
-            page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-            page.goto(f"{base}index.html?subject={subject}&session={session}&speed={speed:g}"
-                      f"&pxPerCm={px_per_cm:g}&autopilot=external")
-            deadline = time.time() + timeout_s
-            state = {}
-            while time.time() < deadline:
-                state = page.evaluate("() => ({state: window.gait && gait.state, pending: window.gait && gait.pending,"
-                                      " error: window.gait && gait.error})")
-                if state["state"] in ("finished", "refused"):
-                    break
-                pending = state["pending"]
-                if pending:
-                    sent = page.evaluate(_WAIT_DUE, pending["due"])
-                    page.mouse.click(pending["x"], pending["y"])
-                    page.evaluate("() => gait.clicked()")
-                    clicks.append({"trial": pending["trial"], "pos": pending["pos"], "due": pending["due"], "sent": sent})
-                    if reload_after_clicks is not None and len(clicks) == reload_after_clicks:
-                        page.reload()
-                else:
-                    time.sleep(0.002)
-            records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
-            collected = page.evaluate(f"() => ({collect})") if collect else None
-            return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
+            yield _PlaywrightPage(browser.new_page(viewport={"width": size[0], "height": size[1]}))
         finally:
             browser.close()
+
+
+def browser_page(browser: str, size: tuple[int, int], executable: str | None = None):
+    """A context manager giving a page of `browser` (chromium: Playwright and CDP; firefox:
+    WebDriver BiDi) with goto, reload, evaluate, click and press."""
+    if browser == "firefox":
+        from .bidi import firefox_page
+        return firefox_page(size, executable)
+    if browser != "chromium":
+        raise ValueError(f"browser must be one of {', '.join(BROWSERS)}, got {browser!r}")
+    return _chromium_page(size, executable)
+
+
+def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
+                        px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
+                        browser: str = "chromium", executable: str | None = None, collect: str | None = None,
+                        reload_after_clicks: int | None = None, schedule: list[dict] | None = None) -> BrowserRun:
+    """Run one whole session of an export in `browser` with the model observer's clicks, or with
+    `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
+    it begins, and the same Schedule as run_session --replay's turns them into input); returns its
+    records. collect: a JavaScript expression evaluated in the page at the end (for checks);
+    reload_after_clicks: reload the page once after that many clicks (a participant's reload)."""
+    clicks = []
+    with static_server(Path(export_dir)) as base, browser_page(browser, size, executable) as page:
+        page.goto(f"{base}index.html?subject={subject}&session={session}&speed={speed:g}"
+                  f"&pxPerCm={px_per_cm:g}&autopilot={'replay' if schedule is not None else 'external'}")
+        if schedule is not None:
+            state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s)
+        else:
+            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks)
+        records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
+        collected = page.evaluate(f"() => ({collect})") if collect else None
+        return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
+
+
+_STATE = "() => ({state: window.gait && gait.state, pending: window.gait && gait.pending, error: window.gait && gait.error})"
+
+
+def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None) -> dict:
+    """The model observer's clicks, each where and when the page says it is due."""
+    state = {}
+    while time.time() < deadline:
+        state = page.evaluate(_STATE)
+        if state.get("state") in ("finished", "refused"):
+            break
+        pending = state.get("pending")
+        if pending:
+            sent = page.evaluate(_WAIT_DUE, pending["due"])
+            page.click(pending["x"], pending["y"])
+            page.evaluate("() => gait.clicked()")
+            clicks.append({"trial": pending["trial"], "pos": pending["pos"], "due": pending["due"], "sent": sent})
+            if reload_after_clicks is not None and len(clicks) == reload_after_clicks:
+                page.reload()
+        else:
+            time.sleep(0.002)
+    return state
+
+
+def _replay(page, schedule: Schedule, clicks: list, deadline: float) -> dict:
+    """The schedule's keys and clicks, due from the screens and phases the page reports."""
+    state, queue = {}, []
+    while time.time() < deadline:
+        got = page.evaluate("() => ({s: window.gait && gait.state, error: window.gait && gait.error, "
+                            "events: window.gait && gait.events ? gait.events.splice(0) : [], now: performance.now()})")
+        state = {"state": got.get("s"), "error": got.get("error")}  # JSON (Firefox) drops what is undefined
+        for e in got.get("events") or []:
+            queue += schedule.due(e["name"], e["trial"], e["target_position"], e["centres"], e["t"] / 1000)
+        if state["state"] in ("finished", "refused"):
+            break
+        queue.sort(key=lambda a: a.at)
+        if queue and queue[0].at * 1000 <= got["now"] + 20:
+            action = queue.pop(0)
+            sent = page.evaluate(_WAIT_DUE, action.at * 1000)
+            if action.key is not None:
+                page.press(action.key)
+            else:
+                page.click(*action.xy)
+                clicks.append({"pos": action.pos, "due": action.at * 1000, "sent": sent})
+        else:
+            time.sleep(0.002)
+    return state

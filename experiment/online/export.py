@@ -7,25 +7,34 @@
 The folder runs from any static web server and, as `<out>.jzip` (--jatos), imports into JATOS as a
 study with one component, index.html:
 
-    index.html           the page (jatos.js is used when JATOS serves it)
+    index.html           the page (jatos.js is used when JATOS serves it), with the loading screen
     jspsych/             jsPsych 8, copied from experiment/online/web/node_modules (npm, package-lock.json)
-    gait-search.js       the task as jsPsych plugins; experiment.js: the session around it
-    study.json           the protocol's presentation settings, the strings, the bones, the clip index,
-                         the files with their SHA-256, provenance (export_id, protocol, stimulus manifest)
-    designs.json         per planned subject and session, the trial list run_session would run
+    gait-search.js       the task's interpreter as jsPsych plugins; experiment.js: the session around it
+    study.json           the task (experiment/task.py's definition: sequence, phases, look, strings), the
+                         protocol's presentation settings, the bones, the clip index, the files with
+                         their SHA-256 and size, provenance (export_id, protocol, stimulus manifest)
+    sessions/            one trial list per planned subject and session: a participant's page downloads
+                         its own only
+    designs.json         every planned trial list and seed together, for import_online (the page never
+                         loads it)
     clips.bin            every clip the trials show, float32 (frames, points, 2), projected as
                          run_session projects them, in figure heights from the figure's centre
     autopilot.json       (--autopilot only, for tests and demos) the model observer's answers
 
-The page checks every file's SHA-256 before it starts. Results come back as JSON lines
+Every file the page runs is sealed: index.html names each script's and style sheet's SHA-384
+(Subresource Integrity: the browser refuses a changed file) and study.json's SHA-256, and study.json
+names the SHA-256 of the data files, which the page checks before it starts. Results come back as JSON lines
 (experiment.js) that `import_online` turns into the BIDS records run_session writes.
 """
 from __future__ import annotations
 
 import argparse
+import base64
 import hashlib
+import html
 import json
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -38,17 +47,35 @@ from stimuli import BuildError, ProtocolError, StimulusSetError, load_protocol
 from stimuli.protocol import protocol_hash
 from stimuli.store import new_folder, project
 
+from ..autopilot import Autopilot
 from ..design import session_design
 from ..records import RecordError, session_sidecar, software, validate_label
-from ..text import STRINGS
+from ..task import definition
 
-FORMAT = "gait-online/1"
+FORMAT = "gait-online/2"
+# JATOS's worker types a batch allows: what its study links can be (JATOS 3.7+ names)
+WORKER_TYPES = ("Jatos", "PersonalSingle", "PersonalMultiple", "GeneralSingle", "GeneralMultiple")
 WEB = Path(__file__).parent / "web"
 JSPSYCH = WEB / "node_modules" / "jspsych"
 
 
 class ExportError(ValueError):
     """An export cannot be made as asked; the message says why and what to do."""
+
+
+DIR_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
+# path segments of JATOS's own URLs: a study assets folder named so would shadow or be refused
+RESERVED_DIR_NAMES = {"jatos", "publix", "public", "assets", "api", "study_assets", "study_assets_root"}
+
+
+def check_dir_name(name: str) -> str:
+    """The export folder's name as JATOS's study folder (dirName), or ExportError: letters, digits,
+    '_', '-' and '.', no whitespace, not one of the names JATOS's URLs use."""
+    if not DIR_NAME.fullmatch(name) or name.lower() in RESERVED_DIR_NAMES:
+        raise ExportError(f"--out {name!r}: with --jatos the folder's name becomes the JATOS study folder, which must "
+                          "be 1-100 letters, digits, '_', '-' or '.' (no spaces) and not one of "
+                          f"{', '.join(sorted(RESERVED_DIR_NAMES))}; choose another --out")
+    return name
 
 
 def subject_labels(text: str) -> list[str]:
@@ -130,6 +157,8 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
         raise ExportError(f"jsPsych is not installed in {WEB}: run `npm ci --prefix {WEB}` (it installs the version "
                           "package-lock.json pins)")
     out = Path(out)
+    if jatos:
+        check_dir_name(out.name)
     if out.exists() and any(out.iterdir()) and not force:
         raise ExportError(f"{out} exists; pass --force to replace it, or choose another --out")
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
@@ -140,7 +169,7 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
 
     def put(folder: Path, name: str, data: bytes) -> None:
         (folder / name).write_bytes(data)
-        files[name.split(".")[0]] = {"name": name, "sha256": hashlib.sha256(data).hexdigest()}
+        files[name.split(".")[0]] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
 
     out.parent.mkdir(parents=True, exist_ok=True)
     archive_made: list[Path] = []
@@ -153,6 +182,11 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     return out
 
 
+def _sri(data: bytes) -> str:
+    """A Subresource Integrity value: the browser runs the file only if it has these bytes."""
+    return "sha384-" + base64.b64encode(hashlib.sha384(data).digest()).decode()
+
+
 def _write_export(protocol, stim, out, planned, files, put, observer, jatos, made) -> None:
     with new_folder(out) as tmp:
         index, clips = _clips(stim, protocol)
@@ -160,14 +194,24 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
         designs = {"sessions": {k: [t.as_dict() for t in trials] for k, (_, trials) in planned.items()},
                    "seeds": {k: seed for k, (seed, _) in planned.items()}}
         put(tmp, "designs.json", json.dumps(designs, separators=(",", ":")).encode())
+        # each participant's page downloads its own trial list only
+        (tmp / "sessions").mkdir()
+        own = {}
+        for key, trials in designs["sessions"].items():
+            name = f"sessions/{key.replace('/', '_')}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.json"
+            data = json.dumps(trials, separators=(",", ":")).encode()
+            (tmp / name).write_bytes(data)
+            own[key] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
         if observer is not None:
-            put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned)},
+            put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned),
+                                                   "space_after_s": Autopilot.SPACE_AFTER_S},
                                                   separators=(",", ":")).encode())
         d, lang = protocol.display, protocol.display.language
         parents = stim.parents
         sidecar = session_sidecar(protocol, stim, 0, [], False)
         for k in ("Seed", "Design", "Simulated"):
             sidecar.pop(k)
+        task = definition(protocol)
         study = {
             "format": FORMAT, "study": protocol.study.name, "software": software(),
             "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol)},
@@ -175,9 +219,9 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
             "display_rate": stim.display_rate, "figures": protocol.figures,
             "trial": protocol.trial.model_dump(), "display": d.model_dump(),
             "monitor": {"viewing_distance_cm": protocol.monitor.viewing_distance_cm},
-            "strings": STRINGS[lang], "language": lang,
+            "task": task, "language": lang,
             "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
-            "clips": index, "files": files, "sidecar": sidecar,
+            "clips": index, "files": dict(files, sessions=own), "sidecar": sidecar,
         }
         # what the results must have been made with: the settings, the set, the trial lists, the clips
         study["export_id"] = hashlib.sha256(json.dumps(
@@ -190,9 +234,12 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
         _copy(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
         for name in ("gait-search.js", "experiment.js"):
             _copy(WEB / name, tmp / name)
+        sri = {name: _sri((tmp / name).read_bytes())
+               for name in ("jspsych/jspsych.js", "jspsych/jspsych.css", "gait-search.js", "experiment.js")}
         bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
         (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
-            lang=lang, title=protocol.study.name, background=bg,
+            lang=lang, title=html.escape(protocol.study.name), background=bg, sri=sri,
+            loading=html.escape(task["strings"]["loading"].format(percent=0)),
             study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
         if jatos:
             archive = jatos_archive(tmp, protocol.study.name, out)
@@ -221,7 +268,9 @@ def jatos_archive(folder: Path, title: str, final: Path) -> Path:
         "componentList": [{"uuid": ids[1], "title": "gait search", "htmlFilePath": "index.html", "reloadable": False,
                            "active": True, "comments": "", "jsonData": None}],
         "batchList": [{"uuid": ids[2], "title": "Default", "active": True, "maxActiveMembers": None,
-                       "maxTotalMembers": None, "maxTotalWorkers": None, "allowedWorkerTypes": None,
+                       "maxTotalMembers": None, "maxTotalWorkers": None,
+                       # the links a lab hands out (personal and general, single or multiple) and a test run
+                       "allowedWorkerTypes": list(WORKER_TYPES),
                        "comments": None, "jsonData": None}]}}
     tmp = final.with_name(f".{name}.jzip.partial-{os.getpid()}")
     try:

@@ -245,8 +245,8 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
                 raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
                                         "nothing was changed (an imported session is never overwritten)")
         study = export.study
-        prepare_dataset(results, DatasetSource(study["study"], study["language"], study["stimulus_set"]["path"],
-                                               study["stimulus_set"]["manifest_sha256"]))
+        prepare_dataset(results, DatasetSource(study["study"], study["task"]["strings"]["instructions"],
+                                               study["stimulus_set"]["path"], study["stimulus_set"]["manifest_sha256"]))
         simulated = s.get("simulated") is True
         write_session(results, subject, ses, session.rows, _sidecar(session, export, specs, simulated))
         add_participant(results, subject, simulated)

@@ -20,7 +20,7 @@ def session_on(demo_set, demo_protocol):
         layout = make_layout(p.display, p.monitor, p.figures, display.size, display.screen_width_px)
         figures = FigureBank(demo_set, {(demo_set.targets[0], None)}, p.display.view_azimuth_deg, layout.figure_px,
                              2.0, 2.0, p.display.figure_colour)
-        s = Session(p, display, Inputs(display), layout, figures, "01", "1")
+        s = Session(p, display, Inputs(display), layout, figures)
         made.append(s)
         return s
     yield make
@@ -33,7 +33,7 @@ def test_with_vsync_a_hold_is_a_whole_number_of_frames_and_animation_counts_them
     assert s.frame_timing == "frames"
     for seconds, frames in ((0.5, 30), (0.3, 18), (0.7, 42), (0.001, 1)):
         seen = []
-        s._hold(seconds, lambda t: seen.append(t) or [])
+        s._hold(seconds, lambda t: seen.append(t) or ([], ()))
         assert len(seen) == frames
         np.testing.assert_allclose(seen, np.arange(frames) / 60.0)
 
@@ -42,6 +42,6 @@ def test_without_vsync_a_hold_follows_the_clock(session_on):
     s = session_on(False)
     assert s.frame_timing == "clock"
     seen = []
-    s._hold(0.5, lambda t: seen.append(t) or [])
+    s._hold(0.5, lambda t: seen.append(t) or ([], ()))
     assert 28 <= len(seen) <= 33 and seen[0] == pytest.approx(0.0, abs=0.02)
     assert seen[-1] == pytest.approx(0.5, abs=0.05)

@@ -15,6 +15,7 @@ import zipfile
 import pytest
 
 from experiment.design import session_design
+from experiment.online.bidi import find_firefox
 from experiment.online.driver import find_chromium, run_browser_session
 from experiment.online.export import export, subject_labels
 from experiment.online.ingest import main as import_main
@@ -35,7 +36,13 @@ def _jspsych():
                     "test command and .ci/run do it)")
 
 
-def _browser():
+def _browser(kind: str = "chromium"):
+    if kind == "firefox":
+        if find_firefox() is None:
+            pytest.skip("no Firefox (apt-get install firefox-esr; .ci/run installs it)")
+        if importlib.util.find_spec("websockets") is None:
+            pytest.skip("websockets is not installed (pip install -e '.[test]')")
+        return
     if find_chromium() is None:
         pytest.skip("no Chromium (apt-get install chromium; .ci/run installs it)")
     if importlib.util.find_spec("playwright") is None:

@@ -1,17 +1,20 @@
 /* The online session: load and verify the export, check the display, calibrate, run the trial list
- * run_session would run for this subject and session, and record every finished trial at once.
+ * run_session would run for this subject and session in the sequence the task defines (study.json's
+ * "task", experiment/task.py), and record every finished trial at the task's commit.
  *
  * URL parameters: subject, session (default 1); speed (as run_session --speed; default 1);
  * pxPerCm (skip the card calibration); autopilot=1 (the model observer's answers, exported with
- * export_online --autopilot, clicked by the page itself) or autopilot=external (the page publishes
- * where and when to click in window.gait.pending, for a driver that clicks with real input events).
+ * export_online --autopilot, clicked by the page itself), autopilot=external (the page publishes
+ * where and when to click in window.gait.pending, for a driver that clicks with real input events)
+ * or autopilot=replay (the page publishes each screen and phase as it begins in window.gait.events,
+ * for a driver replaying a fixed schedule: experiment/script.py).
  *
  * Records: one JSON line per event ("start", "trial", "resume" after a reload, "end"), each {body, prev, hash} with
  * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
- * import_online (a check against accidents and naive edits, not a signature). With JATOS (jatos.js
- * loaded) each line is appended to the study result as soon as the trial ends; on a static host it
- * is kept in localStorage and offered as a download at the end; a reload there continues the
- * session after its last finished trial.
+ * import_online (a check against accidents and naive edits, not a signature). Each line is kept in
+ * localStorage at once and, with JATOS (jatos.js loaded), appended to the study result; on a static
+ * host the file is offered as a download at the end; a reload there continues the session after its
+ * last finished trial.
  */
 /* global jsPsychModule, jatos */
 "use strict";
@@ -40,10 +43,10 @@
     return Array.from(new Uint8Array(digest)).map((b) => b.toString(16).padStart(2, "0")).join("");
   }
 
-  async function fetchChecked(name, expected, as) {
+  async function fetchChecked(name, expected, as, progress) {
     const resp = await fetch(name);
     if (!resp.ok) fail(`${name} could not be loaded (${resp.status}); the export is incomplete`);
-    const bytes = new Uint8Array(await resp.arrayBuffer());
+    const bytes = await readAll(resp, progress || (() => {}));
     if (expected && (await sha256(bytes)) !== expected) fail(`${name} does not match its SHA-256: the export was changed`);
     return as === "json" ? JSON.parse(new TextDecoder().decode(bytes)) : bytes;
   }
@@ -59,6 +62,9 @@
       const line = JSON.stringify({ body: body, prev: prev, hash: hash });
       prev = hash;
       lines.push(line);
+      try {
+        localStorage.setItem(gait.storageKey, lines.join("\n") + "\n");
+      } catch (e) { /* storage full or disabled: JATOS or the final download still has it */ }
       if (gait.jatos) {
         try {
           await jatos.appendResultData(line + "\n");
@@ -66,42 +72,80 @@
           gait.unsent = true; // the server did not take it: the end screen offers the whole file instead
         }
       }
-      try {
-        localStorage.setItem(gait.storageKey, lines.join("\n") + "\n");
-      } catch (e) { /* storage full or disabled: JATOS or the final download still has it */ }
     });
     return chain;
   }
   gait.records = () => chain.then(() => lines.join("\n") + "\n");
 
-  function offerDownload() {
-    gait.records().then((text) => {
+  /** The last thing a participant sees: what happens next, and the file where the results were not sent. */
+  function finish(sent) {
+    document.body.innerHTML = "";
+    const box = document.createElement("div");
+    box.id = "gait-end";
+    box.style.cssText = "position:fixed;inset:0;display:flex;flex-direction:column;align-items:center;" +
+      "justify-content:center;gap:2em;color:#fff;font:20px sans-serif;text-align:center;white-space:pre-line";
+    const text = document.createElement("p");
+    text.textContent = gait.study.task.strings[sent ? "sent" : "download"];
+    box.appendChild(text);
+    document.body.appendChild(box);
+    if (sent) return Promise.resolve();
+    return gait.records().then((records) => {
       const a = document.createElement("a");
-      a.href = URL.createObjectURL(new Blob([text], { type: "application/x-ndjson" }));
+      a.href = URL.createObjectURL(new Blob([records], { type: "application/x-ndjson" }));
       a.download = `gait-sub-${gait.subject}_ses-${gait.session}.jsonl`;
       a.id = "gait-download";
-      a.textContent = gait.study.strings.download;
-      a.style.cssText = "position:fixed;bottom:2em;left:50%;transform:translateX(-50%);font:20px sans-serif;color:#fff";
-      document.body.appendChild(a);
+      a.textContent = gait.study.task.strings.download_link;
+      a.style.cssText = "color:#fff;font:24px sans-serif";
+      box.appendChild(a);
     });
   }
 
+  /** The loading screen's text (index.html shows it from the start), with the share loaded. */
+  function loading(fraction) {
+    const el = document.getElementById("gait-loading");
+    if (el && gait.study) el.textContent = gait.study.task.strings.loading.replace("{percent}", Math.floor(100 * fraction));
+  }
+
+  /** Bytes of a response, reporting progress(received bytes) as they arrive. */
+  async function readAll(resp, progress) {
+    if (!resp.body || !resp.body.getReader) return new Uint8Array(await resp.arrayBuffer());
+    const reader = resp.body.getReader(), parts = [];
+    let got = 0;
+    for (;;) {
+      const { done, value } = await reader.read();
+      if (done) break;
+      parts.push(value);
+      got += value.length;
+      progress(got);
+    }
+    const out = new Uint8Array(got);
+    let at = 0;
+    for (const part of parts) {
+      out.set(part, at);
+      at += part.length;
+    }
+    return out;
+  }
+
   /* ---------------------------------------------------------------- the scripted participant */
-  function makeAutopilot(mode, plans) {
+  function makeAutopilot(mode, plans, spaceAfterS) {
     const queue = [];
     const pilot = {
       mode: mode,
-      pressSpaceIn(ms) {
-        queue.push({ at: performance.now() + ms / gait.speed, key: " " });
-      },
-      search(spec, onset, lay) {
+      /** As experiment/autopilot.py: SPACE on every text screen, the observer's clicks on each search. */
+      phase(name, spec, t, lay) {
+        if (name.startsWith("screen:")) {
+          queue.push({ at: t + (1000 * spaceAfterS) / gait.speed, key: " " });
+          return;
+        }
+        if (name !== "search") return;
         for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
         gait.pending = null;
         const plan = plans[String(spec.trial)];
         if (!plan) return;
         plan.order.forEach((pos, k) => {
           const [x, y] = lay.centres[pos];
-          queue.push({ at: onset + (1000 * plan.times[k]) / gait.speed, x: x, y: y, pos: pos, trial: spec.trial });
+          queue.push({ at: t + (1000 * plan.times[k]) / gait.speed, x: x, y: y, pos: pos, trial: spec.trial });
         });
       },
       tick() {
@@ -153,11 +197,12 @@
     // the credit-card method: the participant matches a card's width with the arrow keys
     let width = 320;
     const box = document.createElement("div");
-    box.style.cssText = "position:fixed;left:50%;top:40%;transform:translate(-50%,-50%);border:2px solid #fff;" +
-      "border-radius:12px;background:#666";
+    // border-box: the border is inside the width the participant matches to the card
+    box.style.cssText = "position:fixed;left:50%;top:40%;transform:translate(-50%,-50%);box-sizing:border-box;" +
+      "border:2px solid #fff;border-radius:12px;background:#666";
     const text = document.createElement("p");
     text.style.cssText = "position:fixed;left:0;right:0;top:65%;text-align:center;color:#fff;font:20px sans-serif;white-space:pre-line";
-    text.textContent = gait.study.strings.calibrate;
+    text.textContent = gait.study.task.strings.calibrate;
     document.body.append(box, text);
     for (;;) {
       box.style.width = `${width}px`;
@@ -189,27 +234,42 @@
     const sealed = document.querySelector('meta[name="gait-study-sha256"]');
     const index = await fetchChecked("study.json", sealed && sealed.content, "json");
     gait.study = index;
-    const designs = await fetchChecked(index.files.designs.name, index.files.designs.sha256, "json");
-    const trials = designs.sessions[`${subject}/${session}`];
-    if (!trials) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
+    const key = `${subject}/${session}`, own = index.files.sessions[key];
+    if (!own) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
       `export_online --subjects makes one per planned participant`);
-    const bin = await fetchChecked(index.files.clips.name, index.files.clips.sha256);
+    const mode = params.get("autopilot");
+    if (mode && mode !== "replay" && !index.files.autopilot) {
+      fail("autopilot: this export has no model observer answers (export_online --autopilot)");
+    }
+    // this participant's own trial list and the clips: the loading screen counts their bytes
+    const wanted = [own, index.files.clips].concat(mode && mode !== "replay" ? [index.files.autopilot] : []);
+    const total = wanted.reduce((n, f) => n + f.bytes, 0), got = wanted.map(() => 0);
+    const progress = (k) => (n) => {
+      got[k] = n;
+      loading(got.reduce((a, b) => a + b, 0) / total);
+    };
+    loading(0);
+    const trials = await fetchChecked(own.name, own.sha256, "json", progress(0));
+    const bin = await fetchChecked(index.files.clips.name, index.files.clips.sha256, null, progress(1));
     gait.clips = {};
-    for (const [key, c] of Object.entries(index.clips)) {
-      gait.clips[key] = { frames: c.frames, points: c.points, data: new Float32Array(bin.buffer, c.offset, c.frames * c.points * 2) };
+    for (const [name, c] of Object.entries(index.clips)) {
+      gait.clips[name] = { frames: c.frames, points: c.points, data: new Float32Array(bin.buffer, c.offset, c.frames * c.points * 2) };
     }
     gait.clipKey = (walker, m) => (m === null ? `${walker}|original` : `${walker}|${Number(m).toFixed(6)}`);
     gait.storageKey = `gait-${index.export_id}-sub-${subject}_ses-${session}`;
     gait.jatos = typeof jatos !== "undefined";
-    const mode = params.get("autopilot");
     let plans = null;
-    if (mode) {
-      if (!index.files.autopilot) fail("autopilot: this export has no model observer answers (export_online --autopilot)");
-      const all = await fetchChecked(index.files.autopilot.name, index.files.autopilot.sha256, "json");
-      plans = all.sessions[`${subject}/${session}`];
+    if (mode === "replay") {
+      gait.events = [];
+      gait.simulated = true;
+    } else if (mode) {
+      const all = await fetchChecked(index.files.autopilot.name, index.files.autopilot.sha256, "json", progress(2));
+      plans = all.sessions[key];
       if (!plans) fail(`autopilot: no answers for subject ${subject}, session ${session}`);
-      gait.autopilot = makeAutopilot(mode === "external" ? "external" : "self", plans.trials);
+      gait.simulated = true;
+      gait.autopilot = makeAutopilot(mode === "external" ? "external" : "self", plans.trials, all.space_after_s);
     }
+    const strings = index.task.strings;
 
     // a reload on a static host: the records so far are in localStorage, and the session goes on
     // after them (as run_session --resume), in the same chain; the trial in progress is run again
@@ -221,49 +281,50 @@
       lines.push(...old);
       prev = JSON.parse(old[old.length - 1]).hash;
       if (bodies.some((b) => b.type === "end")) {
+        await finish(false);
         gait.state = "finished";
-        offerDownload();
         return;
       }
       done = new Set(bodies.filter((b) => b.type === "trial").map((b) => b.row.trial));
     }
     const remaining = trials.filter((t) => !done.has(t.trial));
+    const loadingText = document.getElementById("gait-loading");
+    if (loadingText) loadingText.remove();
 
     gait.state = "checking";
     gait.refreshHz = await measureRefresh();
     if (gait.refreshHz < 0.95 * index.display_rate) {
-      fail(`${index.strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`);
+      fail(`${strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`);
     }
     const cal = await calibrate();
     gait.pxPerCm = cal.pxPerCm;
     const lay = gait.layout(window.innerWidth, window.innerHeight);
     if (lay.scale < 1) {
-      fail(`${index.strings.too_small}\n(${window.innerWidth}x${window.innerHeight} CSS px at ${lay.ppd.toFixed(1)} px/degree; ` +
+      fail(`${strings.too_small}\n(${window.innerWidth}x${window.innerHeight} CSS px at ${lay.ppd.toFixed(1)} px/degree; ` +
         `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`);
     }
     await record({
       type: saved ? "resume" : "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
-      simulated: !!plans, observer: plans ? plans.observer : null, observer_seed: plans ? plans.seed : null,
+      simulated: !!gait.simulated, observer: plans ? plans.observer : null, observer_seed: plans ? plans.seed : null,
       user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
       window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
       screen_px: [screen.width, screen.height], ppd: lay.ppd, jatos: gait.jatos, started: new Date().toISOString(),
     });
 
-    const jsPsych = jsPsychModule.initJsPsych({ display_element: "gait-display" });
-    const timeline = [{ type: window.jsPsychGaitScreen, screen: "instructions" }];
+    // the task's sequence over the trials still to do (experiment/task.py; run_session's Session.run)
+    const seq = index.task.sequence;
+    const textScreen = (name, timeout) => ({ type: window.jsPsychGaitScreen, screen: name, timeout_s: timeout ?? null });
+    const timeline = remaining.length ? [textScreen(saved ? seq.resumed : seq.first)] : [];
     remaining.forEach((spec, k) => {
       timeline.push({
         type: window.jsPsychGaitSearch, spec: spec,
-        on_finish: (data) => {
-          if (data.quit) return;
-          record({ type: "trial", row: data.row, frame_intervals_ms: data.frame_intervals_ms });
-        },
+        commit: (rec) => record({ type: "trial", row: rec.row, frame_intervals_ms: rec.frame_intervals_ms }),
       });
-      const next = remaining[k + 1];
-      if (next && spec.practice && !next.practice) timeline.push({ type: window.jsPsychGaitScreen, screen: "practice_done" });
-      else if (next && next.block !== spec.block) timeline.push({ type: window.jsPsychGaitScreen, screen: "break" });
+      const between = k + 1 < remaining.length ? gait.between(spec, remaining[k + 1]) : null;
+      if (between) timeline.push(textScreen(between));
     });
-    timeline.push({ type: window.jsPsychGaitScreen, screen: "end", timeout_s: 2 });
+    timeline.push(textScreen(seq.last, seq.last_timeout_s));
+    const jsPsych = jsPsychModule.initJsPsych({ display_element: "gait-display" });
     // Escape then Y on any screen ends the session: every later node is skipped
     const wrapped = timeline.map((node) => ({
       timeline: [node], conditional_function: () => !gait.quit,
@@ -276,17 +337,18 @@
     await jsPsych.run(wrapped);
     await gait.records();
     const finished = lines.filter((l) => JSON.parse(JSON.parse(l).body).type === "trial").length;
-    await record({ type: "end", status: gait.quit ? "aborted" : "completed", trials_finished: finished,
-      ended: new Date().toISOString() });
-    gait.state = "finished";
-    if (gait.jatos && !gait.unsent) {
-      jatos.endStudy(true, gait.quit ? "aborted" : "completed");
-    } else {
-      offerDownload();
+    const status = gait.quit ? "aborted" : "completed";
+    await record({ type: "end", status: status, trials_finished: finished, ended: new Date().toISOString() });
+    const sent = gait.jatos && !gait.unsent;
+    await finish(sent);
+    if (sent) {
+      await new Promise((r) => setTimeout(r, (1000 * seq.last_timeout_s) / gait.speed));
+      jatos.endStudy(true, status);
     }
+    gait.state = "finished";
   }
 
-  const start = () => main().catch((e) => {
+  const start = () => gait.state === "refused" ? null : main().catch((e) => {
     if (gait.state !== "refused") fail(`The experiment stopped: ${e.message}`);
   });
   if (typeof jatos !== "undefined") jatos.onLoad(start);

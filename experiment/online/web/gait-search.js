@@ -1,8 +1,9 @@
-/* The gait search task as jsPsych 8 plugins: the trial (fixation, the target alone, the search
- * display until the target is clicked) and the screens around it (display check, card calibration,
- * text). The same task as run_session (experiment/session.py): sizes in degrees of visual angle,
- * the same projection and layout, holds locked to requestAnimationFrame, the onset taken from the
- * frame's timestamp and RTs from the events' timestamps (both on the performance.now() clock).
+/* The gait search task as jsPsych 8 plugins: the trial and the text screens around it. Everything
+ * the task is (its sequence, phases, holds, commit, Escape rule, feedback marks, geometry, colours,
+ * sizes and strings) comes from study.json's "task" (experiment/task.py, the definition run_session
+ * executes): this file only draws and times it in a browser, holds locked to requestAnimationFrame,
+ * the onset taken from the frame's timestamp and RTs from the events' timestamps (both on the
+ * performance.now() clock).
  *
  * Shared state (the study, the clips, the calibration, the scripted participant) lives in
  * window.gait, set up by experiment.js.
@@ -52,32 +53,26 @@ gait.ppd = function () {
   return 2 * d * Math.tan((0.5 * Math.PI) / 180) * gait.pxPerCm;
 };
 
-/** The search display's geometry in CSS pixels, as experiment/layout.py computes it. */
+/** The task's search display geometry (degrees) in CSS pixels of a w x h window. */
 gait.layout = function (w, h) {
-  const d = gait.study.display, n = gait.study.figures, ppd = gait.ppd();
-  const cell = [d.cell_width_deg * ppd, d.cell_height_deg * ppd];
-  let centres = [], extent;
-  if (d.layout === "grid") {
-    const cols = d.columns, rows = n / cols;
-    for (let k = 0; k < n; k++) {
-      centres.push([((k % cols) - (cols - 1) / 2) * cell[0], (Math.floor(k / cols) - (rows - 1) / 2) * cell[1]]);
-    }
-    extent = [cols * cell[0], rows * cell[1]];
-  } else {
-    const r = d.eccentricity_deg * ppd;
-    for (let k = 0; k < n; k++) {
-      const a = Math.PI / 2 + (2 * Math.PI * k) / n;
-      centres.push([r * Math.cos(a), -r * Math.sin(a)]);
-    }
-    extent = [2 * r + cell[0], 2 * r + cell[1]];
-  }
-  const scale = Math.min(1, (0.98 * w) / extent[0], (0.98 * h) / extent[1]);
+  const geo = gait.study.task.layout, fit = gait.study.task.look.fit, ppd = gait.ppd();
+  const scale = Math.min(1, (fit * w) / (geo.extent[0] * ppd), (fit * h) / (geo.extent[1] * ppd));
+  const k = ppd * scale;
   return {
-    ppd: ppd, scale: scale, middle: [w / 2, h / 2], cell: [cell[0] * scale, cell[1] * scale],
-    figurePx: d.figure_height_deg * ppd * scale,
-    centres: centres.map(([x, y]) => [x * scale + w / 2, y * scale + h / 2]),
+    ppd: ppd, scale: scale, middle: [w / 2, h / 2], cell: [geo.cell[0] * k, geo.cell[1] * k],
+    figurePx: gait.study.display.figure_height_deg * k,
+    centres: geo.centres.map(([x, y]) => [x * k + w / 2, y * k + h / 2]),
   };
 };
+
+/** The position whose box holds (x, y), edges included (the first), or null. */
+function hit(lay, x, y) {
+  for (let k = 0; k < lay.centres.length; k++) {
+    const [cx, cy] = lay.centres[k];
+    if (Math.abs(cx - x) <= lay.cell[0] / 2 && Math.abs(cy - y) <= lay.cell[1] / 2) return k;
+  }
+  return null;
+}
 
 /** Frame of a clip `elapsed` seconds into its loop from start phase `phase` (as experiment/figures.py). */
 function frameOf(clip, elapsed, phase) {
@@ -93,7 +88,7 @@ gait.drawFigure = function (ctx, key, centre, elapsed, phase, lay) {
   ctx.strokeStyle = rgb(d.figure_colour);
   ctx.fillStyle = rgb(d.figure_colour);
   ctx.lineCap = "round";
-  ctx.lineWidth = Math.max(1, d.bone_width_deg * lay.ppd * lay.scale);
+  ctx.lineWidth = Math.max(gait.study.task.look.bone_min_px, d.bone_width_deg * lay.ppd * lay.scale);
   ctx.beginPath();
   for (const [p, c] of gait.study.bones) {
     ctx.moveTo(centre[0] + data[base + 2 * p] * s, centre[1] + data[base + 2 * p + 1] * s);
@@ -112,20 +107,56 @@ gait.drawFigure = function (ctx, key, centre, elapsed, phase, lay) {
   }
 };
 
-gait.drawText = function (ctx, text, w, h, ppd) {
-  const px = Math.max(14, Math.round(0.6 * ppd));
-  ctx.fillStyle = rgb(gait.study.display.figure_colour);
+/** A box outline `width` px wide inside the cell around `centre` (as experiment/render.py's box_segments). */
+function drawBox(ctx, centre, cell, width, colour) {
+  ctx.strokeStyle = rgb(colour);
+  ctx.lineWidth = width;
+  ctx.strokeRect(centre[0] - cell[0] / 2 + width, centre[1] - cell[1] / 2 + width, cell[0] - 2 * width, cell[1] - 2 * width);
+}
+
+/** Text centred on (x, y), lines as experiment/text.py spaces them; px: the text height. */
+gait.drawText = function (ctx, text, x, y, px, colour) {
+  const look = gait.study.task.look;
+  ctx.fillStyle = rgb(colour || gait.study.display.figure_colour);
   ctx.font = `${px}px sans-serif`;
   ctx.textAlign = "center";
   ctx.textBaseline = "middle";
-  const lines = text.split("\n");
-  lines.forEach((line, k) => ctx.fillText(line, w / 2, h / 2 + (k - (lines.length - 1) / 2) * px * 1.4));
+  const lines = text.split("\n"), step = px * (1.15 + look.line_spacing);
+  lines.forEach((line, k) => ctx.fillText(line, x, y + (k - (lines.length - 1) / 2) * step));
+};
+
+/** The text height of the session's screens (as experiment/session.py computes it). */
+gait.textPx = function (lay) {
+  const look = gait.study.task.look;
+  return Math.max(look.text_min_px, Math.round(look.text_deg * lay.ppd * lay.scale));
+};
+
+/** A text screen of the task: the string `key` in the middle. */
+gait.drawScreen = function (key) {
+  const { ctx, width, height } = gait.canvas();
+  const lay = gait.layout(width, height);
+  gait.clear(ctx, width, height);
+  gait.drawText(ctx, gait.study.task.strings[key] ?? key, width / 2, height / 2, gait.textPx(lay));
+};
+
+/** The task's screens and phases as they begin: for the scripted participants and the test driver. */
+gait.events = null; // a list when a driver reads them (autopilot=replay)
+gait.emit = function (name, spec, t, lay) {
+  if (gait.autopilot) gait.autopilot.phase(name, spec, t, lay);
+  if (gait.events) {
+    gait.events.push({ name: name, trial: spec ? spec.trial : null, target_position: spec ? spec.target_position : null,
+      centres: lay ? lay.centres : null, t: t });
+  }
 };
 
 /* ------------------------------------------------------------------ frames and input */
 
 /** Resolves with the timestamp of the next animation frame (ms, performance.now() clock). */
 gait.frame = () => new Promise((resolve) => requestAnimationFrame(resolve));
+
+/** The task's key names as KeyboardEvent.key gives them (lower case). */
+const KEY_NAMES = { space: " ", escape: "escape", y: "y", n: "n" };
+const key = (name) => KEY_NAMES[name] ?? name;
 
 /** Keys pressed since the last call (lower case names), from one listener for the whole page. */
 gait.keys = [];
@@ -150,19 +181,20 @@ window.addEventListener("pointerdown", (e) => {
 const { ParameterType } = jsPsychModule;
 
 class Quit extends Error {}
-class Restart extends Error {}
+class GoOn extends Error {}
 
-/** Escape asks Y/N, as run_session: Y ends the session, N restarts the trial in progress. */
+/** The task's Escape rule: ask until Y (Quit) or N (GoOn). */
 async function checkEscape(keys) {
-  if (!keys.includes("escape")) return;
-  const { ctx, width, height } = gait.canvas();
+  const esc = gait.study.task.escape;
+  if (!keys.includes(key(esc.key))) return;
+  gait.clicks = [];
+  gait.emit("confirm", null, performance.now(), null);
   for (;;) {
     await gait.frame();
-    gait.clear(ctx, width, height);
-    gait.drawText(ctx, gait.study.strings.confirm_quit, width, height, gait.ppd());
+    gait.drawScreen(esc.ask);
     const k = gait.takeKeys();
-    if (k.includes("y")) throw new Quit();
-    if (k.includes("n")) throw new Restart();
+    if (k.includes(key(esc.yes))) throw new Quit();
+    if (k.includes(key(esc.no))) throw new GoOn();
   }
 }
 
@@ -174,12 +206,10 @@ class GaitScreenPlugin {
   async trial(display, trial) {
     display.appendChild(gait.canvas().canvas);
     const started = performance.now();
-    if (gait.autopilot) gait.autopilot.pressSpaceIn(400);
+    gait.emit(`screen:${trial.screen}`, null, started, null);
     for (;;) {
       const t = await gait.frame();
-      const { ctx, width, height } = gait.canvas();
-      gait.clear(ctx, width, height);
-      gait.drawText(ctx, gait.study.strings[trial.screen] ?? trial.screen, width, height, gait.ppd());
+      gait.drawScreen(trial.screen);
       const keys = gait.takeKeys();
       try {
         await checkEscape(keys);
@@ -187,7 +217,8 @@ class GaitScreenPlugin {
         if (e instanceof Quit) return { screen: trial.screen, quit: true };
         continue;
       }
-      if (keys.includes(" ") || (trial.timeout_s && t - started >= (1000 * trial.timeout_s) / gait.speed)) {
+      if (keys.includes(key(gait.study.task.keys.go_on)) ||
+          (trial.timeout_s && t - started >= (1000 * trial.timeout_s) / gait.speed)) {
         return { screen: trial.screen, quit: false };
       }
     }
@@ -195,7 +226,7 @@ class GaitScreenPlugin {
 }
 GaitScreenPlugin.info = {
   name: "gait-screen",
-  version: "1.0.0",
+  version: "2.0.0",
   parameters: {
     screen: { type: ParameterType.STRING, default: "instructions" },
     timeout_s: { type: ParameterType.FLOAT, default: null },
@@ -203,24 +234,39 @@ GaitScreenPlugin.info = {
   data: { screen: { type: ParameterType.STRING }, quit: { type: ParameterType.BOOL } },
 };
 
+/** A mark of the task's feedback: the position's box in the kind's colour, its word under the box. */
+function drawMark(ctx, lay, pos, kind) {
+  const look = gait.study.task.look, colour = look.colours[kind], c = lay.centres[pos], px = gait.textPx(lay);
+  drawBox(ctx, c, lay.cell, look.mark_line_px, colour);
+  gait.drawText(ctx, gait.study.task.strings[kind], c[0], c[1] + lay.cell[1] / 2 + look.word_gap * px, px, colour);
+}
+
 class GaitSearchPlugin {
   constructor(jsPsych) {
     this.jsPsych = jsPsych;
   }
 
+  /** One trial; `commit(record)` is called with its row at the task's commit, before what follows. */
   async trial(display, trial) {
     display.appendChild(gait.canvas().canvas);
+    let interruptions = 0, committed = false;
     for (;;) {
       try {
-        return await this.run(trial.spec);
+        await this.run(trial.spec, interruptions, (rec) => {
+          committed = true;
+          trial.commit(rec);
+        });
+        return { quit: false };
       } catch (e) {
         if (e instanceof Quit) return { quit: true };
-        if (!(e instanceof Restart)) throw e;
+        if (!(e instanceof GoOn)) throw e;
+        if (committed) return { quit: false }; // after the commit: on to the next trial
+        interruptions += 1;
       }
     }
   }
 
-  /** Show draw(elapsed s) until `seconds` (divided by speed) have passed, frame-locked. */
+  /** Show draw(ctx, elapsed s, layout) until `seconds` (divided by speed) have passed, frame-locked. */
   async hold(seconds, draw, intervals) {
     let start = null, last = null;
     const period = 1000 / gait.refreshHz;
@@ -229,8 +275,8 @@ class GaitSearchPlugin {
       if (start === null) start = t;
       const { ctx, width, height } = gait.canvas();
       gait.clear(ctx, width, height);
-      draw(ctx, (t - start) / 1000, gait.layout(width, height), width, height);
-      if (last !== null) intervals.push(t - last);
+      draw(ctx, (t - start) / 1000, gait.layout(width, height));
+      if (intervals && last !== null) intervals.push(t - last);
       last = t;
       await checkEscape(gait.takeKeys());
       // the next frame would start the next display: this one was the hold's last
@@ -238,79 +284,114 @@ class GaitSearchPlugin {
     }
   }
 
-  async run(spec) {
-    const tr = gait.study.trial, d = gait.study.display;
+  async run(spec, interruptions, commit) {
+    const task = gait.study.task, look = task.look, tr = gait.study.trial, d = gait.study.display;
     const intervals = [];
-    const cross = (ctx, lay) => {
-      const [x, y] = lay.middle, arm = 0.4 * lay.ppd * lay.scale;
-      ctx.strokeStyle = rgb(d.figure_colour);
-      ctx.lineWidth = Math.max(2, 0.08 * lay.ppd * lay.scale);
-      ctx.beginPath();
-      ctx.moveTo(x - arm, y);
-      ctx.lineTo(x + arm, y);
-      ctx.moveTo(x, y - arm);
-      ctx.lineTo(x, y + arm);
-      ctx.stroke();
-    };
-    await this.hold(tr.fixation_s, (ctx, t, lay) => cross(ctx, lay), intervals);
-    const alone = gait.clipKey(spec.target, null);
-    await this.hold(tr.target_s, (ctx, t, lay) => gait.drawFigure(ctx, alone, lay.middle, t, spec.target_phase, lay), intervals);
-    await this.hold(tr.blank_s, () => {}, intervals);
+    const boxColour = d.figure_colour.map((c, k) => look.box_figure_share * c + (1 - look.box_figure_share) * d.background[k]);
     const keys = spec.positions.map((w) => gait.clipKey(w, w === spec.target ? spec.m : 0));
-    const search = (ctx, t, lay) => {
-      if (d.boxes) {
-        ctx.strokeStyle = rgb(d.figure_colour.map((c, k) => 0.35 * c + 0.65 * d.background[k]));
-        ctx.lineWidth = 2;
-        for (const [x, y] of lay.centres) ctx.strokeRect(x - lay.cell[0] / 2, y - lay.cell[1] / 2, lay.cell[0], lay.cell[1]);
-      }
+    const alone = gait.clipKey(spec.target, null);
+    const figures = (ctx, t, lay) => {
+      if (d.boxes) for (const c of lay.centres) drawBox(ctx, c, lay.cell, look.box_line_px, boxColour);
       keys.forEach((k, i) => gait.drawFigure(ctx, k, lay.centres[i], t, spec.phases[i], lay));
     };
+    const draws = {
+      cross: (ctx, t, lay) => {
+        const [x, y] = lay.middle, px = lay.ppd * lay.scale, arm = look.cross_arm_deg * px;
+        ctx.strokeStyle = rgb(d.figure_colour);
+        ctx.lineWidth = Math.max(look.cross_line_min_px, look.cross_line_deg * px);
+        ctx.beginPath();
+        ctx.moveTo(x - arm, y);
+        ctx.lineTo(x + arm, y);
+        ctx.moveTo(x, y - arm);
+        ctx.lineTo(x, y + arm);
+        ctx.stroke();
+      },
+      target: (ctx, t, lay) => gait.drawFigure(ctx, alone, lay.middle, t, spec.target_phase, lay),
+      nothing: () => {},
+    };
+    let found = null;
+    for (const phase of task.phases) {
+      if (phase.when && !tr[phase.when]) continue;
+      if (phase.name === "search") {
+        found = await this.search(spec, figures, intervals);
+      } else {
+        const s = found;
+        const draw = phase.draw === "search" // the feedback: the figures walk on, the answer marked
+          ? (ctx, t, lay) => {
+            figures(ctx, s.elapsed + t, lay);
+            for (const [pos, kind] of s.marks) drawMark(ctx, lay, pos, kind);
+          }
+          : draws[phase.draw];
+        gait.emit(phase.name, spec, performance.now(), gait.layout(window.innerWidth, window.innerHeight));
+        await this.hold(tr[phase.hold], draw, found === null ? intervals : null);
+      }
+      if (phase.name === task.commit) commit(this.row(spec, found, intervals, interruptions));
+    }
+  }
+
+  /** The search display until the answer or the timeout: {clicks, rt, timedOut, onset, elapsed, marks}. */
+  async search(spec, figures, intervals) {
+    const tr = gait.study.trial;
+    const s = { clicks: [], rt: null, timedOut: false, onset: null, elapsed: 0, marks: [] };
+    const feedbackMs = tr.feedback ? (1000 * tr.feedback_s) / gait.speed : null;
+    let last = null;
     gait.clicks = [];
-    let onset = null, last = null, rt = null, timedOut = false, lay = null;
-    const clicks = [];
-    while (rt === null) {
+    while (s.rt === null) {
       const t = await gait.frame();
       const c = gait.canvas();
-      lay = gait.layout(c.width, c.height);
+      const lay = gait.layout(c.width, c.height);
       gait.clear(c.ctx, c.width, c.height);
-      search(c.ctx, onset === null ? 0 : (t - onset) / 1000, lay, c.width, c.height);
-      if (onset === null) {
-        onset = t; // the timestamp of the frame that first shows the search display
-        gait.current = { spec: spec, onset: onset, layout: lay };
-        if (gait.autopilot) gait.autopilot.search(spec, onset, lay);
+      s.elapsed = s.onset === null ? 0 : (t - s.onset) / 1000;
+      figures(c.ctx, s.elapsed, lay);
+      for (const [pos, kind, until] of s.marks) if (t < until) drawMark(c.ctx, lay, pos, kind);
+      if (s.onset === null) {
+        s.onset = t; // the timestamp of the frame that first shows the search display
+        gait.current = { spec: spec, onset: t, layout: lay };
+        gait.emit("search", spec, t, lay);
       } else {
         intervals.push(t - last);
       }
       last = t;
       await checkEscape(gait.takeKeys());
       for (const click of gait.clicks.splice(0)) {
-        if (rt !== null || click.t < onset) continue; // a click before the display is not an answer
+        if (s.rt !== null || click.t < s.onset) continue; // a click before the display is not an answer
         const pos = hit(lay, click.x, click.y);
-        clicks.push([(click.t - onset) / 1000, pos]);
-        if (pos === spec.target_position || (tr.response === "single_choice" && pos !== null)) rt = (click.t - onset) / 1000;
+        s.clicks.push([(click.t - s.onset) / 1000, pos]);
+        if (pos === spec.target_position || (tr.response === "single_choice" && pos !== null)) {
+          s.rt = (click.t - s.onset) / 1000;
+        } else if (pos !== null && feedbackMs !== null) {
+          s.marks.push([pos, "wrong", click.t + feedbackMs]);
+        }
       }
-      if (rt === null && tr.search_timeout_s > 0 && t - onset >= (1000 * tr.search_timeout_s) / gait.speed) {
-        timedOut = true;
+      if (s.rt === null && tr.search_timeout_s > 0 && t - s.onset >= (1000 * tr.search_timeout_s) / gait.speed) {
+        s.timedOut = true;
         break;
       }
     }
     gait.current = null;
-    const answered = clicks.filter((c) => c[1] !== null);
+    const answer = s.rt !== null ? s.clicks[s.clicks.length - 1][1] : null;
+    s.marks = answer !== null ? [[answer, answer === spec.target_position ? "right" : "wrong"]]
+      : [[spec.target_position, "reveal"]];
+    return s;
+  }
+
+  /** The trial's record (experiment/schema.py's row) and its frame intervals. */
+  row(spec, s, intervals, interruptions) {
+    const tr = gait.study.trial, period = 1000 / gait.refreshHz;
+    const answered = s.clicks.filter((c) => c[1] !== null);
     const correct = answered.length > 0 && answered[0][1] === spec.target_position &&
-      (tr.response === "until_correct" || rt !== null);
-    await this.hold(tr.iti_s, () => {}, []);
-    const period = 1000 / gait.refreshHz;
+      (tr.response === "until_correct" || s.rt !== null);
     return {
-      quit: false,
       row: {
         trial: spec.trial, block: spec.block, practice: spec.practice, target: spec.target, m: spec.m,
         distractors: spec.distractors, positions: spec.positions, target_position: spec.target_position,
-        rt: rt === null ? null : rt * gait.speed, correct: correct, n_clicks: clicks.length,
-        clicks: clicks.map(([t, p]) => [Math.round(t * gait.speed * 1e6) / 1e6, p]),
-        onset_time: onset / 1000, speed: gait.speed,
-        dropped_frames: intervals.filter((v) => v > 1.5 * period).length,
+        rt: s.rt === null ? null : s.rt * gait.speed, correct: correct, n_clicks: s.clicks.length,
+        clicks: s.clicks.map(([t, p]) => [Math.round(t * gait.speed * 1e6) / 1e6, p]),
+        onset_time: s.onset / 1000, speed: gait.speed,
+        dropped_frames: intervals.filter((v) => v > gait.study.task.look.dropped_frame_periods * period).length,
         max_frame_interval_ms: intervals.length ? Math.max(...intervals) : 0,
-        timed_out: timedOut, click_clock: "browser-event", frame_timing: "raf", simulated: !!gait.autopilot,
+        timed_out: s.timedOut, interruptions: interruptions, click_clock: "browser-event", frame_timing: "raf",
+        simulated: !!gait.simulated,
       },
       frame_intervals_ms: intervals.map((v) => Math.round(v * 1000) / 1000),
     };
@@ -318,18 +399,22 @@ class GaitSearchPlugin {
 }
 GaitSearchPlugin.info = {
   name: "gait-search",
-  version: "1.0.0",
-  parameters: { spec: { type: ParameterType.OBJECT, default: undefined } },
-  data: { row: { type: ParameterType.OBJECT }, quit: { type: ParameterType.BOOL } },
+  version: "2.0.0",
+  parameters: {
+    spec: { type: ParameterType.OBJECT, default: undefined },
+    commit: { type: ParameterType.FUNCTION, default: undefined },
+  },
+  data: { quit: { type: ParameterType.BOOL } },
 };
 
-function hit(lay, x, y) {
-  for (let k = 0; k < lay.centres.length; k++) {
-    const [cx, cy] = lay.centres[k];
-    if (Math.abs(cx - x) <= lay.cell[0] / 2 && Math.abs(cy - y) <= lay.cell[1] / 2) return k;
+/** The screen between consecutive trials a and b by the task's sequence rules, or null. */
+gait.between = function (a, b) {
+  for (const rule of gait.study.task.sequence.between) {
+    const x = a[rule.field], y = b[rule.field];
+    if (x !== y && (!("from" in rule) || (x === rule.from && y === rule.to))) return rule.screen;
   }
   return null;
-}
+};
 
 window.jsPsychGaitScreen = GaitScreenPlugin;
 window.jsPsychGaitSearch = GaitSearchPlugin;

@@ -1,0 +1,106 @@
+"""The gait search task, defined once: what a session shows, in what order, for how long, how it
+looks, and what each key and click does.
+
+`run_session` executes it (experiment/session.py). `export_online` writes `definition(protocol)`
+into study.json as "task", and the page (web/gait-search.js, web/experiment.js) interprets that
+object: the page holds the means to draw and time (canvas, requestAnimationFrame), and no rule or
+constant of the task.
+
+The definition (a JSON object):
+
+    layout     the search display's geometry in degrees (experiment/layout.py); a click belongs to
+               the first position whose box holds it, edges included.
+    look       drawing constants. Sizes in degrees of visual angle are multiplied by the layout's
+               pixels per degree and scale; `*_px` are pixels; colours RGB 0-1.
+    sequence   the screens around the trials: `first` before the first trial of a run (`resumed`
+               when the run continues a session), `between` (the first rule that matches two
+               consecutive trials, comparing a field of the trial list), `last` after the last trial,
+               shown for `last_timeout_s` (or until SPACE). Only the trials still to do are run.
+    phases     a trial's displays in order: `hold` names the protocol's [trial] key that gives the
+               phase's seconds (divided by --speed); `search` lasts until the answer or the timeout;
+               a phase with `when` runs only where that [trial] key is true.
+    commit     the phase after which the trial's row is written (flushed, fsynced, or sent): the
+               answer is final then, and nothing shown later changes it.
+    escape     Escape shows `ask` until Y or N. Y ends the session (after what is committed). N
+               before the commit shows the trial again from its first phase, the row counting the
+               interruption and keeping no click from before it; N after the commit goes on.
+    marks      how a click is answered on screen (with feedback = true): in until_correct a wrong
+               click is marked where it was made at once, for feedback_s, while the search goes on;
+               the answer is marked in the feedback phase: the figure clicked (right or wrong) or,
+               after a timeout, where the target was (`reveal`), each with its word under the box.
+    strings    every text the participant reads, in the protocol's language, made for its settings.
+"""
+from __future__ import annotations
+
+from .text import STRINGS
+
+LOOK = {
+    "box_figure_share": 0.35,      # box outline colour: this share of the figure colour, the rest background
+    "box_line_px": 2.0,
+    "mark_line_px": 4.0,
+    "text_deg": 0.6, "text_min_px": 14,
+    "line_spacing": 0.5,           # extra space between text lines, in text heights
+    "word_gap": 0.8,               # a mark's word: its centre this many text heights below the box
+    "cross_arm_deg": 0.4, "cross_line_deg": 0.08, "cross_line_min_px": 2.0,
+    "bone_min_px": 1.0,
+    "fit": 0.98,                   # the search display may fill this share of the window's width and height
+    "dropped_frame_periods": 1.5,  # a frame interval over this many refresh periods counts as dropped
+    "colours": {"right": (0.1, 0.8, 0.2), "wrong": (0.9, 0.15, 0.1), "reveal": (1.0, 0.8, 0.1)},
+}
+
+SEQUENCE = {
+    "first": "instructions",
+    "resumed": "resumed",
+    "between": [{"screen": "practice_done", "field": "practice", "from": True, "to": False},
+                {"screen": "break", "field": "block"}],
+    "last": "end",
+    "last_timeout_s": 2.0,
+}
+
+PHASES = [
+    {"name": "fixation", "draw": "cross", "hold": "fixation_s"},
+    {"name": "target", "draw": "target", "hold": "target_s"},
+    {"name": "blank", "draw": "nothing", "hold": "blank_s"},
+    {"name": "search", "draw": "search"},
+    {"name": "feedback", "draw": "search", "hold": "feedback_s", "when": "feedback"},
+    {"name": "pause", "draw": "nothing", "hold": "iti_s"},
+]
+
+COMMIT = "search"
+ESCAPE = {"key": "escape", "ask": "confirm_quit", "yes": "y", "no": "n"}
+KEYS = {"go_on": "space"}
+
+_NUMBERS = {
+    "en": ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve"],
+    "ja": ["零", "一", "二", "三", "四", "五", "六", "七", "八", "九", "十", "十一", "十二"],
+}
+
+
+def strings(protocol) -> dict[str, str]:
+    """Every text of the session for `protocol`: its language, its number of figures, its response
+    rule. The instructions say what the session will do; nothing else in them is fixed."""
+    lang = protocol.display.language
+    base = STRINGS[lang]
+    words = _NUMBERS[lang]
+    n = protocol.figures
+    out = {k: v for k, v in base.items() if not k.startswith("instructions_")}
+    rule = base["instructions_until_correct" if protocol.trial.response == "until_correct" else "instructions_single"]
+    out["instructions"] = base["instructions"].format(figures=words[n] if n < len(words) else str(n), rule=rule)
+    return out
+
+
+def between(a, b) -> str | None:
+    """The screen shown between consecutive trials a and b (TrialSpecs or dicts), or None."""
+    get = (lambda t, f: t[f]) if isinstance(a, dict) else getattr
+    for rule in SEQUENCE["between"]:
+        x, y = get(a, rule["field"]), get(b, rule["field"])
+        if x != y and ("from" not in rule or (x == rule["from"] and y == rule["to"])):
+            return rule["screen"]
+    return None
+
+
+def definition(protocol) -> dict:
+    """The task as the page receives it (JSON): see the module notes."""
+    from .layout import positions_deg
+    return {"look": LOOK, "layout": positions_deg(protocol.display, protocol.figures), "sequence": SEQUENCE, "phases": PHASES, "commit": COMMIT, "escape": ESCAPE,
+            "keys": KEYS, "strings": strings(protocol)}

@@ -1,0 +1,144 @@
+"""One task, two runners: the same input schedule through run_session (offscreen) and through the
+exported page (headless Chromium through Playwright, and headless Firefox ESR through WebDriver BiDi,
+real input events in both), and the rows compared field by field.
+
+The schedule holds every rule a participant can meet: a click outside the figures, a wrong click, the
+right one, a timeout, feedback after each, and Escape then N in every phase (fixation, target, blank,
+search, feedback, pause) and on the text screens, and at the end Escape then Y in a pause."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from experiment.online.driver import run_browser_session
+from experiment.online.export import export
+from experiment.online.ingest import main as import_main
+from experiment.records import session_paths
+from stimuli import build_set, load_protocol
+
+from ..conftest import ROOT
+from .test_online import _browser, _jspsych, _rows
+
+SPEED = 2.0
+PROTOCOL = """
+[study]
+name = "conformance"
+
+[stimuli]
+levels = [0, 2, 4]
+targets = 1
+display_rate = 60
+dataset = "demo"
+seed = 0
+
+[trial]
+fixation_s = 0.5
+target_s = 1.0
+blank_s = 0.3
+search_timeout_s = 2.0
+feedback_s = 0.6
+iti_s = 0.7
+response = "until_correct"
+feedback = true
+
+[design]
+repetitions = 1
+practice_trials = 2
+break_every = 1
+
+[display]
+layout = "grid"
+columns = 3
+
+[monitor]
+viewing_distance_cm = 57.0
+screen_width_cm = 53.0
+"""
+
+
+def esc(on, trial=None, after=0.2, answer="n"):
+    first = {"on": on, "after_s": after, "key": "escape"} | ({"trial": trial} if trial else {})
+    return [first, {"on": "confirm", "after_s": 0.2, "key": answer}]
+
+
+def click(what, after, trial=None):
+    return {"on": "search", "after_s": after, "click": what} | ({"trial": trial} if trial else {})
+
+
+SCHEDULE = (
+    esc("screen:instructions") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
+    # trial 1: interrupted in its fixation; then outside, wrong, right; Escape-N in its feedback
+    + esc("fixation", 1) + [click("outside", 0.3, 1), click("other", 0.6), click("target", 1.2)]
+    + esc("feedback", 1)
+    # trial 2: interrupted in its target and (shown again) in its blank; then a timeout; Escape-N in the pause
+    + esc("target", 2, 0.3) + esc("blank", 2, 0.1) + esc("pause", 2)
+    + esc("screen:practice_done") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
+    # trial 3: interrupted in its search after a wrong click; shown again: wrong, then right
+    + [click("other", 0.2, 3)] + esc("search", 3, 0.5) + [click("other", 0.4, 3), click("target", 0.8, 3)]
+    + [{"on": "screen:break", "after_s": 0.3, "key": "space"}]
+    # trial 4: right at once; Escape then Y in its pause: the session ends, trial 4 kept, trial 5 not run
+    + [click("target", 0.5, 4)] + esc("pause", 4, answer="y")
+)
+TIMES = ("rt",)
+PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
+SAME = PLANNED + ("correct", "n_clicks", "timed_out", "interruptions", "speed", "simulated")
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory, demo_walks):
+    """The protocol's set, run_session's session with the schedule, and the export."""
+    _jspsych()
+    tmp = tmp_path_factory.mktemp("conformance")
+    (tmp / "conformance.toml").write_text(PROTOCOL)
+    protocol = load_protocol(tmp / "conformance.toml")
+    stim, _ = build_set(protocol, demo_walks, tmp / "set", progress=False)
+    (tmp / "schedule.json").write_text(json.dumps(SCHEDULE))
+    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol",
+                          str(tmp / "conformance.toml"), "--stimuli", str(tmp / "set"), "--results", str(tmp / "lab"),
+                          "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
+                          "--speed", str(SPEED)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return tmp, res, export(protocol, stim, tmp / "export", ["01"], ["1"])
+
+
+@pytest.fixture(scope="module", params=["chromium", "firefox"])
+def conformance(request, lab):
+    tmp, res, out = lab
+    _browser(request.param)
+    run = run_browser_session(out, "01", speed=SPEED, size=(1280, 800), timeout_s=300, schedule=SCHEDULE,
+                              browser=request.param)
+    assert run.state == "finished", run.error
+    (tmp / f"{request.param}.jsonl").write_text(run.records)
+    online = tmp / f"online-{request.param}"
+    assert import_main([str(tmp / f"{request.param}.jsonl"), "--export", str(out), "--results", str(online)]) == 0
+    return tmp, res, online
+
+
+def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(conformance):
+    tmp, lab, online = conformance
+    assert lab.returncode == 1, lab.stderr  # Escape then Y: aborted
+    assert "aborted" in lab.stdout and "continue it with: run_session --subject 01" in lab.stdout
+    lab_rows = _rows(session_paths(tmp / "lab", "01", "1")[0])
+    page_rows = _rows(session_paths(online, "01", "1")[0])
+    assert [r["trial"] for r in lab_rows] == [r["trial"] for r in page_rows] == ["1", "2", "3", "4"]
+    for a, b in zip(lab_rows, page_rows):
+        assert {k: a[k] for k in SAME} == {k: b[k] for k in SAME}, a["trial"]
+        lab_clicks, page_clicks = json.loads(a["clicks"]), json.loads(b["clicks"])
+        assert [p for _, p in lab_clicks] == [p for _, p in page_clicks]
+        # the page's clicks are real input events, sent when due: late by the driver's and the browser's
+        # latency (a few ms, measured), times SPEED in the protocol's time
+        for (ta, _), (tb, _) in zip(lab_clicks, page_clicks):
+            assert tb - ta == pytest.approx(0.0, abs=0.05 * SPEED)
+        if a["rt"] != "n/a":
+            assert float(b["rt"]) == pytest.approx(float(a["rt"]), abs=0.05 * SPEED)
+    one, two, three, four = lab_rows
+    # what the schedule did, as both runners recorded it
+    assert json.loads(one["clicks"])[0][1] is None and one["n_clicks"] == "3" and one["correct"] == "0"
+    assert one["interruptions"] == "1" and two["interruptions"] == "2" and three["interruptions"] == "1"
+    assert two["timed_out"] == "1" and two["rt"] == "n/a" and two["n_clicks"] == "0"
+    # the interrupted showing's click is not in the row: the showing answered has two
+    assert three["n_clicks"] == "2" and four["interruptions"] == "0" and four["correct"] == "1"
+    lab_meta = json.loads(session_paths(tmp / "lab", "01", "1")[1].read_text())
+    page_meta = json.loads(session_paths(online, "01", "1")[1].read_text())
+    assert lab_meta["Status"] == "aborted" and lab_meta["TrialsFinished"] == 4
+    assert page_meta["TrialsFinished"] == 4 and page_meta["Status"] in ("aborted", "incomplete")
