@@ -234,7 +234,7 @@ def _run(args, mode, protocol, stim, start, display, layout, seed, observer, rep
         driver = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
                            args.speed)
     elif replay is not None:
-        driver = Replay(inputs, replay, args.speed)
+        driver = Replay(inputs, replay, args.speed, display, Path(args.screenshots) if args.screenshots else None)
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
                    Path(args.screenshots) if args.screenshots else None, log.append, simulated)
     status = "completed"

@@ -78,6 +78,12 @@ class BiDiPage:
             "actions": [{"type": "pointerMove", "x": int(round(x)), "y": int(round(y))},
                         {"type": "pointerDown", "button": 0}, {"type": "pointerUp", "button": 0}]}]})
 
+    def screenshot(self, path) -> None:
+        import base64
+        data = self.send("browsingContext.captureScreenshot", {"context": self.context})["data"]
+        with open(path, "wb") as f:
+            f.write(base64.b64decode(data))
+
     def press(self, key: str) -> None:
         value = _KEYS[key]
         self.send("input.performActions", {"context": self.context, "actions": [{

@@ -71,6 +71,8 @@ _WAIT_DUE = """async (due) => {
 }"""
 
 
+_NEXT_FRAME = "() => new Promise((r) => requestAnimationFrame(() => r(performance.now())))"
+
 # Playwright's names of the schedule's keys (experiment/script.py)
 _KEYS = {"space": "Space", "escape": "Escape", "y": "y", "n": "n"}
 BROWSERS = ("chromium", "firefox")
@@ -96,6 +98,9 @@ class _PlaywrightPage:
 
     def press(self, key: str) -> None:
         self.page.keyboard.press(_KEYS[key])
+
+    def screenshot(self, path: Path) -> None:
+        self.page.screenshot(path=str(path))
 
 
 @contextmanager
@@ -128,18 +133,20 @@ def browser_page(browser: str, size: tuple[int, int], executable: str | None = N
 def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
                         px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
                         browser: str = "chromium", executable: str | None = None, collect: str | None = None,
-                        reload_after_clicks: int | None = None, schedule: list[dict] | None = None) -> BrowserRun:
+                        reload_after_clicks: int | None = None, schedule: list[dict] | None = None,
+                        shots: Path | None = None) -> BrowserRun:
     """Run one whole session of an export in `browser` with the model observer's clicks, or with
     `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
     it begins, and the same Schedule as run_session --replay's turns them into input); returns its
     records. collect: a JavaScript expression evaluated in the page at the end (for checks);
-    reload_after_clicks: reload the page once after that many clicks (a participant's reload)."""
+    reload_after_clicks: reload the page once after that many clicks (a participant's reload);
+    shots: the folder for the schedule's shots (PNG)."""
     clicks = []
     with static_server(Path(export_dir)) as base, browser_page(browser, size, executable) as page:
         page.goto(f"{base}index.html?subject={subject}&session={session}&speed={speed:g}"
                   f"&pxPerCm={px_per_cm:g}&autopilot={'replay' if schedule is not None else 'external'}")
         if schedule is not None:
-            state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s)
+            state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
         else:
             state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks)
         records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
@@ -170,7 +177,7 @@ def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | No
     return state
 
 
-def _replay(page, schedule: Schedule, clicks: list, deadline: float) -> dict:
+def _replay(page, schedule: Schedule, clicks: list, deadline: float, shots: Path | None) -> dict:
     """The schedule's keys and clicks, due from the screens and phases the page reports."""
     state, queue = {}, []
     while time.time() < deadline:
@@ -185,7 +192,12 @@ def _replay(page, schedule: Schedule, clicks: list, deadline: float) -> dict:
         if queue and queue[0].at * 1000 <= got["now"] + 20:
             action = queue.pop(0)
             sent = page.evaluate(_WAIT_DUE, action.at * 1000)
-            if action.key is not None:
+            if action.shot is not None:
+                if shots is not None:
+                    page.evaluate(_NEXT_FRAME)  # the first frame drawn once it is due, as run_session's
+                    Path(shots).mkdir(parents=True, exist_ok=True)
+                    page.screenshot(Path(shots) / f"{action.shot}.png")
+            elif action.key is not None:
                 page.press(action.key)
             else:
                 page.click(*action.xy)

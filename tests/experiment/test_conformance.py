@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from experiment.online.driver import run_browser_session
@@ -21,6 +22,7 @@ from ..conftest import ROOT
 from .test_online import _browser, _jspsych, _rows
 
 SPEED = 2.0
+SIZE = (1280, 800)
 PROTOCOL = """
 [study]
 name = "conformance"
@@ -69,10 +71,12 @@ def click(what, after, trial=None):
 SCHEDULE = (
     esc("screen:instructions") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
     # trial 1: interrupted in its fixation; then outside, wrong, right; Escape-N in its feedback
-    + esc("fixation", 1) + [click("outside", 0.3, 1), click("other", 0.6), click("target", 1.2)]
-    + esc("feedback", 1)
+    + esc("fixation", 1) + [click("outside", 0.3, 1), click("other", 0.6),
+                            {"on": "search", "after_s": 0.8, "shot": "wrong"}, click("target", 1.2)]
+    + [{"on": "feedback", "trial": 1, "after_s": 0.1, "shot": "right"}] + esc("feedback", 1)
     # trial 2: interrupted in its target and (shown again) in its blank; then a timeout; Escape-N in the pause
-    + esc("target", 2, 0.3) + esc("blank", 2, 0.1) + esc("pause", 2)
+    + esc("target", 2, 0.3) + esc("blank", 2, 0.1)
+    + [{"on": "feedback", "trial": 2, "after_s": 0.1, "shot": "reveal"}] + esc("pause", 2)
     + esc("screen:practice_done") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
     # trial 3: interrupted in its search after a wrong click; shown again: wrong, then right
     + [click("other", 0.2, 3)] + esc("search", 3, 0.5) + [click("other", 0.4, 3), click("target", 0.8, 3)]
@@ -97,7 +101,8 @@ def lab(tmp_path_factory, demo_walks):
     res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol",
                           str(tmp / "conformance.toml"), "--stimuli", str(tmp / "set"), "--results", str(tmp / "lab"),
                           "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
-                          "--speed", str(SPEED)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          "--screenshots", str(tmp / "shots-lab"), "--speed", str(SPEED)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
     return tmp, res, export(protocol, stim, tmp / "export", ["01"], ["1"])
 
 
@@ -105,17 +110,18 @@ def lab(tmp_path_factory, demo_walks):
 def conformance(request, lab):
     tmp, res, out = lab
     _browser(request.param)
-    run = run_browser_session(out, "01", speed=SPEED, size=(1280, 800), timeout_s=300, schedule=SCHEDULE,
-                              browser=request.param)
+    # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
+    run = run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
+                              schedule=SCHEDULE, browser=request.param, shots=tmp / f"shots-{request.param}")
     assert run.state == "finished", run.error
     (tmp / f"{request.param}.jsonl").write_text(run.records)
     online = tmp / f"online-{request.param}"
     assert import_main([str(tmp / f"{request.param}.jsonl"), "--export", str(out), "--results", str(online)]) == 0
-    return tmp, res, online
+    return tmp, res, online, request.param
 
 
 def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(conformance):
-    tmp, lab, online = conformance
+    tmp, lab, online, _ = conformance
     assert lab.returncode == 1, lab.stderr  # Escape then Y: aborted
     assert "aborted" in lab.stdout and "continue it with: run_session --subject 01" in lab.stdout
     lab_rows = _rows(session_paths(tmp / "lab", "01", "1")[0])
@@ -142,3 +148,35 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
     page_meta = json.loads(session_paths(online, "01", "1")[1].read_text())
     assert lab_meta["Status"] == "aborted" and lab_meta["TrialsFinished"] == 4
     assert page_meta["TrialsFinished"] == 4 and page_meta["Status"] in ("aborted", "incomplete")
+
+
+def _marked(png, kind, protocol) -> list[int]:
+    """How many pixels of the mark colour of `kind` each position's box holds in a screenshot."""
+    from PIL import Image
+    from experiment.layout import make_layout
+    from experiment.task import LOOK
+    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, SIZE, SIZE[0])
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    colour = np.array(LOOK["colours"][kind]) * 255
+    near = (np.abs(img - colour) < 40).all(axis=-1)
+    counts = []
+    for cx, cy in layout.centres:
+        w, h = layout.cell
+        counts.append(int(near[int(cy - h / 2):int(cy + h / 2), int(cx - w / 2):int(cx + w / 2)].sum()))
+    return counts
+
+
+def test_feedback_marks_the_click_just_made_and_a_timeout_shows_the_target(conformance):
+    tmp, _, online, browser = conformance
+    rows = _rows(session_paths(online, "01", "1")[0])
+    one, two = rows[0], rows[1]
+    wrong_at = json.loads(one["clicks"])[1][1]  # the wrong click on a figure, trial 1
+    for runner in ("lab", browser):
+        shots = tmp / f"shots-{runner}"
+        cases = {"wrong": ("wrong", wrong_at), "right": ("right", int(one["target_position"])),
+                 "reveal": ("reveal", int(two["target_position"]))}
+        for shot, (kind, where) in cases.items():
+            counts = _marked(shots / f"{shot}.png", kind, load_protocol(tmp / "conformance.toml"))
+            # the mark's outline (4 px round the box) is there, and only there
+            assert counts[where] > 500, (runner, shot, counts)
+            assert sum(counts) - counts[where] < 0.05 * counts[where], (runner, shot, counts)
