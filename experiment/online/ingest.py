@@ -35,6 +35,7 @@ from ..design import TrialSpec
 from ..records import (DatasetSource, RecordError, add_participant, prepare_dataset, session_lock, session_paths, stamp,
                        validate_label, write_session)
 from ..schema import NAMES, SchemaError, cells, check_table, validate_row
+from .export import FORMAT
 
 # what is read from one file, and from all members of one archive (uncompressed): a result file of a
 # whole session is well under a megabyte, so these only stop a mistaken or hostile file
@@ -59,6 +60,7 @@ class OnlineSession:
     rows: list[dict] = field(default_factory=list)
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
+    cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
 
     @property
     def key(self) -> str:
@@ -102,7 +104,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
     """The sessions in one result text (a chain may start again: JATOS appends study runs)."""
     sessions: list[OnlineSession] = []
     prev = ""
-    for number, line in enumerate(text.splitlines(), start=1):
+    lines = text.splitlines()
+    for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         where = f"{name}:{number}"
@@ -113,6 +116,11 @@ def parse(name: str, text: str) -> list[OnlineSession]:
                 raise TypeError("body, prev and hash must be text")
             payload = json.loads(body)
         except (ValueError, KeyError, TypeError):
+            if number == len(lines) and not text.endswith("\n") and sessions:
+                # the file ends inside its last line (a download or copy cut short): that line is lost,
+                # every whole line before it is kept, and the session is incomplete
+                sessions[-1].cut = where
+                break
             raise OnlineImportError(f"{where}: not a result line of this experiment (expected JSON with body, prev, hash)") from None
         if hashlib.sha256((link + body).encode()).hexdigest() != digest:
             raise OnlineImportError(f"{where}: the line was changed after the page wrote it (its hash does not match)")
@@ -157,6 +165,9 @@ class Export:
             designs = json.loads((folder / study["files"]["designs"]["name"]).read_text())
         except (OSError, ValueError, KeyError, TypeError) as err:
             raise OnlineImportError(f"{folder}: not an export_online folder ({err})") from None
+        if study.get("format") != FORMAT:
+            raise OnlineImportError(f"{folder}: an export of format {study.get('format')!r}, made by another version; "
+                                    f"this version reads {FORMAT!r}: import its results with the version that exported it")
         return cls(folder, study, designs)
 
 
@@ -250,7 +261,10 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
         simulated = s.get("simulated") is True
         write_session(results, subject, ses, session.rows, _sidecar(session, export, specs, simulated))
         add_participant(results, subject, simulated)
-    return "imported" if len(session.rows) == len(specs) else "imported (incomplete)"
+    if len(session.rows) == len(specs):
+        return "imported"
+    return "imported (incomplete" + (f"; the file was cut off in {session.cut}, the lines before it kept)"
+                                     if session.cut else ")")
 
 
 def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], simulated: bool) -> dict:
@@ -265,7 +279,7 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
         **({"Observer": s.get("observer"), "ObserverSeed": export.designs["seeds"][session.key]} if simulated else {}),
         Online={"Export": str(export.path), "ExportId": study["export_id"], "ResultFile": session.source,
                 "ImportedAt": stamp(), "UserAgent": s.get("user_agent"), "Jatos": s.get("jatos"),
-                "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"),
+                "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"), "CutOffAt": session.cut,
                 "FrameIntervalsMs": session.frame_intervals},
         Runs=[{"Start": r.get("started"), "Status": "resumed" if k + 1 < len(runs) else (status or "cut off"),
                "Display": {"Mode": "browser", "Resolution": r.get("window_px"), "ScreenPx": r.get("screen_px"),
@@ -295,6 +309,12 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
             for session in parse(name, text):
                 check(session, export)
                 sessions.append(session)
+    # the same session twice over (an archive holding a result twice, a file given twice): imported once
+    unique: list[OnlineSession] = []
+    for s in sessions:
+        if not any(_same(s, u) for u in unique):
+            unique.append(s)
+    sessions = unique
     keys = [s.key for s in sessions]
     twice = sorted({k for k in keys if keys.count(k) > 1})
     if twice:
@@ -308,6 +328,12 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
                                     f"ses-{s.start['session']}; nothing was changed (an imported session is never "
                                     "overwritten)")
     return [(s.source, write(s, export, Path(results))) for s in sessions]
+
+
+def _same(a: OnlineSession, b: OnlineSession) -> bool:
+    """Whether two parsed sessions hold the same records (wherever they were read from)."""
+    return (a.start, a.resumes, a.rows, a.frame_intervals, a.end, a.cut is None) == \
+        (b.start, b.resumes, b.rows, b.frame_intervals, b.end, b.cut is None)
 
 
 def main(argv: list[str] | None = None) -> int:

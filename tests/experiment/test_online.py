@@ -66,7 +66,8 @@ def exported(tmp_path_factory, demo_set, demo_protocol):
 @pytest.fixture(scope="module")
 def browser_run(exported, tmp_path_factory):
     _browser()
-    run = run_browser_session(exported, "07", speed=10, timeout_s=300)
+    run = run_browser_session(exported, "07", speed=10, timeout_s=300,
+                              collect="performance.getEntriesByType('resource').map((e) => new URL(e.name).pathname)")
     assert run.state == "finished", run.error
     path = tmp_path_factory.mktemp("download") / "gait-sub-07_ses-1.jsonl"
     path.write_text(run.records)
@@ -102,9 +103,14 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
         chosen = plans[b["trial"]]["order"]
         assert [p for _, p in json.loads(b["clicks"])] == chosen == [p for _, p in json.loads(r["clicks"])]
         assert b["click_clock"] == "browser-event" and b["frame_timing"] == "raf" and b["simulated"] == "1"
-        # stored in the protocol's time (measured x 10): within 25 ms of the planned moment, measured
-        assert float(b["rt"]) == pytest.approx(plans[b["trial"]]["times"][-1], abs=10 * 0.025)
+        # stored in the protocol's time (measured x 10): near the planned moment (the driver clicks when
+        # the page's clock says it is due, so a busy page makes it late)
+        assert float(b["rt"]) == pytest.approx(plans[b["trial"]]["times"][-1], abs=10 * 0.1)
     assert [c["pos"] for c in run.clicks] == [p for b in browser_rows for p in plans[b["trial"]]["order"]]
+    # each recorded click time (the event's timestamp) against when the driver sent it: the page's own error
+    events = [1000 * float(b["onset_time"]) + 100 * t for b in browser_rows for t, _ in json.loads(b["clicks"])]
+    errors = [e - c["sent"] for e, c in zip(events, run.clicks)]
+    assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 25, errors
     # analyze: the online folder, then lab and online together, each said to be what it is
     for folder in (online,):
         done = subprocess.run([sys.executable, "-m", "analysis.cli", str(folder), "--bootstrap", "100"], cwd=ROOT,
@@ -168,6 +174,43 @@ def test_tampered_cut_and_repeated_results(exported, browser_run, tmp_path, caps
     assert code == 2 and "recorded with another export" in capsys.readouterr().err
 
 
+def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_once(exported, browser_run, tmp_path,
+                                                                                    capsys):
+    _, records = browser_run
+    text = records.read_text()
+    lines = text.splitlines(keepends=True)
+    cut = tmp_path / "cut.jsonl"
+    cut.write_text("".join(lines[:16]) + lines[16][:40])  # a download stopped inside line 17
+    results = tmp_path / "results"
+    assert import_main([str(cut), "--export", str(exported), "--results", str(results)]) == 0
+    out = capsys.readouterr().out
+    assert "imported (incomplete; the file was cut off in" in out and "cut.jsonl:17" in out
+    tsv, sidecar = session_paths(results, "07", "1")
+    meta = json.loads(sidecar.read_text())
+    assert finished_trials(tsv) == list(range(1, 16)) and meta["Status"] == "incomplete"
+    assert meta["Online"]["CutOffAt"].endswith("cut.jsonl:17")
+    # a line cut inside the file, not at its end, is still refused
+    inner = tmp_path / "inner.jsonl"
+    inner.write_text("".join(lines[:5]) + lines[5][:40] + "\n" + "".join(lines[6:]))
+    assert import_main([str(inner), "--export", str(exported), "--results", str(tmp_path / "r2")]) == 2
+    assert "inner.jsonl:6: not a result line" in capsys.readouterr().err
+    # an archive holding the same session twice (the same text in two members) imports it once
+    archive = tmp_path / "twice.jrzip"
+    with zipfile.ZipFile(archive, "w") as z:
+        z.writestr("study_result_1/comp-result_1/data.txt", text)
+        z.writestr("study_result_2/comp-result_1/data.txt", text)
+    assert import_main([str(archive), "--export", str(exported), "--results", str(tmp_path / "r3")]) == 0
+    assert capsys.readouterr().out.count("imported:") == 1
+    assert finished_trials(session_paths(tmp_path / "r3", "07", "1")[0]) == list(range(1, 30))
+    # two different sessions of one subject are still refused
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("a/data.txt", text)
+        z.writestr("b/data.txt", "".join(lines[:11]))
+    assert import_main([str(other), "--export", str(exported), "--results", str(tmp_path / "r4")]) == 2
+    assert "the same session appears more than once" in capsys.readouterr().err
+
+
 def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_protocol):
     designs = json.loads((exported / "designs.json").read_text())
     for subject in ("07", "08", "09"):
@@ -176,7 +219,22 @@ def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_prot
     study = json.loads((exported / "study.json").read_text())
     for name in ("designs", "clips", "autopilot"):
         assert hashlib.sha256((exported / study["files"][name]["name"]).read_bytes()).hexdigest() == study["files"][name]["sha256"]
+    # each participant's own trial list, sealed: the same list
+    own = study["files"]["sessions"]
+    assert sorted(own) == ["07/1", "08/1", "09/1"]
+    for key, f in own.items():
+        data = (exported / f["name"]).read_bytes()
+        assert hashlib.sha256(data).hexdigest() == f["sha256"] and json.loads(data) == designs["sessions"][key]
     assert subject_labels("01-03,7") == ["01", "02", "03", "7"]
+
+
+def test_a_participant_downloads_only_their_own_trial_list(exported, browser_run):
+    run, _ = browser_run
+    study = json.loads((exported / "study.json").read_text())
+    fetched = {p.lstrip("/") for p in run.collected}
+    assert study["files"]["sessions"]["07/1"]["name"] in fetched
+    assert not fetched & {"designs.json", study["files"]["sessions"]["08/1"]["name"],
+                          study["files"]["sessions"]["09/1"]["name"]}
 
 
 JATOS_STUB = """// what the page uses of jatos.js, recording each call (JATOS itself serves the real one)
@@ -244,9 +302,15 @@ def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
     run = run_browser_session(out, "01", timeout_s=60)
     assert run.state == "refused" and "refreshes too slowly" in run.error and "200 Hz needed" in run.error
     # and a tampered export is refused before anything is shown
-    (out / "clips.bin").write_bytes(b"\0" + (out / "clips.bin").read_bytes()[1:])
+    clips = (out / "clips.bin").read_bytes()
+    (out / "clips.bin").write_bytes(bytes([clips[0] ^ 1]) + clips[1:])
     run = run_browser_session(out, "01", timeout_s=60)
     assert run.state == "refused" and "clips.bin does not match its SHA-256" in run.error
+    # and so is a changed page script (Subresource Integrity): nothing of it runs
+    (out / "clips.bin").write_bytes(clips)
+    (out / "gait-search.js").write_text((out / "gait-search.js").read_text().replace("GoOn", "G0On"))
+    run = run_browser_session(out, "01", timeout_s=60)
+    assert run.state == "refused" and "gait-search.js" in run.error and "does not match its seal" in run.error
 
 
 def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_path, demo_walks):
