@@ -6,10 +6,10 @@ import os
 import sys
 from pathlib import Path
 
-from synthesis.commands import run
+from synthesis.commands import CommandError, run
 
 from .render import FORMATS, ReportFolderError, check_report_folder, data_label, fmt, write_report
-from .study import AnalysisError, analyze
+from .study import analyze
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,7 +70,7 @@ def _main(argv: list[str] | None) -> int:
     try:
         r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
                     args.bootstrap, args.seed, args.include_simulated)
-    except (AnalysisError, FileNotFoundError) as err:
+    except (CommandError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     for s in r.input.skipped:

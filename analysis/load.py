@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from experiment.schema import BY_NAME, COLUMNS, SchemaError, check_table
+from synthesis.commands import CommandError
 
 LEGACY_REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
                    "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
@@ -38,7 +39,7 @@ class Loaded:
     notes: list[str] = field(default_factory=list)
 
 
-class SessionFileError(ValueError):
+class SessionFileError(CommandError, ValueError):
     pass
 
 

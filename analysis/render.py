@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from .result import AnalysisResult
+from synthesis.commands import CommandError
 
 FORMATS = ("md", "json", "csv", "png", "pdf")
 
@@ -190,7 +191,7 @@ REPORT_FILES = ("dataset_description.json", "report.json", "report.md", "summary
                 "fig7_rt_by_level.pdf", "accuracy_by_level.png", "accuracy_by_level.pdf")
 
 
-class ReportFolderError(ValueError):
+class ReportFolderError(CommandError, ValueError):
     """The report folder holds files analyze did not write (it is replaced whole)."""
 
 

@@ -13,9 +13,10 @@ from .load import ORIGINS, SessionFileError, load_results
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
+from synthesis.commands import CommandError
 
 
-class AnalysisError(ValueError):
+class AnalysisError(CommandError, ValueError):
     pass
 
 

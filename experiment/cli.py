@@ -15,12 +15,11 @@ from pathlib import Path
 import synthesis
 import synthesis.commands
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
-from synthesis.commands import handle_signals, interrupted
-from stimuli import (BuildError, ProtocolError, StimulusSetError, build_set, default_set_path, load,
-                     load_protocol, walks_from_dataset)
+from synthesis.commands import CommandError, handle_signals, interrupted
+from stimuli import build_set, default_set_path, load, load_protocol, walks_from_dataset
 
 from .design import session_seed
-from .script import ScheduleError, load_schedule
+from .script import load_schedule
 from .records import RecordError, TrialLog, finished_trials, stamp, start_session, validate_label, write_json_atomic
 
 
@@ -128,8 +127,7 @@ def _main(args) -> int:
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
         replay = load_schedule(args.replay) if args.replay else None
         seed = session_seed(subject, session, protocol.study.name)
-    except (RecordError, ProtocolError, StimulusSetError, BuildError, ScheduleError, synthesis.BVHError,
-            ValueError) as err:
+    except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:

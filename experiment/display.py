@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
+from synthesis.commands import CommandError
 
 now = time.perf_counter
 
 
-class DisplayError(RuntimeError):
+class DisplayError(CommandError, RuntimeError):
     pass
 
 

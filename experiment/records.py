@@ -29,11 +29,12 @@ from pathlib import Path
 import synthesis
 
 from .schema import BIDS_VERSION, NAMES, PARTICIPANT_COLUMNS, TASK, cells, column_sidecar
+from synthesis.commands import CommandError
 
 _LABEL = re.compile(r"^[A-Za-z0-9]+$")
 
 
-class RecordError(ValueError):
+class RecordError(CommandError, ValueError):
     """A session's files are missing, clash or do not match; the message says which file."""
 
 

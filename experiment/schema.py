@@ -14,6 +14,7 @@ nothing is scaled. The subject and session are not columns: they are the path's 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from synthesis.commands import CommandError
 
 TASK = "gaitsearch"
 BIDS_VERSION = "1.10.0"
@@ -111,7 +112,7 @@ SESSION_KEYS = {
 }
 
 
-class SchemaError(ValueError):
+class SchemaError(CommandError, ValueError):
     """A value or table does not fit the schema; the message names the column (and line)."""
 
 

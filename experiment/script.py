@@ -17,13 +17,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from synthesis.commands import CommandError
 
 OUTSIDE = (5.0, 5.0)  # pixels from the window's top left: outside every figure's box in every layout
 KEYS = ("space", "escape", "y", "n")
 PHASES = ("fixation", "target", "blank", "search", "feedback", "pause", "confirm")
 
 
-class ScheduleError(ValueError):
+class ScheduleError(CommandError, ValueError):
     """A schedule file that cannot be replayed; the message names the step and field."""
 
 

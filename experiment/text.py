@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
+from synthesis.commands import CommandError
 
 STRINGS = {
     "en": {
@@ -72,7 +73,7 @@ _CANDIDATES = {
 }
 
 
-class FontError(RuntimeError):
+class FontError(CommandError, RuntimeError):
     pass
 
 

@@ -10,11 +10,11 @@ import sys
 import time
 from pathlib import Path
 
-from experiment.records import RecordError, WriteError
-from stimuli import ProtocolError, StimulusSetError, load, load_protocol
+from experiment.records import WriteError
+from stimuli import load, load_protocol
 
 from observers import OBSERVERS, load_params
-from synthesis.commands import run
+from synthesis.commands import CommandError, run
 from .sessions import Simulator, write_sessions
 
 
@@ -81,7 +81,7 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: {err}; the sessions before it are complete (rerun with --force once there is space)",
               file=sys.stderr)
         return 2
-    except (ProtocolError, StimulusSetError, RecordError, ValueError) as err:
+    except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:

@@ -32,13 +32,14 @@ from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, FigurePoints, Quality, measure
 from .store import FORMAT, StimulusSet, load, new_folder, seal_of, sha256_file, stimulus_file
+from synthesis.commands import CommandError
 
 # a synthesised stance foot may stray this far (cm) from how the walker's own recorded foot moves
 # before the clean-up touches it (the m = 0 walk lies within a few millimetres of the recording)
 DEADBAND_CM = 0.5
 
 
-class BuildError(RuntimeError):
+class BuildError(CommandError, RuntimeError):
     """A set cannot be built as asked (the message says why and what to do)."""
 
 

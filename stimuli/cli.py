@@ -11,13 +11,12 @@ import sys
 import time
 from pathlib import Path
 
-from synthesis import BVHError
-from synthesis.commands import run
+from synthesis.commands import CommandError, run
 
 from .fidelity import summary_line
-from .build import BuildError, build_set, default_set_path, walks_from_dataset, walks_from_folder
-from .protocol import ProtocolError, load_protocol
-from .store import StimulusSetError, load
+from .build import build_set, default_set_path, walks_from_dataset, walks_from_folder
+from .protocol import load_protocol
+from .store import load
 
 
 def _build(argv: list[str]) -> int:
@@ -43,7 +42,7 @@ def _build(argv: list[str]) -> int:
         out = Path(args.out) if args.out else default_set_path(protocol, walks.label)
         stim, status = build_set(protocol, walks, out, targets=args.targets, fix_feet=args.fix_feet,
                                  fix_arms=args.fix_arms, force=args.force, progress=not args.quiet)
-    except (ProtocolError, BuildError, BVHError, StimulusSetError, ValueError) as err:
+    except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
@@ -75,7 +74,7 @@ def _preview(argv: list[str]) -> int:
         stim = load(args.stimuli)
         m = None if args.original else args.m
         stim.entry(args.walker, m)
-    except (StimulusSetError, KeyError) as err:
+    except (CommandError, KeyError) as err:
         print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path(args.stimuli) / "previews" / f"{args.walker}_{'original' if m is None else f'm{m:+g}'}.gif"

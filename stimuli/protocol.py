@@ -8,9 +8,10 @@ from pathlib import Path
 from typing import Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from synthesis.commands import CommandError
 
 
-class ProtocolError(ValueError):
+class ProtocolError(CommandError, ValueError):
     """A protocol file is invalid; the message names the file, the key and what was expected."""
 
 

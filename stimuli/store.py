@@ -47,11 +47,12 @@ from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from synthesis.commands import CommandError
 
 FORMAT = "gait-stimuli/2"  # 2: the manifest is sealed
 
 
-class StimulusSetError(ValueError):
+class StimulusSetError(CommandError, ValueError):
     """A stimulus set is missing, incomplete or modified; the message names the file."""
 
 

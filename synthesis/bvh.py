@@ -20,11 +20,12 @@ import numpy as np
 
 from .motion import Motion
 from .skeleton import CHANNEL_NAMES, Skeleton
+from .commands import CommandError
 
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
 
 
-class BVHError(ValueError):
+class BVHError(CommandError, ValueError):
     """A BVH file is malformed. ``path`` and ``line`` (1-based, or None) say where."""
 
     def __init__(self, path: str | os.PathLike | None, line: int | None, message: str):

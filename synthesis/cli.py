@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .bvh import BVHError, read_bvh_folder, write_bvh
-from .commands import run
+from .bvh import read_bvh_folder, write_bvh
+from .commands import CommandError, run
 from .figure import UNITS, UP_AXES, capture_line
-from .gait_events import GaitCycleError
 from .joint_map import read_joint_map
 from .motion import Motion
 from .space import GaitSpace
@@ -75,7 +74,7 @@ def _main(argv: list[str] | None) -> int:
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
                           feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=args.unit,
                           up=args.up).fit(walks)
-    except (BVHError, GaitCycleError, ValueError) as err:
+    except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     prepared = dict(zip(space.names_, space.walks_))

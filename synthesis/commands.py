@@ -1,12 +1,29 @@
-"""What every command line of this package shares: a kill (SIGTERM: a scheduler, a closed
-terminal, `kill`) is an interrupt like Ctrl-C, so the same clean-up runs (temporary files removed,
-a session marked aborted with its end time), and either ends the command with one line."""
+"""What every command line of this package shares: one base error type (CommandError: every
+refusal of bad input or of an unsafe action, in every package, ends a command with one line
+`error: ...` and exit status 2), and a kill (SIGTERM: a scheduler, a closed terminal, `kill`) is an
+interrupt like Ctrl-C, so the same clean-up runs (temporary files removed, a session marked aborted
+with its end time), and either ends the command with one line."""
 from __future__ import annotations
 
 import signal
 import sys
 import threading
 from collections.abc import Callable
+
+
+class CommandError(Exception):
+    """The base of every error a command reports as one line: the message names the file, line or
+    field and what was expected. Each package's errors derive from it (BVHError, ProtocolError,
+    RecordError, ...)."""
+
+
+def report(err: Exception) -> int:
+    """Print the one line a refused command ends with; return its exit status (2)."""
+    if isinstance(err, OSError):
+        print(f"error: cannot use {err.filename or 'a file'}: {err.strerror or err}", file=sys.stderr)
+    else:
+        print(f"error: {err}", file=sys.stderr)
+    return 2
 
 
 class Terminated(KeyboardInterrupt):
@@ -33,9 +50,11 @@ def interrupted(err: KeyboardInterrupt, kept: str) -> int:
 
 def run(body: Callable[[list[str] | None], int], argv: list[str] | None, kept: str) -> int:
     """A command's main: body(argv) with SIGTERM handled, ended by an interrupt with the one line
-    that says what it kept (`kept`)."""
+    that says what it kept (`kept`), or by a CommandError the body did not report with its line."""
     handle_signals()
     try:
         return body(argv)
     except KeyboardInterrupt as err:
         return interrupted(err, kept)
+    except CommandError as err:
+        return report(err)

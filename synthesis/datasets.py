@@ -24,6 +24,7 @@ import platformdirs
 import pooch
 import requests
 from tqdm.auto import tqdm
+from .commands import CommandError
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ DATASETS = {
 }
 
 
-class DatasetError(ValueError):
+class DatasetError(CommandError, ValueError):
     """A data set cannot be had (no network, a full disk); the message says which file and what to do."""
 
 

@@ -16,9 +16,10 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from .skeleton import Skeleton
+from .commands import CommandError
 
 
-class GaitCycleError(ValueError):
+class GaitCycleError(CommandError, ValueError):
     """A walk has no usable gait cycles; the message names the walk."""
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .skeleton import Skeleton
+from .commands import CommandError
 
 FIGURE_NAMES = ("Hips", "Spine", "Chest", "Neck", "Head",
                 "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
@@ -54,7 +55,7 @@ _SIDE_LAST = re.compile(r"^(.+?)[ _.-]?(left|right)$|^(.+?)[ _.-]([lr])$", re.I)
 _SIDE_LETTER = re.compile(r"^([LRlr])[ _.-]?(.+)$")
 
 
-class CaptureError(ValueError):
+class CaptureError(CommandError, ValueError):
     """A take's skeleton, length unit or up axis cannot be told (the message says which and why)."""
 
 

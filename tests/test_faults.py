@@ -219,3 +219,63 @@ def test_run_session_refuses_another_studys_results_folder(small, tmp_path, caps
     err = capsys.readouterr().err
     _no_traceback(err)
     assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))
+
+
+def test_every_command_refuses_a_broken_stimulus_set_in_one_line(small, tmp_path, capsys):
+    """One base error type: a set whose manifest was edited is refused by each command that loads
+    it, with one line and no traceback (export_online once printed one)."""
+    import shutil
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    broken = tmp_path / "broken"
+    shutil.copytree(stim.path, broken)
+    manifest = json.loads((broken / "manifest.json").read_text())
+    manifest["display_rate"] = 30
+    (broken / "manifest.json").write_text(json.dumps(manifest))
+    runs = {
+        "run_session": lambda: session_main(["--subject", "01", "--protocol", str(proto), "--stimuli", str(broken),
+                                             "--results", str(tmp_path / "r"), "--offscreen", "--autopilot"]),
+        "export_online": lambda: export_main(["--protocol", str(proto), "--stimuli", str(broken),
+                                              "--out", str(tmp_path / "export")]),
+        "simulate": lambda: simulate_main(["--protocol", str(proto), "--stimuli", str(broken), "--subjects", "2",
+                                           "--out", str(tmp_path / "sim")]),
+    }
+    for name, command in runs.items():
+        assert command() == 2, name
+        err = capsys.readouterr().err
+        _no_traceback(err)
+        assert len(err.strip().splitlines()) == 1 and str(broken) in err, (name, err)
+
+
+def test_every_packages_errors_are_the_one_base_error_type():
+    from synthesis.commands import CommandError
+    import analysis.load, analysis.render, analysis.study, experiment.display, experiment.online.bidi
+    import experiment.online.export, experiment.online.ingest, experiment.records, experiment.schema
+    import experiment.script, experiment.text, stimuli.build, stimuli.protocol, stimuli.store, synthesis.bvh
+    import synthesis.datasets, synthesis.gait_events, synthesis.joint_map
+    modules = [analysis.load, analysis.render, analysis.study, experiment.display, experiment.online.bidi,
+               experiment.online.export, experiment.online.ingest, experiment.records, experiment.schema,
+               experiment.script, experiment.text, stimuli.build, stimuli.protocol, stimuli.store, synthesis.bvh,
+               synthesis.datasets, synthesis.gait_events, synthesis.joint_map]
+    errors = [v for m in modules for k, v in vars(m).items()
+              if isinstance(v, type) and issubclass(v, Exception) and k.endswith("Error") and v.__module__ == m.__name__]
+    assert len(errors) >= 18 and all(issubclass(e, CommandError) for e in errors), \
+        [e.__name__ for e in errors if not issubclass(e, CommandError)]
+
+
+def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
+    """A window too small for the protocol's sizes (on the 1920 px virtual screen) is refused before
+    any record is made: no folder, no participants.tsv row."""
+    if not os.environ.get("DISPLAY"):
+        pytest.skip("needs an X display (.ci/run starts Xvfb)")
+    proto, stim = small
+    results = tmp_path / "r"
+    args = _session(proto, stim, results, "--size", "200x150")
+    args[args.index("--offscreen")] = "--windowed"
+    # its own process: a GLX window after this process's EGL contexts is not something Mesa survives
+    res = subprocess.run([sys.executable, "-m", "experiment.cli", *args], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2, res.stderr
+    err = res.stderr
+    _no_traceback(err)
+    assert "does not fit the 200x150 window" in err and "nothing was recorded" in err and not results.exists()

@@ -14,6 +14,7 @@ import tempfile
 import threading
 import time
 from contextlib import contextmanager
+from synthesis.commands import CommandError
 
 FIREFOX_NAMES = ("firefox-esr", "firefox")
 _LISTENING = re.compile(r"WebDriver BiDi listening on (ws://\S+)")
@@ -21,7 +22,7 @@ _LISTENING = re.compile(r"WebDriver BiDi listening on (ws://\S+)")
 _KEYS = {"space": " ", "escape": "\ue00c", "y": "y", "n": "n"}
 
 
-class BiDiError(RuntimeError):
+class BiDiError(CommandError, RuntimeError):
     """Firefox answered a command with an error, or could not be started."""
 
 

@@ -42,14 +42,14 @@ from pathlib import Path
 import numpy as np
 
 from observers import OBSERVERS, ModelParticipant, load_params
-from synthesis.commands import handle_signals, interrupted
-from stimuli import BuildError, ProtocolError, StimulusSetError, load_protocol
+from synthesis.commands import CommandError, handle_signals, interrupted
+from stimuli import load_protocol
 from stimuli.protocol import protocol_hash
 from stimuli.store import new_folder, project
 
 from ..autopilot import Autopilot
 from ..design import session_design
-from ..records import RecordError, session_sidecar, software, validate_label
+from ..records import session_sidecar, software, validate_label
 from ..task import definition
 
 FORMAT = "gait-online/2"
@@ -59,7 +59,7 @@ WEB = Path(__file__).parent / "web"
 JSPSYCH = WEB / "node_modules" / "jspsych"
 
 
-class ExportError(ValueError):
+class ExportError(CommandError, ValueError):
     """An export cannot be made as asked; the message says why and what to do."""
 
 
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         archive = out.with_name(out.name + ".jzip") if args.jatos else None
     except KeyboardInterrupt as err:
         return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")
-    except (ExportError, RecordError, ProtocolError, StimulusSetError, BuildError, ValueError) as err:
+    except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:

@@ -36,6 +36,7 @@ from ..records import (DatasetSource, RecordError, add_participant, prepare_data
                        validate_label, write_session)
 from ..schema import NAMES, SchemaError, cells, check_table, validate_row
 from .export import FORMAT
+from synthesis.commands import CommandError
 
 # what is read from one file, and from all members of one archive (uncompressed): a result file of a
 # whole session is well under a megabyte, so these only stop a mistaken or hostile file
@@ -46,7 +47,7 @@ MAX_ARCHIVE_BYTES = 256 * 2 ** 20
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
 
 
-class OnlineImportError(ValueError):
+class OnlineImportError(CommandError, ValueError):
     """A result file cannot be imported; the message names the file and line."""
 
 
@@ -348,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as err:
         return interrupted(err, "the sessions imported before it are whole; nothing is half written; run it again to "
                                 "import the rest")
-    except (OnlineImportError, RecordError) as err:
+    except CommandError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
