@@ -20,7 +20,8 @@ from stimuli import build_set, default_set_path, load, load_protocol, walks_from
 
 from .design import session_seed
 from .script import load_schedule
-from .records import RecordError, TrialLog, finished_trials, stamp, start_session, validate_label, write_json_atomic
+from .records import (RecordError, TrialLog, end_session, finished_trials, run_entry, stamp, start_session,
+                      validate_label, write_json_atomic)
 
 
 def stimulus_set_for(protocol, path: str | None):
@@ -198,11 +199,11 @@ def _run(args, mode, protocol, stim, start, display, layout, seed, observer, rep
     from .script import Replay
     from .session import Aborted, Session
 
-    run_info = {"Start": stamp(), "End": None, "Status": "running", "FirstTrial": remaining[0].trial if remaining else None,
-                "Display": {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
-                            "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
-                            "VSync": display.vsync, "FigureScale": round(layout.scale, 4),
-                            "GLRenderer": display.renderer_name}}
+    run_info = run_entry(stamp(), {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
+                                   "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
+                                   "VSync": display.vsync, "FigureScale": round(layout.scale, 4),
+                                   "GLRenderer": display.renderer_name},
+                         first_trial=remaining[0].trial if remaining else None)
     if not display.vsync:
         run_info["Display"]["Pacing"] = f"no vsync: frames paced by the clock at {display.refresh_hz:g} Hz"
     expected = protocol.monitor.expected_refresh_hz
@@ -257,8 +258,7 @@ def _run(args, mode, protocol, stim, start, display, layout, seed, observer, rep
         display.close()
         run_info.update(End=stamp(), Status=status)
         finished = len(finished_trials(tsv))
-        meta.update(Status="completed" if finished == len(meta["Design"]["Trials"]) else status.split(":")[0],
-                    EndTime=stamp(), TrialsFinished=finished)
+        end_session(meta, finished, status.split(":")[0], stamp())
         try:
             write_json_atomic(sidecar, meta)
         except OSError as err:

@@ -59,6 +59,27 @@ def session_sidecar(protocol, stim, seed: int, trials: list, simulated: bool, **
             "Design": {"Trials": [t.as_dict() for t in trials]}, "Simulated": bool(simulated), **extra}
 
 
+def run_entry(start: str | None, display: dict, status: str = "running", end: str | None = None,
+              first_trial: int | None = None) -> dict:
+    """One entry of a sidecar's Runs: a start or a resume of the session (run_session), a page load
+    or reload (import_online), a simulated run (simulate)."""
+    return {"Start": start, "End": end, "Status": status, "FirstTrial": first_trial, "Display": display}
+
+
+def end_session(meta: dict, finished: int, status: str, end: str | None) -> dict:
+    """The keys every writer sets as a session's run ends: Status (completed when every planned
+    trial is recorded, whatever ended the run; else `status`: aborted, incomplete), EndTime and
+    TrialsFinished (rows in the table). Returns `meta`, changed."""
+    planned = len(meta["Design"]["Trials"])
+    meta.update(Status="completed" if finished == planned else status, EndTime=end, TrialsFinished=finished)
+    return meta
+
+
+def table_text(rows: list[dict]) -> str:
+    """The whole table TrialLog writes for these rows (header, then one line per row)."""
+    return "".join(line + "\n" for line in ["\t".join(NAMES)] + ["\t".join(cells(r)) for r in rows])
+
+
 def session_paths(results: Path, subject: str, session: str) -> tuple[Path, Path]:
     stem = f"sub-{subject}_ses-{session}_task-{TASK}_beh"
     folder = Path(results) / f"sub-{subject}" / f"ses-{session}" / "beh"

@@ -7,10 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from experiment.design import session_design
-from experiment.records import (LOCKS, DatasetSource, RecordError, add_participant, hold, prepare_dataset,
-                                remove_simulated_participants, session_is_simulated, session_lock, session_paths,
-                                session_sidecar,
-                                stamp, write_session)
+from experiment.records import (LOCKS, DatasetSource, RecordError, add_participant, end_session, hold,
+                                prepare_dataset, remove_simulated_participants, run_entry, session_is_simulated,
+                                session_lock, session_paths, session_sidecar, stamp, write_session)
 from experiment.schema import trial_row
 from stimuli import Protocol, StimulusSet
 
@@ -80,9 +79,11 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
                                       timed_out=False, click_clock="simulated", frame_timing="simulated",
                                       simulated=True))
                 clock += float(res["rt"][j]) + tr.iti_s
+            started = stamp()
             meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(),
-                                   ObserverSeed=seed, ObserverStream=k, Status="completed", StartTime=stamp(),
-                                   EndTime=stamp(), TrialsFinished=len(specs))
+                                   ObserverSeed=seed, ObserverStream=k, StartTime=started,
+                                   Runs=[run_entry(started, {"Mode": "simulated"}, "completed", started, 1)])
+            end_session(meta, len(rows), "incomplete", started)
             with session_lock(out, subject, "1"):
                 write_session(out, subject, "1", rows, meta)
                 add_participant(out, subject, True)

@@ -32,9 +32,9 @@ from pathlib import Path
 from synthesis.commands import handle_signals, interrupted
 
 from ..design import TrialSpec
-from ..records import (DatasetSource, RecordError, add_participant, prepare_dataset, session_lock, session_paths, stamp,
-                       validate_label, write_session)
-from ..schema import NAMES, SchemaError, cells, check_table, validate_row
+from ..records import (DatasetSource, RecordError, add_participant, end_session, prepare_dataset, run_entry,
+                       session_lock, session_paths, stamp, table_text, validate_label, write_session)
+from ..schema import NAMES, SchemaError, check_table, validate_row
 from .export import FORMAT
 from synthesis.commands import CommandError
 
@@ -214,7 +214,7 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
             raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
     try:  # what analyze will read, checked as analyze checks it
         import pandas as pd
-        check_table(pd.read_csv(io.StringIO(_table(session.rows)), sep="\t", dtype=str, keep_default_na=False))
+        check_table(pd.read_csv(io.StringIO(table_text(session.rows)), sep="\t", dtype=str, keep_default_na=False))
     except SchemaError as err:
         raise OnlineImportError(f"{where}: {err}") from None
     return specs
@@ -246,7 +246,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     s = session.start
     subject, ses = str(s["subject"]), str(s["session"])
     tsv, sidecar = session_paths(results, subject, ses)
-    text = _table(session.rows)
+    text = table_text(session.rows)
     with session_lock(results, subject, ses):
         if tsv.exists():
             old = tsv.read_text()
@@ -282,19 +282,14 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                 "ImportedAt": stamp(), "UserAgent": s.get("user_agent"), "Jatos": s.get("jatos"),
                 "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"), "CutOffAt": session.cut,
                 "FrameIntervalsMs": session.frame_intervals},
-        Runs=[{"Start": r.get("started"), "Status": "resumed" if k + 1 < len(runs) else (status or "cut off"),
-               "Display": {"Mode": "browser", "Resolution": r.get("window_px"), "ScreenPx": r.get("screen_px"),
-                           "DevicePixelRatio": r.get("device_pixel_ratio"), "MeasuredRefreshHz": r.get("refresh_hz"),
-                           "PixelsPerDegree": r.get("ppd"), "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0}}
+        Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
+                                           "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
+                                           "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
+                                           "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0},
+                        "resumed" if k + 1 < len(runs) else (status or "cut off"))
               for k, r in enumerate(runs)],
-        Status="completed" if finished == len(specs) else "incomplete", StartTime=s.get("started"),
-        EndTime=(session.end or {}).get("ended"), TrialsFinished=finished)
-    return meta
-
-
-def _table(rows: list[dict]) -> str:
-    """The TSV text TrialLog writes for these rows (to compare with an existing import)."""
-    return "\n".join(["\t".join(NAMES)] + ["\t".join(cells(r)) for r in rows]) + "\n"
+        StartTime=s.get("started"))
+    return end_session(meta, finished, "incomplete", (session.end or {}).get("ended"))
 
 
 def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple[str, str]]:
@@ -323,7 +318,7 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
         raise OnlineImportError(f"the same session appears more than once ({where}); import one of each")
     for s in sessions:  # before anything is written
         tsv, sidecar = session_paths(Path(results), str(s.start["subject"]), str(s.start["session"]))
-        text = _table(s.rows)
+        text = table_text(s.rows)
         if tsv.exists() and tsv.read_text() != text and not (not sidecar.exists() and text.startswith(tsv.read_text())):
             raise OnlineImportError(f"{s.source}: {tsv} already holds other trials of sub-{s.start['subject']} "
                                     f"ses-{s.start['session']}; nothing was changed (an imported session is never "
