@@ -409,8 +409,8 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
         entry["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
     pop = Population(**{k: tuple(v) if isinstance(v, list) else v for k, v in built.manifest["population"].items()})
-    _write_quality(folder, built.stimuli, fix, [""] + [built.manifest["verdict"]["line"]]
-                   + population_markdown(built.stimuli, pop) + fidelity_markdown(built.fidelity))
+    _write_quality(folder, built.stimuli, fix, built.manifest["verdict"]["line"],
+                   population_markdown(built.stimuli, pop) + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)
     from .figures import write_figures
     write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,
@@ -419,7 +419,7 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     (folder / "manifest.json").write_text(json.dumps(built.manifest, indent=1))
 
 
-def _write_quality(folder: Path, table: list[dict], fix: bool, more_lines: list[str]) -> None:
+def _write_quality(folder: Path, table: list[dict], fix: bool, verdict: str, more_lines: list[str]) -> None:
     fields = list(table[0]["quality"])
     measured = list(table[0]["measures"])
     with open(folder / "quality.csv", "w", newline="") as f:
@@ -440,7 +440,9 @@ def _write_quality(folder: Path, table: list[dict], fix: bool, more_lines: list[
     groups: dict[str, list[dict]] = {}
     for e in table:
         groups.setdefault("original" if e["m"] is None else f"m = {e['m']:+g}", []).append(e)
-    lines = ["# Stimulus quality", "",
+    lines = ["# Stimulus quality", "", f"**Verdict: {verdict}.** The independent measures against the recorded "
+             "walkers' range are in \"A person's range\" below; the faithfulness of every stimulus to its walker in "
+             "\"Fidelity to the walker\".", "",
              "Per group, by the clean-up's own rules (so not a check of it; the independent measures follow): mean "
              "foot skating per contact (cm, overground frame, contact by height), the lowest point over the floor (cm), "
              "frames with a point below the floor, frames with a hand inside the torso radius, loop jump closed (cm). "
@@ -456,4 +458,4 @@ def _write_quality(folder: Path, table: list[dict], fix: bool, more_lines: list[
         lines.append(f"| {g} | {len(es)} | {skate} | {min(x['lowest_cm'] for x in q):.2f} | "
                      f"{sum(x['below_floor_frames'] for x in q)} | {sum(x['hand_in_torso_frames'] for x in q)} | "
                      f"{np.mean([x['loop_jump_cm'] for x in q]):.2f} |")
-    (folder / "quality.md").write_text("\n".join(lines + more_lines) + "\n")
+    (folder / "quality.md").write_text("\n".join(lines + [""] + more_lines) + "\n")

@@ -20,7 +20,9 @@ from .store import load
 
 
 def _build(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="build_stimuli", description="Build a precomputed stimulus set.")
+    ap = argparse.ArgumentParser(prog="build_stimuli", description="Build a precomputed stimulus set.",
+                                 epilog="see one stimulus: build_stimuli preview --stimuli DIR --walker NAME "
+                                 "[--m M | --original] (an animated GIF; build_stimuli preview --help)")
     ap.add_argument("--protocol", default="protocols/paper.toml")
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--motions", help="folder of BVH sample walks")

@@ -34,6 +34,10 @@ def test_demo_set_contents(demo_set, demo_protocol):
     for name in ("fig1_pc_plane.png", "fig2_stride_duration.png", "fig4_exaggeration.png"):
         assert (demo_set.path / "figures" / name).stat().st_size > 5000
     assert "| m = +4 |" in (demo_set.path / "quality.md").read_text()
+    # the verdict first, in words, as the manifest gives it
+    assert (demo_set.path / "quality.md").read_text().splitlines()[2] == f"**Verdict: {man['verdict']['line']}.** " \
+        "The independent measures against the recorded walkers' range are in \"A person's range\" below; the " \
+        "faithfulness of every stimulus to its walker in \"Fidelity to the walker\"."
     assert (demo_set.path / "quality.csv").read_text().count("\n") == len(man["stimuli"]) + 1
 
 
