@@ -1,6 +1,7 @@
 """Run the comparison benchmarks and write their tables into BENCHMARKS.md.
 
-Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing] [--reference DIR]
+Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing online_loading]
+     [--reference DIR]
 Each script prints one Markdown section between `<!-- begin: NAME -->` and `<!-- end: NAME -->`;
 this replaces the section of the same name in BENCHMARKS.md (appending it when missing) and adds
 the date and the machine. click_timing needs an X server: $DISPLAY, or an Xvfb started here.
@@ -22,7 +23,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 PAGE = HERE.parent / "BENCHMARKS.md"
 SCRIPTS = {"bvh_fk": ["bench_bvh_fk.py"], "dtw": ["bench_dtw.py"], "pipeline": ["bench_pipeline.py"],
-           "click_timing": ["bench_click_timing.py"], "online_timing": ["bench_online_timing.py"]}
+           "click_timing": ["bench_click_timing.py"], "online_timing": ["bench_online_timing.py"],
+           "online_loading": ["bench_online_loading.py"]}
 
 
 def run(name: str, extra: list[str], env: dict) -> str:

@@ -292,6 +292,7 @@
     if (loadingText) loadingText.remove();
 
     gait.state = "checking";
+    gait.loadedMs = performance.now(); // everything loaded and verified (ms since navigation)
     gait.refreshHz = await measureRefresh();
     if (gait.refreshHz < 0.95 * index.display_rate) {
       fail(`${strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`);
