@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import synthesis
@@ -111,6 +112,24 @@ def main(argv: list[str] | None = None) -> int:
                                 f"{_resume_command(args)}")
 
 
+@dataclass
+class _Setup:
+    """What a session is run with, once the command line has been checked."""
+
+    mode: str
+    protocol: object
+    stim: object
+    seed: int
+    observer: object = None  # the model observer's parameters (--autopilot)
+    replay: list | None = None  # the schedule's steps (--replay)
+    display: object = None
+    layout: object = None
+
+    @property
+    def simulated(self) -> bool:
+        return self.observer is not None or self.replay is not None
+
+
 def _main(args) -> int:
     mode = args.mode or "fullscreen"
     try:
@@ -125,9 +144,9 @@ def _main(args) -> int:
             raise RecordError("--offscreen has no participant input; use it with --autopilot or --replay")
         protocol = load_protocol(args.protocol)
         stim = stimulus_set_for(protocol, args.stimuli)
-        observer = load_params(args.observer_params, args.observer) if args.autopilot else None
-        replay = load_schedule(args.replay) if args.replay else None
-        seed = session_seed(subject, session, protocol.study.name)
+        setup = _Setup(mode, protocol, stim, session_seed(subject, session, protocol.study.name),
+                       load_params(args.observer_params, args.observer) if args.autopilot else None,
+                       load_schedule(args.replay) if args.replay else None)
     except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -139,21 +158,21 @@ def _main(args) -> int:
     opened = _open_display(args, mode, protocol, stim)
     if opened is None:
         return 2
-    display, layout = opened
-    simulated = bool(args.autopilot or args.replay)
+    setup.display, setup.layout = opened
+    observer = setup.observer
     try:
         start = start_session(
             Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
-            simulated=simulated, Speed=args.speed, Autopilot=args.autopilot,
-            **({"Observer": observer.model_dump(), "ObserverSeed": seed} if observer is not None else {}),
-            **({"Replay": str(args.replay)} if replay is not None else {}),
+            simulated=setup.simulated, Speed=args.speed, Autopilot=args.autopilot,
+            **({"Observer": observer.model_dump(), "ObserverSeed": setup.seed} if observer is not None else {}),
+            **({"Replay": str(args.replay)} if setup.replay is not None else {}),
             Runs=[], Status="running", StartTime=stamp(), EndTime=None)
     except (RecordError, OSError) as err:
-        display.close()
+        setup.display.close()
         print(f"error: {_cannot(err, args.results) if isinstance(err, OSError) else err}", file=sys.stderr)
         return 2
     try:
-        return _run(args, mode, protocol, stim, start, display, layout, seed, observer, replay, simulated)
+        return _run(args, setup, start)
     finally:
         start.close()
 
@@ -190,7 +209,8 @@ def _open_display(args, mode, protocol, stim):
     return display, layout
 
 
-def _run(args, mode, protocol, stim, start, display, layout, seed, observer, replay, simulated) -> int:
+def _run(args, setup: _Setup, start) -> int:
+    protocol, stim, display, layout, mode = setup.protocol, setup.stim, setup.display, setup.layout, setup.mode
     meta, sidecar, tsv = start.meta, start.sidecar, start.tsv
     remaining = [t for t in start.trials if t.trial not in start.done]
     from .autopilot import Autopilot
@@ -229,13 +249,13 @@ def _run(args, mode, protocol, stim, start, display, layout, seed, observer, rep
     driver = None
     if args.autopilot:
         # a resumed session's observer continues from its own stream: seed + the trials already done
-        participant = ModelParticipant.create(stim, protocol, observer)
-        driver = Autopilot(display, inputs, participant, seed + len(meta["Design"]["Trials"]) - len(remaining),
+        participant = ModelParticipant.create(stim, protocol, setup.observer)
+        driver = Autopilot(display, inputs, participant, setup.seed + len(meta["Design"]["Trials"]) - len(remaining),
                            args.speed)
-    elif replay is not None:
-        driver = Replay(inputs, replay, args.speed, display, Path(args.screenshots) if args.screenshots else None)
+    elif setup.replay is not None:
+        driver = Replay(inputs, setup.replay, args.speed, display, Path(args.screenshots) if args.screenshots else None)
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
-                   Path(args.screenshots) if args.screenshots else None, log.append, simulated)
+                   Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated)
     status = "completed"
     try:
         sess.run(remaining, resumed=len(remaining) < len(start.trials))
@@ -269,8 +289,8 @@ def _run(args, mode, protocol, stim, start, display, layout, seed, observer, rep
     print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
           + (f"; continue it with: {_resume_command(args)}" if status != "completed"
              and finished < len(meta["Design"]["Trials"]) else ""))
-    if observer is not None:
-        print(f"answered by the {observer.observer} model observer (--autopilot): {PREDICTS[observer.observer]}")
+    if setup.observer is not None:
+        print(f"answered by the {setup.observer.observer} model observer (--autopilot): {PREDICTS[setup.observer.observer]}")
     return 0 if status == "completed" else 1
 
 

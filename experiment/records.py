@@ -75,9 +75,17 @@ def end_session(meta: dict, finished: int, status: str, end: str | None) -> dict
     return meta
 
 
+def _header_line() -> str:
+    return "\t".join(NAMES)
+
+
+def _row_line(row: dict) -> str:
+    return "\t".join(cells(row))
+
+
 def table_text(rows: list[dict]) -> str:
     """The whole table TrialLog writes for these rows (header, then one line per row)."""
-    return "".join(line + "\n" for line in ["\t".join(NAMES)] + ["\t".join(cells(r)) for r in rows])
+    return "".join(line + "\n" for line in [_header_line()] + [_row_line(r) for r in rows])
 
 
 def session_paths(results: Path, subject: str, session: str) -> tuple[Path, Path]:
@@ -455,7 +463,6 @@ class TrialLog:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.columns = list(NAMES)
         new = not self.path.exists()
         if not new:
             self._drop_partial_row()
@@ -463,7 +470,7 @@ class TrialLog:
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         if new:
             try:
-                self._write_line("\t".join(self.columns))
+                self._write_line(_header_line())
                 fsync_dir(self.path.parent)
             except OSError:
                 self.close()
@@ -497,7 +504,7 @@ class TrialLog:
         """Write one finished trial durably (flushed and fsynced) before returning. A failed write
         (a full disk, a removed drive) raises RecordError saying what is on disk."""
         try:
-            line = "\t".join(cells(row))
+            line = _row_line(row)
         except ValueError as err:
             raise RecordError(f"{self.path}: {err}") from None
         try:

@@ -99,7 +99,7 @@ def subject_labels(text: str) -> list[str]:
 
 
 def clip_key(walker: str, m: float | None) -> str:
-    """The name of a clip in study.json (experiment.js builds the same)."""
+    """The name of a clip in study.json's clip index (and in the trial lists that show it)."""
     return f"{walker}|original" if m is None else f"{walker}|{m + 0.0:.6f}"
 
 
@@ -199,7 +199,11 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
         own = {}
         for key, trials in designs["sessions"].items():
             name = f"sessions/{key.replace('/', '_')}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.json"
-            data = json.dumps(trials, separators=(",", ":")).encode()
+            # each trial names the clips it shows, so the page holds no rule for naming them
+            shown = [dict(t, clips={"alone": clip_key(t["target"], None),
+                                    "search": [clip_key(w, t["m"] if w == t["target"] else 0.0) for w in t["positions"]]})
+                     for t in trials]
+            data = json.dumps(shown, separators=(",", ":")).encode()
             (tmp / name).write_bytes(data)
             own[key] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
         if observer is not None:

@@ -224,7 +224,13 @@ def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_prot
     assert sorted(own) == ["07/1", "08/1", "09/1"]
     for key, f in own.items():
         data = (exported / f["name"]).read_bytes()
-        assert hashlib.sha256(data).hexdigest() == f["sha256"] and json.loads(data) == designs["sessions"][key]
+        listed = json.loads(data)
+        assert hashlib.sha256(data).hexdigest() == f["sha256"]
+        assert [{k: v for k, v in t.items() if k != "clips"} for t in listed] == designs["sessions"][key]
+        # and each trial names clips of the index: the target alone, and at each position who is shown
+        for t in listed:
+            assert t["clips"]["alone"] in study["clips"] and all(c in study["clips"] for c in t["clips"]["search"])
+            assert [c.split("|")[0] for c in t["clips"]["search"]] == t["positions"]
     assert subject_labels("01-03,7") == ["01", "02", "03", "7"]
 
 

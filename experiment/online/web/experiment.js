@@ -255,7 +255,6 @@
     for (const [name, c] of Object.entries(index.clips)) {
       gait.clips[name] = { frames: c.frames, points: c.points, data: new Float32Array(bin.buffer, c.offset, c.frames * c.points * 2) };
     }
-    gait.clipKey = (walker, m) => (m === null ? `${walker}|original` : `${walker}|${Number(m).toFixed(6)}`);
     gait.storageKey = `gait-${index.export_id}-sub-${subject}_ses-${session}`;
     gait.jatos = typeof jatos !== "undefined";
     let plans = null;

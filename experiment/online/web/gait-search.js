@@ -288,8 +288,7 @@ class GaitSearchPlugin {
     const task = gait.study.task, look = task.look, tr = gait.study.trial, d = gait.study.display;
     const intervals = [];
     const boxColour = d.figure_colour.map((c, k) => look.box_figure_share * c + (1 - look.box_figure_share) * d.background[k]);
-    const keys = spec.positions.map((w) => gait.clipKey(w, w === spec.target ? spec.m : 0));
-    const alone = gait.clipKey(spec.target, null);
+    const keys = spec.clips.search, alone = spec.clips.alone; // named by the export (study.json's clip index)
     const figures = (ctx, t, lay) => {
       if (d.boxes) for (const c of lay.centres) drawBox(ctx, c, lay.cell, look.box_line_px, boxColour);
       keys.forEach((k, i) => gait.drawFigure(ctx, k, lay.centres[i], t, spec.phases[i], lay));
