@@ -16,6 +16,7 @@ designs.json (every subject's trial list) and clips.bin.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
@@ -83,7 +84,6 @@ def main() -> None:
         stim, _ = build_set(protocol, walks_from_dataset("demo", protocol), work / "set", progress=False)
         subjects = [f"{k:03d}" for k in range(1, args.subjects + 1)]
         out = export(protocol, stim, work / "export", subjects, ["1"])
-        import json
         study = json.loads((out / "study.json").read_text())
         sizes = {name: (out / name).stat().st_size / 1e6 for name in ("designs.json", "clips.bin", "study.json")}
         rounds = []
