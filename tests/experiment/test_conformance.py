@@ -117,11 +117,11 @@ def conformance(request, lab):
     (tmp / f"{request.param}.jsonl").write_text(run.records)
     online = tmp / f"online-{request.param}"
     assert import_main([str(tmp / f"{request.param}.jsonl"), "--export", str(out), "--results", str(online)]) == 0
-    return tmp, res, online, request.param
+    return tmp, res, online, request.param, run.clicks
 
 
 def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(conformance):
-    tmp, lab, online, _ = conformance
+    tmp, lab, online, _, sent = conformance
     assert lab.returncode == 1, lab.stderr  # Escape then Y: aborted
     assert "aborted" in lab.stdout and "continue it with: run_session --subject 01" in lab.stdout
     lab_rows = _rows(session_paths(tmp / "lab", "01", "1")[0])
@@ -131,12 +131,21 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
         assert {k: a[k] for k in SAME} == {k: b[k] for k in SAME}, a["trial"]
         lab_clicks, page_clicks = json.loads(a["clicks"]), json.loads(b["clicks"])
         assert [p for _, p in lab_clicks] == [p for _, p in page_clicks]
-        # the page's clicks are real input events, sent when due: late by the driver's and the browser's
-        # latency (a few ms, measured), times SPEED in the protocol's time
+        # the page's clicks are real input events: the driver sends each when the page's clock says it is
+        # due, and a busy page makes it late. The page's own error is its recorded time against when the
+        # click was sent; less the driver's lateness, its times are the lab's (protocol time). How small
+        # that error is, is the timing benchmark's to measure (BENCHMARKS.md: a few ms, tails to ~60 ms
+        # in Firefox on a loaded machine); here it shows that the time recorded is the click's own
         for (ta, _), (tb, _) in zip(lab_clicks, page_clicks):
-            assert tb - ta == pytest.approx(0.0, abs=0.05 * SPEED)
+            event = 1000 * float(b["onset_time"]) + 1000 * tb / SPEED
+            click = min(sent, key=lambda c: abs(event - c["sent"]))
+            own = event - click["sent"]  # ms; Firefox gives whole ms
+            assert -2 <= own <= 100, (a["trial"], own)
+            late = (click["sent"] - click["due"]) / 1000 * SPEED
+            assert tb - late == pytest.approx(ta, abs=0.1 * SPEED), a["trial"]
         if a["rt"] != "n/a":
-            assert float(b["rt"]) == pytest.approx(float(a["rt"]), abs=0.05 * SPEED)
+            assert float(b["rt"]) == pytest.approx(page_clicks[-1][0], abs=1e-6)
+            assert float(a["rt"]) == pytest.approx(lab_clicks[-1][0], abs=1e-6)
     one, two, three, four = lab_rows
     # what the schedule did, as both runners recorded it
     assert json.loads(one["clicks"])[0][1] is None and one["n_clicks"] == "3" and one["correct"] == "0"
@@ -167,7 +176,7 @@ def _marked(png, kind, protocol) -> list[int]:
 
 
 def test_feedback_marks_the_click_just_made_and_a_timeout_shows_the_target(conformance):
-    tmp, _, online, browser = conformance
+    tmp, _, online, browser, _ = conformance
     rows = _rows(session_paths(online, "01", "1")[0])
     one, two = rows[0], rows[1]
     wrong_at = json.loads(one["clicks"])[1][1]  # the wrong click on a figure, trial 1
