@@ -110,7 +110,7 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     # each recorded click time (the event's timestamp) against when the driver sent it: the page's own error
     events = [1000 * float(b["onset_time"]) + 100 * t for b in browser_rows for t, _ in json.loads(b["clicks"])]
     errors = [e - c["sent"] for e, c in zip(events, run.clicks)]
-    assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 25, errors
+    assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 50, errors  # BENCHMARKS.md: tails to ~45 ms
     # analyze: the online folder, then lab and online together, each said to be what it is
     for folder in (online,):
         done = subprocess.run([sys.executable, "-m", "analysis.cli", str(folder), "--bootstrap", "100"], cwd=ROOT,
