@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import tempfile
 import threading
@@ -27,11 +26,8 @@ class BiDiError(CommandError, RuntimeError):
 
 
 def find_firefox() -> str | None:
-    for name in FIREFOX_NAMES:
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
+    from .driver import first_on_path  # driver imports this module only when Firefox is asked for
+    return first_on_path(FIREFOX_NAMES)
 
 
 class BiDiPage:

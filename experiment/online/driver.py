@@ -26,12 +26,13 @@ from ..script import Schedule
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 
 
+def first_on_path(names) -> str | None:
+    """The first of the program `names` found on PATH, or None."""
+    return next((path for path in map(shutil.which, names) if path), None)
+
+
 def find_chromium() -> str | None:
-    for name in CHROMIUM_NAMES:
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
+    return first_on_path(CHROMIUM_NAMES)
 
 
 class _Quiet(SimpleHTTPRequestHandler):
