@@ -34,8 +34,7 @@ class Autopilot:
                 self._X, self._xtest = X, xtest
                 self.xtest = xdisplay.Display()
                 self._keycodes = {k: self.xtest.keysym_to_keycode(XK.string_to_keysym(s))
-                                  for k, s in (("space", "space"), ("y", "y"), ("n", "n"),
-                                                                                      ("escape", "Escape"))}
+                                  for k, s in (("space", "space"), ("y", "y"), ("n", "n"))}
             except Exception:
                 self.xtest = None
 
