@@ -29,6 +29,9 @@ def _main(argv: list[str] | None) -> int:
     ap.add_argument("--format", default=",".join(FORMATS), help=f"outputs, comma-separated from {','.join(FORMATS)}")
     ap.add_argument("--bootstrap", type=int, default=4000, help="bootstrap resamples (default 4000)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--level", choices=["nominal", "achieved"], default="nominal",
+                    help="the x of the fit: the level each trial asked for (default), or the exaggeration its stimuli "
+                         "achieved (the rows' achieved_m)")
     ap.add_argument("--include-simulated", action="store_true",
                     help="fit simulated sessions together with human ones (default: human only when both are present)")
     args = ap.parse_args(argv)
@@ -69,7 +72,7 @@ def _main(argv: list[str] | None) -> int:
             return 2
     try:
         r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
-                    args.bootstrap, args.seed, args.include_simulated)
+                    args.bootstrap, args.seed, args.include_simulated, args.level)
     except (CommandError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

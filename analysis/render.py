@@ -102,7 +102,7 @@ def markdown(result: AnalysisResult) -> str:
     if q["note"]:
         lines += [f"Note: {q['note']}.", ""]
     if r["levels"]["missing"]:
-        lines += [f"Missing levels (planned, no usable data): {', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
+        lines += [f"Missing levels (planned, no trials): {', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
     for dl in r["levels"]["dropped"]:
         lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']} (a level needs at least 3 correct "
                   f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "

@@ -28,8 +28,8 @@ class Inputs:
 
 @dataclass
 class Levels:
-    """tested: the levels the fit uses; planned: the protocols' levels; missing: planned, not
-    tested; dropped: levels with data the fit leaves out ({m, correct_trials, subjects, why},
+    """tested: the levels the fit uses; planned: the protocols' levels; missing: planned, with no
+    main trial at all; dropped: levels with data the fit leaves out ({m, correct_trials, subjects, why},
     analysis/inference.py: usable_levels)."""
 
     tested: list[float]

@@ -248,7 +248,9 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     correct = usable[usable["correct"]]
     if correct.empty:
         raise ValueError("no correct trials with a reaction time remain after cleaning")
-    cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    # every level with main trials, so a level without one correct trial is left out by name, not lost
+    every = sorted(main["m"].unique())
+    cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean").reindex(columns=every)
     counts = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="size").reindex_like(cells).fillna(0)
     kept, dropped = usable_levels(cells, counts)
     if len(kept) < 2:

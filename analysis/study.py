@@ -64,10 +64,36 @@ def _split_simulated(trials: pd.DataFrame, include_simulated: bool) -> tuple[pd.
                                    "(--include-simulated fits both)"]
 
 
+def _achieved_levels(trials: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """The trials with each level m replaced by the mean exaggeration its targets' stimuli achieved
+    (the rows' achieved_m), and a note saying what each level became. AnalysisError naming the
+    sessions whose rows do not say (recorded before 0.5.0, or from a set that does not)."""
+    got = pd.to_numeric(trials["achieved_m"].replace("n/a", np.nan), errors="coerce") if "achieved_m" in trials \
+        else pd.Series(np.nan, index=trials.index)
+    missing = trials.loc[got.isna() & ~trials["practice"].astype(bool), ["subject", "session"]].drop_duplicates()
+    if len(missing):
+        named = ", ".join(f"sub-{a}/ses-{b}" for a, b in missing.itertuples(index=False))
+        raise AnalysisError(f"--level achieved: the rows of {named} do not say what their stimuli achieved (recorded "
+                            "before version 0.5.0, or from a stimulus set that does not); analyse them by the nominal "
+                            "level (the default)")
+    means = got.groupby(trials["m"]).mean()
+    out = trials.copy()
+    out["m"] = trials["m"].map(lambda m: round(float(means[m]), 4))
+    note = "levels are the exaggeration the stimuli achieved (--level achieved; mean over targets): " + ", ".join(
+        f"m = {m:+g} -> {means[m]:+.2f}" for m in sorted(means.index))
+    return out, note
+
+
 def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, rt_min: float = 0.15,
             rule: str = "mad", k: float = 3.0, n_boot: int = 4000, seed: int = 0,
-            include_simulated: bool = False) -> AnalysisResult:
-    """The study's answer from a results folder (see analysis/result.py for what it holds)."""
+            include_simulated: bool = False, level: str = "nominal") -> AnalysisResult:
+    """The study's answer from a results folder (see analysis/result.py for what it holds).
+
+    level: 'nominal' fits RT against the level each trial asked for; 'achieved' against the mean
+    exaggeration that level's stimuli achieved (the rows' achieved_m), so a level the limits held
+    back stands where its stimuli are."""
+    if level not in ("nominal", "achieved"):
+        raise AnalysisError(f"level must be 'nominal' or 'achieved', got {level!r}")
     try:
         loaded = load_results(folder)
     except SessionFileError as err:
@@ -80,6 +106,9 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         raise AnalysisError("every session was excluded")
     all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
     trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
+    if level == "achieved":
+        trials, note = _achieved_levels(trials)
+        split_notes = split_notes + [note]
     try:
         est = estimate(trials, rule, k, rt_min, rt_max, n_boot, np.random.default_rng(seed))
     except ValueError as err:
@@ -115,8 +144,9 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         observers=_observers(loaded.files) if data_kind != "human" else [],
         cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
                   "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct))},
-        levels=Levels(sorted(m.tolist()), planned, [x for x in planned if not np.any(np.isclose(m, x))],
-                      est.dropped_levels),
+        levels=Levels(sorted(m.tolist()), planned,
+                      [x for x in planned if not np.any(np.isclose(m, x))
+                       and not any(np.isclose(d["m"], x) for d in est.dropped_levels)], est.dropped_levels),
         effect=est.effect,
         answer=_answer(est),
         per_subject=per_subject(est.cells, est.counts, quartic.degree),

@@ -16,7 +16,9 @@ class TrialSpec:
     separated by breaks; target, m: the target walker and its exaggeration level in the search
     display; distractors: the other walkers shown (m = 0 reconstructions); positions: the walker at
     each display position 0..n-1; target_position: where the target is; phases: start phase in
-    [0, 1) of each position's loop; target_phase: start phase of the target shown alone.
+    [0, 1) of each position's loop; target_phase: start phase of the target shown alone;
+    achieved_m: the level the target's stimulus at m achieved (its manifest's ``achieved``; None where
+    the set does not say).
     """
 
     trial: int
@@ -29,6 +31,7 @@ class TrialSpec:
     target_position: int
     phases: tuple[float, ...]
     target_phase: float
+    achieved_m: float | None = None
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -39,7 +42,8 @@ class TrialSpec:
     def from_dict(cls, d: dict) -> "TrialSpec":
         return cls(int(d["trial"]), int(d["block"]), bool(d["practice"]), d["target"], float(d["m"]),
                    tuple(d["distractors"]), tuple(d["positions"]), int(d["target_position"]),
-                   tuple(float(p) for p in d["phases"]), float(d["target_phase"]))
+                   tuple(float(p) for p in d["phases"]), float(d["target_phase"]),
+                   None if d.get("achieved_m") is None else float(d["achieved_m"]))
 
 
 def session_seed(subject: str, session: str, study: str) -> int:
@@ -49,10 +53,12 @@ def session_seed(subject: str, session: str, study: str) -> int:
 
 
 def make_trials(targets: list[str], walkers: list[str], levels: list[float], repetitions: int, practice: int,
-                distractors: int, break_every: int, seed: int) -> list[TrialSpec]:
+                distractors: int, break_every: int, seed: int,
+                achieved: dict[tuple[str, float], float] | None = None) -> list[TrialSpec]:
     """The session's trials: `practice` practice trials (random target and level), then every
     target x level x repetition in random order. Distractors are drawn without replacement from
-    the walkers other than the target; positions are shuffled."""
+    the walkers other than the target; positions are shuffled. achieved: {(target, m): the level
+    its stimulus achieved}, carried into each trial."""
     rng = np.random.default_rng(seed)
     plan = [(t, m) for t in targets for m in levels for _ in range(repetitions)]
     order = rng.permutation(len(plan))
@@ -71,7 +77,7 @@ def make_trials(targets: list[str], walkers: list[str], levels: list[float], rep
         block = 0 if is_practice else (main_index // break_every + 1 if break_every else 1)
         trials.append(TrialSpec(k + 1, block, is_practice, target, float(m), tuple(picked), positions,
                                 positions.index(target), tuple(float(p) for p in rng.random(len(shown))),
-                                float(rng.random())))
+                                float(rng.random()), (achieved or {}).get((target, float(m)))))
     return trials
 
 
@@ -80,5 +86,7 @@ def session_design(protocol, stim, subject: str, session: str) -> tuple[int, lis
     export_online all use. protocol: a stimuli.Protocol; stim: a stimuli.StimulusSet."""
     p = protocol
     seed = session_seed(subject, session, p.study.name)
+    achieved = {(e["walker"], float(e["m"])): float(e["achieved"]["m"]) for e in stim.manifest["stimuli"]
+                if e.get("m") is not None and (e.get("achieved") or {}).get("m") is not None}
     return seed, make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions,
-                             p.design.practice_trials, p.trial.distractors, p.design.break_every, seed)
+                             p.design.practice_trials, p.trial.distractors, p.design.break_every, seed, achieved)

@@ -45,6 +45,10 @@ COLUMNS: tuple[Column, ...] = (
     Column("target", "str", "the target walker (its name in the stimulus set)"),
     Column("m", "float", "exaggeration level of the target in the search display: x = theta0 + (1 + m/4) alpha E "
            "(-4 the mean walk, 0 the walker, 4 twice its deviation)", units="arbitrary"),
+    Column("achieved_m", "float", "the exaggeration level the target's stimulus achieved: 4 (s - 1), s how much of the "
+           "walker's deviation from the mean walk its shipped clip holds (the stimulus set's manifest, 'achieved'); m "
+           "where the limits and the clean-up took nothing (n/a: recorded before this column existed, or a set that "
+           "does not say)", units="arbitrary", nullable=True, added="0.5.0"),
     Column("distractors", "json", "JSON list of the distractor walkers (shown as their m = 0 reconstructions)"),
     Column("positions", "json", "JSON list: the walker shown at each display position 0..n-1"),
     Column("target_position", "int", "display position of the target (index into positions)"),
@@ -171,6 +175,8 @@ def validate_row(row: dict) -> None:
     import math
     problems = []
     for c in COLUMNS:
+        if c.name not in row and c.added and c.nullable:  # a page of an earlier version did not write it
+            continue
         if c.name not in row:
             problems.append(f"column {c.name} is missing")
             continue
@@ -211,7 +217,7 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
     """The row of one finished trial. spec: an experiment.design.TrialSpec. rt and click times are
     measured seconds; they are stored times `speed` (see the module notes)."""
     return {"trial": spec.trial, "block": spec.block, "practice": spec.practice, "target": spec.target, "m": spec.m,
-            "distractors": list(spec.distractors), "positions": list(spec.positions),
+            "achieved_m": spec.achieved_m, "distractors": list(spec.distractors), "positions": list(spec.positions),
             "target_position": spec.target_position, "rt": None if rt is None else float(rt) * speed,
             "correct": bool(correct), "n_clicks": len(clicks),
             "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),

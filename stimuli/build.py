@@ -18,25 +18,27 @@ from tqdm.auto import tqdm
 import synthesis
 from synthesis import GaitSpace, Motion, Pose
 from synthesis.bvh import bvh_text
-from synthesis.clearance import Arm, clear_torso
-from synthesis.contacts import Leg, follow_feet, lift_feet
+from synthesis.clearance import Arm, arm_distances, clear_arms, clear_legs, leg_distances
+from synthesis.contacts import CONTACT_TOLERANCE_CM, Leg, lift_feet, plant_feet, walker_slide
 from synthesis.figure import capture_line
 from synthesis.timing import stride_length
 
-from .fidelity import Fidelity, as_recorded, limb_difference, limbs, markdown as fidelity_markdown, phase_distance
-from .fidelity import reprojection, resample_loop
+from .body import BodyPoints, Clearances, clearances, figure_height
+from .fidelity import Fidelity, as_recorded, as_taken, limb_difference, limbs, markdown as fidelity_markdown
+from .fidelity import phase_distance, reprojection, resample_loop
 from .fidelity import summary as fidelity_summary, write_fidelity
 from .measures import ClipMeasures, measure_clip
-from .population import BELOW_FLOOR_CM, CYCLE_FACTORS, EXTENSION_DEG, SPEED_FACTOR, Population, beyond, verdict
+from .plausibility import Plausibility
+from .population import (BELOW_FLOOR_CM, CLEARANCE_TOLERANCE_CM, EXTENSION_DEG, SLIDE_MEDIAN_FACTOR, SPEED_MARGIN,
+                         Population, beyond, in_margin, refusal, verdict)
 from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, FigurePoints, Quality, measure
 from .store import FORMAT, StimulusSet, load, new_folder, seal_of, sha256_file, stimulus_file
 from synthesis.commands import CommandError
 
-# a synthesised stance foot may stray this far (cm) from how the walker's own recorded foot moves
-# before the clean-up touches it (the m = 0 walk lies within a few millimetres of the recording)
-DEADBAND_CM = 0.5
+# the clean-up keeps arms this much (cm) farther from the spine than the recorded walkers come
+CLEAR_MARGIN_CM = 0.5
 
 
 class BuildError(CommandError, RuntimeError):
@@ -97,7 +99,8 @@ def _figure_points(space: GaitSpace) -> tuple[np.ndarray, list[str], list[int], 
     arms = tuple(Arm(sk.index(f"UpperArm_{s}"), sk.index(f"LowerArm_{s}"), sk.index(f"Hand_{s}"),
                      below(sk.index(f"Hand_{s}"))) for s in "LR")
     hands = (sk.index("Hand_L"), sk.index("Hand_R"))
-    return np.array(keep), names, parents, FigurePoints(space.root_, sk.index("Neck"), hands, legs, arms)
+    spine = (space.root_, sk.index("Spine"), sk.index("Chest"), sk.index("Neck"))
+    return np.array(keep), names, parents, FigurePoints(space.root_, sk.index("Neck"), hands, legs, arms, spine)
 
 
 def _joint_of(sk, point: int) -> int:
@@ -231,36 +234,53 @@ class ComputedSet:
 @dataclass(frozen=True)
 class Walker:
     """What the clean-up and the verdict take from a walker's original clip (the recording, (F, P, 3)
-    points): its quality (lowest point, hand's nearest approach to the spine line, belt speed) and
-    measures, and its bones' speeds (P,)."""
+    points): its quality (lowest point, belt speed, ...) and measures, its bones' speeds (P,), its
+    capsule clearances (the verdict's, :mod:`stimuli.body`), and the least distance of each arm point
+    from the trunk (8,) and between the legs' points (7, 7) (the clean-up's, :mod:`synthesis.clearance`)."""
 
     points: np.ndarray
     quality: Quality
     measures: ClipMeasures
     speeds: np.ndarray
+    clearance: Clearances
+    arm_least: np.ndarray
+    leg_least: np.ndarray
 
     @classmethod
-    def of(cls, pts: np.ndarray, jump: float, parts: FigurePoints, parents: list[int], rate: float,
-           floor: float) -> "Walker":
+    def of(cls, pts: np.ndarray, jump: float, parts: FigurePoints, body: BodyPoints, parents: list[int], rate: float,
+           floor: float, height: float) -> "Walker":
         quality = measure(pts, parts, rate, floor, jump)
         measures, speeds = measure_clip(pts, parts, parents, rate)
-        return cls(pts, quality, measures, speeds)
+        hips = (parts.legs[0].hip, parts.legs[1].hip)
+        arms = np.min([arm_distances(pts, arm, list(parts.spine), hips).min(axis=0) for arm in parts.arms], axis=0)
+        return cls(pts, quality, measures, speeds, clearances(pts, body, height), arms,
+                   leg_distances(pts, parts.legs).min(axis=0))
 
 
-def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, speed: float, own: Walker, floor: float,
-           fix_feet: bool, fix_arms: bool) -> np.ndarray:
-    """The clean-up of one synthesised clip, relative to its walker's recording: stance feet move over
-    the floor as the walker's own do (within DEADBAND_CM nothing is touched; legs are swung, their
-    knees neither bent nor straightened), a foot is kept above the floor (or the walker's own lowest
-    point) and a hand out of the torso radius (or as near as the walker's own comes)."""
+def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, contact: np.ndarray, slide: np.ndarray, m: float,
+           own: Walker, arm_least: np.ndarray, leg_least: np.ndarray, floor: float, fix_feet: bool,
+           fix_arms: bool) -> np.ndarray:
+    """The clean-up of one synthesised clip. contact: (F, 2, 2) its feet's contact timing (the walker's,
+    exaggerated with the level); slide: (F, 2, 2, 2) how the walker's own feet move over the floor at
+    each frame's phase (:func:`synthesis.contacts.walker_slide`). Feet move over the floor while they
+    touch as the walker's own do, in proportion between the mean walk (standing still) and the
+    walker (m = 0, as recorded) and in full past it (:func:`synthesis.contacts.plant_feet`),
+    a leg in the air is turned out where it would pass through the other, no foot goes below the floor
+    (or the walker's own lowest point), and an arm is turned out at the shoulder where it would come
+    nearer the spine line than the recorded walkers' arms (or the walker's own) do. arm_least (5,),
+    leg_least (7, 7): the recorded walkers' least distances; between the mean walk (m = -4) and the
+    walker (m = 0) the walker's own allowances count in proportion, so the mean walk is cleaned alike
+    for every walker."""
+    share = float(np.clip(1.0 + m / 4.0, 0.0, 1.0))
+    blend = lambda pop, mine: pop + share * (np.minimum(pop, mine) - pop)
     if fix_feet:
-        pts = follow_feet(pts, own.points, list(parts.legs), parts.root, speed, own.quality.belt_speed_cm_s, rate,
-                          deadband=DEADBAND_CM)
-        pts = lift_feet(pts, list(parts.legs), floor + min(0.0, own.quality.lowest_cm))
+        pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate, share * slide)
+        pts = clear_legs(pts, parts.legs, blend(leg_least, own.leg_least), ~contact.any(axis=2), rate)
+        pts = lift_feet(pts, list(parts.legs), floor + share * min(0.0, own.quality.lowest_cm), rate, contact)
     if fix_arms:
-        # the push eases in and out over 50 ms each way
-        pts = clear_torso(pts, list(parts.arms), parts.root, parts.neck, min(TORSO_RADIUS_CM, own.quality.hand_torso_cm),
-                          smooth=max(1, int(round(0.05 * rate))))
+        hips = (parts.legs[0].hip, parts.legs[1].hip)
+        pts = clear_arms(pts, list(parts.arms), list(parts.spine), hips, blend(arm_least, own.arm_least) + CLEAR_MARGIN_CM,
+                         rate)
     return pts
 
 
@@ -274,15 +294,11 @@ def _changes(before: np.ndarray, after: np.ndarray, parts: FigurePoints) -> dict
             "knee_max_deg": round(max(knees), 3), "elbow_max_deg": round(max(elbows), 3)}
 
 
-def _survival(points: np.ndarray, own: np.ndarray, mean: np.ndarray, m: float) -> float | None:
-    """How much of the intended (1 + m/4) scaling of the walker's deviation from the mean walk a
-    clip's points keep, phase by phase: <clip - mean, own - mean> / ((1 + m/4) |own - mean|^2)."""
-    factor = 1.0 + m / 4.0
-    a, b, c = (resample_loop(x) for x in (points, own, mean))
-    d = (b - c).ravel()
-    if abs(factor) < 1e-9 or d @ d < 1e-12:
-        return None
-    return float((a - c).ravel() @ d / (factor * (d @ d)))
+def _taken(pose: Pose, rate: float, keep: np.ndarray) -> np.ndarray:
+    """(N, P, 3) a walker's cut as recorded (before its loop was closed) at the phases its shown clip
+    is sampled at (:func:`_loop`)."""
+    n = max(2, int(round(pose.duration * rate)))
+    return pose.sample(np.arange(n) * (pose.n_frames - 1) / n).positions(end_sites=True)[:, keep]
 
 
 def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float, stride: float, quality: Quality,
@@ -310,58 +326,86 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     originals = {w.name: _loop(w.cut, rate, keep) for w in space.walks_}
     # the floor: the 10th percentile of the lowest point over all recorded walks' frames
     floor = float(np.percentile(np.concatenate([c[..., 1].min(axis=1) for c, _ in originals.values()]), 10))
-    recorded = {n: Walker.of(pts, jump, parts, parents, rate, floor) for n, (pts, jump) in originals.items()}
-    population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()])
+    body = BodyPoints.of(point_names)
+    height = float(np.median([figure_height(c) for c, _ in originals.values()]))
+    recorded = {n: Walker.of(pts, jump, parts, body, parents, rate, floor, height) for n, (pts, jump) in originals.items()}
+    population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()],
+                               [r.clearance for r in recorded.values()])
+    arm_least = np.min([r.arm_least for r in recorded.values()], axis=0)
+    leg_least = np.min([r.leg_least for r in recorded.values()], axis=0)
+    judge = Plausibility.fit({n: r.points for n, r in recorded.items()}, parts.root, rate)
     arrays, stimuli, fidelity = {}, [], []
     bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
     for w in bar:
         own = recorded[w.name]
         rel = stimulus_file(w.name, None)
         arrays[rel] = own.points.astype(np.float32)
+        taken = _taken(w.raw, rate, keep)
         # the walk the participant first sees alone is the recording: never cleaned
         stimuli.append(_entry(w.name, None, rel, own.points, rate, w.stride, own.quality, own.measures,
-                              population.speed_ratio(own.speeds)))
+                              population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
+                              taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4)))
+
+        own_contact = space.contact_pattern(w)
+
+        def ship(m: float) -> tuple:
+            syn = space.synthesise(w, m)
+            raw, jump = _loop(Pose.from_motion(syn.motion), rate, keep)
+            # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
+            if not (fix and m != 0.0):
+                return syn, raw, raw, jump
+            contact = syn.contact_at(np.arange(len(raw)) / len(raw) * syn.times[-1])
+            slide = walker_slide(own.points, w.times, own_contact, syn.times, len(raw), list(parts.legs))
+            return syn, raw, _clean(raw, parts, rate, contact, slide, m, own, arm_least, leg_least, floor, fix_feet,
+                                    fix_arms), jump
         levels = spec.levels if w.name in targets else [0.0]
-        synthesised = {m: space.synthesise(w, m) for m in levels}
-        ends = {m: synthesised[m] if m in synthesised else space.synthesise(w, m) for m in (0.0, -4.0)} \
-            if w.name in targets else {}
-        end_points = {m: _loop(Pose.from_motion(syn.motion), rate, keep)[0] for m, syn in ends.items()}
-        for m, syn in synthesised.items():
+        clips = {m: ship(m) for m in levels}
+        own_back = space.scores(clips[0.0][0].motion) if w.name in targets else None
+        for m, (syn, raw, pts, jump) in clips.items():
             motion = syn.motion
             stride = stride_length(motion.positions(), space.root_, space.feet_, motion.fps)
-            pts, jump = _loop(Pose.from_motion(motion), rate, keep)
-            raw = pts
-            before = measure(pts, parts, rate, floor, jump)
+            before = measure(raw, parts, rate, floor, jump)
             extra = {}
-            # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
-            if fix and m != 0.0:
-                pts = _clean(pts, parts, rate, before.belt_speed_cm_s, own, floor, fix_feet, fix_arms)
+            if pts is not raw:
                 extra = {"quality_before_fix": before.as_dict(), "cleanup": _changes(raw, pts, parts),
                          "measures_before_fix": measure_clip(raw, parts, parents, rate)[0].as_dict()}
             quality = measure(pts, parts, rate, floor, jump) if extra else before
             measures, speeds = measure_clip(pts, parts, parents, rate)
+            clear = clearances(pts, body, height)
             rel = stimulus_file(w.name, m)
             arrays[rel] = pts.astype(np.float32)
-            why = beyond(measures, speeds, quality, own.quality, population)
+            why = beyond(measures, speeds, quality, clear, own.quality, own.clearance, population, rate)
+            far = float(judge.distances(pts, parts.root, rate, w.name).max())
+            # the level it achieved: its scores against the walker's (a distractor's m = 0 is the walker)
+            rep = reprojection(space, w, motion, m, own_back) if w.name in targets else {}
+            share = rep.get("share", 1.0 if m == 0.0 else None)
+            level = None if share is None else {"share": round(share, 6), "m": round(4.0 * (share - 1.0), 6),
+                                                "kept": None if m == -4.0 else round(share / (1.0 + m / 4.0), 6)}
             limits = {"binds": syn.binds, "joints": syn.limited.changed, "duration_factor": round(syn.duration_factor, 6),
                       "timing_share": round(syn.timing_share, 6)}
             stimuli.append(_entry(w.name, m, rel, pts, rate, stride, quality, measures, population.speed_ratio(speeds),
-                                  limits=limits, beyond=why, **extra))
-            row = {"measures": measures, "speed_ratio": population.speed_ratio(speeds), "beyond": why,
-                   "limits_bind": syn.binds, "cleanup": extra.get("cleanup")}
+                                  limits=limits, beyond=list(why.values()), beyond_by=list(why), achieved=level,
+                                  clearance=clear.as_dict(), plausibility_cm=round(far, 4), unlike=far > judge.limit_cm,
+                                  in_margin=in_margin(measures, speeds, population),
+                                  **extra))
+            row = {"measures": measures, "speed_ratio": population.speed_ratio(speeds), "beyond": list(why.values()),
+                   "limits_bind": syn.binds, "cleanup": extra.get("cleanup"), "plausibility_cm": far,
+                   "achieved_share": share, "achieved_m": None if share is None else 4.0 * (share - 1.0)}
             if w.name in targets:
-                row.update(reprojection(space, w, motion, m))
-                row["survival_positions"] = _survival(raw, end_points[0.0], end_points[-4.0], m)
+                row.update({k: v for k, v in rep.items() if k != "share"})
             if m == 0.0:
+                shown = as_taken(own.points, taken, parts.root)
                 row.update(duration_error=len(pts) / len(own.points) - 1,
                            joint_distance_cm=phase_distance(raw, own.points),
                            skate_cm=quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
+                           seam_cm=w.seam_cm, original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
+                           **{f"taken_{k}": v for k, v in as_taken(pts, taken, parts.root).items()},
                            **as_recorded(pts, own.points, parts))
             fidelity.append(Fidelity.of(w.name, m, **row))
     judged = verdict(stimuli)
     if spec.extremes == "refuse" and judged["beyond"]:
-        raise BuildError(f"{judged['line']}; the protocol's stimuli.extremes = \"refuse\" builds no set with a stimulus "
-                         "beyond a person (\"flag\" builds it and says so)")
+        raise BuildError("the protocol's stimuli.extremes = \"refuse\" builds no set with a stimulus beyond a person "
+                         "(\"flag\" builds it and says so); " + refusal(judged))
     fit = space.stride_fit_
     manifest = {
         "format": FORMAT,
@@ -376,10 +420,13 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "display_rate": rate,
         "fix_feet": fix_feet,
         "fix_arms": fix_arms,
-        "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": 1.0, "below_floor_cm": BELOW_FLOOR_CM,
-                       "floor": "10th percentile of the recorded walks' lowest point",
-                       "cleanup_deadband_cm": DEADBAND_CM, "extension_deg": EXTENSION_DEG,
-                       "speed_factor": SPEED_FACTOR, "cycle_factors": list(CYCLE_FACTORS)},
+        "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": CONTACT_TOLERANCE_CM,
+                       "below_floor_cm": BELOW_FLOOR_CM, "floor": "10th percentile of the recorded walks' lowest point",
+                       "extension_deg": EXTENSION_DEG, "speed_margin": SPEED_MARGIN,
+                       "clearance_tolerance_cm": CLEARANCE_TOLERANCE_CM, "slide_median_factor": SLIDE_MEDIAN_FACTOR,
+                       "figure_height_cm": round(height, 4),
+                       "arm_least_cm": [round(float(v), 4) for v in arm_least],
+                       "leg_least_cm": np.round(leg_least, 4).tolist()},
         "skeleton": {"points": point_names, "parents": parents, "units": "cm", "up": "+Y", "facing": "+Z",
                      "floor_cm": round(floor, 4), "root": parts.root, "neck": parts.neck,
                      "feet": [[leg.ankle, leg.toes] for leg in parts.legs], "hands": list(parts.hands)},
@@ -389,6 +436,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "stride_fit": {"slope_s_per_cm": fit.slope, "intercept_s": fit.intercept, "r2": fit.r2, "n": fit.n},
         "fidelity": fidelity_summary(fidelity),
         "population": population.as_dict(),
+        "plausibility": judge.as_dict(),
         "verdict": judged,
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
                      "pc2": round(float(space.scores_[i, 1]), 6) if space.scores_.shape[1] > 1 else 0.0,
@@ -408,7 +456,7 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
         (folder / entry["file"]).write_bytes(buf.getvalue())
         entry["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
-    pop = Population(**{k: tuple(v) if isinstance(v, list) else v for k, v in built.manifest["population"].items()})
+    pop = Population.from_dict(built.manifest["population"])
     _write_quality(folder, built.stimuli, fix, built.manifest["verdict"]["line"],
                    population_markdown(built.stimuli, pop) + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)

@@ -3,8 +3,7 @@
 For each target and level: the synthesised walk is put back through the gait space, and its scores
 compared with the walker's: the scale ratio |alpha(stimulus)| / ((1 + m/4) |alpha(walker)|) should be
 1 and the cosine between the two 1 (at m = -4, the mean walk, only the scale: it should be 0); their
-product is how much of the intended scaling survives in the scores. In the points, survival is the
-clip's deviation from the mean walk projected on (1 + m/4) times the walker's, phase by phase. At
+product is how much of the intended scaling survives in the scores: what the stimulus achieved. At
 m = 0 the stimulus should be the recorded loop the participant first sees: the same duration, the
 same within-cycle timing (the mean joint distance after both loops are resampled to the same 100
 phases), the same knee and elbow angles and points, and no more foot skating.
@@ -32,8 +31,8 @@ from .measures import ClipMeasures, Limb
 class Fidelity:
     """One stimulus against its walker. scale: |alpha(stimulus)| / |alpha(walker)|; scale_ratio:
     scale / (1 + m/4); cosine: of the two score vectors (both None at m = -4, and None where the
-    stimulus was not re-projected); survival_scores: scale_ratio x cosine; survival_positions: the
-    same in the points (both for targets); limits_bind: whether a limit of the synthesis changed the
+    stimulus was not re-projected); survival_scores: scale_ratio x cosine (for targets; the share
+    of the asked-for exaggeration the scores hold, what the manifest's ``achieved.kept`` says); limits_bind: whether a limit of the synthesis changed the
     walk. The walk as shipped: the :class:`stimuli.measures.ClipMeasures` fields, speed_ratio (its
     fastest bone against the fastest recorded of that bone), cleanup_* (what the clean-up changed:
     points cm, knee and elbow degrees, largest), beyond ('; '-joined reasons it lies beyond a person,
@@ -42,7 +41,13 @@ class Fidelity:
     clean-up), skate_cm and skate_recorded_cm (mean foot skating per contact of the stimulus and of
     the recorded loop as shipped, cm), recorded_angle_p95_deg / recorded_angle_max_deg and
     recorded_points_p95_cm (the shipped clip against the recorded loop, phase by phase: knee and
-    elbow angles, points)."""
+    elbow angles, points), seam_cm (how far apart the take's poses at the cut's ends were: what
+    closing the loop took), original_taken_* and taken_* (the walk shown alone and the m = 0 clip
+    against the take as recorded, before its loop was closed: body frame, 95th percentile and largest
+    point distance, cm, :func:`as_taken`). Every row: achieved_share (how much of the walker's
+    deviation from the mean walk the shipped clip holds; 1 + m/4 is asked, :func:`stimuli.build.achieved`)
+    and achieved_m (the level that is: 4 (share - 1)), plausibility_cm (its farthest frame from every
+    other recorded walker's, :mod:`stimuli.plausibility`)."""
 
     walker: str
     m: float
@@ -50,12 +55,13 @@ class Fidelity:
     scale_ratio: float | None = None
     cosine: float | None = None
     survival_scores: float | None = None
-    survival_positions: float | None = None
     limits_bind: bool | None = None
     knee_min_deg: float | None = None
     knee_max_deg: float | None = None
     elbow_min_deg: float | None = None
     elbow_max_deg: float | None = None
+    knee_speed_max_deg_s: float | None = None
+    elbow_speed_max_deg_s: float | None = None
     bone_speed_max_deg_s: float | None = None
     speed_ratio: float | None = None
     cycle_s: float | None = None
@@ -63,6 +69,7 @@ class Fidelity:
     stride_cm: float | None = None
     belt_speed_cm_s: float | None = None
     stance_slide_cm: float | None = None
+    stance_slide_max_cm: float | None = None
     alternates: bool | None = None
     cleanup_points_p95_cm: float | None = None
     cleanup_points_max_cm: float | None = None
@@ -76,6 +83,14 @@ class Fidelity:
     recorded_angle_p95_deg: float | None = None
     recorded_angle_max_deg: float | None = None
     recorded_points_p95_cm: float | None = None
+    seam_cm: float | None = None
+    original_taken_p95_cm: float | None = None
+    original_taken_max_cm: float | None = None
+    taken_p95_cm: float | None = None
+    taken_max_cm: float | None = None
+    achieved_share: float | None = None
+    achieved_m: float | None = None
+    plausibility_cm: float | None = None
 
     @classmethod
     def of(cls, walker: str, m: float, measures: ClipMeasures, speed_ratio: float, beyond: list[str],
@@ -89,20 +104,27 @@ class Fidelity:
                    **vars(measures), **clean, **rest)
 
 
-def reprojection(space: GaitSpace, walk: PreparedWalk, motion: Motion, m: float) -> dict:
-    """scale, scale_ratio and cosine of a synthesised walk put back through the space ({} when the
-    space cannot take it back: no usable gait cycles, far outside the sample)."""
-    own = space.scores(walk)
+def reprojection(space: GaitSpace, walk: PreparedWalk, motion: Motion, m: float,
+                 own: np.ndarray | None = None) -> dict:
+    """scale, scale_ratio, cosine and share of a synthesised walk put back through the space ({} when
+    the space cannot take it back: no usable gait cycles, far outside the sample). share: how much
+    of the walker's deviation the walk's scores hold, alpha(walk) . alpha(own) / |alpha(own)|^2
+    (1 + m/4 is what level m asks for), against `own` (K,) (the walker's m = 0 walk put back
+    through the space, so that m = 0 is 1 whatever the pipeline's own error; None: the walker's
+    scores)."""
+    mine = space.scores(walk)
     try:
         back = space.scores(motion)
     except GaitCycleError:
         return {}
-    scale = float(np.linalg.norm(back) / max(np.linalg.norm(own), 1e-12))
+    ref = mine if own is None else own
+    scale = float(np.linalg.norm(back) / max(np.linalg.norm(mine), 1e-12))
+    share = float(ref @ back / max(float(ref @ ref), 1e-24))
     expected = 1.0 + m / 4.0
     if abs(expected) < 1e-9:
-        return {"scale": scale}
-    cosine = float(own @ back / max(np.linalg.norm(own) * np.linalg.norm(back), 1e-12))
-    return {"scale": scale, "scale_ratio": scale / expected, "cosine": cosine}
+        return {"scale": scale, "share": share}
+    cosine = float(mine @ back / max(np.linalg.norm(mine) * np.linalg.norm(back), 1e-12))
+    return {"scale": scale, "scale_ratio": scale / expected, "cosine": cosine, "share": share}
 
 
 def resample_loop(x: np.ndarray, phases: int = 100) -> np.ndarray:
@@ -149,6 +171,15 @@ def as_recorded(points: np.ndarray, recorded: np.ndarray, parts) -> dict:
             "recorded_points_p95_cm": float(np.percentile(np.linalg.norm(a - b, axis=-1), 95))}
 
 
+def as_taken(points: np.ndarray, taken: np.ndarray, root: int) -> dict:
+    """A shipped clip (F, P, 3) against its walker's cut as recorded (G, P, 3: the take's two cycles
+    before the loop was closed), in the body frame (each point less the body root, frame by frame)
+    and phase by phase (100 phases): the 95th percentile and the largest point distance (cm)."""
+    a, b = resample_loop(points), resample_loop(taken)
+    d = np.linalg.norm((a - a[:, root:root + 1]) - (b - b[:, root:root + 1]), axis=-1)
+    return {"p95_cm": round(float(np.percentile(d, 95)), 4), "max_cm": round(float(d.max()), 4)}
+
+
 def write_fidelity(folder: Path, rows: list[Fidelity]) -> None:
     names = [f.name for f in fields(Fidelity)]
     with open(folder / "fidelity.csv", "w", newline="") as f:
@@ -177,7 +208,6 @@ def summary(rows: list[Fidelity]) -> dict:
     free = [r for r in past if not r.limits_bind]
     angle_p95, angle_max = _values(m0, "recorded_angle_p95_deg"), _values(m0, "recorded_angle_max_deg")
     return {"survival_scores_median": q(_values(past, "survival_scores"), np.median),
-            "survival_positions_median": q(_values(past, "survival_positions"), np.median),
             "survival_scores_where_no_limit_binds_min": q(_values(free, "survival_scores"), np.min),
             "stimuli_past_the_walker": len(past), "limits_bind": sum(bool(r.limits_bind) for r in past),
             "m0_angle_p95_deg_max": q(angle_p95, np.max), "m0_angle_max_deg": q(angle_max, np.max),
@@ -214,14 +244,15 @@ def markdown(rows: list[Fidelity]) -> list[str]:
              "Re-projected: each target's stimulus put back through the gait space; scale ratio "
              "|alpha(stimulus)| / ((1 + m/4) |alpha(walker)|), 1 is exact; cosine of the two score vectors; "
              "at m = -4 the mean walk's scale (0 is exact). Kept: how much of the intended (1 + m/4) scaling of "
-             "the walker's deviation survives, in the scores (scale ratio x cosine) and in the points (phase by "
-             "phase, against the mean walk), and in how many stimuli a limit of the synthesis bound. At m = 0, "
-             "against the recorded loop: duration error, phase-normalised mean joint distance, knee and elbow "
-             "angles (95th percentile, degrees), foot skating (stimulus - recorded). Per stimulus: fidelity.csv.", "",
+             "the walker's deviation survives in the scores (scale ratio x cosine: the achieved level over the "
+             "asked, each stimulus's manifest entry ``achieved``), and in how many stimuli a limit of the synthesis "
+             "bound. At m = 0, against the recorded loop: duration error, phase-normalised mean joint distance, knee "
+             "and elbow angles (95th percentile, degrees), foot skating (stimulus - recorded). Per stimulus: "
+             "fidelity.csv.", "",
              "| m | n | scale ratio median (range) | cosine median (min) | kept: scores median (min) | "
-             "kept: points median (min) | limits bound | m = 0: duration error max | joint distance cm median (max) "
+             "limits bound | m = 0: duration error max | joint distance cm median (max) "
              "| angles deg p95 (max) | skating excess cm median (max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     span = lambda x, f=".3f": f"{np.median(x):{f}} ({x.min():{f}})" if x.size else ""
     for m in sorted({r.m for r in rows}):
         group = [r for r in rows if r.m == m]
@@ -231,8 +262,7 @@ def markdown(rows: list[Fidelity]) -> list[str]:
                  f"{np.median(ratio):.3f} ({ratio.min():.3f}-{ratio.max():.3f})" + (" (scale)" if m == -4.0 else "")
                  if ratio.size else "",
                  f"{np.median(cos):.4f} ({cos.min():.4f})" if cos.size else "",
-                 span(_values(group, "survival_scores")), span(_values(group, "survival_positions")),
-                 str(sum(bool(r.limits_bind) for r in group))]
+                 span(_values(group, "survival_scores")), str(sum(bool(r.limits_bind) for r in group))]
         if m == 0.0:
             dur, dist = np.abs(_values(group, "duration_error")), _values(group, "joint_distance_cm")
             ex = _values(group, "skate_cm") - _values(group, "skate_recorded_cm")

@@ -12,6 +12,8 @@ speed from stride and cycle (not from the feet's own speed), angular speeds of t
   elbow its forearm forward, across or away from the body; negative is extension past straight (a
   shank or forearm swung the other way), a forearm folded back onto the upper arm near -180.
 - Bone angular speed (degrees per second): how fast each bone's direction turns, frame to frame.
+- Knee and elbow angle speed (degrees per second): how fast the angle between the two bones opens or
+  closes, frame to frame (the unsigned angle, so passing straight is no jump).
 - Gait events (Zeni et al. 2008, heel and toe): a foot strikes where its ankle is farthest ahead of
   the pelvis and leaves the floor where its toes are farthest behind; a cycle is a left strike to the
   next, and it must hold exactly one right strike (the walk alternates its feet).
@@ -19,7 +21,9 @@ speed from stride and cycle (not from the feet's own speed), angular speeds of t
   times the cycle.
 - Stance slide (cm per stance): in the overground frame (belt speed added back), how far the flat
   foot (the midpoint of ankle and toes) moves over the floor in the middle half of its stance, where a
-  planted foot stands still (rolling onto the heel and off the toes lies outside it).
+  planted foot stands still (rolling onto the heel and off the toes lies outside it), while it is on
+  the floor (ankle or toes within DOWN_CM of their lowest: where an exaggerated push-off goes on
+  after the foot has left the floor, its gait events come late).
 """
 from __future__ import annotations
 
@@ -56,6 +60,15 @@ def flexion(points: np.ndarray, limb: Limb, extension: np.ndarray, sideways: np.
     along = np.sum(cross * extension, axis=1)
     aside = np.abs(np.sum(cross * sideways, axis=1)) if sideways is not None else 0.0
     return np.where(along > aside, -1.0, 1.0) * size
+
+
+def angle_speed(points: np.ndarray, limb: Limb, rate: float) -> float:
+    """The fastest (degrees per second) a limb's middle joint opens or closes round a loop: the
+    frame-to-frame change of the unsigned angle between its two bones."""
+    upper = points[:, limb.joint] - points[:, limb.top]
+    lower = points[:, limb.end] - points[:, limb.joint]
+    size = np.degrees(np.arctan2(np.linalg.norm(np.cross(upper, lower), axis=1), np.sum(upper * lower, axis=1)))
+    return float(np.abs(np.roll(size, -1) - size).max() * rate)
 
 
 def body_axes(points: np.ndarray, parts) -> tuple[np.ndarray, np.ndarray]:
@@ -148,21 +161,31 @@ def _flat(s: float, e: float, n: int) -> np.ndarray:
     return np.arange(int(np.ceil(s + 0.25 * (e - s))), int(np.floor(s + 0.75 * (e - s))) + 1)
 
 
-def stance_slide(points: np.ndarray, ankle: int, toe: int, strikes: np.ndarray, toe_offs: np.ndarray,
-                 belt: float, rate: float) -> np.ndarray:
+# a foot counts as on the floor (for the slide) while its ankle or its toes lie within this (cm) of
+# their own lowest height over the loop
+DOWN_CM = 2.5
+
+
+def stance_slide(points: np.ndarray, ankle: int, toe: int, stances: list[tuple[float, float]], belt: float,
+                 rate: float) -> np.ndarray:
     """(stances,) how far (cm, floor plane) the flat foot moves in the middle half of each stance
-    (strike to toe-off), in the overground frame (belt speed cm/s added back along +Z): the path of
-    the midpoint of ankle and toes."""
+    (strike, toe-off: fractional frames, the toe-off may lie past the loop's end), in the overground
+    frame (belt speed cm/s added back along +Z): the path of the midpoint of ankle and toes, over the
+    steps where the foot is on the floor (its ankle or toes within DOWN_CM of their lowest; a foot
+    already lifted off is not sliding)."""
     n = len(points)
+    down = (points[:, ankle, 1] <= points[:, ankle, 1].min() + DOWN_CM) | (points[:, toe, 1] <= points[:, toe, 1].min() + DOWN_CM)
     out = []
-    for s, e in _stances(strikes, toe_offs, n):
+    for s, e in stances:
         frames = _flat(s, e, n)
         if len(frames) < 2:
             out.append(0.0)
             continue
         xz = 0.5 * (points[frames % n][:, ankle] + points[frames % n][:, toe])[:, [0, 2]]
         xz[:, 1] += belt * frames / rate
-        out.append(float(np.hypot(*np.diff(xz, axis=0).T).sum()))
+        steps = np.hypot(*np.diff(xz, axis=0).T)
+        both = down[frames[:-1] % n] & down[frames[1:] % n]
+        out.append(float(steps[both].sum()))
     return np.array(out)
 
 
@@ -174,12 +197,15 @@ class ClipMeasures:
     knee_max_deg: float
     elbow_min_deg: float
     elbow_max_deg: float
+    knee_speed_max_deg_s: float
+    elbow_speed_max_deg_s: float
     bone_speed_max_deg_s: float
     cycle_s: float
     cadence_steps_min: float
     stride_cm: float
     belt_speed_cm_s: float
     stance_slide_cm: float
+    stance_slide_max_cm: float
     alternates: bool
 
     def as_dict(self) -> dict:
@@ -196,6 +222,7 @@ def measure_clip(points: np.ndarray, parts, parents: list[int], rate: float) -> 
     lateral, forward = body_axes(points, parts)
     knees = np.concatenate([flexion(points, limb, -lateral) for limb in legs])
     elbows = np.concatenate([flexion(points, limb, lateral, forward) for limb in arms])
+    rate_of = lambda limbs: max(angle_speed(points, limb, rate) for limb in limbs)
     speeds = bone_speeds(points, parents, rate)
     ankles = tuple(leg.ankle for leg in parts.legs)
     toes = tuple(leg.toes for leg in parts.legs)
@@ -206,14 +233,16 @@ def measure_clip(points: np.ndarray, parts, parents: list[int], rate: float) -> 
     cycle = n / rate / cycles if cycles else float("nan")
     belt = belt_speed(points, ankles, toes, ev, rate)
     stride = belt * cycle
-    slides = np.concatenate([stance_slide(points, a, t, s, o, belt, rate)
-                             for a, t, s, o in zip(ankles, toes, ev.strikes, ev.toe_offs)])
+    stances = tuple(_stances(s, o, n) for s, o in zip(ev.strikes, ev.toe_offs))
+    slides = np.concatenate([stance_slide(points, a, t, st, belt, rate) for a, t, st in zip(ankles, toes, stances)])
     return ClipMeasures(
         knee_min_deg=float(knees.min()), knee_max_deg=float(knees.max()),
         elbow_min_deg=float(elbows.min()), elbow_max_deg=float(elbows.max()),
+        knee_speed_max_deg_s=rate_of(legs), elbow_speed_max_deg_s=rate_of(arms),
         bone_speed_max_deg_s=float(speeds.max()),
         cycle_s=cycle, cadence_steps_min=120.0 / cycle if cycles else float("nan"),
         stride_cm=stride, belt_speed_cm_s=belt,
-        stance_slide_cm=float(slides.mean()) if slides.size else float("nan"),
+        stance_slide_cm=float(np.median(slides)) if slides.size else float("nan"),
+        stance_slide_max_cm=float(slides.max()) if slides.size else float("nan"),
         alternates=ok,
     ), speeds

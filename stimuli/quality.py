@@ -21,6 +21,7 @@ class FigurePoints:
     hands: tuple[int, int]
     legs: tuple  # (synthesis.contacts.Leg, Leg)
     arms: tuple = ()  # (synthesis.clearance.Arm, Arm)
+    spine: tuple = ()  # the body root, spine, chest and neck
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Knows motion and maths only; nothing here opens a window.
 """
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 from . import datasets
 from .bvh import BVHError, read_bvh, read_bvh_folder, write_bvh

@@ -1,23 +1,39 @@
-"""Arms kept out of the torso: exaggerated arm swing can carry a hand into the body, one of the
-failures the paper names. A hand closer to the spine line (body root to neck) than the torso radius
-is pushed out until it lies at the radius (along one direction for each stretch of frames it is
-inside, the way out it needs there on average), with two-bone arm IK (upper arm and forearm keep
-their lengths, the elbow stays in its own plane and never bends backwards), the push smoothed over
-neighbouring frames.
+"""Limbs kept out of the body: exaggerated arm swing can carry an arm into the torso, and an
+exaggerated gait can swing one leg through the other, the failures the paper names for large m.
+
+The rule here is distances of points to lines: along each arm (the upper arm half and three quarters
+down, the elbow, the forearm a quarter, half and three quarters down, the wrist, the hand's tip) to
+the trunk's lines (the spine through the body root, spine, chest and neck joints, and the pelvis from
+one hip joint to the other), and between the legs (each of one leg's knee, shank a quarter, half and three quarters down, ankle, foot
+middle and toes, and each of the other's). Each point has its own least
+distance, the one the walker's recording (or the recorded walkers) come to. Where a point comes
+nearer, the whole limb is turned out about its top joint (the arm at the shoulder, the leg at the
+hip) about the body's forward axis: an abduction, by the least angle that clears every point of the
+limb, changing no faster than TURN_DEG_S (so the turn adds little to how fast the limb's bones turn). The limb keeps its shape (elbow or knee angle) and its swing
+forward and back; only a leg off the floor is turned (a foot on it stays planted).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from .contacts import circular_runs, circular_smooth_max, two_bone
+
+ARM_POINTS = ("upper_arm_half", "upper_arm_three_quarters", "elbow", "forearm_quarter", "forearm_half",
+              "forearm_three_quarters", "wrist", "tip")
+LEG_POINTS = ("knee", "shank_quarter", "shank_half", "shank_three_quarters", "ankle", "mid-foot", "toes")
+_MOST_DEG = 60.0
+# how fast (deg/s) a limb's turn out may change: square to the limb's own swing, so it adds little to
+# how fast its bones turn (60 to a thigh swinging at 300 deg/s makes 306)
+TURN_DEG_S = 60.0
+_STEP_DEG = 0.5
 
 
 @dataclass(frozen=True)
 class Arm:
-    """Point indices of one arm in a (F, P, 3) array: shoulder, elbow, hand, and the points below
-    the hand that move rigidly with it."""
+    """Point indices of one arm in a (F, P, 3) array: shoulder, elbow, hand (wrist), and the points
+    below the hand that move rigidly with it (the first, where there is one, is its tip)."""
 
     shoulder: int
     elbow: int
@@ -25,72 +41,151 @@ class Arm:
     below: tuple[int, ...] = ()
 
 
+def spine_line_distance(point: np.ndarray, spine: np.ndarray) -> np.ndarray:
+    """Distance (...) of points (..., 3) from the polyline through `spine` (..., S, 3) (the body root,
+    spine, chest and neck joints), each frame's own."""
+    return np.min([spine_distance(point, spine[..., k, :], spine[..., k + 1, :])[0] for k in range(spine.shape[-2] - 1)],
+                  axis=0)
+
+
 def spine_distance(point: np.ndarray, root: np.ndarray, neck: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance (F,) of points (F, 3) from the spine segment root-neck (F, 3), and the nearest
-    points on it (F, 3)."""
+    """Distance (...) of points (..., 3) from the spine segment root-neck (..., 3), and the nearest
+    points on it (..., 3)."""
     axis = neck - root
-    t = np.clip(np.sum((point - root) * axis, axis=1) / np.maximum(np.sum(axis * axis, axis=1), 1e-9), 0, 1)
-    nearest = root + t[:, None] * axis
-    return np.linalg.norm(point - nearest, axis=1), nearest
+    t = np.clip(np.sum((point - root) * axis, axis=-1) / np.maximum(np.sum(axis * axis, axis=-1), 1e-9), 0, 1)
+    nearest = root + t[..., None] * axis
+    return np.linalg.norm(point - nearest, axis=-1), nearest
 
 
-def clear_torso(points: np.ndarray, arms: list[Arm], root: int, neck: int, radius: float = 10.0,
-                smooth: int = 3, passes: int = 10) -> np.ndarray:
-    """New (F, P, 3) points of a looping clip in which no hand comes closer than `radius` (cm) to
-    the spine line. Frames where no hand is inside are unchanged. An arm that cannot bend to get
-    there (its elbow straight) is swung, which may fall short: the push is repeated on the result,
-    up to `passes` times."""
-    out = points
-    for _ in range(passes):
-        out, done = _clear_once(out, arms, root, neck, radius, smooth)
-        if done:
-            break
+def arm_points(points: np.ndarray, arm: Arm) -> np.ndarray:
+    """(F, 8, 3) the ARM_POINTS of an arm (the tip is the wrist where the hand has no tip)."""
+    s, e, w = points[:, arm.shoulder], points[:, arm.elbow], points[:, arm.hand]
+    tip = points[:, arm.below[0]] if arm.below else w
+    return np.stack([s + 0.5 * (e - s), s + 0.75 * (e - s), e, e + 0.25 * (w - e), e + 0.5 * (w - e),
+                     e + 0.75 * (w - e), w, tip], axis=1)
+
+
+def arm_distances(points: np.ndarray, arm: Arm, spine: list[int], hips: tuple[int, int]) -> np.ndarray:
+    """(F, 8) each of the ARM_POINTS' distance (cm) from the trunk's lines (`spine`: the body root,
+    spine, chest and neck points; `hips`: the hip joints)."""
+    return trunk_distance(arm_points(points, arm), points[:, None, spine], points[:, None, list(hips)])
+
+
+def trunk_distance(point: np.ndarray, spine: np.ndarray, hips: np.ndarray) -> np.ndarray:
+    """Distance (...) of points (..., 3) from the spine polyline (..., S, 3) and the pelvis line between
+    the hips (..., 2, 3), the nearer of the two."""
+    return np.minimum(spine_line_distance(point, spine), spine_distance(point, hips[..., 0, :], hips[..., 1, :])[0])
+
+
+def leg_points(points: np.ndarray, leg) -> np.ndarray:
+    """(F, 7, 3) the LEG_POINTS of a leg (a synthesis.contacts.Leg)."""
+    k, a, t = points[:, leg.knee], points[:, leg.ankle], points[:, leg.toes]
+    return np.stack([k, k + 0.25 * (a - k), 0.5 * (k + a), k + 0.75 * (a - k), a, 0.5 * (a + t), t], axis=1)
+
+
+def leg_distances(points: np.ndarray, legs) -> np.ndarray:
+    """(F, 7, 7) the distance (cm) between each of the left leg's LEG_POINTS and each of the right's."""
+    a, b = (leg_points(points, leg) for leg in legs)
+    return np.linalg.norm(a[:, :, None] - b[:, None, :], axis=-1)
+
+
+def _turns(points: np.ndarray, top: np.ndarray, forward: np.ndarray, sign: float, angles: np.ndarray) -> np.ndarray:
+    """(F, K, Q, 3) points (F, Q, 3) turned about the forward axis (F, 3) through `top` (F, 3) by each
+    of `angles` (K,) degrees, the way `sign` says (+1 for the figure's left side)."""
+    f, k = len(points), len(angles)
+    rot = Rotation.from_rotvec((np.radians(sign * angles)[None, :, None] * forward[:, None, :]).reshape(-1, 3))
+    rel = np.broadcast_to((points - top[:, None])[:, None], (f, k) + points.shape[1:])
+    mats = rot.as_matrix().reshape(f, k, 3, 3)
+    return np.einsum("fkij,fkqj->fkqi", mats, rel) + top[:, None, None]
+
+
+def _body_axes(points: np.ndarray, hips: tuple[int, int]) -> np.ndarray:
+    """(F, 3) the pelvis's forward axis (left minus right hip, crossed with up)."""
+    lateral = points[:, hips[0]] - points[:, hips[1]]
+    forward = np.cross(lateral, [0.0, 1.0, 0.0])
+    return forward / np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-9)
+
+
+def _turn_limb(points: np.ndarray, top: int, chain: list[int], angle: np.ndarray, forward: np.ndarray,
+               sign: float) -> np.ndarray:
+    """The points with `chain` turned about the forward axis through `top` by `angle` (F,) degrees."""
+    out = points.copy()
+    moved = np.flatnonzero(angle > 1e-6)
+    if not len(moved):
+        return out
+    rot = Rotation.from_rotvec(np.radians(sign * angle[moved])[:, None] * forward[moved])
+    for p in chain:
+        out[moved, p] = rot.apply(points[moved, p] - points[moved, top]) + points[moved, top]
     return out
 
 
-def _clear_once(points: np.ndarray, arms: list[Arm], root: int, neck: int, radius: float,
-                smooth: int) -> tuple[np.ndarray, bool]:
-    """One push of :func:`clear_torso`, and whether no hand was inside."""
-    out = points.copy()
-    done = True
-    for arm in arms:
-        hand = points[:, arm.hand]
-        dist, nearest = spine_distance(hand, points[:, root], points[:, neck])
-        # pushed to 0.1 cm past the radius, so the float32 files still measure outside it; within 0.05 of
-        # it a hand counts as out, so a pushed hand is not pushed again
-        push = np.maximum(radius + 0.1 - dist, 0.0) * (dist < radius + 0.05)
-        if not push.any():
+def _needed(dist: np.ndarray, least: np.ndarray) -> np.ndarray:
+    """(F,) the least of the angle grid (F, K, Q distances) at which every point is at least `least`
+    (Q,) away; the largest angle where none is."""
+    ok = np.all(dist >= least[None, None, :], axis=2)  # (F, K)
+    first = np.argmax(ok, axis=1)
+    first = np.where(ok.any(axis=1), first, ok.shape[1] - 1)
+    return first * _STEP_DEG
+
+
+def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tuple[int, int], least: np.ndarray,
+               rate: float) -> np.ndarray:
+    """New (F, P, 3) points of a looping clip in which no arm point (ARM_POINTS) comes nearer the trunk's
+    lines (:func:`trunk_distance`; `spine`: the body root, spine, chest and neck points, `hips`: the
+    hip joints) than `least` (8,) cm (per point, each arm):
+    the arm turned out at the shoulder by the least angle that clears it, changing by at most
+    TURN_DEG_S (`rate`: the loop's frames per second). Frames where every arm point is clear and no
+    turn is coming or going are unchanged."""
+    out = points
+    forward = _body_axes(points, hips)
+    angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
+    for arm, sign in zip(arms, (1.0, -1.0)):
+        if np.all(arm_distances(out, arm, spine, hips) >= least - 1e-6):
             continue
-        done = False
-        # out along one direction for each stretch of frames the hand is inside: the way out it needs on
-        # average there (horizontal), so a hand swinging past the body is not pushed along a turning direction
-        away = hand - nearest
-        flat = away.copy()
-        flat[:, 1] = 0.0
-        direction = np.zeros_like(away)
-        for start, length in circular_runs(circular_smooth_max(push, smooth) > 0):
-            idx = (start + np.arange(length)) % len(push)
-            mean = (flat[idx] * push[idx, None]).sum(axis=0)
-            if np.linalg.norm(mean) < 1e-9:  # a hand on the line itself: out to its shoulder's side
-                mean = (points[idx, arm.shoulder] - nearest[idx]).sum(axis=0) * [1.0, 0.0, 1.0]
-            direction[idx] = mean / max(np.linalg.norm(mean), 1e-9)
-        # as far along it as puts the hand at the radius
-        along = np.sum(away * direction, axis=1)
-        across = np.linalg.norm(away - along[:, None] * direction, axis=1)
-        need = np.sqrt(np.maximum((radius + 0.1) ** 2 - np.minimum(across, radius + 0.1) ** 2, 0.0)) - along
-        push = circular_smooth_max(np.where(push > 0, np.maximum(need, 0.0), 0.0), smooth)
-        moved = push > 0
-        target = hand + push[:, None] * direction
-        shoulder, elbow = points[:, arm.shoulder], points[:, arm.elbow]
-        upper = float(np.linalg.norm(elbow - shoulder, axis=1).mean())
-        lower = float(np.linalg.norm(hand - elbow, axis=1).mean())
-        # a flexed elbow lies behind the shoulder-hand line (the forearm swings forward, the figure faces +Z):
-        # the side it must bend to where it is straight or over-straight
-        behind = np.tile([0.0, 0.0, -1.0], (len(hand), 1))
-        new_elbow, new_hand = two_bone(shoulder, elbow, hand, target, upper, lower, behind)
-        delta = new_hand - hand
-        out[moved, arm.elbow] = new_elbow[moved]
-        out[moved, arm.hand] = new_hand[moved]
-        for p in arm.below:
-            out[moved, p] = points[moved, p] + delta[moved]
-    return out, done
+        turned = _turns(arm_points(out, arm), out[:, arm.shoulder], forward, sign, angles)
+        dist = trunk_distance(turned, out[:, None, None, spine], out[:, None, None, list(hips)])
+        need = _cone(_needed(dist, np.asarray(least, dtype=float)), TURN_DEG_S / rate)
+        out = _turn_limb(out, arm.shoulder, [arm.elbow, arm.hand, *arm.below], need, forward, sign)
+    return out
+
+
+def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray, rate: float) -> np.ndarray:
+    """New (F, P, 3) points of a loop at `rate` Hz in which each of the legs' LEG_POINTS is at least
+    `least` (7, 7: left point by right point) cm from each of the other leg's where a leg is off the floor (airborne (F, 2), left and right): that leg turned out
+    at the hip by the least angle that clears them, changing by at most TURN_DEG_S while the leg is
+    in the air (:func:`_cone`); a turn still needed as the foot comes down is kept, unchanged, while
+    the foot stands (the foot lands that much wider and stays planted there) and eased away in the
+    next swing."""
+    hips = (legs[0].hip, legs[1].hip)
+    forward = _body_axes(points, hips)
+    if np.all(leg_distances(points, legs) >= least - 1e-6):
+        return points
+    angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
+    out = points
+    step = TURN_DEG_S / rate
+    for k, (leg, other, sign) in enumerate(zip(legs, legs[::-1], (1.0, -1.0))):
+        air = np.flatnonzero(airborne[:, k])
+        if not len(air):
+            continue
+        mine, theirs = leg_points(out, leg), leg_points(out, other)
+        turned = _turns(mine[air], out[air, leg.hip], forward[air], sign, angles)  # (A, K, 5, 3)
+        dist = np.linalg.norm(turned[:, :, :, None] - theirs[air][:, None, None], axis=-1)  # (A, K, 5, 5)
+        pairs = np.asarray(least, dtype=float) if k == 0 else np.asarray(least, dtype=float).T
+        need = _needed(dist.reshape(len(air), len(angles), -1), pairs.ravel())
+        if not need.any():
+            continue
+        # the turn changes only in the air: the airborne frames one after the other, round the loop
+        in_air = _cone(need, step)
+        angle = in_air[np.searchsorted(air, np.arange(len(points)), side="right") - 1]  # a stance holds the last
+        out = _turn_limb(out, leg.hip, [leg.knee, leg.ankle, *leg.foot], angle, forward, sign)
+    return out
+
+
+def _cone(need: np.ndarray, step: float) -> np.ndarray:
+    """(F,) the least looping curve at least `need` (F,) that changes by at most `step` from one
+    frame to the next: at each frame, the most any frame's need less `step` per frame between them
+    (round the loop, the shorter way)."""
+    n = len(need)
+    gap = np.abs(np.arange(n)[:, None] - np.arange(n)[None, :])
+    gap = np.minimum(gap, n - gap)
+    return np.max(need[None, :] - step * gap, axis=1)

@@ -14,10 +14,14 @@ toes from foot flat to toe-off. Between two frames a foot slides by the smaller 
 its touching points, so neither rolling over the heel nor over the toes counts as skating. Clips are
 loops (frame F-1 is followed by frame 0), so contacts may wrap around the end.
 
-The clean-up (:func:`follow_feet`, :func:`lift_feet`) works relative to the walker's own recording:
-a synthesised stance foot is made to move over the floor as the recorded one does at the same phase,
-the leg swung about the hip (its knee untouched), and a foot that would sink under the floor is
-lifted with two-bone IK that never bends a knee backwards (:func:`two_bone`).
+The clean-up of a synthesised walk (:func:`plant_feet`, :func:`lift_feet`) takes its contact timing
+from the walker (when each heel and toe touches, exaggerated with the level as the pose is: the
+gait space's :meth:`~synthesis.space.GaitSpace.contact_pattern`), not from the synthesised clip's
+own heights: the body travels by what its weight-bearing feet move, so a foot alone on the floor
+stands still, and where two feet touch at once each is held by swinging its leg about the hip,
+knee angle kept; a foot that would sink under the floor lifts the body where it stands (or is about
+to) and is raised with leg IK where it is in the air (its knee bent then), so no knee is bent
+backwards and none snaps.
 """
 from __future__ import annotations
 
@@ -26,7 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .gait_events import periodic_heel_strikes
+
+# a foot point touches the floor while it lies within this (cm) of its own lowest height in a clip
+CONTACT_TOLERANCE_CM = 1.0
+# how long (s) the clean-up holds a foot that leaves the floor still moving backwards
+HOLD_ON_S = 0.2
+# how fast (cm/s) a foot's lift over the floor comes and goes, so its knee bends no faster than a walker's
+LIFT_CM_S = 5.0
+# a foot this near (s) to standing on the floor lifts the body rather than bending its knee
+NEAR_FLOOR_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -125,182 +137,270 @@ def foot_skate(foot: np.ndarray, speed: float, fps: float, tolerance: float = 1.
     return float(np.mean(runs)), float(np.max(runs))
 
 
-def two_bone(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray, upper: float, lower: float,
-             bend: np.ndarray | None = None, longest: np.ndarray | None = None,
-             keep_length: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Knee (F, 3) and the ankle it reaches (F, 3), for a two-bone limb (hip, knee, ankle: (F, 3)
-    each) aimed at target (F, 3) with fixed bone lengths.
-
-    The limb is swung about the hip, whole, until it points at the target (the least rotation), so
-    its knee keeps the side it bends to; and it is bent more or straightened in its own plane to reach
-    the target's distance, at most `longest` (F,) cm from the hip, as far as its knee lies the way
-    `bend` (F, 3) points from the hip-ankle line (forward, for a knee: flexed): in full from a
-    centimetre on, not at all for a limb that is straight or extended past straight (bending that
-    would bend it further the wrong way), smoothly in between. bend None: every limb in full.
-    keep_length: only swing, every limb keeping its knee angle.
-    """
-    leg, aim = ankle - hip, target - hip
-    own = np.linalg.norm(leg, axis=1, keepdims=True)
-    a = leg / np.maximum(own, 1e-9)
-    b = aim / np.maximum(np.linalg.norm(aim, axis=1, keepdims=True), 1e-9)
-    cross = np.cross(a, b)
-    angle = np.arctan2(np.linalg.norm(cross, axis=1), np.sum(a * b, axis=1))
-    swing = Rotation.from_rotvec(cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-12) * angle[:, None])
-    along = np.sum((knee - hip) * a, axis=1, keepdims=True)
-    off = (knee - hip) - along * a  # the knee's offset from the hip-ankle line
-    # how freely the length may change: fully once the knee lies a centimetre the flexing way, not at
-    # all when it is straight or past it, in between smoothly
-    free = np.ones_like(own) if bend is None else np.clip(np.sum(off * bend, axis=1, keepdims=True) /
-                                                         np.maximum(np.linalg.norm(bend, axis=1, keepdims=True), 1e-9),
-                                                         0.0, 1.0)
-    cap = np.full_like(own, upper + lower - 1e-6)
-    if longest is not None:
-        cap = np.minimum(cap, np.asarray(longest, dtype=float).reshape(-1, 1))
-    size = np.clip(np.linalg.norm(aim, axis=1, keepdims=True), abs(upper - lower) + 1e-6,
-                   np.maximum(cap, abs(upper - lower) + 1e-6))
-    dist = own if keep_length else own + free * (size - own)
-    side = swing.apply(off) / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-9)
-    cos_a = np.clip((upper ** 2 + dist ** 2 - lower ** 2) / (2 * upper * dist), -1, 1)
-    new_knee = hip + upper * (cos_a * b + np.sqrt(1 - cos_a ** 2) * side)
-    return new_knee, hip + dist * b
-
-
-DOWN_FACTOR = 3.0
-
-
-def loop_strikes(points: np.ndarray, root: int, ankles: tuple[int, int], fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Heel strikes of a closed loop (frame F - 1 followed by frame 0): fractional frames, sorted,
-    and their sides (0 left, 1 right)."""
-    ev = periodic_heel_strikes(np.concatenate([points, points[:1]]), root, ankles, fps)
-    frames = np.concatenate([ev.left, ev.right])
-    sides = np.concatenate([np.zeros(len(ev.left), int), np.ones(len(ev.right), int)])
-    order = np.argsort(frames)
-    return frames[order], sides[order]
-
-
-def phase_map(strikes: tuple[np.ndarray, np.ndarray], ref_strikes: tuple[np.ndarray, np.ndarray], n: int,
-              n_ref: int) -> np.ndarray:
-    """(n,) the fractional frame of a reference loop (n_ref frames) matched to each frame of a loop
-    (n frames): piecewise linear between matching heel strikes (each strike matched with the
-    reference's strike of the same foot nearest in phase), or in proportion to the loops where
-    their strikes do not match one to one."""
-    frames = np.arange(n, dtype=float)
-    (at, side), (ref_at, ref_side) = strikes, ref_strikes
-    if len(at) == 0 or len(at) != len(ref_at) or sorted(side) != sorted(ref_side):
-        return frames * n_ref / n
-    match = []
-    for a, sd in zip(at, side):
-        gap = np.abs(((ref_at / n_ref - a / n) + 0.5) % 1.0 - 0.5) + 2.0 * (ref_side != sd)
-        match.append(int(np.argmin(gap)))
-    if len(set(match)) != len(match):
-        return frames * n_ref / n
-    ref = ref_at[match]
-    ref = ref[0] + np.concatenate([[0.0], np.cumsum(np.diff(ref) % n_ref)])  # increasing round the loop
-    if ref[-1] - ref[0] >= n_ref:
-        return frames * n_ref / n
-    xp = np.concatenate([at - n, at, at + n])
-    fp = np.concatenate([ref - n_ref, ref, ref + n_ref])
-    return np.interp(frames, xp, fp) % n_ref
-
-
-def follow_feet(points: np.ndarray, reference: np.ndarray, legs: list[Leg], root: int, speed: float,
-                ref_speed: float, fps: float, tolerance: float = 1.0, blend_s: float = 0.15, deadband: float = 0.5,
-                most: float = 3.0) -> np.ndarray:
-    """Stance feet of a synthesised loop made to move over the floor as the walker's own do; returns
-    new (F, P, 3) points.
-
-    reference: (G, P, 3) the walker's recorded loop at the same rate `fps`; speed, ref_speed: the two
-    loops' belt speeds (cm/s, for the overground frame). Each frame of the loop is matched to a phase
-    of the recording (between heel strikes, :func:`phase_map`). Where the recording's foot touches
-    the floor at that phase (a heel or toe point within `tolerance` cm of its lowest) and the loop's
-    foot is down too (within DOWN_FACTOR times that), the loop's touching point is moved so that, over the floor, it travels from the
-    contact's start as the recording's does: a foot the walker plants stays planted, a roll it makes
-    is kept. Differences within `deadband` cm are left alone (corrections grow from there), so a loop
-    that already moves as the recording does is returned exactly as it was; a correction approaches
-    `most` cm smoothly and never exceeds it, fades in and out over `blend_s` seconds at a contact's
-    ends and is eased over 50 ms either way. The leg is swung about the hip to follow, its knee angle
-    kept: the clean-up never bends or straightens a knee.
-    """
+def _swing_legs(points: np.ndarray, legs: list[Leg], shift: list[np.ndarray]) -> np.ndarray:
+    """The points with each leg swung about its hip, whole (knee angle kept, the foot rigidly with
+    it), so that its ankle moves by `shift` (F, 3) as near as a swing can take it (a nearly straight
+    stance knee would turn fast under the least change of the leg's length); unchanged where the
+    shift is zero."""
     out = points.copy()
-    n, g = len(points), len(reference)
-    blend = max(1, int(round(blend_s * fps)))
-    ankles = tuple(leg.ankle for leg in legs)
-    phase = phase_map(loop_strikes(points, root, ankles, fps), loop_strikes(reference, root, ankles, fps), n, g)
-    lo = np.floor(phase).astype(int) % g
-    w = (phase - np.floor(phase))[:, None]
-    for k, leg in enumerate(legs):
-        foot, ref_foot = foot_points(points, leg), foot_points(reference, leg)
-        ref_touch = touching(ref_foot, tolerance)
-        # the loop's own foot may ride higher in its stance than at its lowest (an exaggerated bob), not in swing
-        contact = ref_touch[lo].any(axis=1) & touching(foot, DOWN_FACTOR * tolerance).any(axis=1)
-        # the point followed: the recording's first touching one (heel before toes) at that phase
-        which = np.where(ref_touch[lo].any(axis=1), np.argmax(ref_touch[lo], axis=1), 0)
-        ref_at = lambda f, p: (ref_foot[lo[f % n], p] * (1 - w[f % n]) + ref_foot[(lo[f % n] + 1) % g, p] * w[f % n])
-        offset, weight = np.zeros((n, 2)), np.zeros(n)
-        for start, length in circular_runs(contact):
-            frames = np.arange(start - blend, start + length + blend)
-            a, b, p = frames[:-1], frames[1:], which[frames[:-1] % n]
-            # each step over the floor, by the same point at both of its ends
-            step = (foot[b % n, p] - foot[a % n, p])[:, [0, 2]] + [0.0, speed / fps]
-            ref_step = (ref_at(b, p) - ref_at(a, p))[:, [0, 2]]
-            ref_step[:, 1] += ref_speed * ((phase[b % n] - phase[a % n]) % g) / fps
-            diff = np.concatenate([[[0.0, 0.0]], np.cumsum(ref_step - step, axis=0)])
-            diff -= diff[blend]
-            size = np.linalg.norm(diff, axis=1, keepdims=True)
-            past = np.maximum(size - deadband, 0.0)
-            diff *= most * np.tanh(past / most) / np.maximum(size, 1e-12)
-            ramp = np.ones(len(frames))
-            r = np.arange(1, blend + 1) / (blend + 1)
-            ramp[:blend], ramp[len(frames) - blend:] = r, r[::-1]
-            idx = frames % n
-            take = ramp > weight[idx]
-            offset[idx[take]] = diff[take] * ramp[take, None]
-            weight[idx[take]] = ramp[take]
-        # a correction that changes from frame to frame as the two feet's steps differ, eased over
-        # 50 ms either way so the leg does not jerk
-        half = max(1, int(round(0.05 * fps)))
-        idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None, :]) % n
-        for _ in range(2):
-            offset = offset[idx].mean(axis=1)
-        moved = np.flatnonzero(np.any(offset != 0, axis=1))
+    for leg, d in zip(legs, shift):
+        moved = np.flatnonzero(np.any(np.abs(d) > 1e-9, axis=1))
         if not len(moved):
             continue
         hip, knee, ankle = (points[moved, j] for j in (leg.hip, leg.knee, leg.ankle))
-        target = ankle.copy()
-        target[:, [0, 2]] += offset[moved]
-        upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
-        lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
-        new_knee, new_ankle = two_bone(hip, knee, ankle, target, upper, lower, keep_length=True)
-        out[moved, leg.knee] = new_knee
-        out[moved, leg.ankle] = new_ankle
+        a, b = ankle - hip, ankle + d[moved] - hip
+        axis = np.cross(a, b)
+        angle = np.arctan2(np.linalg.norm(axis, axis=1), np.sum(a * b, axis=1))
+        turn = Rotation.from_rotvec(axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+                                    * angle[:, None])
+        out[moved, leg.knee] = hip + turn.apply(knee - hip)
+        out[moved, leg.ankle] = hip + turn.apply(a)
         for p in leg.foot:
-            out[moved, p] = points[moved, p] + new_ankle - ankle
+            out[moved, p] = hip + turn.apply(points[moved, p] - hip)
     return out
 
 
-def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, smooth: int = 3) -> np.ndarray:
-    """New (F, P, 3) points of a looping clip in which no foot point (heel, ankle, toes and the
-    points below the ankle) goes below `floor` (cm): a foot that would is lifted by the shortfall,
-    smoothed over neighbouring frames, with two-bone leg IK (knees bend forward). Frames where no
-    foot is below are unchanged."""
+def circular_mean(x: np.ndarray, half: int) -> np.ndarray:
+    """A looping (F, ...) signal averaged over 2 half + 1 frames round each frame."""
+    if half < 1:
+        return x
+    n = len(x)
+    idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None, :]) % n
+    return x[idx].mean(axis=1)
+
+
+def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarray, rate: float,
+               slide: np.ndarray | None = None, ease_s: float = 0.05, pass_s: float = 0.15,
+               release_s: float = 0.4) -> tuple[np.ndarray, np.ndarray]:
+    """A walk in place whose feet move over the floor while they touch it as `slide` says (stand
+    still, by default); returns the new (F, P, 3) points of the loop and its belt velocity (2,) (cm/s
+    along x and z; the overground walk is the clip plus that velocity times time).
+
+    contact: (F, 2, 2) whether each leg's heel and toes touch the floor in each frame (the walker's
+    contact timing, :meth:`synthesis.space.Synthesis.contact_at`). slide: (F, 2, 2, 2) how far (cm,
+    floor plane x and z) each leg's heel and toes should move over the floor from each frame to the
+    next while they touch (:func:`walker_slide`: as the walker's own recorded feet do at that phase);
+    None: not at all. Two steps, neither of which bends a joint where the feet already move so:
+
+    1. The body travels by what its weight-bearing points move: in each frame step the whole figure
+       is moved over the floor so that the mean of the touching points of the feet on the floor
+       (each foot weighing alike, eased over `ease_s` either way; a touching foot that moves forward
+       under the body bears nothing, one moving backwards at half the usual speed of a stance foot
+       or more bears in full) moves as `slide` says. A foot alone on the floor does so exactly; the
+       body's horizontal sway changes, its shape does not.
+    2. Where two feet touch at once their steps differ a little; each touching point is held on its
+       path from where it first touched (overground) by swinging its leg about the hip, its knee
+       angle kept (the foot rigidly with it), passing from the heel to the toes over `pass_s` and let
+       go over `release_s` after the foot leaves the floor (slowly: a leg swung fast would turn
+       faster than anyone's).
+    """
+    n = len(points)
+    slide = np.zeros((n, len(legs), 2, 2)) if slide is None else slide
+    feet = [foot_points(points, leg) for leg in legs]  # (F, 2, 3) heel, toes
+    rel = [f[..., [0, 2]] - points[:, root, None][..., [0, 2]] for f in feet]  # (F, 2, 2) floor-plane, body-relative
+    step = [np.roll(r, -1, axis=0) - r for r in rel]  # frame k to k + 1, looping
+    both = contact & np.roll(contact, -1, axis=0)  # (F, 2, 2) touching at both ends of the step
+    own = np.stack([np.sum(s * both[:, k, :, None], axis=1) / np.maximum(both[:, k].sum(axis=1), 1)[:, None]
+                    for k, s in enumerate(step)], axis=1)  # (F, 2, 2) each foot's mean touching step
+    wanted = np.stack([np.sum(slide[:, k] * both[:, k, :, None], axis=1) / np.maximum(both[:, k].sum(axis=1), 1)[:, None]
+                       for k in range(len(legs))], axis=1)  # (F, 2, 2) how far they should move over the floor
+    # a foot bears the body only as far as it moves backwards under it, as a planted foot does: one
+    # that touches while still swinging forward (or already lifting forward) bears nothing
+    touching_steps = -own[..., 1][both.any(axis=2)]
+    typical = float(np.median(touching_steps)) if touching_steps.size else 0.0
+    backwards = np.clip(-own[..., 1] / max(0.5 * typical, 1e-9), 0.0, 1.0)
+    bears = both.any(axis=2) * backwards  # (F, 2)
+    half = int(round(ease_s * rate))
+    passing = max(1, int(round(pass_s * rate)))
+    weight = circular_mean(bears, half)
+    total = weight.sum(axis=1, keepdims=True)
+    on_floor = total[:, 0] > 1e-9
+    body = np.zeros((n, 2))
+    body[on_floor] = np.sum((wanted - own)[on_floor] * (weight[on_floor] / total[on_floor])[..., None], axis=1)
+    if on_floor.any() and not on_floor.all():  # frames in the air travel at the walk's mean speed
+        body[~on_floor] = body[on_floor].mean(axis=0)
+    belt = body.sum(axis=0)  # the body's travel over one loop
+    track = np.concatenate([[np.zeros(2)], np.cumsum(body, axis=0)[:-1]]) - np.arange(n)[:, None] / n * belt
+    old = points[:, root][:, [0, 2]]
+    shift = track - track.mean(axis=0) + old.mean(axis=0) - old
     out = points.copy()
-    n = points.shape[0]
-    lateral = points[:, legs[0].hip] - points[:, legs[1].hip] if len(legs) == 2 else np.tile([1.0, 0, 0], (n, 1))
-    forward = np.cross(lateral, [0.0, 1.0, 0.0])
-    for leg in legs:
-        feet = np.concatenate([foot_points(points, leg), points[:, [leg.ankle, *leg.foot]]], axis=1)
-        short = np.maximum(floor - feet[..., 1].min(axis=1), 0.0)
-        if not short.any():
-            continue
-        lift = circular_smooth_max(short, smooth)
-        moved = np.flatnonzero(lift > 0)
-        hip, knee, ankle = (points[moved, j] for j in (leg.hip, leg.knee, leg.ankle))
-        target = ankle + lift[moved, None] * [0.0, 1.0, 0.0]
-        upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
-        lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
-        new_knee, new_ankle = two_bone(hip, knee, ankle, target, upper, lower, forward[moved])
-        out[moved, leg.knee] = new_knee
-        out[moved, leg.ankle] = new_ankle
-        for p in leg.foot:
-            out[moved, p] = points[moved, p] + new_ankle - ankle
+    out[..., 0] += shift[:, 0, None]
+    out[..., 2] += shift[:, 1, None]
+    # 2: each touching point held on its path
+    # the walk goes straight ahead: whatever sideways travel the weight-bearing steps add up to over
+    # a loop is taken out of the body's track, and the feet are held against a belt along +Z only
+    belt = np.array([0.0, belt[1]])
+    travel = np.arange(n)[:, None] / n * belt[None, :]  # (F, 2) the belt's displacement (the loop from frame 0)
+    release = max(1, int(round(release_s * rate)))
+    longest = max(1, int(round(HOLD_ON_S * rate)))
+    moves = []
+    for k, leg in enumerate(legs):
+        foot = foot_points(out, leg)[..., [0, 2]] + travel[:, None, :]  # (F, 2, 2) overground
+        hold = contact[:, k].copy()
+        touch = hold.any(axis=1)
+        # a foot that leaves the floor still going backwards (an exaggerated push-off) is held on
+        # until it swings forward, for HOLD_ON_S at most
+        for start, length in circular_runs(touch):
+            last = (start + length - 1) % n
+            p = 1 if hold[last, 1] else 0
+            for j in range(1, longest + 1):
+                f = (last + j) % n
+                if touch[f] or foot[f, p, 1] - foot[(f - 1) % n, p, 1] + (belt[1] if f == 0 else 0.0) >= 0.0:
+                    break
+                hold[f, p] = True
+        touch = hold.any(axis=1)
+        fix = np.zeros((n, 2))
+        held = np.zeros(n, dtype=bool)
+        for start, length in circular_runs(touch):
+            idx = (start + np.arange(length)) % n
+            c = hold[idx]  # (L, 2)
+            first = np.argmax(c, axis=0)  # where each point first touches in the run
+            # a point's hold: where it first touched; unwrapping the belt across the loop's end
+            unwrap = np.where(idx < idx[0], 1.0, 0.0)[:, None] * belt[None, :]
+            at = foot[idx] + unwrap[:, None, :]
+            # each point's path: from where it first touched, moving as `slide` says after that
+            path = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(slide[idx, k][:-1], axis=0)])
+            anchor = at[first, [0, 1]][None] + path - path[first, [0, 1]][None]  # (L, 2, 2)
+            # a point's share of the hold fades in and out over `pass_s`, so the leg does not swing fast
+            # as the hold passes from the heel to the toes
+            share = np.clip(np.stack([_ramp(c[:, p], passing) for p in range(2)], axis=1), 0.0, 1.0)
+            want = share[..., None] * (anchor - at)
+            fix[idx] = want.sum(axis=1) / np.maximum(share.sum(axis=1), 1e-9)[:, None]
+            held[idx] = True
+            after = (start + length + np.arange(1, release + 1)) % n
+            fade = (1 - np.arange(1, release + 1) / (release + 1))[:, None]
+            free = ~held[after] & ~touch[after]
+            fix[after[free]] = (fix[idx[-1]] * fade)[free]
+        d = np.zeros((n, 3))
+        d[:, [0, 2]] = circular_mean(fix, passing) * touch_or_near(touch, release)[:, None]
+        moves.append(d)
+    return _swing_legs(out, legs, moves), belt * rate / n
+
+
+def walker_slide(own: np.ndarray, own_times: np.ndarray, ref_contact: np.ndarray, clip_times: np.ndarray, n: int,
+                 legs: list[Leg]) -> np.ndarray:
+    """(n, 2, 2, 2) how far each leg's heel and toes move over the floor (cm, x and z) from each frame
+    of a synthesised loop of n frames to the next, as the walker's own recorded feet do at the same
+    phase (0 where the walker's own foot point is off the floor then).
+
+    own: (G, P, 3) the walker's recorded loop (its two cycles, walking in place); own_times (R,):
+    seconds into it of each reference frame (its registration curve, 0 to its duration);
+    ref_contact: (R, 2, 2) its contact pattern on the reference timeline; clip_times (R,): seconds
+    into the synthesised loop of each reference frame (0 to its duration). The recording's floor
+    moves under it at the median backward speed of its touching points (its belt): what its feet
+    move besides is their slide."""
+    g = len(own)
+    # the walker's heel and toes overground at each reference frame, the loop's travel carried on
+    t_own = own_times * (g / own_times[-1])  # fractional frames of the recorded loop
+    lo = np.floor(t_own).astype(int)
+    w = (t_own - lo)[:, None, None]
+    pts = own[lo % g] * (1 - w) + own[(lo + 1) % g] * w
+    over = np.stack([foot_points(pts, leg)[..., [0, 2]] for leg in legs], axis=1)  # (R, 2, 2, 2)
+    touching = ref_contact[:-1] & ref_contact[1:]
+    back = -np.diff(over[..., 1], axis=0) / np.diff(own_times)[:, None, None]
+    speed = float(np.median(back[touching])) if touching.any() else 0.0
+    over[..., 1] += speed * own_times[:, None, None]
+    # each clip frame's place on the reference timeline, and the walker's step between them
+    frames = np.arange(n + 1) * clip_times[-1] / n
+    ref = np.interp(frames, clip_times, np.arange(len(clip_times)))
+    k = np.minimum(np.floor(ref).astype(int), len(clip_times) - 2)
+    u = (ref - k)[:, None, None, None]
+    at = over[k] * (1 - u) + over[k + 1] * u  # (n + 1, 2, 2, 2)
+    step = np.diff(at, axis=0)
+    on = ref_contact[np.rint(ref[:-1]).astype(int) % (len(clip_times) - 1)]  # (n, 2, 2)
+    return np.where(on[..., None], step, 0.0)
+
+
+def _ramp(on: np.ndarray, half: int) -> np.ndarray:
+    """(L,) a boolean run of frames (not looping) eased: the mean over 2 half + 1 frames of it, where
+    frames outside count as the nearest end's; 0 where `on` is off and no neighbour is on."""
+    if half < 1:
+        return on.astype(float)
+    padded = np.concatenate([np.repeat(on[:1], half), on, np.repeat(on[-1:], half)]).astype(float)
+    return np.convolve(padded, np.ones(2 * half + 1) / (2 * half + 1), mode="valid")
+
+
+def touch_or_near(touch: np.ndarray, release: int) -> np.ndarray:
+    """(F,) 1 where a looping contact mask is on or within `release` frames after it, else 0."""
+    near = touch.copy()
+    for r in range(1, release + 1):
+        near |= np.roll(touch, r)
+    return near.astype(float)
+
+
+def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, rate: float, contact: np.ndarray) -> np.ndarray:
+    """New (F, P, 3) points of a looping clip at `rate` Hz in which no foot point (heel, ankle, toes
+    and the points below the ankle) goes below `floor` (cm). A foot standing on the floor (contact
+    (F, 2, 2), the walker's timing), or within NEAR_FLOOR_S of standing, that would sink lifts the
+    whole body by the shortfall, so no straight knee is bent (a knee near straight turns fast under
+    the least change of the leg's length); a foot in the air that would scrape the floor is raised
+    with leg IK (:func:`limb_ik`; its knee is bent then, far from the straight knee's fast turn). Each lift comes and goes at LIFT_CM_S at most; frames where no
+    foot is below and no lift is coming or going are unchanged."""
+    n = len(points)
+    gap = np.abs(np.arange(n)[:, None] - np.arange(n)[None, :])
+    gap = np.minimum(gap, n - gap)
+    cone = lambda short: np.max(short[None, :] - LIFT_CM_S / rate * gap, axis=1).clip(0.0) if short.any() else short
+    low = lambda p, leg: np.concatenate([foot_points(p, leg), p[:, [leg.ankle, *leg.foot]]], axis=1)[..., 1].min(axis=1)
+    # a foot about to land or just leaving has its knee near straight: it lifts the body too
+    near = max(1, int(round(NEAR_FLOOR_S * rate)))
+    stands = np.stack([touch_or_near(contact[:, k].any(axis=1), near).astype(bool)
+                       | touch_or_near(contact[::-1, k].any(axis=1), near)[::-1].astype(bool) for k in range(len(legs))],
+                      axis=1)
+    short = np.max([np.where(stands[:, k], np.maximum(floor - low(points, leg), 0.0), 0.0) for k, leg in enumerate(legs)],
+                   axis=0)
+    out = points.copy()
+    out[..., 1] += cone(short)[:, None]
+    for k, leg in enumerate(legs):
+        lift = cone(np.where(~stands[:, k], np.maximum(floor - low(out, leg), 0.0), 0.0))
+        if lift.any():
+            out = _lift_in_air(out, leg, lift)
+    return out
+
+
+def limb_ik(top: np.ndarray, middle: np.ndarray, end: np.ndarray, target: np.ndarray, upper: float,
+            lower: float, bend: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Middle joint (F, 3) and the end it reaches (F, 3) of a two-bone limb (top, middle, end: (F, 3)
+    each; a hip, knee and ankle) aimed at `target` (F, 3) with bone lengths `upper` and `lower` (cm).
+
+    The end reaches the target where the limb is long enough, else it points at it with the limb
+    straight. The middle joint bends in the plane of the top-target line and its side: the side the
+    limb bent to (its middle joint's offset from the top-end line) where that is the way `bend` (F, 3)
+    points (forward, for a knee), turning smoothly towards `bend` itself as the limb straightens or
+    bends the other way, so a straight limb bends the way it should and never snaps round; the
+    limb never bends the other way.
+    """
+    aim = target - top
+    dist = np.linalg.norm(aim, axis=1, keepdims=True)
+    b = aim / np.maximum(dist, 1e-9)
+    perp = lambda v: v - np.sum(v * b, axis=1, keepdims=True) * b
+    off = perp(middle - top)
+    fwd = perp(bend)
+    fwd_unit = fwd / np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-9)
+    off_size = np.linalg.norm(off, axis=1, keepdims=True)
+    # the limb's own side counts in full once it lies within about 75 degrees of `bend`, not at all
+    # past 90; a centimetre of `bend` keeps a straight limb's side defined
+    agree = np.clip(np.sum(off * fwd_unit, axis=1, keepdims=True) / np.maximum(off_size, 1e-9) / 0.25, 0.0, 1.0)
+    side = agree * off + 1.0 * fwd_unit
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-9)
+    reach = np.clip(dist, abs(upper - lower) + 1e-6, upper + lower - 1e-6)
+    cos_a = np.clip((upper ** 2 + reach ** 2 - lower ** 2) / (2 * upper * reach), -1.0, 1.0)
+    new_middle = top + upper * (cos_a * b + np.sqrt(1.0 - cos_a ** 2) * side)
+    return new_middle, top + reach * b
+
+
+def _lift_in_air(points: np.ndarray, leg: Leg, lift: np.ndarray) -> np.ndarray:
+    """The points with a leg's ankle (and the foot rigidly with it) raised by `lift` (F,) cm, the
+    knee re-solved by :func:`limb_ik` bending forward (+Z: the figure faces it); for a foot in the
+    air, whose knee is bent well away from straight."""
+    out = points.copy()
+    moved = np.flatnonzero(lift > 1e-9)
+    hip, knee, ankle = (points[moved, j] for j in (leg.hip, leg.knee, leg.ankle))
+    upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
+    lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
+    forward = np.tile([0.0, 0.0, 1.0], (len(moved), 1))
+    new_knee, new_ankle = limb_ik(hip, knee, ankle, ankle + lift[moved, None] * [0.0, 1.0, 0.0], upper, lower, forward)
+    out[moved, leg.knee] = new_knee
+    out[moved, leg.ankle] = new_ankle
+    for p in leg.foot:
+        out[moved, p] = points[moved, p] + new_ankle - ankle
     return out

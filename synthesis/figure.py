@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation
 
 from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, map_joints
 from .pose import Pose
+from .retarget import STUB_CM
 from .skeleton import Skeleton
 
 _ROT = ("Zrotation", "Xrotation", "Yrotation")
@@ -201,7 +202,8 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
         local = own @ align[f]  # align^T own: the bones in the figure joint's own frame
         offsets[kids] = local[:len(kids)]
         if f in END_JOINTS:
-            end_offsets[END_JOINTS.index(f)] = local[-1]
+            # a stub of an End Site is none (synthesis.retarget.STUB_CM)
+            end_offsets[END_JOINTS.index(f)] = local[-1] if np.linalg.norm(local[-1]) >= STUB_CM else 0.0
     parents = np.array(FIGURE_PARENTS)
     local_r = world.copy()
     local_r[:, 1:] = np.einsum("fkji,fkjl->fkil", world[:, parents[1:]], world[:, 1:])

@@ -71,9 +71,25 @@ def heel_strikes(positions: np.ndarray, root: int, feet: tuple[int, int], fps: f
 
 def periodic_heel_strikes(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float) -> GaitEvents:
     """Heel strikes of a looping clip (its last frame repeats its first), all in [0, F - 1)."""
+    return _periodic(positions, lambda p: heel_strikes(p, root, feet, fps))
+
+
+def toe_offs(positions: np.ndarray, root: int, toes: tuple[int, int], fps: float) -> GaitEvents:
+    """Left and right toe-offs of a walk facing +Z (Zeni et al.: where the toes lie farthest behind
+    the pelvis). positions: (F, J, 3) global; toes: the left and right toe joints."""
+    behind = positions[:, [root], 2] - positions[:, list(toes), 2]
+    return GaitEvents(_strikes(behind[:, 0], fps), _strikes(behind[:, 1], fps))
+
+
+def periodic_toe_offs(positions: np.ndarray, root: int, toes: tuple[int, int], fps: float) -> GaitEvents:
+    """Toe-offs of a looping clip (its last frame repeats its first), all in [0, F - 1)."""
+    return _periodic(positions, lambda p: toe_offs(p, root, toes, fps))
+
+
+def _periodic(positions: np.ndarray, events) -> GaitEvents:
+    """events(positions) of a looping clip, found on the loop played three times and kept once round."""
     n = len(positions) - 1
-    tiled = np.concatenate([positions[:n]] * 3, axis=0)
-    ev = heel_strikes(tiled, root, feet, fps)
+    ev = events(np.concatenate([positions[:n]] * 3, axis=0))
     keep = lambda s: np.sort((s[(s >= n - 0.5) & (s < 2 * n - 0.5)] - n) % n)
     return GaitEvents(keep(ev.left), keep(ev.right))
 
@@ -118,15 +134,15 @@ class CycleCut:
     speed: float
 
 
-def steady_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "",
-                  tolerance: float = 0.15) -> CycleCut:
-    """Two consecutive steady gait cycles starting at a left heel strike.
+def steady_pairs(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "",
+                 tolerance: float = 0.15) -> list[CycleCut]:
+    """Every pair of consecutive steady gait cycles starting at a left heel strike, nearest the
+    middle of the take first.
 
     A cycle (left strike to left strike, with one right strike inside) is steady when its mean
     forward speed and its duration lie within `tolerance` (fraction) of the median over the
-    take's cycles, so the start from standing and the stop are left out. Of the steady pairs the
-    one nearest the middle of the take is chosen. positions: (F, J, 3), walk facing +Z.
-    Raises GaitCycleError naming the take when there is no such pair.
+    take's cycles, so the start from standing and the stop are left out. positions: (F, J, 3), walk
+    facing +Z. Raises GaitCycleError naming the take when there is no such pair.
     """
     ev = heel_strikes(positions, root, feet, fps)
     left, right = ev.left, ev.right
@@ -148,10 +164,12 @@ def steady_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: 
         raise GaitCycleError(f"{label}: no two consecutive steady gait cycles (cycle speeds "
                              f"{np.round(speeds, 1).tolist()} per s, durations {np.round(durations, 2).tolist()} s)")
     centre = (len(z) - 1) / 2
-    i = int(pairs[np.argmin(np.abs((starts[pairs] + ends[pairs + 1]) / 2 - centre))])
-    rs = [float(right[(right > starts[k]) & (right < ends[k])][0]) for k in (i, i + 1)]
-    s, e = float(starts[i]), float(ends[i + 1])
-    return CycleCut(s, float(ends[i]), e, (rs[0], rs[1]), float((zi(e) - zi(s)) / (e - s) * fps))
+    out = []
+    for i in pairs[np.argsort(np.abs((starts[pairs] + ends[pairs + 1]) / 2 - centre), kind="stable")]:
+        rs = [float(right[(right > starts[k]) & (right < ends[k])][0]) for k in (i, i + 1)]
+        s, e = float(starts[i]), float(ends[i + 1])
+        out.append(CycleCut(s, float(ends[i]), e, (rs[0], rs[1]), float((zi(e) - zi(s)) / (e - s) * fps)))
+    return out
 
 
 def loop_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "") -> CycleCut:

@@ -69,23 +69,41 @@ def tile_loop(pose: Pose, root: int, repeats: int) -> Pose:
     return pose.replace(rotations=pose.rotations[idx], translations=trans)
 
 
-def close_loop(pose: Pose, root: int) -> Pose:
+# the share of a clip either side of its seam over which close_seam closes it
+SEAM_SHARE = 0.06
+
+
+def seam_weights(n: int, share: float = SEAM_SHARE) -> np.ndarray:
+    """(n,) how much of the end-to-start difference each frame of a clip of n frames takes: 0.5 at
+    the seam (first and last frame), falling smoothly (smoothstep) to 0 `share` of the clip away on
+    either side, 0 elsewhere; signed + at the end (towards the start), - at the start."""
+    k = max(1, int(round(share * (n - 1))))
+    u = np.clip(np.arange(n) / k, 0.0, 1.0)
+    start = 0.5 * (1 - u * u * (3 - 2 * u))
+    v = np.clip((n - 1 - np.arange(n)) / k, 0.0, 1.0)
+    end = 0.5 * (1 - v * v * (3 - 2 * v))
+    return end - start
+
+
+def close_seam(pose: Pose, root: int, share: float = SEAM_SHARE) -> Pose:
     """Make a clip cut at equal phases loop exactly: its last frame becomes its first.
 
     The two ends of a cut from one heel strike to the next but one differ a little (two different
-    cycles); the difference is spread evenly over the clip, as a growing share of each joint's
-    end-to-start rotation and of the body root's end-to-start translation.
+    cycles). The difference (each joint's end-to-start rotation, the body root's translation) is
+    split at the seam, half taken by the frames before it and half by the frames after, fading out
+    `share` of the clip away (:func:`seam_weights`): the rest of the clip is the recording as it
+    was, and no recorded movement is blended away.
     """
-    w = np.linspace(0.0, 1.0, pose.n_frames)
+    w = seam_weights(pose.n_frames, share)
     first, last = Rotation.from_quat(pose.rotations[0]), Rotation.from_quat(pose.rotations[-1])
     residual = (first * last.inv()).as_rotvec()  # (J, 3)
     n, j = pose.rotations.shape[:2]
-    spread = Rotation.from_rotvec((w[:, None, None] * residual[None]).reshape(-1, 3))
-    rot = (spread * Rotation.from_quat(pose.rotations.reshape(-1, 4))).as_quat().reshape(n, j, 4)
-    rot[-1] = pose.rotations[0]
+    turn = Rotation.from_rotvec((w[:, None, None] * residual[None]).reshape(-1, 3))
+    rot = (turn * Rotation.from_quat(pose.rotations.reshape(-1, 4))).as_quat().reshape(n, j, 4)
+    rot[-1] = rot[0]
     trans = pose.translations.copy()
     trans[:, root] += w[:, None] * (trans[0, root] - trans[-1, root])
-    trans[-1, root] = pose.translations[0, root]
+    trans[-1, root] = trans[0, root]
     return pose.replace(rotations=rot, translations=trans)
 
 

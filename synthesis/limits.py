@@ -41,9 +41,10 @@ SOFT_CM = 2.0  # soft width of the body root's translation limit, cm
 # the box reaches this far past the sample's extremes (a quarter of an axis's span at most): the
 # sample is a few actors, a person's range a little wider
 MARGIN_DEG, MARGIN_CM = 3.0, 1.0
-# an exaggerated joint turns at most this many times as fast as the sample's fastest (the figure's
-# bones, measured from their points, are checked against 1.5 times)
-SPEED_LIMIT = 1.15
+# an exaggerated joint turns at most this many times as fast as the sample's fastest: no faster than
+# anyone recorded (the figure's bones and joint angles, measured from their points, are judged
+# against the recorded walkers' fastest, stimuli.population)
+SPEED_LIMIT = 1.0
 _BISECT = 12  # halvings of a share in [0, 1]: to 2^-12
 _ROUNDS = 12  # rounds of lowering parents' shares where they alone carry a joint too fast
 
@@ -153,7 +154,8 @@ class PoseRange:
     mean normal of the two bones); bend_lo, bend_hi: (J,) signed degrees; speed: (J,) the fastest each joint turned in the
     world (its rotation with its parents'), deg/s; bones: (J, C, 3) the bones each joint carries
     (its children's offsets, zero-padded); bone_speed: (J, C) the fastest each bone's direction
-    turned, deg/s;
+    turned, deg/s; bend_speed: (J,) the fastest each joint's bend opened or closed, deg/s (0 for
+    joints without one);
     root: the body root joint; root_lo, root_hi: (3,) cm of its local translation; names: joints.
     """
 
@@ -169,6 +171,7 @@ class PoseRange:
     speed: np.ndarray
     bones: np.ndarray
     bone_speed: np.ndarray
+    bend_speed: np.ndarray
     root: int
     root_lo: np.ndarray
     root_hi: np.ndarray
@@ -196,14 +199,14 @@ class PoseRange:
         worlds = [(global_rotations(p), np.asarray(c)) for p, c in zip(poses, curves)]
         speed = np.max([angular_speeds(w, c).max(axis=0) for w, c in worlds], axis=0)
         bone_speed = np.max([direction_speeds(w, bones, c).max(axis=0) for w, c in worlds], axis=0)
+        bend_speed = np.max([bend_speeds(p.rotations, c, bend_in, bend_out, axis) for p, c in zip(poses, curves)], axis=0)
         trans = np.concatenate([p.translations[:, root] for p in poses])
         lo, hi = coords.min(axis=0), coords.max(axis=0)
         margin = np.minimum(MARGIN_DEG, 0.25 * (hi - lo))
         t_lo, t_hi = trans.min(axis=0), trans.max(axis=0)
         t_margin = np.minimum(MARGIN_CM, 0.25 * (t_hi - t_lo))
         return cls(means, axes, lo - margin, hi + margin, bend_in, bend_out, axis, bends.min(axis=0), bends.max(axis=0),
-                   speed,
-                   bones, bone_speed, root, t_lo - t_margin, t_hi + t_margin, sk.names)
+                   speed, bones, bone_speed, bend_speed, root, t_lo - t_margin, t_hi + t_margin, sk.names)
 
     @property
     def speeds(self) -> np.ndarray:
@@ -240,12 +243,15 @@ class PoseRange:
         cap = self.speed_cap(world, own_times)
         return _largest(lambda u: bool(np.all(self.fastest(world, timed(u)) <= cap)))
 
-    def limit(self, own: Pose, pose: Pose, times: np.ndarray, cap: np.ndarray | None = None) -> tuple[Pose, LimitReport]:
+    def limit(self, own: Pose, pose: Pose, times: np.ndarray, cap: np.ndarray | None = None,
+              own_times: np.ndarray | None = None) -> tuple[Pose, LimitReport]:
         """`pose`, an exaggeration of the walker `own` (same frames and skeleton) whose frames will
         fall at `times` (F,) seconds, kept within the range; and what was changed.
 
         cap: (J + J C,) deg/s, as :meth:`speed_cap` gives it (None: SPEED_LIMIT times the sample's
-        fastest). Joints are taken parents first, each keeping the largest share of its extra
+        fastest); a joint's bend opens and closes no faster than SPEED_LIMIT times the sample's
+        fastest, or the walker's own on `own_times` (its frames' seconds; None: `times`) where that is
+        faster. Joints are taken parents first, each keeping the largest share of its extra
         deviation that turns it and its bones within the cap given its parents' motion as limited;
         where its parent's motion alone carries a joint past its cap, the parent's share is lowered
         and the joints taken again (a few rounds; up the chain if the parent's parent is the cause).
@@ -257,12 +263,15 @@ class PoseRange:
         n_joints = pose.skeleton.n_joints
         caps = np.concatenate([cap[:n_joints, None], cap[n_joints:].reshape(n_joints, -1)], axis=1)
         c_own, c = self.coords(own), self.coords(pose)
+        own_bends = bend_speeds(own.rotations, times if own_times is None else own_times, self.bend_in, self.bend_out,
+                                self.bend_axis)
+        bend_caps = np.maximum(SPEED_LIMIT * self.bend_speed, own_bends)
         parents = pose.skeleton.parents
         most, shares = np.ones(n_joints), np.zeros(n_joints)
         quat, world = np.empty_like(pose.rotations), np.empty_like(pose.rotations)
         todo = np.ones(n_joints, dtype=bool)
         for _ in range(_ROUNDS):
-            over = self._shares(own, pose, c_own, c, times, caps, most, todo, quat, world, shares)
+            over = self._shares(own, pose, c_own, c, times, caps, bend_caps, most, todo, quat, world, shares)
             # blame the nearest ancestor that still moves past the walker
             blamed = set()
             for j in over:
@@ -288,7 +297,8 @@ class PoseRange:
         return pose.replace(rotations=quat, translations=trans), LimitReport(changed)
 
     def _shares(self, own: Pose, pose: Pose, c_own: np.ndarray, c: np.ndarray, times: np.ndarray, caps: np.ndarray,
-                most: np.ndarray, todo: np.ndarray, quat: np.ndarray, world: np.ndarray, shares: np.ndarray) -> list[int]:
+                bend_caps: np.ndarray, most: np.ndarray, todo: np.ndarray, quat: np.ndarray, world: np.ndarray,
+                shares: np.ndarray) -> list[int]:
         """One round of :meth:`limit` over the joints marked in `todo` (J,), parents first, into quat
         and world (F, J, 4) and shares (J,); returns the joints carried past their cap by their
         parents' motion alone."""
@@ -299,21 +309,32 @@ class PoseRange:
             above = world[:, p] if p >= 0 else None
             extra = c[:, j] - c_own[:, j]
 
+            def final(u: np.ndarray) -> np.ndarray:
+                """(F, K, 4) the joint's rotations with shares u (K,) of its extra deviation, kept within
+                the box and the bend range (what is shipped, so the speed test sees what is shipped)."""
+                kept = soft_limit(c_own[:, j][:, None] + u[None, :, None] * extra[:, None], c_own[:, j][:, None],
+                                  self.lo[j], self.hi[j], SOFT_DEG)
+                q = self._rotations(kept, j)  # (F, K, 4)
+                f, k = q.shape[:2]
+                own_q = np.repeat(own.rotations[:, j][:, None], k, axis=1)
+                return self._bend_limited(j, own_q.reshape(-1, 4), q.reshape(-1, 4)).reshape(f, k, 4)
+
             def within(u: np.ndarray) -> np.ndarray:
                 """(K,) whether the joint with shares u (K,) of its extra deviation stays within its cap."""
-                q = self._rotations(c_own[:, j][:, None] + u[None, :, None] * extra[:, None], j)  # (F, K, 4)
+                q = final(u)
                 w = q if above is None else _mul(above[:, None], q)
                 bones = np.broadcast_to(self.bones[j], (len(u),) + self.bones[j].shape)
                 fast = np.concatenate([angular_speeds(w, times).max(axis=0)[:, None],
                                        direction_speeds(w, bones, times).max(axis=0)], axis=1)  # (K, 1 + C)
-                return np.all(fast <= caps[j] + 1e-9, axis=1)
+                ok = np.all(fast <= caps[j] + 1e-9, axis=1)
+                if np.linalg.norm(self.bend_out[j]) > 1e-9:
+                    ok &= _bend_rate(q, times, self, j) <= bend_caps[j] + 1e-9
+                return ok
             if not within(np.zeros(1))[0]:
                 over.append(j)
             share = most[j] * _largest_of(lambda u: within(most[j] * u))
             shares[j] = share
-            kept = soft_limit(c_own[:, j] + share * extra, c_own[:, j], self.lo[j], self.hi[j], SOFT_DEG)
-            q = self._rotations(kept[:, None], j)[:, 0]
-            q = self._bend_limited(j, own.rotations[:, j], q)
+            q = final(np.array([share]))[:, 0]
             q[np.sum(q * pose.rotations[:, j], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
             quat[:, j] = q
             world[:, j] = q if above is None else _mul(above, q)
@@ -350,6 +371,20 @@ class PoseRange:
         out = quat.copy()
         out[fix] = slerp(q_own, q_x, lo)
         return out
+
+
+def bend_speeds(rotations: np.ndarray, times: np.ndarray, bend_in: np.ndarray, bend_out: np.ndarray,
+                axis: np.ndarray) -> np.ndarray:
+    """(J,) the fastest (deg/s) each joint's bend (:func:`_bend`, unsigned) opens or closes, local
+    rotations (F, J, 4) at `times` (F,) s; 0 for joints without a bend."""
+    size = np.abs(_bend(rotations, bend_in, bend_out, axis))
+    return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
+
+
+def _bend_rate(q: np.ndarray, times: np.ndarray, rng: "PoseRange", j: int) -> np.ndarray:
+    """(K,) the fastest joint j's bend opens or closes (deg/s) for rotations q (F, K, 4) at `times`."""
+    size = np.abs(_bend(q, rng.bend_in[j], rng.bend_out[j], rng.bend_axis[j]))  # (F, K)
+    return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
 
 
 def _tangent(means: np.ndarray, quat: np.ndarray) -> np.ndarray:

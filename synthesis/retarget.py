@@ -8,13 +8,17 @@ import numpy as np
 from .pose import Pose
 from .skeleton import Skeleton
 
+# an End Site shorter than this (cm) is no tip: a figure draws none
+STUB_CM = 1.0
+
 
 def canonical_skeleton(poses: Sequence[Pose]) -> Skeleton:
     """The mean skeleton of walks that share one topology.
 
     Each joint's offset is its mean local translation (OFFSET, or the mean of its position
-    channels) averaged over walks; End Site offsets likewise. The channel layout is the first
-    walk's. Raises ValueError naming the first walk whose joints differ from the first's.
+    channels) averaged over walks. An End Site is the mean of the walks that have it (STUB_CM or
+    longer) where at least half of them do, and none (zero length) otherwise: a tip most walks lack
+    would be a stub every figure carries. The channel layout is the first walk's. Raises ValueError naming the first walk whose joints differ from the first's.
     """
     if not poses:
         raise ValueError("no walks given")
@@ -25,7 +29,10 @@ def canonical_skeleton(poses: Sequence[Pose]) -> Skeleton:
             raise ValueError(f"{p.name or 'a walk'}: its joints {sk.names} or End Sites differ from "
                              f"those of {poses[0].name or 'the first walk'} ({first.names})")
     offsets = np.mean([p.translations.mean(axis=0) for p in poses], axis=0)
-    ends = np.mean([p.skeleton.end_offsets for p in poses], axis=0)
+    each = np.stack([p.skeleton.end_offsets for p in poses])  # (walks, E, 3)
+    has = np.linalg.norm(each, axis=-1) >= STUB_CM
+    ends = np.where((has.mean(axis=0) >= 0.5)[:, None],
+                    np.sum(each * has[..., None], axis=0) / np.maximum(has.sum(axis=0), 1)[:, None], 0.0)
     return first.replace(offsets=offsets, end_offsets=ends)
 
 

@@ -7,10 +7,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .gait_events import CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, steady_cycles
+from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, periodic_heel_strikes,
+                          periodic_toe_offs, steady_pairs)
 from .figure import Capture, fill_joints, to_figure, typical_rotations
-from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_loop, face_forward, heading_track, straighten,
+from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, straighten,
                       tile_loop, travel_fit, walk_in_place)
+from .contacts import CONTACT_TOLERANCE_CM, Leg, foot_points
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
 from .pose import Pose
@@ -45,7 +47,10 @@ class Synthesis:
     range limit changed, and by how much (:class:`synthesis.limits.LimitReport`). duration_factor:
     the exponent its duration ratio to the mean got (1 + m/4 unless the duration limit bound).
     timing_share: the share of the within-cycle timing past the walker it kept (1 unless the speed
-    limit bound).
+    limit bound). contact: (n_ref, 2, 2) whether each foot's (left, right) heel and toes (in that
+    order) touch the floor at each reference frame: the walker's own contact timing
+    (:meth:`GaitSpace.contact_pattern`) exaggerated with the level, as the pose is; times: (n_ref,)
+    seconds into `motion` of each reference frame.
     """
 
     motion: Motion
@@ -53,6 +58,17 @@ class Synthesis:
     limited: LimitReport
     duration_factor: float
     timing_share: float = 1.0
+    contact: np.ndarray | None = None
+    times: np.ndarray | None = None
+
+    def contact_at(self, seconds: np.ndarray) -> np.ndarray:
+        """(k, 2, 2) the contact (feet x heel, toes) at `seconds` (k,) into the walk, looping past its end."""
+        if self.contact is None or self.times is None:
+            raise ValueError("this synthesis carries no contact timing")
+        period = self.times[-1] - self.times[0]
+        t = np.mod(np.asarray(seconds, dtype=float), period)
+        ref = np.interp(t, self.times - self.times[0], np.arange(len(self.times)))
+        return self.contact[np.rint(ref).astype(int) % (len(self.times) - 1)]
 
     @property
     def binds(self) -> bool:
@@ -73,8 +89,11 @@ class PreparedWalk:
     frames of the loop played on, see :func:`synthesis.gait_events.loop_cycles`). loop: whether
     the take was a loop. duration: seconds of the two cycles in the take. stride: mean stride
     length (cm). turn: degrees per gait cycle the walk turned over the cut, taken out (a walk on
-    a curve; 0 for a straight one, :data:`synthesis.inplace.STRAIGHT_DEG`). warp: (n_ref,) fractional cut frames matched to each reference frame (None
-    before registration). aligned: the cut warped onto the reference timeline.
+    a curve; 0 for a straight one, :data:`synthesis.inplace.STRAIGHT_DEG`). seam_cm: how far apart the
+    take's poses at the cut's two ends were (cm, :func:`_seam_gap`), what closing the loop took
+    (:func:`synthesis.inplace.close_seam`); raw: the cut as recorded, before it was closed. warp:
+    (n_ref,) fractional cut frames matched to each reference frame (None before registration).
+    aligned: the cut warped onto the reference timeline.
     """
 
     name: str
@@ -84,6 +103,8 @@ class PreparedWalk:
     stride: float
     loop: bool = False
     turn: float = 0.0
+    seam_cm: float = 0.0
+    raw: Pose | None = None
     warp: np.ndarray | None = None
     aligned: Pose | None = None
 
@@ -146,7 +167,8 @@ class GaitSpace:
     the mean registration curve t0 in seconds; range_ (PoseRange: the sample's joint rotations);
     stride_fit_ (StrideFit, T = k l + a); fps_ (the rate every cut is sampled at and walks are
     written at: the samples' median); coder_ (PoseCoder); captures_ ({name: Capture}: each
-    fitted take's unit, up axis, height and joint map); fill_rotations_ ((21, 4) each figure
+    fitted take's unit, up axis, height and joint map); contacts_ ((n, n_ref, 2, 2) each sample
+    walk's :meth:`contact_pattern`); fill_rotations_ ((21, 4) each figure
     joint's typical local rotation in the takes that have it, given to the joints a take lacks);
     skipped_ ([(name, reason)]).
     """
@@ -260,28 +282,42 @@ class GaitSpace:
         if loop:
             events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)
             pose = tile_loop(pose, self.root_, 3)
+            positions = pose.positions()
+            turn = 0.0
         else:
             self._check_travel(positions, pose.fps, pose.name)
-            events = steady_cycles(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
-        turn = 0.0
-        if curved:
-            ends = np.interp([events.start, events.end], np.arange(len(yaw)), yaw)
-            turn = float(np.degrees(abs(ends[1] - ends[0])) / 2)
-            if turn > TURN_LIMIT_DEG:
-                raise GaitCycleError(f"{pose.name or 'walk'}: turns {turn:.0f} degrees per gait cycle over its steadiest "
-                                     f"two cycles; at most {TURN_LIMIT_DEG:g} can be straightened (a tighter turn "
-                                     "pivots more than it walks)")
+            pairs = steady_pairs(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
+            events, turn = self._best_cut(pairs, positions, yaw if curved else None, pose.fps, pose.name)
         duration = (events.end - events.start) / pose.fps
         # every cut at one rate, so that registration's windows and steps span the same time whatever
         # rate a take was captured at
         n = max(3, int(round(duration * self.fps_)) + 1)
-        cut = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_, self.sides_)
-        cut = close_loop(cut, self.root_)
-        cut = cut.replace(fps=(n - 1) / duration)
+        raw = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_, self.sides_)
+        cut = close_seam(raw, self.root_).replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
-        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn)
+        seam = float(_seam_gap(positions, events.start, events.end, self.root_, pose.fps))
+        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn, seam_cm=seam,
+                            raw=raw.replace(fps=cut.fps))
         _check_human(walk)
         return walk
+
+    def _best_cut(self, pairs: list[CycleCut], positions: np.ndarray, yaw: np.ndarray | None, fps: float,
+                  name: str) -> tuple[CycleCut, float]:
+        """Of a take's steady cycle pairs (nearest the middle first), the one to cut, and its turn per
+        gait cycle (degrees): among the pairs that turn at most TURN_LIMIT_DEG per cycle (every pair of
+        a straight take), those whose ends meet (:func:`_seam_gap` within SEAM_SLACK of the best
+        pair's, or SEAM_MEETS_CM), the one nearest the middle of the take."""
+        frames = np.arange(len(positions))
+        turns = [0.0 if yaw is None else
+                 float(np.degrees(abs(np.diff(np.interp([c.start, c.end], frames, yaw))[0])) / 2) for c in pairs]
+        usable = [(c, t) for c, t in zip(pairs, turns) if t <= TURN_LIMIT_DEG]
+        if not usable:
+            raise GaitCycleError(f"{name or 'walk'}: turns {min(turns):.0f} degrees per gait cycle over its straightest "
+                                 f"two steady cycles; at most {TURN_LIMIT_DEG:g} can be straightened (a tighter turn "
+                                 "pivots more than it walks)")
+        gaps = [float(_seam_gap(positions, c.start, c.end, self.root_, fps)) for c, _ in usable]
+        good = max(SEAM_MEETS_CM, SEAM_SLACK * min(gaps))
+        return next((c, t) for (c, t), g in zip(usable, gaps) if g <= good)
 
     def _check_travel(self, positions: np.ndarray, fps: float, name: str) -> None:
         velocity, _ = travel_fit(positions[:, self.root_], fps)
@@ -298,7 +334,7 @@ class GaitSpace:
     def align(self, walk: PreparedWalk) -> PreparedWalk:
         """Register a prepared walk onto the reference timeline."""
         self._check_fitted("reference_pose_")
-        # every cut is closed into a loop (close_loop), the reference's too
+        # every cut is closed into a loop (close_seam), the reference's too
         warp = register(self.reference_positions_, walk.cut.positions(), self.window, self.slope_limit, loop=True)
         aligned = walk.cut.sample(warp, fps=self.reference_pose_.fps)
         return replace(walk, warp=warp, aligned=aligned)
@@ -366,6 +402,7 @@ class GaitSpace:
         self.timing_model_ = TimingModel.fit(np.array([w.times for w in self.walks_]))
         self.times_mean_ = self.timing_model_.mean_curve()
         self.range_ = PoseRange.fit([w.aligned for w in self.walks_], [w.times for w in self.walks_], self.root_)
+        self.contacts_ = np.stack([self.contact_pattern(w) for w in self.walks_])
         data = np.stack([self.coder_.encode(w.aligned) for w in self.walks_])
         self.mean_ = data.mean(axis=0)
         _, sing, vt = np.linalg.svd(data - self.mean_, full_matrices=False)
@@ -491,11 +528,62 @@ class GaitSpace:
             times, got = np.linspace(0.0, self._stride_duration(pose), pose.n_frames), factor
         limited = LimitReport({})
         if limit:
-            pose, limited = self.range_.limit(own, pose, times, self.range_.speed_cap(world, walk.times))
+            pose, limited = self.range_.limit(own, pose, times, self.range_.speed_cap(world, walk.times),
+                                              own_times=walk.times)
             if self.timing == "stride":
                 times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
-        motion = self._timed(pose, times).to_motion() if retime else pose.to_motion()
-        return Synthesis(motion, m, limited, got, share)
+        if retime:
+            timed, times = self._timed(pose, times)
+            motion = timed.to_motion()
+        else:
+            motion, times = pose.to_motion(), np.arange(pose.n_frames) / fps
+        own_contact = self.contact_pattern(walk)
+        if factor < 1:  # between the sample's contact timing and the walker's, as the pose lies between
+            sample = self.contacts_.mean(axis=0)
+            own_contact = sample + factor * (own_contact - sample) > 0.5
+        return Synthesis(motion, m, limited, got, share, own_contact, times - times[0])
+
+    def contact_pattern(self, motion: Motion | Pose | PreparedWalk) -> np.ndarray:
+        """(n_ref, 2, 2) bool: when a registered walk's feet (left, right) stand on the floor on the
+        reference timeline, heel and toes apart.
+
+        A foot stands from its heel strike to its toe-off (Zeni et al.'s gait events, from the feet's
+        travel relative to the pelvis: on recordings they give stances of 60-69 % of the cycle, where
+        heights do not tell a flat foot from a lifted one across walkers). Within a stance the heel
+        stands until the last frame it lies within CONTACT_TOLERANCE_CM of its lowest in that stance
+        (heel-off) and the toes from the first frame they do (foot flat); every frame of a stance has
+        at least one of them standing.
+        """
+        walk = self._registered(motion)
+        positions = walk.aligned.positions()
+        n = len(positions) - 1
+        fps = walk.aligned.fps
+        toes = tuple(self.skeleton_.children(f)[0] if self.skeleton_.children(f) else f for f in self.feet_)
+        strikes = periodic_heel_strikes(positions, self.root_, self.feet_, fps)
+        offs = periodic_toe_offs(positions, self.root_, toes, fps)
+        out = np.zeros((n + 1, 2, 2), dtype=bool)
+        for k, (foot, toe) in enumerate(zip(self.feet_, toes)):
+            points = foot_points(positions[:n], Leg(0, 0, foot, toe))  # (n, 2, 3) heel, toes
+            off = (offs.left, offs.right)[k]
+            for s in (strikes.left, strikes.right)[k]:
+                if not len(off):
+                    continue
+                e = s + ((off - s) % n).min()
+                idx = np.arange(int(np.ceil(s)), int(np.floor(e)) + 1) % n
+                if not len(idx):
+                    continue
+                h = points[idx, :, 1]
+                low = h <= h.min(axis=0) + CONTACT_TOLERANCE_CM
+                heel_off = int(np.flatnonzero(low[:, 0]).max())
+                flat = int(np.flatnonzero(low[:, 1]).min())
+                on = np.zeros((len(idx), 2), dtype=bool)
+                on[:heel_off + 1, 0] = True
+                on[flat:, 1] = True
+                gap = ~on.any(axis=1)  # neither: the lower one stands
+                on[gap, np.argmin(h[gap], axis=1)] = True
+                out[idx, k] |= on
+        out[n] = out[0]
+        return out
 
     def _stride_duration(self, pose: Pose) -> float:
         """The paper's duration of two cycles from the stride length, within the duration limit."""
@@ -524,11 +612,12 @@ class GaitSpace:
             times = self.times_mean_ if times is None else np.asarray(times, dtype=float)
             if times.shape != self.times_mean_.shape:
                 raise ValueError(f"times must have shape {self.times_mean_.shape}, got {times.shape}")
-            return self._timed(pose, times - times[0]).to_motion()
-        return self._timed(pose, np.linspace(0.0, self._stride_duration(pose), pose.n_frames)).to_motion()
+            return self._timed(pose, times - times[0])[0].to_motion()
+        return self._timed(pose, np.linspace(0.0, self._stride_duration(pose), pose.n_frames))[0].to_motion()
 
-    def _timed(self, pose: Pose, times: np.ndarray) -> Pose:
-        """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_.
+    def _timed(self, pose: Pose, times: np.ndarray) -> tuple[Pose, np.ndarray]:
+        """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_; returns it
+        and the (F,) times its frames were taken to fall at (from 0).
 
         The frame time is duration / round(duration * fps_), so the loop lasts exactly the
         duration and its last frame is again the first phase. Steps in `times` under 10 % of the
@@ -542,7 +631,7 @@ class GaitSpace:
         times = np.concatenate([[0.0], np.cumsum(steps)]) * (duration / steps.sum())
         n = max(2, int(round(duration * self.fps_)))
         frames = np.interp(np.linspace(0.0, duration, n + 1), times, np.arange(pose.n_frames))
-        return pose.sample(frames, fps=n / duration)
+        return pose.sample(frames, fps=n / duration), times
 
     def _check_fitted(self, attr: str) -> None:
         if not hasattr(self, attr):
@@ -562,3 +651,29 @@ def _check_human(walk: PreparedWalk) -> None:
     if problems:
         raise GaitCycleError(f"{walk.name or 'walk'}: {' and '.join(problems)}; is its Frame Time or its "
                              "length unit wrong?")
+
+
+# a pair of cycles whose ends lie within this (cm) of each other, or within this factor of the best
+# pair's, meets well enough: of those, the one nearest the take's middle is cut
+SEAM_MEETS_CM, SEAM_SLACK = 2.0, 2.0
+
+
+def _seam_gap(positions: np.ndarray, start: float, ends, root: int, fps: float) -> np.ndarray:
+    """How far apart (cm, root mean square over joints) a take's pose at `start` and at each of
+    `ends` (fractional frames) are: the joints relative to the body root's floor position, and their
+    velocities (over SEAM_STEP_S either way, so the same at any frame rate) times 0.1 s (so that a
+    seam where the poses meet but the movement jumps counts)."""
+    frames = np.arange(len(positions))
+    rel = positions.copy()
+    rel[..., [0, 2]] -= positions[:, root:root + 1, [0, 2]]
+    at = lambda x, f: np.stack([np.interp(f, frames, x[:, j, k]) for j in range(x.shape[1]) for k in range(3)],
+                               axis=-1).reshape(np.shape(f) + (x.shape[1], 3))
+    h = SEAM_STEP_S * fps
+    vel = lambda f: (at(positions, np.asarray(f) + h) - at(positions, np.asarray(f) - h)) / (2 * SEAM_STEP_S) * 0.1
+    a = np.concatenate([at(rel, start), vel(start)])
+    ends = np.asarray(ends, dtype=float)
+    b = np.concatenate([at(rel, ends), vel(ends)], axis=-2)
+    return np.sqrt(np.mean(np.sum((b - a) ** 2, axis=-1), axis=-1))
+
+
+SEAM_STEP_S = 1.0 / 30.0

@@ -61,8 +61,8 @@ class StrideFit:
 # first harmonics of its log rate over the two cycles (2 per cycle: when each foot strikes and
 # leaves, step asymmetry); the frame-to-frame steps of the registration are not amplified
 TIMING_HARMONICS = 4
-# an exaggerated duration stays within the sample's range widened by these factors
-DURATION_LIMIT = (0.9, 1.1)
+# an exaggerated duration stays within the sample's range widened by these factors: within it
+DURATION_LIMIT = (1.0, 1.0)
 
 
 def _smooth(loop: np.ndarray, harmonics: int) -> np.ndarray:

@@ -16,6 +16,13 @@ def real_files() -> list[Path]:
     return sorted(REAL_DATA.glob("*.bvh"))
 
 
+def held_out(names) -> set[str]:
+    """The third of the shared takes held out of every threshold and tuning choice (issue 26): every
+    third in sorted order (index 2, 5, 8, ...), so every style is in both parts. Constants were chosen
+    on the others; tests and benchmarks report the two apart."""
+    return {n for i, n in enumerate(sorted(names)) if i % 3 == 2}
+
+
 @pytest.fixture(scope="session")
 def real_data() -> Path:
     if not real_files():

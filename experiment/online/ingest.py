@@ -34,7 +34,7 @@ from synthesis.commands import handle_signals, interrupted
 from ..design import TrialSpec
 from ..records import (DatasetSource, RecordError, add_participant, end_session, prepare_dataset, run_entry,
                        session_lock, session_paths, stamp, table_text, validate_label, write_session)
-from ..schema import NAMES, SchemaError, check_table, validate_row
+from ..schema import COLUMNS, NAMES, SchemaError, check_table, validate_row
 from .export import FORMAT
 from synthesis.commands import CommandError
 
@@ -193,6 +193,9 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     by_number = {t["trial"]: t for t in plan}
     seen = set()
     for k, row in enumerate(session.rows):
+        if isinstance(row, dict):  # a page of an earlier version wrote no column added since
+            for c in ADDED:
+                row.setdefault(c, None)
         if not isinstance(row, dict) or set(row) != set(NAMES):
             raise OnlineImportError(f"{where}: trial record {k + 1} does not have the record schema's columns")
         try:
@@ -203,6 +206,7 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         if want is None or row["trial"] in seen:
             raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
         seen.add(row["trial"])
+        row["achieved_m"] = want.get("achieved_m")  # the export's plan says what each stimulus achieved
         try:
             bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
         except (TypeError, ValueError):
@@ -218,6 +222,9 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     except SchemaError as err:
         raise OnlineImportError(f"{where}: {err}") from None
     return specs
+
+
+ADDED = tuple(c.name for c in COLUMNS if c.added and c.nullable)
 
 
 def _inconsistent(row: dict) -> str | None:

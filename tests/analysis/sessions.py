@@ -19,19 +19,20 @@ def curve(m):
 
 
 def write_session(results, subject, rts_by_level, levels=LEVELS, session="1", correct=None, practice=1,
-                  simulated=False, planned_levels=None, study=None):
+                  simulated=False, planned_levels=None, study=None, achieved=None):
+    """achieved: m -> the level the stimuli at m achieved (the rows' achieved_m; None: n/a)."""
     tsv, sidecar = session_paths(results, subject, session)
     tsv.parent.mkdir(parents=True, exist_ok=True)
     log = TrialLog(tsv)
     trial = 0
     for k in range(practice):
         trial += 1
-        log.append(_row(subject, session, trial, levels[0], 5.0, True, True, simulated))
+        log.append(_row(subject, session, trial, levels[0], 5.0, True, True, simulated, achieved))
     for m, rts in zip(levels, rts_by_level):
         for j, rt in enumerate(rts):
             trial += 1
             ok = True if correct is None else bool(correct(m, j))
-            log.append(_row(subject, session, trial, m, float(rt), ok, False, simulated))
+            log.append(_row(subject, session, trial, m, float(rt), ok, False, simulated, achieved))
     log.close()
     planned = planned_levels or levels
     meta = {"ProtocolSettings": {"stimuli": {"levels": planned}}, "Status": "completed",
@@ -48,8 +49,9 @@ def _clock(subject, session):
     return 100.0 + sum(ord(c) * 31 ** k for k, c in enumerate(f"{subject}/{session}")) % 100000 / 7.0
 
 
-def _row(subject, session, trial, m, rt, correct, practice, simulated):
+def _row(subject, session, trial, m, rt, correct, practice, simulated, achieved=None):
     r = {c: 0 for c in NAMES}
+    r["achieved_m"] = None if achieved is None else float(achieved(m))
     r.update(trial=trial, speed=1.0, block=0 if practice else 1, practice=practice,
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,

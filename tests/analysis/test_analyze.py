@@ -336,3 +336,22 @@ def test_the_report_folder_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch
     monkeypatch.undo()
     assert main([str(tmp_path), "--bootstrap", "50"]) == 2
     assert "holds files analyze did not write (my-notes.txt)" in capsys.readouterr().err
+
+
+def test_a_fit_against_the_level_each_stimulus_achieved(tmp_path, capsys):
+    """Stimuli past the walker held back by the limits (each achieved 80 % of its level past m = 0):
+    RT follows the achieved level, so --level achieved finds the minimum where the curve has it and
+    the nominal fit finds it stretched; rows that do not say what they achieved are named."""
+    held = lambda m: m if m <= 0 else 0.8 * m
+    for s in ("01", "02", "03"):
+        write_session(tmp_path, s, [[curve(held(m))] * 4 for m in LEVELS], achieved=held)
+    nominal = analyze(tmp_path, n_boot=200).as_dict()
+    got = analyze(tmp_path, n_boot=200, level="achieved").as_dict()
+    assert got["levels"]["tested"] == pytest.approx([held(m) for m in LEVELS], abs=1e-4)
+    assert got["quartic"]["best_m"] == pytest.approx(M0, abs=1e-3)
+    assert nominal["quartic"]["best_m"] == pytest.approx(M0 / 0.8, abs=0.05)
+    assert any("achieved" in n for n in got["input"]["notes"])
+    assert main([str(tmp_path), "--level", "achieved", "--bootstrap", "50", "--format", "json"]) == 0
+    write_session(tmp_path, "04", [[curve(m)] * 4 for m in LEVELS])  # an earlier session: no achieved_m
+    with pytest.raises(AnalysisError, match=r"sub-04/ses-1 do not say what their stimuli achieved"):
+        analyze(tmp_path, n_boot=50, level="achieved")

@@ -19,7 +19,11 @@ def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     assert main([str(results), "--bootstrap", "300"]) == 0
     report = json.loads((results / "derivatives" / "analysis" / "report.json").read_text())
     assert report["sessions"] == 2 and report["simulated_sessions"] == 2
-    assert report["levels"]["tested"] == [float(m) for m in range(-4, 5)] and report["levels"]["missing"] == []
+    # every planned level is fitted or left out by the stated rule (too few correct trials), with its count
+    levels = report["levels"]
+    dropped = {d["m"]: d for d in levels["dropped"]}
+    assert sorted(levels["tested"] + list(dropped)) == [float(m) for m in range(-4, 5)] and levels["missing"] == []
+    assert all(d["correct_trials"] < 3 for d in dropped.values()) and len(levels["tested"]) >= 6
     assert report["quartic"]["degree"] == 4
     assert report["cleaning"]["main_trials"] == 2 * 27 and not report["input"]["skipped"]
     assert (results / "derivatives" / "analysis" / "fig7_rt_by_level.png").exists()

@@ -112,3 +112,23 @@ def test_degrees_to_pixels():
     assert lay.hit(5, 5) is None
     small = make_layout(Display(), Monitor(), 6, (640, 360), 1920)
     assert small.scale < 1 and small.centres[:, 0].max() + small.cell[0] / 2 <= 640
+
+
+def test_each_trial_carries_the_level_its_target_achieved(demo_set, demo_protocol):
+    """The trial list takes each target's achieved level from the set's manifest, and the row writes
+    it (achieved_m); a plan of an earlier version, without it, reads as None."""
+    from experiment.design import session_design
+    from experiment.schema import trial_row
+    _, trials = session_design(demo_protocol, demo_set, "01", "1")
+    got = {(e["walker"], e["m"]): e["achieved"]["m"] for e in demo_set.manifest["stimuli"] if e["m"] is not None
+           and e.get("achieved")}
+    for t in trials:
+        assert t.achieved_m == pytest.approx(got[(t.target, t.m)])
+    assert any(abs(t.achieved_m - t.m) > 0.01 for t in trials if t.m > 0)  # the limits held some back
+    row = trial_row(trials[0], rt=1.0, correct=True, clicks=[[1.0, trials[0].target_position]], onset_time=0.0,
+                    speed=1.0, dropped_frames=0, max_frame_interval_ms=16.7, timed_out=False, click_clock="poll",
+                    frame_timing="clock", simulated=False)
+    assert row["achieved_m"] == trials[0].achieved_m
+    old = trials[0].as_dict()
+    del old["achieved_m"]
+    assert TrialSpec.from_dict(old).achieved_m is None

@@ -15,11 +15,15 @@ def real_paper_set(real_data, tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def every_walker_set(real_data, tmp_path_factory):
-    """The paper protocol on the 175 real takes with every walker a target: 175 x 9 levels."""
+def targets_set(real_data, tmp_path_factory):
+    """The paper protocol on the 175 real takes (all in the sample) with 59 targets: every sixth take
+    of the held-out third and every sixth of the rest (tests/conftest.py: held_out), 59 x 9 levels;
+    the set is built whatever its verdict (extremes = "flag") so that the tests judge each stimulus."""
     from stimuli import build_set, load_protocol, walks_from_folder
     walks = walks_from_folder(real_data)
-    stim, _ = build_set(load_protocol(ROOT / "protocols" / "paper.toml"), walks,
-                        tmp_path_factory.mktemp("real") / "every", targets=[m.name for m in walks.motions],
-                        progress=False)
+    names = sorted(m.name for m in walks.motions)
+    targets = [n for i, n in enumerate(names) if i % 6 in (0, 2)]
+    protocol = load_protocol(ROOT / "protocols" / "paper.toml")
+    protocol = protocol.model_copy(update={"stimuli": protocol.stimuli.model_copy(update={"extremes": "flag"})})
+    stim, _ = build_set(protocol, walks, tmp_path_factory.mktemp("real") / "targets", targets=targets, progress=False)
     return stim

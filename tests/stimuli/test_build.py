@@ -197,19 +197,30 @@ def test_cli_and_preview(tmp_path, demo_set, capsys):
 
 
 def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, demo_protocol, demo_walks, monkeypatch):
+    """A stricter knee rule (flexion past 60 degrees) makes some stimuli beyond a person: "flag" builds
+    the set and names them, "refuse" builds none and lists every one, by measure, naming no file."""
     import stimuli.build as build
     original = build.beyond
 
-    def strict(measures, speeds, quality, own, pop):
-        why = original(measures, speeds, quality, own, pop)
-        return why + (["a knee flexed to 99.0 deg (recorded: 75.0 at most)"] if measures.knee_max_deg > 60 else [])
+    def strict(measures, *rest):
+        why = original(measures, *rest)
+        if measures.knee_max_deg > 60:
+            why["knee flexion"] = f"a knee flexed to {measures.knee_max_deg:.1f} deg (recorded: 60.0 at most)"
+        return why
     monkeypatch.setattr(build, "beyond", strict)
     flagged, _ = build_set(demo_protocol, demo_walks, tmp_path / "flag", progress=False)
-    assert flagged.manifest["verdict"]["beyond"] > 0
+    judged = flagged.manifest["verdict"]
+    flexed = [e for e in flagged.manifest["stimuli"] if e["m"] is not None and e["measures"]["knee_max_deg"] > 60]
+    assert flexed and judged["by_measure"]["knee flexion"] == len(flexed) <= judged["beyond"]
     assert "beyond a person's range" in (flagged.path / "quality.md").read_text()
     refusing = demo_protocol.model_copy(update={"stimuli": demo_protocol.stimuli.model_copy(update={"extremes": "refuse"})})
-    with pytest.raises(BuildError, match=r"beyond a person's range.*extremes = \"refuse\""):
+    with pytest.raises(BuildError) as err:
         build_set(refusing, demo_walks, tmp_path / "refuse", progress=False)
+    text = str(err.value)
+    assert 'extremes = "refuse"' in text and f"(knee flexion {judged['beyond']})" in text
+    for sid in judged["stimuli"]:  # every one, not the first three
+        assert f"  {sid}: a knee flexed to" in text
+    assert "quality.md" not in text and "fidelity.csv" not in text  # no file of a set that was not written
     assert not (tmp_path / "refuse").exists()
 
 

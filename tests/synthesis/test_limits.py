@@ -67,8 +67,10 @@ def test_limited_walks_turn_no_faster_than_the_cap(real_space):
         ok = cap > 0
         worst = max(worst, float(np.max(fast[ok] / cap[ok])))
     print(f"fastest joint or bone against its cap: {worst:.3f}")
-    assert worst <= 1.01  # the shares are found on a grid, and the range and bend limits come after them
-    assert SPEED_LIMIT < 1.5  # the checks of the shipped figures allow 1.5 times the fastest recorded
+    # the shares are tested on what is shipped (the range and bend limits applied); where a parent's
+    # motion alone carries a joint past its cap, the parent's share is halved for a few rounds only
+    assert worst <= 1.02
+    assert SPEED_LIMIT == 1.0  # no faster than anyone recorded
 
 
 def test_the_tempo_is_exaggerated_as_a_ratio_and_stays_in_the_range():
@@ -77,7 +79,7 @@ def test_the_tempo_is_exaggerated_as_a_ratio_and_stays_in_the_range():
     curves = np.concatenate([np.zeros((30, 1)), curves], axis=1)
     model = TimingModel.fit(curves)
     durations = curves[:, -1]
-    k = int(np.argmax(durations))
+    k = int(np.argsort(durations)[-2])  # the second slowest: its exaggeration reaches past the slowest
     mean = np.exp(np.log(durations).mean())
     assert model.exaggerate(curves[k], 0.0, limit=False)[0][-1] == pytest.approx(mean)
     np.testing.assert_allclose(model.exaggerate(curves[k], 1.0, limit=False)[0], curves[k], atol=1e-12)
@@ -175,9 +177,11 @@ def test_the_frame_rate_does_not_change_the_walk(real_space, real_motions, limit
         print(f"limits {limits}, m = {m:g}: half a frame {np.median(half):.3f} (max {half.max():.3f}) cm, 60 fps "
               f"{np.median(f60):.3f} ({f60.max():.3f}), 120 fps {np.median(f120):.3f} ({f120.max():.3f})")
         for f in (f60, f120):
-            assert np.median(f) <= 1.25 * np.median(half)
+            # + 1 mm: the loop is closed at its seam, the rest is the recording exactly, so half a
+            # frame later at 30 fps moves it less (0.08 cm) than when the closing was spread (0.13)
+            assert np.median(f) <= 1.25 * np.median(half) + 0.1
             if not limits:
-                assert f.max() <= 1.25 * half.max()
+                assert f.max() <= 1.25 * half.max() + 0.05
 
 
 def test_without_limits_m4_is_the_maths_alone(real_space):

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, Pose
 from synthesis.contacts import belt_speed, foot_skate, heel
-from synthesis.inplace import body_heading, close_loop, face_forward, move_body, tile_loop
+from synthesis.inplace import body_heading, close_seam, face_forward, move_body, tile_loop
 
 
 def cosine(a, b):
@@ -57,7 +57,7 @@ def test_one_and_two_cycle_loops_are_taken(real_space, every_fourth):
         assert two.loop and two.duration == pytest.approx(w.duration, rel=1e-3)
         cos_two.append(cosine(real_space.scores(two), real_space.scores(w)))
         frames = (w.events.middle - w.events.start) / (w.events.end - w.events.start) * (w.cut.n_frames - 1)
-        one = close_loop(w.cut.sample(np.linspace(0, frames, int(round(frames)) + 1)), real_space.root_)
+        one = close_seam(w.cut.sample(np.linspace(0, frames, int(round(frames)) + 1)), real_space.root_)
         prepared = real_space.prepare(one.replace(name=f"{w.name}_one_cycle"))
         assert prepared.loop
         assert prepared.duration == pytest.approx(2 * one.duration, rel=0.02)  # played twice

@@ -383,7 +383,7 @@ class GaitSearchPlugin {
     return {
       row: {
         trial: spec.trial, block: spec.block, practice: spec.practice, target: spec.target, m: spec.m,
-        distractors: spec.distractors, positions: spec.positions, target_position: spec.target_position,
+        achieved_m: spec.achieved_m === undefined ? null : spec.achieved_m, distractors: spec.distractors, positions: spec.positions, target_position: spec.target_position,
         rt: s.rt === null ? null : s.rt * gait.speed, correct: correct, n_clicks: s.clicks.length,
         clicks: s.clicks.map(([t, p]) => [Math.round(t * gait.speed * 1e6) / 1e6, p]),
         onset_time: s.onset / 1000, speed: gait.speed,

@@ -1,0 +1,135 @@
+"""A body of capsules: how near a limb comes to the torso or to the other limb, from a figure's points.
+
+This is one of the set's independent judges. The clean-up keeps arm points away from the spine
+line (body root to neck, :mod:`synthesis.clearance`); this model is another body: capsules round the
+figure's own segments, a torso of three (pelvis to spine, spine to chest, chest to neck) and a
+pelvis across the hip joints, and the limbs' upper arm, forearm, hand, thigh, shank and foot. The
+clearance of two capsules is the distance between their centre lines less both radii (cm; negative:
+they overlap). Radii are shares of the figure's height, lowest point to the top of the head
+(anthropometric proportions of an adult); the verdict never compares a clearance with a fixed
+number, only with what the recorded walkers' own figures give for the same pair, so the radii only
+decide which part of the torso an arm is nearest.
+
+Measured pairs (each the least clearance over the loop, over both sides):
+
+- ``upper_arm``, ``forearm``, ``hand``: an arm segment against the torso and the pelvis (the upper
+  arm from a third of the way down, so its shoulder end, which is attached to the chest, does not
+  count);
+- ``thigh``, ``shank``, ``foot``: a leg segment against the same segment of the other leg (one shank
+  through the other).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+# capsule radii as shares of the figure's height
+RADII = {"torso": 0.055, "pelvis": 0.05, "upper_arm": 0.02, "forearm": 0.017, "hand": 0.015,
+         "thigh": 0.035, "shank": 0.025, "foot": 0.02}
+ARM_SEGMENTS = ("upper_arm", "forearm", "hand")
+LEG_SEGMENTS = ("thigh", "shank", "foot")
+# where along the upper arm (from the shoulder) the judged part starts
+UPPER_ARM_FROM = 1.0 / 3.0
+
+
+def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """(...) least distance between segments a0-a1 and b0-b1 (each (..., 3)), frame by frame.
+
+    The closest points are found by the usual clamped solution (Ericson, Real-Time Collision
+    Detection, 5.1.9), vectorised; degenerate (zero-length) segments are points.
+    """
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    tiny = 1e-12
+    safe = lambda x: np.where(x > tiny, x, 1.0)
+    denom = a * e - b * b
+    s = np.where(denom > tiny, np.clip((b * f - c * e) / safe(denom), 0.0, 1.0), 0.0)
+    t = np.where(e > tiny, (b * s + f) / safe(e), 0.0)
+    # t outside [0, 1] (or b a point): clamp it and take the nearest s for that end of b
+    t_c = np.clip(t, 0.0, 1.0)
+    redo = (t != t_c) | (e <= tiny)
+    s = np.where(redo, np.clip((b * t_c - c) / safe(a), 0.0, 1.0), s)
+    s = np.where(a > tiny, s, 0.0)
+    t_c = np.where(a > tiny, t_c, np.where(e > tiny, np.clip(f / safe(e), 0.0, 1.0), 0.0))
+    p = a0 + s[..., None] * d1
+    q = b0 + t_c[..., None] * d2
+    return np.linalg.norm(p - q, axis=-1)
+
+
+@dataclass(frozen=True)
+class BodyPoints:
+    """Point indices of the figure's body parts in a (F, P, 3) array.
+
+    torso: the spine's points from the pelvis up (hips, spine, chest, neck); hips: (left, right) hip
+    joints; arms: per side (shoulder joint, elbow, wrist, hand tip or -1); legs: per side (hip, knee,
+    ankle, toes).
+    """
+
+    torso: tuple[int, ...]
+    hips: tuple[int, int]
+    arms: tuple[tuple[int, int, int, int], tuple[int, int, int, int]]
+    legs: tuple[tuple[int, int, int, int], tuple[int, int, int, int]]
+
+    @classmethod
+    def of(cls, names: list[str]) -> "BodyPoints":
+        """The parts of a stimulus set's figure from its point names (``manifest["skeleton"]["points"]``)."""
+        at = {n: i for i, n in enumerate(names)}
+        arm = lambda s: (at[f"UpperArm_{s}"], at[f"LowerArm_{s}"], at[f"Hand_{s}"], at.get(f"Hand_{s}_end", -1))
+        leg = lambda s: (at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"], at[f"Toes_{s}"])
+        return cls(tuple(at[n] for n in ("Hips", "Spine", "Chest", "Neck")), (at["UpperLeg_L"], at["UpperLeg_R"]),
+                   (arm("L"), arm("R")), (leg("L"), leg("R")))
+
+
+@dataclass(frozen=True)
+class Clearances:
+    """The least clearance (cm) over a loop of each judged pair (see the module's docstring)."""
+
+    upper_arm: float
+    forearm: float
+    hand: float
+    thigh: float
+    shank: float
+    foot: float
+
+    def as_dict(self) -> dict:
+        """By pair, cm (None for a segment the figure lacks: a hand without a tip)."""
+        return {k: round(float(v), 4) if np.isfinite(v) else None for k, v in asdict(self).items()}
+
+
+def figure_height(points: np.ndarray) -> float:
+    """Median over frames of the figure's height, lowest point to highest (cm)."""
+    return float(np.median(points[..., 1].max(axis=1) - points[..., 1].min(axis=1)))
+
+
+def clearance_curves(points: np.ndarray, body: BodyPoints, height: float | None = None) -> dict[str, np.ndarray]:
+    """Per judged pair, (F,) the least clearance (cm) in each frame over both sides."""
+    h = figure_height(points) if height is None else height
+    r = {k: v * h for k, v in RADII.items()}
+    torso = [(points[:, body.torso[k]], points[:, body.torso[k + 1]]) for k in range(len(body.torso) - 1)]
+    pelvis = (points[:, body.hips[0]], points[:, body.hips[1]])
+    out = {k: np.full(len(points), np.inf) for k in ARM_SEGMENTS + LEG_SEGMENTS}
+    for shoulder, elbow, wrist, tip in body.arms:
+        s, e, w = points[:, shoulder], points[:, elbow], points[:, wrist]
+        segments = {"upper_arm": (s + UPPER_ARM_FROM * (e - s), e), "forearm": (e, w)}
+        if tip >= 0:
+            segments["hand"] = (w, points[:, tip])
+        for name, (a0, a1) in segments.items():
+            to_torso = np.min([segment_distance(a0, a1, b0, b1) for b0, b1 in torso], axis=0) - r["torso"]
+            to_pelvis = segment_distance(a0, a1, *pelvis) - r["pelvis"]
+            out[name] = np.minimum(out[name], np.minimum(to_torso, to_pelvis) - r[name])
+    (lh, lk, la, lt), (rh, rk, ra, rt) = body.legs
+    for name, (i0, i1, j0, j1) in {"thigh": (lh, lk, rh, rk), "shank": (lk, la, rk, ra),
+                                   "foot": (la, lt, ra, rt)}.items():
+        out[name] = segment_distance(points[:, i0], points[:, i1], points[:, j0], points[:, j1]) - 2 * r[name]
+    return out
+
+
+def clearances(points: np.ndarray, body: BodyPoints, height: float | None = None) -> Clearances:
+    """The least clearance of each judged pair over a (F, P, 3) loop (cm)."""
+    curves = clearance_curves(points, body, height)
+    return Clearances(**{k: float(v.min()) for k, v in curves.items()})

@@ -1,0 +1,47 @@
+"""The capsule body (stimuli/body.py): segment distances against a brute-force search, and an arm
+put through the torso reads as nearer than one swinging beside it."""
+import numpy as np
+
+from stimuli.body import BodyPoints, clearance_curves, clearances, segment_distance
+
+
+def test_segment_distance_is_the_least_distance_between_the_segments():
+    rng = np.random.default_rng(0)
+    a0, a1, b0, b1 = (rng.normal(size=(300, 3)) for _ in range(4))
+    b1[:5] = b0[:5]  # points
+    a1[5:10] = a0[5:10]
+    b1[10:15] = b0[10:15] + (a1 - a0)[10:15] * 0.5  # parallel
+    got = segment_distance(a0, a1, b0, b1)
+    s = np.linspace(0, 1, 801)
+    brute = np.array([np.linalg.norm((a0[i] + s[:, None] * (a1[i] - a0[i]))[:, None]
+                                     - (b0[i] + s[:, None] * (b1[i] - b0[i]))[None], axis=-1).min() for i in range(300)])
+    assert np.all(got <= brute + 1e-9)
+    assert np.abs(got - brute).max() < 1e-3  # the brute force's grid is 1/800 of a segment
+
+
+def _figure(n: int, hand_x: np.ndarray) -> tuple[np.ndarray, BodyPoints]:
+    """A standing figure (cm) whose left wrist lies at x = hand_x (n,) in front of the belly."""
+    names = ["Hips", "Spine", "Chest", "Neck", "UpperArm_L", "LowerArm_L", "Hand_L", "UpperArm_R", "LowerArm_R",
+             "Hand_R", "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L", "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R"]
+    base = np.array([[0, 95, 0], [0, 110, 0], [0, 125, 0], [0, 145, 0],
+                     [18, 140, 0], [20, 112, 0], [20, 88, 5], [-18, 140, 0], [-20, 112, 0], [-20, 88, 5],
+                     [9, 90, 0], [10, 48, 0], [10, 8, 0], [10, 0, 14], [-9, 90, 0], [-10, 48, 0], [-10, 8, 0],
+                     [-10, 0, 14]], dtype=float)
+    pts = np.repeat(base[None], n, axis=0)
+    pts[:, 6, 0] = hand_x
+    pts[:, 6, 2] = 12.0
+    return pts, BodyPoints.of(names)
+
+
+def test_a_forearm_through_the_belly_is_nearer_than_one_beside_it():
+    n = 20
+    hand_x = np.linspace(20.0, -5.0, n)  # the wrist swings from beside the body to across the belly
+    pts, body = _figure(n, hand_x)
+    curves = clearance_curves(pts, body, height=170.0)
+    forearm = curves["forearm"]
+    assert forearm[0] > 0 > forearm[-1]  # clear beside the body, overlapping the torso across it
+    assert np.all(np.diff(forearm) <= 1e-9)  # nearer all the way in
+    c = clearances(pts, body, height=170.0)
+    assert c.forearm == forearm.min() and np.isinf(c.hand)  # no hand tip: that segment is not judged
+    assert c.as_dict()["hand"] is None
+    assert c.shank > 0 and c.thigh > 0  # legs apart
