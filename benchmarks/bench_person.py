@@ -2,10 +2,11 @@
 measured level by level against the recorded walkers' range, for the takes every threshold was
 tuned on and for the third held out of every tuning choice (tests/conftest.py: held_out).
 
-Run: python benchmarks/bench_person.py [--set DIR] [--motions DIR] [--reference DIR]
-  --set: an already built set (else it is built into a temporary folder with every take a target);
-  --motions: the takes (default ../shared/data/bandai-namco-walks); --reference: a checkout of
-  another version whose build time is measured beside ours (5 rounds each, alternating).
+Run: python benchmarks/bench_person.py [--set DIR] [--motions DIR] [--reference DIR] [--rounds 5]
+  --set: an already built set (else it is built into a temporary folder with every take a target,
+  once, and timed); --motions: the takes (default ../shared/data/bandai-namco-walks); --reference: a
+  checkout of another version: the paper protocol's own build (its 8 targets) is timed for ours and
+  for it, `--rounds` rounds alternating, each in a fresh process.
 Prints Markdown tables: per level and group, the measures of stimuli/population.py, stimuli/body.py and
 stimuli/plausibility.py against the recorded walkers' range, the achieved exaggeration, the mean walk's
 spread across walkers, and the walk shown alone against the take as recorded.
@@ -32,9 +33,10 @@ warnings.simplefilter("ignore")
 from stimuli import build_set, load_protocol, walks_from_folder
 walks = walks_from_folder(sys.argv[1])
 p = load_protocol(sys.argv[3])
-p = p.model_copy(update={"stimuli": p.stimuli.model_copy(update={"extremes": "flag"})}) if hasattr(p, "model_copy") else p
+p = p.model_copy(update={"stimuli": p.stimuli.model_copy(update={"extremes": "flag"})})
+every = sys.argv[4] == "every"
 t = time.perf_counter()
-build_set(p, walks, sys.argv[2], targets=[m.name for m in walks.motions], progress=False, force=True)
+build_set(p, walks, sys.argv[2], targets=[m.name for m in walks.motions] if every else None, progress=False, force=True)
 print(time.perf_counter() - t)
 """
 
@@ -44,11 +46,13 @@ def held_out(names: list[str]) -> set[str]:
     return {n for i, n in enumerate(sorted(names)) if i % 3 == 2}
 
 
-def build(checkout: Path, motions: Path, out: Path) -> float:
-    """Seconds the build took in a fresh process of `checkout` (the tool's own timer)."""
-    res = subprocess.run([sys.executable, "-c", BUILD, str(motions), str(out), str(checkout / "protocols" / "paper.toml")],
-                         cwd=checkout, env={"PYTHONPATH": str(checkout), "PATH": "/usr/bin:/bin"}, capture_output=True,
-                         text=True, check=True)
+def build(checkout: Path, motions: Path, out: Path, every: bool) -> float:
+    """Seconds the paper protocol's build took in a fresh process of `checkout` (the tool's own
+    timer), with every take a target or the protocol's own targets."""
+    res = subprocess.run([sys.executable, "-c", BUILD, str(motions), str(out), str(checkout / "protocols" / "paper.toml"),
+                          "every" if every else "own"], cwd=checkout,
+                         env={"PYTHONPATH": str(checkout), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
+                         check=True)
     return float(res.stdout.strip().splitlines()[-1])
 
 
@@ -132,18 +136,18 @@ def main() -> None:
     ap.add_argument("--reference", type=Path)
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
-    if args.set is None:
-        tmp = Path(tempfile.mkdtemp(prefix="bench-person-"))
-        args.set = tmp / "every"
+    tmp = Path(tempfile.mkdtemp(prefix="bench-person-"))
+    if args.reference:
         ours, ref = [], []
-        for k in range(args.rounds if args.reference else 1):
-            ours.append(build(ROOT, args.motions, args.set))
-            if args.reference:
-                ref.append(build(args.reference, args.motions, tmp / f"ref-{k}"))
-            print(f"round {k + 1}: ours {ours[-1]:.1f} s" + (f", reference {ref[-1]:.1f} s" if ref else ""), flush=True)
-        print(f"\nbuild with every take a target: ours {spread(ours)}"
-              + (f", reference {spread(ref)}, ratio of medians {statistics.median(ours) / statistics.median(ref):.2f}"
-                 if ref else "") + "\n")
+        for k in range(args.rounds):
+            ours.append(build(ROOT, args.motions, tmp / "ours", every=False))
+            ref.append(build(args.reference, args.motions, tmp / "ref", every=False))
+            print(f"round {k + 1}: ours {ours[-1]:.1f} s, reference {ref[-1]:.1f} s", flush=True)
+        print(f"\nthe paper protocol's own build (8 targets): ours {spread(ours)}, reference {spread(ref)}, ratio of "
+              f"medians {statistics.median(ours) / statistics.median(ref):.2f}\n")
+    if args.set is None:
+        args.set = tmp / "every"
+        print(f"build with every take a target (one round): {build(ROOT, args.motions, args.set, every=True):.1f} s\n")
     tables(args.set)
 
 

@@ -264,7 +264,8 @@ def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, contact: np.ndarra
     exaggerated with the level); slide: (F, 2, 2, 2) how the walker's own feet move over the floor at
     each frame's phase (:func:`synthesis.contacts.walker_slide`). Feet move over the floor while they
     touch as the walker's own do, in proportion between the mean walk (standing still) and the
-    walker (m = 0, as recorded) and in full past it (:func:`synthesis.contacts.plant_feet`),
+    walker (m = 0, as recorded) and fading again past it (half at m = 4; the recording's slide is no
+    part of the walker to exaggerate) (:func:`synthesis.contacts.plant_feet`),
     a leg in the air is turned out where it would pass through the other, no foot goes below the floor
     (or the walker's own lowest point), and an arm is turned out at the shoulder where it would come
     nearer the spine line than the recorded walkers' arms (or the walker's own) do. arm_least (5,),
@@ -274,7 +275,9 @@ def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, contact: np.ndarra
     share = float(np.clip(1.0 + m / 4.0, 0.0, 1.0))
     blend = lambda pop, mine: pop + share * (np.minimum(pop, mine) - pop)
     if fix_feet:
-        pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate, share * slide)
+        # the walker's own slide is no part of its individuality: it fades away from m = 0 both ways
+        fades = 1.0 + m / 4.0 if m <= 0 else 1.0 / (1.0 + m / 4.0)
+        pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate, max(fades, 0.0) * slide)
         pts = clear_legs(pts, parts.legs, blend(leg_least, own.leg_least), ~contact.any(axis=2), rate)
         pts = lift_feet(pts, list(parts.legs), floor + share * min(0.0, own.quality.lowest_cm), rate, contact)
     if fix_arms:

@@ -1,4 +1,6 @@
+import fcntl
 import os
+import pickle
 import shutil
 import subprocess
 import time
@@ -24,6 +26,30 @@ def held_out(names) -> set[str]:
 
 
 @pytest.fixture(scope="session")
+def shared_dir(tmp_path_factory) -> Path:
+    """A folder every worker of this run shares (pytest-xdist starts one per core; without it, the
+    run's own folder): what one worker makes there, the others read instead of making it again."""
+    base = tmp_path_factory.getbasetemp()
+    path = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared"
+    path.mkdir(exist_ok=True)
+    return path
+
+
+def shared(folder: Path, name: str, make):
+    """make() once per run, whichever worker asks first (the others wait on a lock, then unpickle it)."""
+    path = folder / f"{name}.pickle"
+    with open(folder / f".{name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if path.exists():
+            return pickle.loads(path.read_bytes())
+        value = make()
+        part = folder / f".{name}.part"
+        part.write_bytes(pickle.dumps(value))
+        os.replace(part, path)
+        return value
+
+
+@pytest.fixture(scope="session")
 def real_data() -> Path:
     if not real_files():
         pytest.skip(f"real data set not found at {REAL_DATA}")
@@ -37,9 +63,9 @@ def real_motions(real_data):
 
 
 @pytest.fixture(scope="session")
-def real_space(real_motions):
+def real_space(real_motions, shared_dir):
     from synthesis import GaitSpace
-    return GaitSpace().fit(real_motions)
+    return shared(shared_dir, "real_space", lambda: GaitSpace().fit(real_motions))
 
 
 @pytest.fixture(scope="session")
@@ -49,9 +75,9 @@ def demo():
 
 
 @pytest.fixture(scope="session")
-def demo_space(demo):
+def demo_space(demo, shared_dir):
     from synthesis import GaitSpace
-    return GaitSpace().fit(demo)
+    return shared(shared_dir, "demo_space", lambda: GaitSpace().fit(demo))
 
 
 @pytest.fixture(scope="session")
@@ -67,11 +93,12 @@ def demo_walks(demo_protocol):
 
 
 @pytest.fixture(scope="session")
-def demo_set(tmp_path_factory, demo_protocol, demo_walks):
+def demo_set(shared_dir, demo_protocol, demo_walks):
+    """The demo protocol's set, built once per run (a second worker waits on the build's lock and
+    finds it up to date); tests only read it."""
     from stimuli import build_set
-    out = tmp_path_factory.mktemp("sets") / "demo"
-    stim, status = build_set(demo_protocol, demo_walks, out, progress=False)
-    assert status == "built"
+    stim, status = build_set(demo_protocol, demo_walks, shared_dir / "sets" / "demo", progress=False)
+    assert status in ("built", "up to date")
     return stim
 
 
