@@ -11,14 +11,18 @@ that lowest point is worth in seconds.
   Huynh-Feldt's 61 %, for false positives of 0 % and 7 % on flat curves (STATISTICS.md).
 - Level means are weighed by what they hold: the polynomial is fitted by weighted least squares,
   each level by its number of correct trials (equal numbers: ordinary least squares).
-- The lowest point's confidence set (`lowest_point_set`): every m at which the fitted curve lies no
-  further above its own minimum than the bootstrap says the curve at the true minimum may (the
-  resampled curves' height at the estimate above their own minima, subjects resampled). Small
-  studies get Student's t in place of the normal quantile for its level (n - 1 degrees of freedom:
-  99.45 % for 5 subjects, 97.6 % for 10, 96.4 % for 20, 95 % in the limit); its measured coverage,
-  94-99 % for both model observers at 5, 10 and 20 subjects (200 studies each), is in STATISTICS.md. Where the curve is
-  flat the set is wide, as it should be; it reaching an end of the tested range says the minimum
-  may lie at or beyond it.
+- The lowest point's confidence set (`minimum_set`, 95 %): every m at which the fitted curve's slope
+  is not told from zero by Student's t over the subjects' own slopes there (n - 1 degrees of
+  freedom; the slope is a fixed weighted sum of the level means, so each subject's is the same sum
+  of its own), and the curve not significantly bent down; an end of the range where the slope does
+  not point into it. Its coverage of the truth (the same weighted polynomial through the true level
+  means) is measured on generators unlike the model observers, curves that are not quartics among
+  them (STATISTICS.md, benchmarks/stat_coverage.py). Where the curve is flat the set is wide, as it
+  should be; it reaching an end of the tested range says the minimum may lie at or beyond it.
+- What the lowest point is worth (`delta_vs_0`, `delta_vs_paper`): the curve's lowest point minus
+  its value at m = 0 and at the paper's m; its limits the widest over every m of the confidence set
+  of the curve at m minus there (Student's t over the subjects' own curves), so they carry the choice
+  of the best m from the same data; printed only with evidence of an effect.
 """
 from __future__ import annotations
 
@@ -115,14 +119,6 @@ def weighted_coefficients(means: np.ndarray, weights: np.ndarray, levels: np.nda
     return np.linalg.solve(a, rhs[..., None])[..., 0]
 
 
-def tail_probability(n_subjects: int) -> float:
-    """The two-sided tail probability of the set: Student's t quantile (n - 1 degrees of freedom)
-    read as a normal one; 0.05 for one subject (its trials are resampled) and in the limit."""
-    if n_subjects < 2:
-        return ALPHA
-    return float(2 * sstats.norm.sf(sstats.t.ppf(1 - ALPHA / 2, n_subjects - 1)))
-
-
 @dataclass
 class Resamples:
     """Bootstrap resamples of the level means: means and weights (B, L), and how many were drawn
@@ -158,8 +154,71 @@ def resample(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, n
     return Resamples(means[ok], w[ok], n_boot, int((~ok).sum()), method)
 
 
+# the set's confidence level, and the one-sided level at which a point is also refused for being a
+# maximum (the fitted curve significantly bent down there)
+SET_LEVEL = 0.95
+CONCAVE_ALPHA = 0.005
+
+
+def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, degree: int):
+    """The weighted polynomial's coefficients as a fixed weighted sum of the level means, (degree + 1,
+    L), and a function that gives any such sum's estimate, SE and degrees of freedom: what(F) for F
+    (K, L) -> (mean (K,), se (K,), df, how). Over the subjects, each subject's own sum of its level
+    means (a missing one counted at the level's mean) averaged, its SE from their spread (Student's
+    t with n - 1 degrees of freedom); one subject: its trials' spread within each level."""
+    x = design(levels, degree)
+    a = np.linalg.solve(x.T @ (weight[:, None] * x), x.T * weight[None])
+    values = cells.to_numpy(float)
+    means = np.nanmean(values, axis=0)
+    if len(values) >= 2:
+        filled = np.where(np.isfinite(values), values, means[None])
+        n = len(values)
+
+        def what(f):
+            each = filled @ f.T  # (subjects, K)
+            return each.mean(axis=0), each.std(axis=0, ddof=1) / np.sqrt(n), n - 1, \
+                f"Student's t over the {n} subjects' own curves ({n - 1} degrees of freedom)"
+    else:
+        var = np.array([correct.loc[np.isclose(correct["m"], m), "rt"].var(ddof=1) /
+                        max(int(np.isclose(correct["m"], m).sum()), 1) for m in levels])
+        var = np.nan_to_num(var, nan=0.0)
+        df = max(int(len(correct)) - len(levels), 1)
+
+        def what(f):
+            return f @ means, np.sqrt((f ** 2) @ var), df, "Student's t over the one subject's trials"
+    return a, what
+
+
+def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, degree: int,
+                xs: np.ndarray) -> tuple[np.ndarray, str]:
+    """(grid,) which of the points xs may be the lowest point of the weighted polynomial through the
+    true level means (on the tested range), at SET_LEVEL; and how it was found.
+
+    The fitted curve's slope at x is a fixed weighted sum of the level means (:func:`_linear`), so
+    Student's t tests it over the subjects' own slopes. A point inside the range stays where its
+    slope is not told from zero (two-sided) and the curve there is not significantly bent down
+    (one-sided, CONCAVE_ALPHA): so the truth's own lowest point is refused at about SET_LEVEL's rate
+    whatever the curve's shape. An end of the range stays where the slope there does not point into
+    the range (one-sided: a lowest point at the low end has a slope of zero or more)."""
+    a, what = _linear(cells, correct, weight, levels, degree)
+    powers = np.arange(degree + 1)
+    slope_of = (np.where(powers >= 1, powers, 0) * np.power(xs[:, None], np.maximum(powers - 1, 0))) @ a  # (grid, L)
+    bend_of = (np.where(powers >= 2, powers * (powers - 1), 0) * np.power(xs[:, None], np.maximum(powers - 2, 0))) @ a
+    slope, s_slope, df, how = what(slope_of)
+    bend, s_bend, _, _ = what(bend_of)
+    alpha, tiny = 1.0 - SET_LEVEL, 1e-12
+    t_slope = slope / np.maximum(s_slope, tiny)
+    inside = (np.abs(t_slope) <= sstats.t.ppf(1 - alpha / 2, df)) & \
+        (bend / np.maximum(s_bend, tiny) >= -sstats.t.ppf(1 - CONCAVE_ALPHA, df))
+    one_sided = sstats.t.ppf(1 - alpha, df)
+    inside[0] = t_slope[0] >= -one_sided
+    inside[-1] = t_slope[-1] <= one_sided
+    return inside, "the slope's test by " + how
+
+
 def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, degree: int, best_m: float,
-                     boot: Resamples, n_subjects: int, paper_m: float, grid: int = 1401) -> dict:
+                     boot: Resamples, n_subjects: int, paper_m: float, grid: int = 1401,
+                     cells: pd.DataFrame | None = None, correct: pd.DataFrame | None = None) -> dict:
     """The confidence set of the lowest point of the fitted curve on the tested range, and what the
     lowest point is worth.
 
@@ -176,26 +235,33 @@ def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, d
     curve = (weighted_coefficients(mean[None], weight[None], levels, degree) @ at)[0]
     k0 = int(np.argmin(np.abs(xs - best_m)))
     curves = weighted_coefficients(boot.means, boot.weights, levels, degree) @ at  # (B, grid)
-    height = curves[:, k0] - curves.min(axis=1)
-    p = tail_probability(n_subjects)
-    q = float(np.quantile(height, 1 - p))
-    inside = curve - curve[k0] <= q
+    p = 1.0 - SET_LEVEL
+    inside, how = minimum_set(cells, correct, weight, levels, degree, xs)
+    inside[k0] = True  # the estimate itself (its slope is zero)
     pieces = int(np.sum(np.diff(inside.astype(int)) == 1) + inside[0])
     members = xs[inside]
     own_best = xs[np.argmin(curves, axis=1)]
     x0 = int(np.argmin(np.abs(xs - 0.0))) if lo <= 0 <= hi else None
     xp = int(np.argmin(np.abs(xs - paper_m))) if lo <= paper_m <= hi else None
 
+    coef_of, what = _linear(cells, correct, weight, levels, degree)
+    value_of = design(xs, degree) @ coef_of  # (grid, L): the curve at each grid point as a sum of the means
+
     def delta(k):
+        """The curve's lowest point minus its value at xs[k], with limits that carry the best m's
+        having been chosen from the same data: over every m of the confidence set, the widest of
+        the SET_LEVEL limits of the curve at m minus at xs[k] (Student's t over the subjects'
+        own curves); measured coverage in STATISTICS.md."""
         if k is None:
             return None
-        d = curves[:, k0] - curves[:, k]
-        low, high = np.quantile(d, [p / 2, 1 - p / 2])
-        return {"rt_s": float(curve[k0] - curve[k]), "ci_low": float(low), "ci_high": float(high)}
+        diff, se, df, _ = what(value_of - value_of[k][None])
+        t = sstats.t.ppf(1 - p / 2, df)
+        return {"rt_s": float(curve[k0] - curve[k]), "ci_low": float((diff - t * se)[inside].min()),
+                "ci_high": float((diff + t * se)[inside].max())}
     band_lo, band_hi = np.quantile(curves, [p / 2, 1 - p / 2], axis=0)
     step = max(1, grid // 200)
     return {"best_m": float(xs[k0]), "best_rt": float(curve[k0]), "ci_low": float(members.min()),
-            "ci_high": float(members.max()), "pieces": pieces, "level": 1 - p, "height_quantile_s": q,
+            "ci_high": float(members.max()), "pieces": pieces, "level": SET_LEVEL, "set_method": how,
             "reaches_low": bool(inside[0]), "reaches_high": bool(inside[-1]),
             "share_on_boundary": float(np.mean((own_best <= lo + 1e-12) | (own_best >= hi - 1e-12))),
             "median": float(np.median(own_best)), "n_boot": int(len(boot.means)), "drawn": boot.drawn,

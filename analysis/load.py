@@ -50,7 +50,9 @@ def _typed(df: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
         c = BY_NAME.get(name)
         if c is None:
             continue
-        if c.kind == "int":
+        if c.kind == "int" and c.nullable:  # n/a (a table written before the column existed) stays missing
+            out[name] = pd.to_numeric(out[name].replace("n/a", np.nan), errors="coerce").astype("Int64")
+        elif c.kind == "int":
             out[name] = pd.to_numeric(out[name]).astype(int)
         elif c.kind == "float":
             out[name] = pd.to_numeric(out[name].replace("n/a", np.nan), errors="coerce").astype(float)

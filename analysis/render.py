@@ -37,11 +37,17 @@ def _effect_text(e: dict) -> str:
     if not e.get("test"):
         return f"no test of an m effect ({e.get('note')})"
     df = (f"{e['epsilon'] * e['df1']:.2f}, {e['epsilon'] * e['df2']:.2f}" if e["epsilon"] < 1 else f"{e['df1']}, {e['df2']}")
-    return f"{e['test']}: F({df}) = {e['F']:.2f}, p = {_p(e['p'])}"
+    return f"{e['test']}: F({df}) = {e['F']:.2f}, {_p(e['p'])}"
 
 
 def _p(p: float) -> str:
-    return "< .001" if p < 0.001 else f"{p:.3f}".lstrip("0")
+    """A p-value as APA writes it: 'p < .001' or 'p = .042'."""
+    return "p < .001" if p < 0.001 else "p = " + f"{p:.3f}".lstrip("0")
+
+
+# what the set's coverage was measured to be (STATISTICS.md, benchmarks/stat_coverage.py): the one figure
+# the report quotes
+COVERAGE = "its coverage measured at 97 % or more on curves that are not quartics, 5 to 40 subjects, STATISTICS.md"
 
 
 def _answer_line(r: dict) -> str:
@@ -66,8 +72,8 @@ def _answer_line(r: dict) -> str:
     paper = "inside" if a["paper_in_set"] else "outside"
     return (f"RT depends on m ({_effect_text(e)}). The fitted {curve} is lowest at **m = {fmt(q['best_m'], d)}** "
             f"({where} [{fmt(lo, 1)}, {fmt(hi, 1)}]), predicted RT {fmt(q['best_rt'], 3)} s; confidence set of the "
-            f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] (nominal {100 * a['level']:.1f} %: its "
-            f"measured coverage 94-99 % for 5-20 subjects, STATISTICS.md; {b['method']}, {b['n_boot']} resamples)."
+            f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] ({100 * a['level']:.0f} %: {COVERAGE}; "
+            f"{b['set_method']})."
             f"{edge} The paper's m = {r['paper_best_m']} lies {paper} it.")
 
 
@@ -107,8 +113,10 @@ def markdown(result: AnalysisResult) -> str:
         lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']} (a level needs at least 3 correct "
                   f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "
                   f"{fmt(q['tested_range'][1], 1)}].", ""]
-    if r["bootstrap"] is not None:
-        lines += ["What the lowest point is worth (confidence limits at the set's level):", ""] + _worth(r["bootstrap"]) + [""]
+    if r["bootstrap"] is not None and r["answer"]["best_m"] is not None:  # no effect size without an effect
+        lines += [f"What the lowest point is worth ({100 * r['bootstrap']['level']:.0f} % limits, the widest over every "
+                  "m of the confidence set, so they carry the best m's having been chosen from the same data; their "
+                  "coverage in STATISTICS.md):", ""] + _worth(r["bootstrap"]) + [""]
     if r["answer"].get("accuracy_peak_m") is not None:
         lines += [f"Accuracy, its own estimate: first clicks on the target are most frequent at m = "
                   f"{fmt(r['answer']['accuracy_peak_m'], 2)} (a quadratic through the levels' accuracies, weighted by "
@@ -144,7 +152,9 @@ def markdown(result: AnalysisResult) -> str:
     lines += ["## Robustness", "", "Mixed model, log RT ~ polynomial in m, random intercept per subject (MixedLM): "]
     if mm["fitted"]:
         lines[-1] += (f"lowest at m = {fmt(mm['best_m'])}; subject SD {fmt(mm['subject_sd'])}, residual SD "
-                      f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials, converged: {mm['converged']}."
+                      f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials; "
+                      + ("the fit converged." if mm["converged"] else "the fit did NOT converge: its numbers are the "
+                         "optimiser's last step, not an estimate; the answer above does not use them.")
                       + (" The subject SD is at its lower bound 0: the model finds no variation between subjects beyond "
                          "the trials' own, which with few subjects says little." if mm["subject_sd"] < 1e-6 else ""))
     else:

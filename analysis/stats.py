@@ -267,5 +267,6 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     if not fit.saturated:
         rng = rng if rng is not None else np.random.default_rng(0)
         boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, fit.best_m,
-                                resample(cells, counts, correct, n_boot, rng), len(cells), PAPER_BEST_M)
+                                resample(cells, counts, correct, n_boot, rng), len(cells), PAPER_BEST_M,
+                                cells=cells, correct=correct)
     return Estimate(main, cleaning, usable, correct, cells, counts, levels, dropped, fit, effect, boot)

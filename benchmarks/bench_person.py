@@ -14,6 +14,7 @@ spread across walkers, and the walk shown alone against the take as recorded.
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import subprocess
 import sys
@@ -48,7 +49,9 @@ def held_out(names: list[str]) -> set[str]:
 
 def build(checkout: Path, motions: Path, out: Path, every: bool) -> float:
     """Seconds the paper protocol's build took in a fresh process of `checkout` (the tool's own
-    timer), with every take a target or the protocol's own targets."""
+    timer), with every take a target or the protocol's own targets; `out` removed first, so the
+    set is built, not found up to date."""
+    shutil.rmtree(out, ignore_errors=True)
     res = subprocess.run([sys.executable, "-c", BUILD, str(motions), str(out), str(checkout / "protocols" / "paper.toml"),
                           "every" if every else "own"], cwd=checkout,
                          env={"PYTHONPATH": str(checkout), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True,

@@ -45,7 +45,7 @@ MARGIN_DEG, MARGIN_CM = 3.0, 1.0
 # anyone recorded (the figure's bones and joint angles, measured from their points, are judged
 # against the recorded walkers' fastest, stimuli.population)
 SPEED_LIMIT = 1.0
-_BISECT = 12  # halvings of a share in [0, 1]: to 2^-12
+_BISECT = 10  # halvings of a share in [0, 1]: to 2^-10
 _ROUNDS = 12  # rounds of lowering parents' shares where they alone carry a joint too fast
 
 
@@ -308,20 +308,24 @@ class PoseRange:
                 continue
             above = world[:, p] if p >= 0 else None
             extra = c[:, j] - c_own[:, j]
+            own_bend = _bend(own.rotations[:, j], self.bend_in[j], self.bend_out[j], self.bend_axis[j])
 
-            def final(u: np.ndarray) -> np.ndarray:
+            def final(u: np.ndarray, bent: bool = True) -> np.ndarray:
                 """(F, K, 4) the joint's rotations with shares u (K,) of its extra deviation, kept within
-                the box and the bend range (what is shipped, so the speed test sees what is shipped)."""
+                the box and (bent) the bend range: what is shipped."""
                 kept = soft_limit(c_own[:, j][:, None] + u[None, :, None] * extra[:, None], c_own[:, j][:, None],
                                   self.lo[j], self.hi[j], SOFT_DEG)
                 q = self._rotations(kept, j)  # (F, K, 4)
+                if not bent:
+                    return q
                 f, k = q.shape[:2]
                 own_q = np.repeat(own.rotations[:, j][:, None], k, axis=1)
-                return self._bend_limited(j, own_q.reshape(-1, 4), q.reshape(-1, 4)).reshape(f, k, 4)
+                return self._bend_limited(j, own_q.reshape(-1, 4), q.reshape(-1, 4),
+                                          np.repeat(own_bend[:, None], k, axis=1).reshape(-1)).reshape(f, k, 4)
 
-            def within(u: np.ndarray) -> np.ndarray:
+            def within(u: np.ndarray, bent: bool = False) -> np.ndarray:
                 """(K,) whether the joint with shares u (K,) of its extra deviation stays within its cap."""
-                q = final(u)
+                q = final(u, bent)
                 w = q if above is None else _mul(above[:, None], q)
                 bones = np.broadcast_to(self.bones[j], (len(u),) + self.bones[j].shape)
                 fast = np.concatenate([angular_speeds(w, times).max(axis=0)[:, None],
@@ -332,7 +336,15 @@ class PoseRange:
                 return ok
             if not within(np.zeros(1))[0]:
                 over.append(j)
+            # the share found on the box-limited rotations (cheap), then checked on what is shipped, the bend
+            # limit too, and halved until that passes as well
             share = most[j] * _largest_of(lambda u: within(most[j] * u))
+            for _ in range(_BISECT):
+                if share <= 0.0 or within(np.array([share]), bent=True)[0]:
+                    break
+                share *= 0.5
+            else:
+                share = 0.0
             shares[j] = share
             q = final(np.array([share]))[:, 0]
             q[np.sum(q * pose.rotations[:, j], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
@@ -348,13 +360,15 @@ class PoseRange:
         mean = Rotation.from_quat(np.broadcast_to(means, shape).reshape(-1, 4))
         return (mean * Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True)).as_quat().reshape(shape)
 
-    def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:
         """A joint's rotations (F, 4) whose bend lies past the bend range brought back towards the
-        walker's `own` along the slerp between them, to the soft-limited bend."""
+        walker's `own` along the slerp between them, to the soft-limited bend (b_own: the walker's
+        own bends, (F,), when they are known already)."""
         if np.linalg.norm(self.bend_out[j]) < 1e-9:
             return quat
-        bend = lambda q: _bend(q[:, None], self.bend_in[j][None], self.bend_out[j][None], self.bend_axis[j][None])[:, 0]
-        b_own, b = bend(own), bend(quat)
+        bend = lambda q: _bend(q, self.bend_in[j], self.bend_out[j], self.bend_axis[j])
+        b = bend(quat)
+        b_own = bend(own) if b_own is None else b_own
         want = soft_limit(b, b_own, self.bend_lo[j], self.bend_hi[j], SOFT_DEG)
         fix = np.abs(want - b) > 1e-6
         if not fix.any():
@@ -423,12 +437,20 @@ def _carried(sk: Skeleton) -> np.ndarray:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3), broadcast (numpy's cross, without its overhead in a hot loop)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def _turned(quat: np.ndarray, bone_in: np.ndarray, bone_out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The normals in_bone x turned and the outgoing bones turned by rotations (..., J, 4), (..., J, 3) each."""
-    shape = quat.shape[:-1]
-    turned = Rotation.from_quat(quat.reshape(-1, 4)).apply(np.broadcast_to(bone_out, shape + (3,)).reshape(-1, 3).copy())
-    turned = turned.reshape(shape + (3,))
-    return np.cross(np.broadcast_to(bone_in, shape + (3,)), turned), turned
+    """The normals in_bone x turned and the outgoing bones turned by rotations (..., J, 4), (..., J, 3) each
+    (unit quaternions, scalar last: v + 2 w (q x v) + 2 q x (q x v))."""
+    q, w = quat[..., :3], quat[..., 3:]
+    v = np.broadcast_to(bone_out, quat.shape[:-1] + (3,))
+    qv = _cross(q, v)
+    turned = v + 2.0 * w * qv + 2.0 * _cross(q, qv)
+    return _cross(np.broadcast_to(bone_in, turned.shape), turned), turned
 
 
 def _bend(quat: np.ndarray, bone_in: np.ndarray, bone_out: np.ndarray, axis: np.ndarray) -> np.ndarray:

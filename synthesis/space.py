@@ -663,11 +663,15 @@ def _seam_gap(positions: np.ndarray, start: float, ends, root: int, fps: float) 
     `ends` (fractional frames) are: the joints relative to the body root's floor position, and their
     velocities (over SEAM_STEP_S either way, so the same at any frame rate) times 0.1 s (so that a
     seam where the poses meet but the movement jumps counts)."""
-    frames = np.arange(len(positions))
     rel = positions.copy()
     rel[..., [0, 2]] -= positions[:, root:root + 1, [0, 2]]
-    at = lambda x, f: np.stack([np.interp(f, frames, x[:, j, k]) for j in range(x.shape[1]) for k in range(3)],
-                               axis=-1).reshape(np.shape(f) + (x.shape[1], 3))
+
+    def at(x, f):
+        """x (F, J, 3) at fractional frames f (any shape), clamped to the take."""
+        f = np.clip(np.asarray(f, dtype=float), 0.0, len(x) - 1)
+        lo = np.minimum(np.floor(f).astype(int), len(x) - 2)
+        w = (f - lo)[..., None, None]
+        return x[lo] * (1 - w) + x[lo + 1] * w
     h = SEAM_STEP_S * fps
     vel = lambda f: (at(positions, np.asarray(f) + h) - at(positions, np.asarray(f) - h)) / (2 * SEAM_STEP_S) * 0.1
     a = np.concatenate([at(rel, start), vel(start)])

@@ -355,3 +355,20 @@ def test_a_fit_against_the_level_each_stimulus_achieved(tmp_path, capsys):
     write_session(tmp_path, "04", [[curve(m)] * 4 for m in LEVELS])  # an earlier session: no achieved_m
     with pytest.raises(AnalysisError, match=r"sub-04/ses-1 do not say what their stimuli achieved"):
         analyze(tmp_path, n_boot=50, level="achieved")
+
+
+@pytest.mark.parametrize("version", ["0.1.0", "0.2.0", "0.4.0"])
+def test_tables_of_every_earlier_schema_version_are_read(tmp_path, version):
+    """A table written before a column existed lacks it (frame_timing came with 0.2.0, interruptions
+    with 0.4.0, achieved_m with 0.5.0): it is read with that column as n/a, never a traceback."""
+    from experiment.schema import COLUMNS
+    later = [c.name for c in COLUMNS if c.added and tuple(map(int, c.added.split("."))) > tuple(map(int, version.split(".")))]
+    for s in ("01", "02", "03"):
+        tsv = write_session(tmp_path, s, [[curve(m)] * 4 for m in LEVELS])
+        lines = tsv.read_text().splitlines()
+        head = lines[0].split("\t")
+        keep = [i for i, h in enumerate(head) if h not in later]
+        tsv.write_text("\n".join("\t".join(row.split("\t")[i] for i in keep) for row in lines) + "\n")
+    r = analyze(tmp_path, n_boot=100).as_dict()
+    assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-4)
+    assert any(f"written before column {', '.join(later)}" in n for n in r["input"]["notes"])

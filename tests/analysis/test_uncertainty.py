@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from analysis import analyze
-from analysis.inference import rm_anova, tail_probability
+from analysis.inference import rm_anova
 from analysis.stats import estimate
 from observers import load_params
 from simulation.power import _subject_trials, truth
@@ -41,8 +41,6 @@ def test_the_repeated_measures_anova_is_the_textbook_one():
     assert got["F"] == pytest.approx(float(ref["F Value"].iloc[0]), rel=1e-9)
     assert (got["df1"], got["df2"]) == (ref["Num DF"].iloc[0], ref["Den DF"].iloc[0])
     assert 1 / (levels - 1) <= got["epsilon"] <= 1 and got["p"] >= float(ref["Pr > F"].iloc[0]) - 1e-12
-    # the level of the set follows Student's t: wider for few subjects, 95 % in the limit
-    assert tail_probability(5) < tail_probability(10) < tail_probability(20) < 0.05 == tail_probability(1)
 
 
 def test_a_flat_curve_gets_no_best_m(demo_set, protocol):
