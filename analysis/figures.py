@@ -17,7 +17,7 @@ def _title(r: dict, text: str) -> str:
 
 def plot_rt(r: dict, path: Path) -> Path:
     q, b = r["quartic"], r["bootstrap"]
-    lv = r["per_level"]
+    lv = [p for p in r["per_level"] if p["fitted"]]
     m = np.array([p["m"] for p in lv])
     fig, ax = plt.subplots(figsize=(6, 4.2))
     if b is not None:
@@ -47,10 +47,17 @@ def plot_rt(r: dict, path: Path) -> Path:
 
 
 def plot_accuracy(r: dict, path: Path) -> Path:
-    lv = r["per_level"]
+    lv = r["per_level"]  # every level with trials, those the RT fit leaves out open
     fig, ax = plt.subplots(figsize=(6, 3.6))
     ax.errorbar([p["m"] for p in lv], [p["accuracy"] for p in lv], yerr=[p["accuracy_se"] or 0 for p in lv],
-                fmt="o-", c="C2", capsize=3)
+                fmt="-", c="C2", capsize=3)
+    for fitted, face in ((True, "C2"), (False, "white")):
+        pts = [p for p in lv if p["fitted"] == fitted]
+        if pts:
+            ax.plot([p["m"] for p in pts], [p["accuracy"] for p in pts], "o", mec="C2", mfc=face,
+                    label="in the RT fit" if fitted else "left out of the RT fit (too few correct trials)")
+    if any(not p["fitted"] for p in lv):
+        ax.legend(fontsize=7)
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("exaggeration level m")
     ax.set_ylabel("first click on the target (proportion)")

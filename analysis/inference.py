@@ -278,19 +278,50 @@ def digits_for(width: float) -> int:
     return int(max(0, min(4, 1 - np.floor(np.log10(width)))))
 
 
-def per_subject(cells: pd.DataFrame, counts: pd.DataFrame, degree: int) -> list[dict]:
-    """Each subject's own curve (weighted, on the levels it has): its lowest point and whether that
-    lies inside the range; None where it holds too few levels for the degree (+ 1)."""
+def per_subject(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, degree: int) -> list[dict]:
+    """Each subject's own curve (weighted, on the levels it has): its lowest point, whether that lies
+    inside the range, and its SET_LEVEL confidence set from the subject's own trials
+    (:func:`minimum_set`, one subject); None where it holds too few levels for the degree (+ 1)."""
     out = []
     for subject, row in cells.iterrows():
         have = row.notna().to_numpy()
         levels = cells.columns.to_numpy(float)[have]
-        entry = {"subject": str(subject), "levels": int(have.sum()), "best_m": None, "interior": None}
+        entry = {"subject": str(subject), "levels": int(have.sum()), "best_m": None, "interior": None,
+                 "ci_low": None, "ci_high": None}
         if have.sum() > degree + 1:
-            coef = weighted_coefficients(row.to_numpy(float)[have][None], counts.loc[subject].to_numpy(float)[have][None],
-                                         levels, degree)[0]
+            weight = counts.loc[subject].to_numpy(float)[have]
+            coef = weighted_coefficients(row.to_numpy(float)[have][None], weight[None], levels, degree)[0]
             xs = np.linspace(levels.min(), levels.max(), 801)
             best = xs[int(np.argmin(design(xs, degree) @ coef))]
-            entry.update(best_m=float(best), interior=bool(levels.min() < best < levels.max()))
+            own = correct[correct["subject"] == subject]
+            inside, _ = minimum_set(row.to_frame().T.loc[:, have], own, weight, levels, degree, xs)
+            inside[int(np.argmin(np.abs(xs - best)))] = True
+            entry.update(best_m=float(best), interior=bool(levels.min() < best < levels.max()),
+                         ci_low=float(xs[inside].min()), ci_high=float(xs[inside].max()))
         out.append(entry)
     return out
+
+
+def subjects_differ(correct: pd.DataFrame) -> dict:
+    """Do subjects differ in how RT depends on m (and so, possibly, in their lowest point)? The
+    subject x level interaction of a two-way ANOVA over the correct trials: {F, df1, df2, p,
+    evidence} ({p: None, note} with fewer than two subjects or no replicate trials)."""
+    subjects, levels = correct["subject"].nunique(), correct["m"].nunique()
+    cells = correct.groupby(["subject", "m"])["rt"]
+    if subjects < 2 or levels < 2 or (cells.size() < 2).all():
+        return {"p": None, "note": "fewer than two subjects, or no cell with two trials"}
+    y = correct["rt"].to_numpy(float)
+    grand = y.mean()
+    fitted = cells.transform("mean").to_numpy(float)
+    s_mean = correct.groupby("subject")["rt"].transform("mean").to_numpy(float)
+    m_mean = correct.groupby("m")["rt"].transform("mean").to_numpy(float)
+    ss_within = float(np.sum((y - fitted) ** 2))
+    ss_inter = float(np.sum((fitted - s_mean - m_mean + grand) ** 2))
+    n_cells = int(cells.ngroups)
+    df1, df2 = (subjects - 1) * (levels - 1) - (subjects * levels - n_cells), len(y) - n_cells
+    if df1 < 1 or df2 < 1 or ss_within <= 0:
+        return {"p": None, "note": "too few trials for the test"}
+    f = (ss_inter / df1) / (ss_within / df2)
+    p = float(sstats.f.sf(f, df1, df2))
+    return {"F": float(f), "df1": int(df1), "df2": int(df2), "p": p, "evidence": p < ALPHA,
+            "test": "subject x level interaction, two-way ANOVA over the correct trials"}

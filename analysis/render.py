@@ -125,19 +125,30 @@ def markdown(result: AnalysisResult) -> str:
     subs = [s for s in r["per_subject"] if s["best_m"] is not None]
     if subs:
         inner = sum(bool(s["interior"]) for s in subs)
-        lines += [f"Each subject's own {q['degree']}-degree curve: lowest inside the range for {inner} of {len(subs)} "
-                  f"(median m = {fmt(float(np.median([s['best_m'] for s in subs])), 2)}, range "
-                  f"{fmt(min(s['best_m'] for s in subs), 2)} to {fmt(max(s['best_m'] for s in subs), 2)}).", "",
-                  "| subject | levels | lowest at m | inside the range |", "|---|---|---|---|"]
-        lines += [f"| {s['subject']} | {s['levels']} | {fmt(s['best_m'], 2)} | {'yes' if s['interior'] else 'no (an end)'} |"
-                  for s in subs] + [""]
+        sd = r["subjects_differ"]
+        if sd.get("p") is None:
+            differ = f"Whether subjects differ in how RT depends on m cannot be tested here ({sd.get('note')})."
+        elif sd["evidence"]:
+            differ = (f"Subjects differ in how RT depends on m ({sd['test']}: F({sd['df1']}, {sd['df2']}) = "
+                      f"{sd['F']:.2f}, {_p(sd['p'])}), so their own lowest points may differ too.")
+        else:
+            differ = (f"No evidence that subjects differ in how RT depends on m ({sd['test']}: F({sd['df1']}, "
+                      f"{sd['df2']}) = {sd['F']:.2f}, {_p(sd['p'])}): the spread of their own lowest points below is "
+                      "what their trials' noise gives, and the data cannot tell individual minima apart.")
+        lines += [f"Each subject's own {q['degree']}-degree curve, on its own trials: lowest inside the range for {inner} "
+                  f"of {len(subs)}. {differ} Each subject's 95 % set says how little one subject's trials fix it.", "",
+                  "| subject | levels | lowest at m | 95 % set | inside the range |", "|---|---|---|---|---|"]
+        lines += [f"| {s['subject']} | {s['levels']} | {fmt(s['best_m'], 2)} | [{fmt(s['ci_low'], 1)}, "
+                  f"{fmt(s['ci_high'], 1)}] | {'yes' if s['interior'] else 'no (an end)'} |" for s in subs] + [""]
     lines += ["## Mean RT per level (correct first clicks)", "",
               "Levels are weighed in the fit by their correct trials. Accuracy beside RT: a level with few correct "
               "first clicks is fast only for the trials a participant got right.", "",
-              "| m | mean RT s | SE s | subjects | trials | mean RT s, all trials | accuracy |", "|---|---|---|---|---|---|---|"]
+              "| m | mean RT s | SE s | subjects | correct RT trials | mean RT s, all trials | accuracy | main trials: "
+              "correct / wrong / timed out | in the fit |", "|---|---|---|---|---|---|---|---|---|"]
     for p in r["per_level"]:
         lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {p['n_trials']} | "
-                     f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} |")
+                     f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} | {p['n_correct']} / {p['n_wrong']} / "
+                     f"{p['n_timed_out']} | {'yes' if p['fitted'] else 'no (left out, above)'} |")
     lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",
               f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", "",
               "| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
@@ -172,7 +183,9 @@ def markdown(result: AnalysisResult) -> str:
               f"Practice trials dropped: {cl['counts']['practice']}. Main trials: {cl['main_trials']}; without an RT "
               f"(timed out): {cl['counts']['no_rt']}; outliers: {cl['counts']['outliers']} (RT outside "
               f"[{cl['rt_min']}, {cl['rt_max']}] s, then rule '{cl['rule']}' with k = {cl['k']}: log RT residuals from the other trials of each subject x level cell against the subject's spread). "
-              f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']}.", ""]
+              f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']} ({cl['fitted_correct_rt_trials']} "
+              "on the fitted levels). Outliers per subject: " + ", ".join(
+                  f"{k} {v}" for k, v in cl["counts"].get("outliers_by_subject", {}).items()) + ".", ""]
     for s in r["input"]["skipped"]:
         lines.append(f"- skipped `{s['file']}`: {s['reason']}")
     for n in r["input"]["notes"]:

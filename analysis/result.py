@@ -40,12 +40,15 @@ class Levels:
 
 @dataclass
 class LevelMean:
-    """One level: mean RT (s) of correct first clicks and its SE, over subject means (over trials
-    for one subject); the same for all trials with an RT; accuracy of the first click and its SE.
-    None where a figure cannot be computed."""
+    """One level with main trials: mean RT (s) of correct first clicks and its SE, over subject means
+    (over trials for one subject), n_subjects and n_trials holding them; the same for all trials with
+    an RT; accuracy of the first click and its SE; the level's main trials counted from the rows
+    (n_main = n_correct + n_wrong + n_timed_out: first click on the target, elsewhere, no click on it
+    in time); fitted: whether the fit uses the level (else analysis/inference.py: usable_levels says
+    why). None where a figure cannot be computed."""
 
     m: float
-    mean_rt: float
+    mean_rt: float | None
     se: float | None
     n_subjects: int
     n_trials: int
@@ -53,6 +56,11 @@ class LevelMean:
     se_all: float | None
     accuracy: float | None
     accuracy_se: float | None
+    n_main: int = 0
+    n_correct: int = 0
+    n_wrong: int = 0
+    n_timed_out: int = 0
+    fitted: bool = True
 
 
 @dataclass
@@ -74,7 +82,8 @@ class AnalysisResult:
     used); observers: the model observers of the simulated sessions; cleaning: rule, bounds and
     counts; effect: the test of an m effect; answer: the best m the study names (None without
     evidence, with why), its confidence set and the digits they are worth; per_subject: each
-    subject's own lowest point; bootstrap: the lowest point's confidence set in full, and the RT
+    subject's own lowest point and its confidence set; subjects_differ: the test of whether subjects
+    differ in how RT depends on m; bootstrap: the lowest point's confidence set in full, and the RT
     differences at it (None for a saturated fit); mixed_model: the MixedLM check."""
 
     data: str
@@ -90,6 +99,7 @@ class AnalysisResult:
     effect: dict
     answer: dict
     per_subject: list[dict]
+    subjects_differ: dict
     per_level: list[LevelMean]
     quartic: PolyFit
     quartic_all_trials: PolyFit

@@ -188,6 +188,7 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
         far = (resid.abs() > k * spread) & (spread > 0)
         main["outlier"] |= far.fillna(False)
     info.counts["outliers"] = int(main["outlier"].sum())
+    info.counts["outliers_by_subject"] = {str(k): int(v) for k, v in main.groupby("subject")["outlier"].sum().items()}
     return main, info
 
 
@@ -210,8 +211,8 @@ def per_level(cells: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
 class Estimate:
     """The study's answer from a trial table: cleaned trials, level means, the polynomial, how sure.
 
-    main: main trials with `outlier`; usable: with an RT and no outlier; correct: of those, first
-    click correct, on the levels the fit uses; cells, counts: subject x level mean RT and number of
+    main: main trials with `outlier`; usable: with an RT and no outlier; correct_all: of those, first
+    click correct; correct: the same on the levels the fit uses; cells, counts: subject x level mean RT and number of
     correct trials there; levels: per-level table; dropped_levels: levels left out and why
     (analysis/inference.py: usable_levels); fit: the weighted polynomial on the level means; effect:
     the test of an m effect; bootstrap: the lowest point's confidence set and what it is worth (None
@@ -221,6 +222,7 @@ class Estimate:
     main: pd.DataFrame
     cleaning: Cleaning
     usable: pd.DataFrame
+    correct_all: pd.DataFrame
     correct: pd.DataFrame
     cells: pd.DataFrame
     counts: pd.DataFrame
@@ -245,7 +247,7 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     """
     main, cleaning = clean(trials, rule, k, rt_min, rt_max)
     usable = main[main["rt"].notna() & ~main["outlier"]]
-    correct = usable[usable["correct"]]
+    correct = correct_all = usable[usable["correct"]]
     if correct.empty:
         raise ValueError("no correct trials with a reaction time remain after cleaning")
     # every level with main trials, so a level without one correct trial is left out by name, not lost
@@ -269,4 +271,4 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
         boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, fit.best_m,
                                 resample(cells, counts, correct, n_boot, rng), len(cells), PAPER_BEST_M,
                                 cells=cells, correct=correct)
-    return Estimate(main, cleaning, usable, correct, cells, counts, levels, dropped, fit, effect, boot)
+    return Estimate(main, cleaning, usable, correct_all, correct, cells, counts, levels, dropped, fit, effect, boot)

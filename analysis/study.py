@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .inference import PAPER_BEST_M, digits_for, per_subject
+from .inference import PAPER_BEST_M, digits_for, per_subject, subjects_differ
 from .load import ORIGINS, SessionFileError, load_results
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
@@ -115,8 +115,8 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         raise AnalysisError(str(err)) from None
     quartic = est.fit
     levels = _level_means(est)
-    m = np.array([lv.m for lv in levels])
-    rt = np.array([lv.mean_rt for lv in levels])
+    m = np.array([lv.m for lv in levels if lv.fitted])
+    rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
     weights = est.counts.sum(axis=0).to_numpy(float)
     lo, hi = quartic.tested_range
     comparison = []
@@ -131,8 +131,10 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     origins = trials.groupby(["subject", "session"])["origin"].first().value_counts().to_dict()
     origin_notes = []
     if set(origins) - {"lab"}:
-        origin_notes.append("sessions by where they were recorded: " + ", ".join(
-            f"{n} {o} ({ORIGINS[o]})" for o, n in sorted(origins.items())))
+        where = trials.groupby(["subject", "session"])["origin"].first()
+        origin_notes.append("sessions by where they were recorded: " + "; ".join(
+            f"{n} {o} ({ORIGINS[o]}): " + ", ".join(f"sub-{a}/ses-{b}" for (a, b), v in where.items() if v == o)
+            for o, n in sorted(origins.items())))
     return AnalysisResult(
         data=data_kind,
         input=Inputs(str(folder), loaded.files, loaded.notes + split_notes + origin_notes,
@@ -143,23 +145,25 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         sessions_found=int(len(all_sessions)), simulated_sessions_found=int(all_sessions.sum()),
         observers=_observers(loaded.files) if data_kind != "human" else [],
         cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
-                  "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct))},
+                  "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct_all)),
+                  "fitted_correct_rt_trials": int(len(est.correct))},
         levels=Levels(sorted(m.tolist()), planned,
                       [x for x in planned if not np.any(np.isclose(m, x))
                        and not any(np.isclose(d["m"], x) for d in est.dropped_levels)], est.dropped_levels),
         effect=est.effect,
         answer=_answer(est),
-        per_subject=per_subject(est.cells, est.counts, quartic.degree),
+        per_subject=per_subject(est.cells, est.counts, est.correct, quartic.degree),
+        subjects_differ=subjects_differ(est.correct),
         per_level=levels,
         quartic=quartic,
-        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels], float), 4),
+        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4),
         bootstrap=est.bootstrap,
         mixed_model=mixed_model(est.correct, quartic.degree, lo, hi) if not quartic.saturated else
         {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
         model_comparison=comparison,
         best_degree_by_aic=min(ranked, key=lambda c: c.aic).degree if ranked else None,
         paper_best_m=PAPER_BEST_M,
-        summary_table=_summary(est.main, est.usable, est.correct),
+        summary_table=_summary(est.main, est.usable, est.correct_all),
     )
 
 
@@ -184,17 +188,29 @@ def _answer(est) -> dict:
 
 
 def _level_means(est) -> list[LevelMean]:
-    """Per level: correct-trial means (the fitted ones), all-trial means, accuracy."""
+    """Per level with main trials: correct-trial means (the fitted ones, and those of a level left
+    out), all-trial means, accuracy, and the counts of its rows."""
     cells_all = est.usable.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
     per_all = per_level_table(cells_all, est.usable).set_index("m")
+    cells_correct = est.correct_all.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    per_correct = per_level_table(cells_correct, est.correct_all).set_index("m") if len(cells_correct.columns) else None
     acc_cells = est.main.pivot_table(index="subject", columns="m", values="correct", aggfunc="mean")
     acc = acc_cells.mean(axis=0)
     acc_se = acc_cells.std(axis=0, ddof=1) / np.sqrt(acc_cells.count(axis=0)) if len(acc_cells) > 1 else acc * np.nan
+    fitted = set(est.levels["m"].tolist())
+    timed = est.main["timed_out"] if "timed_out" in est.main else est.main["rt"].isna()
     out = []
-    for row in est.levels.itertuples():
-        get = lambda series: finite_or_none(series.get(row.m, np.nan))
-        out.append(LevelMean(float(row.m), float(row.mean_rt), finite_or_none(row.se), int(row.n_subjects),
-                             int(row.n_trials), get(per_all["mean_rt"]), get(per_all["se"]), get(acc), get(acc_se)))
+    for m in sorted(est.main["m"].unique()):
+        get = lambda series: finite_or_none(series.get(m, np.nan))
+        rows = est.main[np.isclose(est.main["m"], m)]
+        n_timed = int(timed[rows.index].astype(bool).sum())
+        n_correct = int(rows["correct"].astype(bool).sum())
+        here = per_correct.loc[m] if per_correct is not None and m in per_correct.index else None
+        out.append(LevelMean(float(m), None if here is None else finite_or_none(here["mean_rt"]),
+                             None if here is None else finite_or_none(here["se"]),
+                             0 if here is None else int(here["n_subjects"]), 0 if here is None else int(here["n_trials"]),
+                             get(per_all["mean_rt"]), get(per_all["se"]), get(acc), get(acc_se), int(len(rows)), n_correct,
+                             int(len(rows)) - n_correct - n_timed, n_timed, float(m) in fitted))
     return out
 
 

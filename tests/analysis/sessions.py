@@ -55,6 +55,9 @@ def _row(subject, session, trial, m, rt, correct, practice, simulated, achieved=
     r.update(trial=trial, speed=1.0, block=0 if practice else 1, practice=practice,
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
-             n_clicks=1 if correct else 2, clicks=[[rt, 0]], onset_time=_clock(subject, session) + trial, dropped_frames=0,
+             n_clicks=1 if correct else 2, clicks=[[rt, 0]] if correct else [[rt / 2, 1], [rt, 0]],
+             onset_time=_clock(subject, session) + trial, dropped_frames=0,
              max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", frame_timing="frames", simulated=simulated)
+    if rt is None or not np.isfinite(rt):  # timed out: no click on the target
+        r.update(rt=None, correct=False, n_clicks=1, clicks=[[20.0, 2]], timed_out=True)
     return r

@@ -372,3 +372,41 @@ def test_tables_of_every_earlier_schema_version_are_read(tmp_path, version):
     r = analyze(tmp_path, n_boot=100).as_dict()
     assert r["quartic"]["best_m"] == pytest.approx(M0, abs=1e-4)
     assert any(f"written before column {', '.join(later)}" in n for n in r["input"]["notes"])
+
+
+def test_every_count_in_the_report_is_the_rows(tmp_path):
+    """Two subjects, nine levels, known counts: at m = -4 one correct, one wrong and one timed out per
+    subject (left out: too few correct trials), at m = 2 none correct (left out), elsewhere four
+    correct and one wrong. Every count in report.json, report.md, summary.csv and the per-level table
+    is the rows'."""
+    import csv as csvmod
+    plan = {m: (["c", "w", "t"] if m == -4 else ["w", "w", "w"] if m == 2 else ["c", "c", "c", "c", "w"]) for m in LEVELS}
+    for s in ("01", "02"):
+        rts = [[curve(m) if k != "t" else float("nan") for k in plan[m]] for m in LEVELS]
+        write_session(tmp_path, s, rts, correct=lambda m, j: plan[m][j] == "c")
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--bootstrap", "50"]) == 0
+    r = json.loads((out / "report.json").read_text())
+    per = {p["m"]: p for p in r["per_level"]}
+    assert sorted(per) == LEVELS  # every level with trials, fitted or not
+    for m, kinds in plan.items():
+        p = per[m]
+        assert (p["n_main"], p["n_correct"], p["n_wrong"], p["n_timed_out"]) == \
+            (2 * len(kinds), 2 * kinds.count("c"), 2 * kinds.count("w"), 2 * kinds.count("t"))
+        assert p["fitted"] == (m not in (-4.0, 2.0))
+    assert {d["m"] for d in r["levels"]["dropped"]} == {-4.0, 2.0} and r["levels"]["missing"] == []
+    assert {d["m"]: d["correct_trials"] for d in r["levels"]["dropped"]} == {-4.0: 2, 2.0: 0}
+    correct = sum(2 * k.count("c") for k in plan.values())
+    cl = r["cleaning"]
+    assert cl["main_trials"] == sum(2 * len(k) for k in plan.values())
+    assert cl["counts"]["no_rt"] == 2 and cl["correct_rt_trials"] == correct
+    assert cl["fitted_correct_rt_trials"] == correct - 2
+    rows = list(csvmod.DictReader(open(out / "summary.csv")))
+    for row in rows:
+        kinds = plan[float(row["m"])]
+        assert int(row["n_trials"]) == len(kinds) and int(row["n_correct_rt"]) == kinds.count("c")
+        assert (row["mean_rt_correct"] != "") == ("c" in kinds)
+    md = (out / "report.md").read_text()
+    assert f"of which correct: {correct} ({correct - 2} on the fitted levels)" in md
+    assert "Level m = -4.0 left out of the fit" in md and "Level m = 2.0 left out of the fit" in md
+    assert "| 2.0 | n/a | n/a | 0 | 0 |" in md and "0 / 6 / 0 | no (left out, above) |" in md
