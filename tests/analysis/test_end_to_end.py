@@ -10,12 +10,14 @@ from ..conftest import ROOT
 
 def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     results = tmp_path / "results"
-    for subject in ("01", "02"):
-        res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol",
+    runs = [subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol",
                               str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results",
                               str(results), "--offscreen", "--autopilot", "--speed", "10"],
-                             cwd=ROOT, capture_output=True, text=True, timeout=300)
-        assert res.returncode == 0, res.stderr
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for subject in ("01", "02")]  # two sessions at once, as two lab machines would write one folder
+    for run in runs:
+        _, err = run.communicate(timeout=300)
+        assert run.returncode == 0, err
     assert main([str(results), "--bootstrap", "300"]) == 0
     report = json.loads((results / "derivatives" / "analysis" / "report.json").read_text())
     assert report["sessions"] == 2 and report["simulated_sessions"] == 2
@@ -29,5 +31,7 @@ def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     assert (results / "derivatives" / "analysis" / "fig7_rt_by_level.png").exists()
     # RTs back in real time: at least the observer's non-decision time (0.45 s) plus its decision
     # times; left at --speed 10 they would be a tenth of that
-    assert all(0.45 < p["mean_rt"] < 10 for p in report["per_level"])
+    rts = [p["mean_rt"] for p in report["per_level"] if p["n_correct"]]
+    assert rts and all(0.45 < rt < 10 for rt in rts)
+    assert all(p["mean_rt"] is None for p in report["per_level"] if not p["n_correct"])
     assert any("--speed 10" in n for n in report["input"]["notes"])
