@@ -158,6 +158,10 @@ def resample(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, n
 # maximum (the fitted curve significantly bent down there)
 SET_LEVEL = 0.95
 CONCAVE_ALPHA = 0.005
+# and the level at which a point is refused for lying significantly above the fitted lowest point,
+# by a critical value that holds for every pair of points at once (Scheffe's, over the curve's
+# non-constant coefficients), so the lowest point's being chosen from the same data is carried
+HIGHER_ALPHA = 0.01
 
 
 def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, degree: int):
@@ -199,7 +203,10 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     slope is not told from zero (two-sided) and the curve there is not significantly bent down
     (one-sided, CONCAVE_ALPHA): so the truth's own lowest point is refused at about SET_LEVEL's rate
     whatever the curve's shape. An end of the range stays where the slope there does not point into
-    the range (one-sided: a lowest point at the low end has a slope of zero or more)."""
+    the range (one-sided: a lowest point at the low end has a slope of zero or more). Any point also
+    leaves where the curve there lies significantly above the fitted lowest point (HIGHER_ALPHA, a
+    critical value simultaneous over every pair of points): a far end the curve bends back down
+    towards is no candidate when it is clearly slower than the best m."""
     a, what = _linear(cells, correct, weight, levels, degree)
     powers = np.arange(degree + 1)
     slope_of = (np.where(powers >= 1, powers, 0) * np.power(xs[:, None], np.maximum(powers - 1, 0))) @ a  # (grid, L)
@@ -213,6 +220,12 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     one_sided = sstats.t.ppf(1 - alpha, df)
     inside[0] = t_slope[0] >= -one_sided
     inside[-1] = t_slope[-1] <= one_sided
+    value_of = design(xs, degree) @ a  # (grid, L)
+    curve, _, _, _ = what(value_of)
+    best = int(np.argmin(curve))
+    above, s_above, _, _ = what(value_of - value_of[best][None])
+    scheffe = np.sqrt(degree * sstats.f.ppf(1 - HIGHER_ALPHA, degree, df))
+    inside &= above <= scheffe * s_above + tiny
     return inside, "the slope's test by " + how
 
 

@@ -12,11 +12,9 @@ A results folder is a BIDS raw dataset:
 from __future__ import annotations
 
 import contextlib
-import csv
 import datetime as dt
 import fcntl
 import hashlib
-import io
 import json
 import os
 import re
@@ -178,6 +176,7 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
     the participant's instructions, the column descriptions). Existing description and README are
     kept (the lab may have filled in authors, licence, ethics); the task sidecar is rewritten."""
     results = Path(results)
+    _read_participants(results)  # a participants.tsv that cannot be kept as it is stops us before anything is written
     results.mkdir(parents=True, exist_ok=True)
     sw = software()
     description = results / "dataset_description.json"
@@ -266,36 +265,91 @@ def _participants_lock(results: Path):
     return hold(Path(results) / LOCKS / "participants.lock", "participants.tsv", wait=True)
 
 
-def _read_participants(results: Path) -> tuple[list[str], list[dict]]:
-    """participants.tsv as its header and rows (every column a lab added kept, as text)."""
+@dataclass
+class _ParticipantsTable:
+    """participants.tsv as its bytes have it, so that a rewrite changes only the cells this package
+    sets: the header and every row as their cells' own text (a spreadsheet's quotes kept), the
+    byte-order mark and the line ending the file was saved with (Excel, Notepad: a BOM and CRLF)."""
+
+    header: list[str]
+    rows: list[dict]
+    bom: bool = False
+    newline: str = "\n"
+    header_cells: list[str] = field(default_factory=list)  # the header as written, quotes and all
+
+
+def _unquoted(cell: str) -> str:
+    """A cell's value: a spreadsheet quotes a cell that holds quotes and doubles them inside."""
+    if len(cell) >= 2 and cell[0] == cell[-1] == '"':
+        return cell[1:-1].replace('""', '"')
+    return cell
+
+
+def _participant_id(row: dict) -> str:
+    return _unquoted(row.get("participant_id") or "")
+
+
+def _read_participants(results: Path) -> _ParticipantsTable:
+    """participants.tsv, every column and cell a lab wrote kept as text. RecordError, naming the
+    file and line, for a file that is not UTF-8 or whose rows have more or fewer cells than its
+    header: nothing can be added to it without changing a lab's cells, so nothing is."""
     path = Path(results) / "participants.tsv"
     if not path.exists():
-        return ["participant_id", "simulated"], []
-    reader = csv.DictReader(io.StringIO(path.read_text()), delimiter="\t")
-    header = list(reader.fieldnames or ["participant_id"])
-    rows = [{k: (v if v is not None else "n/a") for k, v in row.items() if k is not None} for row in reader]
-    return header, [r for r in rows if r.get("participant_id")]
+        return _ParticipantsTable(["participant_id", "simulated"], [])
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b"\n") + 1
+        raise RecordError(f"{path}, line {line}: not UTF-8 (byte {data[err.start]:#04x}; a spreadsheet saved it as "
+                          "Latin-1 or Windows-1252?): save it as UTF-8 (\"CSV UTF-8\" or \"Unicode text\"); nothing "
+                          "was changed") from None
+    bom = text.startswith("\ufeff")
+    text = text.removeprefix("\ufeff")
+    newline = "\r\n" if "\r\n" in text else "\n"
+    lines = text.split(newline)
+    header_cells = lines[0].split("\t")
+    header = [_unquoted(c) for c in header_cells]
+    if "participant_id" not in header:
+        raise RecordError(f"{path}, line 1: the header has no participant_id column (BIDS requires it first), got "
+                          f"{', '.join(header)}; nothing was changed")
+    rows = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split("\t")
+        if len(cells) != len(header):
+            raise RecordError(f"{path}, line {n}: {len(cells)} cells under a header of {len(header)}: a cell with a tab "
+                              "or a row cut short or run on; mend that line (nothing was changed)")
+        rows.append(dict(zip(header, cells)))
+    return _ParticipantsTable(header, rows, bom, newline, header_cells)
 
 
 def participants(results: Path) -> dict[str, str]:
     """participants.tsv as {participant_id: simulated ('1', '0' or 'n/a')}; empty when there is none."""
-    return {r["participant_id"]: r.get("simulated") or "n/a" for r in _read_participants(results)[1]}
+    return {_participant_id(r): _unquoted(r.get("simulated") or "") or "n/a" for r in _read_participants(results).rows
+            if _participant_id(r)}
 
 
-def _write_participants(results: Path, header: list[str], rows: list[dict]) -> None:
-    lines = ["\t".join(header)] + ["\t".join(r.get(k) or "n/a" for k in header) for r in rows]
-    _write_text_atomic(Path(results) / "participants.tsv", "\n".join(lines) + "\n")
+def _write_participants(results: Path, table: _ParticipantsTable) -> None:
+    head = table.header_cells + table.header[len(table.header_cells):]
+    lines = ["\t".join(head)] + ["\t".join(r.get(k) or "n/a" for k in table.header) for r in table.rows]
+    _write_text_atomic(Path(results) / "participants.tsv",
+                       ("\ufeff" if table.bom else "") + table.newline.join(lines) + table.newline)
 
 
 def _describe_participant_columns(results: Path) -> None:
-    """participants.json describes this package's columns; a lab's own descriptions are kept."""
+    """participants.json describes this package's columns; a lab's own descriptions are kept, and a
+    participants.json that cannot be read is refused rather than written over."""
     path = Path(results) / "participants.json"
     try:
-        have = json.loads(path.read_text()) if path.exists() else {}
-    except ValueError:
-        have = {}
+        have = json.loads(path.read_text(encoding="utf-8-sig")) if path.exists() else {}
+    except (ValueError, UnicodeDecodeError) as err:
+        raise RecordError(f"{path}: not a JSON object this package can add its columns to ({err}); mend it or move it "
+                          "aside (nothing was changed)") from None
     if not isinstance(have, dict):
-        have = {}
+        raise RecordError(f"{path}: a JSON {type(have).__name__}, not an object of column descriptions; mend it or move "
+                          "it aside (nothing was changed)")
     missing = {k: v for k, v in PARTICIPANT_COLUMNS.items() if k not in have}
     if missing or not path.exists():
         write_json_atomic(path, {**have, **missing})
@@ -306,16 +360,18 @@ def add_participant(results: Path, subject: str, simulated: bool) -> None:
     every other row and every column a lab added (age, sex, ...) is kept, and participants.json
     keeps the lab's descriptions. Written atomically (a new file renamed over the old one)."""
     with _participants_lock(results):
-        header, rows = _read_participants(results)
-        if "simulated" not in header:
-            header.append("simulated")
+        table = _read_participants(results)
+        if "simulated" not in table.header:
+            table.header.append("simulated")
         pid = f"sub-{subject}"
-        row = next((r for r in rows if r["participant_id"] == pid), None)
+        row = next((r for r in table.rows if _participant_id(r) == pid), None)
         if row is None:
-            row = {k: "n/a" for k in header} | {"participant_id": pid}
-            rows.append(row)
-        row["simulated"] = "1" if simulated else "0"
-        _write_participants(results, header, rows)
+            row = {k: "n/a" for k in table.header} | {"participant_id": pid}
+            table.rows.append(row)
+        value = "1" if simulated else "0"
+        if _unquoted(row.get("simulated") or "") != value:
+            row["simulated"] = value
+        _write_participants(results, table)
         _describe_participant_columns(results)
 
 
@@ -369,18 +425,39 @@ def remove_simulated_participants(results: Path, subjects: list[str]) -> None:
         if not list(folder.glob("ses-*/beh/*_beh.*")) and participants(results).get(f"sub-{subject}") != "1":
             raise RecordError(f"{folder} holds no session that says it is simulated; nothing is deleted")
     with _participants_lock(results):
-        header, rows = _read_participants(results)
-        gone = {f"sub-{s}" for s in subjects}
-        for folder in folders:
-            shutil.rmtree(folder)
-        _write_participants(results, header, [r for r in rows if r["participant_id"] not in gone])
+        table = _read_participants(results)
+        gone = set()
+        for subject, folder in zip(subjects, folders):
+            if _remove_own_files(folder, f"_task-{TASK}_beh."):
+                gone.add(f"sub-{subject}")
+        table.rows = [r for r in table.rows if _participant_id(r) not in gone]
+        _write_participants(results, table)
+
+
+def _remove_own_files(folder: Path, mark: str) -> bool:
+    """Delete the files under `folder` whose names hold `mark` (this task's tables, sidecars and
+    their *.bak-*), then the folders left empty; a file another tool wrote stays, with its folders.
+    True when nothing is left."""
+    for path in folder.rglob("*"):
+        if path.is_file() and mark in path.name:
+            path.unlink()
+    for path in sorted(folder.rglob("*"), key=lambda p: -len(p.parts)):
+        if path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+    if not any(folder.iterdir()):
+        folder.rmdir()
+        return True
+    return False
 
 
 def write_session(results: Path, subject: str, session: str, rows: list[dict], meta: dict) -> None:
     """Write a whole session at once (simulate, import_online): its table (through TrialLog, the
     one table format) and its sidecar go into a temporary folder beside beh/, which then replaces
     beh/ (:func:`replace_folder`), so a reader, or a rerun after a kill, finds the old session whole
-    or the new one whole, never a table without its sidecar. The caller holds the session's lock."""
+    or the new one whole, never a table without its sidecar. Every other file in beh/ (a lab's
+    questionnaire, another task's table, a kept *.bak-*) is carried into the new folder first, as a
+    hard link (a copy where the file system has none), so the swap keeps it and a kill at any moment
+    leaves it in beh/. The caller holds the session's lock."""
     tsv, sidecar = session_paths(results, subject, session)
     beh = tsv.parent
     beh.parent.mkdir(parents=True, exist_ok=True)
@@ -396,10 +473,30 @@ def write_session(results: Path, subject: str, session: str, rows: list[dict], m
         finally:
             log.close()
         write_json_atomic(tmp / sidecar.name, meta)
+        _carry_foreign(beh, tmp, {tsv.name, sidecar.name})
         replace_folder(tmp, beh)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _carry_foreign(old: Path, new: Path, ours: set[str]) -> None:
+    """Link (or copy) every file under `old` but the top-level `ours` into the same place under `new`."""
+    if not old.is_dir():
+        return
+    for path in sorted(old.rglob("*")):
+        rel = path.relative_to(old)
+        if len(rel.parts) == 1 and rel.name in ours:
+            continue
+        dest = new / rel
+        if path.is_dir() and not path.is_symlink():
+            dest.mkdir(parents=True, exist_ok=True)
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(path, dest, follow_symlinks=False)
+        except OSError:
+            shutil.copy2(path, dest, follow_symlinks=False)
 
 
 def replace_folder(new: Path, old: Path) -> None:

@@ -34,7 +34,7 @@ from .population import (BELOW_FLOOR_CM, CLEARANCE_TOLERANCE_CM, EXTENSION_DEG, 
 from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, FigurePoints, Quality, measure
-from .store import FORMAT, StimulusSet, load, new_folder, seal_of, sha256_file, stimulus_file
+from .store import FORMAT, StimulusSet, foreign_folder, load, new_folder, seal_of, sha256_file, stimulus_file
 from synthesis.commands import CommandError
 
 # the clean-up keeps arms this much (cm) farther from the spine than the recorded walkers come
@@ -184,14 +184,16 @@ def _build_lock(out: Path):
 
 def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms: bool, force: bool,
                   progress: bool) -> tuple[StimulusSet, str]:
+    foreign = foreign_folder(out, "manifest.json", "gait-stimuli/")
+    if foreign:  # a results folder, a lab's files: never replaced, --force or not
+        raise BuildError(f"{out} is not a stimulus set (it holds {', '.join(foreign)}); nothing is replaced, "
+                         "with or without --force: choose another --out")
     if (out / "manifest.json").exists():
         if _manifest_key(out) == key:
             return load(out), "up to date"
         if not force:
             raise BuildError(f"{out} holds a stimulus set built from other inputs or settings; "
                              "pass --force to replace it, or choose another --out")
-    elif out.exists() and any(out.iterdir()) and not force:
-        raise BuildError(f"{out} exists and is not a stimulus set; pass --force to replace it")
     for stale in out.parent.glob(f".{out.name}.partial-*"):  # a killed build's (the lock says none is running)
         shutil.rmtree(stale, ignore_errors=True)
     with new_folder(out) as tmp:

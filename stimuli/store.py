@@ -117,6 +117,25 @@ def new_folder(out: Path):
         raise
 
 
+def foreign_folder(out: Path, marker: str, format_prefix: str) -> list[str]:
+    """What makes `out` a folder a command must never replace, with or without --force: the first
+    entries of a folder that exists, is not empty, and is not one that command made (its `marker`
+    JSON file with a `format` beginning `format_prefix`): a results folder, a lab's own files.
+    Empty when `out` may be replaced."""
+    out = Path(out)
+    if not out.is_dir() or not any(out.iterdir()):
+        return []
+    try:
+        fmt = json.loads((out / marker).read_text()).get("format", "")
+    except (OSError, ValueError, AttributeError):
+        fmt = ""
+    if isinstance(fmt, str) and fmt.startswith(format_prefix):
+        return []
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
+    shown = [n for n in names if not n.startswith(".")] or names
+    return shown[:8] + (["..."] if len(shown) > 8 else [])
+
+
 def seal_of(manifest: dict) -> str:
     """SHA-256 over the manifest's content except its seal (sorted keys, the JSON json.dumps writes)."""
     rest = {k: v for k, v in manifest.items() if k != "seal"}

@@ -358,6 +358,7 @@ class GaitSpace:
         if len(poses) < 2:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
         self.skipped_, figures, self.captures_ = [], [], {}
+        poses, self.skipped_ = _once_each(poses)
         for p in poses:
             try:
                 figure, self.captures_[p.name] = self.capture(p)
@@ -681,3 +682,30 @@ def _seam_gap(positions: np.ndarray, start: float, ends, root: int, fps: float) 
 
 
 SEAM_STEP_S = 1.0 / 30.0
+
+
+def _same_take(a: Pose, b: Pose) -> bool:
+    """Whether two poses are one recording (to 0.01 cm and 0.02 degrees at every frame), whatever
+    their names: a take copied under a second file name."""
+    if a.rotations.shape != b.rotations.shape or not np.isclose(a.fps, b.fps):
+        return False
+    if not np.allclose(a.translations[0], b.translations[0], atol=0.01, rtol=0):  # most pairs part here
+        return False
+    if not np.allclose(a.translations, b.translations, atol=0.01, rtol=0):
+        return False
+    return bool(np.all(np.abs(np.sum(a.rotations * b.rotations, axis=-1)) > 1 - 1e-8))
+
+
+def _once_each(poses: list[Pose]) -> tuple[list[Pose], list[tuple[str, str]]]:
+    """The poses with each recording once (the first of its names kept), and (name, reason) for each
+    copy left out: a copy would be a walker beside its own double in a trial."""
+    kept, copies = [], []
+    for p in poses:
+        first = next((k for k in kept if _same_take(k, p)), None)
+        if first is None:
+            kept.append(p)
+        else:
+            copies.append((p.name, f"{p.name}: the same take as {first.name} (the same motion at every frame); "
+                                   f"kept once, as {first.name}"))
+    return kept, copies
+

@@ -102,6 +102,25 @@ def demo_set(shared_dir, demo_protocol, demo_walks):
     return stim
 
 
+SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
+    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
+
+
+@pytest.fixture(scope="session")
+def small(shared_dir, demo_walks):
+    """The demo protocol cut to m = 0 and 4, two targets and one practice trial, and its set:
+    (protocol path, set), built once per run; tests only read them."""
+    from stimuli import build_set, load_protocol
+    folder = shared_dir / "small"
+    folder.mkdir(exist_ok=True)
+    proto = folder / "small.toml"
+    part = folder / f".small.toml.{os.getpid()}"
+    part.write_text(SMALL)
+    os.replace(part, proto)  # whole, whichever worker writes it
+    stim, _ = build_set(load_protocol(proto), demo_walks, folder / "set", progress=False)
+    return proto, stim
+
+
 @pytest.fixture(scope="session")
 def xserver():
     """An X display for window tests: $DISPLAY if it answers, else an Xvfb started here (1920x1080)."""

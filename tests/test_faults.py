@@ -20,22 +20,8 @@ from experiment.records import finished_trials
 from simulation.cli import main as simulate_main
 from stimuli.cli import main as build_main
 
-from .conftest import ROOT
+from .conftest import ROOT, SMALL
 from .faults import FullDisk, read_only
-
-SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
-    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
-
-
-@pytest.fixture(scope="module")
-def small(tmp_path_factory, demo_walks):
-    from stimuli import build_set, load_protocol
-    folder = tmp_path_factory.mktemp("faults")
-    proto = folder / "small.toml"
-    proto.write_text(SMALL)
-    stim, _ = build_set(load_protocol(proto), demo_walks, folder / "set", progress=False)
-    return proto, stim
-
 
 def _session(proto, stim, results, *extra):
     return ["--subject", "01", "--protocol", str(proto), "--stimuli", str(stim.path), "--results", str(results),

@@ -13,7 +13,7 @@ from experiment.records import add_participant, finished_trials, participants
 from simulation.cli import main as simulate_main
 
 from .conftest import ROOT
-from .test_faults import _session, _tsv, small  # noqa: F401  (small: the fixture)
+from .test_faults import _session, _tsv
 
 BARRIER = """
 import os, runpy, sys, time
@@ -36,7 +36,7 @@ def together(tmp_path, *commands):
     return [(p.wait(timeout=600), p.stdout.read(), p.stderr.read()) for p in procs]
 
 
-def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):  # noqa: F811
+def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
     cmd = ["experiment.cli", *_session(proto, stim, results)]
@@ -50,7 +50,7 @@ def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):  # noqa: 
     assert finished_trials(tsv) == list(range(1, len(plan) + 1))  # every trial once
 
 
-def test_two_resumes_of_one_session_started_at_once(small, tmp_path):  # noqa: F811
+def test_two_resumes_of_one_session_started_at_once(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
     cmd = ["experiment.cli", *_session(proto, stim, results)]
@@ -100,7 +100,7 @@ def test_participants_added_by_two_processes_at_once_keep_every_row_and_column(t
     assert not list(results.glob(".participants.tsv.tmp*"))
 
 
-def test_a_labs_participant_columns_survive_every_writer(small, tmp_path):  # noqa: F811
+def test_a_labs_participant_columns_survive_every_writer(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
     results.mkdir()
@@ -130,7 +130,7 @@ def _person(results: Path, stim, proto, label="sim01"):
     return tsv
 
 
-def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys):  # noqa: F811
+def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys):
     proto, stim = small
     results = tmp_path / "r"
     tsv = _person(results, stim, proto)
@@ -148,7 +148,7 @@ def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys)
     assert "do not agree" in capsys.readouterr().err and tsv.exists()
 
 
-def test_two_simulate_force_runs_into_one_folder_at_once(small, tmp_path):  # noqa: F811
+def test_two_simulate_force_runs_into_one_folder_at_once(small, tmp_path):
     proto, stim = small
     out = tmp_path / "sim"
     cmd = ["simulation.cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "20", "--out", str(out),
@@ -162,7 +162,7 @@ def test_two_simulate_force_runs_into_one_folder_at_once(small, tmp_path):  # no
     assert len(seeds) == 1  # all from the run that went second, none left over from the first
 
 
-def test_analyze_names_a_sidecar_whose_table_is_gone(small, tmp_path):  # noqa: F811
+def test_analyze_names_a_sidecar_whose_table_is_gone(small, tmp_path):
     proto, stim = small
     out = tmp_path / "sim"
     assert simulate_main(["--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "3", "--out",
@@ -182,7 +182,7 @@ def _wait_for(pred, timeout=60):
 
 
 @pytest.mark.parametrize("sig,word", [(signal.SIGINT, "interrupted (Ctrl-C)"), (signal.SIGTERM, "terminated (SIGTERM)")])
-def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted(small, tmp_path, sig, word):  # noqa: F811
+def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted(small, tmp_path, sig, word):
     proto, stim = small
     results = tmp_path / "r"
     cmd = [sys.executable, "-m", "experiment.cli", *_session(proto, stim, results)]

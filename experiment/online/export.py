@@ -45,7 +45,7 @@ from observers import OBSERVERS, ModelParticipant, load_params
 from synthesis.commands import CommandError, handle_signals, interrupted
 from stimuli import load_protocol
 from stimuli.protocol import protocol_hash
-from stimuli.store import new_folder, project
+from stimuli.store import foreign_folder, new_folder, project
 
 from ..autopilot import Autopilot
 from ..design import session_design
@@ -159,6 +159,10 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     out = Path(out)
     if jatos:
         check_dir_name(out.name)
+    foreign = foreign_folder(out, "study.json", "gait-online/")
+    if foreign:  # a results folder, a stimulus set, a lab's files: never replaced, --force or not
+        raise ExportError(f"{out} is not an export of export_online (it holds {', '.join(foreign)}); nothing is "
+                          "replaced, with or without --force: choose another --out")
     if out.exists() and any(out.iterdir()) and not force:
         raise ExportError(f"{out} exists; pass --force to replace it, or choose another --out")
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]

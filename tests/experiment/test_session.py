@@ -13,13 +13,9 @@ import pytest
 from experiment.layout import make_layout
 from experiment.records import finished_trials
 from experiment.schema import NAMES
-from stimuli import build_set, load_protocol
+from stimuli import load_protocol
 
 from ..conftest import ROOT
-
-SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
-    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
-
 
 def run_session(*args, env=None, **kw):
     cmd = [sys.executable, "-m", "experiment.cli", *map(str, args)]
@@ -30,16 +26,6 @@ def read_tsv(path):
     lines = path.read_text().splitlines()
     header = lines[0].split("\t")
     return [dict(zip(header, line.split("\t"))) for line in lines[1:]]
-
-
-@pytest.fixture(scope="module")
-def small(tmp_path_factory, demo_walks):
-    folder = tmp_path_factory.mktemp("small")
-    proto_path = folder / "small.toml"
-    proto_path.write_text(SMALL)
-    protocol = load_protocol(proto_path)
-    stim, _ = build_set(protocol, demo_walks, folder / "set", progress=False)
-    return proto_path, stim
 
 
 def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):

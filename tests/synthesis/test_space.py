@@ -157,3 +157,25 @@ def test_skips_or_names_takes_without_steady_cycles(demo):
     with pytest.warns(UserWarning, match="skipped 1"):
         s = GaitSpace(on_error="skip").fit(demo[:5] + [short])
     assert len(s.walks_) == 5 and s.skipped_[0][0] == "demo_00"
+
+
+def test_the_same_take_under_another_name_is_kept_once_and_said(real_data, tmp_path):
+    """A take copied by hand (issue 30): byte for byte, or written again by another tool, under
+    another file name; a walker beside its own double in a trial is no test."""
+    import shutil
+    import warnings
+
+    from ..conftest import real_files
+    files = real_files()[::30]
+    shutil.copy(files[1], tmp_path / "copy_of_one.bvh")
+    write_bvh(read_bvh(files[3]), tmp_path / "rewritten.bvh")
+    motions = [read_bvh(p) for p in files] + [read_bvh(tmp_path / n) for n in ("copy_of_one.bvh", "rewritten.bvh")]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        space = GaitSpace().fit(motions)
+    assert space.names_ == [p.stem for p in files]
+    skipped = dict(space.skipped_)
+    assert set(skipped) == {"copy_of_one", "rewritten"}
+    assert f"the same take as {files[1].stem}" in skipped["copy_of_one"]
+    assert f"the same take as {files[3].stem}" in skipped["rewritten"]
+    assert any("copy_of_one" in str(w.message) for w in caught)

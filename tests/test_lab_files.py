@@ -1,0 +1,118 @@
+"""Files the project did not write are kept (issue 30): participants.tsv as spreadsheets save it, a
+lab's own files beside the session tables, a results folder given as another command's --out, the
+same take under two names. (Cross-package, as tests/test_faults.py.)"""
+import hashlib
+import json
+
+import pytest
+
+from experiment.cli import main as session_main
+from experiment.records import write_session
+from simulation.cli import main as simulate_main
+from stimuli.cli import main as build_main
+
+from .test_faults import _no_traceback, _session
+
+# a lab's participants.tsv as Excel's "CSV UTF-8" and Notepad save it: a byte-order mark, CRLF line
+# ends, a quoted cell holding a tab-free comma and quotes, and columns of the lab's own
+LAB = ('\ufeffparticipant_id\tage\tsex\tnotes\r\n'
+       'sub-01\t23\tF\t"wears glasses, ""left"" handed"\r\n'
+       'sub-02\t31\tM\tn/a\r\n')
+
+
+def _cells(path):
+    """participants.tsv as rows of cells, quotes and all (the BOM dropped)."""
+    return [line.split("\t") for line in path.read_bytes().decode("utf-8-sig").split("\r\n") if line]
+
+
+def _digest(folder):
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file() and ".locks" not in p.parts}
+
+
+def test_a_spreadsheets_participants_tsv_keeps_every_cell_bom_and_line_end(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "participants.tsv").write_bytes(LAB.encode())
+    before = _cells(results / "participants.tsv")
+    assert session_main(_session(proto, stim, results, "--subject", "03")) == 0
+    assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                          "--out", str(results)]) == 0
+    data = (results / "participants.tsv").read_bytes()
+    assert data.startswith("\ufeff".encode()) and data.count(b"\r\n") == data.count(b"\n")
+    after = _cells(results / "participants.tsv")
+    assert after[0] == before[0] + ["simulated"]
+    # every cell the lab wrote is there as it wrote it; the new column is n/a for its rows
+    assert [row[:4] for row in after[1:3]] == before[1:] and [row[4] for row in after[1:3]] == ["n/a", "n/a"]
+    assert after[3][0] == "sub-03" and after[4][0] == "sub-sim01" and after[4][4] == "1"
+
+
+@pytest.mark.parametrize("content, says", [
+    ("participant_id\tage\nsub-01\t23\nsub-02\tJos\xe9\n".encode("latin-1"), "line 3: not UTF-8"),
+    (b"participant_id\tage\nsub-01\t23\textra\n", "line 2: 3 cells under a header of 2"),
+])
+def test_a_participants_tsv_that_cannot_be_kept_as_it_is_is_refused_and_nothing_changes(small, tmp_path, capsys,
+                                                                                        content, says):
+    proto, stim = small
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "participants.tsv").write_bytes(content)
+    assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                          "--out", str(results)]) == 2
+    assert session_main(_session(proto, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert says in err and "participants.tsv" in err
+    assert (results / "participants.tsv").read_bytes() == content
+    assert sorted(p.name for p in results.iterdir() if p.name != ".locks") == ["participants.tsv"]  # no sub- folder
+
+
+def test_a_labs_files_beside_the_session_tables_survive_simulate_and_import(small, tmp_path):
+    """simulate --force and import_online write a session whole (experiment.records.write_session);
+    the questionnaire the lab put in the same beh/ folder, and a whole folder of its own, stay."""
+    proto, stim = small
+    results = tmp_path / "results"
+    assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "2",
+                          "--out", str(results)]) == 0
+    beh = results / "sub-sim01" / "ses-1" / "beh"
+    (beh / "sub-sim01_ses-1_task-questionnaire_beh.tsv").write_text("item\tscore\nq1\t4\n")
+    (beh / "sub-sim01_ses-1_task-questionnaire_beh.json").write_text('{"score": {"Description": "1-5"}}')
+    (beh / "eye").mkdir()
+    (beh / "eye" / "calibration.txt").write_text("ok")
+    stale = results / "sub-sim02" / "ses-1" / "beh" / "sub-sim02_ses-1_task-questionnaire_beh.tsv"
+    stale.write_text("item\tscore\nq1\t2\n")
+    lab = {k: v for k, v in _digest(results).items() if "questionnaire" in k or "eye" in k}
+    table = (beh / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text()
+    # a rerun with one subject: sub-sim01 rewritten, sub-sim02's session removed, the lab's files kept
+    assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1", "--seed", "5",
+                          "--out", str(results), "--force"]) == 0
+    now = _digest(results)
+    assert {k: now.get(k) for k in lab} == lab
+    assert (beh / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text() != table
+    assert not list((results / "sub-sim02").rglob("*gaitsearch*")) and stale.exists()
+    # import_online's path: the same whole-session write
+    meta = json.loads((beh / "sub-sim01_ses-1_task-gaitsearch_beh.json").read_text())
+    rows = []
+    write_session(results, "sim01", "1", rows, meta)
+    assert {k: _digest(results).get(k) for k in lab} == lab
+    assert (beh / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text().count("\n") == 1
+
+
+def test_no_command_replaces_a_results_folder_given_as_its_out_even_with_force(small, tmp_path, capsys):
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results)) == 0
+    before = _digest(results)
+    runs = {
+        "build_stimuli": lambda: build_main(["--protocol", str(proto), "--out", str(results), "--force", "--quiet"]),
+        "export_online": lambda: export_main(["--protocol", str(proto), "--stimuli", str(stim.path),
+                                              "--out", str(results), "--force"]),
+    }
+    for name, command in runs.items():
+        assert command() == 2, name
+        err = capsys.readouterr().err
+        _no_traceback(err)
+        assert "nothing is replaced, with or without --force" in err and "sub-01/" in err, (name, err)
+    assert _digest(results) == before
