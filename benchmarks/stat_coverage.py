@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +121,7 @@ def main() -> None:
             found = covered = tested = delta_hit = delta_n = 0
             widths = []
             for r in range(args.studies):
-                rng = np.random.default_rng([args.seed, n, r, hash(kind) % 10_000])
+                rng = np.random.default_rng([args.seed, n, r, zlib.crc32(kind.encode())])  # str hash() differs per process
                 trials = pd.DataFrame([t for s in range(n) for t in subject_trials(kind, f"s{s}", rng)])
                 est = estimate(trials, n_boot=args.boot, rng=rng)
                 b = est.bootstrap

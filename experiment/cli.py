@@ -28,7 +28,9 @@ from .records import (RecordError, TrialLog, end_session, finished_trials, run_e
 def stimulus_set_for(protocol, path: str | None):
     """The given set, or the protocol's default set (built first if it is missing or out of date)."""
     if path:
-        return load(path)
+        stim = load(path)
+        stim.check_protocol(protocol)
+        return stim
     walks = walks_from_dataset(protocol.stimuli.dataset, protocol)
     out = default_set_path(protocol, walks.label)
     stim, status = build_set(protocol, walks, out, progress=True)
@@ -135,8 +137,9 @@ def _main(args) -> int:
     try:
         subject = validate_label("subject", args.subject)
         session = validate_label("session", args.session)
-        if not (args.speed > 0 and args.speed < float("inf")):
-            raise RecordError(f"--speed must be a positive number, got {args.speed}")
+        if not 0.1 <= args.speed <= 1000:  # nan fails too
+            raise RecordError(f"--speed must be a number from 0.1 to 1000 (a 1.5 s hold shown for 1.5 ms at most), "
+                              f"got {args.speed}")
         args.size = _size(args.size)
         if args.autopilot and args.replay:
             raise RecordError("--autopilot and --replay each answer the session: give one")

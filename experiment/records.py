@@ -716,7 +716,11 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
         if problems:
             raise RecordError(f"cannot resume {tsv}: {' and '.join(problems)} from the session's start")
         check_header(tsv)
-        return SessionStart(tsv, sidecar, meta, trials, set(finished_trials(tsv)))
+        done = set(finished_trials(tsv))
+        if trials and done >= {t.trial for t in trials}:
+            raise RecordError(f"--resume: {tsv} holds every one of its {len(trials)} trials; there is nothing to "
+                              "resume and nothing was changed")
+        return SessionStart(tsv, sidecar, meta, trials, done)
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")

@@ -29,7 +29,9 @@ def _common(ap: argparse.ArgumentParser) -> None:
 def _setup(args) -> Simulator:
     protocol = load_protocol(args.protocol)
     params = load_params(args.params, args.observer)
-    return Simulator.create(load(args.stimuli), protocol, params)
+    stim = load(args.stimuli)
+    stim.check_protocol(protocol)
+    return Simulator.create(stim, protocol, params)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,6 +57,8 @@ def _main(argv: list[str] | None) -> int:
     args = ap.parse_args(argv[1:] if power else argv)
     start = time.perf_counter()
     try:
+        if not 0 <= args.seed < 2 ** 63:
+            raise ValueError(f"--seed must be a whole number from 0 to 2^63 - 1, got {args.seed}")
         if power:
             try:
                 counts = [int(v) for v in args.subjects.split(",")]

@@ -57,7 +57,7 @@ class SampleWalks:
 def walks_from_folder(folder: str | Path) -> SampleWalks:
     folder = Path(folder)
     motions = synthesis.read_bvh_folder(folder)
-    inputs = [{"name": p.stem, "sha256": sha256_file(p), "source": str(p)} for p in sorted(folder.glob("*.bvh"))]
+    inputs = [{"name": p.stem, "sha256": sha256_file(p), "source": str(p)} for p in synthesis.bvh_files(folder)]
     return SampleWalks(motions, inputs, folder.name)
 
 

@@ -7,6 +7,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal, Optional, Union
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from synthesis.commands import CommandError
 
@@ -124,6 +125,28 @@ class Display(_Section):
         if len(v) != 3 or not all(0 <= c <= 1 for c in v):
             raise ValueError("a colour is three numbers from 0 to 1 (red, green, blue)")
         return [float(c) for c in v]
+
+    @model_validator(mode="after")
+    def _figures_visible(self):
+        ratio = contrast_ratio(self.figure_colour, self.background)
+        if ratio < MIN_CONTRAST:
+            raise ValueError(f"display.figure_colour {self.figure_colour} on display.background {self.background} has "
+                             f"a luminance contrast ratio of {ratio:.2f} (WCAG's, 1 = none); the figures need at least "
+                             f"{MIN_CONTRAST} to be seen")
+        return self
+
+
+MIN_CONTRAST = 1.5  # WCAG's large-text minimum is 3; white on the default grey is 4.0
+
+
+def contrast_ratio(a: list[float], b: list[float]) -> float:
+    """WCAG 2's contrast ratio of two sRGB colours (channels 0-1): (L1 + 0.05) / (L2 + 0.05), 1 to 21."""
+    def luminance(c):
+        c = np.asarray(c, dtype=float)
+        lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+        return float(lin @ [0.2126, 0.7152, 0.0722])
+    hi, lo = sorted((luminance(a), luminance(b)), reverse=True)
+    return (hi + 0.05) / (lo + 0.05)
 
 
 class Monitor(_Section):

@@ -197,6 +197,25 @@ class StimulusSet:
     def parents(self) -> list[int]:
         return self.manifest["skeleton"]["parents"]
 
+    def check_protocol(self, protocol) -> None:
+        """StimulusSetError unless `protocol` can run on this set: every level it asks for is in the
+        set, and its [stimuli] settings (but `levels`, which may be a subset) are the ones the set was
+        built from; a run's sidecar would otherwise record settings its stimuli do not have. The
+        other sections (timing, display, language) belong to the run, not the set."""
+        missing = [m for m in protocol.stimuli.levels if m not in self.levels]
+        if missing:
+            raise StimulusSetError(f"the stimulus set {self.path} has no stimuli at m = {missing} that the protocol "
+                                   "asks for")
+        built = (self.manifest.get("protocol", {}).get("settings") or {}).get("stimuli")
+        if not isinstance(built, dict):
+            return  # a set whose manifest does not say (checked by its seal as it is)
+        asked = json.loads(json.dumps(protocol.stimuli.model_dump()))
+        differ = sorted(k for k in set(asked) | set(built) if k != "levels" and asked.get(k) != built.get(k))
+        if differ:
+            said = "; ".join(f"{k} = {json.dumps(asked.get(k))} (the set: {json.dumps(built.get(k))})" for k in differ)
+            raise StimulusSetError(f"{protocol.path}: [stimuli] differs from what the stimulus set {self.path} was built "
+                                   f"from: {said}; run with the protocol it was built from, or build a set for this one")
+
     def entry(self, walker: str, m: float | None) -> dict:
         for s in self.manifest["stimuli"]:
             if s["walker"] == walker and (s["m"] is None if m is None else s["m"] is not None and abs(s["m"] - m) < 1e-9):

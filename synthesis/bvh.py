@@ -198,6 +198,9 @@ def _header_value(lines: list[str], i: int, key: str, path: str) -> str:
     return line[len(key):].strip()
 
 
+MAX_VALUE = 1e6
+
+
 def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -> tuple[np.ndarray, float]:
     i = motion_line + 1
     frames_txt = _header_value(lines, i, "Frames:", path)
@@ -246,6 +249,13 @@ def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -
         k, c = np.argwhere(bad)[0]
         raise BVHError(path, first + int(k) + 1,
                        f"expected finite numbers, got {rows[k][c]!r} (channel {c + 1})")
+    # no capture holds a position of a million units or an angle of a million degrees; such a value
+    # is a corrupt file, and later sums of squares of it overflow
+    huge = np.abs(values) > MAX_VALUE
+    if huge.any():
+        k, c = np.argwhere(huge)[0]
+        raise BVHError(path, first + int(k) + 1, f"a value of {rows[k][c]} (channel {c + 1}) is no motion capture "
+                       f"value (at most {MAX_VALUE:.0e} in size)")
     return values, 1.0 / frame_time
 
 
@@ -253,13 +263,32 @@ def _format_number(x: float) -> str:
     return f"{x:.6f}"
 
 
-def read_bvh_folder(folder: str | os.PathLike) -> list[Motion]:
-    """Every *.bvh file of a folder, in name order. Raises BVHError naming every file that cannot
-    be read (not only the first), or when there is none."""
+def bvh_files(folder: str | os.PathLike) -> list[Path]:
+    """A folder's BVH files (*.bvh, *.BVH, any case), in name order; hidden files (a copy's
+    leftovers) are not takes. Raises BVHError for a name with a tab, a newline or another control
+    character (a take's name becomes a walker's, in tables and file names), and when there is none."""
     folder = Path(folder)
-    paths = sorted(folder.glob("*.bvh"))
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".bvh" and not p.name.startswith(".")
+                   and p.is_file()) if folder.is_dir() else []
+    odd = [p.name for p in paths if any(ord(c) < 32 or ord(c) == 127 for c in p.name)]
+    if odd:
+        raise BVHError(folder, None, f"file names with a tab, newline or other control character: "
+                       f"{', '.join(map(repr, odd))}; rename them (a take's name becomes its walker's)")
     if not paths:
         raise BVHError(folder, None, "no .bvh files in this folder")
+    stems = [p.stem for p in paths]
+    twice = sorted({s for s in stems if stems.count(s) > 1})
+    if twice:
+        raise BVHError(folder, None, f"two files for one take name: {', '.join(p.name for p in paths if p.stem in twice)}; "
+                       "a take's name is its file's without the extension: rename one")
+    return paths
+
+
+def read_bvh_folder(folder: str | os.PathLike) -> list[Motion]:
+    """Every BVH file of a folder (:func:`bvh_files`), in name order. Raises BVHError naming every
+    file that cannot be read (not only the first), or when there is none."""
+    folder = Path(folder)
+    paths = bvh_files(folder)
     motions, errors = [], []
     for p in paths:
         try:

@@ -148,3 +148,32 @@ def xserver():
         os.environ.pop("DISPLAY", None)
     else:
         os.environ["DISPLAY"] = old
+
+
+# The quick tier (`pytest -m quick`, under a minute on two cores): every package's own logic on the
+# built-in walkers and small files, no fitted real-data space, built set, window or browser. The
+# whole suite stays what CI runs.
+QUICK_MODULES = {
+    "synthesis/test_bvh.py", "synthesis/test_bvh_fuzz.py", "synthesis/test_dtw.py", "synthesis/test_registration.py",
+    "synthesis/test_known_answers.py", "synthesis/test_gait_events.py", "synthesis/test_contacts.py",
+    "synthesis/test_clearance.py", "synthesis/test_demo.py", "stimuli/test_protocol.py", "stimuli/test_view.py",
+    "stimuli/test_body.py", "experiment/test_design_records.py", "experiment/test_text.py",
+    "experiment/test_inputs.py", "observers/test_participant.py", "analysis/test_uncertainty.py",
+}
+QUICK_TESTS = {
+    "simulation/test_simulate.py::test_parameter_file",
+    "synthesis/test_space.py::test_scores_of_a_walk_outside_the_sample",
+    "analysis/test_analyze.py::test_exact_quartic_gives_the_paper_minimum",
+    "analysis/test_analyze.py::test_cli_errors",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    named = QUICK_MODULES | {t.split("::")[0] for t in QUICK_TESTS}
+    gone = sorted(n for n in named if not (ROOT / "tests" / n).is_file())
+    if gone:  # a renamed module would leave the tier without saying so
+        raise pytest.UsageError(f"tests/conftest.py: the quick tier names modules that are not there: {', '.join(gone)}")
+    for item in items:
+        path = Path(item.path).relative_to(ROOT / "tests").as_posix()
+        if path in QUICK_MODULES or f"{path}::{item.originalname}" in QUICK_TESTS:
+            item.add_marker(pytest.mark.quick)

@@ -265,3 +265,64 @@ def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
     err = res.stderr
     _no_traceback(err)
     assert "does not fit the 200x150 window" in err and "nothing was recorded" in err and not results.exists()
+
+
+@pytest.mark.parametrize("command, extra, word", [
+    ("run_session", ["--speed", "1e308"], "--speed must be a number from 0.1 to 1000"),
+    ("run_session", ["--speed", "nan"], "--speed must be"),
+    ("simulate", ["--seed", "-1"], "--seed must be a whole number"),
+])
+def test_an_option_out_of_its_bounds_is_refused_in_one_line_before_anything_is_written(small, tmp_path, capsys,
+                                                                                      command, extra, word):
+    proto, stim = small
+    results = tmp_path / "r"
+    if command == "run_session":
+        code = session_main(_session(proto, stim, results) + extra)
+    else:
+        code = simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                              "--out", str(results), *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and word in err and len(err.strip().splitlines()) == 1, err
+    _no_traceback(err)
+    assert not results.exists()
+
+
+def test_resume_of_a_completed_session_changes_nothing(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "r"
+    assert session_main(_session(proto, stim, results)) == 0
+    tsv = _tsv(results)
+    before = {p: p.read_bytes() for p in tsv.parent.iterdir()}
+    assert session_main(_session(proto, stim, results, "--resume")) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "nothing to resume and nothing was changed" in err
+    assert {p: p.read_bytes() for p in tsv.parent.iterdir()} == before
+
+
+def test_a_protocol_whose_stimuli_differ_from_the_sets_is_refused_naming_the_keys(small, tmp_path, capsys):
+    """A protocol edited after build_stimuli (issue 30): its [stimuli] keys must be the set's, or the
+    sidecar records settings the stimuli were not built from; the run's own sections may change."""
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    edited = tmp_path / "edited.toml"
+    edited.write_text(proto.read_text().replace("targets = 2", "targets = 3"))
+    results = tmp_path / "r"
+    runs = {
+        "run_session": lambda: session_main(_session(edited, stim, results)),
+        "simulate": lambda: simulate_main(["--protocol", str(edited), "--stimuli", str(stim.path), "--subjects", "1",
+                                           "--out", str(results)]),
+        "export_online": lambda: export_main(["--protocol", str(edited), "--stimuli", str(stim.path),
+                                              "--out", str(tmp_path / "export")]),
+    }
+    for name, command in runs.items():
+        assert command() == 2, name
+        err = capsys.readouterr().err
+        _no_traceback(err)
+        assert "targets = 3 (the set: 2)" in err and len(err.strip().splitlines()) == 1, (name, err)
+    assert not results.exists() and not (tmp_path / "export").exists()
+    # the run's own settings are the run's: another language, other timing
+    other = tmp_path / "other.toml"
+    text = proto.read_text().replace("[display]", '[display]\nlanguage = "ja"', 1)
+    other.write_text(text.replace("iti_s = 0.7", "iti_s = 0.2"))
+    assert session_main(_session(other, stim, results)) == 0

@@ -104,3 +104,14 @@ def test_a_joint_map_unit_and_up_axis_are_checked_where_they_are_written(tmp_pat
     assert "'Knee_L' is not a role" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Knee_L = "k" }', 1))
     assert "Head cannot be missing" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Head = "-" }', 1))
     assert "stimuli.unit" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\nunit = "furlong"', 1))
+
+
+@pytest.mark.parametrize("colour, ok", [("[0.5, 0.5, 0.5]", False), ("[0.55, 0.5, 0.5]", False), ("[0, 0, 0]", True),
+                                        ("[1, 1, 1]", True)])
+def test_figures_the_colour_of_the_background_are_refused(tmp_path, colour, ok):
+    text = DEMO.replace("[display]", f"[display]\nfigure_colour = {colour}\nboxes = false", 1)
+    if ok:
+        assert load_protocol(write(tmp_path, text)).display.figure_colour == [float(c) for c in colour[1:-1].split(",")]
+    else:
+        msg = error(tmp_path, text)
+        assert "display.figure_colour" in msg and "luminance contrast ratio of 1.0" in msg and "at least 1.5" in msg

@@ -162,3 +162,24 @@ def test_forward_kinematics_matches_a_per_frame_reference(real_data):
                 glob_r[j] = glob_r[p] * r
                 expect = pos[f, p] + glob_r[p].apply(trans[f, j])
             np.testing.assert_allclose(pos[f, j], expect, atol=1e-8)
+
+
+def test_a_folder_of_takes_as_labs_name_them(tmp_path):
+    """Upper-case extensions are takes; a control character in a name, one name twice, or a value no
+    capture holds is refused naming the file (issue 30)."""
+    from synthesis import bvh_files, read_bvh_folder
+    (tmp_path / "a.bvh").write_text(chain_bvh())
+    (tmp_path / "B.BVH").write_text(chain_bvh())
+    (tmp_path / ".a.bvh.tmp").write_text("half")
+    assert [m.name for m in read_bvh_folder(tmp_path)] == ["B", "a"]
+    (tmp_path / "a.Bvh").write_text(chain_bvh())
+    with pytest.raises(BVHError, match="two files for one take name: a.Bvh, a.bvh"):
+        bvh_files(tmp_path)
+    (tmp_path / "a.Bvh").unlink()
+    (tmp_path / "walker\t2.bvh").write_text(chain_bvh())
+    with pytest.raises(BVHError, match=r"control character: 'walker\\t2.bvh'"):
+        bvh_files(tmp_path)
+    (tmp_path / "walker\t2.bvh").unlink()
+    (tmp_path / "c.bvh").write_text(chain_bvh(frames=((1, 2, 3, 10, 20, 30, 40, 1e300, 60),)))
+    with pytest.raises(BVHError, match=r"c.bvh:19: a value of 1e\+300 \(channel 8\) is no motion capture value"):
+        read_bvh_folder(tmp_path)
