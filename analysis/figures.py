@@ -22,20 +22,21 @@ def plot_rt(r: dict, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4.2))
     if b is not None:
         ax.fill_between(b["band_m"], b["band_low"], b["band_high"], color="C0", alpha=0.15,
-                        label=f"{100 * b['level']:.0f} % bootstrap band (pointwise)")
+                        label="bootstrap band (pointwise, 2.5-97.5th percentiles)")
     xs = np.linspace(*q["tested_range"], 400)
     ax.plot(xs, np.polyval(q["coef"][::-1], xs), c="C0",
             label=f"degree-{q['degree']} fit" + (" (interpolates the means: no test)" if q["saturated"] else ""))
     ax.errorbar(m, [p["mean_rt"] for p in lv], yerr=[p["se"] or 0 for p in lv], fmt="o", c="k", capsize=3,
                 label="mean RT ± SE")
     if not q["saturated"] and r["answer"]["best_m"] is not None:
-        from .render import fmt
+        from .render import MEASURED_COVERAGE, fmt
         d = r["answer"]["digits"]  # the digits the set supports, as report.md prints them
         ax.axvline(q["best_m"], c="C3", ls="--", lw=1)
         ax.plot([q["best_m"]], [q["best_rt"]], "v", c="C3", ms=9, label=f"lowest: m = {fmt(q['best_m'], d)}")
         y0 = ax.get_ylim()[0]
         ax.plot([b["ci_low"], b["ci_high"]], [y0, y0], c="C3", lw=5, alpha=0.6, solid_capstyle="butt",
-                label=f"{100 * b['level']:.0f} % confidence set [{fmt(b['ci_low'], d)}, {fmt(b['ci_high'], d)}]")
+                label=f"confidence set [{fmt(b['ci_low'], d)}, {fmt(b['ci_high'], d)}] "
+                      f"(coverage {MEASURED_COVERAGE} % or more)")
     ax.set_xlabel("exaggeration level m")
     ax.set_ylabel("reaction time (s)")
     ax.set_title(_title(r, "Fig. 7: mean reaction time per exaggeration level"), fontsize=10)

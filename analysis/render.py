@@ -47,7 +47,9 @@ def _p(p: float) -> str:
 
 # what the set's coverage was measured to be (STATISTICS.md, benchmarks/stat_coverage.py): the one figure
 # the report quotes
-COVERAGE = "its coverage measured at 97 % or more on curves that are not quartics, 5 to 40 subjects, STATISTICS.md"
+MEASURED_COVERAGE = 94  # per cent, the lowest cell of STATISTICS.md's table
+COVERAGE = (f"it held the truth in {MEASURED_COVERAGE} % or more of studies with a known truth, on curves that are "
+            "not quartics, 5 to 40 subjects: STATISTICS.md")
 
 
 def _answer_line(r: dict) -> str:
@@ -72,7 +74,7 @@ def _answer_line(r: dict) -> str:
     paper = "inside" if a["paper_in_set"] else "outside"
     return (f"RT depends on m ({_effect_text(e)}). The fitted {curve} is lowest at **m = {fmt(q['best_m'], d)}** "
             f"({where} [{fmt(lo, 1)}, {fmt(hi, 1)}]), predicted RT {fmt(q['best_rt'], 3)} s; confidence set of the "
-            f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] ({100 * a['level']:.0f} %: {COVERAGE}; "
+            f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] ({COVERAGE}; "
             f"{b['set_method']})."
             f"{edge} The paper's m = {r['paper_best_m']} lies {paper} it.")
 

@@ -544,7 +544,11 @@ def write_json_atomic(path: Path, data: dict) -> None:
 def check_header(path: Path) -> None:
     """RecordError unless the session table's header is this version's columns (a resumed session
     is appended to; rows of another layout would not fit its header)."""
-    header = Path(path).read_text().partition("\n")[0].split("\t")
+    text = Path(path).read_text()
+    if not text.strip():
+        raise RecordError(f"{path} is empty (0 rows, no header): no trial of it was recorded; start the session "
+                          "again with --force (the empty file is kept as *.bak-<time>)")
+    header = text.partition("\n")[0].split("\t")
     if header != list(NAMES):
         lacking = [n for n in NAMES if n not in header]
         how = f"it lacks {', '.join(lacking)}" if lacking else "another order or more columns"

@@ -1,6 +1,7 @@
 """Simulated participants: sessions in exactly run_session's format, answered by a model observer."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,7 +56,9 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
     prepare_dataset(out, DatasetSource.of(sim.protocol, sim.stim))
     with hold(out / LOCKS / "simulate.lock", f"simulated sessions into {out}", wait=True):
         names = [f"{prefix}{k + 1:02d}" for k in range(subjects)]
+        # only labels simulate makes (the prefix and digits): a person's sub-simon is no simulated sub-sim01
         stale = sorted(p.name.removeprefix("sub-") for p in out.glob(f"sub-{prefix}*") if p.is_dir()
+                       and re.fullmatch(rf"{re.escape(prefix)}\d+", p.name.removeprefix("sub-"))
                        and p.name.removeprefix("sub-") not in names)
         for subject in names + stale:
             said = session_is_simulated(out, subject, "1")

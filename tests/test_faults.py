@@ -326,3 +326,14 @@ def test_a_protocol_whose_stimuli_differ_from_the_sets_is_refused_naming_the_key
     text = proto.read_text().replace("[display]", '[display]\nlanguage = "ja"', 1)
     other.write_text(text.replace("iti_s = 0.7", "iti_s = 0.2"))
     assert session_main(_session(other, stim, results)) == 0
+
+
+def test_resume_of_an_empty_session_table_says_it_is_empty(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "r"
+    assert session_main(_session(proto, stim, results)) == 0
+    _tsv(results).write_bytes(b"")  # a disk that lost the file's blocks
+    assert session_main(_session(proto, stim, results, "--resume")) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "is empty (0 rows, no header)" in err and "--force" in err and "columns" not in err

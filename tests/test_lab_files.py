@@ -116,3 +116,13 @@ def test_no_command_replaces_a_results_folder_given_as_its_out_even_with_force(s
         _no_traceback(err)
         assert "nothing is replaced, with or without --force" in err and "sub-01/" in err, (name, err)
     assert _digest(results) == before
+
+
+def test_a_person_labelled_like_the_simulated_prefix_does_not_block_simulate(small, tmp_path):
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results, "--subject", "simon")) == 0
+    for extra in ([], ["--force"]):
+        assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                              "--out", str(results), *extra]) == 0
+    assert (results / "sub-simon" / "ses-1" / "beh" / "sub-simon_ses-1_task-gaitsearch_beh.tsv").exists()

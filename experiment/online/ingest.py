@@ -105,7 +105,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
     """The sessions in one result text (a chain may start again: JATOS appends study runs)."""
     sessions: list[OnlineSession] = []
     prev = ""
-    lines = text.splitlines()
+    # only "\n" ends a line: str.splitlines() also splits at U+2028 and other characters a string may hold
+    lines = [line.removesuffix("\r") for line in text.split("\n")]
     for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
@@ -116,7 +117,7 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             if not all(isinstance(x, str) for x in (body, link, digest)):
                 raise TypeError("body, prev and hash must be text")
             payload = json.loads(body)
-        except (ValueError, KeyError, TypeError):
+        except (ValueError, KeyError, TypeError, RecursionError):  # RecursionError: JSON nested thousands deep
             if number == len(lines) and not text.endswith("\n") and sessions:
                 # the file ends inside its last line (a download or copy cut short): that line is lost,
                 # every whole line before it is kept, and the session is incomplete

@@ -31,16 +31,17 @@ def noisy(results, rng, n_subjects=8, reps=6, noise=0.15, subject_sd=0.1):
         write_session(results, f"{s:02d}", [curve(m) + offset + rng.normal(0, noise, reps) for m in LEVELS])
 
 
-def test_bootstrap_ci_covers_the_true_minimum_in_most_repetitions(tmp_path):
+def test_the_confidence_set_covers_the_true_minimum_in_most_repetitions(tmp_path):
+    """End to end through the files analyze reads (the coverage itself is measured in STATISTICS.md)."""
     covered = 0
-    for rep in range(100):
+    for rep in range(50):
         folder = tmp_path / f"r{rep}"
         noisy(folder, np.random.default_rng(rep))
-        b = analyze(folder, n_boot=400, seed=rep).as_dict()["bootstrap"]
+        b = analyze(folder, n_boot=20, seed=rep).as_dict()["bootstrap"]  # the set is no bootstrap's: the band only
         covered += b["ci_low"] <= M0 <= b["ci_high"]
         shutil.rmtree(folder)
-    print(f"the lowest point's confidence set covered the true minimum m = {M0} in {covered} of 100 repetitions")
-    assert covered >= 85  # measured: 92 of 100 with 400 resamples (the percentile interval before it: 85)
+    print(f"the lowest point's confidence set covered the true minimum m = {M0} in {covered} of 50 repetitions")
+    assert covered >= 42  # 84 %; measured 45 of 50 (92 of 100; the percentile interval of issue 20: 85 of 100)
 
 
 def test_malformed_empty_and_partial_files_are_reported_and_skipped(tmp_path):

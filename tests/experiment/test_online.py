@@ -151,6 +151,15 @@ def test_tampered_cut_and_repeated_results(exported, browser_run, tmp_path, caps
     assert code == 2 and "gap.jsonl:4" in out.err and "chain is broken" in out.err
     code, out = attempt("garbage.jsonl", "hello\n")
     assert code == 2 and "garbage.jsonl:1: not a result line" in out.err
+    code, out = attempt("deep.jsonl", "[" * 3000 + "]" * 3000 + "\n")  # once a RecursionError traceback
+    assert code == 2 and "deep.jsonl:1: not a result line" in out.err and "Traceback" not in out.err
+    # a raw U+2028 inside a string is no line end (str.splitlines once cut the line there)
+    first = json.loads(lines[0])
+    payload = dict(json.loads(first["body"]), note="a\u2028b")
+    text = json.dumps(payload, ensure_ascii=False)
+    first = dict(first, body=text, hash=hashlib.sha256((first["prev"] + text).encode()).hexdigest())
+    code, out = attempt("separator.jsonl", json.dumps(first, ensure_ascii=False) + "\n" + "\n".join(lines[1:]) + "\n")
+    assert code == 2 and "separator.jsonl:2:" in out.err and "chain is broken" in out.err, out.err
     assert not results.exists()  # nothing written for a refused file
     # a participant who closed the tab after 10 trials: kept, and marked
     code, out = attempt("cut.jsonl", "\n".join(lines[:11]) + "\n")
