@@ -34,6 +34,10 @@ STRINGS = {
                     "to the experimenter.\nThen you can close this page.",
         "download_link": "Download the results",
         "sent": "Thank you! The session is complete and your results have been sent.\nYou can close this page.",
+        "stopped_download": "The session was stopped. Everything up to then is saved.\nDownload your results with the "
+                            "link below and send the file to the experimenter.\nThen you can close this page.",
+        "stopped_sent": "The session was stopped. Everything up to then is saved and has been sent.\nYou can close "
+                        "this page.",
         "loading": "Loading the experiment: {percent} %",
     },
     "ja": {
@@ -58,6 +62,9 @@ STRINGS = {
                     "その後このページを閉じてください。",
         "download_link": "結果をダウンロード",
         "sent": "ありがとうございました。セッションは終了し、結果は送信されました。\nこのページを閉じてください。",
+        "stopped_download": "セッションは中断されました。ここまでの記録は保存されています。\n下のリンクから結果をダウンロードし、"
+                            "そのファイルを実験者に送ってください。\nその後このページを閉じてください。",
+        "stopped_sent": "セッションは中断されました。ここまでの記録は保存され、送信されました。\nこのページを閉じてください。",
         "loading": "実験を読み込んでいます: {percent} %",
     },
 }

@@ -110,6 +110,7 @@ def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str |
     for role, joint in table.items():
         if role not in FIGURE_NAMES:
             raise JointMapError(f"{where}: {role!r} is not a role of the figure; roles are {', '.join(FIGURE_NAMES)}")
+        joint = MISSING if joint is None else joint  # a map already checked says "none" as None: checking it again is a no-op
         if not isinstance(joint, str) or not joint:
             raise JointMapError(f"{where}: {role} must be a joint name (or \"{MISSING}\" for none), got {joint!r}")
         if joint == MISSING and role not in FILLABLE:

@@ -133,6 +133,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             sessions.append(OnlineSession(where, payload))
         elif link != prev or not sessions:
             raise OnlineImportError(f"{where}: a line is missing or out of order before this one (the chain is broken)")
+        elif sessions[-1].end is not None:  # the page writes nothing after a session's end but a new start
+            raise OnlineImportError(f"{where}: a {kind!r} record after the session's end record")
         elif kind == "trial":
             sessions[-1].rows.append(payload.get("row"))
             sessions[-1].frame_intervals.append(payload.get("frame_intervals_ms") or [])
@@ -187,6 +189,11 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         raise OnlineImportError(f"{where}: {err}") from None
     if not isinstance(s.get("simulated", False), bool):
         raise OnlineImportError(f"{where}: simulated must be true or false, got {s.get('simulated')!r}")
+    simulated = s.get("simulated") is True
+    speed = s.get("speed", 1)
+    if not simulated and speed != 1:  # a link with speed=: every hold shortened, every time scaled
+        raise OnlineImportError(f"{where}: a person's session recorded at speed {speed!r}: its times are not a "
+                                "person's (speed is for the model observer's demos); refused")
     plan = export.designs["sessions"].get(session.key)
     if plan is None:
         raise OnlineImportError(f"{where}: the export planned no session {session.key}")
@@ -206,6 +213,12 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         want = by_number.get(row["trial"])
         if want is None or row["trial"] in seen:
             raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
+        if seen and row["trial"] < max(seen):
+            raise OnlineImportError(f"{where}: trial {row['trial']} comes after trial {max(seen)}: the page records "
+                                    "trials in their planned order")
+        if row["simulated"] is not None and bool(row["simulated"]) != simulated:
+            raise OnlineImportError(f"{where}: trial {row['trial']} says simulated = {row['simulated']} but the "
+                                    f"session's start says {'a model observer' if simulated else 'a person'}")
         seen.add(row["trial"])
         row["achieved_m"] = want.get("achieved_m")  # the export's plan says what each stimulus achieved
         try:
@@ -238,6 +251,9 @@ def _inconsistent(row: dict) -> str | None:
         return f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on the target"
     if (rt is None) != row["timed_out"]:
         return f"rt is {rt!r} but timed_out is {row['timed_out']}"
+    early = [c for c in clicks if c[0] < 0]
+    if early:
+        return f"a click at {early[0][0]} s, before the search display's onset"
     if rt is not None:
         if rt < 0:
             return f"column rt must be seconds >= 0 or null, got {rt!r}"

@@ -112,8 +112,11 @@ def conformance(request, lab):
     _browser(request.param)
     # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
     run = run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
-                              schedule=SCHEDULE, browser=request.param, shots=tmp / f"shots-{request.param}")
+                              schedule=SCHEDULE, browser=request.param, shots=tmp / f"shots-{request.param}",
+                              collect="document.getElementById('gait-end').innerText")
     assert run.state == "finished", run.error
+    # Escape then Y stopped it: the end screen says so, not "complete" (issue 29)
+    assert run.collected.startswith("The session was stopped.") and "complete" not in run.collected, run.collected
     (tmp / f"{request.param}.jsonl").write_text(run.records)
     online = tmp / f"online-{request.param}"
     assert import_main([str(tmp / f"{request.param}.jsonl"), "--export", str(out), "--results", str(online)]) == 0

@@ -389,6 +389,18 @@ def test_import_checks_every_value_as_analyze_reads_it_and_each_row_against_itse
                                          correct=True), "the first click on a figure was not on the target"),
         "simulated-no": (lambda k, p: dict(p, simulated="no") if p.get("type") == "start" else None,
                          "simulated must be true or false"),
+        # issue 30: a start and rows that disagree on who answered, a person at speed 10, a click before
+        # the onset, rows out of order, a record after the end
+        "person-at-speed": (lambda k, p: dict(p, simulated=False) if p.get("type") == "start" else None,
+                            "a person's session recorded at speed 10"),
+        "start-says-person": (lambda k, p: dict(p, simulated=False, speed=1) if p.get("type") == "start" else None,
+                              "says simulated = True but the session's start says a person"),
+        "early-click": (row_edit(clicks=[[-7.0, other]] + wrong_first["clicks"], n_clicks=len(wrong_first["clicks"]) + 1,
+                                 correct=False), "a click at -7.0 s, before the search display's onset"),
+        "out-of-order": (lambda k, p: json.loads(json.loads(lines[trial_at + 1 - (k - trial_at)])["body"])
+                         if k in (trial_at, trial_at + 1) else None, "comes after trial"),
+        "end-in-middle": (lambda k, p: {"type": "end", "status": "completed", "trials_finished": 1}
+                          if k == trial_at + 1 else None, "record after the session's end record"),
     }
     results = tmp_path / "results"
     for name, (edit, message) in cases.items():

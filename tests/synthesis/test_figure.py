@@ -292,6 +292,12 @@ def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
         read_joint_map(path)
     with pytest.raises(JointMapError, match="'nope', which is not a joint"):
         map_joints(sk, {"Head": "nope"}, "take")
+    # README's own example: a role the rig has no joint for, through the map file and the estimator alike
+    path.write_text('[joints]\nNeck = "-"\n')
+    assert read_joint_map(path) == {"Neck": None}
+    from synthesis import GaitSpace
+    GaitSpace(joint_map=read_joint_map(path))._check_params()
+    GaitSpace(joint_map={"Neck": "-"})._check_params()
 
 
 def test_best_rotation_finds_a_known_turn():

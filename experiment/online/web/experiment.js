@@ -2,7 +2,7 @@
  * run_session would run for this subject and session in the sequence the task defines (study.json's
  * "task", experiment/task.py), and record every finished trial at the task's commit.
  *
- * URL parameters: subject, session (default 1); speed (as run_session --speed; default 1);
+ * URL parameters: subject, session (default 1); speed (as run_session --speed; default 1; only with autopilot);
  * pxPerCm (skip the card calibration); autopilot=1 (the model observer's answers, exported with
  * export_online --autopilot, clicked by the page itself), autopilot=external (the page publishes
  * where and when to click in window.gait.pending, for a driver that clicks with real input events)
@@ -77,15 +77,16 @@
   }
   gait.records = () => chain.then(() => lines.join("\n") + "\n");
 
-  /** The last thing a participant sees: what happens next, and the file where the results were not sent. */
-  function finish(sent) {
+  /** The last thing a participant sees: whether the session ended or was stopped, what happens next,
+   * and the file where the results were not sent. */
+  function finish(sent, stopped) {
     document.body.innerHTML = "";
     const box = document.createElement("div");
     box.id = "gait-end";
     box.style.cssText = "position:fixed;inset:0;display:flex;flex-direction:column;align-items:center;" +
       "justify-content:center;gap:2em;color:#fff;font:20px sans-serif;text-align:center;white-space:pre-line";
     const text = document.createElement("p");
-    text.textContent = gait.study.task.strings[sent ? "sent" : "download"];
+    text.textContent = gait.study.task.strings[(stopped ? "stopped_" : "") + (sent ? "sent" : "download")];
     box.appendChild(text);
     document.body.appendChild(box);
     if (sent) return Promise.resolve();
@@ -238,6 +239,8 @@
     if (!own) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
       `export_online --subjects makes one per planned participant`);
     const mode = params.get("autopilot");
+    // a participant's link cannot shorten the holds and scale the recorded times: speed is for demos
+    if (gait.speed !== 1 && !mode) fail(`speed=${params.get("speed")}: only with autopilot (a model observer's demo)`);
     if (mode && mode !== "replay" && !index.files.autopilot) {
       fail("autopilot: this export has no model observer answers (export_online --autopilot)");
     }
@@ -279,8 +282,9 @@
       const bodies = old.map((l) => JSON.parse(JSON.parse(l).body));
       lines.push(...old);
       prev = JSON.parse(old[old.length - 1]).hash;
-      if (bodies.some((b) => b.type === "end")) {
-        await finish(false);
+      const ended = bodies.find((b) => b.type === "end");
+      if (ended) {
+        await finish(false, ended.status === "aborted");
         gait.state = "finished";
         return;
       }
@@ -340,7 +344,7 @@
     const status = gait.quit ? "aborted" : "completed";
     await record({ type: "end", status: status, trials_finished: finished, ended: new Date().toISOString() });
     const sent = gait.jatos && !gait.unsent;
-    await finish(sent);
+    await finish(sent, gait.quit);
     if (sent) {
       await new Promise((r) => setTimeout(r, (1000 * seq.last_timeout_s) / gait.speed));
       jatos.endStudy(true, status);
