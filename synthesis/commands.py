@@ -35,9 +35,12 @@ def _raise(signum, frame):
 
 
 def handle_signals() -> None:
-    """From now on SIGTERM raises Terminated in the main thread (a no-op elsewhere)."""
+    """From now on SIGTERM raises Terminated and Ctrl-C KeyboardInterrupt in the main thread (a no-op
+    elsewhere). Ctrl-C's handler is set too: a process started in the background by a script, or by
+    a test runner's worker, inherits SIGINT ignored, and Python then leaves it ignored."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def interrupted(err: KeyboardInterrupt, kept: str) -> int:

@@ -60,9 +60,10 @@ def test_two_resumes_of_one_session_started_at_once(small, tmp_path):
     _wait_for(lambda: tsv.exists() and len(finished_trials(tsv)) >= 2)
     first.send_signal(signal.SIGINT)
     first.wait(timeout=60)
+    plan = json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"]
+    assert first.returncode == 130 and len(finished_trials(tsv)) < len(plan)  # stopped, so there is something to resume
     outcomes = together(tmp_path, cmd + ["--resume"], cmd + ["--resume"])
     assert sorted(c for c, _, _ in outcomes) == [0, 2], outcomes
-    plan = json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"]
     assert finished_trials(tsv) == list(range(1, len(plan) + 1))  # every trial once
 
 
@@ -187,7 +188,9 @@ def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted
     results = tmp_path / "r"
     cmd = [sys.executable, "-m", "experiment.cli", *_session(proto, stim, results)]
     cmd[cmd.index("20")] = "2"  # slower, so the signal comes mid-session
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # started as a script's background job is: with SIGINT ignored, which Python would keep
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     tsv = _tsv(results)
     _wait_for(lambda: tsv.exists() and len(finished_trials(tsv)) >= 1)
     proc.send_signal(sig)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from stimuli import BuildError, StimulusSetError, build_set, load
+from stimuli import BuildError, StimulusSetError, build_set, load, load_protocol
 from stimuli.cli import main
 
 from .conftest import ROOT
@@ -64,14 +64,16 @@ def test_deterministic_and_up_to_date(tmp_path, demo_protocol, demo_walks, demo_
     assert (tmp_path / "again" / "manifest.json").stat().st_mtime_ns == mtime
 
 
-def test_other_inputs_need_force(tmp_path, demo_protocol, demo_walks, demo_set):
-    out = tmp_path / "s"
-    build_set(demo_protocol, demo_walks, out, progress=False)
+def test_other_inputs_need_force(tmp_path, demo_walks, small):
+    import shutil
+    proto, built = small
+    protocol, out = load_protocol(proto), tmp_path / "s"
+    shutil.copytree(built.path, out)  # a set of this protocol, as a build leaves it
+    assert build_set(protocol, demo_walks, out, progress=False)[1] == "up to date"
     with pytest.raises(BuildError, match="--force"):
-        build_set(demo_protocol, demo_walks, out, targets=["demo_00", "demo_01", "demo_02"], progress=False)
-    stim, status = build_set(demo_protocol, demo_walks, out, targets=["demo_00", "demo_01", "demo_02"],
-                             force=True, progress=False)
-    assert status == "built" and stim.targets == ["demo_00", "demo_01", "demo_02"]
+        build_set(protocol, demo_walks, out, targets=["demo_00", "demo_01"], progress=False)
+    stim, status = build_set(protocol, demo_walks, out, targets=["demo_00", "demo_01"], force=True, progress=False)
+    assert status == "built" and stim.targets == ["demo_00", "demo_01"]
 
 
 def test_loader_refuses_a_tampered_file(tmp_path, demo_set):
@@ -140,7 +142,7 @@ def test_concurrent_builds_of_one_set_take_turns(tmp_path):
     assert not list(tmp_path.glob(".set.partial-*"))
 
 
-def test_an_interrupted_build_leaves_no_set(tmp_path):
+def test_an_interrupted_build_leaves_no_set(tmp_path, small):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "paper.toml"),
            "--out", str(out), "--quiet"]
@@ -157,8 +159,8 @@ def test_an_interrupted_build_leaves_no_set(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not out.exists()
-    # the next build cleans the leftover and completes
-    assert main(["--protocol", str(ROOT / "protocols" / "demo.toml"), "--out", str(out), "--quiet"]) == 0
+    # the next build (a small protocol's, to be quick) cleans the leftover and completes
+    assert main(["--protocol", str(small[0]), "--out", str(out), "--quiet"]) == 0
     assert not partial.exists()
     load(out)
 
@@ -196,7 +198,7 @@ def test_cli_and_preview(tmp_path, demo_set, capsys):
     assert main(["preview", "--stimuli", str(demo_set.path), "--walker", "nobody"]) == 2
 
 
-def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, demo_protocol, demo_walks, monkeypatch):
+def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, small, demo_walks, monkeypatch):
     """A stricter knee rule (flexion past 60 degrees) makes some stimuli beyond a person: "flag" builds
     the set and names them, "refuse" builds none and lists every one, by measure, naming no file."""
     import stimuli.build as build
@@ -208,6 +210,7 @@ def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, demo
             why["knee flexion"] = f"a knee flexed to {measures.knee_max_deg:.1f} deg (recorded: 60.0 at most)"
         return why
     monkeypatch.setattr(build, "beyond", strict)
+    demo_protocol = load_protocol(small[0])  # m = 0 and 4: quick
     flagged, _ = build_set(demo_protocol, demo_walks, tmp_path / "flag", progress=False)
     judged = flagged.manifest["verdict"]
     flexed = [e for e in flagged.manifest["stimuli"] if e["m"] is not None and e["measures"]["knee_max_deg"] > 60]

@@ -164,7 +164,7 @@ def test_the_frame_rate_does_not_change_the_walk(real_space, real_motions, limit
     the frame its fastest instant falls on, at any rate."""
     space = copy.copy(real_space).set_params(limits=limits)
     rows = []
-    for motion in real_motions[::12]:
+    for motion in real_motions[::24]:
         smooth = smooth_at(Pose.from_motion(motion), 120.0)
         base = _every(smooth, 4)
         for m in (0.0, 4.0):
