@@ -306,8 +306,10 @@ def _read_participants(results: Path) -> _ParticipantsTable:
                           "was changed") from None
     bom = text.startswith("\ufeff")
     text = text.removeprefix("\ufeff")
-    newline = "\r\n" if "\r\n" in text else "\n"
-    lines = text.split(newline)
+    raw = text.split("\n")
+    ended = [line for line in raw[:-1] if line]
+    newline = "\r\n" if ended and all(line.endswith("\r") for line in ended) else "\n"  # a mixed file: "\n"
+    lines = [line.removesuffix("\r") for line in raw]
     header_cells = lines[0].split("\t")
     header = [_unquoted(c) for c in header_cells]
     if "participant_id" not in header:
@@ -333,7 +335,9 @@ def participants(results: Path) -> dict[str, str]:
 
 def _write_participants(results: Path, table: _ParticipantsTable) -> None:
     head = table.header_cells + table.header[len(table.header_cells):]
-    lines = ["\t".join(head)] + ["\t".join(r.get(k) or "n/a" for k in table.header) for r in table.rows]
+    # a cell the lab left empty stays empty; only a column new to a row is n/a there
+    lines = ["\t".join(head)] + ["\t".join(r[k] if r.get(k) is not None else "n/a" for k in table.header)
+                                  for r in table.rows]
     _write_text_atomic(Path(results) / "participants.tsv",
                        ("\ufeff" if table.bom else "") + table.newline.join(lines) + table.newline)
 

@@ -17,7 +17,7 @@ from .test_faults import _no_traceback, _session
 # ends, a quoted cell holding a tab-free comma and quotes, and columns of the lab's own
 LAB = ('\ufeffparticipant_id\tage\tsex\tnotes\r\n'
        'sub-01\t23\tF\t"wears glasses, ""left"" handed"\r\n'
-       'sub-02\t31\tM\tn/a\r\n')
+       'sub-02\t31\t\tn/a\r\n')  # sex left empty: it stays empty
 
 
 def _cells(path):
