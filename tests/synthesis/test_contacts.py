@@ -32,14 +32,19 @@ def test_each_foot_stands_from_its_heel_strike_to_its_toe_off(demo_space):
         assert np.all(c[..., 0].mean(axis=0) > 0.2) and np.all(c[..., 1].mean(axis=0) > 0.2)  # heel and toes both
 
 
+def _walker_at_m0(demo_space, keep, k: int, rate: float):
+    """Walker k's m = 0 clip as figure points looped at `rate`, and its contacts per frame."""
+    syn = demo_space.synthesise(demo_space.walks_[k], 0.0)
+    pts, _ = _loop(Pose.from_motion(syn.motion), rate, keep)
+    n = len(pts)
+    return pts, syn.contact_at(np.arange(n) / n * syn.times[-1])
+
+
 def test_a_sliding_stance_foot_is_planted_and_no_knee_changes(demo_space, parts):
     keep, names, parents, fig = parts
     rate = 60.0
-    w = demo_space.walks_[0]
-    syn = demo_space.synthesise(w, 0.0)
-    pts, _ = _loop(Pose.from_motion(syn.motion), rate, keep)
+    pts, contact = _walker_at_m0(demo_space, keep, 0, rate)
     n = len(pts)
-    contact = syn.contact_at(np.arange(n) / n * syn.times[-1])
     # slide each stance foot: swing the leg about the hip by a few degrees that change during its stance
     slid = pts.copy()
     for k, leg in enumerate(fig.legs):
@@ -63,11 +68,8 @@ def test_a_sliding_stance_foot_is_planted_and_no_knee_changes(demo_space, parts)
 def test_feet_that_already_stand_are_left_standing(demo_space, parts):
     keep, names, parents, fig = parts
     rate = 60.0
-    w = demo_space.walks_[1]
-    syn = demo_space.synthesise(w, 0.0)
-    pts, _ = _loop(Pose.from_motion(syn.motion), rate, keep)
-    n = len(pts)
-    planted, _ = plant_feet(pts, list(fig.legs), fig.root, syn.contact_at(np.arange(n) / n * syn.times[-1]), rate)
+    pts, contact = _walker_at_m0(demo_space, keep, 1, rate)
+    planted, _ = plant_feet(pts, list(fig.legs), fig.root, contact, rate)
     rel = lambda p: p - p[:, fig.root:fig.root + 1]
     # the body's shape is kept exactly up to the legs' small holds; the walker's own feet barely move
     assert np.abs(rel(planted) - rel(pts))[:, list(fig.spine)].max() < 1e-9
