@@ -8,6 +8,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable
 
 
@@ -51,10 +52,19 @@ def interrupted(err: KeyboardInterrupt, kept: str) -> int:
     return 143 if isinstance(err, Terminated) else 130
 
 
+def plain_warnings() -> None:
+    """From now on a warning prints as one line, `warning: ...` (a command's user needs what was
+    skipped and why, not the install path and source line Python adds)."""
+    warnings.showwarning = lambda message, category, filename, lineno, file=None, line=None: print(
+        f"warning: {message}", file=sys.stderr if file is None else file)
+
+
 def run(body: Callable[[list[str] | None], int], argv: list[str] | None, kept: str) -> int:
-    """A command's main: body(argv) with SIGTERM handled, ended by an interrupt with the one line
-    that says what it kept (`kept`), or by a CommandError the body did not report with its line."""
+    """A command's main: body(argv) with SIGTERM handled and warnings printed plainly, ended by an
+    interrupt with the one line that says what it kept (`kept`), or by a CommandError the body did
+    not report with its line."""
     handle_signals()
+    plain_warnings()
     try:
         return body(argv)
     except KeyboardInterrupt as err:

@@ -13,14 +13,18 @@ joint), ``LowerArm`` (elbow), ``Hand`` (wrist), ``UpperLeg`` (hip joint), ``Lowe
   head (the ranges do not overlap), unless given;
 - +Y up: the axis from the feet to the head is turned onto +Y (a Z-up file is turned to Y-up);
 - joints the figure does not draw (fingers, twist bones, extra spine segments, dummy roots, zero-
-  length hip or collar joints) are folded into the figure joint above them: each figure joint
-  keeps the world rotation of its capture joint, swung so that its bones point where the capture's
-  do, so every mapped joint lies where the capture put it;
-- each figure joint's frame is the capture joint's frame turned so that its bone lies along the
-  figure's rest direction (the template below: a standing figure, +X to its left, +Z forward,
-  arms hanging), so that walks of skeletons with other rest poses and joint orients share one
-  space. A figure joint the capture lacks (a neck, a clavicle, a spine joint, toes from an
-  ankle's End Site) is placed on the line between its neighbours and turns with its parent.
+  length hip or collar joints) are folded into the figure joint above them, and a figure joint the
+  capture lacks (a neck, a clavicle, a spine joint, toes from an ankle's End Site) is placed on the
+  line between its neighbours;
+- every figure joint's rotation comes from where the figure's joints are, never from the file's
+  joint frames: the pelvis's and the chest's frames are the least-squares turn of the template's
+  bones onto theirs, every other joint's frame has its bone as one axis and, across it, a twist
+  reference the figure shows (a leg's and an arm's the normal of the plane it bends in, hip-knee-
+  ankle and shoulder-elbow-wrist, with the pelvis's or chest's left-right axis taking over as the
+  limb straightens), each turned from the same frame in the template's rest pose below (a standing
+  figure, +X to its left, +Z forward, arms hanging, where every rotation is the identity). So the
+  same movement gives the same pose whatever the rig's names, rest pose or joint orients, and a
+  knee's or elbow's rotation is its hinge.
 """
 from __future__ import annotations
 
@@ -31,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, map_joints
+from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, map_joints
 from .pose import Pose
 from .retarget import STUB_CM
 from .skeleton import Skeleton
@@ -142,68 +146,43 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
     scale_unit, height = _unit(pose.name, glob_p @ turn.T, {f: None if t is None else t[0] @ turn.T
                                                             for f, t in tips.items()}, roles, unit)
     s = UNITS[scale_unit]
-    glob_r = turn @ glob_r @ turn.T
     glob_p = s * glob_p @ turn.T
-    rest = s * rest @ turn.T
     tips = {f: None if t is None else (s * t[0] @ turn.T, s * t[1] @ turn.T) for f, t in tips.items()}
 
     n, frames = len(FIGURE_NAMES), pose.n_frames
-    point, rest_point = np.zeros((frames, n, 3)), np.zeros((n, 3))  # each figure joint, from the capture
-    frame_of = np.full(n, -1)  # the capture joint whose rotation a figure joint starts from
+    point = np.zeros((frames, n, 3))  # each figure joint, from the capture
     for f, role in enumerate(FIGURE_NAMES):
         if roles[role] is not None:
-            point[:, f], rest_point[f], frame_of[f] = glob_p[:, roles[role]], rest[roles[role]], roles[role]
-    end_point, end_rest = np.full((frames, len(END_JOINTS), 3), np.nan), np.zeros((len(END_JOINTS), 3))
+            point[:, f] = glob_p[:, roles[role]]
+    end_point = np.full((frames, len(END_JOINTS), 3), np.nan)
     for e, f in enumerate(END_JOINTS):
         if tips[f] is not None:
-            end_point[:, e], end_rest[e] = tips[f]
+            end_point[:, e] = tips[f][0]
     for f, role in enumerate(FIGURE_NAMES):
         if roles[role] is not None:
             continue
         p, lam = FIGURE_PARENTS[f], _FILL_AT[role]
         if f in END_JOINTS:  # toes on the line from the ankle to its End Site
             e = END_JOINTS.index(f)
-            child, child_rest = end_point[:, e], end_rest[e]
+            child = end_point[:, e]
         else:
-            child, child_rest = point[:, f + 1], rest_point[f + 1]
+            child = point[:, f + 1]
         point[:, f] = point[:, p] + lam * (child - point[:, p])
-        rest_point[f] = rest_point[p] + lam * (child_rest - rest_point[p])
+
+    _check_sides(pose.name, point, capture_names={r: None if roles[r] is None else sk.names[roles[r]]
+                                                  for r in ("UpperLeg_L", "UpperLeg_R", "UpperArm_L", "UpperArm_R")})
+    world = _frames(point, end_point)
+    offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
+    for c in range(1, n):  # a bone in its joint's frame: the median over frames (a folded joint may bend)
+        offsets[c] = np.median(np.einsum("fji,fj->fi", world[:, FIGURE_PARENTS[c]], point[:, c] - point[:, FIGURE_PARENTS[c]]),
+                               axis=0)
     for e, f in enumerate(END_JOINTS):
         if tips[f] is None:  # no End Site: the template's, for the walker's height
-            end_rest[e] = rest_point[f] + TEMPLATE_ENDS[e] * height / 170.0
-
-    world = np.empty((frames, n, 3, 3))
-    align = np.empty((n, 3, 3))  # figure rest frame -> capture joint frame
-    offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
-    for f in range(n):
-        kids = [c for c in range(n) if FIGURE_PARENTS[c] == f]
-        own = [rest_point[c] - rest_point[f] for c in kids]
-        now = [point[:, c] - point[:, f] for c in kids]
-        tmpl = [TEMPLATE[c] for c in kids]
-        if f in END_JOINTS:
-            e = END_JOINTS.index(f)
-            own.append(end_rest[e] - rest_point[f])
-            now.append(end_point[:, e] - point[:, f])
-            tmpl.append(TEMPLATE_ENDS[e])
-        own = np.array(own)
-        if frame_of[f] < 0:  # filled in: turns with its parent
-            align[f], world[:, f] = align[FIGURE_PARENTS[f]], world[:, FIGURE_PARENTS[f]]
+            local = TEMPLATE_ENDS[e] * height / 170.0
         else:
-            align[f] = best_rotation(np.array(tmpl), own)
-            g = glob_r[:, frame_of[f]]
-            predicted = np.einsum("fij,cj->fci", g, own)
-            actual = np.stack(now, axis=1)
-            seen = np.isfinite(actual).all(axis=(0, 2))
-            if np.abs(predicted[:, seen] - actual[:, seen]).max(initial=0.0) < 1e-6:  # no folded joint bends
-                world[:, f] = g @ align[f]
-            else:
-                swing = best_rotation(predicted[:, seen], actual[:, seen], np.linalg.norm(own[seen], axis=1))
-                world[:, f] = swing @ g @ align[f]
-        local = own @ align[f]  # align^T own: the bones in the figure joint's own frame
-        offsets[kids] = local[:len(kids)]
-        if f in END_JOINTS:
-            # a stub of an End Site is none (synthesis.retarget.STUB_CM)
-            end_offsets[END_JOINTS.index(f)] = local[-1] if np.linalg.norm(local[-1]) >= STUB_CM else 0.0
+            local = np.median(np.einsum("fji,fj->fi", world[:, f], end_point[:, e] - point[:, f]), axis=0)
+        # a stub of an End Site is none (synthesis.retarget.STUB_CM)
+        end_offsets[e] = local if np.linalg.norm(local) >= STUB_CM else 0.0
     parents = np.array(FIGURE_PARENTS)
     local_r = world.copy()
     local_r[:, 1:] = np.einsum("fkji,fkjl->fkil", world[:, parents[1:]], world[:, 1:])
@@ -216,6 +195,107 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
                       {r: None if roles[r] is None else sk.names[roles[r]] for r in FIGURE_NAMES},
                       tuple(sk.names[j] for j in range(sk.n_joints) if j not in mapped), unit == up == "auto")
     return figure, capture
+
+
+# each single-bone joint's twist about its bone comes from a direction the figure itself shows: a
+# limb's from the plane it bends in (hip-knee-ankle, shoulder-elbow-wrist), the fallback of the
+# pelvis's or chest's left-right axis taking over as the limb straightens (its weight, as the sine
+# of the bend at which the two count alike)
+_PLANE_WEIGHT = np.sin(np.radians(10.0))
+_ARMS = ((5, 6, 7, 8), (9, 10, 11, 12))  # Shoulder, UpperArm, LowerArm, Hand
+_LEGS = ((13, 14, 15, 16), (17, 18, 19, 20))  # UpperLeg, LowerLeg, Foot, Toes
+_HEAD_END = END_JOINTS.index(4)
+
+
+def _check_sides(name: str, point: np.ndarray, capture_names: dict) -> None:
+    """Refuse a mapping whose legs and arms disagree on which side is left: over the take, the left
+    hip minus the right and the left shoulder minus the right point the same way across the body."""
+    hips = point[:, FIGURE_NAMES.index("UpperLeg_L")] - point[:, FIGURE_NAMES.index("UpperLeg_R")]
+    arms = point[:, FIGURE_NAMES.index("UpperArm_L")] - point[:, FIGURE_NAMES.index("UpperArm_R")]
+    hips[:, 1] = arms[:, 1] = 0.0  # across the body, seen from above
+    agree = np.sum(hips * arms, axis=1) / np.maximum(np.linalg.norm(hips, axis=1) * np.linalg.norm(arms, axis=1), 1e-12)
+    if np.median(agree) < 0:
+        raise JointMapError(f"{name or 'walk'}: the legs and the arms disagree on which side is left (the left hip "
+                            f"{capture_names['UpperLeg_L']} lies on the side of the right shoulder "
+                            f"{capture_names['UpperArm_R']}); correct the sides in a joint map (README 'Your own motion "
+                            "capture')")
+
+
+def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:
+    """(F, 21, 3, 3) every figure joint's rotation in the world, from where its joints are alone
+    (point (F, 21, 3), end_point (F, 5, 3), NaN where a capture has no End Site), not from the
+    file's joint frames: the same movement gives the same rotations whatever the rig, its rest pose
+    and joint orients. Each is the turn from the joint's frame in the template's rest pose
+    (:data:`TEMPLATE`, where every rotation is the identity) to its frame now: the pelvis and the
+    chest from their bones (least squares), every other joint from its bone and a twist reference
+    (:func:`_joint_frames`)."""
+    rest = np.zeros((len(FIGURE_NAMES), 3))
+    for f in range(1, len(FIGURE_NAMES)):
+        rest[f] = rest[FIGURE_PARENTS[f]] + TEMPLATE[f]
+    rest_ends = rest[list(END_JOINTS)] + TEMPLATE_ENDS
+    now, follows = _joint_frames(point, end_point)
+    world = np.einsum("fjab,jcb->fjac", now, _joint_frames(rest[None], rest_ends[None])[0][0])
+    for j in range(1, len(FIGURE_NAMES)):  # parents first: a joint with no end to go by turns with its parent
+        world[follows[:, j], j] = world[follows[:, j], FIGURE_PARENTS[j]]
+    return world
+
+
+def _joint_frames(point: np.ndarray, end_point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 21, 3, 3) an orthonormal frame per joint from positions (F, 21, 3) and End Sites
+    (F, 5, 3): the pelvis's and the chest's the least-squares turn of the template's bones onto
+    theirs, every other joint's with columns its twist reference made square to its bone, the bone,
+    their cross product; and (F, 21) where a joint's bone has no end to go by (it turns with its parent)."""
+    frames = len(point)
+    out = np.broadcast_to(np.eye(3), (frames, len(FIGURE_NAMES), 3, 3)).copy()
+    follows = np.zeros((frames, len(FIGURE_NAMES)), dtype=bool)
+    hips = best_rotation(TEMPLATE[None, [1, 13, 17]], point[:, [1, 13, 17]] - point[:, :1])
+    chest = best_rotation(TEMPLATE[None, [3, 5, 9]], point[:, [3, 5, 9]] - point[:, 2:3])
+    out[:, 0], out[:, 2] = hips, chest
+    across = hips[:, :, 0] + chest[:, :, 0]  # the body's left, between pelvis and chest
+
+    def put(j: int, bone: np.ndarray, ref: np.ndarray) -> None:
+        ok = np.isfinite(bone).all(axis=1) & (np.linalg.norm(np.nan_to_num(bone), axis=1) > 1e-9)
+        follows[:, j] = ~ok
+        if ok.any():
+            out[ok, j] = _frame(bone[ok], ref[ok])
+
+    put(1, point[:, 2] - point[:, 1], across)
+    put(3, point[:, 4] - point[:, 3], chest[:, :, 0])
+    put(4, end_point[:, _HEAD_END] - point[:, 4], chest[:, :, 0])
+    for (clavicle, upper, lower, hand), e in zip(_ARMS, (1, 2)):
+        put(clavicle, point[:, upper] - point[:, clavicle], chest[:, :, 1])
+        ref = _bend_plane(point[:, upper], point[:, lower], point[:, hand], -chest[:, :, 0])
+        put(upper, point[:, lower] - point[:, upper], ref)
+        put(lower, point[:, hand] - point[:, lower], ref)
+        put(hand, end_point[:, e] - point[:, hand], ref)
+    for (thigh, shank, foot, toes), e in zip(_LEGS, (3, 4)):
+        ref = _bend_plane(point[:, thigh], point[:, shank], point[:, foot], hips[:, :, 0])
+        put(thigh, point[:, shank] - point[:, thigh], ref)
+        put(shank, point[:, foot] - point[:, shank], ref)
+        put(foot, point[:, toes] - point[:, foot], ref)
+        put(toes, end_point[:, e] - point[:, toes], ref)
+    return out, follows
+
+
+def _bend_plane(top: np.ndarray, joint: np.ndarray, end: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """(F, 3) a limb's twist reference: the normal of the plane it bends in (top-joint-end, its
+    length the sine of the bend), never against `fallback` (F, 3) (the side a knee or elbow bends
+    about; a limb bent the other way keeps only the normal's part across it) and with `fallback`'s
+    direction at :data:`_PLANE_WEIGHT` beside it, which takes over as the limb straightens."""
+    unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+    normal = np.cross(unit(joint - top), unit(end - joint))
+    fb = unit(fallback)
+    against = np.minimum(np.sum(normal * fb, axis=-1, keepdims=True), 0.0)
+    return normal - against * fb + _PLANE_WEIGHT * fb
+
+
+def _frame(bone: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) orthonormal frames, columns: `ref` (F, 3) made square to `bone` (F, 3), the bone,
+    their cross product."""
+    y = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
+    x = ref - np.sum(ref * y, axis=-1, keepdims=True) * y
+    x /= np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+    return np.stack([x, y, np.cross(x, y)], axis=-1)
 
 
 def typical_rotations(poses: list[Pose], filled: list[tuple[str, ...]]) -> np.ndarray:

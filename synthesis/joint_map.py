@@ -49,6 +49,7 @@ _PARTS = {
     "Hand": {"hand", "wrist"},
 }
 _HEAD = {"head"}
+_TIP = re.compile(r"(end|nub|top|tip|site)$", re.I)
 _PREFIX = re.compile(r"^(?:bip0*1|skeleton\d*|character\d*|actor\d*|mixamorig\d*)[ _:.-]*", re.I)
 _SIDE_FIRST = re.compile(r"^(left|right)[ _.-]?(.+)$", re.I)
 _SIDE_LAST = re.compile(r"^(.+?)[ _.-]?(left|right)$|^(.+?)[ _.-]([lr])$", re.I)
@@ -123,7 +124,10 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
                name: str = "", positions: np.ndarray | None = None) -> dict[str, int | None]:
     """Figure role -> joint index in `skeleton` (None: filled in by the figure).
 
-    given: a lab's map (role -> joint name, None for none), used before anything the names say.
+    given: a lab's map (role -> joint name, None for none), used before anything the names say, for
+    a skeleton that has any of the joints it names (a take of another rig, with none of them, is
+    mapped by its own names: a lab's map and the shared takes pool); one that has some but not all
+    is refused naming the joint it lacks.
     positions: (F, J, 3) the take's joint positions; where names leave a limb's joints unknown,
     they are found by structure from them (:func:`by_structure`).
     Raises JointMapError naming the roles that could not be placed and the joints there are.
@@ -131,18 +135,26 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
     sk = skeleton
     label = name or "walk"
     given = check_joint_map(given or {}, f"{label}: joint map")
+    named = {r: j for r, j in given.items() if j is not None}
+    present = [r for r, j in named.items() if j in sk.names]
+    if named and not present:  # a lab's map is for its own rig: a take of another (the shared sample's) goes by its names
+        given = {}
     roles: dict[str, int | None] = {}
     for role, joint in given.items():
         if joint is None:
             roles[role] = None
             continue
         if joint not in sk.names:
-            raise JointMapError(f"{label}: the joint map gives {role} = {joint!r}, which is not a joint of it; its "
-                                f"joints are {', '.join(sk.names)}")
+            raise JointMapError(f"{label}: the joint map gives {role} = {joint!r}, which is not a joint of it (it has "
+                                f"{', '.join(repr(named[r]) for r in present)} of the map's joints, so the map is taken "
+                                f"to be for its rig); its joints are {', '.join(sk.names)}")
         roles[role] = sk.names.index(joint)
     split = [split_name(n) for n in sk.names]
     for side in "LR":
         _limbs(sk, split, side, roles)
+    heads = [j for j, (_, base) in enumerate(split) if base in _HEAD]
+    if "Head" not in roles and heads:  # by name before structure, whose farthest joint may be a tip (HeadTop_End)
+        roles["Head"] = min(heads)
     limbs = [f"{p}_{s}" for p in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Hand") for s in "LR"]
     if positions is not None and any(r not in roles for r in limbs + ["Head"]):
         for role, j in by_structure(sk, positions).items():
@@ -262,7 +274,10 @@ def by_structure(sk: Skeleton, positions: np.ndarray) -> dict[str, int | None]:
     side = lambda p: "L" if (pose[p[min(1, len(p) - 1)]] - pose[pelvis if p in legs else chest]) @ left > 0 else "R"
     found: dict[str, int | None] = {"Hips": pelvis, "Chest": chest}
     ends = [h for h in head_path if not kids[h] or np.any(sk.end_sites == h)]
-    found["Head"] = ends[0] if ends else head_path[-1]
+    head = ends[0] if ends else head_path[-1]
+    if not kids[head] and _TIP.search(sk.names[head]) and int(sk.parents[head]) in head_path:
+        head = int(sk.parents[head])  # a joint that only marks the top of the head (Mixamo's HeadTop_End) is no head
+    found["Head"] = head
     for p in legs:
         g = groups(pelvis, p)
         s = side(p)

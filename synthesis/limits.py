@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .inplace import subtree
-from .pose import Pose, slerp
+from .pose import Pose
 from .skeleton import Skeleton
 
 SOFT_DEG = 5.0  # soft width of a rotation limit, degrees
@@ -361,29 +361,37 @@ class PoseRange:
         return (mean * Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True)).as_quat().reshape(shape)
 
     def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:
-        """A joint's rotations (F, 4) whose bend lies past the bend range brought back towards the
-        walker's `own` along the slerp between them, to the soft-limited bend (b_own: the walker's
-        own bends, (F,), when they are known already)."""
+        """A joint's rotations (F, 4) whose bend lies past the bend range turned back to the soft-limited
+        bend by the least rotation that does it: about the normal of the bend's plane, applied in the
+        parent's frame, so the joint keeps the rest of its deviation (its twist, the plane it bends in)
+        and loses only the bend past the range (b_own: the walker's own bends, (F,), when they are
+        known already; `own`: the walker's rotations, (F, 4), whose bend bounds the range)."""
         if np.linalg.norm(self.bend_out[j]) < 1e-9:
             return quat
-        bend = lambda q: _bend(q, self.bend_in[j], self.bend_out[j], self.bend_axis[j])
+        bone_in, bone_out, axis = self.bend_in[j], self.bend_out[j], self.bend_axis[j]
+        bend = lambda q: _bend(q, bone_in, bone_out, axis)
         b = bend(quat)
         b_own = bend(own) if b_own is None else b_own
         want = soft_limit(b, b_own, self.bend_lo[j], self.bend_hi[j], SOFT_DEG)
         fix = np.abs(want - b) > 1e-6
         if not fix.any():
             return quat
-        q_own, q_x, want, rising = own[fix], quat[fix], want[fix], b[fix] > b_own[fix]
-        # the bend moves from the walker's (share 0) to the exaggerated one's (share 1); halve towards the wanted bend
-        lo, hi = np.zeros(len(want)), np.ones(len(want))
-        for _ in range(_BISECT):
-            mid = 0.5 * (lo + hi)
-            got = bend(slerp(q_own, q_x, mid))
-            past = np.where(rising, got > want, got < want)
-            hi = np.where(past, mid, hi)
-            lo = np.where(past, lo, mid)
+        q = quat[fix]
+        # the axis's part across the incoming bone: the turn's axis where the bone is nearly straight
+        # (where the plane's normal is too short to say which way it faces)
+        u_in = bone_in / np.linalg.norm(bone_in)
+        across = axis - (axis @ u_in) * u_in
+        across *= np.sin(np.radians(1.0)) / max(np.linalg.norm(across), 1e-12)
+        for _ in range(3):  # the turn is exact in its plane; a second and third pass take up the fallback's error
+            normal, _ = _turned(q, u_in, bone_out / np.linalg.norm(bone_out))
+            side = np.where(np.sum(normal * axis, axis=-1) < 0, -1.0, 1.0)[:, None]
+            n = side * normal + across
+            n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+            delta = np.radians(want[fix] - bend(q))
+            turn = Rotation.from_rotvec(n * delta[:, None])
+            q = (turn * Rotation.from_quat(q)).as_quat()
         out = quat.copy()
-        out[fix] = slerp(q_own, q_x, lo)
+        out[fix] = q
         return out
 
 

@@ -18,7 +18,7 @@ from .motion import Motion
 from .pose import Pose
 from .pose_vectors import PoseCoder
 from .registration import register
-from .joint_map import CaptureError, check_joint_map
+from .joint_map import CaptureError, JointMapError, check_joint_map
 from .retarget import canonical_skeleton, retarget
 from .skeleton import Skeleton
 from .timing import DURATION_LIMIT, StrideFit, TimingModel, stride_length
@@ -359,6 +359,11 @@ class GaitSpace:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
         self.skipped_, figures, self.captures_ = [], [], {}
         poses, self.skipped_ = _once_each(poses)
+        named = {j for j in check_joint_map(self.joint_map or {}).values() if j is not None}
+        if named and not any(named & set(p.skeleton.names) for p in poses):
+            # a map for a lab's rig applies to the takes that have its joints: one no take has is a mistake
+            raise JointMapError(f"the joint map names {', '.join(map(repr, sorted(named)))}, a joint of none of the "
+                                f"{len(poses)} takes (their first has {', '.join(poses[0].skeleton.names)})")
         for p in poses:
             try:
                 figure, self.captures_[p.name] = self.capture(p)
@@ -388,9 +393,8 @@ class GaitSpace:
                     raise
                 self.skipped_.append((p.name, str(err)))
         walks = self._drop_outliers(walks)
-        if self.skipped_:
-            warnings.warn(f"skipped {len(self.skipped_)} walks: "
-                          + "; ".join(r for _, r in self.skipped_), stacklevel=3)
+        for _, reason in self.skipped_:  # one line each, naming the take (a command prints them as they are)
+            warnings.warn(f"skipped {reason}", stacklevel=3)
         if len(walks) < 2:
             raise ValueError("fewer than two walks have two usable gait cycles")
         self.reference_ = self._choose_reference(walks)

@@ -55,6 +55,11 @@ def test_a_take_with_a_wrong_frame_time_is_skipped_and_named_not_fitted(tmp_path
     assert "Frame Time" in skipped["demo_01"] and "milliseconds" in skipped["demo_01"]
     assert "Frame Time" in skipped["demo_02"]
     assert "times the sample's median" in skipped["demo_03"]
+    # one line per skipped take, naming it and why: no Python warning with a path and source line
+    err = capsys.readouterr().err
+    assert sorted(line.split(":")[1].split()[-1] for line in err.splitlines() if line.startswith("warning: skipped")) \
+        == ["demo_01", "demo_02", "demo_03"]
+    assert "UserWarning" not in err and ".py:" not in err
     assert 0 < summary["stride_fit"]["slope_s_per_cm"] < 0.05  # the fit is the five good takes'
     for f in (tmp_path / "out").glob("*.bvh"):
         assert 20 < read_bvh(f).n_frames < 200
@@ -133,7 +138,7 @@ def test_takes_of_another_skeleton_unit_and_axis_with_a_joint_map(real_data, tmp
     out = tmp_path / "out"
     (tmp_path / "map.toml").write_text('[joints]\nHead = "Cranium"\n')
     assert main(["--motions", str(src), "--m", "0", "--out", str(out), "--joint-map", str(tmp_path / "map.toml")]) == 2
-    assert "the joint map gives Head = 'Cranium', which is not a joint" in capsys.readouterr().err
+    assert "the joint map names 'Cranium', a joint of none of the 6 takes" in capsys.readouterr().err
     (tmp_path / "map.toml").write_text('[joints]\nHead = "Skull"\n')
     assert main(["--motions", str(src), "--m", "0", "--out", str(out), "--joint-map", str(tmp_path / "map.toml")]) == 0
     said = capsys.readouterr().out

@@ -132,6 +132,38 @@ def no_neck(motion: Motion) -> Motion:
                     [new_index[int(e)] for e in sk.end_sites], sk.end_offsets, rot[:, keep], trans[:, keep])
 
 
+def reoriented(motion: Motion, seed: int = 0) -> Motion:
+    """The same walk on a rig whose every joint carries another frame (a constant turn C_j: other
+    joint orients, another rest pose): world frames W_j C_j, so local rotations C_p^T R_j C_j and bones
+    C_p^T o_j, every point where it was."""
+    pose, sk = Pose.from_motion(motion), motion.skeleton
+    turn = Rotation.random(sk.n_joints, random_state=seed).as_matrix()
+    of_parent = np.stack([np.eye(3) if p < 0 else turn[p] for p in sk.parents])  # (J, 3, 3)
+    frames = pose.n_frames
+    rot = Rotation.from_quat(pose.rotations.reshape(-1, 4)).as_matrix().reshape(frames, sk.n_joints, 3, 3)
+    rot = np.einsum("jba,fjbc,jcd->fjad", of_parent, rot, turn)
+    trans = pose.translations.copy()
+    trans[:, 1:] = np.einsum("fja,jab->fjb", pose.translations[:, 1:], of_parent[1:])
+    offs = np.einsum("ja,jab->jb", sk.offsets, of_parent)
+    ends = np.einsum("ea,eab->eb", sk.end_offsets, turn[sk.end_sites])
+    return _rebuilt(motion, sk.names, sk.parents, offs, sk.channels, sk.end_sites, ends,
+                    Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(frames, -1, 4), trans)
+
+
+def with_head_top(motion: Motion, name: str = "HeadTop_End") -> Motion:
+    """The head's End Site made a joint of its own (Mixamo's HeadTop_End), ending in a stub."""
+    pose, sk = Pose.from_motion(motion), motion.skeleton
+    head = sk.index("Head")
+    e = int(np.flatnonzero(sk.end_sites == head)[0])
+    top = np.broadcast_to(sk.end_offsets[e], (pose.n_frames, 1, 3))
+    ident = np.broadcast_to([0.0, 0.0, 0.0, 1.0], (pose.n_frames, 1, 4))
+    ends, end_offsets = sk.end_sites.copy(), sk.end_offsets.copy()
+    ends[e], end_offsets[e] = sk.n_joints, 0.0
+    return _rebuilt(motion, sk.names + (name,), list(sk.parents) + [head], np.vstack([sk.offsets, top[0]]),
+                    sk.channels + (("Zrotation", "Xrotation", "Yrotation"),), ends, end_offsets,
+                    np.concatenate([pose.rotations, ident], axis=1), np.concatenate([pose.translations, top], axis=1))
+
+
 def cosine(a, b):
     return float(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
 
@@ -149,8 +181,9 @@ REWRITES = {
     "Z up": z_up,
     "120 fps": lambda m: resampled(m, 120.0),
     "a constant turn": lambda m: turned(m, 37.0),
-    "all at once": lambda m: resampled(z_up(turned(scaled(renamed(extra_spine(m), MOTIONBUILDER), 0.01), -120.0)),
-                                       120.0),
+    "other joint frames": reoriented,
+    "all at once": lambda m: resampled(z_up(turned(scaled(renamed(reoriented(extra_spine(m)), MOTIONBUILDER), 0.01),
+                                                   -120.0)), 120.0),
 }
 
 
@@ -290,12 +323,20 @@ def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
     path.write_text('[joints]\nHead = "-"\n')
     with pytest.raises(JointMapError, match="Head cannot be missing"):
         read_joint_map(path)
-    with pytest.raises(JointMapError, match="'nope', which is not a joint"):
-        map_joints(sk, {"Head": "nope"}, "take")
+    with pytest.raises(JointMapError, match="'nope', which is not a joint of it .it has 'bone"):
+        map_joints(take.skeleton, dict(names, Head="nope"), "take")  # the lab's rig, with a typo
+    # a map is for the rig that has its joints: a shared take, with none of them, goes by its names,
+    # so a lab's takes and the shared sample pool; a map whose joints no take has is a mistake
+    assert map_joints(sk, names, "shared take") == map_joints(sk, None, "shared take")
+    from synthesis import GaitSpace
+    pooled = GaitSpace(joint_map=names)
+    pooled.fit([take] + real_motions[1:40:4])
+    assert pooled.captures_[take.name].joints["UpperLeg_L"] == names["UpperLeg_L"]
+    with pytest.raises(JointMapError, match="names 'Skull', a joint of none of the 10 takes"):
+        GaitSpace(joint_map={"Head": "Skull"}).fit(real_motions[1:40:4])
     # README's own example: a role the rig has no joint for, through the map file and the estimator alike
     path.write_text('[joints]\nNeck = "-"\n')
     assert read_joint_map(path) == {"Neck": None}
-    from synthesis import GaitSpace
     GaitSpace(joint_map=read_joint_map(path))._check_params()
     GaitSpace(joint_map={"Neck": "-"})._check_params()
 
@@ -401,3 +442,71 @@ def test_a_lab_take_with_everything_different_at_once(real_space, real_motions):
         cos.append(cosine(real_space.scores(m), real_space.scores(walk)))
     print(f"everything at once: cosine to the original min {min(cos):.4f}")
     assert min(cos) > 0.95
+
+
+def test_a_rig_with_other_joint_frames_gives_the_same_figure(real_motions):
+    """The figure's rotations come from where the joints are, not from the file's joint frames: a
+    rig with other joint orients and another rest pose gives the same rotations (0330971: up to 177
+    degrees apart, a 180-degree twist about a thigh)."""
+    for m in real_motions[::60]:
+        a, _ = to_figure(Pose.from_motion(m))
+        b, _ = to_figure(Pose.from_motion(reoriented(m, seed=3)))
+        turn = Rotation.from_quat(a.rotations.reshape(-1, 4)).inv() * Rotation.from_quat(b.rotations.reshape(-1, 4))
+        assert np.degrees(turn.magnitude().max()) < 1e-6
+        np.testing.assert_allclose(a.skeleton.offsets, b.skeleton.offsets, atol=1e-9)
+
+
+def _flexion(points: np.ndarray, top: int, joint: int, end: int, across: np.ndarray) -> np.ndarray:
+    """(F,) signed degrees a limb bends at `joint`, positive about `across` (F, 3)."""
+    u, f = points[:, joint] - points[:, top], points[:, end] - points[:, joint]
+    side = np.sum(np.cross(u, f) * across, axis=1) / np.linalg.norm(across, axis=1)
+    return np.degrees(np.arctan2(side, np.sum(u * f, axis=1)))
+
+
+def test_a_labs_rig_pooled_with_the_shared_sample_bends_as_it_does_alone(real_motions):
+    """A lab's takes on its own rig (other names, other joint frames) pooled with the shared sample:
+    each is the same pose vector as its take on the shared rig, and at every level its knees bend
+    back and its elbows forward as at m = 0 (0330971: pooled, a right knee bent backwards by
+    60-78 degrees at m = +2 in 10 of 11 lab takes)."""
+    from synthesis import GaitSpace
+    originals = real_motions[1::35]
+    lab = [renamed(reoriented(m, seed=11), MIXAMO) for m in originals]
+    pooled = GaitSpace().fit([m for i, m in enumerate(real_motions) if i % 35 != 1][::4] + lab)
+    for take, original in zip(lab, originals):
+        np.testing.assert_allclose(pooled.vector(take), pooled.vector(original), atol=1e-6)
+    alone = GaitSpace().fit(lab)
+    ix = {n: FIGURE_NAMES.index(n) for n in FIGURE_NAMES}
+    for space in (pooled, alone):
+        for take in lab:
+            for m in (0.0, 1.0, 2.0, 3.0, 4.0):
+                p = space.exaggerate(take, m).positions()
+                left = p[:, ix["UpperLeg_L"]] - p[:, ix["UpperLeg_R"]]
+                for s in "LR":
+                    knee = _flexion(p, ix[f"UpperLeg_{s}"], ix[f"LowerLeg_{s}"], ix[f"Foot_{s}"], left)
+                    elbow = _flexion(p, ix[f"UpperArm_{s}"], ix[f"LowerArm_{s}"], ix[f"Hand_{s}"], -left)
+                    assert knee.min() > -10.0, (take.name, m, s, knee.min())
+                    assert elbow.min() > -10.0, (take.name, m, s, elbow.min())
+
+
+def test_a_joint_marking_the_top_of_the_head_is_not_the_head(real_motions):
+    """Mixamo ends the head in a joint HeadTop_End: the head is the joint above it, by names and by
+    structure alike (issue 28: the Head role went to HeadTop_End)."""
+    own, _ = to_figure(Pose.from_motion(real_motions[0]))
+    for take in (with_head_top(renamed(real_motions[0], MIXAMO), "mixamorig:HeadTop_End"),
+                 renamed(with_head_top(real_motions[0]), {n: f"bone{i}" for i, n in  # by structure
+                                                          enumerate(real_motions[0].skeleton.names)})):
+        figure, capture = to_figure(Pose.from_motion(take))
+        head = take.skeleton.names.index(capture.joints["Head"])
+        assert take.skeleton.children(head), capture.joints["Head"]
+        np.testing.assert_allclose(figure.positions(end_sites=True), own.positions(end_sites=True), atol=1e-6)
+
+
+def test_a_mapping_whose_legs_and_arms_disagree_on_the_side_is_refused(real_motions):
+    """Arms named for the other side than the legs (a rig exported mirrored in part, a wrong map):
+    never a figure with its left hip on the right shoulder's side (issue 28: accepted, both knees
+    bent backwards)."""
+    sk = real_motions[0].skeleton
+    swap = {n: n.replace("_L", "_X").replace("_R", "_L").replace("_X", "_R") for n in sk.names
+            if n.startswith(("Shoulder", "UpperArm", "LowerArm", "Hand"))}
+    with pytest.raises(JointMapError, match="the legs and the arms disagree on which side is left"):
+        to_figure(Pose.from_motion(renamed(real_motions[0], swap)))

@@ -93,7 +93,7 @@ def test_a_take_with_a_wrong_frame_time_is_skipped_not_fitted(real_motions):
     bad = replace(takes[3], fps=takes[3].fps / 1000, name="frame-time-in-ms")
     slow = replace(takes[5], fps=takes[5].fps / 2.5, name="slow-by-2.5")
     space = GaitSpace(on_error="skip")
-    with pytest.warns(UserWarning, match="skipped 2 walks"):
+    with pytest.warns(UserWarning, match="skipped frame-time-in-ms"):
         space.fit(takes + [bad, slow])
     reasons = dict(space.skipped_)
     assert "not a motion capture rate" in reasons["frame-time-in-ms"]

@@ -154,7 +154,7 @@ def test_skips_or_names_takes_without_steady_cycles(demo):
     short = demo_walkers(1, seed=9, cycles=2.5)[0]
     with pytest.raises(ValueError, match="demo_00"):
         GaitSpace().fit(demo[:5] + [short])
-    with pytest.warns(UserWarning, match="skipped 1"):
+    with pytest.warns(UserWarning, match="skipped demo_00"):
         s = GaitSpace(on_error="skip").fit(demo[:5] + [short])
     assert len(s.walks_) == 5 and s.skipped_[0][0] == "demo_00"
 
