@@ -12,21 +12,30 @@ import numpy as np
 from . import __version__
 from .bvh import read_bvh_folder, write_bvh
 from .commands import CommandError, run
+from .contacts import Leg, on_stance_feet
 from .figure import UNITS, UP_AXES, capture_line
 from .joint_map import read_joint_map
 from .motion import Motion
 from .space import GaitSpace
 
 
-def load_walks(dataset: str | None, motions: str | None) -> list[Motion]:
-    """Sample walks from a folder of BVH files, or from a named data set ('demo', 'bandai-namco')."""
-    if motions:
-        return read_bvh_folder(motions)
-    if dataset == "demo":
+def load_walks(dataset: str | None, motions: str | None) -> tuple[list[Motion], list[Motion]]:
+    """(sample walks, the folder's) from a folder of BVH files, a named data set ('demo',
+    'bandai-namco'), or both (a lab's takes pooled with a data set); neither: 'demo'."""
+    own = read_bvh_folder(motions) if motions else []
+    if motions and dataset is None:
+        return own, own
+    if (dataset or "demo") == "demo":
         from .demo import demo_walkers
-        return demo_walkers()
-    from .datasets import fetch
-    return read_bvh_folder(fetch(dataset))
+        sample = demo_walkers()
+    else:
+        from .datasets import fetch
+        sample = read_bvh_folder(fetch(dataset))
+    clash = sorted({m.name for m in own} & {m.name for m in sample})
+    if clash:
+        raise CommandError(f"{motions}: {', '.join(clash[:5])} {'is' if len(clash) == 1 else 'are'} also the name of a "
+                           f"take in {dataset}; rename the lab's file")
+    return own + sample, own
 
 
 # the levels a walk can be asked at: the mean walk up to four times the walker's deviation (as protocols)
@@ -39,11 +48,13 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="exaggerate", description=__doc__)
-    src = ap.add_mutually_exclusive_group()
-    src.add_argument("--dataset", default="demo", choices=["demo", "bandai-namco"],
-                     help="sample walks: the built-in synthetic population (default) or the real data set")
-    src.add_argument("--motions", help="folder of BVH sample walks, any skeleton (README 'Your own motion capture')")
-    ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all)")
+    ap.add_argument("--dataset", choices=["demo", "bandai-namco"],
+                    help="sample walks: the built-in synthetic population (the default without --motions) or the "
+                         "real data set; with --motions, pooled with the folder's takes")
+    ap.add_argument("--motions", help="folder of BVH sample walks, any skeleton (README 'Your own motion capture'); "
+                                      "with --dataset, a lab's takes (one is enough) against that sample")
+    ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all; with --dataset "
+                                                 "and --motions, the folder's)")
     ap.add_argument("--m", nargs="*", type=float, default=[float(m) for m in range(-4, 5)],
                     help="exaggeration levels, -4 to 12 (default -4..4; -4 = mean walk, 4 = double deviation)")
     ap.add_argument("--out", default="out/exaggerated", help="output folder (default out/exaggerated)")
@@ -69,7 +80,8 @@ def _main(argv: list[str] | None) -> int:
         return 2
     try:
         joint_map = read_joint_map(args.joint_map) if args.joint_map else None
-        walks = load_walks(None if args.motions else args.dataset, args.motions)
+        walks, own = load_walks(args.dataset, args.motions)
+        lab = {m.name for m in own} if args.motions and args.dataset else None
         n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
                           feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=args.unit,
@@ -78,7 +90,7 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     prepared = dict(zip(space.names_, space.walks_))
-    names = args.walkers or space.names_
+    names = args.walkers or ([n for n in space.names_ if n in lab] if lab is not None else space.names_)
     skipped = dict(space.skipped_)
     for n in names:
         if n not in prepared:
@@ -95,9 +107,14 @@ def _main(argv: list[str] | None) -> int:
     }
     try:
         out.mkdir(parents=True, exist_ok=True)
+        sk = space.skeleton_
+        legs = [Leg(0, 0, sk.index(f"Foot_{s}"), sk.index(f"Toes_{s}")) for s in "LR"]
         for name in names:
             for m in args.m:
-                write_bvh(space.exaggerate(prepared[name], m), out / f"{name}_m{m:+g}.bvh")
+                syn = space.synthesise(prepared[name], m)
+                walk, _ = on_stance_feet(syn.motion, syn.contact_at(np.arange(syn.motion.n_frames) / syn.motion.fps),
+                                         legs)
+                write_bvh(walk, out / f"{name}_m{m:+g}.bvh")
         tmp = out / f".space.json.tmp-{os.getpid()}"
         tmp.write_text(json.dumps(summary, indent=2))
         os.replace(tmp, out / "space.json")

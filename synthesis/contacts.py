@@ -404,3 +404,23 @@ def _lift_in_air(points: np.ndarray, leg: Leg, lift: np.ndarray) -> np.ndarray:
     for p in leg.foot:
         out[moved, p] = points[moved, p] + new_ankle - ankle
     return out
+
+
+# the floor of a written walk: this percentile of its feet's heights while they stand (cm)
+STANCE_FLOOR_PERCENTILE = 5.0
+
+
+def on_stance_feet(motion, contact: np.ndarray, legs: list[Leg]):
+    """The walk (a Motion) raised or lowered so that its feet stand at height 0 while they touch
+    the floor: the STANCE_FLOOR_PERCENTILE-th percentile of the touching heels' and toes' heights
+    over the frames (contact: (F, 2, 2) legs x heel, toes) is moved to 0, whatever sample the walk
+    was made in. Returns (motion, the height it was moved down by, cm)."""
+    from .pose import Pose
+    pose = Pose.from_motion(motion)
+    points = pose.positions()
+    heights = np.stack([foot_points(points, leg)[..., 1] for leg in legs], axis=1)  # (F, 2, 2)
+    touching = heights[contact[:len(heights)]]
+    floor = float(np.percentile(touching if touching.size else heights.min(axis=(1, 2)), STANCE_FLOOR_PERCENTILE))
+    trans = pose.translations.copy()
+    trans[:, 0, 1] -= floor
+    return pose.replace(translations=trans).to_motion(), floor

@@ -198,10 +198,9 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
 
 
 # each single-bone joint's twist about its bone comes from a direction the figure itself shows: a
-# limb's from the plane it bends in (hip-knee-ankle, shoulder-elbow-wrist), the fallback of the
-# pelvis's or chest's left-right axis taking over as the limb straightens (its weight, as the sine
-# of the bend at which the two count alike)
-_PLANE_WEIGHT = np.sin(np.radians(10.0))
+# limb's from the plane it bends in (hip-knee-ankle, shoulder-elbow-wrist), the pelvis's or chest's
+# left-right axis taking over as the limb straightens: the two count alike at a bend whose sine is this
+_PLANE_WEIGHT = np.sin(np.radians(15.0))
 _ARMS = ((5, 6, 7, 8), (9, 10, 11, 12))  # Shoulder, UpperArm, LowerArm, Hand
 _LEGS = ((13, 14, 15, 16), (17, 18, 19, 20))  # UpperLeg, LowerLeg, Foot, Toes
 _HEAD_END = END_JOINTS.index(4)
@@ -278,15 +277,19 @@ def _joint_frames(point: np.ndarray, end_point: np.ndarray) -> tuple[np.ndarray,
 
 
 def _bend_plane(top: np.ndarray, joint: np.ndarray, end: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """(F, 3) a limb's twist reference: the normal of the plane it bends in (top-joint-end, its
-    length the sine of the bend), never against `fallback` (F, 3) (the side a knee or elbow bends
-    about; a limb bent the other way keeps only the normal's part across it) and with `fallback`'s
-    direction at :data:`_PLANE_WEIGHT` beside it, which takes over as the limb straightens."""
+    """(F, 3) a limb's twist reference: the unit normal of the plane it bends in (top-joint-end),
+    never against `fallback` (F, 3) (the side a knee or elbow bends about: a limb bent the other way
+    keeps only the normal's part across it), blended into `fallback` as the limb straightens, with
+    weight s^2 / (s^2 + w^2) for the normal (s: the sine of the bend, w: :data:`_PLANE_WEIGHT`), so a
+    bent limb's two bones share the normal and its middle joint turns about it alone."""
     unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
     normal = np.cross(unit(joint - top), unit(end - joint))
+    sine2 = np.sum(normal * normal, axis=-1, keepdims=True)
     fb = unit(fallback)
-    against = np.minimum(np.sum(normal * fb, axis=-1, keepdims=True), 0.0)
-    return normal - against * fb + _PLANE_WEIGHT * fb
+    normal = unit(normal)
+    normal = normal - np.minimum(np.sum(normal * fb, axis=-1, keepdims=True), 0.0) * fb
+    weight = sine2 / (sine2 + _PLANE_WEIGHT ** 2)
+    return weight * normal + (1.0 - weight) * fb
 
 
 def _frame(bone: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -149,3 +149,36 @@ def test_takes_of_another_skeleton_unit_and_axis_with_a_joint_map(real_data, tmp
     assert first["folded"] == ["Reference"]
     written = read_bvh(sorted(out.glob("*.bvh"))[0])
     assert written.skeleton.names[:5] == ("Hips", "Spine", "Chest", "Neck", "Head")
+
+
+def test_a_labs_take_against_the_shared_sample_in_one_command(real_data, tmp_path, capsys, monkeypatch):
+    """One take of a lab's own rig (other names, other joint frames) exaggerated against the shared
+    sample: --dataset and --motions together, the folder's takes written, the sample's not."""
+    from tests.synthesis.test_figure import MIXAMO, renamed, reoriented
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    shared = sorted(real_data.glob("*.bvh"))
+    take = renamed(reoriented(read_bvh(shared[7]), seed=5), MIXAMO)
+    write_bvh(take, lab / "lab_walk.bvh")
+    monkeypatch.setattr("synthesis.datasets.fetch", lambda name: real_data)  # the downloader's folder, here already
+    out = tmp_path / "out"
+    assert main(["--dataset", "bandai-namco", "--motions", str(lab), "--m", "0", "2", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.glob("*.bvh")) == ["lab_walk_m+0.bvh", "lab_walk_m+2.bvh"]
+    summary = json.loads((out / "space.json").read_text())
+    assert len(summary["walks"]) == 1 + len(shared)
+    # the written walk stands on the floor whatever the sample: its lowest foot point where it is
+    # in a sample of the lab's own takes (issue 28: -1..+3 cm alone, -7..-3 cm pooled)
+    write_bvh(renamed(reoriented(read_bvh(shared[40]), seed=5), MIXAMO), lab / "lab_walk_2.bvh")
+    alone = tmp_path / "alone"
+    assert main(["--motions", str(lab), "--m", "0", "--out", str(alone)]) == 0
+
+    def lowest(path):
+        walk = read_bvh(path)
+        feet = [walk.skeleton.index(f"{part}_{s}") for part in ("Foot", "Toes") for s in "LR"]
+        return float(walk.positions()[:, feet, 1].min())
+    pooled, own = lowest(out / "lab_walk_m+0.bvh"), lowest(alone / "lab_walk_m+0.bvh")
+    assert abs(pooled - own) < 1.0 and -4.0 < pooled < 2.0, (pooled, own)
+    (lab / "lab_walk_2.bvh").unlink()
+    write_bvh(take, lab / f"{sorted(real_data.glob('*.bvh'))[3].stem}.bvh")  # a lab file named as a shared take
+    assert main(["--dataset", "bandai-namco", "--motions", str(lab), "--m", "0", "--out", str(out)]) == 2
+    assert "also the name of a take in bandai-namco" in capsys.readouterr().err
