@@ -102,7 +102,8 @@ def _texts(path: Path) -> list[tuple[str, str]]:
 
 
 def parse(name: str, text: str) -> list[OnlineSession]:
-    """The sessions in one result text (a chain may start again: JATOS appends study runs)."""
+    """The sessions in one result text (a chain may start again: JATOS appends study runs); none
+    in a blank text."""
     sessions: list[OnlineSession] = []
     prev = ""
     # only "\n" ends a line: str.splitlines() also splits at U+2028 and other characters a string may hold
@@ -148,7 +149,7 @@ def parse(name: str, text: str) -> list[OnlineSession]:
         else:
             raise OnlineImportError(f"{where}: unknown record type {kind!r}")
         prev = digest
-    if not sessions:
+    if not sessions and text.strip():  # a blank text holds none (JATOS's data.txt of a participant who left)
         raise OnlineImportError(f"{name}: no session in this file")
     return sessions
 
@@ -264,8 +265,8 @@ def _inconsistent(row: dict) -> str | None:
 
 def write(session: OnlineSession, export: Export, results: Path) -> str:
     """Write one checked session, whole, under its lock; returns 'imported', 'unchanged' (already
-    imported) or raises. A table an interrupted import of an earlier version left without its
-    sidecar, holding these trials or the first of them, is completed."""
+    imported) or raises. A session this export's import left incomplete, or a table an interrupted
+    import left without its sidecar, holding the first of these trials, is completed (:func:`_continues`)."""
     specs = check(session, export)
     s = session.start
     subject, ses = str(s["subject"]), str(s["session"])
@@ -274,10 +275,9 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     with session_lock(results, subject, ses):
         if tsv.exists():
             old = tsv.read_text()
-            interrupted = not sidecar.exists() and text.startswith(old) and old.count("\n") >= 1
             if old == text and sidecar.exists():
                 return "unchanged"
-            if not interrupted:
+            if not _continues(old, text, sidecar, export):
                 raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
                                         "nothing was changed (an imported session is never overwritten)")
         study = export.study
@@ -290,6 +290,25 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
         return "imported"
     return "imported (incomplete" + (f"; the file was cut off in {session.cut}, the lines before it kept)"
                                      if session.cut else ")")
+
+
+def _continues(old: str, text: str, sidecar: Path, export: Export) -> bool:
+    """Whether a session's table `text` may replace the `old` one: it holds the old trials and more,
+    and the old is a session this export's import left incomplete (a result file copied before the
+    participant finished, then the whole one) or a table an interrupted import of an earlier version
+    left without its sidecar."""
+    if not (text.startswith(old) and old.count("\n") >= 1):
+        return False
+    if not sidecar.exists():
+        return True
+    if len(text) == len(old):
+        return False
+    try:
+        meta = json.loads(sidecar.read_text())
+    except (OSError, ValueError):
+        return False
+    return (isinstance(meta, dict) and meta.get("Status") == "incomplete"
+            and (meta.get("Online") or {}).get("ExportId") == export.study["export_id"])
 
 
 def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], simulated: bool) -> dict:
@@ -317,16 +336,20 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
 
 
 def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple[str, str]]:
-    """(session source, outcome) for every session in `paths`. Every file is parsed and checked
-    before anything is written, so a refused file leaves the results as they were."""
-    sessions = []
+    """(session source, outcome) for every session in `paths`, and for every result text that holds
+    none (empty). Every file is parsed and checked before anything is written, so a refused file
+    leaves the results as they were."""
+    sessions, empty = [], []
     for path in paths:
         try:
             texts = _texts(Path(path))
         except (OSError, UnicodeDecodeError, zipfile.BadZipFile) as err:
             raise OnlineImportError(f"{path}: cannot be read ({err})") from None
         for name, text in texts:
-            for session in parse(name, text):
+            found = parse(name, text)
+            if not found:  # JATOS's data.txt of a participant who opened the link and left: said, not an error
+                empty.append((name, "empty (no records)"))
+            for session in found:
                 check(session, export)
                 sessions.append(session)
     # the same session twice over (an archive holding a result twice, a file given twice): imported once
@@ -343,11 +366,11 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
     for s in sessions:  # before anything is written
         tsv, sidecar = session_paths(Path(results), str(s.start["subject"]), str(s.start["session"]))
         text = table_text(s.rows)
-        if tsv.exists() and tsv.read_text() != text and not (not sidecar.exists() and text.startswith(tsv.read_text())):
+        if tsv.exists() and tsv.read_text() != text and not _continues(tsv.read_text(), text, sidecar, export):
             raise OnlineImportError(f"{s.source}: {tsv} already holds other trials of sub-{s.start['subject']} "
                                     f"ses-{s.start['session']}; nothing was changed (an imported session is never "
                                     "overwritten)")
-    return [(s.source, write(s, export, Path(results))) for s in sessions]
+    return [(s.source, write(s, export, Path(results))) for s in sessions] + empty
 
 
 def _same(a: OnlineSession, b: OnlineSession) -> bool:

@@ -168,11 +168,18 @@ def test_tampered_cut_and_repeated_results(exported, browser_run, tmp_path, caps
     meta = json.loads(sidecar.read_text())
     assert meta["Status"] == "incomplete" and meta["TrialsFinished"] == 10 == len(finished_trials(tsv))
     before = tsv.read_bytes()
-    # the whole session later: refused, the import already made is not changed
-    code, out = attempt("whole.jsonl", records.read_text())
-    assert code == 2 and "never overwritten" in out.err and tsv.read_bytes() == before
     code, out = attempt("again.jsonl", "\n".join(lines[:11]) + "\n")
     assert code == 0 and "unchanged" in out.out
+    # the whole session later (issue 30: refused): it completes the import, the trials already there kept
+    code, out = attempt("whole.jsonl", records.read_text())
+    assert code == 0 and "imported" in out.out, out.err
+    after = tsv.read_bytes()
+    assert after.startswith(before) and len(after) > len(before)
+    meta = json.loads(sidecar.read_text())
+    assert meta["TrialsFinished"] == len(finished_trials(tsv)) > 10 and "whole.jsonl" in meta["Online"]["ResultFile"]
+    # and is never replaced by a part of itself
+    code, out = attempt("part.jsonl", "\n".join(lines[:11]) + "\n")
+    assert code == 2 and "never overwritten" in out.err and tsv.read_bytes() == after
     # another export's results
     other = tmp_path / "other"
     shutil.copytree(exported, other)
@@ -218,6 +225,17 @@ def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_o
         z.writestr("b/data.txt", "".join(lines[:11]))
     assert import_main([str(other), "--export", str(exported), "--results", str(tmp_path / "r4")]) == 2
     assert "the same session appears more than once" in capsys.readouterr().err
+    # a study result with an empty data.txt (a participant who opened the link and left) beside a
+    # session: the session is imported, the empty file named (issue 30: every subject refused)
+    empty = tmp_path / "empty.jrzip"
+    with zipfile.ZipFile(empty, "w") as z:
+        z.writestr("study_result_1/comp-result_1/data.txt", text)
+        z.writestr("study_result_2/comp-result_1/data.txt", "")
+    code = import_main([str(empty), "--export", str(exported), "--results", str(tmp_path / "r5")])
+    said, err = capsys.readouterr()
+    assert code == 0, err
+    assert said.count("imported:") == 1 and "empty (no records): " in said and said.strip().endswith("study_result_2/comp-result_1/data.txt"), said
+    assert finished_trials(session_paths(tmp_path / "r5", "07", "1")[0]) == list(range(1, 30))
 
 
 def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_protocol):
