@@ -12,7 +12,7 @@ import numpy as np
 from . import __version__
 from .bvh import read_bvh_folder, write_bvh
 from .commands import CommandError, run
-from .contacts import Leg, on_stance_feet
+from .contacts import on_stance_feet
 from .figure import UNITS, UP_AXES, capture_line
 from .joint_map import read_joint_map
 from .motion import Motion
@@ -108,12 +108,12 @@ def _main(argv: list[str] | None) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
         sk = space.skeleton_
-        legs = [Leg(0, 0, sk.index(f"Foot_{s}"), sk.index(f"Toes_{s}")) for s in "LR"]
+        feet = [(sk.index(f"Foot_{s}"), sk.index(f"Toes_{s}")) for s in "LR"]
         for name in names:
             for m in args.m:
                 syn = space.synthesise(prepared[name], m)
                 walk, _ = on_stance_feet(syn.motion, syn.contact_at(np.arange(syn.motion.n_frames) / syn.motion.fps),
-                                         legs)
+                                         feet)
                 write_bvh(walk, out / f"{name}_m{m:+g}.bvh")
         tmp = out / f".space.json.tmp-{os.getpid()}"
         tmp.write_text(json.dumps(summary, indent=2))

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .pose import Pose
+
 
 # a foot point touches the floor while it lies within this (cm) of its own lowest height in a clip
 CONTACT_TOLERANCE_CM = 1.0
@@ -410,15 +412,16 @@ def _lift_in_air(points: np.ndarray, leg: Leg, lift: np.ndarray) -> np.ndarray:
 STANCE_FLOOR_PERCENTILE = 5.0
 
 
-def on_stance_feet(motion, contact: np.ndarray, legs: list[Leg]):
+def on_stance_feet(motion, contact: np.ndarray, feet: list[tuple[int, int]]):
     """The walk (a Motion) raised or lowered so that its feet stand at height 0 while they touch
     the floor: the STANCE_FLOOR_PERCENTILE-th percentile of the touching heels' and toes' heights
-    over the frames (contact: (F, 2, 2) legs x heel, toes) is moved to 0, whatever sample the walk
-    was made in. Returns (motion, the height it was moved down by, cm)."""
-    from .pose import Pose
+    over the frames (contact: (F, 2, 2) legs x heel, toes; feet: the (ankle, toes) joints of the left
+    and right leg) is moved to 0, whatever sample the walk was made in. Returns (motion, the height
+    it was moved down by, cm)."""
     pose = Pose.from_motion(motion)
     points = pose.positions()
-    heights = np.stack([foot_points(points, leg)[..., 1] for leg in legs], axis=1)  # (F, 2, 2)
+    heights = np.stack([foot_points(points, Leg(ankle, ankle, ankle, toes))[..., 1] for ankle, toes in feet],
+                       axis=1)  # (F, 2, 2)
     touching = heights[contact[:len(heights)]]
     floor = float(np.percentile(touching if touching.size else heights.min(axis=(1, 2)), STANCE_FLOOR_PERCENTILE))
     trans = pose.translations.copy()

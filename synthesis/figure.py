@@ -228,12 +228,8 @@ def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:
     (:data:`TEMPLATE`, where every rotation is the identity) to its frame now: the pelvis and the
     chest from their bones (least squares), every other joint from its bone and a twist reference
     (:func:`_joint_frames`)."""
-    rest = np.zeros((len(FIGURE_NAMES), 3))
-    for f in range(1, len(FIGURE_NAMES)):
-        rest[f] = rest[FIGURE_PARENTS[f]] + TEMPLATE[f]
-    rest_ends = rest[list(END_JOINTS)] + TEMPLATE_ENDS
     now, follows = _joint_frames(point, end_point)
-    world = np.einsum("fjab,jcb->fjac", now, _joint_frames(rest[None], rest_ends[None])[0][0])
+    world = np.einsum("fjab,jcb->fjac", now, _REST_FRAMES)
     for j in range(1, len(FIGURE_NAMES)):  # parents first: a joint with no end to go by turns with its parent
         world[follows[:, j], j] = world[follows[:, j], FIGURE_PARENTS[j]]
     return world
@@ -299,6 +295,15 @@ def _frame(bone: np.ndarray, ref: np.ndarray) -> np.ndarray:
     x = ref - np.sum(ref * y, axis=-1, keepdims=True) * y
     x /= np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
     return np.stack([x, y, np.cross(x, y)], axis=-1)
+
+
+def _template_frames() -> np.ndarray:
+    """(21, 3, 3) every joint's frame in the template's rest pose (:func:`_joint_frames`)."""
+    rest = np.zeros((len(FIGURE_NAMES), 3))
+    for f in range(1, len(FIGURE_NAMES)):
+        rest[f] = rest[FIGURE_PARENTS[f]] + TEMPLATE[f]
+    return _joint_frames(rest[None], (rest[list(END_JOINTS)] + TEMPLATE_ENDS)[None])[0][0]
+
 
 
 def typical_rotations(poses: list[Pose], filled: list[tuple[str, ...]]) -> np.ndarray:
@@ -428,3 +433,6 @@ def _unit(name: str, positions: np.ndarray, tips: dict, roles: dict, unit: str) 
     if unit not in UNITS:
         raise CaptureError(f"{name or 'walk'}: the unit must be one of {', '.join(UNITS)}, got {unit!r}")
     return unit, height * UNITS[unit]
+
+
+_REST_FRAMES = _template_frames()  # after the helpers it is computed with
