@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, map_joints
+from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, map_joints, side_votes, windows_text
 from .pose import Pose
 from .retarget import STUB_CM
 from .skeleton import Skeleton
@@ -137,7 +137,7 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
     """
     sk = pose.skeleton
     glob_r, glob_p = pose.global_transforms()
-    roles = map_joints(sk, joint_map, pose.name, glob_p)
+    roles = map_joints(sk, joint_map, pose.name, glob_p, pose.fps)
     rest = _rest_positions(sk, pose.translations.mean(axis=0))
     leaves = {f: roles[FIGURE_NAMES[f]] if roles[FIGURE_NAMES[f]] is not None else roles[FIGURE_NAMES[f - 1]]
               for f in END_JOINTS}
@@ -169,7 +169,7 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
             child = point[:, f + 1]
         point[:, f] = point[:, p] + lam * (child - point[:, p])
 
-    _check_sides(pose.name, point, capture_names={r: None if roles[r] is None else sk.names[roles[r]]
+    _check_sides(pose.name, point, pose.fps, capture_names={r: None if roles[r] is None else sk.names[roles[r]]
                                                   for r in ("UpperLeg_L", "UpperLeg_R", "UpperArm_L", "UpperArm_R")})
     world = _frames(point, end_point)
     offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
@@ -206,18 +206,25 @@ _LEGS = ((13, 14, 15, 16), (17, 18, 19, 20))  # UpperLeg, LowerLeg, Foot, Toes
 _HEAD_END = END_JOINTS.index(4)
 
 
-def _check_sides(name: str, point: np.ndarray, capture_names: dict) -> None:
-    """Refuse a mapping whose legs and arms disagree on which side is left: over the take, the left
-    hip minus the right and the left shoulder minus the right point the same way across the body."""
-    hips = point[:, FIGURE_NAMES.index("UpperLeg_L")] - point[:, FIGURE_NAMES.index("UpperLeg_R")]
-    arms = point[:, FIGURE_NAMES.index("UpperArm_L")] - point[:, FIGURE_NAMES.index("UpperArm_R")]
-    hips[:, 1] = arms[:, 1] = 0.0  # across the body, seen from above
-    agree = np.sum(hips * arms, axis=1) / np.maximum(np.linalg.norm(hips, axis=1) * np.linalg.norm(arms, axis=1), 1e-12)
-    if np.median(agree) < 0:
-        raise JointMapError(f"{name or 'walk'}: the legs and the arms disagree on which side is left (the left hip "
-                            f"{capture_names['UpperLeg_L']} lies on the side of the right shoulder "
-                            f"{capture_names['UpperArm_R']}); correct the sides in a joint map (README 'Your own motion "
-                            "capture')")
+def _check_sides(name: str, point: np.ndarray, fps: float, capture_names: dict) -> None:
+    """Refuse a mapping whose left is not the walker's left (:func:`side_votes`, window by window:
+    forward is where the knees bend), or whose legs and arms disagree on it, naming the joints and
+    the windows."""
+    at = {r: point[:, FIGURE_NAMES.index(r)] for r in FIGURE_NAMES}
+    up = at["Chest"] - at["Hips"]
+    legs = [(at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"]) for s in "LR"]
+    label = name or "walk"
+    for what, role in (("legs", "UpperLeg"), ("arms", "UpperArm")):
+        votes, bounds = side_votes(at[f"{role}_L"], at[f"{role}_R"], up, legs, fps)
+        if not (votes < 0).any():
+            continue
+        joints = f"{capture_names[role + '_L']} and {capture_names[role + '_R']}"
+        where = (f"right at {windows_text(votes, bounds, -1, fps)} and on its left at "
+                 f"{windows_text(votes, bounds, 1, fps)}" if (votes > 0).any() else "right over the whole take")
+        why = " (the legs and the arms disagree on which side is left)" if what == "arms" and (votes < 0).all() else ""
+        raise JointMapError(f"{label}: of the {what}' joints {joints}, the one named left lies on the walker's {where}, "
+                            f"forward being where its knees bend{why}; correct the sides in a joint map (README 'Your own "
+                            "motion capture')")
 
 
 def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:

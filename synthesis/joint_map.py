@@ -54,6 +54,12 @@ _PREFIX = re.compile(r"^(?:bip0*1|skeleton\d*|character\d*|actor\d*|mixamorig\d*
 _SIDE_FIRST = re.compile(r"^(left|right)[ _.-]?(.+)$", re.I)
 _SIDE_LAST = re.compile(r"^(.+?)[ _.-]?(left|right)$|^(.+?)[ _.-]([lr])$", re.I)
 _SIDE_LETTER = re.compile(r"^([LRlr])[ _.-]?(.+)$")
+# Left and right are told over windows this long (seconds), which must agree; a window counts where
+# its knees bend forward of the hip-ankle line by at least this share of the leg on average (set well
+# below what walking gives, not tuned: every window of the 207 real takes here 0.078-0.24, the
+# held-out third of the shared from 0.115, other performers' and CMU's from 0.078)
+SIDE_WINDOW_S = 1.0
+SIDE_CUE = 0.03
 
 
 class CaptureError(CommandError, ValueError):
@@ -121,15 +127,15 @@ def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str |
 
 
 def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None,
-               name: str = "", positions: np.ndarray | None = None) -> dict[str, int | None]:
+               name: str = "", positions: np.ndarray | None = None, fps: float = 30.0) -> dict[str, int | None]:
     """Figure role -> joint index in `skeleton` (None: filled in by the figure).
 
     given: a lab's map (role -> joint name, None for none), used before anything the names say, for
     a skeleton that has any of the joints it names (a take of another rig, with none of them, is
     mapped by its own names: a lab's map and the shared takes pool); one that has some but not all
     is refused naming the joint it lacks.
-    positions: (F, J, 3) the take's joint positions; where names leave a limb's joints unknown,
-    they are found by structure from them (:func:`by_structure`).
+    positions: (F, J, 3) the take's joint positions at `fps` (Hz); where names leave a limb's joints
+    unknown, they are found by structure from them (:func:`by_structure`).
     Raises JointMapError naming the roles that could not be placed and the joints there are.
     """
     sk = skeleton
@@ -157,7 +163,7 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
         roles["Head"] = min(heads)
     limbs = [f"{p}_{s}" for p in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Hand") for s in "LR"]
     if positions is not None and any(r not in roles for r in limbs + ["Head"]):
-        for role, j in by_structure(sk, positions).items():
+        for role, j in by_structure(sk, positions, fps, label).items():
             roles.setdefault(role, j)
     _torso(sk, split, roles)
     _check(sk, roles, label)
@@ -218,14 +224,56 @@ def _torso(sk: Skeleton, split, roles: dict) -> None:
             roles[f"Toes_{side}"] = None
 
 
-def by_structure(sk: Skeleton, positions: np.ndarray) -> dict[str, int | None]:
-    """Roles found from the hierarchy and the take's median pose alone, or {} where it is not a
-    body's: the pelvis is the first joint from the root with three branches (the spine the one with
-    most joints, the legs the next two), the chest the first such joint up the spine (the head's
-    branch reaching farthest from the pelvis, the arms the next two); left is where up x forward
-    points (up: pelvis to head; forward: the feet's last bones). Along a leg from the pelvis: hip,
-    knee, ankle, toes; along an arm back from the hand (where it branches into fingers, or ends):
-    wrist, elbow, shoulder, clavicle. Joints at one place (zero-length ones) count as one."""
+def side_votes(a: np.ndarray, b: np.ndarray, up: np.ndarray, legs, fps: float) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """Whether point a lies to the body's left of point b, window by window (SIDE_WINDOW_S long):
+    +1 where it does, -1 where it lies to the right, 0 where the window has no cue; and each
+    window's first and last frame.
+
+    a, b: (F, 3) two points across the body (the hips, the shoulders); up: (F, 3) the body's up
+    (pelvis to head); legs: each leg's (hip, knee, ankle) positions, (F, 3) each, in either order.
+    Forward is where the knees bend to (the knee ahead of the line from hip to ankle), which holds
+    on any path, on a treadmill and in a loop, where the direction of travel does not; left is
+    up x forward.
+    """
+    up = up / np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-12)
+    ahead, lengths = np.zeros_like(a), []
+    for hip, knee, ankle in legs:
+        line = ankle - hip
+        length = np.linalg.norm(line, axis=-1, keepdims=True)
+        u = line / np.maximum(length, 1e-12)
+        off = knee - hip
+        ahead = ahead + off - u * np.sum(off * u, axis=-1, keepdims=True)
+        lengths.append(length)
+    across = a - b
+    across = across / np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-12)
+    leg = max(float(np.median(np.concatenate(lengths))), 1e-12)
+    score = np.sum(np.cross(up, ahead) * across, axis=-1) / (len(legs) * leg)  # per frame, a share of the leg
+    n, frames = max(1, int(round(SIDE_WINDOW_S * fps))), len(score)
+    starts = list(range(0, max(frames - n // 2, 1), n))
+    bounds = [(s, (starts[i + 1] if i + 1 < len(starts) else frames) - 1) for i, s in enumerate(starts)]
+    mean = np.array([score[s:e + 1].mean() for s, e in bounds])
+    votes = np.where(np.abs(mean) >= SIDE_CUE, np.sign(mean), 0.0)
+    if not votes.any():  # no window walks: the whole take decides
+        votes[:] = np.sign(score.mean())
+    return votes, bounds
+
+
+def windows_text(votes: np.ndarray, bounds, vote: float, fps: float) -> str:
+    """The windows of :func:`side_votes` that voted `vote`, as seconds into the take (four at most)."""
+    spans = [bounds[i] for i in np.flatnonzero(votes == vote)]
+    return ", ".join(f"{s / fps:.1f}-{(e + 1) / fps:.1f} s" for s, e in spans[:4]) + (" ..." if len(spans) > 4 else "")
+
+
+def by_structure(sk: Skeleton, positions: np.ndarray, fps: float = 30.0, name: str = "") -> dict[str, int | None]:
+    """Roles found from the hierarchy and the take's pose alone, or {} where it is not a body's:
+    the pelvis is the first joint from the root with three branches (the spine the one with most
+    joints, the legs the next two), the chest the first such joint up the spine (the arms the two of
+    its branches most alike in joints and bone lengths, the head the other reaching farthest from the
+    pelvis in the median pose). Along a leg from
+    the pelvis: hip, knee, ankle, toes; along an arm back from the hand (where it branches into
+    fingers, or ends): wrist, elbow, shoulder, clavicle. Joints at one place (zero-length ones)
+    count as one. Left and right: :func:`side_votes` over the take (positions (F, J, 3) at `fps`
+    Hz); a take whose windows disagree raises JointMapError naming it and them."""
     pose = np.median(positions, axis=0)
     kids = [sk.children(j) for j in range(sk.n_joints)]
     size = np.ones(sk.n_joints, dtype=int)
@@ -262,39 +310,52 @@ def by_structure(sk: Skeleton, positions: np.ndarray) -> dict[str, int | None]:
     chest = fork(branches[0])
     if chest is None or len(branches) < 3:
         return {}
-    legs = [path(k, pelvis) for k in branches[1:3]]
-    tops = sorted(kids[chest], key=lambda k: -np.linalg.norm(pose[path(k, pelvis)[-1]] - pose[pelvis]))
-    head_path = path(tops[0], pelvis)
-    arms = [path(k, chest) for k in sorted(tops[1:], key=lambda k: -size[k])[:2]]
-    if len(arms) < 2:
+    legs = [groups(pelvis, path(k, pelvis)) for k in branches[1:3]]
+    tops = kids[chest]
+    if len(tops) < 3 or any(len(g) < 4 for g in legs):
         return {}
-    up = pose[head_path[-1]] - pose[pelvis]
-    forward = sum(pose[p[-1]] - pose[p[-2]] for p in legs if len(p) > 1)
-    left = np.cross(up, forward - up * (forward @ up) / (up @ up))
-    side = lambda p: "L" if (pose[p[min(1, len(p) - 1)]] - pose[pelvis if p in legs else chest]) @ left > 0 else "R"
+    # the arms are the two branches most alike (as many joints, as long), whatever the pose; the
+    # head the one of the others reaching farthest from the pelvis
+    reach = {k: sum(np.linalg.norm(sk.offsets[c]) for c in path(k, chest)[1:]) for k in tops}
+    pair = min(((a, b) for i, a in enumerate(tops) for b in tops[i + 1:]),
+               key=lambda ab: (size[ab[0]] != size[ab[1]], abs(reach[ab[0]] - reach[ab[1]]) / max(*map(reach.get, ab), 1e-12)))
+    head_path = path(max((k for k in tops if k not in pair),
+                         key=lambda k: np.linalg.norm(pose[path(k, pelvis)[-1]] - pose[pelvis])), pelvis)
+    arm_paths = [path(k, chest) for k in pair]
+    arms = []
+    for p in arm_paths:
+        hand = next((i for i, k in enumerate(p) if len(kids[k]) > 1), len(p) - 1)
+        arms.append(groups(chest, p[:hand + 1]))
+    if any(len(g) < 4 for g in arms):
+        return {}
+    up = positions[:, head_path[-1]] - positions[:, pelvis]
+    knees = [tuple(positions[:, g[i][-1]] for i in (1, 2, 3)) for g in legs]
+    label = name or "walk"
+    leg_of, arm_of = {}, {}
+    for what, pair, joint, out in (("leg", legs, 1, leg_of), ("arm", arms, -3, arm_of)):
+        votes, bounds = side_votes(positions[:, pair[0][joint][-1]], positions[:, pair[1][joint][-1]], up, knees, fps)
+        if (votes > 0).any() and (votes < 0).any():
+            tip = sk.names[pair[0][-1][-1]]
+            raise JointMapError(f"{label}: left and right cannot be told by structure: the {what} ending in {tip} "
+                                f"is on the left at {windows_text(votes, bounds, 1, fps)} and on the right at "
+                                f"{windows_text(votes, bounds, -1, fps)} (forward being where the knees bend); name the "
+                                "sides in a joint map (README 'Your own motion capture')")
+        first = "L" if votes.sum() > 0 else "R"
+        out.update({0: first, 1: "R" if first == "L" else "L"})
     found: dict[str, int | None] = {"Hips": pelvis, "Chest": chest}
     ends = [h for h in head_path if not kids[h] or np.any(sk.end_sites == h)]
     head = ends[0] if ends else head_path[-1]
     if not kids[head] and _TIP.search(sk.names[head]) and int(sk.parents[head]) in head_path:
         head = int(sk.parents[head])  # a joint that only marks the top of the head (Mixamo's HeadTop_End) is no head
     found["Head"] = head
-    for p in legs:
-        g = groups(pelvis, p)
-        s = side(p)
-        if len(g) < 4:
-            return {}
+    for i, g in enumerate(legs):
+        s = leg_of[i]
         found.update({f"UpperLeg_{s}": g[1][-1], f"LowerLeg_{s}": g[2][-1], f"Foot_{s}": g[3][-1]})
         found[f"Toes_{s}"] = g[4][-1] if len(g) > 4 else None
-    for p in arms:
-        s = side(p)
-        hand = next((i for i, k in enumerate(p) if len(kids[k]) > 1), len(p) - 1)
-        g = groups(chest, p[:hand + 1])
-        if len(g) < 4:
-            return {}
+    for i, g in enumerate(arms):
+        s = arm_of[i]
         found.update({f"Hand_{s}": g[-1][0], f"LowerArm_{s}": g[-2][-1], f"UpperArm_{s}": g[-3][-1]})
         found[f"Shoulder_{s}"] = g[-4][-1] if g[-4][-1] != chest else None
-    if len({r for r in found if r.endswith("_L")}) != len({r for r in found if r.endswith("_R")}):
-        return {}
     return found
 
 

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, Motion, Pose, read_bvh, write_bvh
 from synthesis.figure import best_rotation, to_figure
-from synthesis.joint_map import FIGURE_NAMES, JointMapError, map_joints, read_joint_map
+from synthesis.joint_map import FIGURE_NAMES, JointMapError, by_structure, map_joints, read_joint_map
 from synthesis.skeleton import Skeleton
 from tests.conftest import CMU_DATA
 from tests.synthesis.test_limits import smooth_at
@@ -510,3 +510,57 @@ def test_a_mapping_whose_legs_and_arms_disagree_on_the_side_is_refused(real_moti
             if n.startswith(("Shoulder", "UpperArm", "LowerArm", "Hand"))}
     with pytest.raises(JointMapError, match="the legs and the arms disagree on which side is left"):
         to_figure(Pose.from_motion(renamed(real_motions[0], swap)))
+
+
+def no_toes(motion: Motion) -> Motion:
+    """The toe joints taken out: each ankle ends in an End Site where its toes were (a 15-joint rig's
+    habit), the walk otherwise the same."""
+    pose, sk = Pose.from_motion(motion), motion.skeleton
+    toes = [sk.index("Toes_L"), sk.index("Toes_R")]
+    keep = [j for j in range(sk.n_joints) if j not in toes]
+    new_index = {old: i for i, old in enumerate(keep)}
+    ends = [(new_index[int(e)], o) for e, o in zip(sk.end_sites, sk.end_offsets) if int(e) not in toes]
+    ends += [(new_index[int(sk.parents[t])], sk.offsets[t]) for t in toes]
+    return _rebuilt(motion, [sk.names[j] for j in keep], [-1 if sk.parents[j] < 0 else new_index[int(sk.parents[j])]
+                                                          for j in keep],
+                    sk.offsets[keep], [sk.channels[j] for j in keep], [e for e, _ in ends], [o for _, o in ends],
+                    pose.rotations[:, keep], pose.translations[:, keep])
+
+
+def nameless(motion: Motion) -> Motion:
+    return renamed(motion, {n: f"bone{i}" for i, n in enumerate(motion.skeleton.names)})
+
+
+def test_sides_by_structure_hold_on_a_curve_without_toes_or_neck(real_motions):
+    """A rig whose names say nothing, with no toes or neck, walked along a figure of eight: every
+    joint where its names would put it (issue 28: forward came from the legs' last bones, the shanks
+    without toes, and the median pose over a turning take, so the sides flipped or the walk was
+    refused as travelling backwards)."""
+    for m in real_motions[::25]:
+        take = no_neck(no_toes(on_a_curve(m, lambda t: 90.0 * np.sin(2 * np.pi * t / 4.0))))
+        _, named = to_figure(Pose.from_motion(take))
+        _, found = to_figure(Pose.from_motion(nameless(take)))
+        index = {n: f"bone{i}" for i, n in enumerate(take.skeleton.names)}
+        assert found.joints == {r: None if j is None else index[j] for r, j in named.joints.items()}, take.name
+
+
+def test_a_rig_named_mirrored_is_refused_and_a_side_swap_mid_take_is_named(real_motions):
+    """Left named right throughout (a rig exported mirrored) is refused; so is a take whose joints,
+    told by structure, change sides half-way (a capture's labels swapped mid-take), naming when."""
+    m = real_motions[3]
+    mirrored = {n: n.replace("_L", "_X").replace("_R", "_L").replace("_X", "_R") for n in m.skeleton.names}
+    with pytest.raises(JointMapError, match=r"of the legs' joints UpperLeg_L and UpperLeg_R, the one named left "
+                                            r"lies on the walker's right over the whole take"):
+        to_figure(Pose.from_motion(renamed(m, mirrored)))
+    take = nameless(m)
+    _, points = Pose.from_motion(take).global_transforms()
+    half = len(points) // 2
+    pelvis = points[half:, take.skeleton.index("bone1")]
+    across = np.cross(points[half:, take.skeleton.index("bone5")] - pelvis, [0.0, 0.0, 1.0])  # up x travel
+    across /= np.linalg.norm(across, axis=-1, keepdims=True)
+    rel = points[half:] - pelvis[:, None]
+    points[half:] -= 2 * np.sum(rel * across[:, None], axis=-1, keepdims=True) * across[:, None]  # mirrored
+    with pytest.raises(JointMapError, match=rf"{m.name}: left and right cannot be told by structure: the leg ending "
+                                            r"in bone\d+ is on the left at .* s and on the right at .* s"):
+        by_structure(take.skeleton, points, take.fps, m.name)
+    assert by_structure(take.skeleton, points[:half], take.fps, m.name)  # the first half alone is a body
