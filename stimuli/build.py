@@ -403,7 +403,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                 row.update(duration_error=len(pts) / len(own.points) - 1,
                            joint_distance_cm=phase_distance(raw, own.points),
                            skate_cm=quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
-                           seam_cm=w.seam_cm, original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
+                           seam_cm=w.seam_cm, floor_rise_cm_per_m=round(w.floor_rise, 4), original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
                            **{f"taken_{k}": v for k, v in as_taken(pts, taken, parts.root).items()},
                            **as_recorded(pts, own.points, parts))
             fidelity.append(Fidelity.of(w.name, m, **row))

@@ -42,7 +42,8 @@ class Fidelity:
     the recorded loop as shipped, cm), recorded_angle_p95_deg / recorded_angle_max_deg and
     recorded_points_p95_cm (the shipped clip against the recorded loop, phase by phase: knee and
     elbow angles, points), seam_cm (how far apart the take's poses at the cut's ends were: what
-    closing the loop took), original_taken_* and taken_* (the walk shown alone and the m = 0 clip
+    closing the loop took), floor_rise_cm_per_m (how far the take's floor rose per metre walked,
+    levelled out: :func:`synthesis.inplace.level_floor`), original_taken_* and taken_* (the walk shown alone and the m = 0 clip
     against the take as recorded, before its loop was closed: body frame, 95th percentile and largest
     point distance, cm, :func:`as_taken`). Every row: achieved_share (how much of the walker's
     deviation from the mean walk the shipped clip holds; 1 + m/4 is asked, :func:`stimuli.build.achieved`)
@@ -84,6 +85,7 @@ class Fidelity:
     recorded_angle_max_deg: float | None = None
     recorded_points_p95_cm: float | None = None
     seam_cm: float | None = None
+    floor_rise_cm_per_m: float | None = None
     original_taken_p95_cm: float | None = None
     original_taken_max_cm: float | None = None
     taken_p95_cm: float | None = None

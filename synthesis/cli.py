@@ -46,6 +46,11 @@ def main(argv: list[str] | None = None) -> int:
     return run(_main, argv, "every BVH file written is complete (each is renamed into place only when whole)")
 
 
+# a floor that rises more than this over the take is named when levelled (the 205 straight real takes
+# here: at most 0.11 cm per m; a walkway 1 m in 100 rises 1 cm per m)
+TILT_SAID_CM_PER_M = 0.5
+
+
 def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="exaggerate", description=__doc__)
     ap.add_argument("--dataset", choices=["demo", "bandai-namco"],
@@ -102,6 +107,7 @@ def _main(argv: list[str] | None) -> int:
         "reference": space.names_[space.reference_], "components": len(space.components_),
         "explained_variance_ratio": np.round(space.explained_variance_ratio_, 6).tolist(),
         "captures": {n: c.as_dict() for n, c in space.captures_.items()},
+        "floor_rise_cm_per_m": {w.name: round(w.floor_rise, 3) for w in space.walks_},
         "stride_fit": {"slope_s_per_cm": space.stride_fit_.slope, "intercept_s": space.stride_fit_.intercept,
                        "r2": space.stride_fit_.r2},
     }
@@ -127,6 +133,10 @@ def _main(argv: list[str] | None) -> int:
           f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "
           f"(r2 {space.stride_fit_.r2:.2f})")
     print(f"takes: {capture_line(space.captures_.values())}")
+    tilted = [w for w in space.walks_ if abs(w.floor_rise) >= TILT_SAID_CM_PER_M]
+    if tilted:
+        print("floors levelled: " + ", ".join(f"{w.name} {'rose' if w.floor_rise > 0 else 'fell'} {abs(w.floor_rise):.1f} "
+                                              "cm per m" for w in tilted))
     print(f"wrote {len(names) * len(args.m)} BVH files to {out}/ (on the figure: cm, Y up; space.json says what was "
           "found in each take)")
     return 0

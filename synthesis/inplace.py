@@ -179,6 +179,30 @@ def face_forward(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> tup
     return move_body(pose, root, yaw, np.zeros((pose.n_frames, 3))), turned
 
 
+# a take's floor is levelled from this much travel on (cm): a treadmill or an in-place take has none
+# to go by
+LEVEL_FROM_CM = 100.0
+
+
+def level_floor(pose: Pose, positions: np.ndarray, root: int, feet: Sequence[int]) -> tuple[Pose, np.ndarray, float]:
+    """The take on a level floor: the lowest of its feet's joints at each frame (feet: ankle and toe
+    joints), fitted by a line against how far the body root has come along +Z, is taken out of the
+    body's height, which keeps the body upright as a walker on a ramp is (a walkway that rises over
+    the take). positions: (F, J, 3), facing +Z. Returns the levelled pose and positions, and how far
+    the floor rose, cm per metre of travel (0, nothing changed, where the take travels less than
+    LEVEL_FROM_CM)."""
+    z = positions[:, root, 2]
+    if np.ptp(z) < LEVEL_FROM_CM:
+        return pose, positions, 0.0
+    slope = float(np.polyfit(z, positions[:, list(feet), 1].min(axis=1), 1)[0])
+    drop = slope * (z - np.median(z))
+    trans = pose.translations.copy()
+    trans[:, root, 1] -= drop
+    level = positions.copy()
+    level[..., 1] -= drop[:, None]
+    return pose.replace(translations=trans), level, 100.0 * slope
+
+
 def walk_in_place(pose: Pose, root: int, sides: Sequence[tuple[int, int]]) -> Pose:
     """Face +Z and take out the steady travel of a walk cut at equal gait phases.
 

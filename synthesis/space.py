@@ -10,8 +10,8 @@ import numpy as np
 from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, periodic_heel_strikes,
                           periodic_toe_offs, steady_pairs)
 from .figure import Capture, fill_joints, to_figure, typical_rotations
-from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, straighten,
-                      tile_loop, travel_fit, walk_in_place)
+from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, level_floor,
+                      straighten, tile_loop, travel_fit, walk_in_place)
 from .contacts import CONTACT_TOLERANCE_CM, Leg, foot_points
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
@@ -91,7 +91,9 @@ class PreparedWalk:
     length (cm). turn: degrees per gait cycle the walk turned over the cut, taken out (a walk on
     a curve; 0 for a straight one, :data:`synthesis.inplace.STRAIGHT_DEG`). seam_cm: how far apart the
     take's poses at the cut's two ends were (cm, :func:`_seam_gap`), what closing the loop took
-    (:func:`synthesis.inplace.close_seam`); raw: the cut as recorded, before it was closed. warp:
+    (:func:`synthesis.inplace.close_seam`); floor_rise: how far the take's floor rose, cm per metre
+    of travel, levelled out (:func:`synthesis.inplace.level_floor`; 0 for a loop or a treadmill take);
+    raw: the cut as recorded (its floor levelled), before it was closed. warp:
     (n_ref,) fractional cut frames matched to each reference frame (None before registration).
     aligned: the cut warped onto the reference timeline.
     """
@@ -104,6 +106,7 @@ class PreparedWalk:
     loop: bool = False
     turn: float = 0.0
     seam_cm: float = 0.0
+    floor_rise: float = 0.0
     raw: Pose | None = None
     warp: np.ndarray | None = None
     aligned: Pose | None = None
@@ -260,6 +263,8 @@ class GaitSpace:
         second, turns by more than :data:`~synthesis.inplace.STRAIGHT_DEG`) is straightened first,
         frame by frame (:func:`~synthesis.inplace.straighten`); one that turns more than
         :data:`~synthesis.inplace.TURN_LIMIT_DEG` per gait cycle over its cut raises GaitCycleError.
+        A take whose floor rises or falls over it (a walkway that tilts) is levelled first
+        (:func:`~synthesis.inplace.level_floor`; ``floor_rise`` says by how much).
         """
         self._check_fitted("skeleton_")
         return self._prepare(self.capture(motion)[0])
@@ -283,8 +288,10 @@ class GaitSpace:
             events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)
             pose = tile_loop(pose, self.root_, 3)
             positions = pose.positions()
-            turn = 0.0
+            turn, rise = 0.0, 0.0
         else:
+            toes = [c for f in self.feet_ for c in self.skeleton_.children(f)]
+            pose, positions, rise = level_floor(pose, positions, self.root_, [*self.feet_, *toes])
             self._check_travel(positions, pose.fps, pose.name)
             pairs = steady_pairs(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
             events, turn = self._best_cut(pairs, positions, yaw if curved else None, pose.fps, pose.name)
@@ -296,7 +303,7 @@ class GaitSpace:
         cut = close_seam(raw, self.root_).replace(fps=(n - 1) / duration)
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
         seam = float(_seam_gap(positions, events.start, events.end, self.root_, pose.fps))
-        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn, seam_cm=seam,
+        walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn, seam_cm=seam, floor_rise=rise,
                             raw=raw.replace(fps=cut.fps))
         _check_human(walk)
         return walk

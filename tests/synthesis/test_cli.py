@@ -1,4 +1,5 @@
 import json
+import re
 import os
 
 import pytest
@@ -154,11 +155,11 @@ def test_takes_of_another_skeleton_unit_and_axis_with_a_joint_map(real_data, tmp
 def test_a_labs_take_against_the_shared_sample_in_one_command(real_data, tmp_path, capsys, monkeypatch):
     """One take of a lab's own rig (other names, other joint frames) exaggerated against the shared
     sample: --dataset and --motions together, the folder's takes written, the sample's not."""
-    from tests.synthesis.test_figure import MIXAMO, renamed, reoriented
+    from tests.synthesis.test_figure import MIXAMO, on_a_ramp, renamed, reoriented
     lab = tmp_path / "lab"
     lab.mkdir()
     shared = sorted(real_data.glob("*.bvh"))
-    take = renamed(reoriented(read_bvh(shared[7]), seed=5), MIXAMO)
+    take = renamed(reoriented(on_a_ramp(read_bvh(shared[7]), 13.0), seed=5), MIXAMO)  # on a walkway that rises
     write_bvh(take, lab / "lab_walk.bvh")
     monkeypatch.setattr("synthesis.datasets.fetch", lambda name: real_data)  # the downloader's folder, here already
     out = tmp_path / "out"
@@ -166,6 +167,8 @@ def test_a_labs_take_against_the_shared_sample_in_one_command(real_data, tmp_pat
     assert sorted(p.name for p in out.glob("*.bvh")) == ["lab_walk_m+0.bvh", "lab_walk_m+2.bvh"]
     summary = json.loads((out / "space.json").read_text())
     assert len(summary["walks"]) == 1 + len(shared)
+    assert re.search(r"floors levelled: lab_walk rose 1\.\d cm per m\n", capsys.readouterr().out)
+    assert summary["floor_rise_cm_per_m"]["lab_walk"] > 1.0
     # the written walk stands on the floor whatever the sample: its lowest foot point where it is
     # in a sample of the lab's own takes (issue 28: -1..+3 cm alone, -7..-3 cm pooled)
     write_bvh(renamed(reoriented(read_bvh(shared[40]), seed=5), MIXAMO), lab / "lab_walk_2.bvh")

@@ -376,6 +376,28 @@ def on_a_curve(motion: Motion, degrees_per_s) -> Motion:
     return pose.replace(rotations=rot, translations=trans).to_motion()
 
 
+def on_a_ramp(motion: Motion, rise_cm: float) -> Motion:
+    """The take on a walkway that rises rise_cm over it, steadily with the distance walked."""
+    pose = Pose.from_motion(motion)
+    root = pose.skeleton.index("Hips")
+    trans = pose.translations.copy()
+    walked = np.linalg.norm(trans[:, root, [0, 2]] - trans[0, root, [0, 2]], axis=1)
+    trans[:, root, 1] += rise_cm * walked / walked.max()
+    return pose.replace(translations=trans).to_motion()
+
+
+def test_a_floor_that_rises_over_the_take_is_levelled_and_said(real_space, real_motions):
+    """A walkway rising 13 cm over the take (issue 28: its output floated): the floor's rise is found
+    and taken out, so the cut is the flat take's but for one height; a flat take is left alone."""
+    for m in real_motions[5::60]:
+        flat, ramp = real_space.prepare(m), real_space.prepare(on_a_ramp(m, 13.0))
+        walked = np.ptp(Pose.from_motion(m).translations[:, m.skeleton.index("Hips"), 2])
+        assert abs(flat.floor_rise) < 0.2
+        assert ramp.floor_rise - flat.floor_rise == pytest.approx(1300.0 / walked, rel=0.05), m.name
+        height = ramp.cut.positions()[..., 1] - flat.cut.positions()[..., 1]
+        assert np.ptp(height) < 0.2, (m.name, np.ptp(height))  # 3-4 cm over the cut before
+
+
 @pytest.mark.parametrize("path,rate", [("circle", lambda t: 35.0 + 0 * t),
                                        ("figure of eight", lambda t: 55.0 * np.sin(2 * np.pi * t / 7.0))])
 def test_a_walk_on_a_curve_is_straightened(real_space, real_motions, path, rate):
