@@ -485,6 +485,16 @@ def _flexion(points: np.ndarray, top: int, joint: int, end: int, across: np.ndar
     return np.degrees(np.arctan2(side, np.sum(u * f, axis=1)))
 
 
+def least_flexion(points: np.ndarray) -> tuple[float, float]:
+    """The least knee and elbow flexion (degrees; negative: bent the wrong way) of a figure's walk
+    (points (F, 21, 3)), knees bending back and elbows forward about the hips' left-right axis."""
+    ix = {n: FIGURE_NAMES.index(n) for n in FIGURE_NAMES}
+    left = points[:, ix["UpperLeg_L"]] - points[:, ix["UpperLeg_R"]]
+    knee = min(_flexion(points, ix[f"UpperLeg_{s}"], ix[f"LowerLeg_{s}"], ix[f"Foot_{s}"], left).min() for s in "LR")
+    elbow = min(_flexion(points, ix[f"UpperArm_{s}"], ix[f"LowerArm_{s}"], ix[f"Hand_{s}"], -left).min() for s in "LR")
+    return float(knee), float(elbow)
+
+
 def test_a_labs_rig_pooled_with_the_shared_sample_bends_as_it_does_alone(real_motions):
     """A lab's takes on its own rig (other names, other joint frames) pooled with the shared sample:
     each is the same pose vector as its take on the shared rig, and at every level its knees bend
@@ -497,17 +507,11 @@ def test_a_labs_rig_pooled_with_the_shared_sample_bends_as_it_does_alone(real_mo
     for take, original in zip(lab, originals):
         np.testing.assert_allclose(pooled.vector(take), pooled.vector(original), atol=1e-6)
     alone = GaitSpace().fit(lab)
-    ix = {n: FIGURE_NAMES.index(n) for n in FIGURE_NAMES}
     for space in (pooled, alone):
         for take in lab:
             for m in (0.0, 1.0, 2.0, 3.0, 4.0):
-                p = space.exaggerate(take, m).positions()
-                left = p[:, ix["UpperLeg_L"]] - p[:, ix["UpperLeg_R"]]
-                for s in "LR":
-                    knee = _flexion(p, ix[f"UpperLeg_{s}"], ix[f"LowerLeg_{s}"], ix[f"Foot_{s}"], left)
-                    elbow = _flexion(p, ix[f"UpperArm_{s}"], ix[f"LowerArm_{s}"], ix[f"Hand_{s}"], -left)
-                    assert knee.min() > -10.0, (take.name, m, s, knee.min())
-                    assert elbow.min() > -10.0, (take.name, m, s, elbow.min())
+                knee, elbow = least_flexion(space.exaggerate(take, m).positions())
+                assert knee > -10.0 and elbow > -10.0, (take.name, m, knee, elbow)
 
 
 def test_a_joint_marking_the_top_of_the_head_is_not_the_head(real_motions):
