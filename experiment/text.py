@@ -39,6 +39,12 @@ STRINGS = {
         "stopped_sent": "The session was stopped. Everything up to then is saved and has been sent.\nYou can close "
                         "this page.",
         "loading": "Loading the experiment: {percent} %",
+        "link_incomplete": "This link is not complete. Please open the study again from the page where you found it.",
+        "study_full": "Sorry, this study has no places left. Please return it where you found it.",
+        "preview": "This is a preview. Accept the task first, then the study starts.",
+        "code": "Your completion code: {code}",
+        "sending_back": "You are now taken back to where you came from.",
+        "return_link": "Then go back to where you came from",
     },
     "ja": {
         "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
@@ -66,6 +72,12 @@ STRINGS = {
                             "そのファイルを実験者に送ってください。\nその後このページを閉じてください。",
         "stopped_sent": "セッションは中断されました。ここまでの記録は保存され、送信されました。\nこのページを閉じてください。",
         "loading": "実験を読み込んでいます: {percent} %",
+        "link_incomplete": "このリンクは不完全です。研究を見つけたページからもう一度開いてください。",
+        "study_full": "申し訳ありません。この研究の募集は終了しました。研究を見つけたページで返却してください。",
+        "preview": "これはプレビューです。課題を受諾すると研究が始まります。",
+        "code": "完了コード: {code}",
+        "sending_back": "元のページに戻ります。",
+        "return_link": "その後、元のページに戻る",
     },
 }
 

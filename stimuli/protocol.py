@@ -155,6 +155,46 @@ class Monitor(_Section):
     expected_refresh_hz: Union[int, float, None] = Field(None, gt=20, le=500)
 
 
+# where a participant of each recruiting platform is sent back to, and which URL parameters of a
+# platform's study link identify them (the first is the participant's own ID)
+PLATFORM_IDS = {"prolific": ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"), "sona": ("id",),
+                "mturk": ("workerId", "assignmentId", "hitId")}
+PROLIFIC_COMPLETE = "https://app.prolific.com/submissions/complete?cc={code}"
+_CODE = r"^[A-Za-z0-9_-]{1,64}$"
+
+
+class Online(_Section):
+    """How an exported study (export_online) meets its participants' recruiting platform."""
+
+    platform: Literal["none", "prolific", "sona", "mturk"] = "none"
+    completion_url: str = ""
+    completed_code: str = Field("", pattern=r"^$|" + _CODE)
+    aborted_code: str = Field("", pattern=r"^$|" + _CODE)
+    screened_out_code: str = Field("", pattern=r"^$|" + _CODE)
+
+    @model_validator(mode="after")
+    def _reachable(self):
+        url = self.completion_url
+        if url and not url.startswith(("https://", "http://")):
+            raise ValueError(f"online.completion_url {url!r}: a web address (https://...), with {{code}} where the "
+                             "completion code goes (and for SONA {id} where the participant's id goes)")
+        if self.platform == "prolific" and not self.completed_code:
+            raise ValueError("online.platform = \"prolific\" needs completed_code (the study's completion code)")
+        if self.platform == "mturk" and not self.completed_code:
+            raise ValueError("online.platform = \"mturk\" needs completed_code (the code the worker pastes into the HIT)")
+        if self.platform == "sona" and "{id}" not in url:
+            raise ValueError("online.platform = \"sona\" needs completion_url: the study's client-side completion URL "
+                             "from SONA with {id} in place of its survey code (survey_code={id})")
+        if url and "{code}" not in url and "{id}" not in url:
+            raise ValueError(f"online.completion_url {url!r} has neither {{code}} nor {{id}}: the platform could not "
+                             "tell a finished participant from another")
+        return self
+
+    def redirect(self) -> str:
+        """The completion URL with {code} and {id} still to fill in ('' where nobody is sent back)."""
+        return self.completion_url or (PROLIFIC_COMPLETE if self.platform == "prolific" else "")
+
+
 class Protocol(_Section):
     """A validated protocol. `path` and `sha256` say which file it came from."""
 
@@ -164,6 +204,7 @@ class Protocol(_Section):
     design: Design = Design()
     display: Display = Display()
     monitor: Monitor = Monitor()
+    online: Online = Online()
     path: str = ""
     sha256: str = ""
 

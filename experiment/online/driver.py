@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from urllib.parse import urlencode
 
 from ..script import Schedule
 
@@ -135,17 +136,19 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
                         px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
                         browser: str = "chromium", executable: str | None = None, collect: str | None = None,
                         reload_after_clicks: int | None = None, schedule: list[dict] | None = None,
-                        shots: Path | None = None) -> BrowserRun:
+                        shots: Path | None = None, query: dict[str, str] | None = None) -> BrowserRun:
     """Run one whole session of an export in `browser` with the model observer's clicks, or with
     `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
     it begins, and the same Schedule as run_session --replay's turns them into input); returns its
     records. collect: a JavaScript expression evaluated in the page at the end (for checks);
     reload_after_clicks: reload the page once after that many clicks (a participant's reload);
-    shots: the folder for the schedule's shots (PNG)."""
+    shots: the folder for the schedule's shots (PNG); query: more URL parameters (a recruiting
+    platform's); subject "" leaves the subject out of the link."""
     clicks = []
+    link = {"subject": subject, "session": session, "speed": f"{speed:g}", "pxPerCm": f"{px_per_cm:g}",
+            "autopilot": "replay" if schedule is not None else "external", **(query or {})}
     with static_server(Path(export_dir)) as base, browser_page(browser, size, executable) as page:
-        page.goto(f"{base}index.html?subject={subject}&session={session}&speed={speed:g}"
-                  f"&pxPerCm={px_per_cm:g}&autopilot={'replay' if schedule is not None else 'external'}")
+        page.goto(f"{base}index.html?{urlencode({k: v for k, v in link.items() if v != ''})}")
         if schedule is not None:
             state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
         else:

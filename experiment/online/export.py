@@ -44,7 +44,7 @@ import numpy as np
 from observers import OBSERVERS, ModelParticipant, load_params
 from synthesis.commands import CommandError, handle_signals, interrupted
 from stimuli import load_protocol
-from stimuli.protocol import protocol_hash
+from stimuli.protocol import PLATFORM_IDS, protocol_hash
 from stimuli.store import foreign_folder, new_folder, project
 
 from ..autopilot import Autopilot
@@ -186,6 +186,14 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     return out
 
 
+def _online(online) -> dict:
+    """What the page needs of the protocol's [online]: the platform, the link parameters that
+    identify its participant (the first is their own ID), where to send them back and with which code."""
+    return {"platform": online.platform, "ids": list(PLATFORM_IDS.get(online.platform, ())),
+            "redirect": online.redirect(), "codes": {"completed": online.completed_code, "aborted": online.aborted_code,
+                                                     "screened_out": online.screened_out_code}}
+
+
 def _sri(data: bytes) -> str:
     """A Subresource Integrity value: the browser runs the file only if it has these bytes."""
     return "sha384-" + base64.b64encode(hashlib.sha384(data).digest()).decode()
@@ -230,6 +238,7 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
             "task": task, "language": lang,
             "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
             "clips": index, "files": dict(files, sessions=own), "sidecar": sidecar,
+            "online": _online(protocol.online),
         }
         # what the results must have been made with: the settings, the set, the trial lists, the clips
         study["export_id"] = hashlib.sha256(json.dumps(

@@ -324,7 +324,10 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
         Online={"Export": str(export.path), "ExportId": study["export_id"], "ResultFile": session.source,
                 "ImportedAt": stamp(), "UserAgent": s.get("user_agent"), "Jatos": s.get("jatos"),
                 "Calibration": s.get("calibration"), "PxPerCm": s.get("px_per_cm"), "CutOffAt": session.cut,
-                "FrameIntervalsMs": session.frame_intervals},
+                "FrameIntervalsMs": session.frame_intervals,
+                # who the participant is on the recruiting platform, and on JATOS (README: strip before sharing)
+                "Recruitment": s.get("recruitment"), "LabelFrom": s.get("label_from", "link"),
+                "JatosIds": s.get("jatos_ids")},
         Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),

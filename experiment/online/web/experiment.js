@@ -7,7 +7,10 @@
  * export_online --autopilot, clicked by the page itself), autopilot=external (the page publishes
  * where and when to click in window.gait.pending, for a driver that clicks with real input events)
  * or autopilot=replay (the page publishes each screen and phase as it begins in window.gait.events,
- * for a driver replaying a fixed schedule: experiment/script.py).
+ * for a driver replaying a fixed schedule: experiment/script.py). With study.json's online.platform, the
+ * platform's IDs (Prolific PROLIFIC_PID, STUDY_ID, SESSION_ID; SONA id; MTurk workerId, assignmentId,
+ * hitId); under JATOS without subject, the label comes from the batch session (claimLabel). Under
+ * JATOS every parameter may also come from the study link (jatos.urlQueryParameters).
  *
  * Records: one JSON line per event ("start", "trial", "resume" after a reload, "end"), each {body, prev, hash} with
  * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
@@ -25,16 +28,102 @@
   const LABEL = /^[A-Za-z0-9]{1,64}$/;
   const CARD_CM = 8.56; // ISO/IEC 7810 ID-1 card width
 
-  function fail(message) {
+  function fail(message, shown, how) {
     document.body.innerHTML = "";
     const p = document.createElement("pre");
     p.id = "gait-error";
     p.style.cssText = "color:#fff;background:#333;padding:2em;font:16px sans-serif;white-space:pre-wrap";
-    p.textContent = message;
+    p.textContent = shown || message;
     document.body.appendChild(p);
+    if (shown) console.error(message); // what went wrong, for the experimenter; the participant reads `shown`
+    if (how) sendBack(how, document.body, true);
     gait.state = "refused";
     gait.error = message;
     throw new Error(message);
+  }
+
+  /* ---------------------------------------------------------------- the recruiting platform */
+  const PLATFORM_ID = /^[A-Za-z0-9_-]{1,128}$/;
+
+  /** A parameter of the page's link (JATOS hands a study link's on in jatos.urlQueryParameters). */
+  function linkParam(name) {
+    const v = params.get(name);
+    if (v !== null) return v;
+    const q = window.jatos && jatos.urlQueryParameters;
+    return q && q[name] !== undefined && q[name] !== null ? String(q[name]) : null;
+  }
+
+  /** The platform's IDs of this participant ({platform, ids}), null without a platform; a link
+   * without the participant's own ID (or with one that is not an ID) is refused in their language. */
+  function recruitment(online, strings) {
+    if (online.platform === "none") return null;
+    const ids = {};
+    for (const name of online.ids) {
+      const v = linkParam(name);
+      if (v === null || v === "") continue;
+      if (!PLATFORM_ID.test(v)) fail(`${name}=${v}: a platform ID is letters, digits, _ and - only`, strings.link_incomplete);
+      ids[name] = v;
+    }
+    const own = online.ids[0];
+    if (!ids[own]) fail(`the link has no ${own}: open the study from ${online.platform}'s link`, strings.link_incomplete);
+    if (online.platform === "mturk" && ids.assignmentId === "ASSIGNMENT_ID_NOT_AVAILABLE") {
+      fail("an MTurk preview (assignmentId=ASSIGNMENT_ID_NOT_AVAILABLE)", strings.preview);
+    }
+    return { platform: online.platform, ids: ids, id: ids[own] };
+  }
+
+  /** Under JATOS, the planned label this participant holds, or the first no one holds, from the batch
+   * session's claims (label -> platform ID); null when every label is held. JATOS versions the batch
+   * session: of two participants claiming at once one write is refused, and that one looks again. */
+  async function claimLabel(planned, who) {
+    const batch = jatos.batchSession;
+    for (let attempt = 0; attempt < 200; attempt++) {
+      const claims = batch.get("claims");
+      const mine = claims ? Object.keys(claims).find((l) => claims[l] === who) : undefined;
+      if (mine !== undefined) return mine;
+      const free = planned.find((l) => !claims || !(l in claims));
+      if (free === undefined) return null;
+      try {
+        await (claims ? batch.add(`/claims/${free}`, who) : batch.add("/claims", { [free]: who }));
+      } catch (e) {
+        /* another participant's claim came first: look again */
+      }
+      await new Promise((r) => setTimeout(r, 10 + 90 * Math.random()));
+    }
+    throw new Error("the batch session took no claim in 200 tries");
+  }
+
+  /** Where the participant goes at the end, and with which code: `how` the session ended
+   * ("completed", "aborted", "screened_out"). A completed session goes back wherever the protocol
+   * names a completion URL; the others only with their own code. Shown on `box`; with `leave` (the
+   * records are safe: sent, or there are none) the page leaves after a few seconds, otherwise the
+   * participant follows a link once they have downloaded the file (a model observer's session never
+   * leaves: it is nobody's submission). */
+  function sendBack(how, box, leave) {
+    const o = gait.study.online, strings = gait.study.task.strings;
+    if (!o || o.platform === "none" || !gait.recruitment) return;
+    const code = o.codes[how];
+    if (how !== "completed" && !code) return;
+    const url = o.redirect ? o.redirect.replace("{code}", encodeURIComponent(code)).replace("{id}", encodeURIComponent(gait.recruitment.id)) : "";
+    gait.sentBack = { how: how, code: code, url: url };
+    const text = document.createElement("p");
+    text.id = "gait-code";
+    text.textContent = [code ? strings.code.replace("{code}", code) : "", url && leave ? strings.sending_back : ""]
+      .filter((t) => t).join("\n");
+    box.appendChild(text);
+    if (url && !leave) {
+      const a = document.createElement("a");
+      a.id = "gait-return";
+      a.href = url;
+      a.textContent = strings.return_link;
+      a.style.cssText = "color:#fff;font:24px sans-serif";
+      box.appendChild(a);
+    }
+    if (!url || !leave || gait.simulated) return;
+    setTimeout(() => {
+      if (gait.jatos) jatos.endStudyAndRedirect(url, how === "completed", how);
+      else window.location.assign(url);
+    }, 4000);
   }
 
   async function sha256(data) {
@@ -224,20 +313,40 @@
   /* ---------------------------------------------------------------- the session */
   async function main() {
     gait.state = "loading";
-    const subject = params.get("subject") || (window.jatos && jatos.urlQueryParameters && jatos.urlQueryParameters.subject);
-    const session = params.get("session") || "1";
-    if (!subject || !LABEL.test(subject)) fail(`The link needs ?subject=<label> (letters and digits), got ${subject}`);
-    if (!LABEL.test(session)) fail(`session=${session}: letters and digits only`);
+    const sealed = document.querySelector('meta[name="gait-study-sha256"]');
+    const index = await fetchChecked("study.json", sealed && sealed.content, "json");
+    gait.study = index;
+    const strings = index.task.strings, online = index.online || { platform: "none" };
+    gait.jatos = typeof jatos !== "undefined";
+    const session = linkParam("session") || "1";
+    if (!LABEL.test(session)) fail(`session=${session}: letters and digits only`, strings.link_incomplete);
+    gait.recruitment = recruitment(online, strings);
+    let subject = linkParam("subject"), labelFrom = "link";
+    if (!subject && gait.recruitment) {
+      if (!gait.jatos) {
+        fail(`a ${online.platform} link without ?subject= on a static host: one link for everyone cannot give each ` +
+          "participant their own planned label; run the study under JATOS, or give each participant a link with " +
+          "?subject=<label> (README 'The study online')", strings.link_incomplete);
+      }
+      const planned = Object.keys(index.files.sessions).filter((k) => k.endsWith(`/${session}`))
+        .map((k) => k.slice(0, k.lastIndexOf("/")));
+      subject = await claimLabel(planned, gait.recruitment.id);
+      if (subject === null) {
+        fail(`every planned subject label of session ${session} is held by another participant (export_online ` +
+          "--subjects plans more)", strings.study_full);
+      }
+      labelFrom = "batch session";
+    }
+    if (!subject || !LABEL.test(subject)) {
+      fail(`The link needs ?subject=<label> (letters and digits), got ${subject}`, strings.link_incomplete);
+    }
     gait.subject = subject;
     gait.session = session;
     gait.speed = Number(params.get("speed") || 1);
     if (!(gait.speed > 0 && gait.speed < 1000)) fail(`speed=${params.get("speed")}: a positive number`);
-    const sealed = document.querySelector('meta[name="gait-study-sha256"]');
-    const index = await fetchChecked("study.json", sealed && sealed.content, "json");
-    gait.study = index;
     const key = `${subject}/${session}`, own = index.files.sessions[key];
     if (!own) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
-      `export_online --subjects makes one per planned participant`);
+      `export_online --subjects makes one per planned participant`, strings.link_incomplete);
     const mode = params.get("autopilot");
     // a participant's link cannot shorten the holds and scale the recorded times: speed is for demos
     if (gait.speed !== 1 && !mode) fail(`speed=${params.get("speed")}: only with autopilot (a model observer's demo)`);
@@ -259,7 +368,6 @@
       gait.clips[name] = { frames: c.frames, points: c.points, data: new Float32Array(bin.buffer, c.offset, c.frames * c.points * 2) };
     }
     gait.storageKey = `gait-${index.export_id}-sub-${subject}_ses-${session}`;
-    gait.jatos = typeof jatos !== "undefined";
     let plans = null;
     if (mode === "replay") {
       gait.events = [];
@@ -271,7 +379,6 @@
       gait.simulated = true;
       gait.autopilot = makeAutopilot(mode === "external" ? "external" : "self", plans.trials, all.space_after_s);
     }
-    const strings = index.task.strings;
 
     // a reload on a static host: the records so far are in localStorage, and the session goes on
     // after them (as run_session --resume), in the same chain; the trial in progress is run again
@@ -285,6 +392,7 @@
       const ended = bodies.find((b) => b.type === "end");
       if (ended) {
         await finish(false, ended.status === "aborted");
+        sendBack(ended.status, document.getElementById("gait-end"), false);
         gait.state = "finished";
         return;
       }
@@ -298,14 +406,15 @@
     gait.loadedMs = performance.now(); // everything loaded and verified (ms since navigation)
     gait.refreshHz = await measureRefresh();
     if (gait.refreshHz < 0.95 * index.display_rate) {
-      fail(`${strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`);
+      fail(`${strings.slow_display}\n(${gait.refreshHz.toFixed(1)} Hz measured, ${index.display_rate} Hz needed)`,
+        strings.slow_display, "screened_out");
     }
     const cal = await calibrate();
     gait.pxPerCm = cal.pxPerCm;
     const lay = gait.layout(window.innerWidth, window.innerHeight);
     if (lay.scale < 1) {
       fail(`${strings.too_small}\n(${window.innerWidth}x${window.innerHeight} CSS px at ${lay.ppd.toFixed(1)} px/degree; ` +
-        `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`);
+        `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`, strings.too_small, "screened_out");
     }
     await record({
       type: saved ? "resume" : "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
@@ -313,6 +422,10 @@
       user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
       window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
       screen_px: [screen.width, screen.height], ppd: lay.ppd, jatos: gait.jatos, started: new Date().toISOString(),
+      recruitment: gait.recruitment ? { platform: gait.recruitment.platform, ids: gait.recruitment.ids } : null,
+      label_from: labelFrom,
+      jatos_ids: gait.jatos ? { worker_id: jatos.workerId ?? null, study_result_id: jatos.studyResultId ?? null,
+        batch_id: jatos.batchId ?? null } : null,
     });
 
     // the task's sequence over the trials still to do (experiment/task.py; run_session's Session.run)
@@ -345,7 +458,8 @@
     await record({ type: "end", status: status, trials_finished: finished, ended: new Date().toISOString() });
     const sent = gait.jatos && !gait.unsent;
     await finish(sent, gait.quit);
-    if (sent) {
+    sendBack(status, document.getElementById("gait-end"), sent);
+    if (sent && !(gait.sentBack && gait.sentBack.url && !gait.simulated)) { // else jatos.endStudyAndRedirect ends it
       await new Promise((r) => setTimeout(r, (1000 * seq.last_timeout_s) / gait.speed));
       jatos.endStudy(true, status);
     }

@@ -1,0 +1,195 @@
+"""The study online with a recruiting platform (issue 29): the platform's IDs recorded, a planned
+label for each arriving participant under JATOS (two at once), the way back with a completion code."""
+import json
+import time
+
+import pytest
+
+from experiment.online.driver import find_chromium, run_browser_session, static_server
+from experiment.online.export import export
+from experiment.online.ingest import main as import_main
+from experiment.records import session_paths
+from observers import load_params
+from stimuli import build_set, load_protocol
+from stimuli.protocol import ProtocolError
+
+from ..conftest import ROOT
+from .test_online import _browser, _jspsych
+
+PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
+           'screened_out_code = "SCRN7"\n'
+
+# JATOS's batch session as jatos.js offers it, shared by every page of this browser (localStorage)
+# and versioned as JATOS versions it: a write made from an outdated copy is refused. The round trip
+# to the server is made long, so that participants arriving together all read before any writes.
+JATOS_BATCH_STUB = """(function () {
+  const KEY = "stub-batch", read = () => JSON.parse(localStorage.getItem(KEY) || '{"version":0,"data":{}}');
+  // JATOS hands the study link's parameters to the page here, not in the page's own URL
+  const q = Object.fromEntries(new URLSearchParams(location.hash.slice(1)));
+  let seen = 0;
+  window.jatos = {
+    urlQueryParameters: q, workerId: Number(q.stubWorker), studyResultId: 100 + Number(q.stubWorker), batchId: 1,
+    calls: [], ended: null,
+    onLoad(f) { window.addEventListener("load", f); },
+    appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
+    endStudy(ok, message) { this.ended = message; },
+    endStudyAndRedirect(url, ok, message) { this.ended = message; this.redirected = url; },
+    batchSession: {
+      get(name) { const s = read(); seen = s.version; return s.data[name]; },
+      async add(path, value) {
+        const from = seen;
+        await new Promise((r) => setTimeout(r, 1000));
+        await navigator.locks.request(KEY, async () => {
+          const s = read();
+          if (s.version !== from) {
+            localStorage.setItem("stub-conflicts", String(Number(localStorage.getItem("stub-conflicts") || 0) + 1));
+            throw new Error("batch session version conflict");
+          }
+          const parts = path.split("/").slice(1);
+          let at = s.data;
+          for (const p of parts.slice(0, -1)) at = at[p];
+          at[parts[parts.length - 1]] = value;
+          s.version += 1;
+          seen = s.version;
+          localStorage.setItem(KEY, JSON.stringify(s));
+        });
+      },
+    },
+  };
+})();
+"""
+
+
+def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=False):
+    proto = tmp_path / "recruit.toml"
+    proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
+                     .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
+                     .replace("display_rate = 60", f"display_rate = {rate}")
+                     .replace("targets = 3", "targets = 1") + online)
+    protocol = load_protocol(proto)
+    stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
+    return export(protocol, stim, tmp_path / "export", list(subjects), ["1"], load_params(None, "template"),
+                  jatos=jatos)
+
+
+@pytest.mark.parametrize("text,said", [
+    ('platform = "prolific"', "needs completed_code"),
+    ('platform = "sona"\ncompletion_url = "https://x.sona-systems.com/webstudy_credit.aspx?experiment_id=1"',
+     r"needs completion_url: .* with \{id\}"),
+    ('completion_url = "javascript:alert(1)"', "a web address"),
+    ('platform = "mturk"\ncompleted_code = "has space"', "online.completed_code"),
+])
+def test_a_platform_setting_that_cannot_send_anyone_back_is_refused_by_key(tmp_path, text, said):
+    proto = tmp_path / "p.toml"
+    proto.write_text((ROOT / "protocols" / "demo.toml").read_text() + f"\n[online]\n{text}\n")
+    with pytest.raises(ProtocolError, match=said):
+        load_protocol(proto)
+
+
+def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_their_own(tmp_path, demo_walks):
+    """Two participants open the platform's link at once (one JATOS link, no subject in it): each
+    is given a planned label no other holds, through the batch session's versioned claims; one who
+    comes back gets theirs again; when every label is held the next is told, in the study's words."""
+    _jspsych()
+    _browser()
+    from playwright.sync_api import sync_playwright
+    out = _export(tmp_path, demo_walks, PROLIFIC, subjects=("01", "02", "03"))
+    (out / "jatos.js").write_text(JATOS_BATCH_STUB)
+    strings = json.loads((out / "study.json").read_text())["task"]["strings"]
+
+    def link(base, pid, worker):
+        return (f"{base}index.html?pxPerCm=37.8#PROLIFIC_PID={pid}&STUDY_ID=st1&SESSION_ID=se{worker}"
+                f"&stubWorker={worker}")
+
+    def labelled(pages, deadline_s=60):
+        """Each page's label once it has one (None where the page refused)."""
+        end = time.time() + deadline_s
+        while time.time() < end:
+            got = [p.evaluate("() => window.gait && (gait.state === 'refused' ? 'refused' : gait.subject)")
+                   for p in pages]
+            if all(got):
+                return [None if g == "refused" else g for g in got]
+            time.sleep(0.05)
+        raise AssertionError(f"pages got no label: {got}")
+
+    def start_record(page, deadline_s=60):
+        page.bring_to_front()  # a tab in the background gets no animation frames to measure the display by
+        end = time.time() + deadline_s
+        while page.evaluate("() => gait.state") != "running":
+            assert time.time() < end, page.evaluate("() => gait.state")
+            time.sleep(0.05)
+        first = page.evaluate("() => gait.records()").splitlines()[0]
+        return json.loads(json.loads(first)["body"])
+
+    with static_server(out) as base, sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=find_chromium(), headless=True,
+                                     args=["--no-sandbox", "--disable-background-timer-throttling",
+                                           "--disable-renderer-backgrounding"])
+        try:
+            context = browser.new_context(viewport={"width": 1280, "height": 800})
+            pages = [context.new_page() for _ in range(2)]
+            for k, page in enumerate(pages):  # both navigations under way together
+                page.goto(link(base, f"pid{k}", k + 1), wait_until="commit")
+            labels = labelled(pages)
+            assert sorted(labels) == ["01", "02"], labels
+            # the two read the claims before either wrote: one claim was refused and looked again
+            assert int(pages[0].evaluate("() => localStorage.getItem('stub-conflicts')") or 0) >= 1
+            for k, page in enumerate(pages):
+                start = start_record(page)
+                assert start["recruitment"] == {"platform": "prolific",
+                                                "ids": {"PROLIFIC_PID": f"pid{k}", "STUDY_ID": "st1",
+                                                        "SESSION_ID": f"se{k + 1}"}}
+                assert start["label_from"] == "batch session" and start["subject"] == labels[k]
+                assert start["jatos_ids"] == {"worker_id": k + 1, "study_result_id": 101 + k, "batch_id": 1}
+            back, third, fourth = (context.new_page() for _ in range(3))
+            back.goto(link(base, "pid0", 7), wait_until="commit")  # the first participant, again
+            third.goto(link(base, "pid2", 3), wait_until="commit")
+            assert labelled([back, third]) == [labels[0], "03"]
+            fourth.goto(link(base, "pid3", 4), wait_until="commit")
+            assert labelled([fourth]) == [None]
+            assert fourth.evaluate("() => document.body.innerText").strip() == strings["study_full"]
+            assert "every planned subject label of session 1 is held" in fourth.evaluate("() => gait.error")
+        finally:
+            browser.close()
+
+
+def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, demo_walks):
+    """Completed: Prolific's completion URL with the study's completed code, shown and (the records
+    sent) followed; the platform's IDs in the session's sidecar. Screened out by the display: its
+    own code. A model observer's session never leaves the page (it is nobody's submission)."""
+    _jspsych()
+    _browser()
+    out = _export(tmp_path, demo_walks, PROLIFIC, jatos=True)
+    (out / "jatos.js").write_text(JATOS_BATCH_STUB)
+    ids = {"PROLIFIC_PID": "5f0a1b2c3d4e5f6a7b8c9d0e", "STUDY_ID": "st9", "SESSION_ID": "se9"}
+    run = run_browser_session(out, "01", speed=10, timeout_s=120, query=ids,
+                              collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent, "
+                                      "ended: jatos.ended, redirected: jatos.redirected || null}")
+    assert run.state == "finished", run.error
+    assert run.collected["back"] == {"how": "completed", "code": "C1A2B3",
+                                     "url": "https://app.prolific.com/submissions/complete?cc=C1A2B3"}
+    assert "C1A2B3" in run.collected["code"]
+    # simulated: JATOS's study ends as it did, and nobody is sent to Prolific
+    assert run.collected["redirected"] is None and run.collected["ended"] == "completed"
+    data = tmp_path / "result.jsonl"
+    data.write_text(run.records)
+    assert import_main([str(data), "--export", str(out), "--results", str(tmp_path / "results")]) == 0
+    sidecar = json.loads(session_paths(tmp_path / "results", "01", "1")[1].read_text())
+    assert sidecar["Online"]["Recruitment"] == {"platform": "prolific", "ids": ids}
+    assert sidecar["Online"]["LabelFrom"] == "link"
+
+    # a link without the participant's ID: the study's own words, the detail for the experimenter
+    strings = json.loads((out / "study.json").read_text())["task"]["strings"]
+    run = run_browser_session(out, "", timeout_s=60, collect="document.body.innerText")
+    assert run.state == "refused" and "the link has no PROLIFIC_PID" in run.error
+    assert run.collected.strip() == strings["link_incomplete"]
+
+    (tmp_path / "slow").mkdir()
+    slow = _export(tmp_path / "slow", demo_walks, PROLIFIC, rate=200)
+    # on a static host one platform link cannot give each participant their own label
+    run = run_browser_session(slow, "", timeout_s=60, query=ids)
+    assert run.state == "refused" and "on a static host" in run.error
+    run = run_browser_session(slow, "01", timeout_s=60, query=ids, collect="gait.sentBack")
+    assert run.state == "refused" and "Hz needed" in run.error
+    assert run.collected == {"how": "screened_out", "code": "SCRN7",
+                             "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
