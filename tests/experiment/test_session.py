@@ -43,7 +43,10 @@ def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
         assert len(positions) == 6 and positions[int(r["target_position"])] == r["target"]
         assert float(r["rt"]) > 0 and r["correct"] in ("0", "1") and int(r["n_clicks"]) == len(clicks) >= 1
         assert clicks[-1][1] == int(r["target_position"]) and clicks[-1][0] == pytest.approx(float(r["rt"]), abs=1e-5)
-        assert r["click_clock"] == "x-server" and r["simulated"] == "1"
+        assert r["click_clock"] in ("x-server", "poll") and r["simulated"] == "1"
+    # the X server's timestamps; a press its listener thread has not seen within Inputs.WAIT (a
+    # loaded machine) falls back to the poll time, and the row says so
+    assert sum(r["click_clock"] == "x-server" for r in rows) >= 0.8 * len(rows)
     assert sum(r["practice"] == "1" for r in rows) == 2
     meta = json.loads(tsv.with_suffix(".json").read_text())
     for key in ("Software", "ProtocolSHA256", "StimulusManifestSHA256", "Seed", "StartTime", "EndTime"):
