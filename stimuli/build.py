@@ -132,8 +132,11 @@ def code_fingerprint() -> str:
 
 
 def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, fix_arms: bool) -> str:
+    # a set is made from the protocol's [stimuli] alone: the run's sections (timing, display, its text
+    # and language, the online platform) never make it stale
+    stimuli = hashlib.sha256(json.dumps(protocol.stimuli.model_dump(), sort_keys=True).encode()).hexdigest()
     blob = {"format": FORMAT, "version": synthesis.__version__, "code": code_fingerprint(),
-            "protocol": protocol_hash(protocol), "inputs": [(i["name"], i["sha256"]) for i in walks.inputs],
+            "stimuli": stimuli, "inputs": [(i["name"], i["sha256"]) for i in walks.inputs],
             "targets": targets, "fix_feet": fix_feet, "fix_arms": fix_arms}
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 

@@ -1,3 +1,4 @@
+import re
 import json
 import os
 import signal
@@ -70,6 +71,21 @@ def test_other_inputs_need_force(tmp_path, demo_walks, small):
     protocol, out = load_protocol(proto), tmp_path / "s"
     shutil.copytree(built.path, out)  # a set of this protocol, as a build leaves it
     assert build_set(protocol, demo_walks, out, progress=False)[1] == "up to date"
+    # the run's sections are not the set's: another language, timing or platform finds it up to date
+    # (issue 29: a copy changing only the language was "built from other inputs"); [stimuli] does not
+    text = proto.read_text()
+    for i, (section, key) in enumerate((("display", 'language = "ja"'), ("trial", "iti_s = 1.5"),
+                                        ("online", 'platform = "prolific"\ncompleted_code = "C1"'))):
+        other = tmp_path / f"other{i}.toml"
+        other.write_text(re.sub(rf"(?m)^{key.split()[0]} = .*\n", "", text).replace(f"[{section}]\n", f"[{section}]\n{key}\n")
+                         if f"[{section}]" in text else text + f"\n[{section}]\n{key}\n")
+        changed = load_protocol(other)
+        assert changed.content() != protocol.content() and changed.stimuli == protocol.stimuli
+        assert build_set(changed, demo_walks, out, progress=False)[1] == "up to date"
+    reseeded = tmp_path / "reseeded.toml"
+    reseeded.write_text(re.sub(r"(?m)^seed = .*$", "seed = 99", text))
+    with pytest.raises(BuildError, match="--force"):
+        build_set(load_protocol(reseeded), demo_walks, out, progress=False)
     with pytest.raises(BuildError, match="--force"):
         build_set(protocol, demo_walks, out, targets=["demo_00", "demo_01"], progress=False)
     stim, status = build_set(protocol, demo_walks, out, targets=["demo_00", "demo_01"], force=True, progress=False)
