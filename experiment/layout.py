@@ -33,9 +33,12 @@ class Layout:
     scale: float
 
     def hit(self, x: float, y: float) -> int | None:
-        """The display position whose box contains (x, y), or None."""
-        dx = np.abs(self.centres[:, 0] - x) <= self.cell[0] / 2
-        dy = np.abs(self.centres[:, 1] - y) <= self.cell[1] / 2
+        """The display position whose box (its outline's outer edge, edges included) contains
+        (x, y), or None: the space between two boxes belongs to neither (experiment/task.py)."""
+        from .task import LOOK
+        inset = LOOK["box_line_px"] / 2
+        dx = np.abs(self.centres[:, 0] - x) <= self.cell[0] / 2 - inset
+        dy = np.abs(self.centres[:, 1] - y) <= self.cell[1] / 2 - inset
         inside = np.flatnonzero(dx & dy)
         return int(inside[0]) if inside.size else None
 

@@ -58,7 +58,8 @@ COLUMNS: tuple[Column, ...] = (
                                                                              "1": "first click on the target"}),
     Column("n_clicks", "int", "clicks during the search"),
     Column("clicks", "json", "JSON list of [time, position] per click: time from the search onset in the protocol's "
-           "time (s, the measured interval times speed), position null outside the figures"),
+           "time (s, the measured interval times speed), position null outside the figures' boxes (the space "
+           "between two boxes is no figure's)"),
     Column("onset_time", "float", "search display onset on the session clock (CLOCK_MONOTONIC; online: the page's "
            "performance.now() clock, the frame's requestAnimationFrame timestamp; simulated sessions: a clock that "
            "starts at 0)", units="s"),

@@ -7,7 +7,8 @@ The schedule is a JSON list of steps, used in order. Each names the screen or ph
 (`on`: "screen:<key>", "fixation", "target", "blank", "search", "feedback", "pause" or "confirm"),
 optionally the trial (`trial`), and what happens `after_s` seconds (of the protocol: divided by
 --speed) after that screen or phase began: a key (`key`: space, escape, y, n), a click (`click`: a
-display position, "target", "other" (the position after the target's) or "outside"), or a picture of
+display position, "target", "other" (the position after the target's), "outside", or "between": the
+midpoint of positions 0 and 1, between their boxes in a grid), or a picture of
 the screen (`shot`: a name; saved as <name>.png in run_session's --screenshots folder, offscreen, or
 the driver's, by the first frame drawn once it is due). As a screen or phase begins, every step at the head of the
 list that waits for it is taken.
@@ -60,9 +61,9 @@ def load_schedule(path: str | Path) -> list[dict]:
             bad = f"shot must be a name of letters, digits and _, got {step['shot']!r}"
         elif "key" in step and step["key"] not in KEYS:
             bad = f"key must be one of {', '.join(KEYS)}, got {step['key']!r}"
-        elif "click" in step and not (step["click"] in ("target", "other", "outside")
+        elif "click" in step and not (step["click"] in ("target", "other", "outside", "between")
                                       or (isinstance(step["click"], int) and step["click"] >= 0)):
-            bad = f"click must be a position, 'target', 'other' or 'outside', got {step['click']!r}"
+            bad = f"click must be a position, 'target', 'other', 'outside' or 'between', got {step['click']!r}"
         if bad:
             raise ScheduleError(f"{where}: step {k}: {bad}")
     return steps
@@ -83,9 +84,11 @@ class Schedule:
             if "key" in step or "shot" in step:
                 out.append(Action(at, key=step.get("key"), shot=step.get("shot")))
                 continue
-            named = {"target": target_position, "other": (target_position + 1) % len(centres), "outside": None}
+            named = {"target": target_position, "other": (target_position + 1) % len(centres), "outside": None,
+                     "between": None}
             pos = named[step["click"]] if step["click"] in named else step["click"]
-            xy = OUTSIDE if pos is None else tuple(float(v) for v in centres[pos])
+            xy = (tuple((float(a) + float(b)) / 2 for a, b in zip(centres[0], centres[1])) if step["click"] == "between" else
+                  OUTSIDE if pos is None else tuple(float(v) for v in centres[pos]))
             out.append(Action(at, xy=xy, pos=pos))
         return out
 

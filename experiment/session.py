@@ -189,7 +189,7 @@ class Session:
             segs.append(box_segments(self.layout.centres[[p]], self.layout.cell, LOOK["mark_line_px"],
                                      tuple(colours[kind]) + (1.0,)))
             x, y = self.layout.centres[p]
-            texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 + LOOK["word_gap"] * self.text_px)))
+            texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 - LOOK["word_gap"] * self.text_px)))
         return segs, texts
 
     def _trial(self, spec: TrialSpec, interruptions: int) -> dict | None:

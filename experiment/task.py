@@ -9,7 +9,9 @@ constant of the task.
 The definition (a JSON object):
 
     layout     the search display's geometry in degrees (experiment/layout.py); a click belongs to
-               the first position whose box holds it, edges included.
+               the position whose box holds it (the box's outline, drawn or not, the cell less
+               look.box_line_px / 2 on each side), edges included; between two boxes it belongs to
+               none, as outside the grid.
     look       drawing constants. Sizes in degrees of visual angle are multiplied by the layout's
                pixels per degree and scale; `*_px` are pixels; colours RGB 0-1.
     sequence   the screens around the trials: `first` before the first trial of a run (`resumed`
@@ -27,7 +29,8 @@ The definition (a JSON object):
     marks      how a click is answered on screen (with feedback = true): in until_correct a wrong
                click is marked where it was made at once, for feedback_s, while the search goes on;
                the answer is marked in the feedback phase: the figure clicked (right or wrong) or,
-               after a timeout, where the target was (`reveal`), each with its word under the box.
+               after a timeout, where the target was (`reveal`), each with its word at the bottom
+               of its own box (under the figure's feet, never in the box below).
     strings    every text the participant reads, in the protocol's language, made for its settings.
 """
 from __future__ import annotations
@@ -40,7 +43,7 @@ LOOK = {
     "mark_line_px": 4.0,
     "text_deg": 0.6, "text_min_px": 14,
     "line_spacing": 0.5,           # extra space between text lines, in text heights
-    "word_gap": 0.8,               # a mark's word: its centre this many text heights below the box
+    "word_gap": 0.8,               # a mark's word: its centre this many text heights above its box's bottom
     "cross_arm_deg": 0.4, "cross_line_deg": 0.08, "cross_line_min_px": 2.0,
     "bone_min_px": 1.0,
     "fit": 0.98,                   # the search display may fill this share of the window's width and height

@@ -70,8 +70,9 @@ def click(what, after, trial=None):
 
 SCHEDULE = (
     esc("screen:instructions") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
-    # trial 1: interrupted in its fixation; then outside, wrong, right; Escape-N in its feedback
-    + esc("fixation", 1) + [click("outside", 0.3, 1), click("other", 0.6),
+    # trial 1: interrupted in its fixation; then outside, between two boxes, wrong, right; Escape-N in
+    # its feedback
+    + esc("fixation", 1) + [click("outside", 0.3, 1), click("between", 0.45, 1), click("other", 0.6),
                             {"on": "search", "after_s": 0.8, "shot": "wrong"}, click("target", 1.2)]
     + [{"on": "feedback", "trial": 1, "after_s": 0.1, "shot": "right"}] + esc("feedback", 1)
     # trial 2: interrupted in its target and (shown again) in its blank; then a timeout; Escape-N in the pause
@@ -151,7 +152,9 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
             assert float(a["rt"]) == pytest.approx(lab_clicks[-1][0], abs=1e-6)
     one, two, three, four = lab_rows
     # what the schedule did, as both runners recorded it
-    assert json.loads(one["clicks"])[0][1] is None and one["n_clicks"] == "3" and one["correct"] == "0"
+    # outside the grid, and between two boxes (issue 29: that space belonged to a figure): no position
+    assert [p for _, p in json.loads(one["clicks"])[:2]] == [None, None]
+    assert one["n_clicks"] == "4" and one["correct"] == "0"
     assert one["interruptions"] == "1" and two["interruptions"] == "2" and three["interruptions"] == "1"
     assert two["timed_out"] == "1" and two["rt"] == "n/a" and two["n_clicks"] == "0"
     # the interrupted showing's click is not in the row: the showing answered has two
@@ -182,13 +185,14 @@ def test_feedback_marks_the_click_just_made_and_a_timeout_shows_the_target(confo
     tmp, _, online, browser, _ = conformance
     rows = _rows(session_paths(online, "01", "1")[0])
     one, two = rows[0], rows[1]
-    wrong_at = json.loads(one["clicks"])[1][1]  # the wrong click on a figure, trial 1
+    wrong_at = json.loads(one["clicks"])[2][1]  # the wrong click on a figure, trial 1
     for runner in ("lab", browser):
         shots = tmp / f"shots-{runner}"
         cases = {"wrong": ("wrong", wrong_at), "right": ("right", int(one["target_position"])),
                  "reveal": ("reveal", int(two["target_position"]))}
         for shot, (kind, where) in cases.items():
             counts = _marked(shots / f"{shot}.png", kind, load_protocol(tmp / "conformance.toml"))
-            # the mark's outline (4 px round the box) is there, and only there
+            # the mark's outline (4 px round the box) and its word are there, and only there (issue 29:
+            # a top-row box's word was drawn in the box below)
             assert counts[where] > 500, (runner, shot, counts)
-            assert sum(counts) - counts[where] < 0.05 * counts[where], (runner, shot, counts)
+            assert sum(counts) - counts[where] <= 2, (runner, shot, counts)

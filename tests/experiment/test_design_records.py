@@ -1,9 +1,11 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from experiment.design import TrialSpec, make_trials, session_seed
+from experiment.task import LOOK
 from experiment.layout import make_layout, pixels_per_degree
 from experiment.records import RecordError, TrialLog, finished_trials, validate_label, write_json_atomic
 from experiment.schema import NAMES
@@ -107,9 +109,16 @@ def test_degrees_to_pixels():
     lay = make_layout(Display(), Monitor(), 6, (1920, 1080), 1920)
     assert lay.scale == 1.0
     assert lay.cell[0] == pytest.approx(8 * lay.ppd)
+    inset = LOOK["box_line_px"] / 2
     for k, (x, y) in enumerate(lay.centres):
         assert lay.hit(x, y) == k
+        edge = np.array(lay.cell) / 2 - inset - 1e-6  # the box's edge is its own
+        assert lay.hit(x + edge[0], y - edge[1]) == k
     assert lay.hit(5, 5) is None
+    # between two boxes (their shared cell edge, and the gap either side of it): no figure's
+    middle = (lay.centres[0] + lay.centres[1]) / 2
+    assert [lay.hit(middle[0] + dx, middle[1]) for dx in (-0.9 * inset, 0.0, 0.9 * inset)] == [None] * 3
+    assert lay.hit(*(lay.centres[0] + lay.centres[3]) / 2) is None  # a row below
     small = make_layout(Display(), Monitor(), 6, (640, 360), 1920)
     assert small.scale < 1 and small.centres[:, 0].max() + small.cell[0] / 2 <= 640
 

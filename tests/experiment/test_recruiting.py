@@ -20,13 +20,16 @@ PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborte
            'screened_out_code = "SCRN7"\n'
 
 # JATOS's batch session as jatos.js offers it, shared by every page of this browser (localStorage)
-# and versioned as JATOS versions it: a write made from an outdated copy is refused. The round trip
-# to the server is made long, so that participants arriving together all read before any writes.
+# and versioned as JATOS versions it: a write made from an outdated copy is refused. A write waits
+# until `stubTogether` pages have read the session, so that participants arriving together all read
+# before any writes, however loaded the machine.
 JATOS_BATCH_STUB = """(function () {
   const KEY = "stub-batch", read = () => JSON.parse(localStorage.getItem(KEY) || '{"version":0,"data":{}}');
+  const count = (name) => Number(localStorage.getItem(name) || 0);
   // JATOS hands the study link's parameters to the page here, not in the page's own URL
   const q = Object.fromEntries(new URLSearchParams(location.hash.slice(1)));
-  let seen = 0;
+  const together = Number(q.stubTogether || 1);
+  let seen = 0, counted = null;
   window.jatos = {
     urlQueryParameters: q, workerId: Number(q.stubWorker), studyResultId: 100 + Number(q.stubWorker), batchId: 1,
     calls: [], ended: null,
@@ -35,14 +38,23 @@ JATOS_BATCH_STUB = """(function () {
     endStudy(ok, message) { this.ended = message; },
     endStudyAndRedirect(url, ok, message) { this.ended = message; this.redirected = url; },
     batchSession: {
-      get(name) { const s = read(); seen = s.version; return s.data[name]; },
+      get(name) {
+        counted = counted || navigator.locks.request("stub-readers", () => {
+          localStorage.setItem("stub-readers", String(count("stub-readers") + 1));
+        });
+        const s = read();
+        seen = s.version;
+        return s.data[name];
+      },
       async add(path, value) {
         const from = seen;
-        await new Promise((r) => setTimeout(r, 1000));
+        await counted;
+        const until = Date.now() + 60000;
+        while (count("stub-readers") < together && Date.now() < until) await new Promise((r) => setTimeout(r, 20));
         await navigator.locks.request(KEY, async () => {
           const s = read();
           if (s.version !== from) {
-            localStorage.setItem("stub-conflicts", String(Number(localStorage.getItem("stub-conflicts") || 0) + 1));
+            localStorage.setItem("stub-conflicts", String(count("stub-conflicts") + 1));
             throw new Error("batch session version conflict");
           }
           const parts = path.split("/").slice(1);
@@ -97,9 +109,9 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
 
-    def link(base, pid, worker):
+    def link(base, pid, worker, together=1):
         return (f"{base}index.html?pxPerCm=37.8#PROLIFIC_PID={pid}&STUDY_ID=st1&SESSION_ID=se{worker}"
-                f"&stubWorker={worker}")
+                f"&stubWorker={worker}&stubTogether={together}")
 
     def labelled(pages, deadline_s=60):
         """Each page's label once it has one (None where the page refused)."""
@@ -129,7 +141,7 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
             context = browser.new_context(viewport={"width": 1280, "height": 800})
             pages = [context.new_page() for _ in range(2)]
             for k, page in enumerate(pages):  # both navigations under way together
-                page.goto(link(base, f"pid{k}", k + 1), wait_until="commit")
+                page.goto(link(base, f"pid{k}", k + 1, together=2), wait_until="commit")
             labels = labelled(pages)
             assert sorted(labels) == ["01", "02"], labels
             # the two read the claims before either wrote: one claim was refused and looked again

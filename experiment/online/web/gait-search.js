@@ -65,11 +65,13 @@ gait.layout = function (w, h) {
   };
 };
 
-/** The position whose box holds (x, y), edges included (the first), or null. */
+/** The position whose box (its outline's outer edge) holds (x, y), edges included, or null: the
+ * space between two boxes belongs to neither (experiment/task.py, as experiment/layout.py's hit). */
 function hit(lay, x, y) {
+  const inset = gait.study.task.look.box_line_px / 2;
   for (let k = 0; k < lay.centres.length; k++) {
     const [cx, cy] = lay.centres[k];
-    if (Math.abs(cx - x) <= lay.cell[0] / 2 && Math.abs(cy - y) <= lay.cell[1] / 2) return k;
+    if (Math.abs(cx - x) <= lay.cell[0] / 2 - inset && Math.abs(cy - y) <= lay.cell[1] / 2 - inset) return k;
   }
   return null;
 }
@@ -238,7 +240,7 @@ GaitScreenPlugin.info = {
 function drawMark(ctx, lay, pos, kind) {
   const look = gait.study.task.look, colour = look.colours[kind], c = lay.centres[pos], px = gait.textPx(lay);
   drawBox(ctx, c, lay.cell, look.mark_line_px, colour);
-  gait.drawText(ctx, gait.study.task.strings[kind], c[0], c[1] + lay.cell[1] / 2 + look.word_gap * px, px, colour);
+  gait.drawText(ctx, gait.study.task.strings[kind], c[0], c[1] + lay.cell[1] / 2 - look.word_gap * px, px, colour);
 }
 
 class GaitSearchPlugin {
