@@ -148,11 +148,13 @@ def _copy(src: Path, dst: Path) -> None:
 
 
 def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], observer=None,
-           force: bool = False, jatos: bool = False) -> Path:
+           force: bool = False, jatos: bool = False, testing: bool = False) -> Path:
     """Write the export folder (to a temporary folder beside `out`, renamed into place when whole) and
     with `jatos` its JATOS archive <out>.jzip, made from the new folder before it is put in place:
     the old archive is removed first and the new one renamed in last, so no folder ever stands beside
-    an archive of another export."""
+    an archive of another export. `testing` (implied by an `observer`: the model observer's answers)
+    makes an export for tests and demos: only there does the page take ?autopilot= and ?speed=, and
+    every session recorded with it is simulated."""
     if not (JSPSYCH / "dist" / "index.browser.min.js").is_file():
         raise ExportError(f"jsPsych is not installed in {WEB}: run `npm ci --prefix {WEB}` (it installs the version "
                           "package-lock.json pins)")
@@ -178,7 +180,8 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     out.parent.mkdir(parents=True, exist_ok=True)
     archive_made: list[Path] = []
     try:
-        _write_export(protocol, stim, out, planned, files, put, observer, jatos, lambda a: archive_made.append(a))
+        _write_export(protocol, stim, out, planned, files, put, observer, jatos, lambda a: archive_made.append(a),
+                      testing or observer is not None)
     except BaseException:
         for a in archive_made:
             a.unlink(missing_ok=True)
@@ -199,7 +202,7 @@ def _sri(data: bytes) -> str:
     return "sha384-" + base64.b64encode(hashlib.sha384(data).digest()).decode()
 
 
-def _write_export(protocol, stim, out, planned, files, put, observer, jatos, made) -> None:
+def _write_export(protocol, stim, out, planned, files, put, observer, jatos, made, testing: bool) -> None:
     with new_folder(out) as tmp:
         index, clips = _clips(stim, protocol)
         put(tmp, "clips.bin", clips)
@@ -238,7 +241,7 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
             "task": task, "language": lang,
             "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
             "clips": index, "files": dict(files, sessions=own), "sidecar": sidecar,
-            "online": _online(protocol.online),
+            "online": _online(protocol.online), "testing": testing,
         }
         # what the results must have been made with: the settings, the set, the trial lists, the clips
         study["export_id"] = hashlib.sha256(json.dumps(
@@ -312,7 +315,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--subjects", default="01-40", help="planned subject labels: a range 01-40 and/or a list 03,07")
     ap.add_argument("--sessions", default="1", help="session labels, comma-separated (default 1)")
     ap.add_argument("--autopilot", action="store_true",
-                    help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL)")
+                    help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL; implies --testing)")
+    ap.add_argument("--testing", action="store_true",
+                    help="an export for tests and demos: the page takes ?autopilot= and ?speed=, and every session "
+                         "from it is simulated (never a person's data)")
     ap.add_argument("--observer", choices=OBSERVERS, default="template")
     ap.add_argument("--observer-params", help="TOML file of observer parameters (with --autopilot)")
     ap.add_argument("--jatos", action="store_true", help="also write <out>.jzip, a JATOS study archive (Import study)")
@@ -326,7 +332,8 @@ def main(argv: list[str] | None = None) -> int:
         protocol = load_protocol(args.protocol)
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
-        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force, args.jatos)
+        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force, args.jatos,
+                     args.testing)
         archive = out.with_name(out.name + ".jzip") if args.jatos else None
     except KeyboardInterrupt as err:
         return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")

@@ -236,6 +236,9 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         check_table(pd.read_csv(io.StringIO(table_text(session.rows)), sep="\t", dtype=str, keep_default_na=False))
     except SchemaError as err:
         raise OnlineImportError(f"{where}: {err}") from None
+    if export.study.get("testing") and not simulated:
+        raise OnlineImportError(f"{where}: a session that says it is a person's, from an export made for testing "
+                                "(export_online --testing or --autopilot), whose every session is simulated; refused")
     return specs
 
 

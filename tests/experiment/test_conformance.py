@@ -104,7 +104,7 @@ def lab(tmp_path_factory, demo_walks):
                           "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
                           "--screenshots", str(tmp / "shots-lab"), "--speed", str(SPEED)],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
-    return tmp, res, export(protocol, stim, tmp / "export", ["01"], ["1"])
+    return tmp, res, export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
 
 
 @pytest.fixture(scope="module", params=["chromium", "firefox"])

@@ -1,5 +1,6 @@
 """The study online with a recruiting platform (issue 29): the platform's IDs recorded, a planned
 label for each arriving participant under JATOS (two at once), the way back with a completion code."""
+import hashlib
 import json
 import time
 
@@ -72,7 +73,7 @@ JATOS_BATCH_STUB = """(function () {
 """
 
 
-def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=False):
+def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=False, observer=True):
     proto = tmp_path / "recruit.toml"
     proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
                      .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
@@ -80,8 +81,8 @@ def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=
                      .replace("targets = 3", "targets = 1") + online)
     protocol = load_protocol(proto)
     stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
-    return export(protocol, stim, tmp_path / "export", list(subjects), ["1"], load_params(None, "template"),
-                  jatos=jatos)
+    return export(protocol, stim, tmp_path / "export", list(subjects), ["1"],
+                  load_params(None, "template") if observer else None, jatos=jatos)
 
 
 @pytest.mark.parametrize("text,said", [
@@ -205,3 +206,29 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     assert run.state == "refused" and "Hz needed" in run.error
     assert run.collected == {"how": "screened_out", "code": "SCRN7",
                              "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
+
+
+def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, demo_walks, capsys):
+    """?autopilot= and ?speed= only in an export made for testing, whose every session is simulated:
+    on a participant's export the page refuses them, and a session from a testing export that says it
+    is a person's is refused on import (issue 29: ?speed=2 halved every hold of a person's session)."""
+    _jspsych()
+    _browser()
+    out = _export(tmp_path, demo_walks, "", observer=False)
+    study = json.loads((out / "study.json").read_text())
+    assert study["testing"] is False
+    for query in ({}, {"autopilot": "replay"}):
+        run = run_browser_session(out, "01", timeout_s=60, query=query)
+        assert run.state == "refused" and "only in an export made for testing" in run.error, run.error
+    (tmp_path / "t").mkdir()
+    testing = _export(tmp_path / "t", demo_walks, "")
+    study = json.loads((testing / "study.json").read_text())
+    assert study["testing"] is True
+    body = json.dumps({"type": "start", "export_id": study["export_id"], "subject": "01", "session": "1",
+                       "speed": 1, "simulated": False})
+    line = json.dumps({"body": body, "prev": "", "hash": hashlib.sha256(body.encode()).hexdigest()})
+    forged = tmp_path / "forged.jsonl"
+    forged.write_text(line + "\n")
+    assert import_main([str(forged), "--export", str(testing), "--results", str(tmp_path / "results")]) != 0
+    assert "from an export made for testing" in capsys.readouterr().err
+    assert not (tmp_path / "results" / "sub-01").exists()

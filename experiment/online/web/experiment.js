@@ -348,8 +348,14 @@
     if (!own) fail(`This export has no trial list for subject ${subject}, session ${session}; ` +
       `export_online --subjects makes one per planned participant`, strings.link_incomplete);
     const mode = params.get("autopilot");
-    // a participant's link cannot shorten the holds and scale the recorded times: speed is for demos
+    // a participant's link cannot script the clicks, shorten the holds or scale the recorded times:
+    // those are for an export made for tests and demos, whose every session is simulated
+    if ((mode || params.get("speed") !== null) && !index.testing) {
+      fail("autopilot= and speed= work only in an export made for testing (export_online --testing or --autopilot)",
+        strings.link_incomplete);
+    }
     if (gait.speed !== 1 && !mode) fail(`speed=${params.get("speed")}: only with autopilot (a model observer's demo)`);
+    if (index.testing) gait.simulated = true;
     if (mode && mode !== "replay" && !index.files.autopilot) {
       fail("autopilot: this export has no model observer answers (export_online --autopilot)");
     }
