@@ -61,8 +61,9 @@ COLUMNS: tuple[Column, ...] = (
            "time (s, the measured interval times speed), position null outside the figures' boxes (the space "
            "between two boxes is no figure's)"),
     Column("onset_time", "float", "search display onset on the session clock (CLOCK_MONOTONIC; online: the page's "
-           "performance.now() clock, the frame's requestAnimationFrame timestamp; simulated sessions: a clock that "
-           "starts at 0)", units="s"),
+           "performance.now() clock, the frame's requestAnimationFrame timestamp, which starts again at each page "
+           "load: the sidecar's Runs say each load's FirstTrial; simulated sessions: a clock that starts at 0)",
+           units="s"),
     Column("speed", "float", "how many times faster than the protocol the trial ran (run_session --speed); 1 for "
            "every session a person takes at the experiment", units="arbitrary"),
     Column("dropped_frames", "int", "frames of this trial's displays up to its answer that took over 1.5 refresh "

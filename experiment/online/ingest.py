@@ -59,6 +59,7 @@ class OnlineSession:
     start: dict
     resumes: list[dict] = field(default_factory=list)  # a reload on a static host continues the chain
     rows: list[dict] = field(default_factory=list)
+    resumed_at: list[int] = field(default_factory=list)  # how many rows came before each resume
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
     cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
@@ -144,6 +145,7 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             if any(payload.get(k) != first.get(k) for k in ("export_id", "subject", "session")):
                 raise OnlineImportError(f"{where}: a resumed session that is not the one it continues")
             sessions[-1].resumes.append(payload)
+            sessions[-1].resumed_at.append(len(sessions[-1].rows))
         elif kind == "end":
             sessions[-1].end = payload
         else:
@@ -320,6 +322,13 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
     status = session.end.get("status") if session.end else None
     meta = dict(study["sidecar"])
     runs = [s] + session.resumes  # one run per start or reload, as run_session has one per --resume
+    # each run's first trial (the first planned one not recorded before it, as run_session's) and its
+    # end (the next run's start, or the session's end)
+    first = []
+    for at in [0] + session.resumed_at:
+        done = {r["trial"] for r in session.rows[:at]}
+        first.append(next((t.trial for t in specs if t.trial not in done), None))
+    ends = [r.get("started") for r in session.resumes] + [(session.end or {}).get("ended")]
     meta.update(
         Seed=export.designs["seeds"][session.key], Design={"Trials": [t.as_dict() for t in specs]}, Simulated=simulated,
         Speed=s.get("speed"), Autopilot=simulated,
@@ -335,7 +344,7 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
                                            "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0},
-                        "resumed" if k + 1 < len(runs) else (status or "cut off"))
+                        "resumed" if k + 1 < len(runs) else (status or "cut off"), end=ends[k], first_trial=first[k])
               for k, r in enumerate(runs)],
         StartTime=s.get("started"))
     return end_session(meta, finished, "incomplete", (session.end or {}).get("ended"))

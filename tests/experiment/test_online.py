@@ -360,6 +360,13 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
     meta = json.loads(sidecar.read_text())
     assert finished_trials(tsv) == [1, 2, 3, 4] and meta["Status"] == "completed"
     assert [r["Status"] for r in meta["Runs"]] == ["resumed", "completed"]
+    # every run says where it began and ended (issue 29: the page's runs had neither): the reload came
+    # after two finished trials, and each run's onset times are its own page load's clock
+    records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
+    resume = next(r for r in records if r["type"] == "resume")
+    before = [r["row"]["trial"] for r in records[:records.index(resume)] if r["type"] == "trial"]
+    assert [r["FirstTrial"] for r in meta["Runs"]] == [1, max(before) + 1]
+    assert meta["Runs"][0]["End"] == resume["started"] and meta["Runs"][1]["End"] == records[-1]["ended"]
 
 
 def _write(path, text):
