@@ -260,8 +260,10 @@ def _run(args, setup: _Setup, start) -> int:
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
                    Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated)
     status = "completed"
+    # the first trial still to do was shown before by every earlier run that ended inside it
+    shown = sum(r.get("InProgressTrial") == remaining[0].trial for r in meta["Runs"][:-1]) if remaining else 0
     try:
-        sess.run(remaining, resumed=len(remaining) < len(start.trials))
+        sess.run(remaining, resumed=len(remaining) < len(start.trials), shown_before=shown)
     except Aborted:
         status = "aborted"
     except (RecordError, OSError) as err:  # the disk: a clear message, the sidecar says aborted
@@ -279,7 +281,7 @@ def _run(args, setup: _Setup, start) -> int:
         if driver is not None:
             driver.close()
         display.close()
-        run_info.update(End=stamp(), Status=status)
+        run_info.update(End=stamp(), Status=status, InProgressTrial=sess.in_progress)
         finished = len(finished_trials(tsv))
         end_session(meta, finished, status.split(":")[0], stamp())
         try:

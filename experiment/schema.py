@@ -71,8 +71,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("max_frame_interval_ms", "float", "longest frame interval of the trial", units="ms"),
     Column("timed_out", "bool", "whether the search ended at trial.search_timeout_s without a click on the target",
            levels={"0": "answered", "1": "timed out"}),
-    Column("interruptions", "int", "times the trial was interrupted before its answer (Escape, then N: go on) and "
-           "shown again from its fixation; clicks and RT are those of the showing that was answered (n/a: recorded "
+    Column("interruptions", "int", "times the trial was interrupted before its answer and shown again from its "
+           "fixation: Escape, then N (go on), and a run that ended inside it (Escape then Y, or an error, and "
+           "--resume; online, a reload); clicks and RT are those of the showing that was answered (n/a: recorded "
            "before this column existed)", nullable=True, added="0.4.0"),
     Column("click_clock", "str", "how click times were taken",
            levels={"x-server": "the X server's event timestamps (XInput2 raw events)",

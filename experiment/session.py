@@ -75,6 +75,7 @@ class Session:
         self.text_px = max(LOOK["text_min_px"], int(round(LOOK["text_deg"] * self.px)))
         self.strings = strings(self.protocol)
         self._last = None
+        self.in_progress: int | None = None  # the trial shown and not yet committed
         self._texts: dict[tuple, np.ndarray] = {}
         self.frame_timing = "frames" if self.display.vsync else "clock"
 
@@ -141,14 +142,15 @@ class Session:
             if KEYS["go_on"] in keys or (timeout is not None and now() - start >= timeout):
                 return
 
-    def run(self, trials: list[TrialSpec], resumed: bool = False) -> None:
+    def run(self, trials: list[TrialSpec], resumed: bool = False, shown_before: int = 0) -> None:
         """The task's sequence over the trials still to do: first (or resumed) screen, the trials
-        with the screens between them, the last screen."""
+        with the screens between them, the last screen. shown_before: how many earlier runs began the
+        first of them and ended before its commit (its row's interruptions start there)."""
         seq = SEQUENCE
         if trials:
             self.wait_screen(seq["resumed" if resumed else "first"])
         for k, spec in enumerate(trials):
-            self.run_trial(spec)
+            self.run_trial(spec, shown_before if k == 0 else 0)
             screen = between(spec, trials[k + 1]) if k + 1 < len(trials) else None
             if screen:
                 self.wait_screen(screen)
@@ -169,9 +171,10 @@ class Session:
             if t - start >= seconds / self.speed:
                 return
 
-    def run_trial(self, spec: TrialSpec) -> dict | None:
-        """Run one trial; its row (committed), or None where Escape then N came after the commit."""
-        interruptions = 0
+    def run_trial(self, spec: TrialSpec, interruptions: int = 0) -> dict | None:
+        """Run one trial; its row (committed), or None where Escape then N came after the commit.
+        While it runs before its commit, `in_progress` names it (a run ended then says so)."""
+        self.in_progress = spec.trial
         while True:
             try:
                 return self._trial(spec, interruptions)
@@ -293,4 +296,5 @@ class Session:
                         simulated=self.simulated, interruptions=interruptions)
         if self.on_trial is not None:
             self.on_trial(row)
+        self.in_progress = None  # on disk: a run ended from here on did not interrupt it
         return row

@@ -136,12 +136,14 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
                         px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
                         browser: str = "chromium", executable: str | None = None, collect: str | None = None,
                         reload_after_clicks: int | None = None, schedule: list[dict] | None = None,
-                        shots: Path | None = None, query: dict[str, str] | None = None) -> BrowserRun:
+                        shots: Path | None = None, query: dict[str, str] | None = None,
+                        reload_in_search: int | None = None) -> BrowserRun:
     """Run one whole session of an export in `browser` with the model observer's clicks, or with
     `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
     it begins, and the same Schedule as run_session --replay's turns them into input); returns its
     records. collect: a JavaScript expression evaluated in the page at the end (for checks);
     reload_after_clicks: reload the page once after that many clicks (a participant's reload);
+    reload_in_search: reload it once instead, while that trial's search display waits for its click;
     shots: the folder for the schedule's shots (PNG); query: more URL parameters (a recruiting
     platform's); subject "" leaves the subject out of the link."""
     clicks = []
@@ -152,7 +154,7 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
         if schedule is not None:
             state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
         else:
-            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks)
+            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks, reload_in_search)
         records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
         collected = page.evaluate(f"() => ({collect})") if collect else None
         return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
@@ -161,7 +163,8 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
 _STATE = "() => ({state: window.gait && gait.state, pending: window.gait && gait.pending, error: window.gait && gait.error})"
 
 
-def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None) -> dict:
+def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None,
+              reload_in_search: int | None = None) -> dict:
     """The model observer's clicks, each where and when the page says it is due."""
     state = {}
     while time.time() < deadline:
@@ -169,7 +172,10 @@ def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | No
         if state.get("state") in ("finished", "refused"):
             break
         pending = state.get("pending")
-        if pending:
+        if pending and pending["trial"] == reload_in_search:
+            reload_in_search = None
+            page.reload()
+        elif pending:
             sent = page.evaluate(_WAIT_DUE, pending["due"])
             page.click(pending["x"], pending["y"])
             page.evaluate("() => gait.clicked()")

@@ -33,3 +33,32 @@ def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(demo_set, tmp_
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert trials == list(range(1, len(meta["Design"]["Trials"]) + 1))  # each trial once, in order
     assert meta["Status"] == "completed"
+
+
+def test_a_trial_a_run_ended_inside_is_shown_again_and_its_row_says_so(demo_set, tmp_path):
+    """Escape then Y in a trial's search, then --resume: the trial is shown again from its start and
+    its row counts the showing the first run ended (issue 29: interruptions 0, as if never seen)."""
+    protocol = tmp_path / "again.toml"
+    protocol.write_text((ROOT / "protocols" / "demo.toml").read_text()
+                        .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
+                        .replace("practice_trials = 2", "practice_trials = 1"))
+    schedule = tmp_path / "schedule.json"
+    schedule.write_text(json.dumps([
+        {"on": "screen:instructions", "after_s": 0.2, "key": "space"},
+        {"on": "search", "trial": 1, "after_s": 0.3, "click": "target"},
+        {"on": "screen:practice_done", "after_s": 0.2, "key": "space"},
+        {"on": "search", "trial": 2, "after_s": 0.3, "key": "escape"}, {"on": "confirm", "after_s": 0.2, "key": "y"}]))
+    common = ["--subject", "21", "--protocol", str(protocol), "--stimuli", str(demo_set.path), "--results",
+              str(tmp_path), "--offscreen", "--speed", "20"]
+    assert cli.main(common + ["--replay", str(schedule)]) == 1  # aborted
+    tsv = tmp_path / "sub-21" / "ses-1" / "beh" / "sub-21_ses-1_task-gaitsearch_beh.tsv"
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert finished_trials(tsv) == [1] and meta["Runs"][0]["InProgressTrial"] == 2
+    schedule.write_text(json.dumps([{"on": "screen:resumed", "after_s": 0.2, "key": "space"}]
+                                   + [{"on": "search", "trial": k, "after_s": 0.3, "click": "target"}
+                                      for k in range(2, 40)]))
+    assert cli.main(common + ["--replay", str(schedule), "--resume"]) == 0
+    rows = [dict(zip(lines[0].split("\t"), line.split("\t"))) for lines in [tsv.read_text().splitlines()]
+            for line in lines[1:]]
+    by_trial = {int(r["trial"]): r for r in rows}
+    assert by_trial[2]["interruptions"] == "1" and by_trial[3]["interruptions"] == "0", by_trial[2]

@@ -369,6 +369,20 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
     assert meta["Runs"][0]["End"] == resume["started"] and meta["Runs"][1]["End"] == records[-1]["ended"]
 
 
+def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_path, demo_walks):
+    """A reload while trial 3's search waits for its click: after it the trial is shown again from
+    its start, and its row counts the showing the reload ended (issue 29: interruptions 0)."""
+    _jspsych()
+    _browser()
+    out = _small(tmp_path, demo_walks)
+    run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_in_search=3)
+    assert run.state == "finished", run.error
+    rows = {r["row"]["trial"]: r["row"] for r in (json.loads(json.loads(line)["body"]) for line in
+                                                  run.records.splitlines()) if r["type"] == "trial"}
+    assert sorted(rows) == [1, 2, 3, 4]
+    assert [rows[k]["interruptions"] for k in (1, 2, 3, 4)] == [0, 0, 1, 0]
+
+
 def _write(path, text):
     path.write_text(text)
     return path

@@ -438,9 +438,22 @@
     const seq = index.task.sequence;
     const textScreen = (name, timeout) => ({ type: window.jsPsychGaitScreen, screen: name, timeout_s: timeout ?? null });
     const timeline = remaining.length ? [textScreen(saved ? seq.resumed : seq.first)] : [];
+    // how many page loads have begun each trial: one a reload ended inside is shown again, and its
+    // row's interruptions count that showing (kept beside the records in this browser's storage)
+    const begunKey = `${gait.storageKey}-begun`;
+    let begun = {};
+    try {
+      begun = JSON.parse(localStorage.getItem(begunKey) || "{}");
+    } catch (e) { /* unreadable: counted from here */ }
     remaining.forEach((spec, k) => {
       timeline.push({
-        type: window.jsPsychGaitSearch, spec: spec,
+        type: window.jsPsychGaitSearch, spec: spec, shown_before: begun[spec.trial] || 0,
+        begin: () => {
+          begun[spec.trial] = (begun[spec.trial] || 0) + 1;
+          try {
+            localStorage.setItem(begunKey, JSON.stringify(begun));
+          } catch (e) { /* storage full or disabled: the count starts again */ }
+        },
         commit: (rec) => record({ type: "trial", row: rec.row, frame_intervals_ms: rec.frame_intervals_ms }),
       });
       const between = k + 1 < remaining.length ? gait.between(spec, remaining[k + 1]) : null;

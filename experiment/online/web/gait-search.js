@@ -251,7 +251,9 @@ class GaitSearchPlugin {
   /** One trial; `commit(record)` is called with its row at the task's commit, before what follows. */
   async trial(display, trial) {
     display.appendChild(gait.canvas().canvas);
-    let interruptions = 0, committed = false;
+    // shown before by an earlier page load that ended inside it (a reload): the row counts it
+    let interruptions = trial.shown_before || 0, committed = false;
+    if (trial.begin) trial.begin();
     for (;;) {
       try {
         await this.run(trial.spec, interruptions, (rec) => {
@@ -404,6 +406,8 @@ GaitSearchPlugin.info = {
   parameters: {
     spec: { type: ParameterType.OBJECT, default: undefined },
     commit: { type: ParameterType.FUNCTION, default: undefined },
+    shown_before: { type: ParameterType.INT, default: 0 },
+    begin: { type: ParameterType.FUNCTION, default: null },
   },
   data: { quit: { type: ParameterType.BOOL } },
 };
