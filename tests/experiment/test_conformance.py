@@ -72,8 +72,9 @@ SCHEDULE = (
     esc("screen:instructions") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
     # trial 1: interrupted in its fixation; then outside, between two boxes, wrong, right; Escape-N in
     # its feedback
-    + esc("fixation", 1) + [click("outside", 0.3, 1), click("between", 0.45, 1), click("other", 0.6),
-                            {"on": "search", "after_s": 0.8, "shot": "wrong"}, click("target", 1.2)]
+    # (clicks 0.35 s of protocol time apart, so that each recorded click is matched to the one sent)
+    + esc("fixation", 1) + [click("outside", 0.2, 1), click("between", 0.55, 1), click("other", 0.9),
+                            {"on": "search", "after_s": 1.1, "shot": "wrong"}, click("target", 1.5)]
     + [{"on": "feedback", "trial": 1, "after_s": 0.1, "shot": "right"}] + esc("feedback", 1)
     # trial 2: interrupted in its target and (shown again) in its blank; then a timeout; Escape-N in the pause
     + esc("target", 2, 0.3) + esc("blank", 2, 0.1)
