@@ -45,6 +45,8 @@ STRINGS = {
         "code": "Your completion code: {code}",
         "sending_back": "You are now taken back to where you came from.",
         "return_link": "Then go back to where you came from",
+        "broken": "The study cannot run here: something went wrong. Please tell the experimenter "
+                  "(the details are in the browser's console).",
     },
     "ja": {
         "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
@@ -78,6 +80,7 @@ STRINGS = {
         "code": "完了コード: {code}",
         "sending_back": "元のページに戻ります。",
         "return_link": "その後、元のページに戻る",
+        "broken": "問題が起きたため、研究を実行できません。実験者に知らせてください（詳細はブラウザのコンソールにあります）。",
     },
 }
 

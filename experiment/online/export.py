@@ -259,7 +259,7 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
         bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
         (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
             lang=lang, title=html.escape(protocol.study.name), background=bg, sri=sri,
-            loading=html.escape(task["strings"]["loading"].format(percent=0)),
+            loading=html.escape(task["strings"]["loading"].format(percent=0)), broken=html.escape(task["strings"]["broken"]),
             study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
         if jatos:
             archive = jatos_archive(tmp, protocol.study.name, out)

@@ -197,6 +197,15 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     assert run.state == "refused" and "the link has no PROLIFIC_PID" in run.error
     assert run.collected.strip() == strings["link_incomplete"]
 
+    # an export changed after it was made: the participant reads the study's words, not the SHA-256's
+    clips = out / "clips.bin"
+    data = bytearray(clips.read_bytes())
+    data[0] ^= 1
+    clips.write_bytes(bytes(data))
+    run = run_browser_session(out, "01", timeout_s=60, query=ids, collect="document.body.innerText")
+    assert run.state == "refused" and "does not match its SHA-256" in run.error
+    assert run.collected.strip() == strings["broken"]
+
     (tmp_path / "slow").mkdir()
     slow = _export(tmp_path / "slow", demo_walks, PROLIFIC, rate=200)
     # on a static host one platform link cannot give each participant their own label

@@ -28,14 +28,19 @@
   const LABEL = /^[A-Za-z0-9]{1,64}$/;
   const CARD_CM = 8.56; // ISO/IEC 7810 ID-1 card width
 
+  /** Refuse to go on: `shown` is what the participant reads (their study's words; by default that
+   * the study cannot run and to tell the experimenter), `message` the details, for the console and
+   * gait.error; `how`: the participant is sent back with that code (a screened-out display). */
   function fail(message, shown, how) {
+    const loadingEl = document.getElementById("gait-loading");
+    shown = shown || (gait.study ? gait.study.task.strings.broken : loadingEl && loadingEl.dataset.broken) || message;
     document.body.innerHTML = "";
     const p = document.createElement("pre");
     p.id = "gait-error";
     p.style.cssText = "color:#fff;background:#333;padding:2em;font:16px sans-serif;white-space:pre-wrap";
     p.textContent = shown || message;
     document.body.appendChild(p);
-    if (shown) console.error(message); // what went wrong, for the experimenter; the participant reads `shown`
+    console.error(message); // what went wrong, for the experimenter; the participant reads `shown`
     if (how) sendBack(how, document.body, true);
     gait.state = "refused";
     gait.error = message;
