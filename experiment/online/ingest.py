@@ -29,6 +29,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stimuli.protocol import PLATFORM_IDS
 from synthesis.commands import handle_signals, interrupted
 
 from ..design import TrialSpec
@@ -278,6 +279,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     tsv, sidecar = session_paths(results, subject, ses)
     text = table_text(session.rows)
     with session_lock(results, subject, ses):
+        _same_person(session, results, subject)
         if tsv.exists():
             old = tsv.read_text()
             if old == text and sidecar.exists():
@@ -295,6 +297,32 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
         return "imported"
     return "imported (incomplete" + (f"; the file was cut off in {session.cut}, the lines before it kept)"
                                      if session.cut else ")")
+
+
+def _who(recruitment) -> tuple[str, str] | None:
+    """(platform, the participant's own ID) from a start record's or sidecar's recruitment, or None."""
+    if not isinstance(recruitment, dict) or not isinstance(recruitment.get("ids"), dict):
+        return None
+    own = PLATFORM_IDS.get(recruitment.get("platform"), ())
+    return (recruitment["platform"], str(recruitment["ids"].get(own[0]))) if own and own[0] in recruitment["ids"] else None
+
+
+def _same_person(session: OnlineSession, results: Path, subject: str) -> None:
+    """Refuse a session whose platform ID is not the one the subject's other imported sessions carry:
+    a label is one participant's, whichever file is imported first (a participant who used another's
+    link, or two platform accounts given one label)."""
+    who = _who(session.start.get("recruitment"))
+    if who is None:
+        return
+    for sidecar in sorted((Path(results) / f"sub-{subject}").glob("ses-*/beh/*_beh.json")):
+        try:
+            theirs = _who((json.loads(sidecar.read_text()).get("Online") or {}).get("Recruitment"))
+        except (OSError, ValueError):
+            continue
+        if theirs is not None and theirs != who:
+            raise OnlineImportError(f"{session.source}: sub-{subject} is already another participant's: {sidecar} was "
+                                    f"recorded for {theirs[0]} ID {theirs[1]}, this session for {who[1]}; nothing was "
+                                    "changed (one label is one person: import it under the label its ID was given)")
 
 
 def _continues(old: str, text: str, sidecar: Path, export: Export) -> bool:

@@ -15,7 +15,7 @@ from stimuli import build_set, load_protocol
 from stimuli.protocol import ProtocolError
 
 from ..conftest import ROOT
-from .test_online import _browser, _jspsych
+from .test_online import _browser, _jspsych, _rechained
 
 PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
            'screened_out_code = "SCRN7"\n'
@@ -166,7 +166,7 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
             browser.close()
 
 
-def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, demo_walks):
+def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, demo_walks, capsys):
     """Completed: Prolific's completion URL with the study's completed code, shown and (the records
     sent) followed; the platform's IDs in the session's sidecar. Screened out by the display: its
     own code. A model observer's session never leaves the page (it is nobody's submission)."""
@@ -190,6 +190,12 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     sidecar = json.loads(session_paths(tmp_path / "results", "01", "1")[1].read_text())
     assert sidecar["Online"]["Recruitment"] == {"platform": "prolific", "ids": ids}
     assert sidecar["Online"]["LabelFrom"] == "link"
+    # the label is that participant's: a session of sub-01 recorded for another Prolific ID is refused
+    other = tmp_path / "other.jsonl"
+    other.write_text(_rechained(run.records.splitlines(), lambda k, p: dict(
+        p, recruitment={"platform": "prolific", "ids": dict(ids, PROLIFIC_PID="0000aaaa")}) if k == 0 else None))
+    assert import_main([str(other), "--export", str(out), "--results", str(tmp_path / "results")]) == 2
+    assert "sub-01 is already another participant's" in capsys.readouterr().err
 
     # a link without the participant's ID: the study's own words, the detail for the experimenter
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
