@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .joint_map import FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, map_joints, side_votes, windows_text
+from .joint_map import (FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, body_left, map_joints, side_votes,
+                        windows_text)
 from .pose import Pose
 from .retarget import STUB_CM
 from .skeleton import Skeleton
@@ -211,11 +212,10 @@ def _check_sides(name: str, point: np.ndarray, fps: float, capture_names: dict) 
     forward is where the knees bend), or whose legs and arms disagree on it, naming the joints and
     the windows."""
     at = {r: point[:, FIGURE_NAMES.index(r)] for r in FIGURE_NAMES}
-    up = at["Chest"] - at["Hips"]
-    legs = [(at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"]) for s in "LR"]
+    left = body_left(at["Chest"] - at["Hips"], [(at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"]) for s in "LR"])
     label = name or "walk"
     for what, role in (("legs", "UpperLeg"), ("arms", "UpperArm")):
-        votes, bounds = side_votes(at[f"{role}_L"], at[f"{role}_R"], up, legs, fps)
+        votes, bounds = side_votes(at[f"{role}_L"], at[f"{role}_R"], left, fps)
         if not (votes < 0).any():
             continue
         joints = f"{capture_names[role + '_L']} and {capture_names[role + '_R']}"

@@ -224,19 +224,16 @@ def _torso(sk: Skeleton, split, roles: dict) -> None:
             roles[f"Toes_{side}"] = None
 
 
-def side_votes(a: np.ndarray, b: np.ndarray, up: np.ndarray, legs, fps: float) -> tuple[np.ndarray, list[tuple[int, int]]]:
-    """Whether point a lies to the body's left of point b, window by window (SIDE_WINDOW_S long):
-    +1 where it does, -1 where it lies to the right, 0 where the window has no cue; and each
-    window's first and last frame.
+def body_left(up: np.ndarray, legs) -> np.ndarray:
+    """(F, 3) the body's left at each frame, as long as the knees bend forward (a share of the leg).
 
-    a, b: (F, 3) two points across the body (the hips, the shoulders); up: (F, 3) the body's up
-    (pelvis to head); legs: each leg's (hip, knee, ankle) positions, (F, 3) each, in either order.
-    Forward is where the knees bend to (the knee ahead of the line from hip to ankle), which holds
-    on any path, on a treadmill and in a loop, where the direction of travel does not; left is
-    up x forward.
+    up: (F, 3) the body's up (pelvis to head); legs: each leg's (hip, knee, ankle) positions, (F, 3)
+    each, in either order. Forward is where the knees bend to (the knee ahead of the line from hip
+    to ankle), which holds on any path, on a treadmill and in a loop, where the direction of travel
+    does not; left is up x forward.
     """
     up = up / np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-12)
-    ahead, lengths = np.zeros_like(a), []
+    ahead, lengths = np.zeros_like(up), []
     for hip, knee, ankle in legs:
         line = ankle - hip
         length = np.linalg.norm(line, axis=-1, keepdims=True)
@@ -244,10 +241,19 @@ def side_votes(a: np.ndarray, b: np.ndarray, up: np.ndarray, legs, fps: float) -
         off = knee - hip
         ahead = ahead + off - u * np.sum(off * u, axis=-1, keepdims=True)
         lengths.append(length)
+    leg = max(float(np.median(np.concatenate(lengths))), 1e-12)
+    return np.cross(up, ahead) / (len(legs) * leg)
+
+
+def side_votes(a: np.ndarray, b: np.ndarray, left: np.ndarray, fps: float) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """Whether point a lies to the body's left of point b, window by window (SIDE_WINDOW_S long):
+    +1 where it does, -1 where it lies to the right, 0 where the window has no cue; and each
+    window's first and last frame. a, b: (F, 3) two points across the body (the hips, the
+    shoulders); left: (F, 3) from :func:`body_left`.
+    """
     across = a - b
     across = across / np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-12)
-    leg = max(float(np.median(np.concatenate(lengths))), 1e-12)
-    score = np.sum(np.cross(up, ahead) * across, axis=-1) / (len(legs) * leg)  # per frame, a share of the leg
+    score = np.sum(left * across, axis=-1)  # per frame, a share of the leg
     n, frames = max(1, int(round(SIDE_WINDOW_S * fps))), len(score)
     starts = list(range(0, max(frames - n // 2, 1), n))
     bounds = [(s, (starts[i + 1] if i + 1 < len(starts) else frames) - 1) for i, s in enumerate(starts)]
@@ -269,11 +275,11 @@ def by_structure(sk: Skeleton, positions: np.ndarray, fps: float = 30.0, name: s
     the pelvis is the first joint from the root with three branches (the spine the one with most
     joints, the legs the next two), the chest the first such joint up the spine (the arms the two of
     its branches most alike in joints and bone lengths, the head the other reaching farthest from the
-    pelvis in the median pose). Along a leg from
-    the pelvis: hip, knee, ankle, toes; along an arm back from the hand (where it branches into
-    fingers, or ends): wrist, elbow, shoulder, clavicle. Joints at one place (zero-length ones)
-    count as one. Left and right: :func:`side_votes` over the take (positions (F, J, 3) at `fps`
-    Hz); a take whose windows disagree raises JointMapError naming it and them."""
+    pelvis in the median pose). Along a leg from the pelvis: hip, knee, ankle, toes; along an arm
+    back from the hand (where it branches into fingers, or ends): wrist, elbow, shoulder, clavicle.
+    Joints at one place (zero-length ones) count as one. Left and right: :func:`side_votes` over
+    the take (positions (F, J, 3) at `fps` Hz); a take whose windows disagree raises JointMapError
+    naming it and them."""
     pose = np.median(positions, axis=0)
     kids = [sk.children(j) for j in range(sk.n_joints)]
     size = np.ones(sk.n_joints, dtype=int)
@@ -328,20 +334,20 @@ def by_structure(sk: Skeleton, positions: np.ndarray, fps: float = 30.0, name: s
         arms.append(groups(chest, p[:hand + 1]))
     if any(len(g) < 4 for g in arms):
         return {}
-    up = positions[:, head_path[-1]] - positions[:, pelvis]
-    knees = [tuple(positions[:, g[i][-1]] for i in (1, 2, 3)) for g in legs]
-    label = name or "walk"
-    leg_of, arm_of = {}, {}
-    for what, pair, joint, out in (("leg", legs, 1, leg_of), ("arm", arms, -3, arm_of)):
-        votes, bounds = side_votes(positions[:, pair[0][joint][-1]], positions[:, pair[1][joint][-1]], up, knees, fps)
+    left = body_left(positions[:, head_path[-1]] - positions[:, pelvis],
+                     [tuple(positions[:, g[i][-1]] for i in (1, 2, 3)) for g in legs])
+
+    def sides(what: str, limbs: list, joint: int) -> tuple[str, str]:
+        """'L' or 'R' for each of the two limbs, from where their joint `joint` lies."""
+        votes, bounds = side_votes(positions[:, limbs[0][joint][-1]], positions[:, limbs[1][joint][-1]], left, fps)
         if (votes > 0).any() and (votes < 0).any():
-            tip = sk.names[pair[0][-1][-1]]
-            raise JointMapError(f"{label}: left and right cannot be told by structure: the {what} ending in {tip} "
-                                f"is on the left at {windows_text(votes, bounds, 1, fps)} and on the right at "
-                                f"{windows_text(votes, bounds, -1, fps)} (forward being where the knees bend); name the "
-                                "sides in a joint map (README 'Your own motion capture')")
-        first = "L" if votes.sum() > 0 else "R"
-        out.update({0: first, 1: "R" if first == "L" else "L"})
+            raise JointMapError(f"{name or 'walk'}: left and right cannot be told by structure: the {what} ending in "
+                                f"{sk.names[limbs[0][-1][-1]]} is on the left at {windows_text(votes, bounds, 1, fps)} "
+                                f"and on the right at {windows_text(votes, bounds, -1, fps)} (forward being where the "
+                                "knees bend); name the sides in a joint map (README 'Your own motion capture')")
+        return ("L", "R") if votes.sum() > 0 else ("R", "L")
+
+    leg_of, arm_of = sides("leg", legs, 1), sides("arm", arms, -3)
     found: dict[str, int | None] = {"Hips": pelvis, "Chest": chest}
     ends = [h for h in head_path if not kids[h] or np.any(sk.end_sites == h)]
     head = ends[0] if ends else head_path[-1]
