@@ -44,6 +44,8 @@ class Autopilot:
         """Called as each screen or trial phase begins at `t` (session clock)."""
         if name.startswith("screen:"):
             self.queue.append((t + self.SPACE_AFTER_S / self.speed, "key", ("space",)))
+        elif name == "display_changed":  # the trial is paused and will be shown again: its clicks are void
+            self.queue = [a for a in self.queue if a[1] != "click"]
         elif name == "search":
             self.search(spec, layout, t)
 

@@ -257,8 +257,12 @@ def _run(args, setup: _Setup, start) -> int:
                            args.speed)
     elif setup.replay is not None:
         driver = Replay(inputs, setup.replay, args.speed, display, Path(args.screenshots) if args.screenshots else None)
+    def display_changed(change: dict) -> None:
+        run_info["DisplayChanges"].append(change)
+        write_json_atomic(sidecar, meta)
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
-                   Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated)
+                   Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated,
+                   on_display_change=display_changed)
     status = "completed"
     # the first trial still to do was shown before by every earlier run that ended inside it
     shown = sum(r.get("InProgressTrial") == remaining[0].trial for r in meta["Runs"][:-1]) if remaining else 0

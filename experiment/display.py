@@ -35,6 +35,25 @@ class Display:
     period: float = 1 / 60
     _next: float = 0.0
     _glfw: object = field(default=None, repr=False)
+    _changes: list = field(default_factory=list, repr=False)
+
+    def _changed(self, kind: str) -> None:
+        if kind not in self._changes:
+            self._changes.append(kind)
+
+    def changes(self) -> list[str]:
+        """What changed the window since the last call (glfw: 'resize', its framebuffer no longer the
+        size it opened at; 'hidden', iconified), and forget them. Focus is not watched: window
+        managers move it at will (on opening, on a mode switch), and keys reach only a focused window."""
+        out, self._changes = self._changes, []
+        return out
+
+    def as_opened(self) -> bool:
+        """Whether the window is as it opened: shown, at its size (always, offscreen)."""
+        if self.window is None:
+            return True
+        g = self._glfw
+        return not g.get_window_attrib(self.window, g.ICONIFIED) and tuple(g.get_framebuffer_size(self.window)) == self.size
 
     @property
     def renderer_name(self) -> str:
@@ -113,6 +132,9 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
         for _ in range(10):  # let the window appear and the compositor settle
             glfw.poll_events()
             glfw.swap_buffers(window)
+        glfw.set_framebuffer_size_callback(window, lambda w, width, height: disp._changed("resize")
+                                           if (width, height) != disp.size else None)
+        glfw.set_window_iconify_callback(window, lambda w, iconified: disp._changed("hidden") if iconified else None)
     disp.period = 1.0 / display_rate
     stamps = []
     for _ in range(61):

@@ -58,13 +58,16 @@ def session_sidecar(protocol, stim, seed: int, trials: list, simulated: bool, **
 
 
 def run_entry(start: str | None, display: dict, status: str = "running", end: str | None = None,
-              first_trial: int | None = None, in_progress: int | None = None) -> dict:
+              first_trial: int | None = None, in_progress: int | None = None,
+              display_changes: list[dict] | None = None) -> dict:
     """One entry of a sidecar's Runs: a start or a resume of the session (run_session), a page load
     or reload (import_online), a simulated run (simulate). InProgressTrial: the trial shown and not
     committed when the run ended (run_session; None between trials, or where it is not known): a
-    later run shows it again, its row's interruptions counting this showing."""
+    later run shows it again, its row's interruptions counting this showing. DisplayChanges: each
+    change of the display during a trial (online: {Trial, Kinds, WindowPx, DevicePixelRatio,
+    Visibility, At}; the trial was paused and shown again)."""
     return {"Start": start, "End": end, "Status": status, "FirstTrial": first_trial, "InProgressTrial": in_progress,
-            "Display": display}
+            "Display": display, "DisplayChanges": list(display_changes or [])}
 
 
 def end_session(meta: dict, finished: int, status: str, end: str | None) -> dict:

@@ -37,6 +37,9 @@ class Column:
 
 _BOOL = {"0": "no", "1": "yes"}
 
+# what can change the display during a trial online (the disturbances column; the page's "display" records)
+DISPLAY_CHANGES = ("resize", "zoom", "fullscreen", "hidden")
+
 COLUMNS: tuple[Column, ...] = (
     Column("trial", "int", "trial number in the session, 1-based, practice trials first"),
     Column("block", "int", "0 for practice trials, then 1, 2, ... (a break between blocks)"),
@@ -73,8 +76,14 @@ COLUMNS: tuple[Column, ...] = (
            levels={"0": "answered", "1": "timed out"}),
     Column("interruptions", "int", "times the trial was interrupted before its answer and shown again from its "
            "fixation: Escape, then N (go on), and a run that ended inside it (Escape then Y, or an error, and "
-           "--resume; online, a reload); clicks and RT are those of the showing that was answered (n/a: recorded "
+           "--resume; online, a reload; a display changed, see disturbances); clicks and RT are those of the showing that was answered (n/a: recorded "
            "before this column existed)", nullable=True, added="0.4.0"),
+    Column("disturbances", "json", "JSON list of what changed the display during the trial before its answer, one "
+           "entry per showing it ended (online: 'resize', 'zoom' (the device pixel ratio calibrated at), "
+           "'fullscreen' (left), 'hidden' (the tab or window); in the lab: 'resize' (the window no longer its "
+           "size), 'hidden' (iconified)); each such showing is counted in interruptions too, and each change is "
+           "in the sidecar's Runs (DisplayChanges) (n/a: recorded before this column existed)", nullable=True,
+           added="0.5.0"),
     Column("click_clock", "str", "how click times were taken",
            levels={"x-server": "the X server's event timestamps (XInput2 raw events)",
                    "receipt": "when the X event arrived (the server's timestamps were off the session's clock)",
@@ -212,11 +221,13 @@ def validate_row(row: dict) -> None:
         raise SchemaError(f"column clicks must be [time, position or null] pairs, got {clicks!r}")
     if row["n_clicks"] != len(clicks):
         raise SchemaError(f"n_clicks {row['n_clicks']} but {len(clicks)} clicks listed")
+    if not all(k in DISPLAY_CHANGES for k in row.get("disturbances") or []):
+        raise SchemaError(f"column disturbances must list {', '.join(DISPLAY_CHANGES)}, got {row['disturbances']!r}")
 
 
 def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
               dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
-              frame_timing: str, simulated: bool, interruptions: int = 0) -> dict:
+              frame_timing: str, simulated: bool, interruptions: int = 0, disturbances: tuple[str, ...] = ()) -> dict:
     """The row of one finished trial. spec: an experiment.design.TrialSpec. rt and click times are
     measured seconds; they are stored times `speed` (see the module notes)."""
     return {"trial": spec.trial, "block": spec.block, "practice": spec.practice, "target": spec.target, "m": spec.m,
@@ -226,7 +237,7 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
             "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),
             "speed": float(speed), "dropped_frames": int(dropped_frames),
             "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
-            "interruptions": int(interruptions), "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
+            "interruptions": int(interruptions), "disturbances": list(disturbances), "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
 
 
 def check_table(df, where: str = "") -> None:

@@ -23,7 +23,7 @@ from .inputs import now
 from .layout import Layout
 from .render import Renderer, box_segments, cross_segments
 from .schema import trial_row
-from .task import COMMIT, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, strings
+from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, strings
 from .text import render_text
 
 
@@ -33,6 +33,14 @@ class Aborted(Exception):
 
 class _GoOn(Exception):
     """Escape then N: before the commit the trial is shown again, after it the next one starts."""
+
+
+class _Disturbed(_GoOn):
+    """The window changed during a trial (kinds: what changed); it goes on as after Escape then N."""
+
+    def __init__(self, kinds: list[str]):
+        super().__init__(", ".join(kinds))
+        self.kinds = kinds
 
 
 @dataclass
@@ -63,6 +71,7 @@ class Session:
     on_trial: object = None  # called with each finished row, at the commit
     simulated: bool = False
     intervals: list[float] = field(default_factory=list)
+    on_display_change: object = None  # called with each change of the window during a trial (a Runs entry)
 
     def __post_init__(self):
         self.renderer = Renderer(self.display.ctx, self.display.size)
@@ -76,6 +85,7 @@ class Session:
         self.strings = strings(self.protocol)
         self._last = None
         self.in_progress: int | None = None  # the trial shown and not yet committed
+        self._phase_now: str | None = None  # the trial phase being shown
         self._texts: dict[tuple, np.ndarray] = {}
         self.frame_timing = "frames" if self.display.vsync else "clock"
 
@@ -128,6 +138,33 @@ class Session:
             if ESCAPE["no"] in keys:
                 raise _GoOn()
 
+    def _check_display(self, spec: TrialSpec | None) -> None:
+        """Where the window changed during the trial (Display.changes): the task's message until it is
+        as it opened, then its go-on screen until SPACE; the change goes to on_display_change; raises
+        _Disturbed, so the trial is shown again (before its commit) as after Escape then N."""
+        kinds = self.display.changes()
+        if not kinds:
+            return
+        from .records import stamp
+        self.inputs.discard_clicks()
+        if self.on_display_change is not None:
+            self.on_display_change({"Trial": spec and spec.trial, "Kinds": kinds, "Phase": self._phase_now,
+                                    "WindowPx": list(self.display.size), "At": stamp()})
+        self._phase("display_changed", spec, now())
+        back = False
+        while True:
+            if not back and self.display.as_opened():
+                back = True
+                self._keys()
+                self._phase(f"screen:{DISPLAY_CHANGED['back']}", None, now())
+            self._frame([], self._screen_text(DISPLAY_CHANGED["back" if back else "restore"]))
+            keys = self._keys()
+            if back and not self.display.as_opened():
+                back = False
+            elif back and KEYS["go_on"] in keys:
+                self.inputs.discard_clicks()
+                raise _Disturbed(kinds)
+
     def wait_screen(self, key: str, timeout: float | None = None) -> None:
         """Show a text screen until SPACE (or `timeout` seconds)."""
         start = now()
@@ -157,27 +194,36 @@ class Session:
         self.wait_screen(seq["last"], timeout=seq["last_timeout_s"] / self.speed)
 
     # ------------------------------------------------------------------ a trial
-    def _hold(self, seconds: float, draw) -> None:
+    def _hold(self, seconds: float, draw, spec: TrialSpec | None = None) -> None:
         """Show draw(elapsed seconds) -> (segments, texts) for `seconds` of the protocol (divided by speed)."""
         if self.frame_timing == "frames":
             for k in range(max(1, int(round(seconds / self.speed / self.display.period)))):
                 self._frame(*draw(k * self.display.period))
                 self._check_escape(self._keys())
+                self._check_display(spec)
             return
         start = now()
         while True:
             t = self._frame(*draw(now() - start))
             self._check_escape(self._keys())
+            self._check_display(spec)
             if t - start >= seconds / self.speed:
                 return
 
     def run_trial(self, spec: TrialSpec, interruptions: int = 0) -> dict | None:
         """Run one trial; its row (committed), or None where Escape then N came after the commit.
-        While it runs before its commit, `in_progress` names it (a run ended then says so)."""
+        While it runs before its commit, `in_progress` names it (a run ended then says so). A window
+        changed during it (resized, iconified) pauses it until the window is back; before the commit
+        it is then shown again, its row saying what disturbed it (disturbances)."""
         self.in_progress = spec.trial
+        disturbances: list[str] = []
+        self.display.changes()  # a change between trials is over: the trial starts on the window as it is
         while True:
             try:
-                return self._trial(spec, interruptions)
+                return self._trial(spec, interruptions, disturbances)
+            except _Disturbed as err:
+                interruptions += 1
+                disturbances += err.kinds
             except _GoOn:
                 interruptions += 1
 
@@ -195,7 +241,7 @@ class Session:
             texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 - LOOK["word_gap"] * self.text_px)))
         return segs, texts
 
-    def _trial(self, spec: TrialSpec, interruptions: int) -> dict | None:
+    def _trial(self, spec: TrialSpec, interruptions: int, disturbances: list[str]) -> dict | None:
         tr = self.protocol.trial
         d = self.protocol.display
         colour = tuple(d.figure_colour) + (1.0,)
@@ -220,6 +266,7 @@ class Session:
         for phase in PHASES:
             if "when" in phase and not getattr(tr, phase["when"]):
                 continue
+            self._phase_now = phase["name"]
             try:
                 if phase["name"] == "search":
                     found = self._search(spec, search_segments)
@@ -231,13 +278,13 @@ class Session:
                     else:
                         draw = draws[phase["draw"]]
                     self._phase(phase["name"], spec, now())
-                    self._hold(getattr(tr, phase["hold"]), draw)
+                    self._hold(getattr(tr, phase["hold"]), draw, spec)
             except _GoOn:
                 if row is None:
                     raise
                 return row  # after the commit: on to the next trial
             if phase["name"] == COMMIT:
-                row = self._commit(spec, found, first, interruptions)
+                row = self._commit(spec, found, first, interruptions, disturbances)
         return row
 
     def _search(self, spec: TrialSpec, search_segments) -> _Search:
@@ -262,6 +309,7 @@ class Session:
             segs, texts = self._marks(s.marks, now())
             t = self._frame(search_segments(s.elapsed) + segs, texts)
             self._check_escape(self._keys())
+            self._check_display(spec)
             for c in self.inputs.take_clicks():
                 if s.rt is not None:
                     break
@@ -282,7 +330,7 @@ class Session:
             else [(spec.target_position, "reveal", None)]
         return s
 
-    def _commit(self, spec: TrialSpec, s: _Search, first: int, interruptions: int) -> dict:
+    def _commit(self, spec: TrialSpec, s: _Search, first: int, interruptions: int, disturbances: list[str]) -> dict:
         tr = self.protocol.trial
         answered = [c for c in s.clicks if c[1] is not None]
         intervals = np.array(self.intervals[first:])
@@ -293,7 +341,7 @@ class Session:
                         dropped_frames=int(np.sum(intervals > limit)),
                         max_frame_interval_ms=float(1e3 * intervals.max()) if intervals.size else 0.0,
                         timed_out=s.timed_out, click_clock=s.clock, frame_timing=self.frame_timing,
-                        simulated=self.simulated, interruptions=interruptions)
+                        simulated=self.simulated, interruptions=interruptions, disturbances=tuple(disturbances))
         if self.on_trial is not None:
             self.on_trial(row)
         self.in_progress = None  # on disk: a run ended from here on did not interrupt it

@@ -72,6 +72,9 @@ PHASES = [
 COMMIT = "search"
 ESCAPE = {"key": "escape", "ask": "confirm_quit", "yes": "y", "no": "n"}
 KEYS = {"go_on": "space"}
+# online, a display changed during a trial (resized, zoomed, out of full screen, hidden): the message
+# until it is back, then the screen that goes on (SPACE) to show the trial again
+DISPLAY_CHANGED = {"restore": "display_restore", "back": "display_back"}
 
 _NUMBERS = {
     "en": ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve"],
@@ -106,4 +109,4 @@ def definition(protocol) -> dict:
     """The task as the page receives it (JSON): see the module notes."""
     from .layout import positions_deg
     return {"look": LOOK, "layout": positions_deg(protocol.display, protocol.figures), "sequence": SEQUENCE, "phases": PHASES, "commit": COMMIT, "escape": ESCAPE,
-            "keys": KEYS, "strings": strings(protocol)}
+            "keys": KEYS, "display_changed": DISPLAY_CHANGED, "strings": strings(protocol)}

@@ -47,6 +47,9 @@ STRINGS = {
         "return_link": "Then go back to where you came from",
         "broken": "The study cannot run here: something went wrong. Please tell the experimenter "
                   "(the details are in the browser's console).",
+        "display_restore": "The window changed: its size, its zoom or full screen, or it was hidden.\n"
+                           "Please put it back as it was (the same zoom, large enough) and keep it in front.",
+        "display_back": "The window is back. This trial starts again.\n\nPress SPACE to continue.",
     },
     "ja": {
         "instructions": "最初に一人が歩きます。その歩き方を覚えてください。\n"
@@ -81,6 +84,9 @@ STRINGS = {
         "sending_back": "元のページに戻ります。",
         "return_link": "その後、元のページに戻る",
         "broken": "問題が起きたため、研究を実行できません。実験者に知らせてください（詳細はブラウザのコンソールにあります）。",
+        "display_restore": "ウィンドウが変わりました（大きさ、拡大率、全画面、または非表示）。\n"
+                           "元に戻してください（同じ拡大率、十分な大きさ）。このページを前面に表示したままにしてください。",
+        "display_back": "ウィンドウが元に戻りました。この試行をもう一度行います。\n\nスペースキーで続けます。",
     },
 }
 

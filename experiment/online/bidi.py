@@ -38,8 +38,12 @@ class BiDiPage:
         self._id = 0
         self.send("session.new", {"capabilities": {}})
         self.context = self.send("browsingContext.getTree", {})["contexts"][0]["context"]
-        self.send("browsingContext.setViewport", {"context": self.context,
-                                                  "viewport": {"width": size[0], "height": size[1]}})
+        self.viewport(size)
+
+    def viewport(self, size: tuple[int, int], device_pixel_ratio: float = 1.0) -> None:
+        """The page's size (CSS px) and device pixel ratio (what a browser zoom changes)."""
+        self.send("browsingContext.setViewport", {"context": self.context, "viewport": {"width": size[0], "height": size[1]},
+                                                  "devicePixelRatio": device_pixel_ratio})
 
     def send(self, method: str, params: dict) -> dict:
         self._id += 1

@@ -92,6 +92,13 @@ class _PlaywrightPage:
     def reload(self) -> None:
         self.page.reload()
 
+    def viewport(self, size: tuple[int, int], device_pixel_ratio: float = 1.0) -> None:
+        """The page's size (CSS px) and device pixel ratio (what a browser zoom changes)."""
+        cdp = self.page.context.new_cdp_session(self.page)
+        cdp.send("Emulation.setDeviceMetricsOverride", {"width": size[0], "height": size[1],
+                                                         "deviceScaleFactor": device_pixel_ratio, "mobile": False})
+        cdp.detach()
+
     def evaluate(self, function: str, arg=None):
         return self.page.evaluate(function, arg) if arg is not None else self.page.evaluate(function)
 
@@ -137,7 +144,7 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
                         browser: str = "chromium", executable: str | None = None, collect: str | None = None,
                         reload_after_clicks: int | None = None, schedule: list[dict] | None = None,
                         shots: Path | None = None, query: dict[str, str] | None = None,
-                        reload_in_search: int | None = None) -> BrowserRun:
+                        reload_in_search: int | None = None, disturb_in_search: tuple[int, str] | None = None) -> BrowserRun:
     """Run one whole session of an export in `browser` with the model observer's clicks, or with
     `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
     it begins, and the same Schedule as run_session --replay's turns them into input); returns its
@@ -145,7 +152,10 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
     reload_after_clicks: reload the page once after that many clicks (a participant's reload);
     reload_in_search: reload it once instead, while that trial's search display waits for its click;
     shots: the folder for the schedule's shots (PNG); query: more URL parameters (a recruiting
-    platform's); subject "" leaves the subject out of the link."""
+    platform's); subject "" leaves the subject out of the link; disturb_in_search: (trial, how) change
+    the display once while that trial's search waits for its click, and put it back once the page has
+    paused: how is 'resize' (half the size), 'zoom' (device pixel ratio 1.25) or 'hidden' (the page
+    told its tab is hidden: a headless browser has no tab to hide)."""
     clicks = []
     link = {"subject": subject, "session": session, "speed": f"{speed:g}", "pxPerCm": f"{px_per_cm:g}",
             "autopilot": "replay" if schedule is not None else "external", **(query or {})}
@@ -154,7 +164,9 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
         if schedule is not None:
             state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
         else:
-            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks, reload_in_search)
+            disturb = None if disturb_in_search is None else (disturb_in_search[0], partial(_disturb, page, size,
+                                                                                            disturb_in_search[1]))
+            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks, reload_in_search, disturb)
         records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
         collected = page.evaluate(f"() => ({collect})") if collect else None
         return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
@@ -163,9 +175,34 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
 _STATE = "() => ({state: window.gait && gait.state, pending: window.gait && gait.pending, error: window.gait && gait.error})"
 
 
+_HIDDEN = """(hidden) => {
+  Object.defineProperty(document, "visibilityState", { value: hidden ? "hidden" : "visible", configurable: true });
+  document.dispatchEvent(new Event("visibilitychange"));
+}"""
+
+
+def _disturb(page, size: tuple[int, int], how: str, deadline: float) -> None:
+    """Change the display as `how` says, wait until the page has paused (its click is void), put it back."""
+    if how == "resize":
+        page.viewport((size[0] // 2, size[1] // 2))
+    elif how == "zoom":
+        page.viewport(size, 1.25)
+    elif how == "hidden":
+        page.evaluate(_HIDDEN, True)
+    else:
+        raise ValueError(f"disturb_in_search: how must be resize, zoom or hidden, got {how!r}")
+    while time.time() < deadline and page.evaluate("() => gait.pending") is not None:
+        time.sleep(0.01)
+    if how == "hidden":
+        page.evaluate(_HIDDEN, False)
+    else:
+        page.viewport(size)
+
+
 def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None,
-              reload_in_search: int | None = None) -> dict:
-    """The model observer's clicks, each where and when the page says it is due."""
+              reload_in_search: int | None = None, disturb=None) -> dict:
+    """The model observer's clicks, each where and when the page says it is due; disturb: (trial,
+    function(deadline)) run once while that trial's search waits."""
     state = {}
     while time.time() < deadline:
         state = page.evaluate(_STATE)
@@ -175,6 +212,9 @@ def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | No
         if pending and pending["trial"] == reload_in_search:
             reload_in_search = None
             page.reload()
+        elif pending and disturb is not None and pending["trial"] == disturb[0]:
+            disturb, act = None, disturb[1]
+            act(deadline)
         elif pending:
             sent = page.evaluate(_WAIT_DUE, pending["due"])
             page.click(pending["x"], pending["y"])

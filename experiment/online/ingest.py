@@ -61,6 +61,7 @@ class OnlineSession:
     resumes: list[dict] = field(default_factory=list)  # a reload on a static host continues the chain
     rows: list[dict] = field(default_factory=list)
     resumed_at: list[int] = field(default_factory=list)  # how many rows came before each resume
+    displays: list[tuple[int, dict]] = field(default_factory=list)  # (run, "display" record): the display changed
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
     cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
@@ -147,6 +148,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
                 raise OnlineImportError(f"{where}: a resumed session that is not the one it continues")
             sessions[-1].resumes.append(payload)
             sessions[-1].resumed_at.append(len(sessions[-1].rows))
+        elif kind == "display":
+            sessions[-1].displays.append((len(sessions[-1].resumes), payload))
         elif kind == "end":
             sessions[-1].end = payload
         else:
@@ -372,10 +375,18 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
                                            "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0},
-                        "resumed" if k + 1 < len(runs) else (status or "cut off"), end=ends[k], first_trial=first[k])
+                        "resumed" if k + 1 < len(runs) else (status or "cut off"), end=ends[k], first_trial=first[k],
+                        display_changes=[_display_change(d) for run, d in session.displays if run == k])
               for k, r in enumerate(runs)],
         StartTime=s.get("started"))
     return end_session(meta, finished, "incomplete", (session.end or {}).get("ended"))
+
+
+def _display_change(record: dict) -> dict:
+    """A sidecar's DisplayChanges entry from the page's "display" record."""
+    return {"Trial": record.get("trial"), "Kinds": record.get("kinds"), "WindowPx": record.get("window_px"),
+            "DevicePixelRatio": record.get("device_pixel_ratio"), "Visibility": record.get("visibility"),
+            "At": record.get("at")}
 
 
 def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple[str, str]]:

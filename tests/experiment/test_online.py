@@ -360,12 +360,13 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
     meta = json.loads(sidecar.read_text())
     assert finished_trials(tsv) == [1, 2, 3, 4] and meta["Status"] == "completed"
     assert [r["Status"] for r in meta["Runs"]] == ["resumed", "completed"]
-    # every run says where it began and ended (issue 29: the page's runs had neither): the reload came
-    # after two finished trials, and each run's onset times are its own page load's clock
+    # every run says where it began and ended (issue 29: the page's runs had neither): the second run
+    # began after the trials finished before the reload (two clicks: none, one or two of them), and
+    # each run's onset times are its own page load's clock
     records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
     resume = next(r for r in records if r["type"] == "resume")
     before = [r["row"]["trial"] for r in records[:records.index(resume)] if r["type"] == "trial"]
-    assert [r["FirstTrial"] for r in meta["Runs"]] == [1, max(before) + 1]
+    assert [r["FirstTrial"] for r in meta["Runs"]] == [1, max(before, default=0) + 1]
     assert meta["Runs"][0]["End"] == resume["started"] and meta["Runs"][1]["End"] == records[-1]["ended"]
 
 
@@ -381,6 +382,30 @@ def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_pa
                                                   run.records.splitlines()) if r["type"] == "trial"}
     assert sorted(rows) == [1, 2, 3, 4]
     assert [rows[k]["interruptions"] for k in (1, 2, 3, 4)] == [0, 0, 1, 0]
+
+
+@pytest.mark.parametrize("browser, how", [("chromium", "resize"), ("chromium", "hidden"), ("firefox", "zoom")])
+def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, demo_walks, browser, how):
+    """Issue 29 (3): the window made smaller, zoomed or hidden while trial 2's search waits: the page
+    pauses until the display is as calibrated again, shows the trial again from its start, and its
+    row says what disturbed it; the change is recorded and reaches the sidecar's Runs."""
+    _jspsych()
+    _browser(browser)
+    out = _small(tmp_path, demo_walks)
+    run = run_browser_session(out, "01", speed=10, timeout_s=120, browser=browser, disturb_in_search=(2, how))
+    assert run.state == "finished", run.error
+    records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
+    rows = {r["row"]["trial"]: r["row"] for r in records if r["type"] == "trial"}
+    assert sorted(rows) == [1, 2, 3, 4]
+    assert rows[2]["disturbances"] == [how] and rows[2]["interruptions"] == 1
+    assert all(rows[k]["disturbances"] == [] and rows[k]["interruptions"] == 0 for k in (1, 3, 4))
+    assert [(r["trial"], r["kinds"]) for r in records if r["type"] == "display"] == [(2, [how])]
+    assert import_main([str(_write(tmp_path / "r.jsonl", run.records)), "--export", str(out),
+                        "--results", str(tmp_path / "results")]) == 0
+    tsv, sidecar = session_paths(tmp_path / "results", "01", "1")
+    changes = json.loads(sidecar.read_text())["Runs"][0]["DisplayChanges"]
+    assert [(c["Trial"], c["Kinds"]) for c in changes] == [(2, [how])]
+    assert _rows(tsv)[1]["disturbances"] == json.dumps([how], separators=(",", ":"))
 
 
 def _write(path, text):

@@ -163,16 +163,23 @@ def test_bad_subject_label_is_refused(tmp_path):
     assert res.returncode == 2 and "letters and digits" in res.stderr
 
 
-@pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
-def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
+def _windowed_autopilot(small, tmp_path, subject: str, rows: int):
+    """run_session windowed with the autopilot at speed 4, started; returns it and its table's path
+    once `rows` trials are recorded."""
     proto_path, stim = small
-    tsv = tmp_path / "sub-12" / "ses-1" / "beh" / "sub-12_ses-1_task-gaitsearch_beh.tsv"
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "12", "--protocol", proto_path,
+    tsv = tmp_path / f"sub-{subject}" / "ses-1" / "beh" / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv"
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol", proto_path,
                              "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", "4"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 1):
+    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < rows):
         time.sleep(0.02)
+    return proc, tsv
+
+
+@pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
+def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
+    proc, tsv = _windowed_autopilot(small, tmp_path, "12", rows=1)
     subprocess.run(["xdotool", "key", "Escape"], check=True)
     time.sleep(0.5)
     subprocess.run(["xdotool", "key", "y"], check=True)
@@ -181,6 +188,33 @@ def test_escape_then_y_ends_the_session_cleanly(xserver, small, tmp_path):
     assert "aborted" in out
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert meta["Status"] == "aborted" and meta["TrialsFinished"] == len(finished_trials(tsv)) >= 1
+
+
+@pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
+def test_a_window_resized_in_a_trial_pauses_it_and_shows_it_again(xserver, small, tmp_path):
+    """Issue 29 (3), the lab: the window made smaller (xdotool, as a window manager or a mode switch
+    would) during a trial pauses it until it is back at its size; before its commit the trial is
+    shown again and its row says so; the change is in the sidecar's Runs."""
+    proc, tsv = _windowed_autopilot(small, tmp_path, "14", rows=2)
+    # trial 2 answered: its feedback and pause, then trial 3's fixation (no screen between them)
+    tr = load_protocol(small[0]).trial
+    time.sleep((tr.feedback_s * tr.feedback + tr.iti_s + 0.5 * tr.fixation_s) / 4)
+    size = lambda w, h: subprocess.run(["xdotool", "search", "--name", "gait search", "windowsize", str(w), str(h)],
+                                       check=True)
+    size(640, 360)
+    time.sleep(0.5)
+    size(1280, 720)
+    out, err = proc.communicate(timeout=90)
+    assert proc.returncode == 0, err
+    rows = {int(r["trial"]): r for r in read_tsv(tsv)}
+    changes = json.loads(tsv.with_suffix(".json").read_text())["Runs"][0]["DisplayChanges"]
+    assert len(changes) == 1 and changes[0]["Kinds"] == ["resize"], changes
+    k = changes[0]["Trial"]
+    before_commit = changes[0]["Phase"] in ("fixation", "target", "blank", "search")
+    print("the window changed in trial", k, "at its", changes[0]["Phase"])
+    assert rows[k]["disturbances"] == ('["resize"]' if before_commit else "[]")
+    assert rows[k]["interruptions"] == ("1" if before_commit else "0")
+    assert all(r["disturbances"] == "[]" and r["interruptions"] == "0" for t, r in rows.items() if t != k)
 
 
 def test_figures_that_do_not_fit_are_refused_and_a_refused_force_keeps_the_session(small, tmp_path):

@@ -229,6 +229,11 @@
       mode: mode,
       /** As experiment/autopilot.py: SPACE on every text screen, the observer's clicks on each search. */
       phase(name, spec, t, lay) {
+        if (name === "display_changed") { // the trial is paused and will be shown again: its clicks are void
+          for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
+          gait.pending = null;
+          return;
+        }
         if (name.startsWith("screen:")) {
           queue.push({ at: t + (1000 * spaceAfterS) / gait.speed, key: " " });
           return;
@@ -422,6 +427,7 @@
     }
     const cal = await calibrate();
     gait.pxPerCm = cal.pxPerCm;
+    gait.dpr = window.devicePixelRatio || 1; // the zoom the calibration holds at
     const lay = gait.layout(window.innerWidth, window.innerHeight);
     if (lay.scale < 1) {
       fail(`${strings.too_small}\n(${window.innerWidth}x${window.innerHeight} CSS px at ${lay.ppd.toFixed(1)} px/degree; ` +
@@ -437,6 +443,12 @@
       label_from: labelFrom,
       jatos_ids: gait.jatos ? { worker_id: jatos.workerId ?? null, study_result_id: jatos.studyResultId ?? null,
         batch_id: jatos.batchId ?? null } : null,
+    });
+
+    // each change of the display during a trial, as it happens (the trial is shown again)
+    gait.noteDisplay = (spec, kinds) => record({
+      type: "display", trial: spec ? spec.trial : null, kinds: kinds, window_px: [window.innerWidth, window.innerHeight],
+      device_pixel_ratio: window.devicePixelRatio || 1, visibility: document.visibilityState, at: new Date().toISOString(),
     });
 
     // the task's sequence over the trials still to do (experiment/task.py; run_session's Session.run)

@@ -184,6 +184,80 @@ const { ParameterType } = jsPsychModule;
 
 class Quit extends Error {}
 class GoOn extends Error {}
+/** The display changed during a trial (kinds: what changed); the trial is shown again. */
+class Disturbed extends GoOn {
+  constructor(kinds) {
+    super(kinds.join(", "));
+    this.kinds = kinds;
+  }
+}
+
+/* ------------------------------------------------------------------ the display, watched */
+
+// What changed the display since a trial began: a resize, a zoom (the device pixel ratio the page
+// was calibrated at), leaving full screen or a hidden tab. The figures' size in degrees holds only
+// on the display the session was calibrated for, so a trial it happens in is paused until the
+// display is back and shown again (its row says what disturbed it; each change is recorded).
+gait.watch = { kinds: [], size: null, full: false };
+gait.watchFrom = function () {
+  gait.watch = { kinds: [], size: [window.innerWidth, window.innerHeight], full: !!document.fullscreenElement };
+};
+gait.watchOff = function () {
+  gait.watch = { kinds: [], size: null, full: false };
+};
+function noteDisplay(kind) {
+  if (gait.watch.size && !gait.watch.kinds.includes(kind)) gait.watch.kinds.push(kind);
+}
+const zoomed = () => gait.dpr !== undefined && Math.abs((window.devicePixelRatio || 1) - gait.dpr) > 1e-6;
+window.addEventListener("resize", () => {
+  const w = gait.watch;
+  if (!w.size) return;
+  if (zoomed()) noteDisplay("zoom");
+  else if (window.innerWidth !== w.size[0] || window.innerHeight !== w.size[1]) noteDisplay("resize");
+});
+document.addEventListener("visibilitychange", () => {
+  if (document.visibilityState === "hidden") noteDisplay("hidden");
+});
+document.addEventListener("fullscreenchange", () => {
+  if (gait.watch.full && !document.fullscreenElement) noteDisplay("fullscreen");
+});
+
+/** The display is as calibrated: visible, at the calibrated zoom, the figures at full size. */
+function displayBack() {
+  return document.visibilityState === "visible" && !zoomed() &&
+    gait.layout(window.innerWidth, window.innerHeight).scale >= 1 && (!gait.watch.full || !!document.fullscreenElement);
+}
+
+/** Where the display changed (or is not as calibrated when a trial begins): the task's message until
+ * it is back, then the go-on screen until SPACE; the change is recorded; throws Disturbed. */
+async function checkDisplay(spec) {
+  const w = gait.watch;
+  if (!w.size) return;
+  if (zoomed()) noteDisplay("zoom");
+  if (!w.kinds.length && !displayBack()) noteDisplay(zoomed() ? "zoom" : "resize");
+  if (!w.kinds.length) return;
+  const kinds = w.kinds.slice(), screens = gait.study.task.display_changed;
+  gait.watchOff();
+  gait.clicks = [];
+  gait.emit("display_changed", spec, performance.now(), null);
+  if (gait.noteDisplay) await gait.noteDisplay(spec, kinds);
+  let back = false;
+  for (;;) {
+    await gait.frame();
+    if (!back && displayBack()) {
+      back = true;
+      gait.takeKeys();
+      gait.emit(`screen:${screens.back}`, null, performance.now(), null);
+    }
+    gait.drawScreen(back ? screens.back : screens.restore);
+    const keys = gait.takeKeys();
+    if (back && !displayBack()) back = false;
+    else if (back && keys.includes(key(gait.study.task.keys.go_on))) {
+      gait.clicks = [];
+      throw new Disturbed(kinds);
+    }
+  }
+}
 
 /** The task's Escape rule: ask until Y (Quit) or N (GoOn). */
 async function checkEscape(keys) {
@@ -253,19 +327,25 @@ class GaitSearchPlugin {
     display.appendChild(gait.canvas().canvas);
     // shown before by an earlier page load that ended inside it (a reload): the row counts it
     let interruptions = trial.shown_before || 0, committed = false;
+    const disturbances = [];
     if (trial.begin) trial.begin();
     for (;;) {
       try {
-        await this.run(trial.spec, interruptions, (rec) => {
+        gait.watchFrom();
+        await checkDisplay(trial.spec);
+        await this.run(trial.spec, interruptions, disturbances, (rec) => {
           committed = true;
           trial.commit(rec);
         });
+        gait.watchOff();
         return { quit: false };
       } catch (e) {
+        gait.watchOff();
         if (e instanceof Quit) return { quit: true };
         if (!(e instanceof GoOn)) throw e;
         if (committed) return { quit: false }; // after the commit: on to the next trial
         interruptions += 1;
+        if (e instanceof Disturbed) disturbances.push(...e.kinds);
       }
     }
   }
@@ -283,12 +363,14 @@ class GaitSearchPlugin {
       if (intervals && last !== null) intervals.push(t - last);
       last = t;
       await checkEscape(gait.takeKeys());
+      await checkDisplay(this.spec);
       // the next frame would start the next display: this one was the hold's last
       if (t + period - start >= (1000 * seconds) / gait.speed - period / 2) return;
     }
   }
 
-  async run(spec, interruptions, commit) {
+  async run(spec, interruptions, disturbances, commit) {
+    this.spec = spec;
     const task = gait.study.task, look = task.look, tr = gait.study.trial, d = gait.study.display;
     const intervals = [];
     const boxColour = d.figure_colour.map((c, k) => look.box_figure_share * c + (1 - look.box_figure_share) * d.background[k]);
@@ -328,7 +410,7 @@ class GaitSearchPlugin {
         gait.emit(phase.name, spec, performance.now(), gait.layout(window.innerWidth, window.innerHeight));
         await this.hold(tr[phase.hold], draw, found === null ? intervals : null);
       }
-      if (phase.name === task.commit) commit(this.row(spec, found, intervals, interruptions));
+      if (phase.name === task.commit) commit(this.row(spec, found, intervals, interruptions, disturbances));
     }
   }
 
@@ -356,6 +438,7 @@ class GaitSearchPlugin {
       }
       last = t;
       await checkEscape(gait.takeKeys());
+      await checkDisplay(spec);
       for (const click of gait.clicks.splice(0)) {
         if (s.rt !== null || click.t < s.onset) continue; // a click before the display is not an answer
         const pos = hit(lay, click.x, click.y);
@@ -379,7 +462,7 @@ class GaitSearchPlugin {
   }
 
   /** The trial's record (experiment/schema.py's row) and its frame intervals. */
-  row(spec, s, intervals, interruptions) {
+  row(spec, s, intervals, interruptions, disturbances) {
     const tr = gait.study.trial, period = 1000 / gait.refreshHz;
     const answered = s.clicks.filter((c) => c[1] !== null);
     const correct = answered.length > 0 && answered[0][1] === spec.target_position &&
@@ -393,7 +476,8 @@ class GaitSearchPlugin {
         onset_time: s.onset / 1000, speed: gait.speed,
         dropped_frames: intervals.filter((v) => v > gait.study.task.look.dropped_frame_periods * period).length,
         max_frame_interval_ms: intervals.length ? Math.max(...intervals) : 0,
-        timed_out: s.timedOut, interruptions: interruptions, click_clock: "browser-event", frame_timing: "raf",
+        timed_out: s.timedOut, interruptions: interruptions, disturbances: disturbances.slice(),
+        click_clock: "browser-event", frame_timing: "raf",
         simulated: !!gait.simulated,
       },
       frame_intervals_ms: intervals.map((v) => Math.round(v * 1000) / 1000),
