@@ -234,9 +234,11 @@ def write_report(result: AnalysisResult, out: Path, formats=FORMATS) -> list[Pat
     or a full disk, finds the old report whole or the new one whole, never a new report.md beside old
     figures. Returns the final paths. ReportFolderError if `out` holds files analyze does not write."""
     from experiment.records import replace_folder
+    from stimuli.store import clear_leftovers
     out = Path(out)
     check_report_folder(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    clear_leftovers(out)  # a killed run's half-written report
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

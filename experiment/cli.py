@@ -21,7 +21,7 @@ from stimuli import build_set, default_set_path, load, load_protocol, walks_from
 
 from .design import session_seed
 from .script import load_schedule
-from .records import (RecordError, TrialLog, end_session, finished_trials, run_entry, stamp, start_session,
+from .records import (RecordError, SessionComplete, TrialLog, end_session, finished_trials, run_entry, stamp, start_session,
                       validate_label, write_json_atomic)
 
 
@@ -170,6 +170,10 @@ def _main(args) -> int:
             **({"Observer": observer.model_dump(), "ObserverSeed": setup.seed} if observer is not None else {}),
             **({"Replay": str(args.replay)} if setup.replay is not None else {}),
             Runs=[], Status="running", StartTime=stamp(), EndTime=None)
+    except SessionComplete as done:
+        setup.display.close()
+        print(f"completed: {done}")
+        return 0
     except (RecordError, OSError) as err:
         setup.display.close()
         print(f"error: {_cannot(err, args.results) if isinstance(err, OSError) else err}", file=sys.stderr)
@@ -234,13 +238,20 @@ def _run(args, setup: _Setup, start) -> int:
         print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)
     meta["Runs"].append(run_info)
     meta["Status"] = "running"
+    writing, log = tsv, None
     try:
         start.begin()
-        write_json_atomic(sidecar, meta)
         log = TrialLog(tsv)
+        writing = sidecar
+        write_json_atomic(sidecar, meta)
+        writing = Path(args.results) / "participants.tsv"
+        start.started()
     except (OSError, RecordError) as err:
+        if log is not None:
+            log.close()
+        start.undo()  # nothing left that says a session ran: no table, no running sidecar, no participant
         display.close()
-        print(f"error: {_cannot(err, sidecar) if isinstance(err, OSError) else err}; nothing was run", file=sys.stderr)
+        print(f"error: {_cannot(err, writing) if isinstance(err, OSError) else err}; nothing was run", file=sys.stderr)
         return 2
 
     inputs = Inputs(display)
@@ -263,7 +274,7 @@ def _run(args, setup: _Setup, start) -> int:
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
                    Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated,
                    on_display_change=display_changed)
-    status = "completed"
+    status, unsaved = "completed", False
     # the first trial still to do was shown before by every earlier run that ended inside it
     shown = sum(r.get("InProgressTrial") == remaining[0].trial for r in meta["Runs"][:-1]) if remaining else 0
     try:
@@ -291,16 +302,20 @@ def _run(args, setup: _Setup, start) -> int:
         try:
             write_json_atomic(sidecar, meta)
         except OSError as err:
+            unsaved = True  # a session whose last write failed exits non-zero
             print(f"error: the sidecar could not be updated ({_cannot(err, sidecar)}); it still says running. "
-                  f"The {finished} finished trials are in {tsv}; --resume continues", file=sys.stderr)
+                  f"The {finished} finished trials are in {tsv}; once it can be written to, --resume "
+                  f"{'puts the sidecar right' if finished == len(meta['Design']['Trials']) else 'continues'}",
+                  file=sys.stderr)
     if status.startswith("aborted: "):
         print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
     print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
-          + (f"; continue it with: {_resume_command(args)}" if status != "completed"
+          + ("; its sidecar still says running" if unsaved else "")
+          + (f"; continue it with: {_resume_command(args)}" if (status != "completed" or unsaved)
              and finished < len(meta["Design"]["Trials"]) else ""))
     if setup.observer is not None:
         print(f"answered by the {setup.observer.observer} model observer (--autopilot): {PREDICTS[setup.observer.observer]}")
-    return 0 if status == "completed" else 1
+    return 0 if status == "completed" and not unsaved else 1
 
 
 if __name__ == "__main__":

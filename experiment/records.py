@@ -649,6 +649,10 @@ def finished_trials(path: Path) -> list[int]:
     return out
 
 
+class SessionComplete(RecordError):
+    """--resume found every trial recorded and only the sidecar's end missing: it put that right."""
+
+
 @dataclass
 class SessionStart:
     """A session ready to run: its files, sidecar (meta), whole trial list and the trials done. It
@@ -664,19 +668,42 @@ class SessionStart:
     lock: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
 
     def begin(self) -> None:
-        """Make the session's folder, add its participant and move the replaced session's files to
-        *.bak-<time>: only once the new session really starts, so a start refused after
-        start_session (no display, figures that do not fit) leaves nothing of its own behind and the
-        old session where --resume finds it."""
-        self.tsv.parent.mkdir(parents=True, exist_ok=True)
+        """Make the session's folder and move the replaced session's files to *.bak-<time>: only once
+        the new session really starts, so a start refused after start_session (no display, figures
+        that do not fit) leaves nothing of its own behind and the old session where --resume finds
+        it. Its participant is added by :meth:`started`, once its files are written."""
+        folder = self.tsv.parent
+        self._made = [d for d in (folder, folder.parent, folder.parent.parent) if not d.exists()]
+        folder.mkdir(parents=True, exist_ok=True)
+        self._new = [p for p in (self.tsv, self.sidecar) if not p.exists() or p in self.replaces]
+        suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
+        self._moved = []
+        for path in self.replaces:
+            if path.exists():
+                aside = path.with_name(path.name + f".bak-{suffix}")
+                shutil.move(path, aside)
+                self._moved.append((aside, path))
+        self.replaces = []
+
+    def started(self) -> None:
+        """The session's table and sidecar are written: its participant is added (a new session)."""
         if self.participant is not None:
             add_participant(*self.participant)
             self.participant = None
-        suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-        for path in self.replaces:
-            if path.exists():
-                shutil.move(path, path.with_name(path.name + f".bak-{suffix}"))
-        self.replaces = []
+
+    def undo(self) -> None:
+        """A start whose first writes failed (a full disk): the files it made removed, the replaced
+        session's moved back, the folders it made removed, so nothing says a session ran; never
+        raises (what cannot be undone stays, as it was written)."""
+        for path in getattr(self, "_new", []):
+            with contextlib.suppress(OSError):
+                path.unlink(missing_ok=True)
+        for aside, path in getattr(self, "_moved", []):
+            with contextlib.suppress(OSError):
+                shutil.move(aside, path)
+        for folder in getattr(self, "_made", []):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
 
     def close(self) -> None:
         """Release the session's lock."""
@@ -732,6 +759,14 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
         check_header(tsv)
         done = set(finished_trials(tsv))
         if trials and done >= {t.trial for t in trials}:
+            if meta.get("Status") == "running":  # its last write failed (a full disk): the sidecar put right
+                end = (meta.get("Runs") or [{}])[-1].get("End") or stamp()
+                end_session(meta, len(done), "completed", end)
+                if meta.get("Runs"):
+                    meta["Runs"][-1].update(End=end, Status="completed")
+                write_json_atomic(sidecar, meta)
+                raise SessionComplete(f"{tsv} holds every one of its {len(trials)} trials; its sidecar said running "
+                                      "(its last write had failed) and now says completed; nothing else was changed")
             raise RecordError(f"--resume: {tsv} holds every one of its {len(trials)} trials; there is nothing to "
                               "resume and nothing was changed")
         return SessionStart(tsv, sidecar, meta, trials, done)

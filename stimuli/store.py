@@ -38,6 +38,7 @@ manifest, e.g. another display_rate, is refused) and every file's SHA-256.
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import json
 import os
@@ -90,12 +91,44 @@ class Manifest(_Open):
     seal: str = Field(pattern=r"^[0-9a-f]{64}$")
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def clear_leftovers(out: Path) -> list[Path]:
+    """What a killed writer of `out` left beside it, removed: its `.<name>.partial-<pid>` and
+    `.<name>.old-<pid>` (a folder or file) whose process is gone; an old `out` swapped out just before
+    the kill is put back first where `out` is missing, so nothing whole is lost. A living process's
+    are left alone. Returns what was removed."""
+    out = Path(out)
+    removed = []
+    for kind in ("old", "partial"):
+        for p in sorted(out.parent.glob(f".{glob.escape(out.name)}.*{kind}-*")):
+            pid = p.name.rsplit("-", 1)[-1]
+            if not pid.isdigit() or _alive(int(pid)):
+                continue
+            if kind == "old" and not out.exists():
+                os.replace(p, out)
+                continue
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
+
+
 @contextlib.contextmanager
 def new_folder(out: Path):
     """Yields a fresh temporary folder beside `out`; when the block ends without an error it is
     fsynced and renamed to `out` (an old `out` is swapped out and removed), else removed. So `out`
-    is always either the old folder or the whole new one, never half of one."""
+    is always either the old folder or the whole new one, never half of one; a killed earlier
+    writer's leftovers are cleared first (:func:`clear_leftovers`)."""
     out = Path(out)
+    clear_leftovers(out)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

@@ -67,6 +67,63 @@ def test_a_full_disk_mid_session_keeps_every_finished_trial_and_resume_completes
     assert finished_trials(tsv) == list(range(1, len(meta["Design"]["Trials"]) + 1))
 
 
+def test_a_full_disk_at_the_session_start_names_the_table_and_leaves_nothing_that_says_it_ran(small, tmp_path,
+                                                                                                monkeypatch, capsys):
+    """Issue 30 (6): the table's header cannot be written: the message names the table, and no sidecar
+    saying running, no table, no participants.tsv row stay behind; with space, the session runs."""
+    proto, stim = small
+    results = tmp_path / "results"
+    tsv = _tsv(results)
+    disk = FullDisk(monkeypatch, results, budget=0)  # the table is the first file written with os.write
+    assert session_main(_session(proto, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert f"cannot write {tsv}" in err and "No space left on device" in err and "nothing was run" in err
+    assert not tsv.exists() and not tsv.with_suffix(".json").exists() and not (results / "sub-01").exists()
+    participants = results / "participants.tsv"
+    assert not participants.exists() or "sub-01" not in participants.read_text()
+    disk.free()
+    assert session_main(_session(proto, stim, results)) == 0  # nothing in the way: not "exists, pass --resume"
+    assert "sub-01" in participants.read_text()
+
+
+def test_a_session_whose_last_write_fails_exits_non_zero_and_resume_puts_its_sidecar_right(small, tmp_path,
+                                                                                          monkeypatch, capsys):
+    """Issue 30 (6): every trial recorded, the sidecar's last write fails (a full disk): exit 1 and
+    the sidecar named; --resume then writes its end (completed) and changes nothing else; a second
+    --resume changes nothing."""
+    import errno
+
+    import experiment.cli as cli
+    proto, stim = small
+    results = tmp_path / "results"
+    tsv = _tsv(results)
+    real, calls = cli.write_json_atomic, []
+
+    def full_at_the_end(path, data):
+        calls.append(path)
+        if len(calls) > 1 and data.get("Status") != "running":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real(path, data)
+    with monkeypatch.context() as mp:
+        mp.setattr(cli, "write_json_atomic", full_at_the_end)
+        assert session_main(_session(proto, stim, results)) == 1
+    out, err = capsys.readouterr()
+    assert "the sidecar could not be updated" in err and str(tsv.with_suffix(".json")) in err and "Traceback" not in err
+    assert "its sidecar still says running" in out
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    rows = tsv.read_bytes()
+    assert meta["Status"] == "running" and len(finished_trials(tsv)) == len(meta["Design"]["Trials"])
+    assert session_main(_session(proto, stim, results, "--resume")) == 0
+    assert "now says completed" in capsys.readouterr().out
+    meta = json.loads(tsv.with_suffix(".json").read_text())
+    assert meta["Status"] == "completed" and meta["TrialsFinished"] == len(meta["Design"]["Trials"])
+    assert meta["Runs"][-1]["Status"] == "completed" and len(meta["Runs"]) == 1 and tsv.read_bytes() == rows
+    before = tsv.with_suffix(".json").read_bytes()
+    assert session_main(_session(proto, stim, results, "--resume")) == 2
+    assert "nothing was changed" in capsys.readouterr().err and tsv.with_suffix(".json").read_bytes() == before
+
+
 def test_build_stimuli_into_a_read_only_folder_changes_nothing(small, tmp_path, monkeypatch, capsys):
     proto, _ = small
     out = tmp_path / "sets" / "x"
@@ -106,6 +163,43 @@ def test_analyze_with_an_unwritable_report_folder_stops_before_computing(tmp_pat
     _no_traceback(err)
     assert "cannot write the report" in err and "--out" in err
     assert time.perf_counter() - start < 5  # 5000 resamples were not drawn first
+
+
+def _dead_pid() -> int:
+    """The process ID of a process that has exited (as a killed run's)."""
+    return int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True, check=True).stdout)
+
+
+def test_a_killed_runs_leftovers_are_cleared_by_the_next_run_and_a_living_ones_kept(tmp_path, capsys):
+    """Issue 30 (6): what a killed analyze left beside its report (a half-written report folder) is
+    removed by the next analyze; a running process's is left alone; a folder swapped out just before
+    a kill comes back where the folder is missing (stimuli.store.clear_leftovers)."""
+    from stimuli.store import clear_leftovers
+
+    from .analysis.sessions import LEVELS, curve, write_session
+    for subject in ("01", "02"):
+        write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
+    assert analyze_main([str(tmp_path), "--bootstrap", "200"]) == 0
+    capsys.readouterr()
+    report = next(p for p in (tmp_path / "derivatives").iterdir() if p.is_dir() and not p.name.startswith("."))
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])  # another analyze, running
+    try:
+        dead = report.parent / f".{report.name}.partial-{_dead_pid()}"
+        living = report.parent / f".{report.name}.partial-{other.pid}"
+        for folder in (dead, living):
+            folder.mkdir()
+            (folder / "report.md").write_text("half a report")
+        assert analyze_main([str(tmp_path), "--bootstrap", "200"]) == 0
+        assert not dead.exists() and living.exists()
+    finally:
+        other.kill()
+        other.wait()
+    # killed between swapping the old folder out and the new one in: the old one comes back, whole
+    old = tmp_path / f".{report.name}-copy.old-{_dead_pid()}"
+    report.rename(old)
+    assert clear_leftovers(tmp_path / f"{report.name}-copy") == [] and (tmp_path / f"{report.name}-copy").is_dir()
+    assert not old.exists()
 
 
 def _kill_at_random(cmd, rng, until, deadline_s=120):

@@ -45,7 +45,7 @@ from observers import OBSERVERS, ModelParticipant, load_params
 from synthesis.commands import CommandError, handle_signals, interrupted
 from stimuli import load_protocol
 from stimuli.protocol import PLATFORM_IDS, protocol_hash
-from stimuli.store import foreign_folder, new_folder, project
+from stimuli.store import clear_leftovers, foreign_folder, new_folder, project
 
 from ..autopilot import Autopilot
 from ..design import session_design
@@ -292,6 +292,7 @@ def jatos_archive(folder: Path, title: str, final: Path) -> Path:
                        # the links a lab hands out (personal and general, single or multiple) and a test run
                        "allowedWorkerTypes": list(WORKER_TYPES),
                        "comments": None, "jsonData": None}]}}
+    clear_leftovers(final.with_name(f"{name}.jzip"))  # a killed export's half-written archive
     tmp = final.with_name(f".{name}.jzip.partial-{os.getpid()}")
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
