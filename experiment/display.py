@@ -48,12 +48,15 @@ class Display:
         out, self._changes = self._changes, []
         return out
 
+    def window_size(self) -> list[int]:
+        """[width, height] of the window's framebuffer now (px; offscreen: the size it opened at)."""
+        return list(self.size) if self.window is None else list(self._glfw.get_framebuffer_size(self.window))
+
     def as_opened(self) -> bool:
         """Whether the window is as it opened: shown, at its size (always, offscreen)."""
         if self.window is None:
             return True
-        g = self._glfw
-        return not g.get_window_attrib(self.window, g.ICONIFIED) and tuple(g.get_framebuffer_size(self.window)) == self.size
+        return not self._glfw.get_window_attrib(self.window, self._glfw.ICONIFIED) and tuple(self.window_size()) == self.size
 
     @property
     def renderer_name(self) -> str:

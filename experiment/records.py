@@ -666,6 +666,10 @@ class SessionStart:
     replaces: list = field(default_factory=list)  # the old session's files that --force moves aside
     participant: tuple | None = None  # (results, subject, simulated): the row a new session adds when it begins
     lock: contextlib.ExitStack = field(default_factory=contextlib.ExitStack)
+    # what begin() made, for undo(): the folders, the files this start writes, the (aside, path) moves
+    _made: list = field(default_factory=list, repr=False)
+    _new: list = field(default_factory=list, repr=False)
+    _moved: list = field(default_factory=list, repr=False)
 
     def begin(self) -> None:
         """Make the session's folder and move the replaced session's files to *.bak-<time>: only once
@@ -677,7 +681,6 @@ class SessionStart:
         folder.mkdir(parents=True, exist_ok=True)
         self._new = [p for p in (self.tsv, self.sidecar) if not p.exists() or p in self.replaces]
         suffix = dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-        self._moved = []
         for path in self.replaces:
             if path.exists():
                 aside = path.with_name(path.name + f".bak-{suffix}")
@@ -695,13 +698,13 @@ class SessionStart:
         """A start whose first writes failed (a full disk): the files it made removed, the replaced
         session's moved back, the folders it made removed, so nothing says a session ran; never
         raises (what cannot be undone stays, as it was written)."""
-        for path in getattr(self, "_new", []):
+        for path in self._new:
             with contextlib.suppress(OSError):
                 path.unlink(missing_ok=True)
-        for aside, path in getattr(self, "_moved", []):
+        for aside, path in self._moved:
             with contextlib.suppress(OSError):
                 shutil.move(aside, path)
-        for folder in getattr(self, "_made", []):
+        for folder in self._made:
             with contextlib.suppress(OSError):
                 folder.rmdir()
 

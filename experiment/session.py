@@ -21,6 +21,7 @@ from .design import TrialSpec
 from .figures import FigureBank
 from .inputs import now
 from .layout import Layout
+from .records import stamp
 from .render import Renderer, box_segments, cross_segments
 from .schema import trial_row
 from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, strings
@@ -145,11 +146,10 @@ class Session:
         kinds = self.display.changes()
         if not kinds:
             return
-        from .records import stamp
         self.inputs.discard_clicks()
         if self.on_display_change is not None:
             self.on_display_change({"Trial": spec and spec.trial, "Kinds": kinds, "Phase": self._phase_now,
-                                    "WindowPx": list(self.display.size), "At": stamp()})
+                                    "WindowPx": self.display.window_size(), "At": stamp()})
         self._phase("display_changed", spec, now())
         back = False
         while True:
