@@ -145,8 +145,13 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
                 page.goto(link(base, f"pid{k}", k + 1, together=2), wait_until="commit")
             labels = labelled(pages)
             assert sorted(labels) == ["01", "02"], labels
-            # the two read the claims before either wrote: one claim was refused and looked again
-            assert int(pages[0].evaluate("() => localStorage.getItem('stub-conflicts')") or 0) >= 1
+            # the two read the claims before either wrote: one claim was refused and looked again (counted
+            # by the page refused, in its own renderer: another page's view of localStorage follows late)
+            conflicts = lambda: max(int(p.evaluate("() => localStorage.getItem('stub-conflicts')") or 0) for p in pages)
+            end = time.time() + 10
+            while conflicts() < 1 and time.time() < end:
+                time.sleep(0.05)
+            assert conflicts() >= 1
             for k, page in enumerate(pages):
                 start = start_record(page)
                 assert start["recruitment"] == {"platform": "prolific",
