@@ -85,6 +85,7 @@ class _PlaywrightPage:
 
     def __init__(self, page):
         self.page = page
+        self._cdp = None
 
     def goto(self, url: str) -> None:
         self.page.goto(url)
@@ -94,10 +95,11 @@ class _PlaywrightPage:
 
     def viewport(self, size: tuple[int, int], device_pixel_ratio: float = 1.0) -> None:
         """The page's size (CSS px) and device pixel ratio (what a browser zoom changes)."""
-        cdp = self.page.context.new_cdp_session(self.page)
-        cdp.send("Emulation.setDeviceMetricsOverride", {"width": size[0], "height": size[1],
-                                                         "deviceScaleFactor": device_pixel_ratio, "mobile": False})
-        cdp.detach()
+        # kept open: Chromium clears a session's device metrics override when the session detaches
+        if self._cdp is None:
+            self._cdp = self.page.context.new_cdp_session(self.page)
+        self._cdp.send("Emulation.setDeviceMetricsOverride", {"width": size[0], "height": size[1],
+                                                               "deviceScaleFactor": device_pixel_ratio, "mobile": False})
 
     def evaluate(self, function: str, arg=None):
         return self.page.evaluate(function, arg) if arg is not None else self.page.evaluate(function)

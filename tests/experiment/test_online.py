@@ -97,20 +97,20 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     assert json.loads(lab_sidecar.read_text())["ProtocolSettingsSHA256"] == meta["ProtocolSettingsSHA256"]
     browser_rows, lab_rows = _rows(tsv), _rows(lab_tsv)
     plans = json.loads((exported / "autopilot.json").read_text())["sessions"]["07/1"]["trials"]
-    sent = iter(run.clicks)
+    clicks = iter(run.clicks)
     for b, r in zip(browser_rows, lab_rows):
         assert {k: b[k] for k in PLANNED} == {k: r[k] for k in PLANNED}
         # the figures clicked are the ones the observer chose, in its order: in the browser and in the lab
         chosen = plans[b["trial"]]["order"]
         assert [p for _, p in json.loads(b["clicks"])] == chosen == [p for _, p in json.loads(r["clicks"])]
         assert b["click_clock"] == "browser-event" and b["frame_timing"] == "raf" and b["simulated"] == "1"
-        # stored in the protocol's time (measured x 10): the planned moment, less the driver's lateness
-        # (it clicks when the page's clock says the click is due, so a busy page makes it late; CI once
-        # saw 129 ms)
-        last = [next(sent) for _ in chosen][-1]
-        late = (last["sent"] - last["due"]) / 1000 * 10
-        # within the page's own error (50 ms at most, checked below)
-        assert float(b["rt"]) - late == pytest.approx(plans[b["trial"]]["times"][-1], abs=10 * 0.05 + 1e-3)
+        # stored in the protocol's time (measured x 10): the RT is the answering click's time, and the
+        # driver sent each click when the page's clock said it was due, the planned time after the
+        # recorded onset (a busy page makes a click late, CI saw 129 ms: the error below is the page's own)
+        sent = [next(clicks) for _ in chosen]
+        assert float(b["rt"]) == pytest.approx(json.loads(b["clicks"])[-1][0], abs=1e-5)
+        for c, t in zip(sent, plans[b["trial"]]["times"]):
+            assert c["due"] == pytest.approx(1000 * float(b["onset_time"]) + 100 * t, abs=0.01)
     assert [c["pos"] for c in run.clicks] == [p for b in browser_rows for p in plans[b["trial"]]["order"]]
     # each recorded click time (the event's timestamp) against when the driver sent it: the page's own error
     events = [1000 * float(b["onset_time"]) + 100 * t for b in browser_rows for t, _ in json.loads(b["clicks"])]

@@ -2,11 +2,15 @@
 label for each arriving participant under JATOS (two at once), the way back with a completion code."""
 import hashlib
 import json
+import threading
 import time
+from functools import partial
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 
 import pytest
 
-from experiment.online.driver import find_chromium, run_browser_session, static_server
+from experiment.online.driver import find_chromium, run_browser_session
 from experiment.online.export import export
 from experiment.online.ingest import main as import_main
 from experiment.records import session_paths
@@ -20,57 +24,97 @@ from .test_online import _browser, _jspsych, _rechained
 PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
            'screened_out_code = "SCRN7"\n'
 
-# JATOS's batch session as jatos.js offers it, shared by every page of this browser (localStorage)
-# and versioned as JATOS versions it: a write made from an outdated copy is refused. A write waits
-# until `stubTogether` pages have read the session, so that participants arriving together all read
-# before any writes, however loaded the machine.
+# JATOS's batch session as jatos.js offers it: kept by the server (JatosStub below), each page holding
+# a copy fetched before onLoad's callback runs, versioned as JATOS versions it: a write made from an
+# outdated copy is refused (and the page's copy brought up to date, as JATOS's push would). A write
+# waits until `stubTogether` pages have read the session, so that participants arriving together all
+# read before any writes, however loaded the machine. Served without JatosStub (a plain static
+# host), the batch session starts empty and stays in the page.
 JATOS_BATCH_STUB = """(function () {
-  const KEY = "stub-batch", read = () => JSON.parse(localStorage.getItem(KEY) || '{"version":0,"data":{}}');
-  const count = (name) => Number(localStorage.getItem(name) || 0);
-  // JATOS hands the study link's parameters to the page here, not in the page's own URL
   const q = Object.fromEntries(new URLSearchParams(location.hash.slice(1)));
-  const together = Number(q.stubTogether || 1);
-  let seen = 0, counted = null;
+  let copy = { version: 0, data: {} }, served = true;
+  const loaded = fetch("stub-batch?worker=" + q.stubWorker).then((r) => r.ok ? r.json() : (served = false, copy))
+    .then((s) => { copy = s; });
   window.jatos = {
     urlQueryParameters: q, workerId: Number(q.stubWorker), studyResultId: 100 + Number(q.stubWorker), batchId: 1,
     calls: [], ended: null,
-    onLoad(f) { window.addEventListener("load", f); },
+    onLoad(f) { window.addEventListener("load", () => loaded.then(f)); },
     appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
     endStudy(ok, message) { this.ended = message; },
     endStudyAndRedirect(url, ok, message) { this.ended = message; this.redirected = url; },
     batchSession: {
-      get(name) {
-        counted = counted || navigator.locks.request("stub-readers", () => {
-          localStorage.setItem("stub-readers", String(count("stub-readers") + 1));
-        });
-        const s = read();
-        seen = s.version;
-        return s.data[name];
-      },
+      get(name) { return copy.data[name]; },
       async add(path, value) {
-        const from = seen;
-        await counted;
-        const until = Date.now() + 60000;
-        while (count("stub-readers") < together && Date.now() < until) await new Promise((r) => setTimeout(r, 20));
-        await navigator.locks.request(KEY, async () => {
-          const s = read();
-          if (s.version !== from) {
-            localStorage.setItem("stub-conflicts", String(count("stub-conflicts") + 1));
-            throw new Error("batch session version conflict");
-          }
-          const parts = path.split("/").slice(1);
-          let at = s.data;
-          for (const p of parts.slice(0, -1)) at = at[p];
-          at[parts[parts.length - 1]] = value;
-          s.version += 1;
-          seen = s.version;
-          localStorage.setItem(KEY, JSON.stringify(s));
-        });
+        if (!served) return;
+        const r = await fetch("stub-batch", { method: "POST", body: JSON.stringify(
+          { path: path, value: value, version: copy.version, together: Number(q.stubTogether || 1) }) });
+        copy = await r.json();
+        if (r.status === 409) throw new Error("batch session version conflict");
       },
     },
   };
 })();
 """
+
+
+class JatosStub(ThreadingHTTPServer):
+    """The export's files on 127.0.0.1, and JATOS's batch session for the pages: GET stub-batch counts
+    the page as a reader; POST applies {path, value} when its version is the session's (else 409 and
+    a conflict counted), once `together` pages have read. Its state is Python's, so that every page
+    sees every write at once (localStorage across renderer processes follows late)."""
+
+    def __init__(self, folder: Path):
+        stub = self
+
+        class Handler(SimpleHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+            def do_GET(self):
+                if not self.path.startswith("/stub-batch"):
+                    return super().do_GET()
+                with stub.changed:
+                    stub.readers += 1
+                    stub.changed.notify_all()
+                    self._json(200, stub.session)
+
+            def do_POST(self):
+                ask = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+                with stub.changed:
+                    stub.changed.wait_for(lambda: stub.readers >= ask["together"], timeout=60)
+                    if ask["version"] != stub.session["version"]:
+                        stub.conflicts += 1
+                        return self._json(409, stub.session)
+                    at, parts = stub.session["data"], ask["path"].split("/")[1:]
+                    for part in parts[:-1]:
+                        at = at[part]
+                    at[parts[-1]] = ask["value"]
+                    stub.session["version"] += 1
+                    self._json(200, stub.session)
+
+            def _json(self, status, body):
+                data = json.dumps(body).encode()
+                self.send_response(status)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+        super().__init__(("127.0.0.1", 0), partial(Handler, directory=str(folder)))
+        self.session, self.readers, self.conflicts = {"version": 0, "data": {}}, 0, 0
+        self.changed = threading.Condition()
+
+    @property
+    def base(self) -> str:
+        return f"http://127.0.0.1:{self.server_address[1]}/"
+
+    def __enter__(self):
+        threading.Thread(target=self.serve_forever, daemon=True).start()
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown()
+        self.server_close()
 
 
 def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=False, observer=True):
@@ -134,7 +178,8 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
         first = page.evaluate("() => gait.records()").splitlines()[0]
         return json.loads(json.loads(first)["body"])
 
-    with static_server(out) as base, sync_playwright() as pw:
+    with JatosStub(out) as jatos, sync_playwright() as pw:
+        base = jatos.base
         browser = pw.chromium.launch(executable_path=find_chromium(), headless=True,
                                      args=["--no-sandbox", "--disable-background-timer-throttling",
                                            "--disable-renderer-backgrounding"])
@@ -145,13 +190,8 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
                 page.goto(link(base, f"pid{k}", k + 1, together=2), wait_until="commit")
             labels = labelled(pages)
             assert sorted(labels) == ["01", "02"], labels
-            # the two read the claims before either wrote: one claim was refused and looked again (counted
-            # by the page refused, in its own renderer: another page's view of localStorage follows late)
-            conflicts = lambda: max(int(p.evaluate("() => localStorage.getItem('stub-conflicts')") or 0) for p in pages)
-            end = time.time() + 10
-            while conflicts() < 1 and time.time() < end:
-                time.sleep(0.05)
-            assert conflicts() >= 1
+            # the two read the claims before either wrote: one claim was refused and looked again
+            assert jatos.conflicts >= 1
             for k, page in enumerate(pages):
                 start = start_record(page)
                 assert start["recruitment"] == {"platform": "prolific",

@@ -229,18 +229,15 @@
       mode: mode,
       /** As experiment/autopilot.py: SPACE on every text screen, the observer's clicks on each search. */
       phase(name, spec, t, lay) {
-        if (name === "display_changed") { // the trial is paused and will be shown again: its clicks are void
-          for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
-          gait.pending = null;
-          return;
-        }
+        // a search's clicks belong to it: once anything else begins (its feedback, a pause for the
+        // display, a screen) those not yet made are void, and none may hold back a key due behind it
+        for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
+        gait.pending = null;
         if (name.startsWith("screen:")) {
           queue.push({ at: t + (1000 * spaceAfterS) / gait.speed, key: " " });
           return;
         }
         if (name !== "search") return;
-        for (let k = queue.length - 1; k >= 0; k--) if (queue[k].key === undefined) queue.splice(k, 1);
-        gait.pending = null;
         const plan = plans[String(spec.trial)];
         if (!plan) return;
         plan.order.forEach((pos, k) => {
