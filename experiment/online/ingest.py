@@ -6,8 +6,10 @@ RESULTS are the page's own downloads (gait-sub-*_ses-*.jsonl), JATOS result file
 study result: the same JSON lines, appended one per trial) or JATOS archives (.jrzip / .zip, every
 data.txt inside). Each line is {body, prev, hash}: the hash chain (experiment/online/web/experiment.js)
 must hold, the session must come from this export (export_id), and every trial row must be the
-trial the export planned for that subject and session (target, level, positions, phases). A file
-that fails any check is refused by name, line and reason, and nothing is written for it.
+trial the export planned for that subject and session (target, level, positions, phases). A session
+that fails any check is refused by name, line and reason, and nothing is written for it; the other
+sessions of the same files are imported. In a JATOS archive a session must have been recorded for
+the study result whose folder holds it (and the worker metadata.json gives that result).
 
 Every value is checked as analyze reads it (experiment/schema.py: validate_row, then check_table on
 the table it makes), and each row against itself (the first click on a figure decides `correct`, the
@@ -24,6 +26,7 @@ import argparse
 import hashlib
 import io
 import json
+import re
 import sys
 import zipfile
 from dataclasses import dataclass, field
@@ -65,6 +68,7 @@ class OnlineSession:
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
     cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
+    received: dict | None = None  # how the records reached the lab (:func:`_received`)
 
     @property
     def key(self) -> str:
@@ -84,13 +88,13 @@ def _bounded(stream, name: str, limit: int) -> bytes:
     return b"".join(chunks)
 
 
-def _texts(path: Path) -> list[tuple[str, str]]:
-    """(name, text) of each result text in a file: the file itself, or each data file of an archive
-    (each at most MAX_FILE_BYTES, an archive's together at most MAX_ARCHIVE_BYTES)."""
+def _texts(path: Path) -> list[tuple[str, str, str | None]]:
+    """(name, text, archive member or None) of each result text in a file: the file itself, or each
+    data file of an archive (each at most MAX_FILE_BYTES, an archive's together at most MAX_ARCHIVE_BYTES)."""
     with open(path, "rb") as f:
         if not zipfile.is_zipfile(f):
             f.seek(0)
-            return [(str(path), _bounded(f, str(path), MAX_FILE_BYTES).decode("utf-8"))]
+            return [(str(path), _bounded(f, str(path), MAX_FILE_BYTES).decode("utf-8"), None)]
     out, total = [], 0
     with zipfile.ZipFile(path) as z:
         for info in sorted(z.infolist(), key=lambda i: i.filename):
@@ -100,7 +104,7 @@ def _texts(path: Path) -> list[tuple[str, str]]:
             with z.open(info) as member:
                 data = _bounded(member, f"{path}:{n}", min(MAX_FILE_BYTES, MAX_ARCHIVE_BYTES - total))
             total += len(data)
-            out.append((f"{path}:{n}", data.decode("utf-8")))
+            out.append((f"{path}:{n}", data.decode("utf-8"), n))
     return out
 
 
@@ -370,7 +374,7 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                 "FrameIntervalsMs": session.frame_intervals,
                 # who the participant is on the recruiting platform, and on JATOS (README: strip before sharing)
                 "Recruitment": s.get("recruitment"), "LabelFrom": s.get("label_from", "link"),
-                "JatosIds": s.get("jatos_ids")},
+                "JatosIds": s.get("jatos_ids"), "Received": session.received},
         Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
@@ -390,41 +394,98 @@ def _display_change(record: dict) -> dict:
 
 
 def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple[str, str]]:
-    """(session source, outcome) for every session in `paths`, and for every result text that holds
-    none (empty). Every file is parsed and checked before anything is written, so a refused file
-    leaves the results as they were."""
-    sessions, empty = [], []
+    """(source, outcome) for every session in `paths`, for every result text that holds none
+    (empty), and for every one refused ("refused: " and why, naming the file and line). Each session
+    stands alone: one refused (a broken chain, another export, a clash with another session of its
+    subject, a JATOS study result it was not recorded for) leaves the results as they were for it,
+    and the others are imported."""
+    sessions: list[OnlineSession] = []
+    outcomes: list[tuple[str, str]] = []
     for path in paths:
         try:
             texts = _texts(Path(path))
         except (OSError, UnicodeDecodeError, zipfile.BadZipFile) as err:
-            raise OnlineImportError(f"{path}: cannot be read ({err})") from None
-        for name, text in texts:
-            found = parse(name, text)
+            outcomes.append((str(path), f"refused: {path}: cannot be read ({err})"))
+            continue
+        except OnlineImportError as err:
+            outcomes.append((str(path), f"refused: {err}"))
+            continue
+        workers = _jatos_workers(Path(path))
+        for name, text, member in texts:
+            try:
+                found = parse(name, text)
+            except OnlineImportError as err:
+                outcomes.append((name, f"refused: {err}"))
+                continue
             if not found:  # JATOS's data.txt of a participant who opened the link and left: said, not an error
-                empty.append((name, "empty (no records)"))
+                outcomes.append((name, "empty (no records)"))
             for session in found:
-                check(session, export)
+                try:
+                    check(session, export)
+                    session.received = _received(session, member, workers)
+                except OnlineImportError as err:
+                    outcomes.append((session.source, f"refused: {err}"))
+                    continue
                 sessions.append(session)
     # the same session twice over (an archive holding a result twice, a file given twice): imported once
     unique: list[OnlineSession] = []
     for s in sessions:
         if not any(_same(s, u) for u in unique):
             unique.append(s)
-    sessions = unique
-    keys = [s.key for s in sessions]
-    twice = sorted({k for k in keys if keys.count(k) > 1})
-    if twice:
-        where = "; ".join(f"{k}: " + ", ".join(s.source for s in sessions if s.key == k) for k in twice)
-        raise OnlineImportError(f"the same session appears more than once ({where}); import one of each")
-    for s in sessions:  # before anything is written
-        tsv, sidecar = session_paths(Path(results), str(s.start["subject"]), str(s.start["session"]))
-        text = table_text(s.rows)
-        if tsv.exists() and tsv.read_text() != text and not _continues(tsv.read_text(), text, sidecar, export):
-            raise OnlineImportError(f"{s.source}: {tsv} already holds other trials of sub-{s.start['subject']} "
-                                    f"ses-{s.start['session']}; nothing was changed (an imported session is never "
-                                    "overwritten)")
-    return [(s.source, write(s, export, Path(results))) for s in sessions] + empty
+    keys = [s.key for s in unique]
+    for s in unique:
+        if keys.count(s.key) > 1:  # two different sessions of one subject: that subject alone is refused
+            others = ", ".join(o.source for o in unique if o.key == s.key and o is not s)
+            outcomes.append((s.source, f"refused: {s.source}: another session of {s.key} is in this import "
+                                       f"({others}); nothing of {s.key} was imported: import one of them"))
+    for s in (s for s in unique if keys.count(s.key) == 1):
+        try:
+            outcomes.append((s.source, write(s, export, Path(results))))
+        except OnlineImportError as err:
+            outcomes.append((s.source, f"refused: {err}"))
+    return outcomes
+
+
+JATOS_FOLDER = re.compile(r"(?:^|/)study_result_(\d+)/")
+
+
+def _jatos_workers(path: Path) -> dict[int, int | None]:
+    """study result id -> worker id from a JATOS results archive's metadata.json (none where the
+    archive has no such file or it is not JATOS's)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            meta = json.loads(_bounded(z.open("metadata.json"), f"{path}:metadata.json", MAX_FILE_BYTES))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, OnlineImportError):
+        return {}
+    studies = meta.get("data") if isinstance(meta, dict) else None
+    found = {}
+    for study in studies if isinstance(studies, list) else []:
+        for result in (study.get("studyResults") or []) if isinstance(study, dict) else []:
+            if isinstance(result, dict) and isinstance(result.get("id"), int):
+                found[result["id"]] = result.get("workerId")
+    return found
+
+
+def _received(session: OnlineSession, member: str | None, workers: dict[int, int | None]) -> dict:
+    """How the session's records reached the lab (the sidecar's Online.Received), refusing a session
+    found under a JATOS study result it was not recorded for: JATOS files each result's data under
+    study_result_<id>/ (and its worker in metadata.json), and the page records the ids JATOS gave it,
+    so a session in another result's folder is not what JATOS received for that result."""
+    folder = JATOS_FOLDER.search(member) if member is not None else None
+    if folder is None:
+        return {"From": "file", "Checked": "the chain and the export only: as trustworthy as the file's sender"}
+    result = int(folder.group(1))
+    ids = session.start.get("jatos_ids") if isinstance(session.start.get("jatos_ids"), dict) else {}
+    where = session.source
+    if ids.get("study_result_id") != result:
+        raise OnlineImportError(f"{where}: in JATOS's folder of study result {result}, but recorded "
+                                + (f"for study result {ids.get('study_result_id')}" if ids else "outside JATOS")
+                                + ": not the data JATOS received for that result (a file put there by hand?)")
+    if result in workers and workers[result] != ids.get("worker_id"):
+        raise OnlineImportError(f"{where}: JATOS's metadata.json gives study result {result} to worker "
+                                f"{workers[result]}, the records say worker {ids.get('worker_id')}")
+    return {"From": "JATOS", "StudyResultId": result, "WorkerId": ids.get("worker_id"),
+            "Checked": "the study result's folder" + (" and metadata.json's worker" if result in workers else "")}
 
 
 def _same(a: OnlineSession, b: OnlineSession) -> bool:
@@ -451,8 +512,16 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f"error: cannot write {err.filename or args.results}: {err.strerror or err}", file=sys.stderr)
         return 2
+    refused = [outcome.removeprefix("refused: ") for _, outcome in outcomes if outcome.startswith("refused: ")]
     for source, outcome in outcomes:
-        print(f"{outcome}: {source}")
+        if not outcome.startswith("refused: "):
+            print(f"{outcome}: {source}")
+    for why in refused:
+        print(f"error: {why}", file=sys.stderr)
+    if refused:
+        print(f"{len(refused)} refused (nothing of those written), {len(outcomes) - len(refused)} imported or "
+              "unchanged or empty", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -216,30 +216,37 @@ def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_o
     assert import_main([str(inner), "--export", str(exported), "--results", str(tmp_path / "r2")]) == 2
     assert "inner.jsonl:6: not a result line" in capsys.readouterr().err
     # an archive holding the same session twice (the same text in two members) imports it once
-    archive = tmp_path / "twice.jrzip"
+    archive = tmp_path / "twice.zip"
     with zipfile.ZipFile(archive, "w") as z:
-        z.writestr("study_result_1/comp-result_1/data.txt", text)
-        z.writestr("study_result_2/comp-result_1/data.txt", text)
+        z.writestr("copy/data.txt", text)
+        z.writestr("copy again/data.txt", text)
     assert import_main([str(archive), "--export", str(exported), "--results", str(tmp_path / "r3")]) == 0
     assert capsys.readouterr().out.count("imported:") == 1
     assert finished_trials(session_paths(tmp_path / "r3", "07", "1")[0]) == list(range(1, 30))
-    # two different sessions of one subject are still refused
+    # two different sessions of one subject: that subject is refused, the archive's others imported
+    # (issue 30: every subject in it was refused)
+    eight = _as_subject(lines, exported, "08")
     other = tmp_path / "other.zip"
     with zipfile.ZipFile(other, "w") as z:
         z.writestr("a/data.txt", text)
         z.writestr("b/data.txt", "".join(lines[:11]))
+        z.writestr("c/data.txt", eight)
     assert import_main([str(other), "--export", str(exported), "--results", str(tmp_path / "r4")]) == 2
-    assert "the same session appears more than once" in capsys.readouterr().err
+    out, err = capsys.readouterr()
+    assert err.count("another session of 07/1 is in this import") == 2 and "2 refused" in err, err
+    assert out.count("imported:") == 1 and "c/data.txt" in out
+    assert not session_paths(tmp_path / "r4", "07", "1")[0].exists()
+    assert finished_trials(session_paths(tmp_path / "r4", "08", "1")[0]) == list(range(1, 30))
     # a study result with an empty data.txt (a participant who opened the link and left) beside a
     # session: the session is imported, the empty file named (issue 30: every subject refused)
-    empty = tmp_path / "empty.jrzip"
+    empty = tmp_path / "empty.zip"
     with zipfile.ZipFile(empty, "w") as z:
-        z.writestr("study_result_1/comp-result_1/data.txt", text)
+        z.writestr("one/data.txt", text)
         z.writestr("study_result_2/comp-result_1/data.txt", "")
     code = import_main([str(empty), "--export", str(exported), "--results", str(tmp_path / "r5")])
     said, err = capsys.readouterr()
     assert code == 0, err
-    assert said.count("imported:") == 1 and "empty (no records): " in said and said.strip().endswith("study_result_2/comp-result_1/data.txt"), said
+    assert said.count("imported:") == 1 and f"empty (no records): {empty}:study_result_2/comp-result_1/data.txt\n" in said, said
     assert finished_trials(session_paths(tmp_path / "r5", "07", "1")[0]) == list(range(1, 30))
 
 
@@ -276,7 +283,7 @@ def test_a_participant_downloads_only_their_own_trial_list(exported, browser_run
 
 
 JATOS_STUB = """// what the page uses of jatos.js, recording each call (JATOS itself serves the real one)
-window.jatos = {urlQueryParameters: {}, calls: [], ended: null,
+window.jatos = {urlQueryParameters: {}, calls: [], ended: null, workerId: 7, studyResultId: 31,
   onLoad(f) { window.addEventListener("load", f); },
   appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
   endStudy(ok, message) { this.ended = message; }};
@@ -294,7 +301,7 @@ def _small(tmp_path, demo_walks, rate=60, jatos=False):
     return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"), jatos=jatos)
 
 
-def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks):
+def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks, capsys):
     _jspsych()
     _browser()
     out = _small(tmp_path, demo_walks, jatos=True)
@@ -311,12 +318,33 @@ def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks
     assert len(lines) == 1 + 4 + 1  # start, 2 practice and 2 main trials, end
     # one appendResultData per record, each its line, in the order the page wrote them
     assert run.collected["calls"] == [line + "\n" for line in lines] and run.collected["ended"] == "completed"
-    # a JATOS results archive of that study run imports like the page's own file
+    # a JATOS results archive of that study run imports like the page's own file, checked against the
+    # study result JATOS filed it under and the worker its metadata.json names
     jrzip = tmp_path / "results.jrzip"
+    meta = {"apiVersion": "1.0.0", "data": [{"id": 3, "studyResults": [{"id": 31, "workerId": 7}, {"id": 32, "workerId": 8}]}]}
     with zipfile.ZipFile(jrzip, "w") as z:
-        z.writestr("study_result_1/comp-result_1/data.txt", run.records)
+        z.writestr("metadata.json", json.dumps(meta))
+        z.writestr("study_result_31/comp-result_40/data.txt", run.records)
     assert import_main([str(jrzip), "--export", str(out), "--results", str(tmp_path / "results")]) == 0
     assert finished_trials(session_paths(tmp_path / "results", "01", "1")[0]) == [1, 2, 3, 4]
+    received = json.loads(session_paths(tmp_path / "results", "01", "1")[1].read_text())["Online"]["Received"]
+    assert received == {"From": "JATOS", "StudyResultId": 31, "WorkerId": 7,
+                        "Checked": "the study result's folder and metadata.json's worker"}
+    # the same records filed under another study result, or under a result of another worker, are not
+    # what JATOS received for it: refused, nothing written
+    for folder, said, worker in (("study_result_32", "recorded for study result 31", 8), ("study_result_31", "worker 9", 9)):
+        moved = tmp_path / f"{folder}-{worker}.jrzip"
+        meta["data"][0]["studyResults"] = [{"id": int(folder.rsplit("_", 1)[1]), "workerId": worker}]
+        with zipfile.ZipFile(moved, "w") as z:
+            z.writestr("metadata.json", json.dumps(meta))
+            z.writestr(f"{folder}/comp-result_40/data.txt", run.records)
+        assert import_main([str(moved), "--export", str(out), "--results", str(tmp_path / "moved")]) == 2
+        assert said in capsys.readouterr().err
+        assert not (tmp_path / "moved" / "sub-01").exists()
+    # the page's own file (downloaded by the participant) is checked by its chain and export only, and says so
+    loose = _write(tmp_path / "loose.jsonl", run.records)
+    assert import_main([str(loose), "--export", str(out), "--results", str(tmp_path / "loose")]) == 0
+    assert json.loads(session_paths(tmp_path / "loose", "01", "1")[1].read_text())["Online"]["Received"]["From"] == "file"
 
 
 def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_path, demo_walks):
@@ -430,6 +458,23 @@ def _rechained(lines: list[str], edit) -> str:
         out.append(json.dumps({"body": body, "prev": prev, "hash": digest}))
         prev = digest
     return "\n".join(out) + "\n"
+
+
+def _as_subject(lines: list[str], exported, subject: str) -> str:
+    """The result lines made into another planned subject's session: each row that subject's planned
+    trial, answered with one click on its target at the recorded RT (none where it timed out)."""
+    plan = {t["trial"]: t for t in json.loads((exported / "designs.json").read_text())["sessions"][f"{subject}/1"]}
+
+    def edit(k, payload):
+        if payload["type"] != "trial":
+            return {**payload, "subject": subject} if "subject" in payload else None
+        row, want = dict(payload["row"]), plan[payload["row"]["trial"]]
+        row.update({f: want[f] for f in PLANNED})
+        answered = row["rt"] is not None
+        row.update(clicks=[[row["rt"], want["target_position"]]] if answered else [], n_clicks=int(answered),
+                   correct=answered)
+        return {**payload, "row": row}
+    return _rechained(lines, edit)
 
 
 def test_import_checks_every_value_as_analyze_reads_it_and_each_row_against_itself(exported, browser_run, tmp_path,
