@@ -112,10 +112,12 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
         for c, t in zip(sent, plans[b["trial"]]["times"]):
             assert c["due"] == pytest.approx(1000 * float(b["onset_time"]) + 100 * t, abs=0.01)
     assert [c["pos"] for c in run.clicks] == [p for b in browser_rows for p in plans[b["trial"]]["order"]]
-    # each recorded click time (the event's timestamp) against when the driver sent it: the page's own error
+    # each recorded click time (the event's timestamp) against when the driver sent it: the page's own
+    # error. How small it is, is the timing benchmark's to measure (BENCHMARKS.md: a few ms, tails to
+    # ~45 ms); here, with other browsers running beside it, it shows the time recorded is the click's own
     events = [1000 * float(b["onset_time"]) + 100 * t for b in browser_rows for t, _ in json.loads(b["clicks"])]
     errors = [e - c["sent"] for e, c in zip(events, run.clicks)]
-    assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 50, errors  # BENCHMARKS.md: tails to ~45 ms
+    assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 100, errors
     # analyze: the online folder, then lab and online together, each said to be what it is
     for folder in (online,):
         done = subprocess.run([sys.executable, "-m", "analysis.cli", str(folder), "--bootstrap", "100"], cwd=ROOT,
