@@ -453,8 +453,8 @@ def _jatos_workers(path: Path) -> dict[int, int | None]:
     """study result id -> worker id from a JATOS results archive's metadata.json (none where the
     archive has no such file or it is not JATOS's)."""
     try:
-        with zipfile.ZipFile(path) as z:
-            meta = json.loads(_bounded(z.open("metadata.json"), f"{path}:metadata.json", MAX_FILE_BYTES))
+        with zipfile.ZipFile(path) as z, z.open("metadata.json") as member:
+            meta = json.loads(_bounded(member, f"{path}:metadata.json", MAX_FILE_BYTES))
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, OnlineImportError):
         return {}
     studies = meta.get("data") if isinstance(meta, dict) else None
