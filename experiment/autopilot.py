@@ -42,10 +42,11 @@ class Autopilot:
 
     def phase(self, name: str, spec, layout, t: float) -> None:
         """Called as each screen or trial phase begins at `t` (session clock)."""
+        # a search's clicks belong to it: once anything else begins (its feedback, a pause for the
+        # display, a screen) those not yet made are void (the page's scripted observer does the same)
+        self.queue = [a for a in self.queue if a[1] != "click"]
         if name.startswith("screen:"):
             self.queue.append((t + self.SPACE_AFTER_S / self.speed, "key", ("space",)))
-        elif name == "display_changed":  # the trial is paused and will be shown again: its clicks are void
-            self.queue = [a for a in self.queue if a[1] != "click"]
         elif name == "search":
             self.search(spec, layout, t)
 
