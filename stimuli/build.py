@@ -19,7 +19,8 @@ import synthesis
 from synthesis import GaitSpace, Motion, Pose
 from synthesis.bvh import bvh_text
 from synthesis.clearance import Arm, arm_distances, clear_arms, clear_legs, leg_distances
-from synthesis.contacts import CONTACT_TOLERANCE_CM, Leg, lift_feet, plant_feet, walker_slide
+from synthesis.contacts import (CONTACT_TOLERANCE_CM, STANCE_FLOOR_PERCENTILE, Leg, contact_at, lift_feet, plant_feet,
+                                stance_floor, walker_slide)
 from synthesis.figure import capture_line
 from synthesis.timing import stride_length
 
@@ -101,6 +102,18 @@ def _figure_points(space: GaitSpace) -> tuple[np.ndarray, list[str], list[int], 
     hands = (sk.index("Hand_L"), sk.index("Hand_R"))
     spine = (space.root_, sk.index("Spine"), sk.index("Chest"), sk.index("Neck"))
     return np.array(keep), names, parents, FigurePoints(space.root_, sk.index("Neck"), hands, legs, arms, spine)
+
+
+def _standing(pts: np.ndarray, jump: float, parts: FigurePoints, contact: np.ndarray,
+              times: np.ndarray) -> tuple[np.ndarray, float]:
+    """A looping clip (N, P, 3) and its jump (as :func:`_loop` gives them) raised or lowered so that
+    its feet stand at height 0 while they touch the floor (:func:`synthesis.contacts.stance_floor`):
+    a capture's own floor height, or the sample's mean height a walk was made from, is no part of
+    how it walks. contact: (R, 2, 2) its contact timing on the reference timeline; times: (R,)
+    seconds into the clip of each reference frame."""
+    n = len(pts)
+    floor = stance_floor(pts, parts.legs, contact_at(contact, times, np.arange(n) / n * times[-1]))
+    return pts - np.array([0.0, floor, 0.0]), jump
 
 
 def _joint_of(sk, point: int) -> int:
@@ -331,9 +344,10 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     keep, point_names, parents, parts = _figure_points(space)
     rate = float(spec.display_rate)
     fix = fix_feet or fix_arms
-    originals = {w.name: _loop(w.cut, rate, keep) for w in space.walks_}
-    # the floor: the 10th percentile of the lowest point over all recorded walks' frames
-    floor = float(np.percentile(np.concatenate([c[..., 1].min(axis=1) for c, _ in originals.values()]), 10))
+    contacts = {w.name: space.contact_pattern(w) for w in space.walks_}
+    originals = {w.name: _standing(*_loop(w.cut, rate, keep), parts, contacts[w.name], w.times)
+                 for w in space.walks_}
+    floor = 0.0  # every clip stands on its own stance feet, whatever sample or capture it came from
     body = BodyPoints.of(point_names)
     height = float(np.median([figure_height(c) for c, _ in originals.values()]))
     recorded = {n: Walker.of(pts, jump, parts, body, parents, rate, floor, height) for n, (pts, jump) in originals.items()}
@@ -354,11 +368,11 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                               population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
                               taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4)))
 
-        own_contact = space.contact_pattern(w)
+        own_contact = contacts[w.name]
 
         def ship(m: float) -> tuple:
             syn = space.synthesise(w, m)
-            raw, jump = _loop(Pose.from_motion(syn.motion), rate, keep)
+            raw, jump = _standing(*_loop(Pose.from_motion(syn.motion), rate, keep), parts, syn.contact, syn.times)
             # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
             if not (fix and m != 0.0):
                 return syn, raw, raw, jump
@@ -429,7 +443,8 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "fix_feet": fix_feet,
         "fix_arms": fix_arms,
         "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": CONTACT_TOLERANCE_CM,
-                       "below_floor_cm": BELOW_FLOOR_CM, "floor": "10th percentile of the recorded walks' lowest point",
+                       "below_floor_cm": BELOW_FLOOR_CM, "floor": f"every clip's own stance feet: the {STANCE_FLOOR_PERCENTILE:g}th percentile of its heels' and "
+                                "toes' heights while they touch",
                        "extension_deg": EXTENSION_DEG, "speed_margin": SPEED_MARGIN,
                        "clearance_tolerance_cm": CLEARANCE_TOLERANCE_CM, "slide_median_factor": SLIDE_MEDIAN_FACTOR,
                        "figure_height_cm": round(height, 4),

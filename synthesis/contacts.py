@@ -25,6 +25,7 @@ backwards and none snaps.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -408,22 +409,40 @@ def _lift_in_air(points: np.ndarray, leg: Leg, lift: np.ndarray) -> np.ndarray:
     return out
 
 
-# the floor of a written walk: this percentile of its feet's heights while they stand (cm)
+# the floor a walk stands on: this percentile of its feet's heights while they stand (cm)
 STANCE_FLOOR_PERCENTILE = 5.0
+
+
+def contact_at(contact: np.ndarray, times: np.ndarray, seconds: np.ndarray) -> np.ndarray:
+    """(k, 2, 2) a walk's contact (feet x heel, toes) at `seconds` (k,) into it, looping past its
+    end. contact: (R, 2, 2) on the reference timeline; times: (R,) seconds into the walk of each
+    reference frame (its registration curve)."""
+    period = times[-1] - times[0]
+    t = np.mod(np.asarray(seconds, dtype=float), period)
+    ref = np.interp(t, times - times[0], np.arange(len(times)))
+    return contact[np.rint(ref).astype(int) % (len(times) - 1)]
+
+
+def stance_floor(points: np.ndarray, legs: Sequence[Leg], contact: np.ndarray | None = None) -> float:
+    """The height (cm) a walk's feet stand at: the STANCE_FLOOR_PERCENTILE-th percentile of its
+    heels' and toes' heights over the frames they touch the floor. points: (F, P, 3); contact:
+    (F, 2, 2) legs x heel, toes (the walk's contact timing; None: each point touches while within
+    CONTACT_TOLERANCE_CM of its own lowest); with no contact at all, of the feet's lowest points."""
+    feet = [foot_points(points, leg) for leg in legs]
+    heights = np.stack([f[..., 1] for f in feet], axis=1)  # (F, 2, 2)
+    if contact is None:
+        contact = np.stack([touching(f, CONTACT_TOLERANCE_CM) for f in feet], axis=1)
+    on = heights[contact[:len(heights)]]
+    return float(np.percentile(on if on.size else heights.min(axis=(1, 2)), STANCE_FLOOR_PERCENTILE))
 
 
 def on_stance_feet(motion, contact: np.ndarray, feet: list[tuple[int, int]]):
     """The walk (a Motion) raised or lowered so that its feet stand at height 0 while they touch
-    the floor: the STANCE_FLOOR_PERCENTILE-th percentile of the touching heels' and toes' heights
-    over the frames (contact: (F, 2, 2) legs x heel, toes; feet: the (ankle, toes) joints of the left
-    and right leg) is moved to 0, whatever sample the walk was made in. Returns (motion, the height
-    it was moved down by, cm)."""
+    the floor (:func:`stance_floor`; contact: (F, 2, 2) legs x heel, toes; feet: the (ankle, toes)
+    joints of the left and right leg), whatever sample the walk was made in. Returns (motion, the
+    height it was moved down by, cm)."""
     pose = Pose.from_motion(motion)
-    points = pose.positions()
-    heights = np.stack([foot_points(points, Leg(ankle, ankle, ankle, toes))[..., 1] for ankle, toes in feet],
-                       axis=1)  # (F, 2, 2)
-    touching = heights[contact[:len(heights)]]
-    floor = float(np.percentile(touching if touching.size else heights.min(axis=(1, 2)), STANCE_FLOOR_PERCENTILE))
+    floor = stance_floor(pose.positions(), [Leg(ankle, ankle, ankle, toes) for ankle, toes in feet], contact)
     trans = pose.translations.copy()
     trans[:, 0, 1] -= floor
     return pose.replace(translations=trans).to_motion(), floor

@@ -11,8 +11,8 @@ from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cyc
                           periodic_toe_offs, steady_pairs)
 from .figure import Capture, fill_joints, to_figure, typical_rotations
 from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, level_floor,
-                      straighten, tile_loop, travel_fit, walk_in_place)
-from .contacts import CONTACT_TOLERANCE_CM, Leg, foot_points
+                      move_body, straighten, tile_loop, travel_fit, walk_in_place)
+from .contacts import CONTACT_TOLERANCE_CM, Leg, contact_at, foot_points, stance_floor
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
 from .pose import Pose
@@ -65,10 +65,7 @@ class Synthesis:
         """(k, 2, 2) the contact (feet x heel, toes) at `seconds` (k,) into the walk, looping past its end."""
         if self.contact is None or self.times is None:
             raise ValueError("this synthesis carries no contact timing")
-        period = self.times[-1] - self.times[0]
-        t = np.mod(np.asarray(seconds, dtype=float), period)
-        ref = np.interp(t, self.times - self.times[0], np.arange(len(self.times)))
-        return self.contact[np.rint(ref).astype(int) % (len(self.times) - 1)]
+        return contact_at(self.contact, self.times, seconds)
 
     @property
     def binds(self) -> bool:
@@ -301,6 +298,9 @@ class GaitSpace:
         n = max(3, int(round(duration * self.fps_)) + 1)
         raw = walk_in_place(pose.sample(np.linspace(events.start, events.end, n)), self.root_, self.sides_)
         cut = close_seam(raw, self.root_).replace(fps=(n - 1) / duration)
+        # on its own stance feet: where a capture put its floor (or its origin) is no part of the walk
+        floor = stance_floor(cut.positions(), self._feet())
+        cut, raw = (move_body(p, self.root_, 0.0, np.array([0.0, -floor, 0.0])) for p in (cut, raw))
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
         seam = float(_seam_gap(positions, events.start, events.end, self.root_, pose.fps))
         walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn, seam_cm=seam, floor_rise=rise,
@@ -555,6 +555,11 @@ class GaitSpace:
             own_contact = sample + factor * (own_contact - sample) > 0.5
         return Synthesis(motion, m, limited, got, share, own_contact, times - times[0])
 
+    def _feet(self) -> list[Leg]:
+        """The left and right foot (ankle and toe joints) as :class:`synthesis.contacts.Leg`."""
+        kids = self.skeleton_.children
+        return [Leg(0, 0, f, kids(f)[0] if kids(f) else f) for f in self.feet_]
+
     def contact_pattern(self, motion: Motion | Pose | PreparedWalk) -> np.ndarray:
         """(n_ref, 2, 2) bool: when a registered walk's feet (left, right) stand on the floor on the
         reference timeline, heel and toes apart.
@@ -570,12 +575,12 @@ class GaitSpace:
         positions = walk.aligned.positions()
         n = len(positions) - 1
         fps = walk.aligned.fps
-        toes = tuple(self.skeleton_.children(f)[0] if self.skeleton_.children(f) else f for f in self.feet_)
+        legs = self._feet()
         strikes = periodic_heel_strikes(positions, self.root_, self.feet_, fps)
-        offs = periodic_toe_offs(positions, self.root_, toes, fps)
+        offs = periodic_toe_offs(positions, self.root_, tuple(leg.toes for leg in legs), fps)
         out = np.zeros((n + 1, 2, 2), dtype=bool)
-        for k, (foot, toe) in enumerate(zip(self.feet_, toes)):
-            points = foot_points(positions[:n], Leg(0, 0, foot, toe))  # (n, 2, 3) heel, toes
+        for k, leg in enumerate(legs):
+            points = foot_points(positions[:n], leg)  # (n, 2, 3) heel, toes
             off = (offs.left, offs.right)[k]
             for s in (strikes.left, strikes.right)[k]:
                 if not len(off):

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from stimuli import BuildError, StimulusSetError, build_set, load, load_protocol
+from stimuli import BuildError, StimulusSetError, build_set, load, load_protocol, walks_from_folder
 from stimuli.cli import main
 
 from .conftest import ROOT
@@ -266,3 +266,32 @@ def test_a_set_from_takes_of_another_skeleton_and_unit(tmp_path, demo_protocol):
     assert capture["unit"] == "m" and capture["joints"]["UpperLeg_L"] == "mixamorig:LeftUpLeg"
     assert stim.manifest["capture"] == "10 takes; unit m; up Y; 10 with other joint names"
     assert stim.manifest["skeleton"]["units"] == "cm" and len(stim.walkers) == 10
+
+
+def test_a_capture_floor_is_no_part_of_the_walk(tmp_path, real_data, small):
+    """Issue 28 (item 6): a lab's take whose capture puts the floor 8 cm below its origin, pooled with
+    shared takes, gives the clips the same take gives captured on the floor, at every level and for
+    every other walker too (before: 8 cm above the others at m = 0, 13 cm at m = 4); judged by
+    where the points are, not by the stance rule the build applies."""
+    from synthesis import Pose, read_bvh, write_bvh
+    files = sorted(real_data.glob("*.bvh"))
+    sets = {}
+    for raise_cm in (0.0, 8.0):
+        src = tmp_path / f"takes_{raise_cm:g}"
+        src.mkdir()
+        for p in files[::17][:10]:
+            os.link(p, src / p.name)
+        pose = Pose.from_motion(read_bvh(files[8]))
+        trans = pose.translations.copy()
+        trans[:, pose.skeleton.index("Hips"), 1] += raise_cm
+        write_bvh(pose.replace(translations=trans).to_motion(), src / "lab_walk.bvh")
+        sets[raise_cm], _ = build_set(load_protocol(small[0]), walks_from_folder(src), tmp_path / f"set_{raise_cm:g}",
+                                      targets=["lab_walk", files[0].stem], progress=False)
+    flat, raised = sets[0.0], sets[8.0]
+    assert raised.manifest["skeleton"]["floor_cm"] == flat.manifest["skeleton"]["floor_cm"] == 0.0
+    entries = [(e["walker"], e["m"]) for e in flat.manifest["stimuli"]]
+    assert ("lab_walk", 4.0) in entries and len(entries) == 11 * 2 + 2
+    for walker, m in entries:
+        a, b = flat.positions(walker, m), raised.positions(walker, m)
+        assert a.shape == b.shape
+        assert np.abs(b[..., 1] - a[..., 1]).max() < 0.5, (walker, m)
