@@ -311,12 +311,14 @@ class GaitSpace:
     def _best_cut(self, pairs: list[CycleCut], positions: np.ndarray, yaw: np.ndarray | None, fps: float,
                   name: str) -> tuple[CycleCut, float]:
         """Of a take's steady cycle pairs (nearest the middle first), the one to cut, and its turn per
-        gait cycle (degrees): among the pairs that turn at most TURN_LIMIT_DEG per cycle (every pair of
-        a straight take), those whose ends meet (:func:`_seam_gap` within SEAM_SLACK of the best
-        pair's, or SEAM_MEETS_CM), the one nearest the middle of the take."""
-        frames = np.arange(len(positions))
-        turns = [0.0 if yaw is None else
-                 float(np.degrees(abs(np.diff(np.interp([c.start, c.end], frames, yaw))[0])) / 2) for c in pairs]
+        gait cycle (degrees, how far the body's heading swings over the pair, every way it turns):
+        among the pairs that turn at most TURN_LIMIT_DEG per cycle (every pair of a straight take),
+        those whose ends meet (:func:`_seam_gap` within SEAM_SLACK of the best pair's, or
+        SEAM_MEETS_CM), the straightest (within TURN_TIE_DEG per cycle, the one nearest the middle
+        of the take): straightening distorts a walk the less, the less it turns."""
+        steps = np.abs(np.diff(yaw)) if yaw is not None else None
+        turns = [0.0 if steps is None else
+                 float(np.degrees(steps[int(c.start):int(np.ceil(c.end))].sum())) / 2 for c in pairs]
         usable = [(c, t) for c, t in zip(pairs, turns) if t <= TURN_LIMIT_DEG]
         if not usable:
             raise GaitCycleError(f"{name or 'walk'}: turns {min(turns):.0f} degrees per gait cycle over its straightest "
@@ -324,7 +326,9 @@ class GaitSpace:
                                  "pivots more than it walks)")
         gaps = [float(_seam_gap(positions, c.start, c.end, self.root_, fps)) for c, _ in usable]
         good = max(SEAM_MEETS_CM, SEAM_SLACK * min(gaps))
-        return next((c, t) for (c, t), g in zip(usable, gaps) if g <= good)
+        meet = [(c, t) for (c, t), g in zip(usable, gaps) if g <= good]
+        least = min(t for _, t in meet)
+        return next((c, t) for c, t in meet if t <= least + TURN_TIE_DEG)
 
     def _check_travel(self, positions: np.ndarray, fps: float, name: str) -> None:
         velocity, _ = travel_fit(positions[:, self.root_], fps)
@@ -671,8 +675,12 @@ def _check_human(walk: PreparedWalk) -> None:
 
 
 # a pair of cycles whose ends lie within this (cm) of each other, or within this factor of the best
-# pair's, meets well enough: of those, the one nearest the take's middle is cut
+# pair's, meets well enough: of those, the straightest is cut, and of pairs that turn within
+# TURN_TIE_DEG per cycle of the straightest, the one nearest the middle (a take's cycles differ along
+# it, and its middle is steadiest: straightening a turn of 37 degrees per cycle keeps a walk's scores
+# within cosine 0.99 of the straight take's, while cycles from elsewhere in one take differ by up to 0.89)
 SEAM_MEETS_CM, SEAM_SLACK = 2.0, 2.0
+TURN_TIE_DEG = 20.0
 
 
 def _seam_gap(positions: np.ndarray, start: float, ends, root: int, fps: float) -> np.ndarray:

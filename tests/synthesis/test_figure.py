@@ -411,6 +411,22 @@ def test_a_walk_on_a_curve_is_straightened(real_space, real_motions, path, rate)
     assert max(turns) > 10
 
 
+def test_the_cut_is_the_straightest_steady_part_wherever_it_is(real_space, real_motions):
+    """Issue 28 (item 5): a take that turns hard in its middle (150 degrees/s at the peak, a
+    Gaussian of 0.6 s) and walks straight before and after is cut where it walks straight (before:
+    the usable pair nearest the middle, turning 60-92 degrees per cycle); judged by the turn the
+    take was given over the seconds cut, not by the heading the code measures."""
+    true_turns = []
+    for m in [m for m in real_motions[::7] if m.n_frames / m.fps > 8.5][:5]:  # long enough to walk straight
+        mid = m.n_frames / m.fps / 2
+        bump = lambda t: 150.0 * np.exp(-0.5 * ((t - mid) / 0.6) ** 2)
+        walk = real_space.prepare(on_a_curve(m, bump))
+        t = np.linspace(walk.events.start, walk.events.end, 400) / m.fps
+        true_turns.append(float(np.sum(bump(t)) * (t[1] - t[0])) / 2)
+    print("turn over the cut, degrees per cycle:", np.round(true_turns, 1))
+    assert max(true_turns) < 30  # the straightest pair's, and at most TURN_TIE_DEG more to stay nearer the middle
+
+
 def test_a_turn_too_tight_to_straighten_is_refused_with_how_much_it_turns(real_space, real_motions):
     take = on_a_curve(real_motions[0], lambda t: 160.0 + 0 * t)
     with pytest.raises(GaitCycleError, match=rf"{take.name}: turns \d+ degrees per gait cycle"):
