@@ -65,7 +65,8 @@ def run_entry(start: str | None, display: dict, status: str = "running", end: st
     committed when the run ended (run_session; None between trials, or where it is not known): a
     later run shows it again, its row's interruptions counting this showing. DisplayChanges: each
     change of the display during a trial (online: {Trial, Kinds, WindowPx, DevicePixelRatio,
-    Visibility, At}; the trial was paused and shown again)."""
+    Visibility, At}; the trial was paused and shown again). Online, Display.FullScreen: {AtStart,
+    Refused, Changes [{On, Refused, WindowPx, At}]}."""
     return {"Start": start, "End": end, "Status": status, "FirstTrial": first_trial, "InProgressTrial": in_progress,
             "Display": display, "DisplayChanges": list(display_changes or [])}
 

@@ -73,8 +73,9 @@ COMMIT = "search"
 ESCAPE = {"key": "escape", "ask": "confirm_quit", "yes": "y", "no": "n"}
 KEYS = {"go_on": "space"}
 # online, a display changed during a trial (resized, zoomed, out of full screen, hidden): the message
-# until it is back, then the screen that goes on (SPACE) to show the trial again
-DISPLAY_CHANGED = {"restore": "display_restore", "back": "display_back"}
+# until it is back (out of full screen alone: the one that asks for SPACE, which asks for it again),
+# then the screen that goes on (SPACE) to show the trial again
+DISPLAY_CHANGED = {"restore": "display_restore", "fullscreen": "display_fullscreen", "back": "display_back"}
 
 _NUMBERS = {
     "en": ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve"],

@@ -49,6 +49,7 @@ STRINGS = {
                   "(the details are in the browser's console).",
         "display_restore": "The window changed: its size, its zoom or full screen, or it was hidden.\n"
                            "Please put it back as it was (the same zoom, large enough) and keep it in front.",
+        "display_fullscreen": "The page left full screen.\n\nPress SPACE to return to full screen.",
         "display_back": "The window is back. This trial starts again.\n\nPress SPACE to continue.",
     },
     "ja": {
@@ -86,6 +87,7 @@ STRINGS = {
         "broken": "問題が起きたため、研究を実行できません。実験者に知らせてください（詳細はブラウザのコンソールにあります）。",
         "display_restore": "ウィンドウが変わりました（大きさ、拡大率、全画面、または非表示）。\n"
                            "元に戻してください（同じ拡大率、十分な大きさ）。このページを前面に表示したままにしてください。",
+        "display_fullscreen": "全画面表示が解除されました。\n\nスペースキーで全画面表示に戻ります。",
         "display_back": "ウィンドウが元に戻りました。この試行をもう一度行います。\n\nスペースキーで続けます。",
     },
 }

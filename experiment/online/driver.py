@@ -101,6 +101,13 @@ class _PlaywrightPage:
         self._cdp.send("Emulation.setDeviceMetricsOverride", {"width": size[0], "height": size[1],
                                                                "deviceScaleFactor": device_pixel_ratio, "mobile": False})
 
+    def fullscreen(self) -> None:
+        """The page put in full screen as by a participant's key press (a request a user gesture allows)."""
+        if self._cdp is None:
+            self._cdp = self.page.context.new_cdp_session(self.page)
+        self._cdp.send("Runtime.evaluate", {"expression": "document.documentElement.requestFullscreen()",
+                                            "userGesture": True, "awaitPromise": True})
+
     def evaluate(self, function: str, arg=None):
         return self.page.evaluate(function, arg) if arg is not None else self.page.evaluate(function)
 
@@ -156,13 +163,16 @@ def run_browser_session(export_dir: Path, subject: str, session: str = "1", spee
     shots: the folder for the schedule's shots (PNG); query: more URL parameters (a recruiting
     platform's); subject "" leaves the subject out of the link; disturb_in_search: (trial, how) change
     the display once while that trial's search waits for its click, and put it back once the page has
-    paused: how is 'resize' (half the size), 'zoom' (device pixel ratio 1.25) or 'hidden' (the page
-    told its tab is hidden: a headless browser has no tab to hide)."""
+    paused: how is 'resize' (half the size), 'zoom' (device pixel ratio 1.25), 'hidden' (the page
+    told its tab is hidden: a headless browser has no tab to hide) or 'fullscreen' (Chromium: the
+    session put in full screen from its start, left in the trial, then a SPACE pressed)."""
     clicks = []
     link = {"subject": subject, "session": session, "speed": f"{speed:g}", "pxPerCm": f"{px_per_cm:g}",
             "autopilot": "replay" if schedule is not None else "external", **(query or {})}
     with static_server(Path(export_dir)) as base, browser_page(browser, size, executable) as page:
         page.goto(f"{base}index.html?{urlencode({k: v for k, v in link.items() if v != ''})}")
+        if disturb_in_search is not None and disturb_in_search[1] == "fullscreen":
+            page.fullscreen()  # the session in full screen from its start, as a participant's SPACE asks
         if schedule is not None:
             state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
         else:
@@ -191,12 +201,16 @@ def _disturb(page, size: tuple[int, int], how: str, deadline: float) -> None:
         page.viewport(size, 1.25)
     elif how == "hidden":
         page.evaluate(_HIDDEN, True)
+    elif how == "fullscreen":
+        page.evaluate("() => document.exitFullscreen()")
     else:
-        raise ValueError(f"disturb_in_search: how must be resize, zoom or hidden, got {how!r}")
+        raise ValueError(f"disturb_in_search: how must be resize, zoom, hidden or fullscreen, got {how!r}")
     while time.time() < deadline and page.evaluate("() => gait.pending") is not None:
         time.sleep(0.01)
     if how == "hidden":
         page.evaluate(_HIDDEN, False)
+    elif how == "fullscreen":
+        page.press("space")  # the participant's SPACE, which asks for full screen again
     else:
         page.viewport(size)
 

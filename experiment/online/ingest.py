@@ -65,6 +65,7 @@ class OnlineSession:
     rows: list[dict] = field(default_factory=list)
     resumed_at: list[int] = field(default_factory=list)  # how many rows came before each resume
     displays: list[tuple[int, dict]] = field(default_factory=list)  # (run, "display" record): the display changed
+    fullscreen: list[tuple[int, dict]] = field(default_factory=list)  # (run, "fullscreen" record): began, ended, refused
     frame_intervals: list[list[float]] = field(default_factory=list)
     end: dict | None = None
     cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
@@ -154,6 +155,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             sessions[-1].resumed_at.append(len(sessions[-1].rows))
         elif kind == "display":
             sessions[-1].displays.append((len(sessions[-1].resumes), payload))
+        elif kind == "fullscreen":
+            sessions[-1].fullscreen.append((len(sessions[-1].resumes), payload))
         elif kind == "end":
             sessions[-1].end = payload
         else:
@@ -378,12 +381,22 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
         Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
-                                           "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0},
+                                           "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0,
+                                           "FullScreen": _fullscreen(r, [f for run, f in session.fullscreen if run == k])},
                         "resumed" if k + 1 < len(runs) else (status or "cut off"), end=ends[k], first_trial=first[k],
                         display_changes=[_display_change(d) for run, d in session.displays if run == k])
               for k, r in enumerate(runs)],
         StartTime=s.get("started"))
     return end_session(meta, finished, "incomplete", (session.end or {}).get("ended"))
+
+
+def _fullscreen(start: dict, changes: list[dict]) -> dict:
+    """A run's FullScreen entry: in full screen when it began (the start or resume record), whether
+    the browser refused it, and each change after (the page's "fullscreen" records)."""
+    return {"AtStart": start.get("fullscreen"), "Refused": bool(start.get("fullscreen_refused"))
+            or any(c.get("refused") for c in changes),
+            "Changes": [{"On": c.get("on"), "Refused": c.get("refused"), "WindowPx": c.get("window_px"), "At": c.get("at")}
+                        for c in changes]}
 
 
 def _display_change(record: dict) -> dict:

@@ -126,7 +126,7 @@ def conformance(request, lab):
 
 
 def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(conformance):
-    tmp, lab, online, _, sent = conformance
+    tmp, lab, online, browser, sent = conformance
     assert lab.returncode == 1, lab.stderr  # Escape then Y: aborted
     assert "aborted" in lab.stdout and "continue it with: run_session --subject 01" in lab.stdout
     lab_rows = _rows(session_paths(tmp / "lab", "01", "1")[0])
@@ -164,6 +164,13 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
     page_meta = json.loads(session_paths(online, "01", "1")[1].read_text())
     assert lab_meta["Status"] == "aborted" and lab_meta["TrialsFinished"] == 4
     assert page_meta["TrialsFinished"] == 4 and page_meta["Status"] in ("aborted", "incomplete")
+    # the page asked for full screen at the first SPACE (a real key press, as a participant's): Chromium
+    # gives it, headless Firefox refuses it and the session goes on in its window (issue 29)
+    full = [r["Display"]["FullScreen"] for r in page_meta["Runs"]]
+    if browser == "chromium":
+        assert [c["On"] for f in full for c in f["Changes"]] == [True] and not any(f["Refused"] for f in full), full
+    else:
+        assert any(f["Refused"] for f in full) and not any(c["On"] for f in full for c in f["Changes"]), full
 
 
 def _marked(png, kind, protocol) -> list[int]:

@@ -419,7 +419,8 @@ def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_pa
     assert [rows[k]["interruptions"] for k in (1, 2, 3, 4)] == [0, 0, 1, 0]
 
 
-@pytest.mark.parametrize("browser, how", [("chromium", "resize"), ("chromium", "hidden"), ("firefox", "zoom")])
+@pytest.mark.parametrize("browser, how", [("chromium", "resize"), ("chromium", "hidden"), ("firefox", "zoom"),
+                                          ("chromium", "fullscreen")])
 def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, demo_walks, browser, how):
     """Issue 29 (3): the window made smaller, zoomed or hidden while trial 2's search waits: the page
     pauses until the display is as calibrated again, shows the trial again from its start, and its
@@ -441,6 +442,11 @@ def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, dem
     changes = json.loads(sidecar.read_text())["Runs"][0]["DisplayChanges"]
     assert [(c["Trial"], c["Kinds"]) for c in changes] == [(2, [how])]
     assert _rows(tsv)[1]["disturbances"] == json.dumps([how], separators=(",", ":"))
+    full = json.loads(sidecar.read_text())["Runs"][0]["Display"]["FullScreen"]
+    if how == "fullscreen":  # begun in it, left, asked for again by the participant's SPACE
+        assert (full["AtStart"], full["Refused"], [c["On"] for c in full["Changes"]]) == (True, False, [False, True])
+    else:
+        assert (full["AtStart"], full["Changes"]) == (False, [])
 
 
 def _write(path, text):

@@ -12,7 +12,8 @@
  * hitId); under JATOS without subject, the label comes from the batch session (claimLabel). Under
  * JATOS every parameter may also come from the study link (jatos.urlQueryParameters).
  *
- * Records: one JSON line per event ("start", "trial", "resume" after a reload, "end"), each {body, prev, hash} with
+ * Records: one JSON line per event ("start", "trial", "resume" after a reload, "display" when the display
+ * changed in a trial, "fullscreen" when full screen began, ended or was refused, "end"), each {body, prev, hash} with
  * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
  * import_online (a check against accidents and naive edits, not a signature). Each line is kept in
  * localStorage at once and, with JATOS (jatos.js loaded), appended to the study result; on a static
@@ -314,6 +315,7 @@
     }
     box.remove();
     text.remove();
+    await gait.fullscreenSettled(); // the SPACE asked for full screen: the size check is of what it gives
     return { pxPerCm: width / CARD_CM, method: "credit card" };
   }
 
@@ -328,6 +330,7 @@
     const session = linkParam("session") || "1";
     if (!LABEL.test(session)) fail(`session=${session}: letters and digits only`, strings.link_incomplete);
     gait.recruitment = recruitment(online, strings);
+    gait.fullscreen.wanted = true;
     let subject = linkParam("subject"), labelFrom = "link";
     if (!subject && gait.recruitment) {
       if (!gait.jatos) {
@@ -436,12 +439,18 @@
       user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
       window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
       screen_px: [screen.width, screen.height], ppd: lay.ppd, jatos: gait.jatos, started: new Date().toISOString(),
+      fullscreen: !!document.fullscreenElement, fullscreen_refused: gait.fullscreen.refused,
       recruitment: gait.recruitment ? { platform: gait.recruitment.platform, ids: gait.recruitment.ids } : null,
       label_from: labelFrom,
       jatos_ids: gait.jatos ? { worker_id: jatos.workerId ?? null, study_result_id: jatos.studyResultId ?? null,
         batch_id: jatos.batchId ?? null } : null,
     });
 
+    // full screen begun, ended or refused, as it happens (from here on; the start record says how it began)
+    gait.onFullscreen = (on, refused) => record({
+      type: "fullscreen", on: on, refused: refused, window_px: [window.innerWidth, window.innerHeight],
+      at: new Date().toISOString(),
+    });
     // each change of the display during a trial, as it happens (the trial is shown again)
     gait.noteDisplay = (spec, kinds) => record({
       type: "display", trial: spec ? spec.trial : null, kinds: kinds, window_px: [window.innerWidth, window.innerHeight],
@@ -488,6 +497,7 @@
     await gait.records();
     const finished = lines.filter((l) => JSON.parse(JSON.parse(l).body).type === "trial").length;
     const status = gait.quit ? "aborted" : "completed";
+    gait.onFullscreen = null; // nothing follows a session's end record
     await record({ type: "end", status: status, trials_finished: finished, ended: new Date().toISOString() });
     const sent = gait.jatos && !gait.unsent;
     await finish(sent, gait.quit);

@@ -165,7 +165,34 @@ gait.keys = [];
 window.addEventListener("keydown", (e) => {
   gait.keys.push({ key: e.key.toLowerCase(), t: e.timeStamp });
   if ([" ", "escape"].includes(e.key.toLowerCase())) e.preventDefault();
+  if (e.key === " ") askFullscreen();
 });
+
+/* ------------------------------------------------------------------ full screen */
+
+// The page asks for full screen at each SPACE the participant presses to go on (the calibration's,
+// a text screen's, the display message's): a browser grants it only inside a key press or click.
+// A trial begun in full screen watches it; a browser that refuses it leaves the session in its
+// window. Each change is recorded as it happens (gait.onFullscreen), from the first one on.
+gait.fullscreen = { wanted: false, refused: false };
+function askFullscreen() {
+  const el = document.documentElement, fs = gait.fullscreen;
+  if (!fs.wanted || fs.refused || document.fullscreenElement || !el.requestFullscreen) return;
+  el.requestFullscreen().catch((err) => {
+    fs.refused = true;
+    if (gait.onFullscreen) gait.onFullscreen(false, String(err && err.message || err));
+  });
+}
+document.addEventListener("fullscreenchange", () => {
+  if (gait.onFullscreen) gait.onFullscreen(!!document.fullscreenElement, null);
+});
+/** Resolves once a full-screen request just made is granted or refused (or after `ms`). */
+gait.fullscreenSettled = async function (ms = 1000) {
+  const until = performance.now() + ms;
+  while (gait.fullscreen.wanted && !gait.fullscreen.refused && !document.fullscreenElement && performance.now() < until) {
+    await gait.frame();
+  }
+};
 gait.takeKeys = function () {
   const out = gait.keys.map((k) => k.key);
   gait.keys = [];
@@ -222,10 +249,11 @@ document.addEventListener("fullscreenchange", () => {
   if (gait.watch.full && !document.fullscreenElement) noteDisplay("fullscreen");
 });
 
-/** The display is as calibrated: visible, at the calibrated zoom, the figures at full size. */
-function displayBack() {
+/** The display is as calibrated: visible, at the calibrated zoom, the figures at full size, and in
+ * full screen where `full` (the trial began in it). */
+function displayBack(full) {
   return document.visibilityState === "visible" && !zoomed() &&
-    gait.layout(window.innerWidth, window.innerHeight).scale >= 1 && (!gait.watch.full || !!document.fullscreenElement);
+    gait.layout(window.innerWidth, window.innerHeight).scale >= 1 && (!full || !!document.fullscreenElement);
 }
 
 /** Where the display changed (or is not as calibrated when a trial begins): the task's message until
@@ -234,9 +262,10 @@ async function checkDisplay(spec) {
   const w = gait.watch;
   if (!w.size) return;
   if (zoomed()) noteDisplay("zoom");
-  if (!w.kinds.length && !displayBack()) noteDisplay(zoomed() ? "zoom" : "resize");
+  if (!w.kinds.length && !displayBack(w.full)) noteDisplay(zoomed() ? "zoom" : w.full && !document.fullscreenElement ? "fullscreen" : "resize");
   if (!w.kinds.length) return;
-  const kinds = w.kinds.slice(), screens = gait.study.task.display_changed;
+  const kinds = w.kinds.slice(), screens = gait.study.task.display_changed, began = w.full;
+  const full = () => began && !gait.fullscreen.refused; // a browser that now refuses it: the window will do
   gait.watchOff();
   gait.clicks = [];
   gait.emit("display_changed", spec, performance.now(), null);
@@ -244,14 +273,16 @@ async function checkDisplay(spec) {
   let back = false;
   for (;;) {
     await gait.frame();
-    if (!back && displayBack()) {
+    if (!back && displayBack(full())) {
       back = true;
       gait.takeKeys();
       gait.emit(`screen:${screens.back}`, null, performance.now(), null);
     }
-    gait.drawScreen(back ? screens.back : screens.restore);
+    // out of full screen and nothing else amiss: SPACE asks for it again
+    const only = full() && !document.fullscreenElement && displayBack(false);
+    gait.drawScreen(back ? screens.back : only ? screens.fullscreen : screens.restore);
     const keys = gait.takeKeys();
-    if (back && !displayBack()) back = false;
+    if (back && !displayBack(full())) back = false;
     else if (back && keys.includes(key(gait.study.task.keys.go_on))) {
       gait.clicks = [];
       throw new Disturbed(kinds);
