@@ -216,11 +216,14 @@ def _disturb(page, size: tuple[int, int], how: str, deadline: float) -> None:
 
 
 def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None,
-              reload_in_search: int | None = None, disturb=None) -> dict:
+              reload_in_search: int | None = None, disturb=None, stop_after_records: int | None = None) -> dict:
     """The model observer's clicks, each where and when the page says it is due; disturb: (trial,
-    function(deadline)) run once while that trial's search waits."""
+    function(deadline)) run once while that trial's search waits; stop_after_records: return once the
+    page holds that many records (a participant who leaves)."""
     state = {}
     while time.time() < deadline:
+        if stop_after_records is not None and page.evaluate("() => gait.records()").count("\n") >= stop_after_records:
+            return page.evaluate(_STATE)
         state = page.evaluate(_STATE)
         if state.get("state") in ("finished", "refused"):
             break

@@ -70,6 +70,40 @@ class OnlineSession:
     end: dict | None = None
     cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
     received: dict | None = None  # how the records reached the lab (:func:`_received`)
+    # a part that continues another result's chain (under JATOS, a participant who came back in a new
+    # study result): the hash of the line it follows; `start` is then its first record, a "resume"
+    continues: str | None = None
+    tail: str = ""  # the hash of its last line
+    # after each line (by its hash): how many rows, resumes, display and full-screen records came
+    marks: dict[str, tuple[int, int, int, int]] = field(default_factory=dict)
+    superseded: list[dict] = field(default_factory=list)  # rows a continuation ran again (:meth:`join`)
+
+    def counts(self) -> tuple[int, int, int, int]:
+        return len(self.rows), len(self.resumes), len(self.displays), len(self.fullscreen)
+
+    def join(self, part: "OnlineSession") -> None:
+        """Append a part that continues this session's chain after one of its lines (part.continues):
+        its last, or an earlier one where the participant left before the batch session heard of the
+        last records (the page's progress is written after JATOS takes each record). The records after
+        that line were run again by the part: their rows are kept in `superseded`, not in the table."""
+        rows, resumes, displays, full = self.marks[part.continues]
+        self.superseded += [{"Trial": r.get("trial") if isinstance(r, dict) else None, "Row": r, "From": self.source}
+                            for r in self.rows[rows:]]
+        del self.rows[rows:], self.frame_intervals[rows:], self.resumes[resumes:], self.resumed_at[resumes:]
+        del self.displays[displays:], self.fullscreen[full:]
+        offset = self.counts()
+        self.marks.update({h: (r + offset[0], k + offset[1] + 1, d + offset[2], f + offset[3])
+                           for h, (r, k, d, f) in part.marks.items()})
+        runs = 1 + len(self.resumes)
+        self.resumes += [part.start] + part.resumes
+        self.resumed_at += [len(self.rows)] + [len(self.rows) + k for k in part.resumed_at]
+        self.displays += [(runs + run, d) for run, d in part.displays]
+        self.fullscreen += [(runs + run, f) for run, f in part.fullscreen]
+        self.rows += part.rows
+        self.frame_intervals += part.frame_intervals
+        self.end, self.cut, self.tail = part.end, part.cut, part.tail
+        if self.received is not None:
+            self.received = dict(self.received, Continued=self.received.get("Continued", []) + [part.received])
 
     @property
     def key(self) -> str:
@@ -140,6 +174,9 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             if link != "":
                 raise OnlineImportError(f"{where}: a session start that continues another chain")
             sessions.append(OnlineSession(where, payload))
+        elif kind == "resume" and link != prev and link != "":
+            # the first record of a study result that continues another's chain (joined on import)
+            sessions.append(OnlineSession(where, payload, continues=link))
         elif link != prev or not sessions:
             raise OnlineImportError(f"{where}: a line is missing or out of order before this one (the chain is broken)")
         elif sessions[-1].end is not None:  # the page writes nothing after a session's end but a new start
@@ -148,7 +185,7 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             sessions[-1].rows.append(payload.get("row"))
             sessions[-1].frame_intervals.append(payload.get("frame_intervals_ms") or [])
         elif kind == "resume":
-            first = sessions[-1].start
+            first = sessions[-1].start  # a continuation's resumes are checked against its own first, then on joining
             if any(payload.get(k) != first.get(k) for k in ("export_id", "subject", "session")):
                 raise OnlineImportError(f"{where}: a resumed session that is not the one it continues")
             sessions[-1].resumes.append(payload)
@@ -161,7 +198,8 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             sessions[-1].end = payload
         else:
             raise OnlineImportError(f"{where}: unknown record type {kind!r}")
-        prev = digest
+        prev = sessions[-1].tail = digest
+        sessions[-1].marks[digest] = sessions[-1].counts()
     if not sessions and text.strip():  # a blank text holds none (JATOS's data.txt of a participant who left)
         raise OnlineImportError(f"{name}: no session in this file")
     return sessions
@@ -377,7 +415,9 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                 "FrameIntervalsMs": session.frame_intervals,
                 # who the participant is on the recruiting platform, and on JATOS (README: strip before sharing)
                 "Recruitment": s.get("recruitment"), "LabelFrom": s.get("label_from", "link"),
-                "JatosIds": s.get("jatos_ids"), "Received": session.received},
+                "JatosIds": s.get("jatos_ids"), "Received": session.received,
+                # rows of a study result the participant left that their return ran again (not in the table)
+                **({"Superseded": session.superseded} if session.superseded else {})},
         Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
                                            "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
@@ -413,6 +453,7 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
     subject, a JATOS study result it was not recorded for) leaves the results as they were for it,
     and the others are imported."""
     sessions: list[OnlineSession] = []
+    parts: list[OnlineSession] = []  # study results that continue another's chain
     outcomes: list[tuple[str, str]] = []
     for path in paths:
         try:
@@ -434,12 +475,14 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
                 outcomes.append((name, "empty (no records)"))
             for session in found:
                 try:
-                    check(session, export)
+                    if session.continues is None:
+                        check(session, export)
                     session.received = _received(session, member, workers)
                 except OnlineImportError as err:
                     outcomes.append((session.source, f"refused: {err}"))
                     continue
-                sessions.append(session)
+                (parts if session.continues is not None else sessions).append(session)
+    _join(sessions, parts, export, outcomes)
     # the same session twice over (an archive holding a result twice, a file given twice): imported once
     unique: list[OnlineSession] = []
     for s in sessions:
@@ -457,6 +500,34 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
         except OnlineImportError as err:
             outcomes.append((s.source, f"refused: {err}"))
     return outcomes
+
+
+def _join(sessions: list[OnlineSession], parts: list[OnlineSession], export: Export,
+          outcomes: list[tuple[str, str]]) -> None:
+    """Each part that continues a session's chain (a participant who came back in another JATOS
+    study result) appended to the session whose last line it follows, and the whole checked again; a
+    part whose earlier records are not in this import, or that is not the same session, is refused."""
+    waiting = list(parts)
+    while waiting:
+        part = waiting.pop(0)
+        base = next((s for s in sessions if s.tail == part.continues), None) or \
+            next((s for s in sessions if part.continues in s.marks), None)
+        if base is None:
+            if any(p.tail == part.continues for p in waiting):  # it follows a part not joined yet
+                waiting.append(part)
+                continue
+            outcomes.append((part.source, f"refused: {part.source}: continues a session whose earlier records are not "
+                                          "in this import (import the participant's earlier study result with it)"))
+            continue
+        if any(part.start.get(k) != base.start.get(k) for k in ("export_id", "subject", "session")):
+            outcomes.append((part.source, f"refused: {part.source}: continues {base.source} but is not the same session"))
+            continue
+        base.join(part)
+        try:
+            check(base, export)
+        except OnlineImportError as err:
+            sessions.remove(base)
+            outcomes.append((base.source, f"refused: {err} (with {part.source}, which continues it)"))
 
 
 JATOS_FOLDER = re.compile(r"(?:^|/)study_result_(\d+)/")

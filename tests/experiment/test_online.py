@@ -288,7 +288,11 @@ JATOS_STUB = """// what the page uses of jatos.js, recording each call (JATOS it
 window.jatos = {urlQueryParameters: {}, calls: [], ended: null, workerId: 7, studyResultId: 31,
   onLoad(f) { window.addEventListener("load", f); },
   appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
-  endStudy(ok, message) { this.ended = message; }};
+  endStudy(ok, message) { this.ended = message; },
+  batchSession: {data: {}, get(name) { return this.data[name]; },
+    add(path, value) { const parts = path.split("/").slice(1); let at = this.data;
+      for (const p of parts.slice(0, -1)) at = at[p];
+      at[parts[parts.length - 1]] = JSON.parse(JSON.stringify(value)); return Promise.resolve(); }}};
 """
 
 

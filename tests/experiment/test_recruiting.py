@@ -4,13 +4,14 @@ import hashlib
 import json
 import threading
 import time
+import zipfile
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
 
-from experiment.online.driver import find_chromium, run_browser_session
+from experiment.online.driver import _PlaywrightPage, _observer, find_chromium, run_browser_session
 from experiment.online.export import export
 from experiment.online.ingest import main as import_main
 from experiment.records import session_paths
@@ -19,7 +20,7 @@ from stimuli import build_set, load_protocol
 from stimuli.protocol import ProtocolError
 
 from ..conftest import ROOT
-from .test_online import _browser, _jspsych, _rechained
+from .test_online import _browser, _jspsych, _rechained, _rows
 
 PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
            'screened_out_code = "SCRN7"\n'
@@ -39,7 +40,11 @@ JATOS_BATCH_STUB = """(function () {
     urlQueryParameters: q, workerId: Number(q.stubWorker), studyResultId: 100 + Number(q.stubWorker), batchId: 1,
     calls: [], ended: null,
     onLoad(f) { window.addEventListener("load", () => loaded.then(f)); },
-    appendResultData(text) { this.calls.push(text); return Promise.resolve(); },
+    appendResultData(text) {  // kept by the stub server too, as JATOS keeps a study result's data
+      this.calls.push(text);
+      return served ? fetch("stub-data?result=" + this.studyResultId, { method: "POST", body: text }).then(() => {})
+        : Promise.resolve();
+    },
     endStudy(ok, message) { this.ended = message; },
     endStudyAndRedirect(url, ok, message) { this.ended = message; this.redirected = url; },
     batchSession: {
@@ -60,7 +65,8 @@ JATOS_BATCH_STUB = """(function () {
 class JatosStub(ThreadingHTTPServer):
     """The export's files on 127.0.0.1, and JATOS's batch session for the pages: GET stub-batch counts
     the page as a reader; POST applies {path, value} when its version is the session's (else 409 and
-    a conflict counted), once `together` pages have read. Its state is Python's, so that every page
+    a conflict counted), once `together` pages have read; POST stub-data?result=ID appends to that
+    study result's data. Its state is Python's, so that every page
     sees every write at once (localStorage across renderer processes follows late)."""
 
     def __init__(self, folder: Path):
@@ -79,7 +85,13 @@ class JatosStub(ThreadingHTTPServer):
                     self._json(200, stub.session)
 
             def do_POST(self):
-                ask = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+                sent = self.rfile.read(int(self.headers["Content-Length"]))
+                if self.path.startswith("/stub-data"):
+                    with stub.changed:
+                        result = int(self.path.split("=")[-1])
+                        stub.data[result] = stub.data.get(result, "") + sent.decode()
+                    return self._json(200, {})
+                ask = json.loads(sent)
                 with stub.changed:
                     stub.changed.wait_for(lambda: stub.readers >= ask["together"], timeout=60)
                     if ask["version"] != stub.session["version"]:
@@ -102,6 +114,7 @@ class JatosStub(ThreadingHTTPServer):
 
         super().__init__(("127.0.0.1", 0), partial(Handler, directory=str(folder)))
         self.session, self.readers, self.conflicts = {"version": 0, "data": {}}, 0, 0
+        self.data: dict[int, str] = {}  # study result id -> the data appended to it (JATOS's data.txt)
         self.changed = threading.Condition()
 
     @property
@@ -209,6 +222,93 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
             assert "every planned subject label of session 1 is held" in fourth.evaluate("() => gait.error")
         finally:
             browser.close()
+
+
+def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tmp_path, demo_walks, capsys):
+    """Issue 29 (1): a participant who leaves after two trials and opens the platform's link again
+    (a new JATOS worker and study result, another browser) gets their label back and goes on after
+    their last finished trial in the same chain; JATOS's archive of both study results imports as one
+    session of two runs, and either result alone is refused or incomplete, never a second session.
+    Another participant with a link naming that label is refused; a participant who comes back after
+    the end sees the end screen and records nothing."""
+    _jspsych()
+    _browser()
+    from playwright.sync_api import sync_playwright
+    out = _export(tmp_path, demo_walks, PROLIFIC, subjects=("01", "02"))
+    (out / "jatos.js").write_text(JATOS_BATCH_STUB)
+    strings = json.loads((out / "study.json").read_text())["task"]["strings"]
+
+    def link(base, pid, worker, subject=""):
+        return (f"{base}index.html?pxPerCm=37.8&autopilot=external&speed=10" + (f"&subject={subject}" if subject else "")
+                + f"#PROLIFIC_PID={pid}&STUDY_ID=st1&SESSION_ID=se{worker}&stubWorker={worker}")
+
+    def visit(browser, url, stop_after_records=None):
+        """A browser of its own (nothing in storage), the page run until it finishes, is refused or
+        holds that many records; returns (state, what JATOS received, the page's text)."""
+        context = browser.new_context(viewport={"width": 1280, "height": 800})
+        try:
+            page = context.new_page()
+            page.goto(url)
+            state = _observer(_PlaywrightPage(page), [], time.time() + 120, None, stop_after_records=stop_after_records)
+            return state, page.evaluate("() => document.body.innerText")
+        finally:
+            context.close()  # the participant leaves: what JATOS took stays in its study result
+
+    with JatosStub(out) as jatos, sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=find_chromium(), headless=True,
+                                     args=["--no-sandbox", "--disable-background-timer-throttling",
+                                           "--disable-renderer-backgrounding"])
+        try:
+            visit(browser, link(jatos.base, "pidA", 1), stop_after_records=3)  # start and 2 trials, then gone
+            state, _ = visit(browser, link(jatos.base, "pidA", 2))
+            assert state["state"] == "finished", state
+            state, text = visit(browser, link(jatos.base, "pidB", 3, subject="01"))
+            assert state["state"] == "refused" and "begun by another participant" in state["error"], (state, text)
+            assert text.strip() == strings["link_incomplete"]
+            state, text = visit(browser, link(jatos.base, "pidA", 4))
+            assert state["state"] == "finished" and "C1A2B3" in text
+            time.sleep(0.5)
+        finally:
+            browser.close()
+        first, second = jatos.data[101], jatos.data[102]
+        assert set(jatos.data) == {101, 102}  # the refused and the finished participant recorded nothing
+    # one chain: the return follows the last line the batch session heard of (the participant may have
+    # left between JATOS taking a record and the batch session's write: then a line before the last)
+    fork = json.loads(second.splitlines()[0])["prev"]
+    hashes = [json.loads(line)["hash"] for line in first.splitlines()]
+    assert fork in hashes and len(hashes) - hashes.index(fork) <= 2
+    kept = first.splitlines()[:hashes.index(fork) + 1]
+    bodies = [json.loads(json.loads(line)["body"]) for line in kept + second.splitlines()]
+    assert [b["type"] for b in bodies[:3]] == ["start", "trial", "trial"] and bodies[len(kept)]["type"] == "resume"
+    assert [b["row"]["trial"] for b in bodies if b["type"] == "trial"] == [1, 2, 3, 4] and bodies[-1]["type"] == "end"
+    # the participant left after JATOS took trial 3 and before the batch session heard of it: the
+    # return ran trial 3 again, and the first result's trial 3 is kept aside, not in the table
+    row3 = next(b["row"] for b in bodies if b["type"] == "trial" and b["row"]["trial"] == 3)
+    body = json.dumps({"type": "trial", "row": row3, "frame_intervals_ms": []})
+    extra = json.dumps({"body": body, "prev": fork, "hash": hashlib.sha256((fork + body).encode()).hexdigest()})
+    for name, first_text in (("jatos", first), ("stale", "\n".join(kept + [extra]) + "\n")):
+        archive = tmp_path / f"{name}.zip"
+        with zipfile.ZipFile(archive, "w") as z:
+            z.writestr("study_result_101/comp-result_1/data.txt", first_text)
+            z.writestr("study_result_102/comp-result_2/data.txt", second)
+        results = tmp_path / f"results-{name}"
+        assert import_main([str(archive), "--export", str(out), "--results", str(results)]) == 0
+        tsv, sidecar = session_paths(results, "01", "1")
+        meta = json.loads(sidecar.read_text())
+        assert meta["Status"] == "completed" and meta["TrialsFinished"] == 4 and len(meta["Runs"]) == 2
+        assert [r["FirstTrial"] for r in meta["Runs"]] == [1, 3]
+        received = meta["Online"]["Received"]
+        assert received["StudyResultId"] == 101 and [c["StudyResultId"] for c in received["Continued"]] == [102]
+        assert float(_rows(tsv)[2]["rt"]) == pytest.approx(row3["rt"], abs=1e-6)
+        superseded = meta["Online"].get("Superseded", [])
+        assert len(superseded) == len(first.splitlines()) - len(kept) if name == "jatos" else \
+            [(x["Trial"], x["From"].endswith("study_result_101/comp-result_1/data.txt:1")) for x in superseded] == [(3, True)]
+    alone = tmp_path / "second.zip"
+    with zipfile.ZipFile(alone, "w") as z:
+        z.writestr("study_result_102/comp-result_2/data.txt", second)
+    assert import_main([str(alone), "--export", str(out), "--results", str(tmp_path / "results")]) == 2
+    assert "continues a session whose earlier records are not in this import" in capsys.readouterr().err
+    assert not (tmp_path / "results" / "sub-01").exists()
 
 
 def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, demo_walks, capsys):

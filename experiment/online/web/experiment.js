@@ -12,8 +12,9 @@
  * hitId); under JATOS without subject, the label comes from the batch session (claimLabel). Under
  * JATOS every parameter may also come from the study link (jatos.urlQueryParameters).
  *
- * Records: one JSON line per event ("start", "trial", "resume" after a reload, "display" when the display
- * changed in a trial, "fullscreen" when full screen began, ended or was refused, "end"), each {body, prev, hash} with
+ * Records: one JSON line per event ("start", "trial", "resume" after a reload or a return under JATOS,
+ * "display" when the display changed in a trial, "fullscreen" when full screen began, ended or was
+ * refused, "end"), each {body, prev, hash} with
  * hash = SHA-256(prev + body) chaining the lines, so that an edited or reordered line is found by
  * import_online (a check against accidents and naive edits, not a signature). Each line is kept in
  * localStorage at once and, with JATOS (jatos.js loaded), appended to the study result; on a static
@@ -94,7 +95,7 @@
       } catch (e) {
         /* another participant's claim came first: look again */
       }
-      await new Promise((r) => setTimeout(r, 10 + 90 * Math.random()));
+      await pause(10 + 90 * Math.random());
     }
     throw new Error("the batch session took no claim in 200 tries");
   }
@@ -150,6 +151,29 @@
   const lines = [];
   let prev = "";
   let chain = Promise.resolve();
+  const pause = (ms) => new Promise((r) => setTimeout(r, ms));
+
+  /** Under JATOS, where this session has got to, kept in the batch session (progress: label-session
+   * -> {who, prev, done, status}) after each record JATOS took: a participant who comes back in another
+   * study result (the platform's link again, in another browser) continues their own session in the
+   * same chain, and import_online joins the two results' records. who: the platform ID (null for a
+   * label from the link). */
+  const carry = { key: null, who: null, done: [], status: null };
+  async function saveProgress() {
+    const batch = jatos.batchSession;
+    const entry = { who: carry.who, prev: prev, done: carry.done.slice(), status: carry.status };
+    for (let attempt = 0; attempt < 50; attempt++) {
+      try {
+        await (batch.get("progress") ? batch.add(`/progress/${carry.key}`, entry)
+          : batch.add("/progress", { [carry.key]: entry }));
+        return;
+      } catch (e) {
+        await pause(10 + 90 * Math.random()); // another participant's write came first: again
+      }
+    }
+    gait.progressUnsaved = true; // a participant who comes back starts this session again
+  }
+
   function record(payload) {
     chain = chain.then(async () => {
       const body = JSON.stringify(payload);
@@ -163,6 +187,11 @@
       if (gait.jatos) {
         try {
           await jatos.appendResultData(line + "\n");
+          if (carry.key) {
+            if (payload.type === "trial") carry.done.push(payload.row.trial);
+            if (payload.type === "end") carry.status = payload.status;
+            await saveProgress();
+          }
         } catch (e) {
           gait.unsent = true; // the server did not take it: the end screen offers the whole file instead
         }
@@ -399,7 +428,30 @@
     // a reload on a static host: the records so far are in localStorage, and the session goes on
     // after them (as run_session --resume), in the same chain; the trial in progress is run again
     const saved = gait.jatos ? null : localStorage.getItem(gait.storageKey);
-    let done = new Set();
+    let done = new Set(), carried = false;
+    if (gait.jatos) {
+      // under JATOS: where this session got to in an earlier study result (saveProgress)
+      carry.key = `${subject}-${session}`;
+      carry.who = gait.recruitment ? gait.recruitment.id : null;
+      const all = jatos.batchSession.get("progress"), had = all && all[carry.key];
+      if (had) {
+        if (had.who !== carry.who) {
+          fail(`subject ${subject} session ${session} was begun by another participant (platform ID ${had.who})`,
+            strings.link_incomplete);
+        }
+        if (had.status) {
+          carry.key = null; // nothing more is recorded: the session ended
+          await finish(true, had.status === "aborted");
+          sendBack(had.status, document.getElementById("gait-end"), true);
+          gait.state = "finished";
+          return;
+        }
+        prev = had.prev;
+        carry.done = had.done.slice();
+        done = new Set(had.done);
+        carried = true;
+      }
+    }
     if (saved) {
       const old = saved.split("\n").filter((l) => l);
       const bodies = old.map((l) => JSON.parse(JSON.parse(l).body));
@@ -434,7 +486,7 @@
         `figures would be drawn at ${(100 * lay.scale).toFixed(1)} %)`, strings.too_small, "screened_out");
     }
     await record({
-      type: saved ? "resume" : "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
+      type: saved || carried ? "resume" : "start", export_id: index.export_id, subject: subject, session: session, speed: gait.speed,
       simulated: !!gait.simulated, observer: plans ? plans.observer : null, observer_seed: plans ? plans.seed : null,
       user_agent: navigator.userAgent, refresh_hz: gait.refreshHz, px_per_cm: gait.pxPerCm, calibration: cal.method,
       window_px: [window.innerWidth, window.innerHeight], device_pixel_ratio: window.devicePixelRatio || 1,
@@ -460,7 +512,7 @@
     // the task's sequence over the trials still to do (experiment/task.py; run_session's Session.run)
     const seq = index.task.sequence;
     const textScreen = (name, timeout) => ({ type: window.jsPsychGaitScreen, screen: name, timeout_s: timeout ?? null });
-    const timeline = remaining.length ? [textScreen(saved ? seq.resumed : seq.first)] : [];
+    const timeline = remaining.length ? [textScreen(saved || carried ? seq.resumed : seq.first)] : [];
     // how many page loads have begun each trial: one a reload ended inside is shown again, and its
     // row's interruptions count that showing (kept beside the records in this browser's storage)
     const begunKey = `${gait.storageKey}-begun`;
