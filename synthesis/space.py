@@ -544,8 +544,18 @@ class GaitSpace:
             times, got = np.linspace(0.0, self._stride_duration(pose), pose.n_frames), factor
         limited = LimitReport({})
         if limit:
-            pose, limited = self.range_.limit(own, pose, times, self.range_.speed_cap(world, walk.times),
-                                              own_times=walk.times)
+            cap = self.range_.speed_cap(world, walk.times)
+            kept, limited = self.range_.limit(own, pose, times, cap, own_times=walk.times)
+            # each joint keeps the share of its deviation its cap allows given its parents' motion; where
+            # the parents' shares alone cannot bring it down (a within-cycle timing compressed past what
+            # the exaggerated pose can take), that timing gives way, halved until every joint is within
+            for _ in range(RETIME_TRIES if self.timing == "registration" else 0):
+                if np.all(self.range_.fastest(global_rotations(kept), times) <= SPEED_TOLERANCE * cap):
+                    break
+                share *= 0.5
+                times, got = timed(share)
+                kept, limited = self.range_.limit(own, pose, times, cap, own_times=walk.times)
+            pose = kept
             if self.timing == "stride":
                 times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
         if retime:
@@ -674,6 +684,9 @@ def _check_human(walk: PreparedWalk) -> None:
                              "length unit wrong?")
 
 
+# a limited walk may turn a joint this much faster than its cap (the limits' soft bounds round off a
+# little); past it the within-cycle timing is halved, at most RETIME_TRIES times
+SPEED_TOLERANCE, RETIME_TRIES = 1.02, 6
 # a pair of cycles whose ends lie within this (cm) of each other, or within this factor of the best
 # pair's, meets well enough: of those, the straightest is cut, and of pairs that turn within
 # TURN_TIE_DEG per cycle of the straightest, the one nearest the middle (a take's cycles differ along
