@@ -443,8 +443,9 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "fix_feet": fix_feet,
         "fix_arms": fix_arms,
         "thresholds": {"torso_radius_cm": TORSO_RADIUS_CM, "contact_tolerance_cm": CONTACT_TOLERANCE_CM,
-                       "below_floor_cm": BELOW_FLOOR_CM, "floor": f"every clip's own stance feet: the {STANCE_FLOOR_PERCENTILE:g}th percentile of its heels' and "
-                                "toes' heights while they touch",
+                       "below_floor_cm": BELOW_FLOOR_CM,
+                       "floor": f"every clip's own stance feet: the {STANCE_FLOOR_PERCENTILE:g}th percentile of its "
+                                "heels' and toes' heights while they touch",
                        "extension_deg": EXTENSION_DEG, "speed_margin": SPEED_MARGIN,
                        "clearance_tolerance_cm": CLEARANCE_TOLERANCE_CM, "slide_median_factor": SLIDE_MEDIAN_FACTOR,
                        "figure_height_cm": round(height, 4),
