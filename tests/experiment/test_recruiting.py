@@ -368,18 +368,22 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
                              "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
 
 
-def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, demo_walks, capsys):
+@pytest.mark.parametrize("browser", ["chromium", "firefox"])
+def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, demo_walks, capsys, browser):
     """?autopilot= and ?speed= only in an export made for testing, whose every session is simulated:
-    on a participant's export the page refuses them, and a session from a testing export that says it
-    is a person's is refused on import (issue 29: ?speed=2 halved every hold of a person's session)."""
+    on a participant's export the page refuses them (in both browsers), and a session from a testing
+    export that says it is a person's is refused on import (issue 29: ?speed=2 halved every hold of
+    a person's session)."""
     _jspsych()
-    _browser()
+    _browser(browser)
     out = _export(tmp_path, demo_walks, "", observer=False)
     study = json.loads((out / "study.json").read_text())
     assert study["testing"] is False
     for query in ({}, {"autopilot": "replay"}):
-        run = run_browser_session(out, "01", timeout_s=60, query=query)
+        run = run_browser_session(out, "01", timeout_s=60, query=query, browser=browser)
         assert run.state == "refused" and "only in an export made for testing" in run.error, run.error
+    if browser == "firefox":  # what follows is the import's, the same whichever browser recorded it
+        return
     (tmp_path / "t").mkdir()
     testing = _export(tmp_path / "t", demo_walks, "")
     study = json.loads((testing / "study.json").read_text())
