@@ -160,7 +160,7 @@ def test_concurrent_builds_of_one_set_take_turns(tmp_path):
 
 def test_an_interrupted_build_leaves_no_set(tmp_path, small):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "paper.toml"),
+    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "demo.toml"),
            "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
