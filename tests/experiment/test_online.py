@@ -307,6 +307,20 @@ def _small(tmp_path, demo_walks, rate=60, jatos=False):
     return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"), jatos=jatos)
 
 
+@pytest.mark.parametrize("name", ["my study", "public"])
+def test_a_jatos_export_named_as_jatos_would_refuse_is_refused(tmp_path, small, capsys, name):
+    """README's faults row: `export_online --jatos --out "my study"` or `--out .../public`: refused with
+    the rule the name breaks, before anything is written."""
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    out = tmp_path / name
+    assert export_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--out", str(out), "--subjects", "01",
+                        "--jatos"]) == 2
+    err = capsys.readouterr().err
+    assert f"--out '{name}': with --jatos the folder's name becomes the JATOS study folder" in err and "Traceback" not in err
+    assert not out.exists() and not out.with_name(name + ".jzip").exists()
+
+
 def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks, capsys):
     _jspsych()
     _browser()
