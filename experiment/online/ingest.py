@@ -85,12 +85,19 @@ class OnlineSession:
         """Append a part that continues this session's chain after one of its lines (part.continues):
         its last, or an earlier one where the participant left before the batch session heard of the
         last records (the page's progress is written after JATOS takes each record). The records after
-        that line were run again by the part: their rows are kept in `superseded`, not in the table."""
+        that line were run again by the part: their rows are kept in `superseded`, not in the table. A
+        display or full-screen record after it happened all the same (the tab hidden as the
+        participant left): it stays with its run, or, where that run is superseded too (a reload
+        after that line), goes to `superseded` with the run's resume."""
         rows, resumes, displays, full = self.marks[part.continues]
         self.superseded += [{"Trial": r.get("trial") if isinstance(r, dict) else None, "Row": r, "From": self.source}
                             for r in self.rows[rows:]]
+        self.superseded += [{"Trial": None, "Record": r, "From": self.source}
+                            for r in self.resumes[resumes:] + [d for run, d in self.displays[displays:] +
+                                                               self.fullscreen[full:] if run > resumes]]
         del self.rows[rows:], self.frame_intervals[rows:], self.resumes[resumes:], self.resumed_at[resumes:]
-        del self.displays[displays:], self.fullscreen[full:]
+        self.displays = [(run, d) for run, d in self.displays if run <= resumes]
+        self.fullscreen = [(run, f) for run, f in self.fullscreen if run <= resumes]
         offset = self.counts()
         self.marks.update({h: (r + offset[0], k + offset[1] + 1, d + offset[2], f + offset[3])
                            for h, (r, k, d, f) in part.marks.items()})

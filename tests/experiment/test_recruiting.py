@@ -286,7 +286,11 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
     row3 = next(b["row"] for b in bodies if b["type"] == "trial" and b["row"]["trial"] == 3)
     body = json.dumps({"type": "trial", "row": row3, "frame_intervals_ms": []})
     extra = json.dumps({"body": body, "prev": fork, "hash": hashlib.sha256((fork + body).encode()).hexdigest()})
-    for name, first_text in (("jatos", first), ("stale", "\n".join(kept + [extra]) + "\n")):
+    hidden = json.dumps({"type": "display", "trial": 4, "kinds": ["hidden"], "visibility": "hidden", "at": 1.0})
+    left = json.dumps({"body": hidden, "prev": json.loads(extra)["hash"],
+                       "hash": hashlib.sha256((json.loads(extra)["hash"] + hidden).encode()).hexdigest()})
+    for name, first_text in (("jatos", first), ("stale", "\n".join(kept + [extra]) + "\n"),
+                             ("left", "\n".join(kept + [extra, left]) + "\n")):
         archive = tmp_path / f"{name}.zip"
         with zipfile.ZipFile(archive, "w") as z:
             z.writestr("study_result_101/comp-result_1/data.txt", first_text)
@@ -301,8 +305,13 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
         assert received["StudyResultId"] == 101 and [c["StudyResultId"] for c in received["Continued"]] == [102]
         assert float(_rows(tsv)[2]["rt"]) == pytest.approx(row3["rt"], abs=1e-6)
         superseded = meta["Online"].get("Superseded", [])
-        assert len(superseded) == len(first.splitlines()) - len(kept) if name == "jatos" else \
-            [(x["Trial"], x["From"].endswith("study_result_101/comp-result_1/data.txt:1")) for x in superseded] == [(3, True)]
+        after = [json.loads(json.loads(line)["body"])["type"] for line in first_text.splitlines()[len(kept):]]
+        assert [x["Trial"] for x in superseded] == [3] * after.count("trial"), (after, superseded)
+        assert all(x["From"].endswith("study_result_101/comp-result_1/data.txt:1") for x in superseded)
+        # a display record after the fork (the tab hidden as the participant left, under load) stays
+        # with the first run: it happened
+        assert len(meta["Runs"][0]["DisplayChanges"]) == sum(json.loads(json.loads(line)["body"])["type"] == "display"
+                                                             for line in first_text.splitlines()), meta["Runs"]
     alone = tmp_path / "second.zip"
     with zipfile.ZipFile(alone, "w") as z:
         z.writestr("study_result_102/comp-result_2/data.txt", second)
