@@ -8,7 +8,9 @@ and the sidecar says so.
 """
 from __future__ import annotations
 
+import re
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import moderngl
@@ -104,8 +106,13 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
         disp = Display("offscreen", size, size[0], ctx)
     else:
         import glfw
-        if not glfw.init():
-            raise DisplayError("cannot start glfw: no display? (set DISPLAY, or use --offscreen)")
+        with warnings.catch_warnings(record=True) as said:  # glfw's reason, in our one line, not as a warning
+            warnings.simplefilter("always")
+            started = glfw.init()
+        if not started:
+            # pyglfw words its warnings "(code) b'description'"
+            why = "; ".join(re.sub(r"^\(\d+\) b'(.*)'$", r"\1", str(w.message)) for w in said) or "no display?"
+            raise DisplayError(f"cannot start glfw ({why}): set DISPLAY, or use --offscreen")
         monitors = glfw.get_monitors()
         if not 0 <= screen < len(monitors):
             glfw.terminate()

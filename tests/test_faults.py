@@ -299,6 +299,12 @@ def test_run_session_refuses_another_studys_results_folder(small, tmp_path, caps
     err = capsys.readouterr().err
     _no_traceback(err)
     assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))
+    # simulate too (import_online: tests/experiment/test_online.py)
+    assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                          "--out", str(results)]) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))
 
 
 def test_every_command_refuses_a_broken_stimulus_set_in_one_line(small, tmp_path, capsys):
@@ -344,14 +350,21 @@ def test_every_packages_errors_are_the_one_base_error_type():
 
 
 def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
-    """A window too small for the protocol's sizes (on the 1920 px virtual screen) is refused before
-    any record is made: no folder, no participants.tsv row."""
-    if not os.environ.get("DISPLAY"):
-        pytest.skip("needs an X display (.ci/run starts Xvfb)")
+    """A window too small for the protocol's sizes (on the 1920 px virtual screen), or no display at
+    all, is refused in one line before any record is made: no folder, no participants.tsv row."""
     proto, stim = small
     results = tmp_path / "r"
     args = _session(proto, stim, results, "--size", "200x150")
     args[args.index("--offscreen")] = "--windowed"
+    bare = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    res = subprocess.run([sys.executable, "-m", "experiment.cli", *args], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120, env=bare)
+    assert res.returncode == 2, res.stderr
+    _no_traceback(res.stderr)
+    assert res.stderr.count("\n") == 1 and "DISPLAY" in res.stderr and "nothing was recorded" in res.stderr
+    assert not results.exists()
+    if not os.environ.get("DISPLAY"):
+        pytest.skip("the window part needs an X display (.ci/run starts Xvfb)")
     # its own process: a GLX window after this process's EGL contexts is not something Mesa survives
     res = subprocess.run([sys.executable, "-m", "experiment.cli", *args], cwd=ROOT, capture_output=True, text=True,
                          timeout=120)
@@ -364,6 +377,7 @@ def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
 @pytest.mark.parametrize("command, extra, word", [
     ("run_session", ["--speed", "1e308"], "--speed must be a number from 0.1 to 1000"),
     ("run_session", ["--speed", "nan"], "--speed must be"),
+    ("run_session", ["--size", "abc"], "--size"),
     ("simulate", ["--seed", "-1"], "--seed must be a whole number"),
 ])
 def test_an_option_out_of_its_bounds_is_refused_in_one_line_before_anything_is_written(small, tmp_path, capsys,

@@ -575,6 +575,20 @@ def test_an_interrupted_import_completes_when_run_again(exported, browser_run, t
     assert "unchanged" in capsys.readouterr().out
 
 
+def test_an_import_into_another_studys_results_folder_is_refused(exported, browser_run, tmp_path, capsys):
+    """README's faults row "a results folder of another study", for import_online."""
+    _, records = browser_run
+    results = tmp_path / "results"
+    results.mkdir()
+    description = json.dumps({"Name": "another-study", "BIDSVersion": "1.10.0"})
+    (results / "dataset_description.json").write_text(description)
+    assert import_main([str(records), "--export", str(exported), "--results", str(results)]) == 2
+    err = capsys.readouterr().err
+    assert "is the dataset of the study 'another-study'" in err and "Traceback" not in err
+    assert [p.name for p in results.iterdir()] == ["dataset_description.json"]
+    assert (results / "dataset_description.json").read_text() == description
+
+
 def test_an_archive_larger_than_a_session_is_refused_without_inflating_it(exported, tmp_path, capsys):
     import resource
     bomb = tmp_path / "results.jrzip"

@@ -306,6 +306,11 @@ def test_an_unmappable_skeleton_names_the_joints_it_could_not_place():
     with pytest.raises(JointMapError, match="snake: cannot tell which joints are the figure's Hips, Chest, Head, "
                                             "UpperArm_L, LowerArm_L, Hand_L, .* from the names a, b, c, d"):
         to_figure(Pose.from_motion(take))
+    # README's faults row: in a sample the take is skipped and named with that reason, the others fitted
+    from synthesis import GaitSpace, demo_walkers
+    space = GaitSpace(on_error="skip").fit(demo_walkers(n=4, seed=3) + [take])
+    assert [n for n, _ in space.skipped_] == ["snake"] and "cannot tell which joints" in space.skipped_[0][1]
+    assert len(space.names_) == 4
 
 
 def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
