@@ -158,7 +158,7 @@ QUICK_MODULES = {
     "synthesis/test_known_answers.py", "synthesis/test_gait_events.py", "synthesis/test_contacts.py",
     "synthesis/test_clearance.py", "synthesis/test_demo.py", "stimuli/test_protocol.py", "stimuli/test_view.py",
     "stimuli/test_body.py", "experiment/test_design_records.py", "experiment/test_text.py",
-    "experiment/test_inputs.py", "observers/test_participant.py", "analysis/test_uncertainty.py",
+    "experiment/test_inputs.py", "observers/test_participant.py", "analysis/test_uncertainty.py", "test_faults_table.py",
 }
 QUICK_TESTS = {
     "simulation/test_simulate.py::test_parameter_file",
