@@ -177,6 +177,21 @@ class DatasetSource:
         return cls(protocol.study.name, strings(protocol)["instructions"], str(stim.path), stim.manifest_sha256())
 
 
+def check_study(results: Path, study: str) -> None:
+    """RecordError where `results` is already the dataset of another study (its description's Name);
+    called before a writer makes anything there, its lock files included."""
+    description = Path(results) / "dataset_description.json"
+    if not description.exists():
+        return
+    try:
+        name = json.loads(description.read_text()).get("Name")
+    except (OSError, ValueError, AttributeError):
+        name = None
+    if isinstance(name, str) and name and name != study:
+        raise RecordError(f"{results} is the dataset of the study {name!r} ({description}); this protocol's study is "
+                          f"{study!r}: give this study its own --results folder (analyze cannot pool the two)")
+
+
 def prepare_dataset(results: Path, source: DatasetSource) -> None:
     """Make `results` a BIDS raw dataset: its description (Name: the protocol's study, the stimulus
     set as its source), README, participants.json and the inherited task sidecar (task description,
@@ -184,18 +199,11 @@ def prepare_dataset(results: Path, source: DatasetSource) -> None:
     kept (the lab may have filled in authors, licence, ethics); the task sidecar is rewritten."""
     results = Path(results)
     _read_participants(results)  # a participants.tsv that cannot be kept as it is stops us before anything is written
+    check_study(results, source.study)
     results.mkdir(parents=True, exist_ok=True)
     sw = software()
     description = results / "dataset_description.json"
-    if description.exists():
-        try:
-            name = json.loads(description.read_text()).get("Name")
-        except (OSError, ValueError, AttributeError):
-            name = None
-        if isinstance(name, str) and name and name != source.study:
-            raise RecordError(f"{results} is the dataset of the study {name!r} ({description}); this protocol's study is "
-                              f"{source.study!r}: give this study its own --results folder (analyze cannot pool the two)")
-    else:
+    if not description.exists():
         write_json_atomic(description, {
             "Name": source.study, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
             "GeneratedBy": [{"Name": sw["Name"], "Version": sw["Version"],
@@ -727,6 +735,7 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     its close() when the session ends.
     """
     results = Path(results)
+    check_study(results, protocol.study.name)
     tsv, sidecar = session_paths(results, subject, session)
     lock = contextlib.ExitStack()
     try:

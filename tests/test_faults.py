@@ -298,13 +298,15 @@ def test_run_session_refuses_another_studys_results_folder(small, tmp_path, caps
     assert session_main(_session(proto, stim, results)) == 2
     err = capsys.readouterr().err
     _no_traceback(err)
-    assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))
+    assert "is the dataset of the study 'another-study'" in err
+    assert [p.name for p in results.iterdir()] == ["dataset_description.json"]  # not even a lock file
     # simulate too (import_online: tests/experiment/test_online.py)
     assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
                           "--out", str(results)]) == 2
     err = capsys.readouterr().err
     _no_traceback(err)
-    assert "is the dataset of the study 'another-study'" in err and not list(results.glob("sub-*"))
+    assert "is the dataset of the study 'another-study'" in err
+    assert [p.name for p in results.iterdir()] == ["dataset_description.json"]
 
 
 def test_every_command_refuses_a_broken_stimulus_set_in_one_line(small, tmp_path, capsys):

@@ -36,8 +36,8 @@ from stimuli.protocol import PLATFORM_IDS
 from synthesis.commands import handle_signals, interrupted
 
 from ..design import TrialSpec
-from ..records import (DatasetSource, RecordError, add_participant, end_session, prepare_dataset, run_entry,
-                       session_lock, session_paths, stamp, table_text, validate_label, write_session)
+from ..records import (DatasetSource, RecordError, add_participant, check_study, end_session, prepare_dataset,
+                       run_entry, session_lock, session_paths, stamp, table_text, validate_label, write_session)
 from ..schema import COLUMNS, NAMES, SchemaError, check_table, validate_row
 from .export import FORMAT
 from synthesis.commands import CommandError
@@ -333,6 +333,7 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
     subject, ses = str(s["subject"]), str(s["session"])
     tsv, sidecar = session_paths(results, subject, ses)
     text = table_text(session.rows)
+    check_study(results, export.study["study"])
     with session_lock(results, subject, ses):
         _same_person(session, results, subject)
         if tsv.exists():
