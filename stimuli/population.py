@@ -42,7 +42,12 @@ EXTENSION_DEG = 5.0
 # the files are float32 and resampled to the display rate: a walker's own fold reads this much apart
 FOLD_TOLERANCE_DEG = 0.5
 SPEED_MARGIN = 0.05
+# the fastest recorded walker's own m = 0 (its recording) reads this much faster through float32 points
+SPEED_SAME = 1e-4
 BELOW_FLOOR_CM = 0.5
+# a walker's own stance (m = 0 is the recording) read back through the clip's angles and float32
+# points: this much apart from the recording's (cm; 4e-5 seen)
+SLIDE_TOLERANCE_CM = 0.01
 CLEARANCE_TOLERANCE_CM = 0.5
 # the median stance slide of a level may be this many times the recorded walkers' median
 SLIDE_MEDIAN_FACTOR = 1.2
@@ -149,7 +154,7 @@ def beyond(m: ClipMeasures, speeds: np.ndarray, quality: Quality, clear: Clearan
     if not (c_lo - slack <= m.cycle_s <= c_hi + slack):
         a, b = apart(m.cycle_s, c_lo if m.cycle_s < c_lo else c_hi, 3)
         why["cycle"] = f"a gait cycle of {a} s (recorded: {c_lo:.3f}-{c_hi:.3f})"
-    if m.stance_slide_max_cm > pop.stance_slide_max_cm:
+    if m.stance_slide_max_cm > pop.stance_slide_max_cm + SLIDE_TOLERANCE_CM:
         a, b = apart(m.stance_slide_max_cm, pop.stance_slide_max_cm, 2)
         why["stance slide"] = f"a foot sliding {a} cm in one stance (recorded: {b} at most)"
     for k in _PAIRS:
@@ -206,8 +211,9 @@ def verdict(stimuli: list[dict]) -> dict:
 def in_margin(m: ClipMeasures, speeds: np.ndarray, pop: Population) -> bool:
     """Whether a stimulus turns a knee, an elbow or a bone faster than the fastest recorded, by no
     more than SPEED_MARGIN (beyond it, :func:`beyond` names it)."""
-    return (m.knee_speed_max_deg_s > pop.knee_speed_deg_s or m.elbow_speed_max_deg_s > pop.elbow_speed_deg_s
-            or pop.speed_ratio(speeds) > 1.0)
+    top = 1.0 + SPEED_SAME
+    return (m.knee_speed_max_deg_s > top * pop.knee_speed_deg_s or m.elbow_speed_max_deg_s > top * pop.elbow_speed_deg_s
+            or pop.speed_ratio(speeds) > top)
 
 
 def refusal(judged: dict) -> str:

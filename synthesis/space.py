@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, periodic_heel_strikes,
                           periodic_toe_offs, steady_pairs)
@@ -559,8 +560,13 @@ class GaitSpace:
             if self.timing == "stride":
                 times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
         if retime:
-            timed, times = self._timed(pose, times)
-            motion = timed.to_motion()
+            timed, times, frames = self._timed(pose, times)
+            # past the walker, a joint the limits changed keeps their result as it is
+            weight = np.full(len(self.skeleton_.names), min(factor, 1.0))
+            weight[[i for i, n in enumerate(self.skeleton_.names) if n in limited.changed]] = 0.0
+            motion = _with_detail(timed, walk, own, frames, weight,
+                                  0.0 if f"{self.skeleton_.names[self.root_]} translation" in limited.changed
+                                  else min(factor, 1.0)).to_motion()
         else:
             motion, times = pose.to_motion(), np.arange(pose.n_frames) / fps
         own_contact = self.contact_pattern(walk)
@@ -646,9 +652,10 @@ class GaitSpace:
             return self._timed(pose, times - times[0])[0].to_motion()
         return self._timed(pose, np.linspace(0.0, self._stride_duration(pose), pose.n_frames))[0].to_motion()
 
-    def _timed(self, pose: Pose, times: np.ndarray) -> tuple[Pose, np.ndarray]:
-        """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_; returns it
-        and the (F,) times its frames were taken to fall at (from 0).
+    def _timed(self, pose: Pose, times: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray]:
+        """Resample a walk whose frames fall at `times` (s) onto an even grid near fps_; returns it,
+        the (F,) times its frames were taken to fall at (from 0) and the (G,) fractional frames of
+        `pose` its G output frames were sampled at.
 
         The frame time is duration / round(duration * fps_), so the loop lasts exactly the
         duration and its last frame is again the first phase. Steps in `times` under 10 % of the
@@ -662,11 +669,34 @@ class GaitSpace:
         times = np.concatenate([[0.0], np.cumsum(steps)]) * (duration / steps.sum())
         n = max(2, int(round(duration * self.fps_)))
         frames = np.interp(np.linspace(0.0, duration, n + 1), times, np.arange(pose.n_frames))
-        return pose.sample(frames, fps=n / duration), times
+        return pose.sample(frames, fps=n / duration), times, frames
 
     def _check_fitted(self, attr: str) -> None:
         if not hasattr(self, attr):
             raise RuntimeError("this GaitSpace is not fitted yet; call fit(motions) first")
+
+
+def _with_detail(timed: Pose, walk: PreparedWalk, own: Pose, frames: np.ndarray, weight: np.ndarray,
+                 root_weight: float) -> Pose:
+    """A walk resampled from the reference timeline (`timed`, sampled at the fractional reference
+    `frames`) with `weight` of what that timeline loses of the walker put back: at each frame the
+    walker's own cut at the matching phase against its registered walk `own` there (rotations
+    right-multiplied, the root's translation added). Where the registration compresses the cut
+    (several cut frames to one reference step) a fast joint's turn between two reference frames
+    is not a slerp: without this, m = 0 was up to 6.6 degrees off the walker's own cut at an ankle.
+    weight (J,) per joint's rotation, root_weight for the root's translation: 1 gives m = 0 the cut
+    itself; from the mean walk (0) to the walker it grows as the walker's share does, so the mean walk
+    stays one walk."""
+    if not (np.any(weight > 0) or root_weight > 0):
+        return timed
+    phase = np.interp(frames, np.arange(len(walk.warp)), walk.warp)  # (G,) fractional frames of the cut
+    cut, reg = walk.cut.sample(phase), own.sample(frames)
+    lost = Rotation.from_quat(reg.rotations.reshape(-1, 4)).inv() * Rotation.from_quat(cut.rotations.reshape(-1, 4))
+    lost = Rotation.from_rotvec((lost.as_rotvec().reshape(timed.rotations.shape[:2] + (3,)) * weight[:, None])
+                                .reshape(-1, 3))
+    rot = (Rotation.from_quat(timed.rotations.reshape(-1, 4)) * lost).as_quat().reshape(timed.rotations.shape)
+    trans = timed.translations + root_weight * (cut.translations - reg.translations)
+    return timed.replace(rotations=rot, translations=trans)
 
 
 class FigureError(GaitCycleError, CaptureError):

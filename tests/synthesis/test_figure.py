@@ -533,6 +533,21 @@ def test_a_labs_rig_pooled_with_the_shared_sample_bends_as_it_does_alone(real_mo
             for m in (0.0, 1.0, 2.0, 3.0, 4.0):
                 knee, elbow = least_flexion(space.exaggerate(take, m).positions())
                 assert knee > -10.0 and elbow > -10.0, (take.name, m, knee, elbow)
+    # m = 0 pooled and alone within 2 degrees at every phase, every joint (issue 28: up to 4.9 at an
+    # ankle, where each sample's reference timeline had resampled a fast turn its own way); both are
+    # the take's own cut
+    for take in lab:
+        at = {}
+        for name, space in (("pooled", pooled), ("alone", alone)):
+            pose = Pose.from_motion(space.exaggerate(take, 0.0))
+            cut = space.prepare(take).cut
+            assert pose.n_frames == cut.n_frames
+            turn = Rotation.from_quat(pose.rotations.reshape(-1, 4)).inv() * Rotation.from_quat(
+                cut.rotations.reshape(-1, 4))
+            assert np.degrees(turn.magnitude().max()) < 0.01, (take.name, name)
+            at[name] = pose.sample(np.linspace(0, pose.n_frames - 1, 61)).rotations
+        turn = Rotation.from_quat(at["pooled"].reshape(-1, 4)).inv() * Rotation.from_quat(at["alone"].reshape(-1, 4))
+        assert np.degrees(turn.magnitude().max()) < 2.0, take.name
 
 
 def test_a_joint_marking_the_top_of_the_head_is_not_the_head(real_motions):
