@@ -562,11 +562,11 @@ class GaitSpace:
         if retime:
             timed, times, frames = self._timed(pose, times)
             # past the walker, a joint the limits changed keeps their result as it is
-            weight = np.full(len(self.skeleton_.names), min(factor, 1.0))
-            weight[[i for i, n in enumerate(self.skeleton_.names) if n in limited.changed]] = 0.0
-            motion = _with_detail(timed, walk, own, frames, weight,
-                                  0.0 if f"{self.skeleton_.names[self.root_]} translation" in limited.changed
-                                  else min(factor, 1.0)).to_motion()
+            part = float(np.clip(factor, 0.0, 1.0))
+            names = self.skeleton_.names
+            weight = np.array([0.0 if n in limited.changed else part for n in names])
+            root_weight = 0.0 if f"{names[self.root_]} translation" in limited.changed else part
+            motion = _with_detail(timed, walk, own, frames, weight, root_weight).to_motion()
         else:
             motion, times = pose.to_motion(), np.arange(pose.n_frames) / fps
         own_contact = self.contact_pattern(walk)

@@ -3,6 +3,7 @@ import copy
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, GaitSpace, Pose
 
@@ -67,6 +68,13 @@ def test_a_left_out_walk_is_reconstructed(real_motions):
         walk = space.align(space.prepare(real_motions[k]))
         rec = space.inverse_transform(space.scores(real_motions[k]), retime=False)
         errors.append(np.linalg.norm(rec.positions() - walk.aligned.positions(), axis=-1).mean())
+        # and m = 0, on its own timing, is its own cut frame for frame, as for a walker of the sample
+        own = Pose.from_motion(space.exaggerate(real_motions[k], 0.0))
+        assert own.n_frames == walk.cut.n_frames
+        turn = Rotation.from_quat(own.rotations.reshape(-1, 4)).inv() * Rotation.from_quat(
+            walk.cut.rotations.reshape(-1, 4))
+        assert np.degrees(turn.magnitude().max()) < 0.01
+        assert np.abs(own.positions() - walk.cut.positions()).max() < 0.01
     print(f"left-out reconstruction error (mean joint distance): {np.round(errors, 2).tolist()} cm")
     assert max(errors) < 5.0
     assert min(errors) > 1e-3  # outside the sample, so not exact
