@@ -532,7 +532,9 @@ def test_a_labs_rig_pooled_with_the_shared_sample_bends_as_it_does_alone(real_mo
         for take in lab:
             for m in (0.0, 1.0, 2.0, 3.0, 4.0):
                 knee, elbow = least_flexion(space.exaggerate(take, m).positions())
-                assert knee > -10.0 and elbow > -10.0, (take.name, m, knee, elbow)
+                # at most straight, within 2 degrees (seen: knee 0.3, elbow -1.3, where the walker's
+                # arm is straight at m = 0 already); 0330971 pooled: knees -84, elbows -178
+                assert knee > -2.0 and elbow > -2.0, (take.name, m, knee, elbow)
     # m = 0 pooled and alone within 2 degrees at every phase, every joint (issue 28: up to 4.9 at an
     # ankle, where each sample's reference timeline had resampled a fast turn its own way); both are
     # the take's own cut
