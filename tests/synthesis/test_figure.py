@@ -308,7 +308,8 @@ def test_an_unmappable_skeleton_names_the_joints_it_could_not_place():
         to_figure(Pose.from_motion(take))
     # README's faults row: in a sample the take is skipped and named with that reason, the others fitted
     from synthesis import GaitSpace, demo_walkers
-    space = GaitSpace(on_error="skip").fit(demo_walkers(n=4, seed=3) + [take])
+    with pytest.warns(UserWarning, match="skipped snake: cannot tell which joints"):  # the command prints it
+        space = GaitSpace(on_error="skip").fit(demo_walkers(n=4, seed=3) + [take])
     assert [n for n, _ in space.skipped_] == ["snake"] and "cannot tell which joints" in space.skipped_[0][1]
     assert len(space.names_) == 4
 
