@@ -17,7 +17,7 @@ import synthesis
 import synthesis.commands
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
 from synthesis.commands import CommandError, handle_signals, interrupted
-from stimuli import build_set, default_set_path, load, load_protocol, walks_from_dataset
+from stimuli import load, load_protocol
 
 from .design import session_seed
 from .script import load_schedule
@@ -31,6 +31,8 @@ def stimulus_set_for(protocol, path: str | None):
         stim = load(path)
         stim.check_protocol(protocol)
         return stim
+    # only here the synthesis is loaded: a session on a built set starts without it
+    from stimuli.build import build_set, default_set_path, walks_from_dataset
     walks = walks_from_dataset(protocol.stimuli.dataset, protocol)
     out = default_set_path(protocol, walks.label)
     stim, status = build_set(protocol, walks, out, progress=True)

@@ -1,11 +1,30 @@
 """Stimulus sets: a protocol and sample walks in, precomputed looping stick-figure walks out.
 
 The experiment never computes motion while a participant waits: everything it shows comes from
-the files this package writes (format: :mod:`stimuli.store`).
+the files this package writes (format: :mod:`stimuli.store`). The names below are loaded when first
+used (PEP 562), so that reading a set does not load the synthesis that builds one.
 """
-from .build import BuildError, build_set, default_set_path, walks_from_dataset, walks_from_folder
-from .protocol import Protocol, ProtocolError, load_protocol
-from .store import StimulusSet, StimulusSetError, load
+from __future__ import annotations
 
-__all__ = ["BuildError", "Protocol", "ProtocolError", "StimulusSet", "StimulusSetError", "build_set",
-           "default_set_path", "load", "load_protocol", "walks_from_dataset", "walks_from_folder"]
+import importlib
+
+# name -> the submodule that defines it
+_WHERE = {
+    "BuildError": "build", "build_set": "build", "default_set_path": "build", "walks_from_dataset": "build",
+    "walks_from_folder": "build", "Protocol": "protocol", "ProtocolError": "protocol", "load_protocol": "protocol",
+    "StimulusSet": "store", "StimulusSetError": "store", "load": "store",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

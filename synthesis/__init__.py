@@ -1,21 +1,39 @@
 """Motion synthesis: BVH in, gait cycles, registration, PCA gait space, exaggeration, BVH out.
 
 Knows motion and maths only; nothing here opens a window.
+
+The names below are loaded when first used (PEP 562): a command that only reads a built set or a
+results folder (run_session, analyze) does not pay for scipy.signal, numba and the downloader at
+start-up, which it would in every process a session or a test starts.
 """
+from __future__ import annotations
+
+import importlib
+
 __version__ = "0.5.0"
 
-from . import datasets
-from .bvh import BVHError, bvh_files, read_bvh, read_bvh_folder, write_bvh
-from .demo import demo_walkers
-from .figure import Capture, to_figure
-from .gait_events import GaitCycleError
-from .joint_map import CaptureError, JointMapError, read_joint_map
-from .motion import Motion
-from .pose import Pose
-from .skeleton import Skeleton
-from .space import GaitSpace, PreparedWalk, Synthesis
-from .timing import StrideFit
+# name -> the submodule that defines it
+_WHERE = {
+    "BVHError": "bvh", "bvh_files": "bvh", "read_bvh": "bvh", "read_bvh_folder": "bvh", "write_bvh": "bvh",
+    "demo_walkers": "demo", "Capture": "figure", "to_figure": "figure", "GaitCycleError": "gait_events",
+    "CaptureError": "joint_map", "JointMapError": "joint_map", "read_joint_map": "joint_map", "Motion": "motion",
+    "Pose": "pose", "Skeleton": "skeleton", "GaitSpace": "space", "PreparedWalk": "space", "Synthesis": "space",
+    "StrideFit": "timing",
+}
 
-__all__ = ["BVHError", "Capture", "CaptureError", "GaitCycleError", "GaitSpace", "JointMapError", "Motion", "Pose",
-           "PreparedWalk", "Skeleton", "StrideFit", "Synthesis", "bvh_files", "datasets", "demo_walkers", "read_bvh",
-           "read_bvh_folder", "read_joint_map", "to_figure", "write_bvh", "__version__"]
+__all__ = sorted(_WHERE) + ["datasets", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    elif name == "datasets":
+        value = importlib.import_module(".datasets", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

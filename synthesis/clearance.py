@@ -139,12 +139,18 @@ def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tupl
     out = points
     forward = _body_axes(points, hips)
     angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
+    least = np.asarray(least, dtype=float)
     for arm, sign in zip(arms, (1.0, -1.0)):
-        if np.all(arm_distances(out, arm, spine, hips) >= least - 1e-6):
+        unturned = arm_distances(out, arm, spine, hips)
+        if np.all(unturned >= least - 1e-6):
             continue
-        turned = _turns(arm_points(out, arm), out[:, arm.shoulder], forward, sign, angles)
-        dist = trunk_distance(turned, out[:, None, None, spine], out[:, None, None, list(hips)])
-        need = _cone(_needed(dist, np.asarray(least, dtype=float)), TURN_DEG_S / rate)
+        near = np.flatnonzero(np.any(unturned < least, axis=1))
+        # the angle grid only where a point is too near unturned: elsewhere the least angle is 0
+        turned = _turns(arm_points(out[near], arm), out[near, arm.shoulder], forward[near], sign, angles)
+        dist = trunk_distance(turned, out[near][:, None, None, spine], out[near][:, None, None, list(hips)])
+        need = np.zeros(len(out))
+        need[near] = _needed(dist, least)
+        need = _cone(need, TURN_DEG_S / rate)
         out = _turn_limb(out, arm.shoulder, [arm.elbow, arm.hand, *arm.below], need, forward, sign)
     return out
 

@@ -121,6 +121,32 @@ def small(shared_dir, demo_walks):
     return proto, stim
 
 
+def one_target(rate: int = 60) -> str:
+    """The demo protocol cut to m = 0 and 4 and one target, at `rate` Hz (the online tests' sessions)."""
+    return (ROOT / "protocols" / "demo.toml").read_text() \
+        .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
+        .replace("display_rate = 60", f"display_rate = {rate}").replace("targets = 3", "targets = 1")
+
+
+@pytest.fixture(scope="session")
+def one_target_set(shared_dir, demo_walks):
+    """set_at(rate, folder) -> a copy in `folder` of :func:`one_target`'s set at `rate` Hz, built once per
+    run whichever worker asks first (build_set's lock); each test gets its own copy to change."""
+    from stimuli import build_set, load, load_protocol
+
+    def set_at(rate: int, folder: Path):
+        made = shared_dir / f"one-target-{rate}"
+        made.mkdir(exist_ok=True)
+        proto = made / "protocol.toml"
+        part = made / f".protocol.toml.{os.getpid()}"
+        part.write_text(one_target(rate))
+        os.replace(part, proto)
+        stim, _ = build_set(load_protocol(proto), demo_walks, made / "set", progress=False)
+        shutil.copytree(stim.path, folder)
+        return load(folder)
+    return set_at
+
+
 @pytest.fixture(scope="session")
 def xserver():
     """An X display for window tests: $DISPLAY if it answers, else an Xvfb started here (1920x1080)."""

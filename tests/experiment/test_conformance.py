@@ -23,6 +23,7 @@ from .test_online import _browser, _jspsych, _rows
 
 SPEED = 2.0
 SIZE = (1280, 800)
+OWN_MS = 200  # the page's own error a loaded machine may give a click (ms), less than the clicks' spacing
 PROTOCOL = """
 [study]
 name = "conformance"
@@ -35,11 +36,11 @@ dataset = "demo"
 seed = 0
 
 [trial]
-fixation_s = 0.5
+fixation_s = 1.0
 target_s = 1.0
-blank_s = 0.3
-search_timeout_s = 2.0
-feedback_s = 0.6
+blank_s = 0.6
+search_timeout_s = 3.0
+feedback_s = 1.0
 iti_s = 0.7
 response = "until_correct"
 feedback = true
@@ -72,16 +73,18 @@ SCHEDULE = (
     esc("screen:instructions") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
     # trial 1: interrupted in its fixation; then outside, between two boxes, wrong, right; Escape-N in
     # its feedback
-    # (clicks 0.35 s of protocol time apart, so that each recorded click is matched to the one sent)
-    + esc("fixation", 1) + [click("outside", 0.2, 1), click("between", 0.55, 1), click("other", 0.9),
-                            {"on": "search", "after_s": 1.1, "shot": "wrong"}, click("target", 1.5)]
+    # (clicks 0.5 s of protocol time apart, so that each recorded click is matched to the one sent; every
+    # phase and timeout long enough that a key or click the driver sends late on a loaded machine still
+    # falls in the phase it is meant for)
+    + esc("fixation", 1, 0.3) + [click("outside", 0.2, 1), click("between", 0.7, 1), click("other", 1.2),
+                                 {"on": "search", "after_s": 1.6, "shot": "wrong"}, click("target", 2.1)]
     + [{"on": "feedback", "trial": 1, "after_s": 0.1, "shot": "right"}] + esc("feedback", 1)
     # trial 2: interrupted in its target and (shown again) in its blank; then a timeout; Escape-N in the pause
-    + esc("target", 2, 0.3) + esc("blank", 2, 0.1)
+    + esc("target", 2, 0.3) + esc("blank", 2, 0.15)
     + [{"on": "feedback", "trial": 2, "after_s": 0.1, "shot": "reveal"}] + esc("pause", 2)
     + esc("screen:practice_done") + [{"on": "confirm", "after_s": 0.6, "key": "space"}]
     # trial 3: interrupted in its search after a wrong click; shown again: wrong, then right
-    + [click("other", 0.2, 3)] + esc("search", 3, 0.5) + [click("other", 0.4, 3), click("target", 0.8, 3)]
+    + [click("other", 0.2, 3)] + esc("search", 3, 0.5) + [click("other", 0.4, 3), click("target", 0.9, 3)]
     + [{"on": "screen:break", "after_s": 0.3, "key": "space"}]
     # trial 4: right at once; Escape then Y in its pause: the session ends, trial 4 kept, trial 5 not run
     + [click("target", 0.5, 4)] + esc("pause", 4, answer="y")
@@ -140,14 +143,16 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
         # due, and a busy page makes it late. The page's own error is its recorded time against when the
         # click was sent; less the driver's lateness, its times are the lab's (protocol time). How small
         # that error is, is the timing benchmark's to measure (BENCHMARKS.md: a few ms, tails to ~60 ms
-        # in Firefox on a loaded machine); here it shows that the time recorded is the click's own
+        # in Firefox on a loaded machine); here it shows that the time recorded is the click's own, within
+        # OWN_MS: in a full run beside other tests a page recorded a click 121 ms after it was sent (the clicks
+        # are 250 ms apart)
         for (ta, _), (tb, _) in zip(lab_clicks, page_clicks):
             event = 1000 * float(b["onset_time"]) + 1000 * tb / SPEED
-            click = min(sent, key=lambda c: abs(event - c["sent"]))
+            click = max((c for c in sent if c["sent"] <= event + 2), key=lambda c: c["sent"])  # the last sent before
             own = event - click["sent"]  # ms; Firefox gives whole ms
-            assert -2 <= own <= 100, (a["trial"], own)
+            assert -2 <= own <= OWN_MS, (a["trial"], own)
             late = (click["sent"] - click["due"]) / 1000 * SPEED
-            assert tb - late == pytest.approx(ta, abs=0.1 * SPEED), a["trial"]
+            assert tb - late == pytest.approx(ta, abs=OWN_MS / 1000 * SPEED), a["trial"]
         if a["rt"] != "n/a":
             assert float(b["rt"]) == pytest.approx(page_clicks[-1][0], abs=1e-6)
             assert float(a["rt"]) == pytest.approx(lab_clicks[-1][0], abs=1e-6)

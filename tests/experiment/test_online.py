@@ -21,9 +21,9 @@ from experiment.online.export import export, subject_labels
 from experiment.online.ingest import main as import_main
 from experiment.records import finished_trials, session_paths
 from observers import load_params
-from stimuli import build_set, load_protocol
+from stimuli import load_protocol
 
-from ..conftest import ROOT
+from ..conftest import ROOT, one_target
 from .test_bids import LAB_ONLY, validate
 
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
@@ -296,15 +296,12 @@ window.jatos = {urlQueryParameters: {}, calls: [], ended: null, workerId: 7, stu
 """
 
 
-def _small(tmp_path, demo_walks, rate=60, jatos=False):
+def _small(tmp_path, one_target_set, rate=60, jatos=False):
     proto = tmp_path / "small.toml"
-    proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
-                     .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
-                     .replace("display_rate = 60", f"display_rate = {rate}")
-                     .replace("targets = 3", "targets = 1"))
-    protocol = load_protocol(proto)
-    stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
-    return export(protocol, stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"), jatos=jatos)
+    proto.write_text(one_target(rate))
+    stim = one_target_set(rate, tmp_path / "set")
+    return export(load_protocol(proto), stim, tmp_path / "export", ["01"], ["1"], load_params(None, "template"),
+                  jatos=jatos)
 
 
 @pytest.mark.parametrize("name", ["my study", "public"])
@@ -321,10 +318,10 @@ def test_a_jatos_export_named_as_jatos_would_refuse_is_refused(tmp_path, small, 
     assert not out.exists() and not out.with_name(name + ".jzip").exists()
 
 
-def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks, capsys):
+def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, one_target_set, capsys):
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks, jatos=True)
+    out = _small(tmp_path, one_target_set, jatos=True)
     archive = out.with_name("export.jzip")
     with zipfile.ZipFile(archive) as z:
         names = z.namelist()
@@ -367,10 +364,10 @@ def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, demo_walks
     assert json.loads(session_paths(tmp_path / "loose", "01", "1")[1].read_text())["Online"]["Received"]["From"] == "file"
 
 
-def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_path, demo_walks):
+def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_path, one_target_set):
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks)
+    out = _small(tmp_path, one_target_set)
     (out / "jatos.js").write_text(JATOS_STUB.replace(
         "appendResultData(text) { this.calls.push(text); return Promise.resolve(); }",
         "appendResultData(text) { this.calls.push(text); return this.calls.length === 3 ? "
@@ -381,10 +378,10 @@ def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_pa
     assert len(run.records.splitlines()) == 6  # every record is still in the file offered
 
 
-def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
+def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, one_target_set):
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks, rate=200)
+    out = _small(tmp_path, one_target_set, rate=200)
     run = run_browser_session(out, "01", timeout_s=60)
     assert run.state == "refused" and "refreshes too slowly" in run.error and "200 Hz needed" in run.error
     # and a tampered export is refused before anything is shown
@@ -399,10 +396,10 @@ def test_a_display_slower_than_the_stimuli_is_refused(tmp_path, demo_walks):
     assert run.state == "refused" and "gait-search.js" in run.error and "does not match its seal" in run.error
 
 
-def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_path, demo_walks):
+def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_path, one_target_set):
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks)
+    out = _small(tmp_path, one_target_set)
     run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_after_clicks=2)
     assert run.state == "finished", run.error
     kinds = [json.loads(json.loads(line)["body"])["type"] for line in run.records.splitlines()]
@@ -423,12 +420,12 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
     assert meta["Runs"][0]["End"] == resume["started"] and meta["Runs"][1]["End"] == records[-1]["ended"]
 
 
-def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_path, demo_walks):
+def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_path, one_target_set):
     """A reload while trial 3's search waits for its click: after it the trial is shown again from
     its start, and its row counts the showing the reload ended (issue 29: interruptions 0)."""
     _jspsych()
     _browser()
-    out = _small(tmp_path, demo_walks)
+    out = _small(tmp_path, one_target_set)
     run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_in_search=3)
     assert run.state == "finished", run.error
     rows = {r["row"]["trial"]: r["row"] for r in (json.loads(json.loads(line)["body"]) for line in
@@ -439,13 +436,13 @@ def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_pa
 
 @pytest.mark.parametrize("browser, how", [("chromium", "resize"), ("chromium", "hidden"), ("firefox", "zoom"),
                                           ("chromium", "fullscreen")])
-def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, demo_walks, browser, how):
+def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, one_target_set, browser, how):
     """Issue 29 (3): the window made smaller, zoomed or hidden while trial 2's search waits: the page
     pauses until the display is as calibrated again, shows the trial again from its start, and its
     row says what disturbed it; the change is recorded and reaches the sidecar's Runs."""
     _jspsych()
     _browser(browser)
-    out = _small(tmp_path, demo_walks)
+    out = _small(tmp_path, one_target_set)
     run = run_browser_session(out, "01", speed=10, timeout_s=120, browser=browser, disturb_in_search=(2, how))
     assert run.state == "finished", run.error
     records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
@@ -603,11 +600,11 @@ def test_an_archive_larger_than_a_session_is_refused_without_inflating_it(export
     assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200 * 1024  # kB: not the 80 MB text and its copies
 
 
-def test_an_export_and_its_archive_change_together_or_not_at_all(tmp_path, demo_walks, monkeypatch, capsys):
+def test_an_export_and_its_archive_change_together_or_not_at_all(tmp_path, one_target_set, monkeypatch, capsys):
     import errno
     import experiment.online.export as ex
     _jspsych()
-    out = _small(tmp_path, demo_walks, jatos=True)
+    out = _small(tmp_path, one_target_set, jatos=True)
     archive = out.with_name("export.jzip")
     study_id = json.loads((out / "study.json").read_text())["export_id"]
 

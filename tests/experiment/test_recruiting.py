@@ -16,10 +16,10 @@ from experiment.online.export import export
 from experiment.online.ingest import main as import_main
 from experiment.records import session_paths
 from observers import load_params
-from stimuli import build_set, load_protocol
+from stimuli import load_protocol
 from stimuli.protocol import ProtocolError
 
-from ..conftest import ROOT
+from ..conftest import ROOT, one_target
 from .test_online import _browser, _jspsych, _rechained, _rows
 
 PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
@@ -130,15 +130,11 @@ class JatosStub(ThreadingHTTPServer):
         self.server_close()
 
 
-def _export(tmp_path, demo_walks, online: str, subjects=("01",), rate=60, jatos=False, observer=True):
+def _export(tmp_path, one_target_set, online: str, subjects=("01",), rate=60, jatos=False, observer=True):
     proto = tmp_path / "recruit.toml"
-    proto.write_text((ROOT / "protocols" / "demo.toml").read_text()
-                     .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
-                     .replace("display_rate = 60", f"display_rate = {rate}")
-                     .replace("targets = 3", "targets = 1") + online)
-    protocol = load_protocol(proto)
-    stim, _ = build_set(protocol, demo_walks, tmp_path / "set", progress=False)
-    return export(protocol, stim, tmp_path / "export", list(subjects), ["1"],
+    proto.write_text(one_target(rate) + online)
+    stim = one_target_set(rate, tmp_path / "set")
+    return export(load_protocol(proto), stim, tmp_path / "export", list(subjects), ["1"],
                   load_params(None, "template") if observer else None, jatos=jatos)
 
 
@@ -156,14 +152,14 @@ def test_a_platform_setting_that_cannot_send_anyone_back_is_refused_by_key(tmp_p
         load_protocol(proto)
 
 
-def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_their_own(tmp_path, demo_walks):
+def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_their_own(tmp_path, one_target_set):
     """Two participants open the platform's link at once (one JATOS link, no subject in it): each
     is given a planned label no other holds, through the batch session's versioned claims; one who
     comes back gets theirs again; when every label is held the next is told, in the study's words."""
     _jspsych()
     _browser()
     from playwright.sync_api import sync_playwright
-    out = _export(tmp_path, demo_walks, PROLIFIC, subjects=("01", "02", "03"))
+    out = _export(tmp_path, one_target_set, PROLIFIC, subjects=("01", "02", "03"))
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
 
@@ -224,7 +220,7 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
             browser.close()
 
 
-def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tmp_path, demo_walks, capsys):
+def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tmp_path, one_target_set, capsys):
     """Issue 29 (1): a participant who leaves after two trials and opens the platform's link again
     (a new JATOS worker and study result, another browser) gets their label back and goes on after
     their last finished trial in the same chain; JATOS's archive of both study results imports as one
@@ -234,7 +230,7 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
     _jspsych()
     _browser()
     from playwright.sync_api import sync_playwright
-    out = _export(tmp_path, demo_walks, PROLIFIC, subjects=("01", "02"))
+    out = _export(tmp_path, one_target_set, PROLIFIC, subjects=("01", "02"))
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
 
@@ -320,13 +316,13 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
     assert not (tmp_path / "results" / "sub-01").exists()
 
 
-def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, demo_walks, capsys):
+def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(tmp_path, one_target_set, capsys):
     """Completed: Prolific's completion URL with the study's completed code, shown and (the records
     sent) followed; the platform's IDs in the session's sidecar. Screened out by the display: its
     own code. A model observer's session never leaves the page (it is nobody's submission)."""
     _jspsych()
     _browser()
-    out = _export(tmp_path, demo_walks, PROLIFIC, jatos=True)
+    out = _export(tmp_path, one_target_set, PROLIFIC, jatos=True)
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     ids = {"PROLIFIC_PID": "5f0a1b2c3d4e5f6a7b8c9d0e", "STUDY_ID": "st9", "SESSION_ID": "se9"}
     run = run_browser_session(out, "01", speed=10, timeout_s=120, query=ids,
@@ -367,7 +363,7 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     assert run.collected.strip() == strings["broken"]
 
     (tmp_path / "slow").mkdir()
-    slow = _export(tmp_path / "slow", demo_walks, PROLIFIC, rate=200)
+    slow = _export(tmp_path / "slow", one_target_set, PROLIFIC, rate=200)
     # on a static host one platform link cannot give each participant their own label
     run = run_browser_session(slow, "", timeout_s=60, query=ids)
     assert run.state == "refused" and "on a static host" in run.error
@@ -378,14 +374,14 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
 
 
 @pytest.mark.parametrize("browser", ["chromium", "firefox"])
-def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, demo_walks, capsys, browser):
+def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, one_target_set, capsys, browser):
     """?autopilot= and ?speed= only in an export made for testing, whose every session is simulated:
     on a participant's export the page refuses them (in both browsers), and a session from a testing
     export that says it is a person's is refused on import (issue 29: ?speed=2 halved every hold of
     a person's session)."""
     _jspsych()
     _browser(browser)
-    out = _export(tmp_path, demo_walks, "", observer=False)
+    out = _export(tmp_path, one_target_set, "", observer=False)
     study = json.loads((out / "study.json").read_text())
     assert study["testing"] is False
     for query in ({}, {"autopilot": "replay"}):
@@ -394,7 +390,7 @@ def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, dem
     if browser == "firefox":  # what follows is the import's, the same whichever browser recorded it
         return
     (tmp_path / "t").mkdir()
-    testing = _export(tmp_path / "t", demo_walks, "")
+    testing = _export(tmp_path / "t", one_target_set, "")
     study = json.loads((testing / "study.json").read_text())
     assert study["testing"] is True
     body = json.dumps({"type": "start", "export_id": study["export_id"], "subject": "01", "session": "1",
