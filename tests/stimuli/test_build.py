@@ -52,15 +52,17 @@ def test_stimuli_are_loops_at_the_display_rate(demo_set):
         assert wrap < 2 * np.median(steps)  # the loop's seam is no bigger than an ordinary frame step
 
 
-def test_deterministic_and_up_to_date(tmp_path, demo_protocol, demo_walks, demo_set):
-    again, status = build_set(demo_protocol, demo_walks, tmp_path / "again", progress=False)
+def test_deterministic_and_up_to_date(tmp_path, demo_walks, small):
+    proto, built = small  # m = 0 and 4, built once per run by another process or this one
+    protocol = load_protocol(proto)
+    again, status = build_set(protocol, demo_walks, tmp_path / "again", progress=False)
     assert status == "built"
-    first = {s["file"]: s["sha256"] for s in demo_set.manifest["stimuli"]}
+    first = {s["file"]: s["sha256"] for s in built.manifest["stimuli"]}
     second = {s["file"]: s["sha256"] for s in again.manifest["stimuli"]}
     assert first == second
-    assert (tmp_path / "again" / next(iter(first))).read_bytes() == (demo_set.path / next(iter(first))).read_bytes()
+    assert (tmp_path / "again" / next(iter(first))).read_bytes() == (built.path / next(iter(first))).read_bytes()
     mtime = (tmp_path / "again" / "manifest.json").stat().st_mtime_ns
-    _, status = build_set(demo_protocol, demo_walks, tmp_path / "again", progress=False)
+    _, status = build_set(protocol, demo_walks, tmp_path / "again", progress=False)
     assert status == "up to date"
     assert (tmp_path / "again" / "manifest.json").stat().st_mtime_ns == mtime
 
@@ -181,8 +183,8 @@ def test_an_interrupted_build_leaves_no_set(tmp_path, small):
     load(out)
 
 
-def test_the_clean_up_keeps_leg_bones(tmp_path, demo_protocol, demo_walks):
-    stim, _ = build_set(demo_protocol, demo_walks, tmp_path / "fixed", fix_feet=True, progress=False)
+def test_the_clean_up_keeps_leg_bones(tmp_path, small, demo_walks):
+    stim, _ = build_set(load_protocol(small[0]), demo_walks, tmp_path / "fixed", fix_feet=True, progress=False)
     entries = [s for s in stim.manifest["stimuli"] if s["m"] == 4.0]
     assert all(e["cleanup"]["points_max_cm"] > 0 for e in entries)  # something was cleaned
     pts = stim.positions(entries[0]["walker"], 4.0)
@@ -253,7 +255,7 @@ def test_the_manifest_says_what_was_found_in_each_take(demo_set, demo_protocol):
     assert demo_set.manifest["capture"] == f"{len(inputs)} takes; unit cm; up Y"
 
 
-def test_a_set_from_takes_of_another_skeleton_and_unit(tmp_path, demo_protocol):
+def test_a_set_from_takes_of_another_skeleton_and_unit(tmp_path, small):
     from stimuli import walks_from_folder
     from synthesis import demo_walkers, write_bvh
     from tests.synthesis.test_figure import MIXAMO, renamed, scaled
@@ -261,7 +263,7 @@ def test_a_set_from_takes_of_another_skeleton_and_unit(tmp_path, demo_protocol):
     src.mkdir()
     for m in demo_walkers(n=10, seed=4):
         write_bvh(scaled(renamed(m, MIXAMO), 0.01), src / f"{m.name}.bvh")
-    stim, _ = build_set(demo_protocol, walks_from_folder(src), tmp_path / "set", progress=False)
+    stim, _ = build_set(load_protocol(small[0]), walks_from_folder(src), tmp_path / "set", progress=False)
     capture = stim.manifest["inputs"][0]["capture"]
     assert capture["unit"] == "m" and capture["joints"]["UpperLeg_L"] == "mixamorig:LeftUpLeg"
     assert stim.manifest["capture"] == "10 takes; unit m; up Y; 10 with other joint names"
