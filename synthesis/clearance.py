@@ -146,8 +146,9 @@ def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tupl
             continue
         near = np.flatnonzero(np.any(unturned < least, axis=1))
         # the angle grid only where a point is too near unturned: elsewhere the least angle is 0
-        turned = _turns(arm_points(out[near], arm), out[near, arm.shoulder], forward[near], sign, angles)
-        dist = trunk_distance(turned, out[near][:, None, None, spine], out[near][:, None, None, list(hips)])
+        sub = out[near]
+        turned = _turns(arm_points(sub, arm), sub[:, arm.shoulder], forward[near], sign, angles)
+        dist = trunk_distance(turned, sub[:, None, None, spine], sub[:, None, None, list(hips)])
         need = np.zeros(len(out))
         need[near] = _needed(dist, least)
         need = _cone(need, TURN_DEG_S / rate)
