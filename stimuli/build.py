@@ -156,13 +156,17 @@ def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, 
 
 def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: list[str] | None = None,
               fix_feet: bool | None = None, fix_arms: bool | None = None, force: bool = False,
-              progress: bool = True) -> tuple[StimulusSet, str]:
+              progress: bool = True, space: GaitSpace | None = None) -> tuple[StimulusSet, str]:
     """Build (or find up to date) the stimulus set of a protocol; returns (set, 'built' | 'up to date').
 
     The set is written to a temporary folder beside `out` and renamed into place only when
     complete. An existing set built from the same inputs is left alone; one built from other
     inputs is replaced only with force=True. Builds of one `out` run one at a time (a lock file
     beside it), so concurrent builds neither clash nor delete each other's temporary folder.
+
+    space: a GaitSpace already fitted on these walks with the protocol's space settings, so that
+    several sets of one sample share one fit (checked: its parameters against the protocol's, its
+    walkers against the walks; a BuildError names what differs); None fits one.
     """
     out = Path(out)
     fix = protocol.stimuli.fix_feet if fix_feet is None else fix_feet
@@ -170,9 +174,37 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
     key = _input_key(protocol, walks, targets, fix, arms)
     if _manifest_key(out) == key:  # up to date: read it, with no lock (the folder may be read-only)
         return load(out), "up to date"
+    if space is not None:
+        _check_space(space, protocol, walks)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _build_lock(out):
-        return _build_locked(protocol, walks, out, key, targets, fix, arms, force, progress)
+        return _build_locked(protocol, walks, out, key, targets, fix, arms, force, progress, space)
+
+
+def _space_settings(protocol: Protocol) -> dict:
+    """The GaitSpace parameters a protocol's [stimuli] asks for."""
+    spec = protocol.stimuli
+    return dict(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip",
+                feet=tuple(spec.feet) if spec.feet else None, joint_map=spec.joint_map, unit=spec.unit, up=spec.up)
+
+
+def _check_space(space: GaitSpace, protocol: Protocol, walks: SampleWalks) -> None:
+    if not hasattr(space, "names_"):
+        raise BuildError("the space given to build the set from is not fitted")
+    params, default = space.get_params(), GaitSpace().get_params()
+    # a space that would have stopped at a take it cannot use and did not is one that skipped none
+    want = {**default, **_space_settings(protocol)}
+    if not space.skipped_:
+        want["on_error"] = params["on_error"]
+    differ = [f"{k} = {params[k]!r} (the protocol's: {want[k]!r})" for k in want if params[k] != want[k]]
+    if differ:
+        raise BuildError(f"the space given was fitted with other settings than {protocol.path}'s [stimuli]: "
+                         + "; ".join(differ))
+    fitted = set(space.names_) | {name for name, _ in space.skipped_}
+    names = {m.name for m in walks.motions}
+    if fitted != names:
+        raise BuildError(f"the space given was fitted on other walks than {walks.label}'s: "
+                         f"{len(names - fitted)} of these not in it, {len(fitted - names)} in it not among these")
 
 
 def _manifest_key(out: Path) -> str | None:
@@ -199,7 +231,7 @@ def _build_lock(out: Path):
 
 
 def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms: bool, force: bool,
-                  progress: bool) -> tuple[StimulusSet, str]:
+                  progress: bool, space: GaitSpace | None) -> tuple[StimulusSet, str]:
     foreign = foreign_folder(out, "manifest.json", "gait-stimuli/")
     if foreign:  # a results folder, a lab's files: never replaced, --force or not
         raise BuildError(f"{out} is not a stimulus set (it holds {', '.join(foreign)}); nothing is replaced, "
@@ -213,7 +245,7 @@ def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms
     for stale in out.parent.glob(f".{out.name}.partial-*"):  # a killed build's (the lock says none is running)
         shutil.rmtree(stale, ignore_errors=True)
     with new_folder(out) as tmp:
-        _write_set(tmp, _compute_set(protocol, walks, key, targets, fix, arms, progress))
+        _write_set(tmp, _compute_set(protocol, walks, key, targets, fix, arms, progress, space))
     return load(out), "built"
 
 
@@ -332,13 +364,12 @@ def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float,
 
 
 def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_override, fix_feet: bool, fix_arms: bool,
-                 progress: bool) -> ComputedSet:
+                 progress: bool, space: GaitSpace | None) -> ComputedSet:
     spec = protocol.stimuli
     if len(walks.motions) < protocol.figures:
         raise BuildError(f"{len(walks.motions)} sample walks cannot fill {protocol.figures} figures")
-    space = GaitSpace(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip",
-                      feet=tuple(spec.feet) if spec.feet else None, joint_map=spec.joint_map, unit=spec.unit,
-                      up=spec.up).fit(walks.motions)
+    if space is None:
+        space = GaitSpace(**_space_settings(protocol)).fit(walks.motions)
     names = space.names_
     targets = _choose_targets(protocol, names, targets_override)
     keep, point_names, parents, parts = _figure_points(space)

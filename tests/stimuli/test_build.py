@@ -1,5 +1,6 @@
-import re
+import dataclasses
 import json
+import re
 import os
 import signal
 import subprocess
@@ -65,6 +66,28 @@ def test_deterministic_and_up_to_date(tmp_path, demo_walks, small):
     _, status = build_set(protocol, demo_walks, tmp_path / "again", progress=False)
     assert status == "up to date"
     assert (tmp_path / "again" / "manifest.json").stat().st_mtime_ns == mtime
+
+
+def test_a_set_built_on_a_given_space_is_the_one_its_own_fit_gives(tmp_path, demo_walks, small):
+    """Sets of one sample may share one fit (build_set(space=...)): the same stimuli, byte for byte; a
+    space fitted with other settings or on other walks is refused, naming what differs."""
+    from synthesis import GaitSpace
+    proto, built = small
+    protocol = load_protocol(proto)
+    space = GaitSpace(pose=protocol.stimuli.pose, timing=protocol.stimuli.timing).fit(demo_walks.motions)
+    given, status = build_set(protocol, demo_walks, tmp_path / "given", progress=False, space=space)
+    assert status == "built"
+    assert {s["file"]: s["sha256"] for s in given.manifest["stimuli"]} == \
+        {s["file"]: s["sha256"] for s in built.manifest["stimuli"]}
+    with pytest.raises(BuildError, match=r"other settings .*timing = 'stride' \(the protocol's: 'registration'\)"):
+        build_set(protocol, demo_walks, tmp_path / "other", progress=False,
+                  space=GaitSpace(timing="stride").fit(demo_walks.motions))
+    with pytest.raises(BuildError, match=r"other walks than .*: 0 of these not in it, 1 in it not among these"):
+        build_set(protocol, dataclasses.replace(demo_walks, motions=demo_walks.motions[:-1]), tmp_path / "fewer",
+                  progress=False, space=space)
+    with pytest.raises(BuildError, match="not fitted"):
+        build_set(protocol, demo_walks, tmp_path / "unfitted", progress=False, space=GaitSpace())
+    assert not any((tmp_path / n).exists() for n in ("other", "fewer", "unfitted"))
 
 
 def test_other_inputs_need_force(tmp_path, demo_walks, small):
