@@ -61,10 +61,11 @@ def _largest(ok) -> float:
     return lo
 
 
-def _largest_of(ok, steps: int = 16) -> float:
+def _largest_of(ok, steps: int = 16, top: bool | None = None) -> float:
     """As :func:`_largest` for a test of many values at once: ok((K,) values) -> (K,) bools; two
-    grids of `steps`, the second between the last passing and the first failing value of the first."""
-    if ok(np.ones(1))[0]:
+    grids of `steps`, the second between the last passing and the first failing value of the first
+    (top: ok at 1, where the caller has tested it already)."""
+    if ok(np.ones(1))[0] if top is None else top:
         return 1.0
     lo, hi = 0.0, 1.0
     for _ in range(2):
@@ -309,6 +310,9 @@ class PoseRange:
             above = world[:, p] if p >= 0 else None
             extra = c[:, j] - c_own[:, j]
             own_bend = _bend(own.rotations[:, j], self.bend_in[j], self.bend_out[j], self.bend_axis[j])
+            # the bones it carries (a zero-padded one turns at no speed, within any cap)
+            live = np.flatnonzero(np.linalg.norm(self.bones[j], axis=1) > 0)
+            bone_caps = np.concatenate([caps[j][:1], caps[j][1:][live]])
 
             def final(u: np.ndarray, bent: bool = True) -> np.ndarray:
                 """(F, K, 4) the joint's rotations with shares u (K,) of its extra deviation, kept within
@@ -323,41 +327,51 @@ class PoseRange:
                 return self._bend_limited(j, own_q.reshape(-1, 4), q.reshape(-1, 4),
                                           np.repeat(own_bend[:, None], k, axis=1).reshape(-1)).reshape(f, k, 4)
 
-            def within(u: np.ndarray, bent: bool = False) -> np.ndarray:
-                """(K,) whether the joint with shares u (K,) of its extra deviation stays within its cap."""
-                q = final(u, bent)
+            def fits(q: np.ndarray) -> np.ndarray:
+                """(K,) whether the joint's rotations q (F, K, 4) keep it within its cap."""
                 w = q if above is None else _mul(above[:, None], q)
-                bones = np.broadcast_to(self.bones[j], (len(u),) + self.bones[j].shape)
+                bones = np.broadcast_to(self.bones[j][live], (q.shape[1], len(live), 3))
                 fast = np.concatenate([angular_speeds(w, times).max(axis=0)[:, None],
-                                       direction_speeds(w, bones, times).max(axis=0)], axis=1)  # (K, 1 + C)
-                ok = np.all(fast <= caps[j] + 1e-9, axis=1)
+                                       direction_speeds(w, bones, times).max(axis=0)], axis=1)  # (K, 1 + bones)
+                ok = np.all(fast <= bone_caps + 1e-9, axis=1)
                 if np.linalg.norm(self.bend_out[j]) > 1e-9:
                     ok &= _bend_rate(q, times, self, j) <= bend_caps[j] + 1e-9
                 return ok
-            if not within(np.zeros(1))[0]:
+
+            def within(u: np.ndarray) -> np.ndarray:
+                """(K,) whether the joint with shares u (K,) of its extra deviation, box-limited, stays
+                within its cap."""
+                return fits(final(u, bent=False))
+            # none of its extra deviation, and all it may keep, in one test
+            none, top = within(np.array([0.0, most[j]]))
+            if not none:
                 over.append(j)
             # the share found on the box-limited rotations (cheap), then checked on what is shipped, the bend
             # limit too, and halved until that passes as well
-            share = most[j] * _largest_of(lambda u: within(most[j] * u))
+            share = most[j] * _largest_of(lambda u: within(most[j] * u), top=bool(top))
+            shipped = None
             for _ in range(_BISECT):
-                if share <= 0.0 or within(np.array([share]), bent=True)[0]:
+                if share <= 0.0:
+                    break
+                tried = final(np.array([share]))
+                if fits(tried)[0]:
+                    shipped = tried
                     break
                 share *= 0.5
             else:
                 share = 0.0
             shares[j] = share
-            q = final(np.array([share]))[:, 0]
+            q = (final(np.array([share])) if shipped is None else shipped)[:, 0]
             q[np.sum(q * pose.rotations[:, j], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
             quat[:, j] = q
             world[:, j] = q if above is None else _mul(above, q)
         return over
 
-    def _rotations(self, coords: np.ndarray, j: int | slice = slice(None)) -> np.ndarray:
-        """Quaternions (F, K, 4) of principal-axis coordinates (F, K, 3) of joints j."""
-        axes, means = self.axes[j].reshape(-1, 3, 3), self.mean_rotations[j]
-        rotvec = np.einsum("fka,kab->fkb", coords, axes)
+    def _rotations(self, coords: np.ndarray, j: int) -> np.ndarray:
+        """Quaternions (F, K, 4) of joint j's principal-axis coordinates (F, K, 3)."""
+        rotvec = np.einsum("fka,kab->fkb", coords, self.axes[j].reshape(-1, 3, 3))
+        mean = Rotation.from_quat(self.mean_rotations[j])  # one rotation, composed with each
         shape = coords.shape[:-1] + (4,)
-        mean = Rotation.from_quat(np.broadcast_to(means, shape).reshape(-1, 4))
         return (mean * Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True)).as_quat().reshape(shape)
 
     def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:

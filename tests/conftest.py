@@ -8,6 +8,11 @@ from pathlib import Path
 
 import pytest
 
+# One BLAS thread in each process of a run, workers and the commands the tests start: on two cores a
+# second OpenBLAS thread gains no time (a paper build: 23 s either way) but spins for a third more
+# CPU, on the core the other worker computes on. Set before numpy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 ROOT = Path(__file__).resolve().parents[1]
 
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-walks"
