@@ -199,29 +199,12 @@ QUICK_TESTS = {
 }
 
 
-# The order the workers are handed modules in (pytest-xdist --dist loadscope, its own reordering off
-# in pyproject): the longest first, so no long module starts last and runs alone; and the modules
-# that wait on real time (browsers, windows, sessions at --speed) interleaved with those that
-# compute, so a core is busy while a worker waits. Modules not named follow, in collection order.
-# (A worker more than the cores was no faster: each test's CPU time rose by a fifth to a third.)
-SCHEDULE = [
-    "experiment/test_online.py", "stimuli/test_build.py", "stimuli/test_person.py", "experiment/test_session.py",
-    "synthesis/test_figure.py", "experiment/test_conformance.py", "synthesis/test_limits.py", "test_faults.py",
-    "synthesis/test_real_data.py", "experiment/test_recruiting.py", "analysis/test_analyze.py", "test_together.py",
-    "synthesis/test_cli.py", "analysis/test_end_to_end.py", "analysis/test_uncertainty.py",
-    "experiment/test_autopilot.py", "synthesis/test_space.py", "synthesis/test_datasets.py",
-    "synthesis/test_real_fidelity.py", "experiment/test_escape.py", "experiment/test_bids.py",
-]
-
-
 def pytest_collection_modifyitems(config, items):
-    named = QUICK_MODULES | {t.split("::")[0] for t in QUICK_TESTS} | set(SCHEDULE)
+    named = QUICK_MODULES | {t.split("::")[0] for t in QUICK_TESTS}
     gone = sorted(n for n in named if not (ROOT / "tests" / n).is_file())
     if gone:  # a renamed module would leave the tier without saying so
-        raise pytest.UsageError(f"tests/conftest.py: the quick tier or the schedule names modules that are not there: {', '.join(gone)}")
+        raise pytest.UsageError(f"tests/conftest.py: the quick tier names modules that are not there: {', '.join(gone)}")
     for item in items:
         path = Path(item.path).relative_to(ROOT / "tests").as_posix()
         if path in QUICK_MODULES or f"{path}::{item.originalname}" in QUICK_TESTS:
             item.add_marker(pytest.mark.quick)
-    rank = {name: i for i, name in enumerate(SCHEDULE)}
-    items.sort(key=lambda item: rank.get(Path(item.path).relative_to(ROOT / "tests").as_posix(), len(rank)))
