@@ -15,6 +15,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# --speed for the sessions of tests that check what a session records, not when. run_session: every
+# hold a frame or two, so a session takes about its frames (the demo's 29 trials: 5 s against 14 s at
+# --speed 20); its model observer's clicks are due at times it stamps itself, so no load makes one
+# late. The page: a click is sent by the driver, so a search's timeout (30 s / 25) stays long enough
+# for a loaded machine's late click. Timing tests choose their own speed.
+FAST = 100
+FAST_PAGE = 25
+
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-walks"
 CMU_DATA = REAL_DATA.parent / "cmu-walks"
 

@@ -7,6 +7,7 @@ than under one package's folder; the faults themselves are in tests/faults.py.)
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,12 +21,12 @@ from experiment.records import finished_trials
 from simulation.cli import main as simulate_main
 from stimuli.cli import main as build_main
 
-from .conftest import ROOT, SMALL
+from .conftest import FAST, ROOT, SMALL
 from .faults import FullDisk, read_only
 
-def _session(proto, stim, results, *extra):
+def _session(proto, stim, results, *extra, speed: float = FAST):
     return ["--subject", "01", "--protocol", str(proto), "--stimuli", str(stim.path), "--results", str(results),
-            "--offscreen", "--autopilot", "--speed", "20", *extra]
+            "--offscreen", "--autopilot", "--speed", f"{speed:g}", *extra]
 
 
 def _tsv(results, subject="01"):
@@ -222,7 +223,7 @@ def test_sigkill_of_a_session_at_random_moments_then_resume(small, tmp_path, rou
     proto, stim = small
     rng = random.Random(round_)
     tsv = _tsv(tmp_path)
-    cmd = ["experiment.cli", *_session(proto, stim, tmp_path)]
+    cmd = ["experiment.cli", *_session(proto, stim, tmp_path, speed=20)]  # slow enough that a kill comes mid-session
     _kill_at_random(cmd, rng, lambda: tsv.exists() and len(finished_trials(tsv)) >= rng.randint(0, 3))
     before = tsv.read_bytes() if tsv.exists() else b""
     resumed = subprocess.run([sys.executable, "-m", *cmd, "--resume"], cwd=ROOT, capture_output=True, text=True,
@@ -274,19 +275,20 @@ def test_sigkill_of_analyze_leaves_the_records_and_the_next_run_works(tmp_path):
     assert json.loads((report / "report.json").read_text())["sessions"] == 3
 
 
-def test_a_read_only_folder_of_sets_is_read_when_its_set_is_up_to_date(tmp_path, monkeypatch, capsys):
+def test_a_read_only_folder_of_sets_is_read_when_its_set_is_up_to_date(small, demo_walks, tmp_path, monkeypatch,
+                                                                        capsys):
     """run_session without --stimuli builds the protocol's set, or finds it up to date: in a read-only
     stimulus-sets/ (a shared lab drive) it reads the set without taking the build's lock."""
-    from stimuli import build_set, default_set_path, load_protocol, walks_from_dataset
+    from stimuli import default_set_path, load_protocol
     monkeypatch.chdir(tmp_path)
     proto = tmp_path / "small.toml"
     proto.write_text(SMALL)
-    protocol = load_protocol(proto)
-    walks = walks_from_dataset("demo", protocol)
-    build_set(protocol, walks, default_set_path(protocol, walks.label), progress=False)
+    # the run's build of this protocol's set, put where run_session looks for it (a build is
+    # deterministic: the copy is what a build here would write)
+    shutil.copytree(small[1].path, default_set_path(load_protocol(proto), demo_walks.label))
     read_only(monkeypatch, tmp_path / "stimulus-sets")
     assert session_main(["--subject", "01", "--protocol", str(proto), "--results", str(tmp_path / "r"), "--offscreen",
-                         "--autopilot", "--speed", "20"]) == 0
+                         "--autopilot", "--speed", f"{FAST:g}"]) == 0
     assert "Traceback" not in capsys.readouterr().err
 
 

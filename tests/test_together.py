@@ -18,20 +18,25 @@ from .test_faults import _session, _tsv
 BARRIER = """
 import os, runpy, sys, time
 go = sys.argv[1]
+open(f"{go}.ready-{os.getpid()}", "w").close()
 while not os.path.exists(go):
     time.sleep(0.0005)
-sys.argv = [sys.argv[2]] + sys.argv[3:]
-runpy.run_module(sys.argv[0], run_name="__main__")
+sys.argv = sys.argv[2:]
+if sys.argv[0].endswith(".py"):
+    runpy.run_path(sys.argv[0], run_name="__main__")
+else:
+    runpy.run_module(sys.argv[0], run_name="__main__")
 """
 
 
 def together(tmp_path, *commands):
-    """Start `python -m <module> args` for each command, all waiting on one file, then create it: the
-    processes begin within a millisecond of each other. Returns their (returncode, stdout, stderr)."""
+    """Start `python -m <module> args` (or `python <script.py> args`) for each command, all waiting on
+    one file, and create it once every one says it waits: the processes begin within a millisecond of
+    each other. Returns their (returncode, stdout, stderr)."""
     go = tmp_path / f"go-{time.time_ns()}"
     procs = [subprocess.Popen([sys.executable, "-c", BARRIER, str(go), *cmd], cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for cmd in commands]
-    time.sleep(1.0)  # every interpreter started and waiting
+    _wait_for(lambda: len(list(tmp_path.glob(f"{go.name}.ready-*"))) == len(procs))
     go.write_text("")
     return [(p.wait(timeout=600), p.stdout.read(), p.stderr.read()) for p in procs]
 
@@ -53,8 +58,7 @@ def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):
 def test_two_resumes_of_one_session_started_at_once(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
-    cmd = ["experiment.cli", *_session(proto, stim, results)]
-    cmd[cmd.index("20")] = "4"
+    cmd = ["experiment.cli", *_session(proto, stim, results, speed=8)]  # slow enough to stop mid-session
     first = subprocess.Popen([sys.executable, "-m", *cmd], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     tsv = _tsv(results)
     _wait_for(lambda: tsv.exists() and len(finished_trials(tsv)) >= 2)
@@ -62,7 +66,8 @@ def test_two_resumes_of_one_session_started_at_once(small, tmp_path):
     first.wait(timeout=60)
     plan = json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"]
     assert first.returncode == 130 and len(finished_trials(tsv)) < len(plan)  # stopped, so there is something to resume
-    outcomes = together(tmp_path, cmd + ["--resume"], cmd + ["--resume"])
+    resume = ["experiment.cli", *_session(proto, stim, results, "--resume")]
+    outcomes = together(tmp_path, resume, resume)
     assert sorted(c for c, _, _ in outcomes) == [0, 2], outcomes
     assert finished_trials(tsv) == list(range(1, len(plan) + 1))  # every trial once
 
@@ -82,15 +87,8 @@ def test_participants_added_by_two_processes_at_once_keep_every_row_and_column(t
     (results / "participants.json").write_text(json.dumps({"age": {"Description": "age", "Units": "year"}}))
     script = tmp_path / "add.py"
     script.write_text(ADD_MANY)
-    go = tmp_path / "go"
-    wait = f"import os, runpy, sys, time\nwhile not os.path.exists({str(go)!r}): time.sleep(0.0005)\n"
-    cmds = [[sys.executable, "-c", wait + f"sys.argv = [{str(script)!r}, {str(results)!r}, {who!r}]\n"
-             f"runpy.run_path({str(script)!r}, run_name='__main__')"] for who in ("a", "b")]
-    procs = [subprocess.Popen(c, cwd=ROOT, stderr=subprocess.PIPE, text=True) for c in cmds]
-    time.sleep(1.0)
-    go.write_text("")
-    outcomes = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
-    assert [c for c, _ in outcomes] == [0, 0], outcomes
+    outcomes = together(tmp_path, *([str(script), str(results), who] for who in ("a", "b")))
+    assert [c for c, _, _ in outcomes] == [0, 0], outcomes
     rows = participants(results)
     assert len(rows) == 201  # sub-05 and 2 x 100
     text = (results / "participants.tsv").read_text()
@@ -186,8 +184,7 @@ def _wait_for(pred, timeout=60):
 def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted(small, tmp_path, sig, word):
     proto, stim = small
     results = tmp_path / "r"
-    cmd = [sys.executable, "-m", "experiment.cli", *_session(proto, stim, results)]
-    cmd[cmd.index("20")] = "2"  # slower, so the signal comes mid-session
+    cmd = [sys.executable, "-m", "experiment.cli", *_session(proto, stim, results, speed=6)]  # signalled mid-session
     # started as a script's background job is: with SIGINT ignored, which Python would keep
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))

@@ -12,12 +12,13 @@ phase as it begins; the driver turns them into the schedule's keys and clicks, s
 """
 from __future__ import annotations
 
+import atexit
 import shutil
 import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
+from functools import cache, partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import urlencode
@@ -45,7 +46,8 @@ class _Quiet(SimpleHTTPRequestHandler):
 def static_server(folder: Path):
     """Serve `folder` on 127.0.0.1 (a free port); yields the base URL."""
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), partial(_Quiet, directory=str(folder)))
-    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    # shutdown() waits for the next poll: at the default 0.5 s each session would end up to 0.5 s late
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True)
     thread.start()
     try:
         yield f"http://127.0.0.1:{httpd.server_address[1]}/"
@@ -121,20 +123,40 @@ class _PlaywrightPage:
         self.page.screenshot(path=str(path))
 
 
-@contextmanager
-def _chromium_page(size: tuple[int, int], chromium: str | None):
+@cache
+def _playwright():
     from playwright.sync_api import sync_playwright
+    pw = sync_playwright().start()  # one per thread at most: Playwright's sync API refuses a second
+    atexit.register(pw.stop)
+    return pw
+
+
+_LAUNCHED: dict[str, object] = {}
+
+
+def chromium_browser(chromium: str | None = None):
+    """This process's headless Chromium (a Playwright Browser), launched at its first use and kept
+    for the next: a launch costs a second or more, and each session's page gets a browser context of
+    its own (its own storage, as a participant's fresh browser), closed when the session ends."""
     chromium = chromium or find_chromium()
     if chromium is None:
         raise RuntimeError(f"no Chromium found (looked for {', '.join(CHROMIUM_NAMES)}); apt-get install chromium")
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=chromium, headless=True,
-                                     args=["--no-sandbox", "--disable-background-timer-throttling",
-                                           "--disable-renderer-backgrounding"])
-        try:
-            yield _PlaywrightPage(browser.new_page(viewport={"width": size[0], "height": size[1]}))
-        finally:
-            browser.close()
+    browser = _LAUNCHED.get(chromium)
+    if browser is None or not browser.is_connected():
+        # timers and frames at full rate in a page nobody looks at
+        browser = _LAUNCHED[chromium] = _playwright().chromium.launch(
+            executable_path=chromium, headless=True,
+            args=["--no-sandbox", "--disable-background-timer-throttling", "--disable-renderer-backgrounding"])
+    return browser
+
+
+@contextmanager
+def _chromium_page(size: tuple[int, int], chromium: str | None):
+    context = chromium_browser(chromium).new_context(viewport={"width": size[0], "height": size[1]})
+    try:
+        yield _PlaywrightPage(context.new_page())
+    finally:
+        context.close()
 
 
 def browser_page(browser: str, size: tuple[int, int], executable: str | None = None):

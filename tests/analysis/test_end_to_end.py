@@ -5,14 +5,14 @@ import sys
 
 from analysis.cli import main
 
-from ..conftest import ROOT
+from ..conftest import FAST, ROOT
 
 
 def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     results = tmp_path / "results"
     runs = [subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol",
                               str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results",
-                              str(results), "--offscreen", "--autopilot", "--speed", "10"],
+                              str(results), "--offscreen", "--autopilot", "--speed", str(FAST)],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             for subject in ("01", "02")]  # two sessions at once, as two lab machines would write one folder
     for run in runs:
@@ -30,8 +30,8 @@ def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     assert report["cleaning"]["main_trials"] == 2 * 27 and not report["input"]["skipped"]
     assert (results / "derivatives" / "analysis" / "fig7_rt_by_level.png").exists()
     # RTs back in real time: at least the observer's non-decision time (0.45 s) plus its decision
-    # times; left at --speed 10 they would be a tenth of that
+    # times; left at --speed FAST they would be 1/FAST of that
     rts = [p["mean_rt"] for p in report["per_level"] if p["n_correct"]]
     assert rts and all(0.45 < rt < 10 for rt in rts)
     assert all(p["mean_rt"] is None for p in report["per_level"] if not p["n_correct"])
-    assert any("--speed 10" in n for n in report["input"]["notes"])
+    assert any(f"--speed {FAST}" in n for n in report["input"]["notes"])

@@ -11,18 +11,34 @@ from experiment.design import TrialSpec
 from observers import ModelParticipant, ObserverParams
 from stimuli import load_protocol
 
-from ..conftest import ROOT
+from ..conftest import FAST, ROOT
 
 
-@pytest.mark.parametrize("observer", ["template", "norm"])
-def test_the_recorded_clicks_are_the_model_observers(demo_set, tmp_path, observer):
-    speed = 20.0
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "11", "--protocol",
-                          str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results",
-                          str(tmp_path), "--offscreen", "--autopilot", "--observer", observer, "--speed", str(speed)],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert f"answered by the {observer} model observer" in res.stdout
+OBSERVERS = ("template", "norm")
+
+
+@pytest.fixture(scope="module")
+def sessions(demo_set, tmp_path_factory):
+    """{observer: (results folder, stdout, stderr, exit code)}: one run_session --autopilot session
+    of the demo for each model observer, started at once (each sleeps through its holds)."""
+    runs = {}
+    for observer in OBSERVERS:
+        results = tmp_path_factory.mktemp(observer)
+        cmd = [sys.executable, "-m", "experiment.cli", "--subject", "11", "--protocol",
+               str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(results),
+               "--offscreen", "--autopilot", "--observer", observer, "--speed", str(float(FAST))]
+        runs[observer] = results, subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                                   text=True)
+    return {observer: (results, *proc.communicate(timeout=300), proc.returncode)
+            for observer, (results, proc) in runs.items()}
+
+
+@pytest.mark.parametrize("observer", OBSERVERS)
+def test_the_recorded_clicks_are_the_model_observers(sessions, demo_set, observer):
+    speed = float(FAST)
+    tmp_path, stdout, stderr, code = sessions[observer]
+    assert code == 0, stderr
+    assert f"answered by the {observer} model observer" in stdout
     tsv = tmp_path / "sub-11" / "ses-1" / "beh" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert meta["Observer"]["observer"] == observer

@@ -8,7 +8,7 @@ import pytest
 
 from experiment.schema import NAMES, markdown_table
 
-from ..conftest import ROOT
+from ..conftest import FAST, ROOT
 
 # warnings only the lab can clear: authors, licence, institution, the task's ontology entries; and
 # HEDVersion, recommended "if HED tags are used" (none are)
@@ -24,7 +24,7 @@ def results(demo_set, tmp_path_factory):
     out = tmp_path_factory.mktemp("bids") / "results"
     protocol = str(ROOT / "protocols" / "demo.toml")
     res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol", protocol, "--stimuli",
-                          str(demo_set.path), "--results", str(out), "--offscreen", "--autopilot", "--speed", "40"],
+                          str(demo_set.path), "--results", str(out), "--offscreen", "--autopilot", "--speed", str(FAST)],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     res = subprocess.run([sys.executable, "-m", "simulation.cli", "--stimuli", str(demo_set.path), "--protocol", protocol,

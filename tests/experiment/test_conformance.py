@@ -5,6 +5,7 @@ real input events in both), and the rows compared field by field.
 The schedule holds every rule a participant can meet: a click outside the figures, a wrong click, the
 right one, a timeout, feedback after each, and Escape then N in every phase (fixation, target, blank,
 search, feedback, pause) and on the text screens, and at the end Escape then Y in a pause."""
+import functools
 import json
 import subprocess
 import sys
@@ -96,24 +97,37 @@ SAME = PLANNED + ("correct", "n_clicks", "timed_out", "interruptions", "speed", 
 
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory, demo_walks):
-    """The protocol's set, run_session's session with the schedule, and the export."""
+    """The protocol's set, the export, and run_session's session with the schedule, started in the
+    background: it sleeps through its holds, so the first browser's session runs beside it.
+    Returns (folder, a function that waits for the lab's session and returns its CompletedProcess,
+    the export)."""
     _jspsych()
     tmp = tmp_path_factory.mktemp("conformance")
     (tmp / "conformance.toml").write_text(PROTOCOL)
     protocol = load_protocol(tmp / "conformance.toml")
     stim, _ = build_set(protocol, demo_walks, tmp / "set", progress=False)
     (tmp / "schedule.json").write_text(json.dumps(SCHEDULE))
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol",
-                          str(tmp / "conformance.toml"), "--stimuli", str(tmp / "set"), "--results", str(tmp / "lab"),
-                          "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
-                          "--screenshots", str(tmp / "shots-lab"), "--speed", str(SPEED)],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)
-    return tmp, res, export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol",
+                             str(tmp / "conformance.toml"), "--stimuli", str(tmp / "set"),
+                             "--results", str(tmp / "lab"),
+                             "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
+                             "--screenshots", str(tmp / "shots-lab"), "--speed", str(SPEED)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    @functools.cache
+    def finished() -> subprocess.CompletedProcess:
+        out, err = proc.communicate(timeout=300)
+        return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    try:
+        yield tmp, finished, export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
+    finally:
+        proc.kill()  # gone already, unless a test failed before waiting for it
+        proc.communicate()
 
 
 @pytest.fixture(scope="module", params=["chromium", "firefox"])
 def conformance(request, lab):
-    tmp, res, out = lab
+    tmp, finished, out = lab
     _browser(request.param)
     # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
     run = run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
@@ -125,7 +139,7 @@ def conformance(request, lab):
     (tmp / f"{request.param}.jsonl").write_text(run.records)
     online = tmp / f"online-{request.param}"
     assert import_main([str(tmp / f"{request.param}.jsonl"), "--export", str(out), "--results", str(online)]) == 0
-    return tmp, res, online, request.param, run.clicks
+    return tmp, finished(), online, request.param, run.clicks
 
 
 def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(conformance):

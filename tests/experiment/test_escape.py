@@ -4,16 +4,13 @@ import json
 from experiment import autopilot, cli
 from experiment.records import finished_trials
 
-from ..conftest import ROOT
+from ..conftest import ROOT, SMALL
 
 
-def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(demo_set, tmp_path, monkeypatch):
+def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(small, tmp_path, monkeypatch):
     protocol = tmp_path / "pause.toml"
-    protocol.write_text((ROOT / "protocols" / "demo.toml").read_text()
-                        .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]")
-                        .replace("practice_trials = 2", "practice_trials = 1")
-                        .replace("iti_s = 0.7", "iti_s = 20").replace("feedback = true", "feedback = false"))
-    assert "levels = [0, 4]" in protocol.read_text() and "iti_s = 20" in protocol.read_text()
+    protocol.write_text(SMALL.replace("iti_s = 0.7", "iti_s = 30").replace("feedback = true", "feedback = false"))
+    assert "iti_s = 30" in protocol.read_text() and "feedback = false" in protocol.read_text()
     original = autopilot.Autopilot.search
     pressed = []
 
@@ -25,8 +22,8 @@ def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(demo_set, tmp_
             pressed.append(spec.trial)
 
     monkeypatch.setattr(autopilot.Autopilot, "search", search)
-    args = ["--subject", "13", "--protocol", str(protocol), "--stimuli", str(demo_set.path), "--results", str(tmp_path),
-            "--offscreen", "--autopilot", "--speed", "20"]
+    args = ["--subject", "13", "--protocol", str(protocol), "--stimuli", str(small[1].path), "--results", str(tmp_path),
+            "--offscreen", "--autopilot", "--speed", "30"]  # each pause 1 s, the longest a protocol may ask at 30
     assert cli.main(args) == 0
     tsv = tmp_path / "sub-13" / "ses-1" / "beh" / "sub-13_ses-1_task-gaitsearch_beh.tsv"
     trials = finished_trials(tsv)

@@ -23,7 +23,7 @@ from experiment.records import finished_trials, session_paths
 from observers import load_params
 from stimuli import load_protocol
 
-from ..conftest import ROOT, one_target
+from ..conftest import FAST, FAST_PAGE, ROOT, one_target
 from .test_bids import LAB_ONLY, validate
 
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
@@ -66,7 +66,7 @@ def exported(tmp_path_factory, demo_set, demo_protocol):
 @pytest.fixture(scope="module")
 def browser_run(exported, tmp_path_factory):
     _browser()
-    run = run_browser_session(exported, "07", speed=10, timeout_s=300,
+    run = run_browser_session(exported, "07", speed=FAST_PAGE, timeout_s=300,
                               collect="performance.getEntriesByType('resource').map((e) => new URL(e.name).pathname)")
     assert run.state == "finished", run.error
     path = tmp_path_factory.mktemp("download") / "gait-sub-07_ses-1.jsonl"
@@ -89,7 +89,7 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     lab = tmp_path / "lab"
     res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "07", "--protocol",
                           str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(lab),
-                          "--offscreen", "--autopilot", "--speed", "20"], cwd=ROOT, capture_output=True, text=True,
+                          "--offscreen", "--autopilot", "--speed", str(FAST)], cwd=ROOT, capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
     lab_tsv, lab_sidecar = session_paths(lab, "07", "1")
@@ -104,18 +104,19 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
         chosen = plans[b["trial"]]["order"]
         assert [p for _, p in json.loads(b["clicks"])] == chosen == [p for _, p in json.loads(r["clicks"])]
         assert b["click_clock"] == "browser-event" and b["frame_timing"] == "raf" and b["simulated"] == "1"
-        # stored in the protocol's time (measured x 10): the RT is the answering click's time, and the
+        # stored in the protocol's time (measured x FAST_PAGE): the RT is the answering click's time, and the
         # driver sent each click when the page's clock said it was due, the planned time after the
         # recorded onset (a busy page makes a click late, CI saw 129 ms: the error below is the page's own)
         sent = [next(clicks) for _ in chosen]
         assert float(b["rt"]) == pytest.approx(json.loads(b["clicks"])[-1][0], abs=1e-5)
         for c, t in zip(sent, plans[b["trial"]]["times"]):
-            assert c["due"] == pytest.approx(1000 * float(b["onset_time"]) + 100 * t, abs=0.01)
+            assert c["due"] == pytest.approx(1000 * float(b["onset_time"]) + 1000 / FAST_PAGE * t, abs=0.01)
     assert [c["pos"] for c in run.clicks] == [p for b in browser_rows for p in plans[b["trial"]]["order"]]
     # each recorded click time (the event's timestamp) against when the driver sent it: the page's own
     # error. How small it is, is the timing benchmark's to measure (BENCHMARKS.md: a few ms, tails to
     # ~45 ms); here, with other browsers running beside it, it shows the time recorded is the click's own
-    events = [1000 * float(b["onset_time"]) + 100 * t for b in browser_rows for t, _ in json.loads(b["clicks"])]
+    events = [1000 * float(b["onset_time"]) + 1000 / FAST_PAGE * t
+              for b in browser_rows for t, _ in json.loads(b["clicks"])]
     errors = [e - c["sent"] for e, c in zip(events, run.clicks)]
     assert len(errors) == len(run.clicks) and -1 <= min(errors) and max(errors) <= 100, errors
     # analyze: the online folder, then lab and online together, each said to be what it is
@@ -127,7 +128,7 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     shutil.rmtree(lab / "sub-07")  # the same subject cannot be in one dataset twice
     res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "08", "--protocol",
                           str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(lab),
-                          "--offscreen", "--autopilot", "--speed", "20"], cwd=ROOT, capture_output=True, text=True,
+                          "--offscreen", "--autopilot", "--speed", str(FAST)], cwd=ROOT, capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
     assert import_main([str(records), "--export", str(exported), "--results", str(lab)]) == 0
@@ -329,7 +330,7 @@ def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, one_target
     assert "export/index.html" in names and "export/clips.bin" in names
     assert study["dirName"] == "export" and study["componentList"][0]["htmlFilePath"] == "index.html"
     (out / "jatos.js").write_text(JATOS_STUB)
-    run = run_browser_session(out, "01", speed=10, timeout_s=120, collect="{calls: jatos.calls, ended: jatos.ended}")
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, collect="{calls: jatos.calls, ended: jatos.ended}")
     assert run.state == "finished", run.error
     lines = run.records.splitlines()
     assert len(lines) == 1 + 4 + 1  # start, 2 practice and 2 main trials, end
@@ -372,7 +373,7 @@ def test_when_jatos_does_not_take_a_record_the_page_offers_the_whole_file(tmp_pa
         "appendResultData(text) { this.calls.push(text); return Promise.resolve(); }",
         "appendResultData(text) { this.calls.push(text); return this.calls.length === 3 ? "
         "Promise.reject(new Error('offline')) : Promise.resolve(); }"))
-    run = run_browser_session(out, "01", speed=10, timeout_s=120,
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120,
                               collect="{ended: jatos.ended, link: !!document.getElementById('gait-download')}")
     assert run.state == "finished" and run.collected == {"ended": None, "link": True}
     assert len(run.records.splitlines()) == 6  # every record is still in the file offered
@@ -400,7 +401,7 @@ def test_a_reload_on_a_static_host_goes_on_after_the_last_finished_trial(tmp_pat
     _jspsych()
     _browser()
     out = _small(tmp_path, one_target_set)
-    run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_after_clicks=2)
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, reload_after_clicks=2)
     assert run.state == "finished", run.error
     kinds = [json.loads(json.loads(line)["body"])["type"] for line in run.records.splitlines()]
     assert kinds[0] == "start" and kinds.count("resume") == 1 and kinds[-1] == "end" and kinds.count("trial") == 4
@@ -426,7 +427,7 @@ def test_a_trial_a_reload_ended_inside_is_shown_again_and_its_row_says_so(tmp_pa
     _jspsych()
     _browser()
     out = _small(tmp_path, one_target_set)
-    run = run_browser_session(out, "01", speed=10, timeout_s=120, reload_in_search=3)
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, reload_in_search=3)
     assert run.state == "finished", run.error
     rows = {r["row"]["trial"]: r["row"] for r in (json.loads(json.loads(line)["body"]) for line in
                                                   run.records.splitlines()) if r["type"] == "trial"}
@@ -443,7 +444,7 @@ def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, one
     _jspsych()
     _browser(browser)
     out = _small(tmp_path, one_target_set)
-    run = run_browser_session(out, "01", speed=10, timeout_s=120, browser=browser, disturb_in_search=(2, how))
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, browser=browser, disturb_in_search=(2, how))
     assert run.state == "finished", run.error
     records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
     rows = {r["row"]["trial"]: r["row"] for r in records if r["type"] == "trial"}
@@ -526,10 +527,10 @@ def test_import_checks_every_value_as_analyze_reads_it_and_each_row_against_itse
                                          correct=True), "the first click on a figure was not on the target"),
         "simulated-no": (lambda k, p: dict(p, simulated="no") if p.get("type") == "start" else None,
                          "simulated must be true or false"),
-        # issue 30: a start and rows that disagree on who answered, a person at speed 10, a click before
+        # issue 30: a start and rows that disagree on who answered, a person at speed FAST_PAGE, a click before
         # the onset, rows out of order, a record after the end
         "person-at-speed": (lambda k, p: dict(p, simulated=False) if p.get("type") == "start" else None,
-                            "a person's session recorded at speed 10"),
+                            f"a person's session recorded at speed {FAST_PAGE}"),
         "start-says-person": (lambda k, p: dict(p, simulated=False, speed=1) if p.get("type") == "start" else None,
                               "says simulated = True but the session's start says a person"),
         "early-click": (row_edit(clicks=[[-7.0, other]] + wrong_first["clicks"], n_clicks=len(wrong_first["clicks"]) + 1,

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from experiment.online.driver import _PlaywrightPage, _observer, find_chromium, run_browser_session
+from experiment.online.driver import _PlaywrightPage, _observer, chromium_browser, run_browser_session
 from experiment.online.export import export
 from experiment.online.ingest import main as import_main
 from experiment.records import session_paths
@@ -19,7 +19,7 @@ from observers import load_params
 from stimuli import load_protocol
 from stimuli.protocol import ProtocolError
 
-from ..conftest import ROOT, one_target
+from ..conftest import FAST_PAGE, ROOT, one_target
 from .test_online import _browser, _jspsych, _rechained, _rows
 
 PROLIFIC = '\n[online]\nplatform = "prolific"\ncompleted_code = "C1A2B3"\naborted_code = "STOP42"\n' \
@@ -122,7 +122,7 @@ class JatosStub(ThreadingHTTPServer):
         return f"http://127.0.0.1:{self.server_address[1]}/"
 
     def __enter__(self):
-        threading.Thread(target=self.serve_forever, daemon=True).start()
+        threading.Thread(target=self.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
         return self
 
     def __exit__(self, *exc):
@@ -158,7 +158,6 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
     comes back gets theirs again; when every label is held the next is told, in the study's words."""
     _jspsych()
     _browser()
-    from playwright.sync_api import sync_playwright
     out = _export(tmp_path, one_target_set, PROLIFIC, subjects=("01", "02", "03"))
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
@@ -187,13 +186,10 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
         first = page.evaluate("() => gait.records()").splitlines()[0]
         return json.loads(json.loads(first)["body"])
 
-    with JatosStub(out) as jatos, sync_playwright() as pw:
+    with JatosStub(out) as jatos:
         base = jatos.base
-        browser = pw.chromium.launch(executable_path=find_chromium(), headless=True,
-                                     args=["--no-sandbox", "--disable-background-timer-throttling",
-                                           "--disable-renderer-backgrounding"])
+        context = chromium_browser().new_context(viewport={"width": 1280, "height": 800})
         try:
-            context = browser.new_context(viewport={"width": 1280, "height": 800})
             pages = [context.new_page() for _ in range(2)]
             for k, page in enumerate(pages):  # both navigations under way together
                 page.goto(link(base, f"pid{k}", k + 1, together=2), wait_until="commit")
@@ -217,7 +213,7 @@ def test_participants_arriving_at_once_under_jatos_each_get_a_planned_label_of_t
             assert fourth.evaluate("() => document.body.innerText").strip() == strings["study_full"]
             assert "every planned subject label of session 1 is held" in fourth.evaluate("() => gait.error")
         finally:
-            browser.close()
+            context.close()
 
 
 def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tmp_path, one_target_set, capsys):
@@ -229,13 +225,13 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
     the end sees the end screen and records nothing."""
     _jspsych()
     _browser()
-    from playwright.sync_api import sync_playwright
     out = _export(tmp_path, one_target_set, PROLIFIC, subjects=("01", "02"))
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
 
     def link(base, pid, worker, subject=""):
-        return (f"{base}index.html?pxPerCm=37.8&autopilot=external&speed=10" + (f"&subject={subject}" if subject else "")
+        return (f"{base}index.html?pxPerCm=37.8&autopilot=external&speed={FAST_PAGE}"
+                + (f"&subject={subject}" if subject else "")
                 + f"#PROLIFIC_PID={pid}&STUDY_ID=st1&SESSION_ID=se{worker}&stubWorker={worker}")
 
     def visit(browser, url, stop_after_records=None):
@@ -250,22 +246,17 @@ def test_a_participant_who_comes_back_under_jatos_continues_their_own_session(tm
         finally:
             context.close()  # the participant leaves: what JATOS took stays in its study result
 
-    with JatosStub(out) as jatos, sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=find_chromium(), headless=True,
-                                     args=["--no-sandbox", "--disable-background-timer-throttling",
-                                           "--disable-renderer-backgrounding"])
-        try:
-            visit(browser, link(jatos.base, "pidA", 1), stop_after_records=3)  # start and 2 trials, then gone
-            state, _ = visit(browser, link(jatos.base, "pidA", 2))
-            assert state["state"] == "finished", state
-            state, text = visit(browser, link(jatos.base, "pidB", 3, subject="01"))
-            assert state["state"] == "refused" and "begun by another participant" in state["error"], (state, text)
-            assert text.strip() == strings["link_incomplete"]
-            state, text = visit(browser, link(jatos.base, "pidA", 4))
-            assert state["state"] == "finished" and "C1A2B3" in text
-            time.sleep(0.5)
-        finally:
-            browser.close()
+    with JatosStub(out) as jatos:
+        browser = chromium_browser()
+        visit(browser, link(jatos.base, "pidA", 1), stop_after_records=3)  # start and 2 trials, then gone
+        state, _ = visit(browser, link(jatos.base, "pidA", 2))
+        assert state["state"] == "finished", state
+        state, text = visit(browser, link(jatos.base, "pidB", 3, subject="01"))
+        assert state["state"] == "refused" and "begun by another participant" in state["error"], (state, text)
+        assert text.strip() == strings["link_incomplete"]
+        state, text = visit(browser, link(jatos.base, "pidA", 4))
+        assert state["state"] == "finished" and "C1A2B3" in text
+        time.sleep(0.5)  # time for a record the last visit must not send to reach JATOS, were it sent
         first, second = jatos.data[101], jatos.data[102]
         assert set(jatos.data) == {101, 102}  # the refused and the finished participant recorded nothing
     # one chain: the return follows the last line the batch session heard of (the participant may have
@@ -325,7 +316,7 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     out = _export(tmp_path, one_target_set, PROLIFIC, jatos=True)
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     ids = {"PROLIFIC_PID": "5f0a1b2c3d4e5f6a7b8c9d0e", "STUDY_ID": "st9", "SESSION_ID": "se9"}
-    run = run_browser_session(out, "01", speed=10, timeout_s=120, query=ids,
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, query=ids,
                               collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent, "
                                       "ended: jatos.ended, redirected: jatos.redirected || null}")
     assert run.state == "finished", run.error

@@ -15,7 +15,8 @@ from experiment.records import finished_trials
 from experiment.schema import NAMES
 from stimuli import load_protocol
 
-from ..conftest import ROOT
+from ..conftest import FAST, ROOT
+
 
 def run_session(*args, env=None, **kw):
     cmd = [sys.executable, "-m", "experiment.cli", *map(str, args)]
@@ -28,10 +29,25 @@ def read_tsv(path):
     return [dict(zip(header, line.split("\t"))) for line in lines[1:]]
 
 
-def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
-    shots = tmp_path / "shots"
+# the windowed autopilot's clicks go through the X server, so a loaded machine can make one late: at
+# --speed 50 a search still waits 0.6 s for it
+WINDOWED = 50
+
+
+@pytest.fixture(scope="module")
+def windowed_demo(xserver, demo_set, tmp_path_factory):
+    """The demo protocol's whole session, windowed, answered by the autopilot through the X server,
+    with a screenshot of every search display: (its results folder, its shots, the run). Run once;
+    the tests read it."""
+    results = tmp_path_factory.mktemp("windowed")
+    shots = results / "shots"
     res = run_session("--subject", "07", "--protocol", ROOT / "protocols" / "demo.toml", "--stimuli", demo_set.path,
-                      "--results", tmp_path, "--windowed", "--autopilot", "--speed", "20", "--screenshots", shots)
+                      "--results", results, "--windowed", "--autopilot", "--speed", WINDOWED, "--screenshots", shots)
+    return results, shots, res
+
+
+def test_full_demo_session_in_autopilot(windowed_demo, demo_set):
+    tmp_path, shots, res = windowed_demo
     assert res.returncode == 0, res.stderr
     tsv = tmp_path / "sub-07" / "ses-1" / "beh" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
     rows = read_tsv(tsv)
@@ -54,18 +70,16 @@ def test_full_demo_session_in_autopilot(xserver, demo_set, tmp_path):
     # the column descriptions sit at the dataset root, where BIDS inheritance hands them to every session
     columns = json.loads((tmp_path / "task-gaitsearch_beh.json").read_text())
     assert all("Description" in columns[c] for c in NAMES) and columns["rt"]["Units"] == "s"
-    assert meta["Status"] == "completed" and meta["Speed"] == 20
+    assert meta["Status"] == "completed" and meta["Speed"] == WINDOWED
     disp = meta["Runs"][0]["Display"]
     assert disp["Resolution"] == [1280, 720] and disp["MeasuredRefreshHz"] > 0 and "GLRenderer" in disp
     assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
     assert len(list(shots.glob("*.png"))) == len(rows)
 
 
-def test_search_display_shows_six_figures_in_six_boxes(xserver, demo_set, tmp_path):
+def test_search_display_shows_six_figures_in_six_boxes(windowed_demo):
     from PIL import Image
-    shots = tmp_path / "shots"
-    res = run_session("--subject", "08", "--protocol", ROOT / "protocols" / "demo.toml", "--stimuli", demo_set.path,
-                      "--results", tmp_path, "--windowed", "--autopilot", "--speed", "40", "--screenshots", shots)
+    _, shots, res = windowed_demo
     assert res.returncode == 0, res.stderr
     protocol = load_protocol(ROOT / "protocols" / "demo.toml")
     layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
@@ -149,7 +163,7 @@ def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_p
     refused = run_session(*args)
     assert refused.returncode == 2 and "--resume" in refused.stderr
     assert read_tsv(tsv) == before  # nothing overwritten
-    resumed = run_session(*args, "--resume")
+    resumed = run_session(*args[:-1], FAST, "--resume")  # the rest of it at the speed of tests that need no kill
     assert resumed.returncode == 0, resumed.stderr
     rows = read_tsv(tsv)
     assert rows[:len(before)] == before
@@ -163,13 +177,16 @@ def test_bad_subject_label_is_refused(tmp_path):
     assert res.returncode == 2 and "letters and digits" in res.stderr
 
 
+SLOW = 8  # the windowed sessions below are changed by xdotool while they run: a trial takes about 1 s
+
+
 def _windowed_autopilot(small, tmp_path, subject: str, rows: int):
-    """run_session windowed with the autopilot at speed 4, started; returns it and its table's path
-    once `rows` trials are recorded."""
+    """run_session windowed with the autopilot at --speed SLOW, started; returns it and its table's
+    path once `rows` trials are recorded."""
     proto_path, stim = small
     tsv = tmp_path / f"sub-{subject}" / "ses-1" / "beh" / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv"
     proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol", proto_path,
-                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", "4"],
+                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", str(SLOW)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < rows):
@@ -198,7 +215,7 @@ def test_a_window_resized_in_a_trial_pauses_it_and_shows_it_again(xserver, small
     proc, tsv = _windowed_autopilot(small, tmp_path, "14", rows=2)
     # trial 2 answered: its feedback and pause, then trial 3's fixation (no screen between them)
     tr = load_protocol(small[0]).trial
-    time.sleep((tr.feedback_s * tr.feedback + tr.iti_s + 0.5 * tr.fixation_s) / 4)
+    time.sleep((tr.feedback_s * tr.feedback + tr.iti_s + 0.5 * tr.fixation_s) / SLOW)
     size = lambda w, h: subprocess.run(["xdotool", "search", "--name", "gait search", "windowsize", str(w), str(h)],
                                        check=True)
     size(640, 360)
@@ -220,7 +237,7 @@ def test_a_window_resized_in_a_trial_pauses_it_and_shows_it_again(xserver, small
 def test_figures_that_do_not_fit_are_refused_and_a_refused_force_keeps_the_session(small, tmp_path):
     proto_path, stim = small
     res = run_session("--subject", "31", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
-                      "--offscreen", "--autopilot", "--speed", "20")
+                      "--offscreen", "--autopilot", "--speed", FAST)
     assert res.returncode == 0, res.stderr
     tsv = tmp_path / "sub-31" / "ses-1" / "beh" / "sub-31_ses-1_task-gaitsearch_beh.tsv"
     before = tsv.read_bytes(), tsv.with_suffix(".json").read_bytes()
@@ -229,12 +246,12 @@ def test_figures_that_do_not_fit_are_refused_and_a_refused_force_keeps_the_sessi
     huge = tmp_path / "huge.toml"
     huge.write_text(proto_path.read_text().replace('layout = "grid"', 'layout = "grid"\ncell_width_deg = 60'))
     res = run_session("--subject", "31", "--protocol", huge, "--stimuli", stim.path, "--results", tmp_path,
-                      "--offscreen", "--autopilot", "--speed", "20", "--force")
+                      "--offscreen", "--autopilot", "--speed", FAST, "--force")
     assert res.returncode == 2 and "does not fit the 1280x720 window" in res.stderr and "--allow-shrink" in res.stderr
     assert (tsv.read_bytes(), tsv.with_suffix(".json").read_bytes()) == before  # still where --resume looks
     assert not list(tsv.parent.glob("*.bak-*"))
     res = run_session("--subject", "31", "--protocol", huge, "--stimuli", stim.path, "--results", tmp_path,
-                      "--offscreen", "--autopilot", "--speed", "20", "--force", "--allow-shrink")
+                      "--offscreen", "--autopilot", "--speed", FAST, "--force", "--allow-shrink")
     assert res.returncode == 0, res.stderr
     scale = json.loads(tsv.with_suffix(".json").read_text())["Runs"][0]["Display"]["FigureScale"]
     assert 0.1 < scale < 0.5 and len(list(tsv.parent.glob("*.bak-*"))) == 2

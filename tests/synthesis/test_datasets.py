@@ -4,7 +4,9 @@ import threading
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from types import SimpleNamespace
 
+import pooch
 import pytest
 
 from synthesis import datasets, read_bvh
@@ -54,11 +56,20 @@ class RangeHandler(SimpleHTTPRequestHandler):
         self.wfile.write(body)
 
 
+@pytest.fixture(autouse=True)
+def retry_waits(monkeypatch):
+    """pooch waits 1 s, then 2 s, before it tries a failed file again: here the waits are counted, not
+    slept (how long pooch waits is pooch's; that it tries again, and how often, is ours)."""
+    waits = []
+    monkeypatch.setattr(pooch.core, "time", SimpleNamespace(sleep=waits.append))
+    return waits
+
+
 @pytest.fixture
 def server(real_data):
     handler = type("H", (RangeHandler,), {"seen": {}, "ranges": []})
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), partial(handler, directory=str(real_data)))
-    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True)
     thread.start()
     yield handler, f"http://127.0.0.1:{httpd.server_address[1]}/"
     httpd.shutdown()
@@ -113,7 +124,7 @@ def test_a_corrupt_download_is_refused(tmp_path):
     (bad / FILES[0]).write_text("not the file")
     handler = type("H", (RangeHandler,), {"seen": {}, "ranges": []})
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), partial(handler, directory=str(bad)))
-    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
     try:
         with pytest.raises(ValueError, match="SHA256|hash"):
             datasets.fetch("bandai-namco", cache_dir=tmp_path / "cache", files=FILES[:1], progress=False,
@@ -130,7 +141,7 @@ def test_unknown_names():
         datasets.fetch("bandai-namco", files=["nope.bvh"])
 
 
-def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_path, capsys):
+def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_path, capsys, retry_waits):
     import socket
     _, url = server
     datasets.fetch("bandai-namco", cache_dir=tmp_path, base_url=url, files=FILES[:1], progress=False)
@@ -141,6 +152,7 @@ def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_pat
                                                     r".*1 of 2 files .* are kept.*GAIT_EXAGGERATION_DATA_URL"):
         datasets.fetch("bandai-namco", cache_dir=tmp_path, base_url=dead, files=FILES, progress=False)
     assert (tmp_path / "bandai-namco" / FILES[0]).exists()
+    assert retry_waits == [1, 2]  # tried three times before it said so
     # through a command: one line, no traceback
     import os
 
