@@ -76,6 +76,14 @@ def browser_run(exported, tmp_path_factory):
 
 def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, demo_set, tmp_path):
     run, records = browser_run
+    # run_session's own session for subject 07, answered by the same observer from the same seed, and
+    # one of subject 08 for a folder of lab and online sessions: started now, checked below
+    lab, mixed = tmp_path / "lab", tmp_path / "mixed"
+    labs = {subject: subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol",
+                                       str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path),
+                                       "--results", str(folder), "--offscreen", "--autopilot", "--speed", str(FAST)],
+                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for subject, folder in (("07", lab), ("08", mixed))}
     online = tmp_path / "online"
     assert import_main([str(records), "--export", str(exported), "--results", str(online)]) == 0
     tsv, sidecar = session_paths(online, "07", "1")
@@ -85,13 +93,8 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     assert meta["Status"] == "completed" and meta["Simulated"] is True and meta["Online"]["ExportId"]
     _, issues = validate(online)  # the official BIDS validator: what run_session's folders get
     assert [i for i in issues if i[0] == "error" or (i[1], i[2]) not in LAB_ONLY] == []
-    # run_session's own session for subject 07, answered by the same observer from the same seed
-    lab = tmp_path / "lab"
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "07", "--protocol",
-                          str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(lab),
-                          "--offscreen", "--autopilot", "--speed", str(FAST)], cwd=ROOT, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0, res.stderr
+    err = labs["07"].communicate(timeout=300)[1]
+    assert labs["07"].returncode == 0, err
     lab_tsv, lab_sidecar = session_paths(lab, "07", "1")
     assert json.loads(lab_sidecar.read_text())["Design"] == meta["Design"]
     assert json.loads(lab_sidecar.read_text())["ProtocolSettingsSHA256"] == meta["ProtocolSettingsSHA256"]
@@ -125,17 +128,13 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
                               capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
         assert "1 online (import_online)" in done.stdout
-    shutil.rmtree(lab / "sub-07")  # the same subject cannot be in one dataset twice
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "08", "--protocol",
-                          str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(lab),
-                          "--offscreen", "--autopilot", "--speed", str(FAST)], cwd=ROOT, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert import_main([str(records), "--export", str(exported), "--results", str(lab)]) == 0
-    done = subprocess.run([sys.executable, "-m", "analysis.cli", str(lab), "--bootstrap", "100"], cwd=ROOT,
+    err = labs["08"].communicate(timeout=300)[1]
+    assert labs["08"].returncode == 0, err
+    assert import_main([str(records), "--export", str(exported), "--results", str(mixed)]) == 0
+    done = subprocess.run([sys.executable, "-m", "analysis.cli", str(mixed), "--bootstrap", "100"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    report = json.loads((lab / "derivatives" / "analysis" / "report.json").read_text())
+    report = json.loads((mixed / "derivatives" / "analysis" / "report.json").read_text())
     assert report["sessions"] == 2 and report["input"]["origins"] == {"lab": 1, "online": 1}
 
 

@@ -62,9 +62,10 @@ def test_m4_doubles_the_deviation_without_limits(real_space, real_motions):
 
 def test_a_left_out_walk_is_reconstructed(real_motions):
     errors = []
-    for k in (0, 60, 120):
-        rest = real_motions[:k] + real_motions[k + 1:]
-        space = GaitSpace().fit(rest)
+    out = (0, 60, 120)
+    # one fit without the three: each is outside the sample it is projected into, as alone
+    space = GaitSpace().fit([m for k, m in enumerate(real_motions) if k not in out])
+    for k in out:
         walk = space.align(space.prepare(real_motions[k]))
         rec = space.inverse_transform(space.scores(real_motions[k]), retime=False)
         errors.append(np.linalg.norm(rec.positions() - walk.aligned.positions(), axis=-1).mean())
