@@ -190,16 +190,18 @@ def xserver():
 
 
 # The quick tier (`pytest -m quick`, under a minute on two cores): every package's own logic on the
-# built-in walkers and small files, no fitted real-data space, built set, window or browser. The
-# whole suite stays what CI runs.
+# built-in walkers and small files, no fitted real-data space, window or browser, and no set built but
+# the demo's (once). The whole suite stays what CI runs.
 QUICK_MODULES = {
     "synthesis/test_bvh.py", "synthesis/test_bvh_fuzz.py", "synthesis/test_dtw.py", "synthesis/test_registration.py",
     "synthesis/test_known_answers.py", "synthesis/test_gait_events.py", "synthesis/test_contacts.py",
     "synthesis/test_clearance.py", "synthesis/test_demo.py", "stimuli/test_protocol.py", "stimuli/test_view.py",
     "stimuli/test_body.py", "experiment/test_design_records.py", "experiment/test_text.py",
-    "experiment/test_inputs.py", "observers/test_participant.py", "analysis/test_uncertainty.py", "test_faults_table.py",
+    "experiment/test_inputs.py", "observers/test_participant.py", "test_faults_table.py",
 }
 QUICK_TESTS = {
+    "analysis/test_uncertainty.py::test_the_repeated_measures_anova_is_the_textbook_one",
+    "analysis/test_uncertainty.py::test_the_report_gives_what_a_reviewer_asks_for",
     "simulation/test_simulate.py::test_parameter_file",
     "synthesis/test_space.py::test_scores_of_a_walk_outside_the_sample",
     "analysis/test_analyze.py::test_exact_quartic_gives_the_paper_minimum",
