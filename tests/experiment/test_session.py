@@ -186,8 +186,8 @@ def _windowed_autopilot(small, tmp_path, subject: str, rows: int):
     proto_path, stim = small
     tsv = tmp_path / f"sub-{subject}" / "ses-1" / "beh" / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv"
     proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol", proto_path,
-                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot", "--speed", str(SLOW)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot",
+                             "--speed", str(SLOW)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < rows):
         time.sleep(0.02)
