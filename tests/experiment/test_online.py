@@ -107,9 +107,9 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
         chosen = plans[b["trial"]]["order"]
         assert [p for _, p in json.loads(b["clicks"])] == chosen == [p for _, p in json.loads(r["clicks"])]
         assert b["click_clock"] == "browser-event" and b["frame_timing"] == "raf" and b["simulated"] == "1"
-        # stored in the protocol's time (measured x FAST_PAGE): the RT is the answering click's time, and the
-        # driver sent each click when the page's clock said it was due, the planned time after the
-        # recorded onset (a busy page makes a click late, CI saw 129 ms: the error below is the page's own)
+        # stored in the protocol's time (measured x FAST_PAGE): the RT is the answering click's time, and
+        # the driver sent each click when the page's clock said it was due, the planned time after
+        # the recorded onset (a busy page makes a click late, CI saw 129 ms: the error below is the page's own)
         sent = [next(clicks) for _ in chosen]
         assert float(b["rt"]) == pytest.approx(json.loads(b["clicks"])[-1][0], abs=1e-5)
         for c, t in zip(sent, plans[b["trial"]]["times"]):
@@ -329,7 +329,8 @@ def test_under_jatos_each_record_is_submitted_as_it_is_made(tmp_path, one_target
     assert "export/index.html" in names and "export/clips.bin" in names
     assert study["dirName"] == "export" and study["componentList"][0]["htmlFilePath"] == "index.html"
     (out / "jatos.js").write_text(JATOS_STUB)
-    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, collect="{calls: jatos.calls, ended: jatos.ended}")
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120,
+                              collect="{calls: jatos.calls, ended: jatos.ended}")
     assert run.state == "finished", run.error
     lines = run.records.splitlines()
     assert len(lines) == 1 + 4 + 1  # start, 2 practice and 2 main trials, end
@@ -443,7 +444,8 @@ def test_a_display_changed_in_a_trial_pauses_it_and_shows_it_again(tmp_path, one
     _jspsych()
     _browser(browser)
     out = _small(tmp_path, one_target_set)
-    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, browser=browser, disturb_in_search=(2, how))
+    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, browser=browser,
+                              disturb_in_search=(2, how))
     assert run.state == "finished", run.error
     records = [json.loads(json.loads(line)["body"]) for line in run.records.splitlines()]
     rows = {r["row"]["trial"]: r["row"] for r in records if r["type"] == "trial"}
