@@ -1,3 +1,4 @@
+import collections
 import fcntl
 import os
 import pickle
@@ -38,10 +39,21 @@ def held_out(names) -> set[str]:
     return {n for i, n in enumerate(sorted(names)) if i % 3 == 2}
 
 
+def pytest_xdist_auto_num_workers(config):
+    """`-n auto` (pyproject's addopts): one worker more than this machine's cores. A third of the suite
+    waits on real time (browser pages, windows, sessions at a --speed), and the extra worker computes
+    while another waits (two cores: 230 s against 270 s, the same CPU; BENCHMARKS.md). Where
+    PYTEST_XDIST_AUTO_NUM_WORKERS is set, it decides."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return cores + 1
+
+
 @pytest.fixture(scope="session")
 def shared_dir(tmp_path_factory) -> Path:
-    """A folder every worker of this run shares (pytest-xdist starts one per core; without it, the
-    run's own folder): what one worker makes there, the others read instead of making it again."""
+    """A folder every worker of this run shares (pytest-xdist's workers; without it, the run's own
+    folder): what one worker makes there, the others read instead of making it again."""
     base = tmp_path_factory.getbasetemp()
     path = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared"
     path.mkdir(exist_ok=True)
@@ -209,12 +221,30 @@ QUICK_TESTS = {
 }
 
 
+# Handed to the workers first, longest first (each over 20 s alone in a run on two cores; BENCHMARKS.md,
+# "Test suite"), the rest after them by their number of tests (addopts: --no-loadscope-reorder). xdist's
+# own order is by number of tests only, which left a 4-test module of 42 s to start last (230 s
+# against 215 s).
+LONG_MODULES = [
+    "experiment/test_online.py", "stimuli/test_build.py", "synthesis/test_figure.py", "test_faults.py",
+    "experiment/test_conformance.py", "analysis/test_analyze.py", "experiment/test_session.py",
+    "stimuli/test_person.py", "synthesis/test_limits.py", "synthesis/test_cli.py",
+    "experiment/test_recruiting.py", "synthesis/test_real_data.py",
+]
+
+
 def pytest_collection_modifyitems(config, items):
-    named = QUICK_MODULES | {t.split("::")[0] for t in QUICK_TESTS}
+    named = QUICK_MODULES | {t.split("::")[0] for t in QUICK_TESTS} | set(LONG_MODULES)
     gone = sorted(n for n in named if not (ROOT / "tests" / n).is_file())
     if gone:  # a renamed module would leave the tier without saying so
-        raise pytest.UsageError(f"tests/conftest.py: the quick tier names modules that are not there: {', '.join(gone)}")
+        raise pytest.UsageError(f"tests/conftest.py: the quick tier or the long modules name modules that are not "
+                                f"there: {', '.join(gone)}")
+    paths = {item.nodeid: Path(item.path).relative_to(ROOT / "tests").as_posix() for item in items}
+    count = collections.Counter(paths.values())
     for item in items:
-        path = Path(item.path).relative_to(ROOT / "tests").as_posix()
+        path = paths[item.nodeid]
         if path in QUICK_MODULES or f"{path}::{item.originalname}" in QUICK_TESTS:
             item.add_marker(pytest.mark.quick)
+    rank = {m: i for i, m in enumerate(LONG_MODULES)}
+    # stable: each module's own order kept
+    items.sort(key=lambda item: (rank.get(paths[item.nodeid], len(rank)), -count[paths[item.nodeid]], paths[item.nodeid]))

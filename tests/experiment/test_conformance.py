@@ -9,6 +9,7 @@ import functools
 import json
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -95,12 +96,19 @@ PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "position
 SAME = PLANNED + ("correct", "n_clicks", "timed_out", "interruptions", "speed", "simulated")
 
 
+def _page(browser: str, tmp, out):
+    # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
+    return run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
+                               schedule=SCHEDULE, browser=browser, shots=tmp / f"shots-{browser}",
+                               collect="document.getElementById('gait-end').innerText")
+
+
 @pytest.fixture(scope="module")
 def lab(tmp_path_factory, demo_walks):
     """The protocol's set, the export, and run_session's session with the schedule, started in the
-    background: it sleeps through its holds, so the first browser's session runs beside it.
-    Returns (folder, a function that waits for the lab's session and returns its CompletedProcess,
-    the export)."""
+    background, and Firefox's page session in a thread: each sleeps through its holds, so Chromium's
+    session runs beside them. Returns (folder, a function that waits for the lab's session and
+    returns its CompletedProcess, the export, {browser: the Future of its page session})."""
     _jspsych()
     tmp = tmp_path_factory.mktemp("conformance")
     (tmp / "conformance.toml").write_text(PROTOCOL)
@@ -118,21 +126,27 @@ def lab(tmp_path_factory, demo_walks):
     def finished() -> subprocess.CompletedProcess:
         out, err = proc.communicate(timeout=300)
         return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    out = export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
+    pool = ThreadPoolExecutor(1)
+    pages = {}
     try:
-        yield tmp, finished, export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
+        _browser("firefox")
+        pages["firefox"] = pool.submit(_page, "firefox", tmp, out)
+    except pytest.skip.Exception:
+        pass  # its test skips, saying why
+    try:
+        yield tmp, finished, out, pages
     finally:
         proc.kill()  # gone already, unless a test failed before waiting for it
         proc.communicate()
+        pool.shutdown()
 
 
 @pytest.fixture(scope="module", params=["chromium", "firefox"])
 def conformance(request, lab):
-    tmp, finished, out = lab
+    tmp, finished, out, pages = lab
     _browser(request.param)
-    # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
-    run = run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
-                              schedule=SCHEDULE, browser=request.param, shots=tmp / f"shots-{request.param}",
-                              collect="document.getElementById('gait-end').innerText")
+    run = pages[request.param].result() if request.param in pages else _page(request.param, tmp, out)
     assert run.state == "finished", run.error
     # Escape then Y stopped it: the end screen says so, not "complete" (issue 29)
     assert run.collected.startswith("The session was stopped.") and "complete" not in run.collected, run.collected

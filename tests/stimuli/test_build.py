@@ -184,9 +184,11 @@ def test_concurrent_builds_of_one_set_take_turns(tmp_path):
 
 
 def test_an_interrupted_build_leaves_no_set(tmp_path, small):
+    # the demo's 26 walkers and one target: 60 files to write, and 8 syntheses to compute before them
+    proto = tmp_path / "one.toml"
+    proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("targets = 3", "targets = 1"))
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(ROOT / "protocols" / "demo.toml"),
-           "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     partial = None
