@@ -371,8 +371,8 @@ class PoseRange:
         """Quaternions (F, K, 4) of joint j's principal-axis coordinates (F, K, 3)."""
         rotvec = np.einsum("fka,kab->fkb", coords, self.axes[j].reshape(-1, 3, 3))
         local = Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True).as_quat()
-        # the mean composed with each by the product here: scipy 1.17's Rotation.__mul__ takes ~1 us a
-        # rotation, eight times this, and the search calls it thousands of times a walk (equal to 2e-16)
+        # the mean composed with each by the product here: scipy 1.17's Rotation.__mul__ takes 1.5 ms for
+        # 2,000 rotations, and the share search calls it thousands of times a walk (the two agree to 2e-16)
         return _mul(self.mean_rotations[j], local).reshape(coords.shape[:-1] + (4,))
 
     def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:

@@ -221,10 +221,10 @@ QUICK_TESTS = {
 }
 
 
-# Handed to the workers first, longest first (each over 20 s alone in a run on two cores; BENCHMARKS.md,
-# "Test suite"), the rest after them by their number of tests (addopts: --no-loadscope-reorder). xdist's
-# own order is by number of tests only, which left a 4-test module of 42 s to start last (230 s
-# against 215 s).
+# Handed to the workers first, longest first (each over 20 s of a run on two cores; BENCHMARKS.md, "Test
+# suite"), the rest after them by their number of tests (addopts: --no-loadscope-reorder). xdist's own
+# order is by number of tests only: it handed a 4-test module of 42 s out last, and the run ended 14 s
+# after the other workers.
 LONG_MODULES = [
     "experiment/test_online.py", "stimuli/test_build.py", "synthesis/test_figure.py", "test_faults.py",
     "experiment/test_conformance.py", "analysis/test_analyze.py", "experiment/test_session.py",
