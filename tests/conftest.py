@@ -246,5 +246,5 @@ def pytest_collection_modifyitems(config, items):
         if path in QUICK_MODULES or f"{path}::{item.originalname}" in QUICK_TESTS:
             item.add_marker(pytest.mark.quick)
     rank = {m: i for i, m in enumerate(LONG_MODULES)}
-    # stable: each module's own order kept
-    items.sort(key=lambda item: (rank.get(paths[item.nodeid], len(rank)), -count[paths[item.nodeid]], paths[item.nodeid]))
+    order = {path: (rank.get(path, len(rank)), -n, path) for path, n in count.items()}
+    items.sort(key=lambda item: order[paths[item.nodeid]])  # stable: each module's own order kept

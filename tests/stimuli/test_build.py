@@ -167,11 +167,17 @@ def test_an_edited_manifest_is_refused(tmp_path, demo_set):
         load(double)
 
 
-def test_concurrent_builds_of_one_set_take_turns(tmp_path):
-    proto = tmp_path / "small.toml"
+def _build_command(tmp_path, out):
+    """build_stimuli for the demo's 26 walkers and one target (60 files to write, 8 syntheses before
+    them) into `out`."""
+    proto = tmp_path / "one-target.toml"
     proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("targets = 3", "targets = 1"))
+    return [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
+
+
+def test_concurrent_builds_of_one_set_take_turns(tmp_path):
     out = tmp_path / "set"
-    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
+    cmd = _build_command(tmp_path, out)
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     results = [p.communicate(timeout=600) for p in procs]
@@ -184,12 +190,8 @@ def test_concurrent_builds_of_one_set_take_turns(tmp_path):
 
 
 def test_an_interrupted_build_leaves_no_set(tmp_path, small):
-    # the demo's 26 walkers and one target: 60 files to write, and 8 syntheses to compute before them
-    proto = tmp_path / "one.toml"
-    proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("targets = 3", "targets = 1"))
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(_build_command(tmp_path, out), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     partial = None
     while time.time() < deadline and proc.poll() is None:
