@@ -40,9 +40,9 @@ seed = 0
 [trial]
 fixation_s = 1.0
 target_s = 1.0
-blank_s = 0.6
-search_timeout_s = 3.0
-feedback_s = 1.0
+blank_s = 1.0
+search_timeout_s = 5.0
+feedback_s = 2.0
 iti_s = 0.7
 response = "until_correct"
 feedback = true
@@ -77,7 +77,9 @@ SCHEDULE = (
     # its feedback
     # (clicks 0.5 s of protocol time apart, so that each recorded click is matched to the one sent; every
     # phase and timeout long enough that a key or click the driver sends late on a loaded machine still
-    # falls in the phase it is meant for)
+    # falls in the phase it is meant for. A screenshot holds the driver 130-290 ms, and more under load:
+    # with a 3 s search and 1 s feedback, CI's run sent the right click past the timeout. With 5 s and 2 s,
+    # each runs as planned when every screenshot is held 0.9 s more; the old lengths failed at 0.6 s)
     + esc("fixation", 1, 0.3) + [click("outside", 0.2, 1), click("between", 0.7, 1), click("other", 1.2),
                                  {"on": "search", "after_s": 1.6, "shot": "wrong"}, click("target", 2.1)]
     + [{"on": "feedback", "trial": 1, "after_s": 0.1, "shot": "right"}] + esc("feedback", 1)
