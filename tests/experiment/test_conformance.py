@@ -165,8 +165,9 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
     lab_rows = _rows(session_paths(tmp / "lab", "01", "1")[0])
     page_rows = _rows(session_paths(online, "01", "1")[0])
     assert [r["trial"] for r in lab_rows] == [r["trial"] for r in page_rows] == ["1", "2", "3", "4"]
+    late_ms = [round(c["sent"] - c["due"]) for c in sent]  # each click's lateness, for a failure's message
     for a, b in zip(lab_rows, page_rows):
-        assert {k: a[k] for k in SAME} == {k: b[k] for k in SAME}, a["trial"]
+        assert {k: a[k] for k in SAME} == {k: b[k] for k in SAME}, (a["trial"], late_ms)
         lab_clicks, page_clicks = json.loads(a["clicks"]), json.loads(b["clicks"])
         assert [p for _, p in lab_clicks] == [p for _, p in page_clicks]
         # the page's clicks are real input events: the driver sends each when the page's clock says it is
