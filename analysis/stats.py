@@ -133,17 +133,24 @@ def mixed_model(trials: pd.DataFrame, degree: int, lo: float, hi: float) -> dict
             "warnings": sorted({str(w.message).splitlines()[0] for w in caught})[:5]}
 
 
-def _others(values: pd.Series, centre) -> np.ndarray:
-    """For each trial, the centre (median or mean) of the other trials of its cell (NaN if alone)."""
+def _others(values: pd.Series, cells: list[pd.Series], centre: str) -> pd.Series:
+    """For each trial, the median or mean (`centre`) of the other trials of its cell, NaNs left out
+    (NaN where it has no other). One numpy step per cell: pandas' transform with a function and
+    nanmedian took 30-45 ms for a study of 8 subjects, and a coverage study cleans thousands."""
     v = values.to_numpy(float)
-    n = len(v)
-    if n < 2:
-        return np.full(n, np.nan)
-    others = np.broadcast_to(v, (n, n)).copy()
-    np.fill_diagonal(others, np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return centre(others, axis=1)
+    out = np.full(len(v), np.nan)
+    for idx in values.groupby(cells, sort=False).indices.values():
+        others = np.broadcast_to(v[idx], (len(idx), len(idx))).copy()
+        np.fill_diagonal(others, np.nan)
+        n = np.sum(~np.isnan(others), axis=1)
+        rows = np.arange(len(idx))
+        if centre == "median":
+            ranked = np.sort(others, axis=1)  # NaNs last
+            middle = 0.5 * (ranked[rows, np.maximum(n - 1, 0) // 2] + ranked[rows, n // 2])
+        else:
+            middle = np.where(np.isnan(others), 0.0, others).sum(axis=1) / np.maximum(n, 1)
+        out[idx] = np.where(n > 0, middle, np.nan)
+    return pd.Series(out, index=values.index)
 
 
 @dataclass
@@ -178,10 +185,10 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
         log_rt = np.log(main["rt"].where(~no_rt & ~main["outlier"]))
         cell = [main["subject"], main["m"]]
         if rule == "mad":
-            resid = log_rt - log_rt.groupby(cell).transform(lambda v: _others(v, np.nanmedian))
+            resid = log_rt - _others(log_rt, cell, "median")
             spread = 1.4826 * resid.abs().groupby(main["subject"]).transform("median")
         elif rule == "sd":
-            resid = log_rt - log_rt.groupby(cell).transform(lambda v: _others(v, np.nanmean))
+            resid = log_rt - _others(log_rt, cell, "mean")
             spread = resid.groupby(main["subject"]).transform("std")
         else:
             raise ValueError(f"outlier rule must be mad, sd or none, got {rule!r}")

@@ -242,32 +242,36 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
 
 def check_table(df, where: str = "") -> None:
     """Check a table read as strings (pandas, dtype=str, keep_default_na=False) against the schema.
-    Raises SchemaError naming the column and the file line of the first bad value."""
+    Raises SchemaError naming the column and the file line of the first bad value. On the columns'
+    numpy arrays: a pandas step per test made this two thirds of the time analyze took to load."""
+    import numpy as np
     import pandas as pd
     missing = [n for n in NAMES if n not in df.columns]
     if missing:
         raise SchemaError(f"{where}missing columns {', '.join(missing)}")
     for c in COLUMNS:
-        values = df[c.name]
-        ok = values == "n/a" if c.nullable else pd.Series(False, index=values.index)
+        values = df[c.name].to_numpy(dtype=object)
+        ok = values == "n/a" if c.nullable else np.zeros(len(values), dtype=bool)
         if c.kind in ("int", "float"):
-            num = pd.to_numeric(values.where(~ok), errors="coerce")
-            good = num.notna() & (num % 1 == 0 if c.kind == "int" else True)
-            good &= pd.Series(num.to_numpy(), index=num.index).abs() < (_EXACT if c.kind == "int" else float("inf"))
+            num = np.asarray(pd.to_numeric(np.where(ok, "", values), errors="coerce"), dtype=float)
+            with np.errstate(invalid="ignore"):
+                good = np.abs(num) < (_EXACT if c.kind == "int" else np.inf)
+                if c.kind == "int":
+                    good &= num % 1 == 0
             ok |= good
             expected = "a whole number" if c.kind == "int" else "a number"
         elif c.kind == "bool":
-            ok |= values.isin(["0", "1"])
+            ok |= (values == "0") | (values == "1")
             expected = "0 or 1"
         elif c.levels:
-            ok |= values.isin(list(c.levels))
+            ok |= np.isin(values, list(c.levels))
             expected = f"one of {', '.join(c.levels)}"
         else:
             ok |= values != ""
             expected = "a value"
         if not ok.all():
-            bad = values.index[~ok][0]
-            raise SchemaError(f"{where}line {bad + 2}: column {c.name} must be {expected}"
+            bad = int(np.argmin(ok))
+            raise SchemaError(f"{where}line {df.index[bad] + 2}: column {c.name} must be {expected}"
                               f"{' or n/a' if c.nullable else ''}, got {values[bad]!r}")
 
 
