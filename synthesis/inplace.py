@@ -13,7 +13,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from .pose import Pose
+from .pose import Pose, compose
 from .skeleton import Skeleton
 
 
@@ -33,7 +33,7 @@ def move_body(pose: Pose, root: int, yaw: float, shift: np.ndarray) -> Pose:
     The body root is the skeleton's root (the figure's Hips)."""
     turn = Rotation.from_rotvec([0.0, yaw, 0.0])
     rot = pose.rotations.copy()
-    rot[:, root] = (turn * Rotation.from_quat(pose.rotations[:, root])).as_quat()
+    rot[:, root] = compose(turn.as_quat(), pose.rotations[:, root])
     trans = pose.translations.copy()
     trans[:, root] = turn.apply(pose.translations[:, root]) + shift
     return pose.replace(rotations=rot, translations=trans)
@@ -98,8 +98,8 @@ def close_seam(pose: Pose, root: int, share: float = SEAM_SHARE) -> Pose:
     first, last = Rotation.from_quat(pose.rotations[0]), Rotation.from_quat(pose.rotations[-1])
     residual = (first * last.inv()).as_rotvec()  # (J, 3)
     n, j = pose.rotations.shape[:2]
-    turn = Rotation.from_rotvec((w[:, None, None] * residual[None]).reshape(-1, 3))
-    rot = (turn * Rotation.from_quat(pose.rotations.reshape(-1, 4))).as_quat().reshape(n, j, 4)
+    turn = Rotation.from_rotvec((w[:, None, None] * residual[None]).reshape(-1, 3)).as_quat().reshape(n, j, 4)
+    rot = compose(turn, pose.rotations)
     rot[-1] = rot[0]
     trans = pose.translations.copy()
     trans[:, root] += w[:, None] * (trans[0, root] - trans[-1, root])

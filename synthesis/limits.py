@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .inplace import subtree
-from .pose import Pose
+from .pose import Pose, compose
 from .skeleton import Skeleton
 
 SOFT_DEG = 5.0  # soft width of a rotation limit, degrees
@@ -118,18 +118,8 @@ def global_rotations(pose: Pose) -> np.ndarray:
 def _compose(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
     out = np.empty_like(local)
     for j, p in enumerate(parents):
-        out[:, j] = local[:, j] if p < 0 else _mul(out[:, p], local[:, j])
+        out[:, j] = local[:, j] if p < 0 else compose(out[:, p], local[:, j])
     return out
-
-
-def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Quaternion products a b (..., 4), scalar last."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -329,7 +319,7 @@ class PoseRange:
 
             def fits(q: np.ndarray) -> np.ndarray:
                 """(K,) whether the joint's rotations q (F, K, 4) keep it within its cap."""
-                w = q if above is None else _mul(above[:, None], q)
+                w = q if above is None else compose(above[:, None], q)
                 bones = np.broadcast_to(self.bones[j][live], (q.shape[1], len(live), 3))
                 fast = np.concatenate([angular_speeds(w, times).max(axis=0)[:, None],
                                        direction_speeds(w, bones, times).max(axis=0)], axis=1)  # (K, 1 + bones)
@@ -364,16 +354,14 @@ class PoseRange:
             q = (final(np.array([share])) if shipped is None else shipped)[:, 0]
             q[np.sum(q * pose.rotations[:, j], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
             quat[:, j] = q
-            world[:, j] = q if above is None else _mul(above, q)
+            world[:, j] = q if above is None else compose(above, q)
         return over
 
     def _rotations(self, coords: np.ndarray, j: int) -> np.ndarray:
         """Quaternions (F, K, 4) of joint j's principal-axis coordinates (F, K, 3)."""
         rotvec = np.einsum("fka,kab->fkb", coords, self.axes[j].reshape(-1, 3, 3))
         local = Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True).as_quat()
-        # the mean composed with each by the product here: scipy 1.17's Rotation.__mul__ takes 1.5 ms for
-        # 2,000 rotations, and the share search calls it thousands of times a walk (the two agree to 2e-16)
-        return _mul(self.mean_rotations[j], local).reshape(coords.shape[:-1] + (4,))
+        return compose(self.mean_rotations[j], local).reshape(coords.shape[:-1] + (4,))
 
     def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:
         """A joint's rotations (F, 4) whose bend lies past the bend range turned back to the soft-limited

@@ -61,8 +61,8 @@ class Motion:
             mats[:, joints] = euler_matrices(seq, self.channels[:, cols])
         return mats
 
-    def rotations(self) -> np.ndarray:
-        """(frames, joints, 4) local rotations as unit quaternions, scalar last (scipy's order)."""
+    @cached_property
+    def _rotations(self) -> np.ndarray:
         sk = self.skeleton
         quat = np.zeros((self.n_frames, sk.n_joints, 4))
         quat[..., 3] = 1.0
@@ -70,7 +70,14 @@ class Motion:
             angles = self.channels[:, cols].reshape(-1, len(seq))
             quat[:, joints] = Rotation.from_euler(seq, angles, degrees=True).as_quat().reshape(
                 self.n_frames, len(joints), 4)
+        quat.setflags(write=False)
         return quat
+
+    def rotations(self) -> np.ndarray:
+        """(frames, joints, 4) local rotations as unit quaternions, scalar last (scipy's order).
+        Converted once per motion (the channels cannot change): scipy's from_euler takes 7 ms a take,
+        and a take is posed again for every space, level and check it goes through."""
+        return self._rotations.copy()
 
     def translations(self) -> np.ndarray:
         """(frames, joints, 3) local joint translations: OFFSET with position channels replacing components."""

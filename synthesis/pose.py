@@ -76,6 +76,24 @@ class Pose:
         return self.replace(rotations=rot, translations=trans, fps=self.fps if fps is None else fps)
 
 
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternion products a b (..., 4), scalar last, broadcast: b turned by a, as scipy's
+    ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-16, tested). numpy's own: scipy
+    1.17's Rotation.__mul__ takes 1.5 ms for 2,000 rotations, and a walk's pose vector, its limits
+    and its seam compose thousands of times in a build."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def inverse(q: np.ndarray) -> np.ndarray:
+    """The inverses of unit quaternions (..., 4), scalar last (their conjugates)."""
+    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
 def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Spherical interpolation of quaternions (..., 4) with weights broadcastable to (...)."""
     dot = np.sum(q0 * q1, axis=-1)

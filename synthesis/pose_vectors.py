@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .pose import Pose
+from .pose import Pose, compose, inverse
 from .skeleton import Skeleton
 
 POSE_KINDS = ("tangent", "euler")
@@ -71,9 +71,8 @@ class PoseCoder:
         if pose.n_frames != self.n_frames_:
             raise ValueError(f"{pose.name or 'walk'} has {pose.n_frames} frames; the coder expects {self.n_frames_}")
         if self.kind == "tangent":
-            mean = Rotation.from_quat(np.broadcast_to(self.mean_rotations_, pose.rotations.shape).reshape(-1, 4))
-            rot = (mean.inv() * Rotation.from_quat(pose.rotations.reshape(-1, 4))).as_rotvec(degrees=True)
-            rot = rot.reshape(pose.n_frames, -1)
+            local = compose(inverse(self.mean_rotations_), pose.rotations)
+            rot = Rotation.from_quat(local.reshape(-1, 4)).as_rotvec(degrees=True).reshape(pose.n_frames, -1)
         else:
             rot = self._euler(pose).reshape(pose.n_frames, -1)
         return np.concatenate([rot, pose.translations[:, self.root_]], axis=1).reshape(-1)
@@ -84,8 +83,8 @@ class PoseCoder:
         frames = np.asarray(vector, dtype=float).reshape(self.n_frames_, self.frame_dims)
         rot = frames[:, :-3].reshape(self.n_frames_, sk.n_joints, 3)
         if self.kind == "tangent":
-            mean = Rotation.from_quat(np.broadcast_to(self.mean_rotations_, (self.n_frames_, sk.n_joints, 4)).reshape(-1, 4))
-            quat = (mean * Rotation.from_rotvec(rot.reshape(-1, 3), degrees=True)).as_quat()
+            turn = Rotation.from_rotvec(rot.reshape(-1, 3), degrees=True).as_quat()
+            quat = compose(self.mean_rotations_, turn.reshape(self.n_frames_, sk.n_joints, 4))
         else:
             quat = np.empty((self.n_frames_, sk.n_joints, 4))
             for j, seq in enumerate(self.sequences_):

@@ -16,7 +16,7 @@ from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face
 from .contacts import CONTACT_TOLERANCE_CM, Leg, contact_at, foot_points, stance_floor
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
-from .pose import Pose
+from .pose import Pose, compose, inverse
 from .pose_vectors import PoseCoder
 from .registration import register
 from .joint_map import CaptureError, JointMapError, check_joint_map
@@ -691,10 +691,9 @@ def _with_detail(timed: Pose, walk: PreparedWalk, own: Pose, frames: np.ndarray,
         return timed
     phase = np.interp(frames, np.arange(len(walk.warp)), walk.warp)  # (G,) fractional frames of the cut
     cut, reg = walk.cut.sample(phase), own.sample(frames)
-    lost = Rotation.from_quat(reg.rotations.reshape(-1, 4)).inv() * Rotation.from_quat(cut.rotations.reshape(-1, 4))
-    lost = Rotation.from_rotvec((lost.as_rotvec().reshape(timed.rotations.shape[:2] + (3,)) * weight[:, None])
-                                .reshape(-1, 3))
-    rot = (Rotation.from_quat(timed.rotations.reshape(-1, 4)) * lost).as_quat().reshape(timed.rotations.shape)
+    lost = Rotation.from_quat(compose(inverse(reg.rotations), cut.rotations).reshape(-1, 4)).as_rotvec()
+    lost = Rotation.from_rotvec((lost.reshape(timed.rotations.shape[:2] + (3,)) * weight[:, None]).reshape(-1, 3))
+    rot = compose(timed.rotations, lost.as_quat().reshape(timed.rotations.shape))
     trans = timed.translations + root_weight * (cut.translations - reg.translations)
     return timed.replace(rotations=rot, translations=trans)
 
