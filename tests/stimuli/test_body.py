@@ -12,11 +12,15 @@ def test_segment_distance_is_the_least_distance_between_the_segments():
     a1[5:10] = a0[5:10]
     b1[10:15] = b0[10:15] + (a1 - a0)[10:15] * 0.5  # parallel
     got = segment_distance(a0, a1, b0, b1)
-    s = np.linspace(0, 1, 801)
-    brute = np.array([np.linalg.norm((a0[i] + s[:, None] * (a1[i] - a0[i]))[:, None]
-                                     - (b0[i] + s[:, None] * (b1[i] - b0[i]))[None], axis=-1).min() for i in range(300)])
+    # brute force along the first segment, 1/20,000 of it a step; to each of its points the exact
+    # distance to the second segment (the point's projection onto it, clamped to its ends)
+    s = np.linspace(0, 1, 20001)[:, None, None]
+    p = a0 + s * (a1 - a0)  # (S, 300, 3)
+    d = b1 - b0
+    t = np.clip(np.sum((p - b0) * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-300), 0, 1)[..., None]
+    brute = np.linalg.norm(p - (b0 + t * d), axis=-1).min(axis=0)
     assert np.all(got <= brute + 1e-9)
-    assert np.abs(got - brute).max() < 1e-3  # the brute force's grid is 1/800 of a segment
+    assert np.abs(got - brute).max() < 1e-4  # the step along the first segment is 1/20,000 of it
 
 
 def _figure(n: int, hand_x: np.ndarray) -> tuple[np.ndarray, BodyPoints]:

@@ -222,10 +222,10 @@ def test_the_clean_up_keeps_leg_bones(tmp_path, small, demo_walks):
     assert np.ptp(thigh) < 0.05 and np.ptp(shank) < 0.05
 
 
-def test_real_set_from_the_shared_takes(real_paper_set):
-    stim = real_paper_set
-    assert len(stim.walkers) >= 0.95 * 175 and len(stim.targets) == 8
-    assert len(stim.manifest["stimuli"]) == 2 * len(stim.walkers) + 8 * 8
+def test_real_set_from_the_shared_takes(targets_set):
+    stim = targets_set
+    assert len(stim.walkers) >= 0.95 * 175 and len(stim.targets) == 27
+    assert len(stim.manifest["stimuli"]) == 2 * len(stim.walkers) + 27 * 8
     assert stim.manifest["inputs"][0]["source"].endswith(".bvh")
     pts = stim.positions(stim.targets[0], 4.0)
     assert np.isfinite(pts).all() and pts.dtype == np.float32

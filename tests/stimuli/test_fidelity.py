@@ -36,8 +36,8 @@ def test_originals_and_m0_are_never_cleaned_and_cleaned_arms_stay_out_of_the_bod
             assert e["clearance"][k] >= least - 0.5, (e["id"], k)
 
 
-def test_the_paper_protocol_on_the_real_takes_is_faithful(real_paper_set):
-    s = real_paper_set.manifest["fidelity"]
+def test_the_paper_protocol_on_the_real_takes_is_faithful(targets_set):
+    s = targets_set.manifest["fidelity"]
     print({k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()})
     assert s["scale_error_median"] < 0.05
     assert s["cosine_median"] > 0.98
@@ -46,7 +46,7 @@ def test_the_paper_protocol_on_the_real_takes_is_faithful(real_paper_set):
     assert s["m0_duration_error_max"] < 0.01
     assert s["m0_joint_distance_cm_max"] < 1.0
     assert s["m0_skate_excess_cm_median"] <= 0.5
-    stimuli = real_paper_set.manifest["stimuli"]
+    stimuli = targets_set.manifest["stimuli"]
     moved = [e["cleanup"]["points_max_cm"] for e in stimuli if e["m"] == 4.0]
     assert min(moved) > 0  # there was something to correct
-    assert real_paper_set.manifest["verdict"]["beyond"] == 0
+    assert targets_set.manifest["verdict"]["beyond"] == 0
