@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .inplace import subtree
-from .pose import Pose, compose
+from .pose import Pose, compose, cross, rotate
 from .skeleton import Skeleton
 
 SOFT_DEG = 5.0  # soft width of a rotation limit, degrees
@@ -101,12 +101,9 @@ def angular_speeds(rotations: np.ndarray, times: np.ndarray) -> np.ndarray:
 def direction_speeds(world: np.ndarray, bones: np.ndarray, times: np.ndarray) -> np.ndarray:
     """(F - 1, J, C) degrees per second of the directions of bones (J, C, 3) carried by rotations
     (F, J, 4) in the world, between frames at `times` (F,) s; 0 for zero-length bones."""
-    f, j = world.shape[:2]
-    c = bones.shape[1]
-    rot = Rotation.from_quat(np.repeat(world.reshape(-1, 4), c, axis=0))
-    d = rot.apply(np.broadcast_to(bones, (f, j, c, 3)).reshape(-1, 3).copy()).reshape(f, j, c, 3)
-    cross = np.linalg.norm(np.cross(d[:-1], d[1:]), axis=-1)
-    angle = np.degrees(np.arctan2(cross, np.sum(d[:-1] * d[1:], axis=-1)))
+    d = rotate(world[:, :, None], bones)  # (F, J, C, 3)
+    across = np.sqrt(np.sum(cross(d[:-1], d[1:]) ** 2, axis=-1))
+    angle = np.degrees(np.arctan2(across, np.sum(d[:-1] * d[1:], axis=-1)))
     return angle / np.diff(times)[:, None, None]
 
 
@@ -391,8 +388,7 @@ class PoseRange:
             n = side * normal + across
             n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
             delta = np.radians(want[fix] - bend(q))
-            turn = Rotation.from_rotvec(n * delta[:, None])
-            q = (turn * Rotation.from_quat(q)).as_quat()
+            q = compose(Rotation.from_rotvec(n * delta[:, None]).as_quat(), q)
         out = quat.copy()
         out[fix] = q
         return out
@@ -448,20 +444,11 @@ def _carried(sk: Skeleton) -> np.ndarray:
     return out
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (3), broadcast (numpy's cross, without its overhead in a hot loop)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
 def _turned(quat: np.ndarray, bone_in: np.ndarray, bone_out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The normals in_bone x turned and the outgoing bones turned by rotations (..., J, 4), (..., J, 3) each
-    (unit quaternions, scalar last: v + 2 w (q x v) + 2 q x (q x v))."""
-    q, w = quat[..., :3], quat[..., 3:]
-    v = np.broadcast_to(bone_out, quat.shape[:-1] + (3,))
-    qv = _cross(q, v)
-    turned = v + 2.0 * w * qv + 2.0 * _cross(q, qv)
-    return _cross(np.broadcast_to(bone_in, turned.shape), turned), turned
+    (unit quaternions, scalar last)."""
+    turned = rotate(quat, np.broadcast_to(bone_out, quat.shape[:-1] + (3,)))
+    return cross(np.broadcast_to(bone_in, turned.shape), turned), turned
 
 
 def _bend(quat: np.ndarray, bone_in: np.ndarray, bone_out: np.ndarray, axis: np.ndarray) -> np.ndarray:

@@ -89,6 +89,20 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * bw - ax * bx - ay * by - az * bz], axis=-1)
 
 
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v (..., 3) turned by unit quaternions q (..., 4), scalar last, broadcast (scipy's
+    ``Rotation.from_quat(q).apply(v)``): v + 2 w (q x v) + 2 q x (q x v)."""
+    u, w = q[..., :3], q[..., 3:]
+    uv = cross(u, v)
+    return v + 2.0 * (w * uv + cross(u, uv))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3), broadcast (numpy's cross, without its overhead in a hot loop)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def inverse(q: np.ndarray) -> np.ndarray:
     """The inverses of unit quaternions (..., 4), scalar last (their conjugates)."""
     return q * np.array([-1.0, -1.0, -1.0, 1.0])

@@ -3,10 +3,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from synthesis import Pose, demo_walkers
-from synthesis.pose import compose, inverse
+from synthesis.pose import compose, inverse, rotate
 
 
-def test_compose_and_inverse_are_scipys():
+def test_compose_inverse_and_rotate_are_scipys():
     rng = np.random.default_rng(3)
     a, b = Rotation.random(500, random_state=rng), Rotation.random(500, random_state=rng)
     np.testing.assert_allclose(compose(a.as_quat(), b.as_quat()), (a * b).as_quat(), atol=1e-15)
@@ -17,6 +17,8 @@ def test_compose_and_inverse_are_scipys():
     want = (Rotation.from_quat(np.broadcast_to(per_joint, frames.shape).reshape(-1, 4))
             * Rotation.from_quat(frames.reshape(-1, 4))).as_quat().reshape(5, 7, 4)
     np.testing.assert_allclose(compose(per_joint, frames), want, atol=1e-15)
+    v = rng.normal(size=(500, 3))
+    np.testing.assert_allclose(rotate(a.as_quat(), v), a.apply(v), atol=1e-12)
 
 
 def test_a_motions_rotations_are_converted_once_and_handed_out_as_copies():
