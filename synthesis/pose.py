@@ -78,7 +78,7 @@ class Pose:
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternion products a b (..., 4), scalar last, broadcast: b turned by a, as scipy's
-    ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-16, tested). numpy's own: scipy
+    ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-15, tested). numpy's own: scipy
     1.17's Rotation.__mul__ takes 1.5 ms for 2,000 rotations, and a walk's pose vector, its limits
     and its seam compose thousands of times in a build."""
     ax, ay, az, aw = np.moveaxis(a, -1, 0)
