@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .inplace import subtree
-from .pose import Pose, compose, cross, rotate
+from .pose import Pose, compose, cross, rotate, tangent
 from .skeleton import Skeleton
 
 SOFT_DEG = 5.0  # soft width of a rotation limit, degrees
@@ -172,12 +172,12 @@ class PoseRange:
         quat = np.concatenate([p.rotations for p in poses])  # (N, J, 4)
         n_joints = quat.shape[1]
         means = np.stack([Rotation.from_quat(quat[:, j]).mean().as_quat() for j in range(n_joints)])
-        tangent = _tangent(means, quat)
+        turns = tangent(means, quat)
         axes = np.empty((n_joints, 3, 3))
         for j in range(n_joints):
-            _, _, vt = np.linalg.svd(tangent[:, j] - tangent[:, j].mean(axis=0), full_matrices=False)
+            _, _, vt = np.linalg.svd(turns[:, j] - turns[:, j].mean(axis=0), full_matrices=False)
             axes[j] = vt
-        coords = np.einsum("njb,jab->nja", tangent, axes)
+        coords = np.einsum("njb,jab->nja", turns, axes)
         sk = poses[0].skeleton
         bend_in, bend_out = _bones(sk)
         axis = _turned(quat, bend_in, bend_out)[0].mean(axis=0)
@@ -203,7 +203,7 @@ class PoseRange:
 
     def coords(self, pose: Pose) -> np.ndarray:
         """(F, J, 3) degrees: each joint's rotation along its principal axes."""
-        return np.einsum("fjb,jab->fja", _tangent(self.mean_rotations, pose.rotations), self.axes)
+        return np.einsum("fjb,jab->fja", tangent(self.mean_rotations, pose.rotations), self.axes)
 
     def fastest(self, world: np.ndarray, times: np.ndarray) -> np.ndarray:
         """(J + J C,) the fastest each joint turns in the world and then each bone it carries turns
@@ -406,13 +406,6 @@ def _bend_rate(q: np.ndarray, times: np.ndarray, rng: "PoseRange", j: int) -> np
     """(K,) the fastest joint j's bend opens or closes (deg/s) for rotations q (F, K, 4) at `times`."""
     size = np.abs(_bend(q, rng.bend_in[j], rng.bend_out[j], rng.bend_axis[j]))  # (F, K)
     return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
-
-
-def _tangent(means: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """(..., J, 3) rotation vectors (degrees) of quaternions (..., J, 4) at per-joint means (J, 4)."""
-    shape = quat.shape[:-1]
-    mean = Rotation.from_quat(np.broadcast_to(means, quat.shape).reshape(-1, 4))
-    return (mean.inv() * Rotation.from_quat(quat.reshape(-1, 4))).as_rotvec(degrees=True).reshape(shape + (3,))
 
 
 def _bones(sk: Skeleton) -> tuple[np.ndarray, np.ndarray]:

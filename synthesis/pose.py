@@ -108,6 +108,13 @@ def inverse(q: np.ndarray) -> np.ndarray:
     return q * np.array([-1.0, -1.0, -1.0, 1.0])
 
 
+def tangent(means: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """(..., J, 3) rotation vectors (degrees) of quaternions (..., J, 4) at per-joint means (J, 4):
+    each rotation relative to its joint's mean (the pose vector's and the range's coordinates)."""
+    local = compose(inverse(means), quat)
+    return Rotation.from_quat(local.reshape(-1, 4)).as_rotvec(degrees=True).reshape(quat.shape[:-1] + (3,))
+
+
 def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Spherical interpolation of quaternions (..., 4) with weights broadcastable to (...)."""
     dot = np.sum(q0 * q1, axis=-1)

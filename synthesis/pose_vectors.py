@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .pose import Pose, compose, inverse
+from .pose import Pose, compose, tangent
 from .skeleton import Skeleton
 
 POSE_KINDS = ("tangent", "euler")
@@ -71,8 +71,7 @@ class PoseCoder:
         if pose.n_frames != self.n_frames_:
             raise ValueError(f"{pose.name or 'walk'} has {pose.n_frames} frames; the coder expects {self.n_frames_}")
         if self.kind == "tangent":
-            local = compose(inverse(self.mean_rotations_), pose.rotations)
-            rot = Rotation.from_quat(local.reshape(-1, 4)).as_rotvec(degrees=True).reshape(pose.n_frames, -1)
+            rot = tangent(self.mean_rotations_, pose.rotations).reshape(pose.n_frames, -1)
         else:
             rot = self._euler(pose).reshape(pose.n_frames, -1)
         return np.concatenate([rot, pose.translations[:, self.root_]], axis=1).reshape(-1)

@@ -1,8 +1,9 @@
 """Stimuli a viewer takes for the walker (issue 26), on the real takes: the paper protocol with a third
 of the walkers held out of every tuning choice, its targets from both parts (its own 8 and 20 of the
-split: tests/stimuli/conftest.py), all 175 in the sample, m = -4..4. Each stimulus is judged from its points by rules the synthesis and the clean-up
-do not enforce (stimuli/measures.py, stimuli/body.py, stimuli/population.py, stimuli/plausibility.py),
-the tuned-on and held-out walkers apart; the issue's numbers are the assertions."""
+split: tests/stimuli/conftest.py), all 175 in the sample, m = -4..4. Each stimulus is judged from its
+points by rules the synthesis and the clean-up do not enforce (stimuli/measures.py, stimuli/body.py,
+stimuli/population.py, stimuli/plausibility.py), the tuned-on and held-out walkers apart; the issue's
+numbers are the assertions."""
 import csv
 
 import numpy as np

@@ -3,10 +3,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from synthesis import Pose, demo_walkers
-from synthesis.pose import compose, inverse, rotate
+from synthesis.pose import compose, inverse, rotate, tangent
 
 
-def test_compose_inverse_and_rotate_are_scipys():
+def test_the_quaternion_helpers_are_scipys():
     rng = np.random.default_rng(3)
     a, b = Rotation.random(500, random_state=rng), Rotation.random(500, random_state=rng)
     np.testing.assert_allclose(compose(a.as_quat(), b.as_quat()), (a * b).as_quat(), atol=1e-15)
@@ -19,6 +19,10 @@ def test_compose_inverse_and_rotate_are_scipys():
     np.testing.assert_allclose(compose(per_joint, frames), want, atol=1e-15)
     v = rng.normal(size=(500, 3))
     np.testing.assert_allclose(rotate(a.as_quat(), v), a.apply(v), atol=1e-12)
+    got = tangent(per_joint, frames).reshape(-1, 3)
+    mean = Rotation.from_quat(np.broadcast_to(per_joint, frames.shape).reshape(-1, 4))
+    np.testing.assert_allclose(got, (mean.inv() * Rotation.from_quat(frames.reshape(-1, 4))).as_rotvec(degrees=True),
+                               atol=1e-9)
 
 
 def test_a_motions_rotations_are_converted_once_and_handed_out_as_copies():
