@@ -61,21 +61,27 @@ def _largest(ok) -> float:
     return lo
 
 
-def _largest_of(ok, steps: int = 16, top: bool | None = None) -> float:
-    """As :func:`_largest` for a test of many values at once: ok((K,) values) -> (K,) bools; two
-    grids of `steps`, the second between the last passing and the first failing value of the first
-    (top: ok at 1, where the caller has tested it already)."""
-    if ok(np.ones(1))[0] if top is None else top:
-        return 1.0
-    lo, hi = 0.0, 1.0
+def _largest_of(ok, top: np.ndarray, steps: int = 16) -> np.ndarray:
+    """As :func:`_largest` for many searches at once, each testing many values in one call:
+    ok(sel (m,), u (m, K)) -> (m, K) bools for the searches `sel`; top (n,) whether each passes at 1
+    (the caller has tested it). Two grids of `steps` per search, the second between the last passing
+    and the first failing value of the first; returns (n,) the largest passing values."""
+    n = len(top)
+    out, lo, hi = np.ones(n), np.zeros(n), np.ones(n)
+    active = np.flatnonzero(~np.asarray(top, dtype=bool))
     for _ in range(2):
-        grid = np.linspace(lo, hi, steps + 1)
-        passed = ok(grid)
-        fail = int(np.argmin(passed)) if not passed.all() else steps + 1
-        if fail == 0:
-            return lo
-        lo, hi = grid[fail - 1], grid[min(fail, steps)]
-    return float(lo)
+        if not len(active):
+            break
+        grid = np.linspace(lo[active], hi[active], steps + 1, axis=1)  # (m, steps + 1)
+        passed = ok(active, grid)
+        fail = np.where(passed.all(axis=1), steps + 1, np.argmin(passed, axis=1))
+        out[active[fail == 0]] = lo[active[fail == 0]]
+        keep = fail > 0
+        rows, fail = np.flatnonzero(keep), fail[keep]
+        active = active[keep]
+        lo[active], hi[active] = grid[rows, fail - 1], grid[rows, np.minimum(fail, steps)]
+    out[active] = lo[active]
+    return out
 
 
 def soft_limit(value: np.ndarray, own: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: float) -> np.ndarray:
@@ -100,11 +106,12 @@ def angular_speeds(rotations: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 def direction_speeds(world: np.ndarray, bones: np.ndarray, times: np.ndarray) -> np.ndarray:
     """(F - 1, J, C) degrees per second of the directions of bones (J, C, 3) carried by rotations
-    (F, J, 4) in the world, between frames at `times` (F,) s; 0 for zero-length bones."""
-    d = rotate(world[:, :, None], bones)  # (F, J, C, 3)
+    (F, J, 4) in the world, between frames at `times` (F,) s; 0 for zero-length bones. (World
+    rotations (F, ..., 4) and bones (..., C, 3) broadcast: (F - 1, ..., C).)"""
+    d = rotate(world[..., None, :], bones)  # (F, J, C, 3)
     across = np.sqrt(np.sum(cross(d[:-1], d[1:]) ** 2, axis=-1))
     angle = np.degrees(np.arctan2(across, np.sum(d[:-1] * d[1:], axis=-1)))
-    return angle / np.diff(times)[:, None, None]
+    return angle / np.diff(times).reshape((-1,) + (1,) * (angle.ndim - 1))
 
 
 def global_rotations(pose: Pose) -> np.ndarray:
@@ -289,105 +296,111 @@ class PoseRange:
                 shares: np.ndarray) -> list[int]:
         """One round of :meth:`limit` over the joints marked in `todo` (J,), parents first, into quat
         and world (F, J, 4) and shares (J,); returns the joints carried past their cap by their
-        parents' motion alone."""
-        over = []
-        for j, p in enumerate(pose.skeleton.parents):
-            if not todo[j]:
-                continue
-            above = world[:, p] if p >= 0 else None
-            extra = c[:, j] - c_own[:, j]
-            own_bend = _bend(own.rotations[:, j], self.bend_in[j], self.bend_out[j], self.bend_axis[j])
-            # the bones it carries (a zero-padded one turns at no speed, within any cap)
-            live = np.flatnonzero(np.linalg.norm(self.bones[j], axis=1) > 0)
-            bone_caps = np.concatenate([caps[j][:1], caps[j][1:][live]])
-
-            def final(u: np.ndarray, bent: bool = True) -> np.ndarray:
-                """(F, K, 4) the joint's rotations with shares u (K,) of its extra deviation, kept within
-                the box and (bent) the bend range: what is shipped."""
-                kept = soft_limit(c_own[:, j][:, None] + u[None, :, None] * extra[:, None], c_own[:, j][:, None],
-                                  self.lo[j], self.hi[j], SOFT_DEG)
-                q = self._rotations(kept, j)  # (F, K, 4)
-                if not bent:
-                    return q
-                f, k = q.shape[:2]
-                own_q = np.repeat(own.rotations[:, j][:, None], k, axis=1)
-                return self._bend_limited(j, own_q.reshape(-1, 4), q.reshape(-1, 4),
-                                          np.repeat(own_bend[:, None], k, axis=1).reshape(-1)).reshape(f, k, 4)
-
-            def fits(q: np.ndarray) -> np.ndarray:
-                """(K,) whether the joint's rotations q (F, K, 4) keep it within its cap."""
-                w = q if above is None else compose(above[:, None], q)
-                bones = np.broadcast_to(self.bones[j][live], (q.shape[1], len(live), 3))
-                fast = np.concatenate([angular_speeds(w, times).max(axis=0)[:, None],
-                                       direction_speeds(w, bones, times).max(axis=0)], axis=1)  # (K, 1 + bones)
-                ok = np.all(fast <= bone_caps + 1e-9, axis=1)
-                if np.linalg.norm(self.bend_out[j]) > 1e-9:
-                    ok &= _bend_rate(q, times, self, j) <= bend_caps[j] + 1e-9
-                return ok
-
-            def within(u: np.ndarray) -> np.ndarray:
-                """(K,) whether the joint with shares u (K,) of its extra deviation, box-limited, stays
-                within its cap."""
-                return fits(final(u, bent=False))
-            # none of its extra deviation, and all it may keep, in one test
-            none, top = within(np.array([0.0, most[j]]))
-            if not none:
-                over.append(j)
-            # the share found on the box-limited rotations (cheap), then checked on what is shipped, the bend
-            # limit too, and halved until that passes as well
-            share = most[j] * _largest_of(lambda u: within(most[j] * u), top=bool(top))
-            shipped = None
-            for _ in range(_BISECT):
-                if share <= 0.0:
-                    break
-                tried = final(np.array([share]))
-                if fits(tried)[0]:
-                    shipped = tried
-                    break
-                share *= 0.5
-            else:
-                share = 0.0
-            shares[j] = share
-            q = (final(np.array([share])) if shipped is None else shipped)[:, 0]
-            q[np.sum(q * pose.rotations[:, j], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
-            quat[:, j] = q
-            world[:, j] = q if above is None else compose(above, q)
+        parents' motion alone. The joints of one depth hang on parents taken already, so each depth's
+        are searched together: the same search for each, in one array."""
+        parents = pose.skeleton.parents
+        depth = np.zeros(len(parents), dtype=int)
+        for j, p in enumerate(parents):
+            depth[j] = 0 if p < 0 else depth[p] + 1
+        over: list[int] = []
+        for level in range(depth.max() + 1):
+            js = np.flatnonzero((depth == level) & todo)
+            if len(js):
+                over += self._level(js, own, pose, c_own, c, times, caps, bend_caps, most, quat, world, shares)
         return over
 
-    def _rotations(self, coords: np.ndarray, j: int) -> np.ndarray:
-        """Quaternions (F, K, 4) of joint j's principal-axis coordinates (F, K, 3)."""
-        rotvec = np.einsum("fka,kab->fkb", coords, self.axes[j].reshape(-1, 3, 3))
-        local = Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True).as_quat()
-        return compose(self.mean_rotations[j], local).reshape(coords.shape[:-1] + (4,))
+    def _level(self, js: np.ndarray, own: Pose, pose: Pose, c_own: np.ndarray, c: np.ndarray, times: np.ndarray,
+               caps: np.ndarray, bend_caps: np.ndarray, most: np.ndarray, quat: np.ndarray, world: np.ndarray,
+               shares: np.ndarray) -> list[int]:
+        """:meth:`_shares` for joints `js` (n,) of one depth, whose parents' world rotations are in `world`."""
+        parents = pose.skeleton.parents[js]
+        above = None if parents[0] < 0 else world[:, parents]  # (F, n, 4)
+        extra, base = c[:, js] - c_own[:, js], c_own[:, js]  # (F, n, 3)
+        own_bend = _bend(own.rotations[:, js], self.bend_in[js], self.bend_out[js], self.bend_axis[js])  # (F, n)
+        # a zero-padded bone turns at no speed, within any cap
+        bones, cap, bend_cap = self.bones[js][:, None], caps[js][:, None], bend_caps[js][:, None]
+        bent = np.linalg.norm(self.bend_out[js], axis=-1) > 1e-9
 
-    def _bend_limited(self, j: int, own: np.ndarray, quat: np.ndarray, b_own: np.ndarray | None = None) -> np.ndarray:
-        """A joint's rotations (F, 4) whose bend lies past the bend range turned back to the soft-limited
-        bend by the least rotation that does it: about the normal of the bend's plane, applied in the
-        parent's frame, so the joint keeps the rest of its deviation (its twist, the plane it bends in)
-        and loses only the bend past the range (b_own: the walker's own bends, (F,), when they are
-        known already; `own`: the walker's rotations, (F, 4), whose bend bounds the range)."""
-        if np.linalg.norm(self.bend_out[j]) < 1e-9:
-            return quat
-        bone_in, bone_out, axis = self.bend_in[j], self.bend_out[j], self.bend_axis[j]
-        bend = lambda q: _bend(q, bone_in, bone_out, axis)
-        b = bend(quat)
-        b_own = bend(own) if b_own is None else b_own
-        want = soft_limit(b, b_own, self.bend_lo[j], self.bend_hi[j], SOFT_DEG)
-        fix = np.abs(want - b) > 1e-6
+        def final(sel: np.ndarray, u: np.ndarray, bend: bool = True) -> np.ndarray:
+            """(F, m, K, 4) the joints `sel` (m,) (of js) with shares u (m, K) of their extra deviation,
+            kept within the box and (bend) the bend range: what is shipped."""
+            kept = soft_limit(base[:, sel, None] + u[None, :, :, None] * extra[:, sel, None], base[:, sel, None],
+                              self.lo[js[sel]][:, None], self.hi[js[sel]][:, None], SOFT_DEG)
+            q = self._rotations(kept, js[sel])
+            return self._bend_limited(js[sel], own_bend[:, sel], q) if bend else q
+
+        def fits(sel: np.ndarray, q: np.ndarray) -> np.ndarray:
+            """(m, K) whether the joints `sel`'s rotations q (F, m, K, 4) keep them within their caps."""
+            w = q if above is None else compose(above[:, sel, None], q)
+            fast = np.concatenate([angular_speeds(w, times).max(axis=0)[..., None],
+                                   direction_speeds(w, bones[sel], times).max(axis=0)], axis=-1)  # (m, K, 1 + C)
+            ok = np.all(fast <= cap[sel] + 1e-9, axis=-1)
+            rate = _bend_rate(q, times, self, js[sel])
+            return ok & (~bent[sel, None] | (rate <= bend_cap[sel] + 1e-9))
+
+        def within(sel: np.ndarray, u: np.ndarray) -> np.ndarray:
+            """(m, K) whether the joints `sel` with shares u (m, K), box-limited, stay within their caps."""
+            return fits(sel, final(sel, u, bend=False))
+
+        every = np.arange(len(js))
+        # none of its extra deviation, and all it may keep, in one test
+        none, top = within(every, np.stack([np.zeros(len(js)), most[js]], axis=1)).T
+        # the share found on the box-limited rotations (cheap), then checked on what is shipped, the bend
+        # limit too, and halved until that passes as well
+        share = most[js] * _largest_of(lambda sel, u: within(sel, most[js[sel], None] * u), top)
+        q = np.empty((len(times), len(js), 4))
+        shipped = np.zeros(len(js), dtype=bool)
+        for _ in range(_BISECT):
+            sel = np.flatnonzero(~shipped & (share > 0.0))
+            if not len(sel):
+                break
+            tried = final(sel, share[sel, None])
+            ok = fits(sel, tried)[:, 0]
+            q[:, sel[ok]] = tried[:, ok, 0]
+            shipped[sel[ok]] = True
+            share[sel[~ok]] *= 0.5
+        share[~shipped] = 0.0  # no share down to 2^-10 of it passed, or none to begin with
+        rest = np.flatnonzero(~shipped)
+        if len(rest):
+            q[:, rest] = final(rest, np.zeros((len(rest), 1)))[:, :, 0]
+        q[np.sum(q * pose.rotations[:, js], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
+        shares[js] = share
+        quat[:, js] = q
+        world[:, js] = q if above is None else compose(above, q)
+        return [int(j) for j in js[~none]]
+
+    def _rotations(self, coords: np.ndarray, js: np.ndarray) -> np.ndarray:
+        """Quaternions (F, m, K, 4) of joints js' (m,) principal-axis coordinates (F, m, K, 3)."""
+        rotvec = np.einsum("fmka,mab->fmkb", coords, self.axes[js])
+        local = Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True).as_quat().reshape(coords.shape[:-1] + (4,))
+        return compose(self.mean_rotations[js][:, None], local)
+
+    def _bend_limited(self, js: np.ndarray, b_own: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """Joints js' (m,) rotations (F, m, K, 4) whose bend lies past the bend range turned back to the
+        soft-limited bend by the least rotation that does it: about the normal of the bend's plane,
+        applied in the parent's frame, so the joint keeps the rest of its deviation (its twist, the
+        plane it bends in) and loses only the bend past the range (b_own: (F, m) the walker's own
+        bends, which widen the range)."""
+        bone_in, bone_out, axis = self.bend_in[js], self.bend_out[js], self.bend_axis[js]
+        b = _bend(quat, bone_in[:, None], bone_out[:, None], axis[:, None])  # (F, m, K)
+        want = soft_limit(b, b_own[..., None], self.bend_lo[js][:, None], self.bend_hi[js][:, None], SOFT_DEG)
+        fix = (np.abs(want - b) > 1e-6) & (np.linalg.norm(bone_out, axis=-1) > 1e-9)[:, None]
         if not fix.any():
             return quat
-        q = quat[fix]
+        joint = np.nonzero(fix)[1]
+        q, bone_in, bone_out, axis, want = quat[fix], bone_in[joint], bone_out[joint], axis[joint], want[fix]
         # the axis's part across the incoming bone: the turn's axis where the bone is nearly straight
         # (where the plane's normal is too short to say which way it faces)
-        u_in = bone_in / np.linalg.norm(bone_in)
-        across = axis - (axis @ u_in) * u_in
-        across *= np.sin(np.radians(1.0)) / max(np.linalg.norm(across), 1e-12)
+        u_in = bone_in / np.linalg.norm(bone_in, axis=-1, keepdims=True)
+        u_out = bone_out / np.linalg.norm(bone_out, axis=-1, keepdims=True)
+        across = axis - np.sum(axis * u_in, axis=-1, keepdims=True) * u_in
+        across *= np.sin(np.radians(1.0)) / np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-12)
         for _ in range(3):  # the turn is exact in its plane; a second and third pass take up the fallback's error
-            normal, _ = _turned(q, u_in, bone_out / np.linalg.norm(bone_out))
+            normal, _ = _turned(q, u_in, u_out)
             side = np.where(np.sum(normal * axis, axis=-1) < 0, -1.0, 1.0)[:, None]
             n = side * normal + across
             n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-            delta = np.radians(want[fix] - bend(q))
+            delta = np.radians(want - _bend(q, bone_in, bone_out, axis))
             q = compose(Rotation.from_rotvec(n * delta[:, None]).as_quat(), q)
         out = quat.copy()
         out[fix] = q
@@ -402,10 +415,10 @@ def bend_speeds(rotations: np.ndarray, times: np.ndarray, bend_in: np.ndarray, b
     return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
 
 
-def _bend_rate(q: np.ndarray, times: np.ndarray, rng: "PoseRange", j: int) -> np.ndarray:
-    """(K,) the fastest joint j's bend opens or closes (deg/s) for rotations q (F, K, 4) at `times`."""
-    size = np.abs(_bend(q, rng.bend_in[j], rng.bend_out[j], rng.bend_axis[j]))  # (F, K)
-    return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
+def _bend_rate(q: np.ndarray, times: np.ndarray, rng: "PoseRange", js: np.ndarray) -> np.ndarray:
+    """(m, K) the fastest joints js' (m,) bends open or close (deg/s) for rotations q (F, m, K, 4) at `times`."""
+    size = np.abs(_bend(q, rng.bend_in[js][:, None], rng.bend_out[js][:, None], rng.bend_axis[js][:, None]))
+    return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None, None]).max(axis=0)
 
 
 def _bones(sk: Skeleton) -> tuple[np.ndarray, np.ndarray]:
