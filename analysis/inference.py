@@ -183,9 +183,9 @@ def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, leve
             return each.mean(axis=0), each.std(axis=0, ddof=1) / np.sqrt(n), n - 1, \
                 f"Student's t over the {n} subjects' own curves ({n - 1} degrees of freedom)"
     else:
-        var = np.array([correct.loc[np.isclose(correct["m"], m), "rt"].var(ddof=1) /
-                        max(int(np.isclose(correct["m"], m).sum()), 1) for m in levels])
-        var = np.nan_to_num(var, nan=0.0)
+        m, rt = correct["m"].to_numpy(float), correct["rt"].to_numpy(float)
+        at = [rt[np.isclose(m, level)] for level in levels]
+        var = np.array([r.var(ddof=1) / len(r) if len(r) >= 2 else 0.0 for r in at])
         df = max(int(len(correct)) - len(levels), 1)
 
         def what(f):

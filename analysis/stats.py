@@ -202,9 +202,10 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
 def per_level(cells: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:
     """Grand mean and SE per level: over subject means (SE = SD / sqrt(n)), over trials for one subject."""
     rows = []
-    for m in cells.columns:
-        vals = cells[m].dropna().to_numpy()
-        t = trials.loc[np.isclose(trials["m"], m), "rt"].to_numpy()
+    m_all, rt_all = trials["m"].to_numpy(float), trials["rt"].to_numpy(float)
+    for m, column in zip(cells.columns, cells.to_numpy(float).T):
+        vals = column[np.isfinite(column)]
+        t = rt_all[np.isclose(m_all, m)]
         if len(vals) >= 2:
             se = vals.std(ddof=1) / np.sqrt(len(vals))
         else:
