@@ -119,13 +119,24 @@ def _turn_limb(points: np.ndarray, top: int, chain: list[int], angle: np.ndarray
     return out
 
 
-def _needed(dist: np.ndarray, least: np.ndarray) -> np.ndarray:
-    """(F,) the least of the angle grid (F, K, Q distances) at which every point is at least `least`
-    (Q,) away; the largest angle where none is."""
-    ok = np.all(dist >= least[None, None, :], axis=2)  # (F, K)
-    first = np.argmax(ok, axis=1)
-    first = np.where(ok.any(axis=1), first, ok.shape[1] - 1)
-    return first * _STEP_DEG
+def _needed(dist_at, n: int, least: np.ndarray, chunk: int = 16) -> np.ndarray:
+    """(n,) for each of n frames the least angle of the grid (0 to _MOST_DEG by _STEP_DEG degrees) at
+    which every point is at least `least` (Q,) away, the grid's largest where none is;
+    dist_at(frames (k,), angles (A,)) -> (k, A, Q) the points' distances turned by those angles. A
+    chunk of angles at a time, for the frames still too near: most need a few degrees, so most of the
+    grid is never computed, and the first clear angle is the one the whole grid gives."""
+    angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
+    need = np.full(n, angles[-1])
+    todo = np.arange(n)
+    for start in range(0, len(angles), chunk):
+        if not len(todo):
+            break
+        grid = angles[start:start + chunk]
+        ok = np.all(dist_at(todo, grid) >= least[None, None, :], axis=2)  # (k, A)
+        hit = ok.any(axis=1)
+        need[todo[hit]] = grid[np.argmax(ok[hit], axis=1)]
+        todo = todo[~hit]
+    return need
 
 
 def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tuple[int, int], least: np.ndarray,
@@ -138,7 +149,6 @@ def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tupl
     turn is coming or going are unchanged."""
     out = points
     forward = _body_axes(points, hips)
-    angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
     least = np.asarray(least, dtype=float)
     for arm, sign in zip(arms, (1.0, -1.0)):
         unturned = arm_distances(out, arm, spine, hips)
@@ -147,10 +157,13 @@ def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tupl
         near = np.flatnonzero(np.any(unturned < least, axis=1))
         # the angle grid only where a point is too near unturned: elsewhere the least angle is 0
         sub = out[near]
-        turned = _turns(arm_points(sub, arm), sub[:, arm.shoulder], forward[near], sign, angles)
-        dist = trunk_distance(turned, sub[:, None, None, spine], sub[:, None, None, list(hips)])
+        own, fwd = arm_points(sub, arm), forward[near]
+
+        def dist_at(k: np.ndarray, angles: np.ndarray, sub=sub, own=own, fwd=fwd, arm=arm, sign=sign) -> np.ndarray:
+            turned = _turns(own[k], sub[k, arm.shoulder], fwd[k], sign, angles)
+            return trunk_distance(turned, sub[k][:, None, None, spine], sub[k][:, None, None, list(hips)])
         need = np.zeros(len(out))
-        need[near] = _needed(dist, least)
+        need[near] = _needed(dist_at, len(near), least)
         need = _cone(need, TURN_DEG_S / rate)
         out = _turn_limb(out, arm.shoulder, [arm.elbow, arm.hand, *arm.below], need, forward, sign)
     return out
@@ -167,18 +180,21 @@ def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray
     forward = _body_axes(points, hips)
     if np.all(leg_distances(points, legs) >= least - 1e-6):
         return points
-    angles = np.arange(0.0, _MOST_DEG + _STEP_DEG / 2, _STEP_DEG)
     out = points
     step = TURN_DEG_S / rate
     for k, (leg, other, sign) in enumerate(zip(legs, legs[::-1], (1.0, -1.0))):
         air = np.flatnonzero(airborne[:, k])
         if not len(air):
             continue
-        mine, theirs = leg_points(out, leg), leg_points(out, other)
-        turned = _turns(mine[air], out[air, leg.hip], forward[air], sign, angles)  # (A, K, 5, 3)
-        dist = np.linalg.norm(turned[:, :, :, None] - theirs[air][:, None, None], axis=-1)  # (A, K, 5, 5)
+        mine, theirs = leg_points(out, leg)[air], leg_points(out, other)[air]
+        hip, fwd = out[air, leg.hip], forward[air]
+
+        def dist_at(f: np.ndarray, angles: np.ndarray, mine=mine, theirs=theirs, hip=hip, fwd=fwd, sign=sign):
+            turned = _turns(mine[f], hip[f], fwd[f], sign, angles)  # (A, K, 7, 3)
+            dist = np.linalg.norm(turned[:, :, :, None] - theirs[f][:, None, None], axis=-1)  # (A, K, 7, 7)
+            return dist.reshape(len(f), len(angles), -1)
         pairs = np.asarray(least, dtype=float) if k == 0 else np.asarray(least, dtype=float).T
-        need = _needed(dist.reshape(len(air), len(angles), -1), pairs.ravel())
+        need = _needed(dist_at, len(air), pairs.ravel())
         if not need.any():
             continue
         # the turn changes only in the air: the airborne frames one after the other, round the loop
