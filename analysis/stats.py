@@ -13,7 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
+# the two models, not statsmodels.api: that loads all of statsmodels (its plots, time series, data
+# sets), 0.45 s more in every command that analyses
+from statsmodels.regression.linear_model import OLS, WLS
+from statsmodels.regression.mixed_linear_model import MixedLM
 
 from .inference import PAPER_BEST_M, design, effect_test, lowest_point_set, resample, usable_levels
 
@@ -78,8 +81,8 @@ def fit_polynomial(m: np.ndarray, rt: np.ndarray, degree: int = 4, weights: np.n
         degree = len(m) - 1
     if degree < 1:
         raise ValueError("a fit needs at least two levels")
-    res = (sm.OLS(rt, design(m, degree)) if weights is None else
-           sm.WLS(rt, design(m, degree), weights=np.asarray(weights, float))).fit()
+    res = (OLS(rt, design(m, degree)) if weights is None else
+           WLS(rt, design(m, degree), weights=np.asarray(weights, float))).fit()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ci = np.asarray(res.conf_int(0.05)) if res.df_resid > 0 else np.full((degree + 1, 2), np.nan)
@@ -120,7 +123,7 @@ def mixed_model(trials: pd.DataFrame, degree: int, lo: float, hi: float) -> dict
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            res = sm.MixedLM(data["log_rt"], X, groups=data["subject"]).fit(reml=True)
+            res = MixedLM(data["log_rt"], X, groups=data["subject"]).fit(reml=True)
         except (np.linalg.LinAlgError, ValueError) as err:
             return {"fitted": False, "note": f"MixedLM failed: {err}"}
     fe = res.fe_params.to_numpy()
