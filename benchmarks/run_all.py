@@ -1,11 +1,11 @@
 """Run the comparison benchmarks and write their tables into BENCHMARKS.md.
 
-Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing online_loading analyze]
+Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing online_loading analyze build]
      [--reference DIR]
 Each script prints one Markdown section between `<!-- begin: NAME -->` and `<!-- end: NAME -->`;
 this replaces the section of the same name in BENCHMARKS.md (appending it when missing) and adds
 the date and the machine. click_timing needs an X server: $DISPLAY, or an Xvfb started here.
---reference: a checkout of another version for bench_pipeline and bench_analyze to time alongside ours.
+--reference: a checkout of another version for bench_pipeline, bench_analyze and bench_build to time alongside ours.
 """
 from __future__ import annotations
 
@@ -24,7 +24,8 @@ HERE = Path(__file__).resolve().parent
 PAGE = HERE.parent / "BENCHMARKS.md"
 SCRIPTS = {"bvh_fk": ["bench_bvh_fk.py"], "dtw": ["bench_dtw.py"], "pipeline": ["bench_pipeline.py"],
            "click_timing": ["bench_click_timing.py"], "online_timing": ["bench_online_timing.py"],
-           "online_loading": ["bench_online_loading.py"], "analyze": ["bench_analyze.py"]}
+           "online_loading": ["bench_online_loading.py"], "analyze": ["bench_analyze.py"],
+           "build": ["bench_build.py"]}
 
 
 def run(name: str, extra: list[str], env: dict) -> str:
@@ -42,7 +43,7 @@ def run(name: str, extra: list[str], env: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", choices=list(SCRIPTS), default=list(SCRIPTS))
-    ap.add_argument("--reference", help="another version's checkout, for the pipeline and analyze benchmarks")
+    ap.add_argument("--reference", help="another version's checkout, for the pipeline, analyze and build benchmarks")
     args = ap.parse_args()
     env = dict(os.environ, PYTHONPATH=str(HERE.parent))
     xvfb = None
@@ -56,7 +57,7 @@ def main() -> None:
     try:
         page = PAGE.read_text()
         for name in args.only:
-            extra = ["--reference", args.reference] if name in ("pipeline", "analyze") and args.reference else []
+            extra = ["--reference", args.reference] if name in ("pipeline", "analyze", "build") and args.reference else []
             section = run(name, extra, env)
             pattern = re.compile(rf"<!-- begin: {name} -->.*?<!-- end: {name} -->", re.S)
             page = pattern.sub(lambda _: section, page) if pattern.search(page) else page + "\n" + section + "\n"
