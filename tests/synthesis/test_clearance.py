@@ -4,7 +4,7 @@ Judged here by the capsule body (stimuli/body.py), not by the rule the clean-up 
 import numpy as np
 
 from stimuli.body import BodyPoints, clearance_curves
-from synthesis.clearance import TURN_DEG_S, Arm, _cone, arm_distances, clear_arms, clear_legs, leg_distances
+from synthesis.clearance import TURN_DEG_S, Arm, _cone, _needed, arm_distances, clear_arms, clear_legs, leg_distances
 from synthesis.contacts import Leg
 
 NAMES = ["Hips", "Spine", "Chest", "Neck", "UpperArm_L", "LowerArm_L", "Hand_L", "UpperArm_R", "LowerArm_R",
@@ -53,7 +53,6 @@ def test_an_arm_swung_across_the_belly_is_turned_out_whole():
 
 def test_a_leg_in_the_air_is_turned_out_and_a_planted_one_kept():
     n, rate = 120, 60.0
-    t = np.arange(n) / n
     pts = np.repeat(BASE[None], n, axis=0)
     airborne = np.zeros((n, 2), dtype=bool)
     airborne[40:80, 0] = True  # the left leg swings through, crossing towards the right one
@@ -77,3 +76,22 @@ def test_the_cone_is_the_least_curve_above_the_need_with_a_bounded_slope():
     c = _cone(need, 1.0)
     assert np.all(c >= need) and np.abs(np.diff(np.concatenate([c, c[:1]]))).max() <= 1.0 + 1e-12
     assert c[10] == 5.0 and c[14] == 1.0 and c[16] == 0.0 and c[30] == 2.0 and c[0] == 0.0
+
+
+def test_the_angle_grid_a_chunk_at_a_time_gives_the_first_clear_angle_of_the_whole_grid():
+    """The search stops at the first chunk with a clear angle; its answer is the whole grid's first
+    clear angle (0 to 60 degrees by 0.5), 60 where none is, also where distances fall and rise again."""
+    rng = np.random.default_rng(3)
+    base, grow = rng.uniform(0.0, 10.0, (60, 5)), rng.uniform(-0.05, 0.4, (60, 5))
+    base[:4] += 10.0  # clear unturned
+
+    def dist_at(frames, angles):  # (k, A, 5) cm: a wave on a trend, so clear angles come and go
+        return base[frames][:, None] + grow[frames][:, None] * angles[None, :, None] \
+            + 1.5 * np.sin(np.radians(9.0 * angles))[None, :, None]
+    least = np.full(5, 8.0)
+    grid = np.arange(0.0, 60.25, 0.5)
+    ok = np.all(dist_at(np.arange(60), grid) >= least, axis=2)
+    whole = np.where(ok.any(axis=1), grid[np.argmax(ok, axis=1)], 60.0)
+    found = _needed(dist_at, 60, least)
+    np.testing.assert_array_equal(found, whole)
+    assert (whole == 0).any() and (whole == 60).any() and (whole > 8).any()  # past the first chunk too

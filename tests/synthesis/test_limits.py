@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from synthesis import GaitSpace, Pose
 from synthesis.inplace import tile_loop
-from synthesis.limits import SPEED_LIMIT, global_rotations, soft_limit
+from synthesis.limits import SPEED_LIMIT, PoseRange, global_rotations, soft_limit
 from synthesis.timing import DURATION_LIMIT, TimingModel
 
 
@@ -71,6 +71,26 @@ def test_limited_walks_turn_no_faster_than_the_cap(real_space):
     # motion alone carries a joint past its cap, the parent's share is halved for a few rounds only
     assert worst <= 1.02
     assert SPEED_LIMIT == 1.0  # no faster than anyone recorded
+
+
+def test_the_joints_of_one_depth_searched_together_get_what_each_gets_alone(real_space, monkeypatch):
+    """The range searches the joints of one depth of the tree in one array: the walks are the ones a
+    search of each joint alone, parents first, gives, on real walkers whose limits bind at m = 4."""
+    walks = real_space.walks_[5::40]
+    together = [real_space.synthesise(w, 4.0) for w in walks]
+    assert sum(len(s.limited.changed) for s in together) >= 2 * len(walks)  # the limits bind, in many joints
+
+    def alone(self, own, pose, c_own, c, times, caps, bend_caps, most, todo, quat, world, shares):
+        over = []
+        for j in np.flatnonzero(todo):  # a BVH joint comes after its parent
+            over += self._level(np.array([j]), own, pose, c_own, c, times, caps, bend_caps, most, quat, world,
+                                shares)
+        return over
+    monkeypatch.setattr(PoseRange, "_shares", alone)
+    for w, syn in zip(walks, together):
+        one = real_space.synthesise(w, 4.0)
+        assert one.limited.changed == syn.limited.changed, w.name
+        np.testing.assert_allclose(one.motion.positions(), syn.motion.positions(), atol=1e-9, err_msg=w.name)
 
 
 def test_the_tempo_is_exaggerated_as_a_ratio_and_stays_in_the_range():
