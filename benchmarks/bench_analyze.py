@@ -9,12 +9,7 @@ the round's figure is the median of the 10. With --reference the versions altern
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,24 +33,13 @@ print(json.dumps({"analyze_s": statistics.median(times), "best_m": r["quartic"][
 """
 
 
-def one_round(checkout: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", ROUND], env=env, cwd=checkout, capture_output=True, text=True,
-                         check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
-    from common import emit, spread, table
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--reference", type=Path, help="a checkout of another version to time alongside")
-    args = ap.parse_args()
-    versions = {"ours": ROOT} | ({"reference": args.reference.resolve()} if args.reference else {})
+    from common import checkouts, emit, fresh_round, spread, table
+    args, versions = checkouts(__doc__.splitlines()[0], ROOT)
     results: dict[str, list[float]] = {name: [] for name in versions}
     for k in range(args.rounds):
         for name, checkout in versions.items():
-            r = one_round(checkout)
+            r = fresh_round(checkout, ROUND, OPENBLAS_NUM_THREADS="1")
             results[name].append(r["analyze_s"])
             print(f"round {k + 1} {name:9s}: analyze {1e3 * r['analyze_s']:.0f} ms (best m {r['best_m']:.4f})")
     row = ["analyze, 8 sessions, 200 resamples"] + [spread(results[n]) for n in versions]

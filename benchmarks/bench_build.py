@@ -12,12 +12,7 @@ apart, which names the code), so the table says whether the two versions built t
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,26 +47,15 @@ print(json.dumps({"demo_s": demo_s, "paper_s": paper_s, "demo": digest(out / "de
 """
 
 
-def one_round(checkout: Path, data: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", ROUND, str(data)], env=env, cwd=checkout, capture_output=True,
-                         text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
-    from common import REAL_DATA, emit, real_files, spread, table
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--reference", type=Path, help="a checkout of another version to time alongside")
-    args = ap.parse_args()
+    from common import REAL_DATA, checkouts, emit, fresh_round, real_files, spread, table
     real_files()  # exits naming the folder when the takes are not there
-    versions = {"ours": ROOT} | ({"reference": args.reference.resolve()} if args.reference else {})
+    args, versions = checkouts(__doc__.splitlines()[0], ROOT)
     results: dict[str, dict[str, list[float]]] = {name: {"demo_s": [], "paper_s": []} for name in versions}
     digests: dict[str, set[tuple[str, str]]] = {name: set() for name in versions}
     for k in range(args.rounds):
         for name, checkout in versions.items():
-            r = one_round(checkout, REAL_DATA)
+            r = fresh_round(checkout, ROUND, str(REAL_DATA), OPENBLAS_NUM_THREADS="1")
             for step in ("demo_s", "paper_s"):
                 results[name][step].append(r[step])
             digests[name].add((r["demo"], r["paper"]))

@@ -10,12 +10,7 @@ every round, then the median and range of each step and the ratio of medians.
 """
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,13 +35,6 @@ print(json.dumps({"read_s": t1 - t0, "fit_s": t2 - t1, "exaggerate_9_s": t3 - t2
 """
 
 
-def one_round(checkout: Path, data: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(checkout))
-    out = subprocess.run([sys.executable, "-c", ROUND % str(data)], env=env, cwd=checkout, capture_output=True,
-                         text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def summary(rounds: list[dict], key: str) -> tuple[float, float, float]:
     values = [r[key] for r in rounds]
     return statistics.median(values), min(values), max(values)
@@ -58,17 +46,13 @@ def spread(rounds: list[dict], key: str) -> str:
 
 
 def main() -> None:
-    from common import REAL_DATA, emit, real_files, table
+    from common import REAL_DATA, checkouts, emit, fresh_round, real_files, table
     real_files()
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--reference", type=Path, help="a checkout of another version to time alongside")
-    args = ap.parse_args()
-    versions = {"ours": ROOT} | ({"reference": args.reference.resolve()} if args.reference else {})
+    args, versions = checkouts(__doc__.splitlines()[0], ROOT)
     results = {name: [] for name in versions}
     for k in range(args.rounds):
         for name, checkout in versions.items():
-            r = one_round(checkout, REAL_DATA)
+            r = fresh_round(checkout, ROUND % str(REAL_DATA))
             results[name].append(r)
             print(f"round {k + 1} {name:9s}: read {r['read_s']:.2f} s, fit {r['fit_s']:.2f} s, "
                   f"9 walks {1e3 * r['exaggerate_9_s']:.0f} ms ({r['walks']} walks fitted)")

@@ -6,7 +6,11 @@ range over rounds, and a headline ratio is the ratio of medians.
 """
 from __future__ import annotations
 
+import argparse
+import json
+import os
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -20,6 +24,24 @@ def real_files() -> list[Path]:
     if not files:
         sys.exit(f"real data not found at {REAL_DATA}")
     return files
+
+
+def checkouts(description: str, root: Path) -> tuple[argparse.Namespace, dict[str, Path]]:
+    """The command line of a benchmark that times another version alongside ours: (args with rounds
+    and reference, {"ours": root, "reference": the other checkout, when given})."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--reference", type=Path, help="a checkout of another version to time alongside")
+    args = ap.parse_args()
+    return args, {"ours": root} | ({"reference": args.reference.resolve()} if args.reference else {})
+
+
+def fresh_round(checkout: Path, code: str, *argv: str, **env: str) -> dict:
+    """Run `code` in a fresh Python process on `checkout`'s packages (its folder first on the path,
+    `env` added to the environment), with `argv`; the JSON object its last line prints."""
+    out = subprocess.run([sys.executable, "-c", code, *argv], env=dict(os.environ, PYTHONPATH=str(checkout), **env),
+                         cwd=checkout, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def alternate(fns: dict[str, Callable[[], object]], rounds: int = 7, inner: int = 20,
