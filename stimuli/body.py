@@ -16,7 +16,10 @@ Measured pairs (each the least clearance over the loop, over both sides):
   arm from a third of the way down, so its shoulder end, which is attached to the chest, does not
   count);
 - ``thigh``, ``shank``, ``foot``: a leg segment against the same segment of the other leg (one shank
-  through the other).
+  through the other);
+- ``forearm_axis``: the forearm (elbow to wrist) against the trunk's axis, the straight line from
+  the pelvis to the neck (a plain distance, no radii): a hand brought to the body's midline, which
+  the capsules miss where every recorded arm swings past the hip joints anyway.
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ RADII = {"torso": 0.055, "pelvis": 0.05, "upper_arm": 0.02, "forearm": 0.017, "h
          "thigh": 0.035, "shank": 0.025, "foot": 0.02}
 ARM_SEGMENTS = ("upper_arm", "forearm", "hand")
 LEG_SEGMENTS = ("thigh", "shank", "foot")
+AXIS_SEGMENTS = ("forearm_axis",)
 # where along the upper arm (from the shoulder) the judged part starts
 UPPER_ARM_FROM = 1.0 / 3.0
 
@@ -95,6 +99,7 @@ class Clearances:
     thigh: float
     shank: float
     foot: float
+    forearm_axis: float
 
     def as_dict(self) -> dict:
         """By pair, cm (None for a segment the figure lacks: a hand without a tip)."""
@@ -112,7 +117,8 @@ def clearance_curves(points: np.ndarray, body: BodyPoints, height: float | None 
     r = {k: v * h for k, v in RADII.items()}
     torso = [(points[:, body.torso[k]], points[:, body.torso[k + 1]]) for k in range(len(body.torso) - 1)]
     pelvis = (points[:, body.hips[0]], points[:, body.hips[1]])
-    out = {k: np.full(len(points), np.inf) for k in ARM_SEGMENTS + LEG_SEGMENTS}
+    out = {k: np.full(len(points), np.inf) for k in ARM_SEGMENTS + LEG_SEGMENTS + AXIS_SEGMENTS}
+    axis = (points[:, body.torso[0]], points[:, body.torso[-1]])
     for shoulder, elbow, wrist, tip in body.arms:
         s, e, w = points[:, shoulder], points[:, elbow], points[:, wrist]
         segments = {"upper_arm": (s + UPPER_ARM_FROM * (e - s), e), "forearm": (e, w)}
@@ -122,6 +128,7 @@ def clearance_curves(points: np.ndarray, body: BodyPoints, height: float | None 
             to_torso = np.min([segment_distance(a0, a1, b0, b1) for b0, b1 in torso], axis=0) - r["torso"]
             to_pelvis = segment_distance(a0, a1, *pelvis) - r["pelvis"]
             out[name] = np.minimum(out[name], np.minimum(to_torso, to_pelvis) - r[name])
+        out["forearm_axis"] = np.minimum(out["forearm_axis"], segment_distance(e, w, *axis))
     (lh, lk, la, lt), (rh, rk, ra, rt) = body.legs
     for name, (i0, i1, j0, j1) in {"thigh": (lh, lk, rh, rk), "shank": (lk, la, rk, ra),
                                    "foot": (la, lt, ra, rt)}.items():

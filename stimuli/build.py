@@ -16,30 +16,26 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import synthesis
-from synthesis import GaitSpace, Motion, Pose
+from synthesis import GaitSpace, Motion
 from synthesis.bvh import bvh_text
-from synthesis.clearance import Arm, arm_distances, clear_arms, clear_legs, leg_distances
-from synthesis.contacts import (CONTACT_TOLERANCE_CM, STANCE_FLOOR_PERCENTILE, Leg, contact_at, lift_feet, plant_feet,
-                                stance_floor, walker_slide)
+from synthesis.commands import CommandError
+from synthesis.contacts import CONTACT_TOLERANCE_CM, STANCE_FLOOR_PERCENTILE
 from synthesis.figure import capture_line
 from synthesis.timing import stride_length
 
-from .body import BodyPoints, Clearances, clearances, figure_height
-from .fidelity import Fidelity, as_recorded, as_taken, limb_difference, limbs, markdown as fidelity_markdown
-from .fidelity import phase_distance, reprojection, resample_loop
+from .clips import ClipMaker, changes, taken_points
+from .fidelity import Fidelity, as_recorded, as_taken, markdown as fidelity_markdown
+from .fidelity import phase_distance, reprojection
 from .fidelity import summary as fidelity_summary, write_fidelity
 from .measures import ClipMeasures, measure_clip
 from .plausibility import Plausibility
 from .population import (BELOW_FLOOR_CM, CLEARANCE_TOLERANCE_CM, EXTENSION_DEG, SLIDE_MEDIAN_FACTOR, SPEED_MARGIN,
-                         Population, beyond, in_margin, refusal, verdict)
+                         Population, in_margin, refusal, verdict)
 from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
-from .quality import TORSO_RADIUS_CM, FigurePoints, Quality, measure
+from .quality import TORSO_RADIUS_CM, Quality, measure
+from .remake import Remaker, markdown as remake_markdown
 from .store import FORMAT, StimulusSet, foreign_folder, load, new_folder, seal_of, sha256_file, stimulus_file
-from synthesis.commands import CommandError
-
-# the clean-up keeps arms this much (cm) farther from the spine than the recorded walkers come
-CLEAR_MARGIN_CM = 0.5
 
 
 class BuildError(CommandError, RuntimeError):
@@ -77,60 +73,6 @@ def walks_from_dataset(name: str, protocol: Protocol) -> SampleWalks:
 def default_set_path(protocol: Protocol, label: str | None = None) -> Path:
     """Where build_stimuli puts a protocol's set when no --out is given."""
     return Path("stimulus-sets") / f"{protocol.study.name}-{label or protocol.stimuli.dataset}"
-
-
-def _figure_points(space: GaitSpace) -> tuple[np.ndarray, list[str], list[int], FigurePoints]:
-    """Which of the FK points (joints then End Sites) a figure shows, their parents, and roles.
-
-    Every joint of the figure (:mod:`synthesis.figure`: its root is the body root, its joints have
-    the figure's names) and its End Sites but zero-length ones; a joint's point is its index.
-    """
-    sk = space.skeleton_
-    keep = list(range(sk.n_joints))
-    names = list(sk.names)
-    parents = [int(p) for p in sk.parents]
-    for e, (par, off) in enumerate(zip(sk.end_sites, sk.end_offsets)):
-        if np.linalg.norm(off) > 1e-6:
-            keep.append(sk.n_joints + e)
-            names.append(f"{sk.names[par]}_end")
-            parents.append(int(par))
-    below = lambda j: tuple(i for i, p in enumerate(keep) if i != j and sk.is_below(_joint_of(sk, p), j, inclusive=True))
-    legs = tuple(Leg(sk.index(f"UpperLeg_{s}"), sk.index(f"LowerLeg_{s}"), sk.index(f"Foot_{s}"),
-                     sk.index(f"Toes_{s}"), below(sk.index(f"Foot_{s}"))) for s in "LR")
-    arms = tuple(Arm(sk.index(f"UpperArm_{s}"), sk.index(f"LowerArm_{s}"), sk.index(f"Hand_{s}"),
-                     below(sk.index(f"Hand_{s}"))) for s in "LR")
-    hands = (sk.index("Hand_L"), sk.index("Hand_R"))
-    spine = (space.root_, sk.index("Spine"), sk.index("Chest"), sk.index("Neck"))
-    return np.array(keep), names, parents, FigurePoints(space.root_, sk.index("Neck"), hands, legs, arms, spine)
-
-
-def _standing(pts: np.ndarray, jump: float, parts: FigurePoints, contact: np.ndarray,
-              times: np.ndarray) -> tuple[np.ndarray, float]:
-    """A looping clip (N, P, 3) and its jump (as :func:`_loop` gives them) raised or lowered so that
-    its feet stand at height 0 while they touch the floor (:func:`synthesis.contacts.stance_floor`):
-    a capture's own floor height, or the sample's mean height a walk was made from, is no part of
-    how it walks. contact: (R, 2, 2) its contact timing on the reference timeline; times: (R,)
-    seconds into the clip of each reference frame."""
-    n = len(pts)
-    floor = stance_floor(pts, parts.legs, contact_at(contact, times, np.arange(n) / n * times[-1]))
-    return pts - np.array([0.0, floor, 0.0]), jump
-
-
-def _joint_of(sk, point: int) -> int:
-    """The joint an FK point is (joints, then End Sites by their parent joint)."""
-    return point if point < sk.n_joints else int(sk.end_sites[point - sk.n_joints])
-
-
-def _loop(pose: Pose, rate: float, keep: np.ndarray) -> tuple[np.ndarray, float]:
-    """A looping clip of figure points at `rate` Hz from a pose whose last frame repeats its first
-    phase; returns (N, P, 3) float64 and the jump (cm) closed by spreading it over the loop."""
-    n = max(2, int(round(pose.duration * rate)))
-    frames = np.arange(n + 1) * (pose.n_frames - 1) / n
-    pts = pose.sample(frames).positions(end_sites=True)[:, keep]
-    residual = pts[-1] - pts[0]
-    jump = float(np.linalg.norm(residual, axis=-1).mean())
-    closed = pts[:-1] - (np.arange(n) / n)[:, None, None] * residual
-    return closed, jump
 
 
 def code_fingerprint() -> str:
@@ -281,79 +223,6 @@ class ComputedSet:
     parents: list[int]
 
 
-@dataclass(frozen=True)
-class Walker:
-    """What the clean-up and the verdict take from a walker's original clip (the recording, (F, P, 3)
-    points): its quality (lowest point, belt speed, ...) and measures, its bones' speeds (P,), its
-    capsule clearances (the verdict's, :mod:`stimuli.body`), and the least distance of each arm point
-    from the trunk (8,) and between the legs' points (7, 7) (the clean-up's, :mod:`synthesis.clearance`)."""
-
-    points: np.ndarray
-    quality: Quality
-    measures: ClipMeasures
-    speeds: np.ndarray
-    clearance: Clearances
-    arm_least: np.ndarray
-    leg_least: np.ndarray
-
-    @classmethod
-    def of(cls, pts: np.ndarray, jump: float, parts: FigurePoints, body: BodyPoints, parents: list[int], rate: float,
-           floor: float, height: float) -> "Walker":
-        quality = measure(pts, parts, rate, floor, jump)
-        measures, speeds = measure_clip(pts, parts, parents, rate)
-        hips = (parts.legs[0].hip, parts.legs[1].hip)
-        arms = np.min([arm_distances(pts, arm, list(parts.spine), hips).min(axis=0) for arm in parts.arms], axis=0)
-        return cls(pts, quality, measures, speeds, clearances(pts, body, height), arms,
-                   leg_distances(pts, parts.legs).min(axis=0))
-
-
-def _clean(pts: np.ndarray, parts: FigurePoints, rate: float, contact: np.ndarray, slide: np.ndarray, m: float,
-           own: Walker, arm_least: np.ndarray, leg_least: np.ndarray, floor: float, fix_feet: bool,
-           fix_arms: bool) -> np.ndarray:
-    """The clean-up of one synthesised clip. contact: (F, 2, 2) its feet's contact timing (the walker's,
-    exaggerated with the level); slide: (F, 2, 2, 2) how the walker's own feet move over the floor at
-    each frame's phase (:func:`synthesis.contacts.walker_slide`). Feet move over the floor while they
-    touch as the walker's own do, in proportion between the mean walk (standing still) and the
-    walker (m = 0, as recorded) and fading again past it (half at m = 4; the recording's slide is no
-    part of the walker to exaggerate) (:func:`synthesis.contacts.plant_feet`),
-    a leg in the air is turned out where it would pass through the other, no foot goes below the floor
-    (or the walker's own lowest point), and an arm is turned out at the shoulder where it would come
-    nearer the spine line than the recorded walkers' arms (or the walker's own) do. arm_least (5,),
-    leg_least (7, 7): the recorded walkers' least distances; between the mean walk (m = -4) and the
-    walker (m = 0) the walker's own allowances count in proportion, so the mean walk is cleaned alike
-    for every walker."""
-    share = float(np.clip(1.0 + m / 4.0, 0.0, 1.0))
-    blend = lambda pop, mine: pop + share * (np.minimum(pop, mine) - pop)
-    if fix_feet:
-        # the walker's own slide is no part of its individuality: it fades away from m = 0 both ways
-        fades = 1.0 + m / 4.0 if m <= 0 else 1.0 / (1.0 + m / 4.0)
-        pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate, max(fades, 0.0) * slide)
-        pts = clear_legs(pts, parts.legs, blend(leg_least, own.leg_least), ~contact.any(axis=2), rate)
-        pts = lift_feet(pts, list(parts.legs), floor + share * min(0.0, own.quality.lowest_cm), rate, contact)
-    if fix_arms:
-        hips = (parts.legs[0].hip, parts.legs[1].hip)
-        pts = clear_arms(pts, list(parts.arms), list(parts.spine), hips, blend(arm_least, own.arm_least) + CLEAR_MARGIN_CM,
-                         rate)
-    return pts
-
-
-def _changes(before: np.ndarray, after: np.ndarray, parts: FigurePoints) -> dict:
-    """What the clean-up changed: points moved (cm, 95th percentile and largest) and knee and elbow
-    angles (degrees, largest, :func:`stimuli.fidelity.limb_difference`)."""
-    moved = np.linalg.norm(after - before, axis=-1)
-    knees, elbows = [[float(limb_difference(after, before, limb).max()) for limb in group]
-                     for group in (limbs(parts)[:2], limbs(parts)[2:])]
-    return {"points_p95_cm": round(float(np.percentile(moved, 95)), 4), "points_max_cm": round(float(moved.max()), 4),
-            "knee_max_deg": round(max(knees), 3), "elbow_max_deg": round(max(elbows), 3)}
-
-
-def _taken(pose: Pose, rate: float, keep: np.ndarray) -> np.ndarray:
-    """(N, P, 3) a walker's cut as recorded (before its loop was closed) at the phases its shown clip
-    is sampled at (:func:`_loop`)."""
-    n = max(2, int(round(pose.duration * rate)))
-    return pose.sample(np.arange(n) * (pose.n_frames - 1) / n).positions(end_sites=True)[:, keep]
-
-
 def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float, stride: float, quality: Quality,
            measures: ClipMeasures, speed_ratio: float, **extra) -> dict:
     """A stimulus's manifest entry."""
@@ -372,76 +241,53 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         space = GaitSpace(**_space_settings(protocol)).fit(walks.motions)
     names = space.names_
     targets = _choose_targets(protocol, names, targets_override)
-    keep, point_names, parents, parts = _figure_points(space)
-    rate = float(spec.display_rate)
-    fix = fix_feet or fix_arms
-    contacts = {w.name: space.contact_pattern(w) for w in space.walks_}
-    originals = {w.name: _standing(*_loop(w.cut, rate, keep), parts, contacts[w.name], w.times)
-                 for w in space.walks_}
-    floor = 0.0  # every clip stands on its own stance feet, whatever sample or capture it came from
-    body = BodyPoints.of(point_names)
-    height = float(np.median([figure_height(c) for c, _ in originals.values()]))
-    recorded = {n: Walker.of(pts, jump, parts, body, parents, rate, floor, height) for n, (pts, jump) in originals.items()}
-    population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()],
-                               [r.clearance for r in recorded.values()])
-    arm_least = np.min([r.arm_least for r in recorded.values()], axis=0)
-    leg_least = np.min([r.leg_least for r in recorded.values()], axis=0)
-    judge = Plausibility.fit({n: r.points for n, r in recorded.items()}, parts.root, rate)
+    maker = ClipMaker.of(space, float(spec.display_rate), fix_feet=fix_feet, fix_arms=fix_arms)
+    figure, parts, rate, floor = maker.figure, maker.figure.parts, maker.rate, maker.floor
+    originals = {n: (r.points, r.quality.loop_jump_cm) for n, r in maker.recorded.items()}
+    judge = Plausibility.fit({n: r.points for n, r in maker.recorded.items()}, parts.root, rate)
+    remaker = Remaker(maker)
     arrays, stimuli, fidelity = {}, [], []
     bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
     for w in bar:
-        own = recorded[w.name]
+        own = maker.recorded[w.name]
         rel = stimulus_file(w.name, None)
         arrays[rel] = own.points.astype(np.float32)
-        taken = _taken(w.raw, rate, keep)
+        taken = taken_points(w.raw, rate, figure.keep)
         # the walk the participant first sees alone is the recording: never cleaned
         stimuli.append(_entry(w.name, None, rel, own.points, rate, w.stride, own.quality, own.measures,
-                              population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
+                              maker.population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
                               taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4)))
-
-        own_contact = contacts[w.name]
-
-        def ship(m: float) -> tuple:
-            syn = space.synthesise(w, m)
-            raw, jump = _standing(*_loop(Pose.from_motion(syn.motion), rate, keep), parts, syn.contact, syn.times)
-            # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
-            if not (fix and m != 0.0):
-                return syn, raw, raw, jump
-            contact = syn.contact_at(np.arange(len(raw)) / len(raw) * syn.times[-1])
-            slide = walker_slide(own.points, w.times, own_contact, syn.times, len(raw), list(parts.legs))
-            return syn, raw, _clean(raw, parts, rate, contact, slide, m, own, arm_least, leg_least, floor, fix_feet,
-                                    fix_arms), jump
         levels = spec.levels if w.name in targets else [0.0]
-        clips = {m: ship(m) for m in levels}
-        own_back = space.scores(clips[0.0][0].motion) if w.name in targets else None
-        for m, (syn, raw, pts, jump) in clips.items():
-            motion = syn.motion
-            stride = stride_length(motion.positions(), space.root_, space.feet_, motion.fps)
-            before = measure(raw, parts, rate, floor, jump)
+        clips = {m: remaker.clip(w, m) for m in levels}
+        own_back = space.scores(clips[0.0][0].syn.motion) if w.name in targets else None
+        for m, (clip, judged, remade) in clips.items():
+            syn, raw, pts = clip.syn, clip.raw, clip.points
+            stride = stride_length(syn.motion.positions(), space.root_, space.feet_, syn.motion.fps)
             extra = {}
             if pts is not raw:
-                extra = {"quality_before_fix": before.as_dict(), "cleanup": _changes(raw, pts, parts),
-                         "measures_before_fix": measure_clip(raw, parts, parents, rate)[0].as_dict()}
-            quality = measure(pts, parts, rate, floor, jump) if extra else before
-            measures, speeds = measure_clip(pts, parts, parents, rate)
-            clear = clearances(pts, body, height)
+                extra = {"quality_before_fix": measure(raw, parts, rate, floor, clip.jump).as_dict(),
+                         "cleanup": changes(raw, pts, parts),
+                         "measures_before_fix": measure_clip(raw, parts, figure.parents, rate)[0].as_dict()}
+            if remade is not None:
+                extra["remade"] = remade.as_dict()
             rel = stimulus_file(w.name, m)
             arrays[rel] = pts.astype(np.float32)
-            why = beyond(measures, speeds, quality, clear, own.quality, own.clearance, population, rate)
+            why = judged.why
             far = float(judge.distances(pts, parts.root, rate, w.name).max())
             # the level it achieved: its scores against the walker's (a distractor's m = 0 is the walker)
-            rep = reprojection(space, w, motion, m, own_back) if w.name in targets else {}
+            rep = reprojection(space, w, syn.motion, m, own_back) if w.name in targets else {}
             share = rep.get("share", 1.0 if m == 0.0 else None)
             level = None if share is None else {"share": round(share, 6), "m": round(4.0 * (share - 1.0), 6),
                                                 "kept": None if m == -4.0 else round(share / (1.0 + m / 4.0), 6)}
             limits = {"binds": syn.binds, "joints": syn.limited.changed, "duration_factor": round(syn.duration_factor, 6),
                       "timing_share": round(syn.timing_share, 6)}
-            stimuli.append(_entry(w.name, m, rel, pts, rate, stride, quality, measures, population.speed_ratio(speeds),
+            speed_ratio = maker.population.speed_ratio(judged.speeds)
+            stimuli.append(_entry(w.name, m, rel, pts, rate, stride, judged.quality, judged.measures, speed_ratio,
                                   limits=limits, beyond=list(why.values()), beyond_by=list(why), achieved=level,
-                                  clearance=clear.as_dict(), plausibility_cm=round(far, 4), unlike=far > judge.limit_cm,
-                                  in_margin=in_margin(measures, speeds, population),
-                                  **extra))
-            row = {"measures": measures, "speed_ratio": population.speed_ratio(speeds), "beyond": list(why.values()),
+                                  clearance=judged.clearance.as_dict(), plausibility_cm=round(far, 4),
+                                  unlike=far > judge.limit_cm,
+                                  in_margin=in_margin(judged.measures, judged.speeds, maker.population), **extra))
+            row = {"measures": judged.measures, "speed_ratio": speed_ratio, "beyond": list(why.values()),
                    "limits_bind": syn.binds, "cleanup": extra.get("cleanup"), "plausibility_cm": far,
                    "achieved_share": share, "achieved_m": None if share is None else 4.0 * (share - 1.0)}
             if w.name in targets:
@@ -450,7 +296,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                 shown = as_taken(own.points, taken, parts.root)
                 row.update(duration_error=len(pts) / len(own.points) - 1,
                            joint_distance_cm=phase_distance(raw, own.points),
-                           skate_cm=quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
+                           skate_cm=judged.quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
                            seam_cm=w.seam_cm, floor_rise_cm_per_m=round(w.floor_rise, 4), original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
                            **{f"taken_{k}": v for k, v in as_taken(pts, taken, parts.root).items()},
                            **as_recorded(pts, own.points, parts))
@@ -479,10 +325,10 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                                 "heels' and toes' heights while they touch",
                        "extension_deg": EXTENSION_DEG, "speed_margin": SPEED_MARGIN,
                        "clearance_tolerance_cm": CLEARANCE_TOLERANCE_CM, "slide_median_factor": SLIDE_MEDIAN_FACTOR,
-                       "figure_height_cm": round(height, 4),
-                       "arm_least_cm": [round(float(v), 4) for v in arm_least],
-                       "leg_least_cm": np.round(leg_least, 4).tolist()},
-        "skeleton": {"points": point_names, "parents": parents, "units": "cm", "up": "+Y", "facing": "+Z",
+                       "figure_height_cm": round(maker.height, 4),
+                       "arm_least_cm": [round(float(v), 4) for v in maker.arm_least],
+                       "leg_least_cm": np.round(maker.leg_least, 4).tolist()},
+        "skeleton": {"points": figure.names, "parents": figure.parents, "units": "cm", "up": "+Y", "facing": "+Z",
                      "floor_cm": round(floor, 4), "root": parts.root, "neck": parts.neck,
                      "feet": [[leg.ankle, leg.toes] for leg in parts.legs], "hands": list(parts.hands)},
         "space": {"walkers": len(names), "reference": names[space.reference_], "components": len(space.components_),
@@ -490,7 +336,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                   "pose": spec.pose, "timing": spec.timing, "skipped": space.skipped_},
         "stride_fit": {"slope_s_per_cm": fit.slope, "intercept_s": fit.intercept, "r2": fit.r2, "n": fit.n},
         "fidelity": fidelity_summary(fidelity),
-        "population": population.as_dict(),
+        "population": maker.population.as_dict(),
         "plausibility": judge.as_dict(),
         "verdict": judged,
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
@@ -499,7 +345,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                     for i, w in enumerate(space.walks_)],
         "stimuli": stimuli,
     }
-    return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, parents)
+    return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, figure.parents)
 
 
 def _write_set(folder: Path, built: ComputedSet) -> None:
@@ -513,7 +359,8 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
     pop = Population.from_dict(built.manifest["population"])
     _write_quality(folder, built.stimuli, fix, built.manifest["verdict"]["line"],
-                   population_markdown(built.stimuli, pop) + fidelity_markdown(built.fidelity))
+                   remake_markdown(built.stimuli) + population_markdown(built.stimuli, pop)
+                   + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)
     from .figures import write_figures
     write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,

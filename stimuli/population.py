@@ -15,8 +15,8 @@ gait events). A synthesised stimulus is beyond a person when
   display frames of the figures; the verdict names every stimulus that uses the margin);
 - its gait cycle lies outside the recorded range by more than half a display frame per cycle;
 - a stance slides farther than the farthest-sliding recorded stance;
-- an arm segment (upper arm, forearm, hand) comes nearer the torso or pelvis, or one leg segment
-  nearer the other leg's, than in any recorded walker's clip (capsules, :mod:`stimuli.body`; or than
+- an arm segment (upper arm, forearm, hand) comes nearer the torso or pelvis, a forearm nearer the
+  trunk's axis, or one leg segment nearer the other leg's, than in any recorded walker's clip (capsules, :mod:`stimuli.body`; or than
   in the walker's own, where that comes nearer) by more than CLEARANCE_TOLERANCE_CM;
 - a point is more than BELOW_FLOOR_CM below the floor (or below the walker's own lowest point,
   where its recording walks lower);
@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .body import ARM_SEGMENTS, LEG_SEGMENTS, Clearances
+from .body import ARM_SEGMENTS, AXIS_SEGMENTS, LEG_SEGMENTS, Clearances
 from .measures import ClipMeasures
 from .quality import Quality
 
@@ -55,11 +55,17 @@ SLIDE_MEDIAN_FACTOR = 1.2
 TAKEN_P95_CM = 3.0
 # a stimulus keeping less than this share of the exaggeration its level asks for is named
 KEPT_LEAST = 0.75
-_PAIRS = ARM_SEGMENTS + LEG_SEGMENTS
+# a stimulus whose achieved level falls this far (m) short of its nominal one is named, and a target
+# whose adjacent levels achieve levels this near each other (m)
+SHORT_M = 0.5
+SAME_M = 0.1
+_PAIRS = ARM_SEGMENTS + LEG_SEGMENTS + AXIS_SEGMENTS
 _PAIR_WORDS = {"upper_arm": "an upper arm", "forearm": "a forearm", "hand": "a hand", "thigh": "a thigh",
-               "shank": "a shank", "foot": "a foot"}
+               "shank": "a shank", "foot": "a foot",
+               "forearm_axis": "a forearm"}
 _PAIR_OF = {"upper_arm": "the torso", "forearm": "the torso", "hand": "the torso", "thigh": "the other thigh",
-            "shank": "the other shank", "foot": "the other foot"}
+            "shank": "the other shank", "foot": "the other foot",
+            "forearm_axis": "the trunk's axis (pelvis to neck)"}
 
 
 def apart(a: float, b: float, digits: int = 1) -> tuple[str, str]:
@@ -176,10 +182,13 @@ def beyond(m: ClipMeasures, speeds: np.ndarray, quality: Quality, clear: Clearan
 
 def verdict(stimuli: list[dict]) -> dict:
     """The set's verdict from its manifest entries: how many synthesised stimuli lie beyond a person,
-    how many by each measure, and which (with the reasons); and named apart: the stimuli unlike every
-    recorded walker (:mod:`stimuli.plausibility`), those keeping less than KEPT_LEAST of the
-    exaggeration their level asks for, and the walkers whose walk shown alone lies farther than
-    TAKEN_P95_CM from the take as recorded (a loop that could not close near its seam); and one line."""
+    how many by each measure, and which (with the reasons); those the judges made again
+    (:mod:`stimuli.remake`), by judge; and named apart: the stimuli unlike every recorded walker
+    (:mod:`stimuli.plausibility`), those keeping less than KEPT_LEAST of the exaggeration their level
+    asks for, those whose achieved m falls more than SHORT_M short of the nominal m, the targets whose
+    adjacent levels achieve levels within SAME_M of each other, and the walkers whose walk shown
+    alone lies farther than TAKEN_P95_CM from the take as recorded (a loop that could not close near
+    its seam); and one line."""
     synthesised = [e for e in stimuli if e["m"] is not None]
     bad = [e for e in synthesised if e.get("beyond")]
     unlike = [e["id"] for e in synthesised if e.get("unlike")]
@@ -187,6 +196,9 @@ def verdict(stimuli: list[dict]) -> dict:
              and e["m"] != 0.0 and e["achieved"]["kept"] < KEPT_LEAST]
     unclosed = [e["walker"] for e in stimuli if e["m"] is None and (e.get("taken") or {}).get("p95_cm", 0.0) > TAKEN_P95_CM]
     margin = [e["id"] for e in synthesised if e.get("in_margin") and not e.get("beyond")]
+    remade = [e for e in synthesised if e.get("remade")]
+    remade_by = Counter(k for e in remade for k in e["remade"]["by"])
+    falls, same = _level_shortfalls(synthesised)
     by = Counter(k for e in bad for k in e.get("beyond_by", []))
     if not bad:
         line = (f"all {len(synthesised)} synthesised stimuli within a person's range (the recorded walkers', measured "
@@ -194,6 +206,13 @@ def verdict(stimuli: list[dict]) -> dict:
     else:
         counts = ", ".join(f"{k} {n}" for k, n in by.most_common())
         line = f"{len(bad)} of {len(synthesised)} synthesised stimuli beyond a person's range ({counts})"
+    if remade:
+        line += (f"; {len(remade)} made again with less of their walker's deviation to get there (first found beyond "
+                 "by: " + ", ".join(f"{k} {n}" for k, n in remade_by.most_common()) + ")")
+    if falls:
+        line += f"; {len(falls)} achieving a level more than {SHORT_M:g} short of their nominal m"
+    if same:
+        line += f"; {len(same)} targets with adjacent levels achieving the same m (within {SAME_M:g})"
     if unlike:
         line += (f"; {len(unlike)} unlike every recorded walker (poses farther from the others' than any recorded "
                  "walker's)")
@@ -205,7 +224,24 @@ def verdict(stimuli: list[dict]) -> dict:
         line += f"; {len(margin)} faster than the fastest recorded within the {100 * SPEED_MARGIN:g} % measuring margin"
     return {"synthesised": len(synthesised), "beyond": len(bad), "by_measure": dict(by.most_common()), "line": line,
             "stimuli": {e["id"]: e["beyond"] for e in bad}, "unlike": unlike, "short": short, "unclosed": unclosed,
-            "margin": margin}
+            "margin": margin, "remade": {e["id"]: e["remade"]["by"] for e in remade},
+            "remade_by": dict(remade_by.most_common()), "falls_short": falls, "same_levels": same}
+
+
+def _level_shortfalls(synthesised: list[dict]) -> tuple[list[str], dict[str, list[list[float]]]]:
+    """The stimuli whose achieved m falls more than SHORT_M short of their nominal m (towards the
+    walker: an m > 0 below it, an m < 0 above it), and per target the pairs of adjacent nominal
+    levels whose achieved levels lie within SAME_M of each other."""
+    got = [(e["id"], e["walker"], e["m"], e["achieved"]["m"]) for e in synthesised
+           if (e.get("achieved") or {}).get("m") is not None]
+    falls = [i for i, _, m, a in got if (m > 0 and a < m - SHORT_M) or (m < 0 and a > m + SHORT_M)]
+    same: dict[str, list[list[float]]] = {}
+    for walker in sorted({w for _, w, _, _ in got}):
+        levels = sorted((m, a) for _, w, m, a in got if w == walker)
+        pairs = [[m0, m1] for (m0, a0), (m1, a1) in zip(levels, levels[1:]) if abs(a1 - a0) < SAME_M]
+        if pairs:
+            same[walker] = pairs
+    return falls, same
 
 
 def in_margin(m: ClipMeasures, speeds: np.ndarray, pop: Population) -> bool:

@@ -16,7 +16,7 @@ from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face
 from .contacts import CONTACT_TOLERANCE_CM, Leg, contact_at, foot_points, stance_floor
 from .limits import LimitReport, PoseRange, global_rotations
 from .motion import Motion
-from .pose import Pose, compose, inverse
+from .pose import Pose, compose, inverse, slerp
 from .pose_vectors import PoseCoder
 from .registration import register
 from .joint_map import CaptureError, JointMapError, check_joint_map
@@ -504,7 +504,8 @@ class GaitSpace:
         """The walk at exaggeration level m as a Motion (:meth:`synthesise` says what its limits did)."""
         return self.synthesise(motion, m, retime).motion
 
-    def synthesise(self, motion: Motion | Pose | PreparedWalk, m: float, retime: bool = True) -> Synthesis:
+    def synthesise(self, motion: Motion | Pose | PreparedWalk, m: float, retime: bool = True, *,
+                   hold: np.ndarray | None = None) -> Synthesis:
         """A walker exaggerated to level m (m = -4: the mean walk; 0: the walker; 4: twice its deviation).
 
         In the sample, with every component kept, this is the paper's x = theta0 + (1 + m/4) alpha E.
@@ -517,6 +518,12 @@ class GaitSpace:
         exaggerated as a ratio to the mean and the within-cycle timing with the pose
         (:meth:`TimingModel.exaggerate`). retime=False leaves the walk on the reference timeline.
         The walk is a loop facing +Z in place: its last frame is the first phase again.
+
+        hold : ndarray of shape (n_ref, J) or (J,), default=None
+            The share of its way from the walker (m = 0) to level m each joint keeps at each
+            reference frame (1: all of it, 0: the walker's own pose there; the root's share moves
+            its translation too). A stimulus set holds back the joints and frames its judges find
+            beyond a person (:mod:`stimuli.remake`); the timing is the level's.
         """
         if not np.isfinite(m):
             raise ValueError(f"m must be a finite number, got {m!r}")
@@ -557,8 +564,10 @@ class GaitSpace:
                 times, got = timed(share)
                 kept, limited = self.range_.limit(own, pose, times, cap, own_times=walk.times)
             pose = kept
-            if self.timing == "stride":
-                times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
+        if hold is not None:
+            pose = _held(own, pose, np.broadcast_to(np.asarray(hold, dtype=float), pose.rotations.shape[:2]))
+        if self.timing == "stride" and (limit or hold is not None):
+            times = np.linspace(0.0, self._stride_duration(pose), pose.n_frames)
         if retime:
             timed, times, frames = self._timed(pose, times)
             # past the walker, a joint the limits changed keeps their result as it is
@@ -674,6 +683,15 @@ class GaitSpace:
     def _check_fitted(self, attr: str) -> None:
         if not hasattr(self, attr):
             raise RuntimeError("this GaitSpace is not fitted yet; call fit(motions) first")
+
+
+def _held(own: Pose, pose: Pose, share: np.ndarray) -> Pose:
+    """`pose` moved back towards the walker's own (`own`, on the same frames) by share (F, J) per
+    joint and frame: rotations slerped, the root's translation (joint 0's share) lerped."""
+    share = np.clip(share, 0.0, 1.0)
+    rot = slerp(own.rotations, pose.rotations, share)
+    trans = own.translations + share[..., None] * (pose.translations - own.translations)
+    return pose.replace(rotations=rot, translations=trans)
 
 
 def _with_detail(timed: Pose, walk: PreparedWalk, own: Pose, frames: np.ndarray, weight: np.ndarray,

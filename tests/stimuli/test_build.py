@@ -243,24 +243,37 @@ def test_cli_and_preview(tmp_path, demo_set, capsys):
     assert main(["preview", "--stimuli", str(demo_set.path), "--walker", "nobody"]) == 2
 
 
-def test_a_protocol_can_refuse_a_set_with_stimuli_beyond_a_person(tmp_path, small, demo_walks, monkeypatch):
-    """A stricter knee rule (flexion past 60 degrees) makes some stimuli beyond a person: "flag" builds
-    the set and names them, "refuse" builds none and lists every one, by measure, naming no file."""
-    import stimuli.build as build
-    original = build.beyond
+def test_a_stricter_judge_makes_stimuli_again_and_refuses_only_walkers_beyond_it(tmp_path, small, demo_walks,
+                                                                                monkeypatch):
+    """A stricter knee rule (flexion past 60 degrees) finds stimuli beyond a person: they are made again
+    with less of their walker's deviation until the rule passes, and only a walker whose own walk
+    (m = 0) breaks it stays beyond: "flag" builds the set and names those, "refuse" builds none and
+    lists every one, by measure, naming no file."""
+    import stimuli.clips as clips
+    original = clips.beyond
 
     def strict(measures, *rest):
         why = original(measures, *rest)
         if measures.knee_max_deg > 60:
             why["knee flexion"] = f"a knee flexed to {measures.knee_max_deg:.1f} deg (recorded: 60.0 at most)"
         return why
-    monkeypatch.setattr(build, "beyond", strict)
+    monkeypatch.setattr(clips, "beyond", strict)
     demo_protocol = load_protocol(small[0])  # m = 0 and 4: quick
     flagged, _ = build_set(demo_protocol, demo_walks, tmp_path / "flag", progress=False)
     judged = flagged.manifest["verdict"]
-    flexed = [e for e in flagged.manifest["stimuli"] if e["m"] is not None and e["measures"]["knee_max_deg"] > 60]
-    assert flexed and judged["by_measure"]["knee flexion"] == len(flexed) <= judged["beyond"]
-    assert "beyond a person's range" in (flagged.path / "quality.md").read_text()
+    synthesised = [e for e in flagged.manifest["stimuli"] if e["m"] is not None]
+    remade = [e for e in synthesised if e.get("remade")]
+    assert remade and judged["remade_by"]["knee flexion"] == len(remade)
+    for e in remade:
+        assert "knee flexion" in e["remade"]["by"] and e["m"] == 4.0
+        # made again within the rule, or its walker's own walk is past it too
+        assert (e["measures"]["knee_max_deg"] <= 60) != (e["remade"]["how"] == "walker"), e["remade"]
+    flexed = [e for e in synthesised if e["measures"]["knee_max_deg"] > 60]
+    assert all(e["m"] == 0.0 or e["remade"]["how"] == "walker" for e in flexed)
+    assert judged["beyond"] == len(flexed) and judged.get("by_measure", {}).get("knee flexion", 0) == len(flexed)
+    assert "## Made again by the judges" in (flagged.path / "quality.md").read_text()
+    if not flexed:
+        pytest.fail("no demo walker's own knee flexes past 60 degrees: the refusal is not tested")
     refusing = demo_protocol.model_copy(update={"stimuli": demo_protocol.stimuli.model_copy(update={"extremes": "refuse"})})
     with pytest.raises(BuildError) as err:
         build_set(refusing, demo_walks, tmp_path / "refuse", progress=False)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from stimuli.build import _figure_points, _loop
+from stimuli.clips import Figure, loop_points
 from stimuli.measures import measure_clip
 from synthesis import Pose
 from synthesis.contacts import plant_feet
@@ -13,7 +13,8 @@ from synthesis.contacts import plant_feet
 
 @pytest.fixture(scope="module")
 def parts(demo_space):
-    return _figure_points(demo_space)
+    f = Figure.of(demo_space)
+    return f.keep, f.names, f.parents, f.parts
 
 
 def _knee_angles(p, legs):
@@ -35,7 +36,7 @@ def test_each_foot_stands_from_its_heel_strike_to_its_toe_off(demo_space):
 def _walker_at_m0(demo_space, keep, k: int, rate: float):
     """Walker k's m = 0 clip as figure points looped at `rate`, and its contacts per frame."""
     syn = demo_space.synthesise(demo_space.walks_[k], 0.0)
-    pts, _ = _loop(Pose.from_motion(syn.motion), rate, keep)
+    pts, _ = loop_points(Pose.from_motion(syn.motion), rate, keep)
     n = len(pts)
     return pts, syn.contact_at(np.arange(n) / n * syn.times[-1])
 
