@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from synthesis.commands import CommandError, run
+from synthesis.figure import parse_units
 
 from .fidelity import summary_line
 from .build import build_set, default_set_path, walks_from_dataset, walks_from_folder
@@ -33,12 +34,18 @@ def _build(argv: list[str]) -> int:
                     help="pin stance feet to the belt and onto the floor with leg IK (default: the protocol's, on)")
     ap.add_argument("--fix-arms", action=argparse.BooleanOptionalAction, default=None,
                     help="keep hands out of the torso with arm IK (default: the protocol's, on)")
+    ap.add_argument("--unit", action="append", metavar="UNIT | PATTERN=UNIT",
+                    help="the takes' length unit (mm, cm, m, in, cmu; default: the protocol's, found from the "
+                    "walker's height), or for the takes whose names match PATTERN alone ('child_*=in'; repeat it)")
     ap.add_argument("--force", action="store_true", help="replace a set built from other inputs")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     start = time.perf_counter()
     try:
         protocol = load_protocol(args.protocol)
+        if args.unit:
+            protocol = protocol.model_copy(update={"stimuli": protocol.stimuli.model_copy(
+                update={"unit": parse_units(args.unit)})})
         walks = walks_from_folder(args.motions) if args.motions else \
             walks_from_dataset(args.dataset or protocol.stimuli.dataset, protocol)
         out = Path(args.out) if args.out else default_set_path(protocol, walks.label)

@@ -36,7 +36,8 @@ class StimuliSpec(_Section):
     components: Union[int, float, None] = None
     feet: Optional[list[str]] = Field(None, min_length=2, max_length=2)
     joint_map: Optional[dict[str, str]] = None
-    unit: Literal["auto", "mm", "cm", "m", "in", "cmu"] = "auto"
+    # one unit for every take, or take-name patterns to units (one rig's in a pooled folder)
+    unit: Union[Literal["auto", "mm", "cm", "m", "in", "cmu"], dict[str, Literal["auto", "mm", "cm", "m", "in", "cmu"]]] = "auto"
     up: Literal["auto", "x", "y", "z", "-x", "-y", "-z"] = "auto"
     fix_feet: bool = True
     fix_arms: bool = True

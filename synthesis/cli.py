@@ -13,7 +13,7 @@ from . import __version__
 from .bvh import read_bvh_folder, write_bvh
 from .commands import CommandError, run
 from .contacts import on_stance_feet
-from .figure import UNITS, UP_AXES, capture_line
+from .figure import UNITS, UP_AXES, capture_line, parse_units
 from .joint_map import read_joint_map
 from .motion import Motion
 from .space import GaitSpace
@@ -72,8 +72,9 @@ def _main(argv: list[str] | None) -> int:
     ap.add_argument("--joint-map", metavar="FILE",
                     help="TOML file naming the takes' joints for the figure's roles where names do not say: "
                          "[joints] Hips = \"pelvis\" ...")
-    ap.add_argument("--unit", default="auto", choices=["auto", *UNITS],
-                    help="the takes' length unit (default: found from the walker's height)")
+    ap.add_argument("--unit", action="append", metavar="UNIT | PATTERN=UNIT",
+                    help=f"the takes' length unit ({', '.join(UNITS)}; default: found from the walker's height), or "
+                    "for the takes whose names match PATTERN alone ('child_*=in'; repeat it)")
     ap.add_argument("--up", default="auto", choices=["auto", *UP_AXES],
                     help="the takes' up axis (default: found from feet to head)")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
@@ -85,11 +86,12 @@ def _main(argv: list[str] | None) -> int:
         return 2
     try:
         joint_map = read_joint_map(args.joint_map) if args.joint_map else None
+        unit = parse_units(args.unit) if args.unit else "auto"
         walks, own = load_walks(args.dataset, args.motions)
         lab = {m.name for m in own} if args.motions and args.dataset else None
         n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
-                          feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=args.unit,
+                          feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=unit,
                           up=args.up).fit(walks)
     except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

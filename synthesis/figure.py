@@ -9,8 +9,10 @@ joint), ``LowerArm`` (elbow), ``Hand`` (wrist), ``UpperLeg`` (hip joint), ``Lowe
 :func:`to_figure` turns a walk on any skeleton into a walk on the figure:
 
 - lengths in centimetres: the file's unit is the one of mm, cm, m, inches or CMU's unit
-  (1/0.45 inch) that makes the walker 1.1-2.2 m tall from the lowest foot point to the top of the
-  head (the ranges do not overlap), unless given;
+  (1/0.45 inch) that makes the walker 0.9-2.2 m tall (a child of four to an adult) from the lowest
+  foot point to the top of the head, unless given; where two units give a person (35-39 file units:
+  a child under 1 m in inches or an adult over 2 m in CMU's unit) the take is refused naming both,
+  never read as either;
 - +Y up: the axis from the feet to the head is turned onto +Y (a Z-up file is turned to Y-up);
 - joints the figure does not draw (fingers, twist bones, extra spine segments, dummy roots, zero-
   length hip or collar joints) are folded into the figure joint above them, and a figure joint the
@@ -28,8 +30,9 @@ joint), ``LowerArm`` (elbow), ``Hand`` (wrist), ``UpperLeg`` (hip joint), ``Lowe
 """
 from __future__ import annotations
 
+import fnmatch
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +59,34 @@ TEMPLATE_ENDS = np.array([[0, 14, 1], [0, -17, 0], [0, -17, 0], [0, 0, 6], [0, 0
 _FILL_AT = {"Spine": 0.4, "Neck": 0.7, "Shoulder_L": 0.55, "Shoulder_R": 0.55, "Toes_L": 0.7, "Toes_R": 0.7}
 
 UNITS = {"mm": 0.1, "cm": 1.0, "m": 100.0, "in": 2.54, "cmu": 2.54 / 0.45}  # cm per file unit
-HEIGHT_CM = (110.0, 220.0)  # lowest foot point to top of head, walking
+HEIGHT_CM = (90.0, 220.0)  # lowest foot point to top of head, walking: a child of four to a tall adult
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
+
+
+def unit_for(name: str, unit: str | Mapping[str, str]) -> str:
+    """A take's unit setting: `unit` itself, or from a table of take-name patterns (shell-style,
+    ``child_*``) to units, the first pattern the name matches ('auto' where none does): one rig's
+    takes in a pooled folder given their unit, the others' found."""
+    if isinstance(unit, str):
+        return unit
+    return next((u for pattern, u in unit.items() if fnmatch.fnmatchcase(name, pattern)), "auto")
+
+
+def parse_units(values: Sequence[str]) -> str | dict[str, str]:
+    """The --unit options of a command: one UNIT for every take, or PATTERN=UNIT each (ValueError
+    naming the one that is neither)."""
+    table = {}
+    for v in values:
+        pattern, _, unit = v.rpartition("=")
+        if unit not in ("auto", *UNITS) or (not pattern and "=" in v):
+            raise ValueError(f"--unit {v}: expected a unit ({', '.join(('auto', *UNITS))}) or PATTERN=UNIT "
+                             "(a take-name pattern such as 'child_*=in')")
+        if not pattern:
+            if len(values) > 1:
+                raise ValueError(f"--unit {v}: with more than one --unit, each is PATTERN=UNIT")
+            return unit
+        table[pattern] = unit
+    return table
 
 
 def figure_skeleton(offsets: np.ndarray | None = None, end_offsets: np.ndarray | None = None) -> Skeleton:
@@ -431,11 +460,16 @@ def _unit(name: str, positions: np.ndarray, tips: dict, roles: dict, unit: str) 
     height = float(np.median(np.max(head, axis=0) - np.min(feet, axis=0)))
     if unit == "auto":
         fits = [u for u, cm in UNITS.items() if HEIGHT_CM[0] <= height * cm <= HEIGHT_CM[1]]
+        give = (f"give the unit: --unit UNIT (build_stimuli, exaggerate) or the protocol's unit, or for these takes "
+                f"alone --unit '{name or 'NAME'}*=UNIT' beside the others'")
         if not fits:
             raise CaptureError(f"{name or 'walk'}: the walker is {height:.4g} file units tall (lowest foot point to the "
-                             f"top of the head), which is a person's {HEIGHT_CM[0] / 100:g}-{HEIGHT_CM[1] / 100:g} m in "
-                             f"none of the units {', '.join(UNITS)}; give the unit (exaggerate --unit, the "
-                             "protocol's unit)")
+                               f"top of the head), which is a person's {HEIGHT_CM[0] / 100:g}-{HEIGHT_CM[1] / 100:g} m "
+                               f"in none of the units {', '.join(UNITS)}; {give}")
+        if len(fits) > 1:
+            heights = " or ".join(f"{height * UNITS[u] / 100:.2f} m in {u}" for u in fits)
+            raise CaptureError(f"{name or 'walk'}: the walker is {height:.4g} file units tall (lowest foot point to the "
+                               f"top of the head), which is {heights}: the unit cannot be told; {give}")
         unit = fits[0]
     if unit not in UNITS:
         raise CaptureError(f"{name or 'walk'}: the unit must be one of {', '.join(UNITS)}, got {unit!r}")

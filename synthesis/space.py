@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, periodic_heel_strikes,
                           periodic_toe_offs, steady_pairs)
-from .figure import Capture, fill_joints, to_figure, typical_rotations
+from .figure import Capture, fill_joints, to_figure, typical_rotations, unit_for
 from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, level_floor,
                       move_body, straighten, tile_loop, travel_fit, walk_in_place)
 from .contacts import CONTACT_TOLERANCE_CM, Leg, contact_at, foot_points, stance_floor
@@ -142,7 +142,8 @@ class GaitSpace:
     joint_map: figure role -> joint name for joints of the takes' skeletons whose names do not say
         what they are (:mod:`synthesis.joint_map`); every take is put on the figure
         (:func:`synthesis.figure.to_figure`) whatever its skeleton.
-    unit: the takes' length unit ('auto': from the walker's height; or mm, cm, m, in, cmu).
+    unit: the takes' length unit ('auto': from the walker's height; or mm, cm, m, in, cmu), or a table
+        of take-name patterns to units for one rig's takes in a pooled sample (:func:`synthesis.figure.unit_for`).
     up: the takes' up axis ('auto': from feet to head; or x, y, z, -x, -y, -z).
     skeleton: the canonical skeleton (the figure's topology); the mean of the walks' when None.
     loop: 'auto' (default) finds out per walk whether it loops (:func:`synthesis.gait_events.is_loop`:
@@ -178,7 +179,7 @@ class GaitSpace:
                  timing: str = "registration", reference: str | int = "medoid", window: int = 2,
                  slope_limit: int | None = 2, tolerance: float = 0.15, feet: tuple[str, str] | None = None,
                  skeleton: Skeleton | None = None, loop: str | bool = "auto", limits: bool = True,
-                 joint_map: dict[str, str | None] | None = None, unit: str = "auto", up: str = "auto",
+                 joint_map: dict[str, str | None] | None = None, unit: str | dict[str, str] = "auto", up: str = "auto",
                  on_error: str = "raise"):
         self.n_components = n_components
         self.pose = pose
@@ -243,7 +244,7 @@ class GaitSpace:
         CaptureError) naming the take where its skeleton, unit or up axis cannot be told."""
         pose = motion if isinstance(motion, Pose) else Pose.from_motion(motion)
         try:
-            figure, found = to_figure(pose, self._map(), self.unit, self.up)
+            figure, found = to_figure(pose, self._map(), unit_for(pose.name, self.unit), self.up)
         except CaptureError as err:
             raise FigureError(str(err)) from None
         if found.filled and hasattr(self, "fill_rotations_"):

@@ -207,7 +207,7 @@ def xserver():
 QUICK_MODULES = {
     "synthesis/test_bvh.py", "synthesis/test_bvh_fuzz.py", "synthesis/test_dtw.py", "synthesis/test_registration.py",
     "synthesis/test_known_answers.py", "synthesis/test_gait_events.py", "synthesis/test_contacts.py",
-    "synthesis/test_clearance.py", "synthesis/test_demo.py", "synthesis/test_pose.py", "stimuli/test_protocol.py",
+    "synthesis/test_clearance.py", "synthesis/test_demo.py", "synthesis/test_units.py", "synthesis/test_pose.py", "stimuli/test_protocol.py",
     "stimuli/test_view.py", "stimuli/test_body.py", "experiment/test_design_records.py", "experiment/test_text.py",
     "experiment/test_inputs.py", "observers/test_participant.py", "test_faults_table.py",
 }
