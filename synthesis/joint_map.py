@@ -182,10 +182,13 @@ def _limbs(sk: Skeleton, split, side: str, roles: dict) -> None:
             if base in words:
                 found[part].append(j)
     # 'LeftShoulder' is the clavicle where an arm joint follows it (MotionBuilder, Mixamo, Motive,
-    # Xsens MVN), the upper arm where a collar joint comes before it (CMU, Xsens BVH)
+    # Xsens MVN), the upper arm where a collar joint comes before it (CMU, Xsens BVH, a
+    # 'LeftClavicle') or the elbow is its child (a rig without clavicles: LeftShoulder, LeftElbow)
     for j in shoulders:
         below_arm = any(sk.is_below(a, j) for a in found["UpperArm"])
-        (found["Shoulder"] if below_arm or not found["Shoulder"] else found["UpperArm"]).append(j)
+        elbow_next = any(sk.parents[e] == j for e in found["LowerArm"])
+        clavicle = below_arm or not (found["Shoulder"] or elbow_next)
+        (found["Shoulder"] if clavicle else found["UpperArm"]).append(j)
     for part, joints in found.items():
         role = f"{part}_{side}"
         if role not in roles and joints:
