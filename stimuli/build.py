@@ -314,7 +314,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                      "settings": protocol.content()},
         "inputs": [dict(i, capture=space.captures_[i["name"]].as_dict() if i["name"] in space.captures_ else None)
                    for i in walks.inputs],
-        "capture": capture_line(space.captures_.values()),
+        "capture": capture_line(space.captures_.values()) + _once_line(space),
         "dataset": walks.label,
         "display_rate": rate,
         "fix_feet": fix_feet,
@@ -341,11 +341,16 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "verdict": judged,
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
                      "pc2": round(float(space.scores_[i, 1]), 6) if space.scores_.shape[1] > 1 else 0.0,
-                     "duration_s": round(w.duration, 6), "stride_cm": round(w.stride, 4)}
+                     "duration_s": round(w.duration, 6), "stride_cm": round(w.stride, 4), "one_cycle_twice": w.once}
                     for i, w in enumerate(space.walks_)],
         "stimuli": stimuli,
     }
     return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, figure.parents)
+
+
+def _once_line(space: GaitSpace) -> str:
+    once = [w.name for w in space.walks_ if w.once]
+    return f"; {len(once)} short passes of one whole cycle, each played twice: {', '.join(once)}" if once else ""
 
 
 def _write_set(folder: Path, built: ComputedSet) -> None:

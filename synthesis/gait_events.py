@@ -148,7 +148,8 @@ def steady_pairs(positions: np.ndarray, root: int, feet: tuple[int, int], fps: f
     left, right = ev.left, ev.right
     label = name or "walk"
     if len(left) < 3:
-        raise GaitCycleError(f"{label}: found {len(left)} left heel strikes; two gait cycles need 3")
+        raise GaitCycleError(f"{label}: found {len(left)} left heel strikes; two gait cycles need 3, one whole cycle "
+                             "(used played twice) 2 with a right heel strike between")
     z = positions[:, root, 2]
     frames = np.arange(len(z))
     zi = lambda f: np.interp(f, frames, z)
@@ -170,6 +171,26 @@ def steady_pairs(positions: np.ndarray, root: int, feet: tuple[int, int], fps: f
         s, e = float(starts[i]), float(ends[i + 1])
         out.append(CycleCut(s, float(ends[i]), e, (rs[0], rs[1]), float((zi(e) - zi(s)) / (e - s) * fps)))
     return out
+
+
+def one_cycle(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float) -> CycleCut | None:
+    """The one whole gait cycle of a short pass (two left heel strikes with one right strike between,
+    too few for two cycles), as a CycleCut whose `middle` is its end (the cycle is to be played twice);
+    None where a take has no such cycle or has enough strikes for two. Of several, the one nearest
+    the middle of the take."""
+    ev = heel_strikes(positions, root, feet, fps)
+    left, right = ev.left, ev.right
+    if len(left) < 2 or len(left) >= 3:
+        return None
+    cycles = [(float(s), float(e)) for s, e in zip(left[:-1], left[1:]) if np.sum((right > s) & (right < e)) == 1]
+    if not cycles:
+        return None
+    centre = (len(positions) - 1) / 2
+    s, e = min(cycles, key=lambda c: abs((c[0] + c[1]) / 2 - centre))
+    r = float(right[(right > s) & (right < e)][0])
+    z = positions[:, root, 2]
+    speed = float((np.interp(e, np.arange(len(z)), z) - np.interp(s, np.arange(len(z)), z)) / (e - s) * fps)
+    return CycleCut(s, e, e, (r, r), speed)
 
 
 def loop_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "") -> CycleCut:

@@ -8,8 +8,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, periodic_heel_strikes,
-                          periodic_toe_offs, steady_pairs)
+from .gait_events import (CycleCut, GaitCycleError, find_feet, is_loop, loop_cycles, one_cycle,
+                          periodic_heel_strikes, periodic_toe_offs, steady_pairs)
 from .figure import Capture, fill_joints, to_figure, typical_rotations, unit_for
 from .inplace import (STRAIGHT_DEG, TURN_LIMIT_DEG, body_sides, close_seam, face_forward, heading_track, level_floor,
                       move_body, straighten, tile_loop, travel_fit, walk_in_place)
@@ -91,7 +91,8 @@ class PreparedWalk:
     take's poses at the cut's two ends were (cm, :func:`_seam_gap`), what closing the loop took
     (:func:`synthesis.inplace.close_seam`); floor_rise: how far the take's floor rose, cm per metre
     of travel, levelled out (:func:`synthesis.inplace.level_floor`; 0 for a loop or a treadmill take);
-    raw: the cut as recorded (its floor levelled), before it was closed. warp:
+    raw: the cut as recorded (its floor levelled), before it was closed. once: the take is a short
+    pass with one whole cycle, cut as that cycle played twice (:meth:`GaitSpace._played_twice`). warp:
     (n_ref,) fractional cut frames matched to each reference frame (None before registration).
     aligned: the cut warped onto the reference timeline.
     """
@@ -108,6 +109,7 @@ class PreparedWalk:
     raw: Pose | None = None
     warp: np.ndarray | None = None
     aligned: Pose | None = None
+    once: bool = False
 
     @property
     def times(self) -> np.ndarray:
@@ -258,7 +260,9 @@ class GaitSpace:
         A take (not a loop) gives its two steady cycles nearest its middle; it must travel the way
         the body faces when it travels at all (a sidestep or a backward walk raises GaitCycleError).
         A loop gives two cycles from the left heel strike nearest its first frame (played on past
-        its end; a one-cycle loop twice). A take along a curve (its heading, followed over a
+        its end; a one-cycle loop twice). A take with one whole cycle and too few heel strikes for two (a
+        short pass across a small volume) gives that cycle, in place and closed at its seam, played
+        twice (``once``; :meth:`fit` warns naming them). A take along a curve (its heading, followed over a
         second, turns by more than :data:`~synthesis.inplace.STRAIGHT_DEG`) is straightened first,
         frame by frame (:func:`~synthesis.inplace.straighten`); one that turns more than
         :data:`~synthesis.inplace.TURN_LIMIT_DEG` per gait cycle over its cut raises GaitCycleError.
@@ -283,6 +287,7 @@ class GaitSpace:
         pose, positions = face_forward(pose, self.root_, self.sides_)
         loop = not curved and (is_loop(positions, self.root_, self.feet_, pose.fps) if self.loop == "auto"
                                else bool(self.loop))
+        single = None
         if loop:
             events = loop_cycles(positions, self.root_, self.feet_, pose.fps, pose.name)
             pose = tile_loop(pose, self.root_, 3)
@@ -292,8 +297,19 @@ class GaitSpace:
             toes = [c for f in self.feet_ for c in self.skeleton_.children(f)]
             pose, positions, rise = level_floor(pose, positions, self.root_, [*self.feet_, *toes])
             self._check_travel(positions, pose.fps, pose.name)
-            pairs = steady_pairs(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
-            events, turn = self._best_cut(pairs, positions, yaw if curved else None, pose.fps, pose.name)
+            single = one_cycle(positions, self.root_, self.feet_, pose.fps)
+            if single is None:
+                pairs = steady_pairs(positions, self.root_, self.feet_, pose.fps, pose.name, self.tolerance)
+                events, turn = self._best_cut(pairs, positions, yaw if curved else None, pose.fps, pose.name)
+            else:
+                steps = np.abs(np.diff(yaw))[int(single.start):int(np.ceil(single.end))] if curved else np.zeros(0)
+                turn = float(np.degrees(steps.sum()))
+                if turn > TURN_LIMIT_DEG:
+                    raise GaitCycleError(f"{pose.name or 'walk'}: turns {turn:.0f} degrees over its one whole gait "
+                                         f"cycle; at most {TURN_LIMIT_DEG:g} can be straightened")
+                seam = float(_seam_gap(positions, single.start, single.end, self.root_, pose.fps))
+                pose, events = self._played_twice(pose, single)
+                positions = pose.positions()
         duration = (events.end - events.start) / pose.fps
         # every cut at one rate, so that registration's windows and steps span the same time whatever
         # rate a take was captured at
@@ -304,11 +320,22 @@ class GaitSpace:
         floor = stance_floor(cut.positions(), self._feet())
         cut, raw = (move_body(p, self.root_, 0.0, np.array([0.0, -floor, 0.0])) for p in (cut, raw))
         stride = stride_length(cut.positions(), self.root_, self.feet_, cut.fps)
-        seam = float(_seam_gap(positions, events.start, events.end, self.root_, pose.fps))
+        if single is None:
+            seam = float(_seam_gap(positions, events.start, events.end, self.root_, pose.fps))
         walk = PreparedWalk(pose.name, cut, events, duration, stride, loop, turn=turn, seam_cm=seam, floor_rise=rise,
-                            raw=raw.replace(fps=cut.fps))
+                            raw=raw.replace(fps=cut.fps), once=single is not None)
         _check_human(walk)
         return walk
+
+    def _played_twice(self, pose: Pose, single: CycleCut) -> tuple[Pose, CycleCut]:
+        """A short pass's one whole cycle (:func:`synthesis.gait_events.one_cycle`) made to walk in
+        place, closed at its seam and played twice: the pose and the cut of its two cycles."""
+        k = max(3, int(round(single.end - single.start)) + 1)
+        cycle = pose.sample(np.linspace(single.start, single.end, k))
+        cycle = close_seam(walk_in_place(cycle, self.root_, self.sides_), self.root_)
+        right = (single.right[0] - single.start) * (k - 1) / (single.end - single.start)
+        n = k - 1
+        return tile_loop(cycle, self.root_, 2), CycleCut(0.0, float(n), float(2 * n), (right, right + n), single.speed)
 
     def _best_cut(self, pairs: list[CycleCut], positions: np.ndarray, yaw: np.ndarray | None, fps: float,
                   name: str) -> tuple[CycleCut, float]:
@@ -408,6 +435,10 @@ class GaitSpace:
         walks = self._drop_outliers(walks)
         for _, reason in self.skipped_:  # one line each, naming the take (a command prints them as they are)
             warnings.warn(f"skipped {reason}", stacklevel=3)
+        once = [w.name for w in walks if w.once]
+        if once:
+            warnings.warn(f"{len(once)} short passes with one whole gait cycle, each used as that cycle played twice: "
+                          + ", ".join(once), stacklevel=3)
         if len(walks) < 2:
             raise ValueError("fewer than two walks have two usable gait cycles")
         self.reference_ = self._choose_reference(walks)

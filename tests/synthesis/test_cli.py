@@ -70,9 +70,9 @@ def test_a_take_with_a_wrong_frame_time_is_skipped_and_named_not_fitted(tmp_path
 
 def test_a_take_whose_unit_fits_no_persons_height_is_skipped_with_its_height_and_the_unit_given_reads_it(tmp_path,
                                                                                                        capsys):
-    """README's faults row "a unit that fits no person's height": children captured in metres are
-    1.0 file units tall, a person in none of the units; the take is named with that height, and
-    `--unit m` reads them."""
+    """README's faults row "a unit that fits no person's height": toddlers captured in metres are
+    0.8 file units tall, a person (0.9-2.2 m) in none of the units; the take is named with that
+    height, and `--unit m` reads them."""
     from synthesis import demo_walkers, write_bvh
     from tests.synthesis.test_figure import scaled
     mixed, children = tmp_path / "mixed", tmp_path / "children"
@@ -80,12 +80,12 @@ def test_a_take_whose_unit_fits_no_persons_height_is_skipped_with_its_height_and
     children.mkdir()
     for m in demo_walkers(n=6, seed=3):
         write_bvh(m, mixed / f"{m.name}.bvh")
-        write_bvh(scaled(m, 0.006), children / f"{m.name}.bvh")
+        write_bvh(scaled(m, 0.0047), children / f"{m.name}.bvh")
     (mixed / "demo_01.bvh").write_bytes((children / "demo_01.bvh").read_bytes())
     assert main(["--motions", str(mixed), "--m", "0", "--out", str(tmp_path / "out")]) == 0
     skipped = dict(json.loads((tmp_path / "out" / "space.json").read_text())["skipped"])
     assert list(skipped) == ["demo_01"]
-    assert re.search(r"the walker is 1\.\d+ file units tall", skipped["demo_01"]) and "--unit" in skipped["demo_01"]
+    assert re.search(r"the walker is 0\.[78]\d* file units tall", skipped["demo_01"]) and "--unit" in skipped["demo_01"]
     assert "demo_01" in capsys.readouterr().err
     assert main(["--motions", str(children), "--m", "0", "--out", str(tmp_path / "kids")]) == 2
     assert main(["--motions", str(children), "--m", "0", "--unit", "m", "--out", str(tmp_path / "kids")]) == 0

@@ -282,7 +282,12 @@ def test_the_cmu_takes_are_read_mapped_and_refused_by_name(real_space):
         again, said = to_figure(Pose.from_motion(other))
         assert said.joints == {r: CMU_CGSPEED.get(j, j) for r, j in capture.joints.items()}
         np.testing.assert_allclose(again.positions(), figure.positions(), atol=1e-9)
-        # start, walk, stop: not two steady cycles, said with the take's name
+        # start, walk, stop: not two steady cycles, said with the take's name; 131_01's one whole cycle
+        # (two left heel strikes, one right between) is that cycle played twice
+        if take.name == "131_01":
+            walk = real_space.prepare(take)
+            assert walk.once and walk.duration < 2.5
+            continue
         with pytest.raises(GaitCycleError, match=take.name):
             real_space.prepare(take)
 

@@ -2,9 +2,11 @@
 clavicles (LeftShoulder the upper arm, LeftElbow, LeftWrist, LeftHip, LeftKnee, LeftAnkle, LeftToe)
 at 100 Hz, and onto one whose clavicle is LeftClavicle beside an upper arm named LeftShoulder. Each
 is mapped joint for joint, and m = 0 bends every knee and elbow as the take does, signed, measured
-on the take's own joints by this file's geometry (the hips' left-right axis)."""
+on the take's own joints by this file's geometry (the hips' left-right axis). And short passes
+across a small capture volume, with one whole gait cycle: used as that cycle played twice, and said."""
+import warnings
+
 import numpy as np
-import pytest
 from scipy.spatial.transform import Rotation
 
 from synthesis import GaitSpace, Motion, Pose
@@ -82,3 +84,35 @@ def test_m0_bends_as_the_take_on_a_labs_rig_pooled_and_alone(real_motions):
             assert np.abs(got - recorded)[:, inner].max() < 1.0, take.name
             lo, hi = recorded.min(axis=1, keepdims=True), recorded.max(axis=1, keepdims=True)
             assert np.all((got >= lo - 1.0) & (got <= hi + 1.0)), (take.name, got.min(axis=1), lo.ravel())
+
+
+def _pass(motion: Motion, seconds: float) -> Motion:
+    """The middle `seconds` of a take: a short pass across a small capture volume."""
+    pose = Pose.from_motion(motion)
+    mid, half = pose.n_frames // 2, int(seconds * pose.fps / 2)
+    part = slice(mid - half, mid + half)
+    return pose.replace(rotations=pose.rotations[part], translations=pose.translations[part],
+                        name=f"{motion.name}_pass").to_motion()
+
+
+def test_a_short_pass_with_one_cycle_is_that_cycle_played_twice(real_motions):
+    """1.5-1.9 s passes: each with one whole cycle (two left heel strikes) is cut as that cycle played
+    twice, in place, its loop closed, and the fit names it; one too short for a whole cycle (0.6 s) is
+    skipped naming what it needs. Its m = 0 walks that cycle, twice."""
+    passes = [_pass(m, s) for m, s in zip(real_motions[1::30][:5], (1.5, 1.6, 1.7, 1.9, 0.6))]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        space = GaitSpace(on_error="skip").fit(list(real_motions[::12]) + passes)
+    said = " ".join(str(w.message) for w in caught)
+    once = [w for w in space.walks_ if w.once]
+    assert len(once) >= 2 and all(w.name.endswith("_pass") for w in once)
+    assert all(w.name in said for w in once) and "played twice" in said
+    skipped = dict(space.skipped_)
+    assert "one whole cycle" in skipped[passes[-1].name]
+    for w in once:
+        half = (w.cut.n_frames - 1) / 2
+        at = np.arange(int(half))
+        first, second = (w.cut.sample(at + k * half).positions() for k in (0, 1))
+        assert np.abs(first - second).max() < 0.5, w.name  # the second cycle is the first again
+        m0 = space.exaggerate(w, 0.0)
+        assert abs(m0.n_frames / w.cut.n_frames - 1) < 0.05

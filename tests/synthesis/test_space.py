@@ -151,7 +151,11 @@ def test_exaggerated_walk_is_valid_bvh(demo_space, demo, tmp_path):
 
 
 def test_skips_or_names_takes_without_steady_cycles(demo):
-    short = demo_walkers(1, seed=9, cycles=2.5)[0]
+    """A take without one whole gait cycle is refused or skipped, named; one with a single whole cycle
+    and too few strikes for two (a short pass) is that cycle played twice."""
+    once = GaitSpace().fit(demo[:5] + [demo_walkers(1, seed=9, cycles=2.5)[0]]).walks_[-1]
+    assert once.once and once.name == "demo_00"
+    short = demo_walkers(1, seed=9, cycles=0.8)[0]
     with pytest.raises(ValueError, match="demo_00"):
         GaitSpace().fit(demo[:5] + [short])
     with pytest.warns(UserWarning, match="skipped demo_00"):
