@@ -37,7 +37,7 @@ def plot_rt(r: dict, path: Path) -> Path:
         ax.plot([b["ci_low"], b["ci_high"]], [y0, y0], c="C3", lw=5, alpha=0.6, solid_capstyle="butt",
                 label=f"confidence set [{fmt(b['ci_low'], d)}, {fmt(b['ci_high'], d)}] "
                       f"(coverage {MEASURED_COVERAGE} % or more)")
-    ax.set_xlabel("exaggeration level m")
+    ax.set_xlabel(f"exaggeration level m ({r['levels']['scale']})")
     ax.set_ylabel("reaction time (s)")
     ax.set_title(_title(r, "Fig. 7: mean reaction time per exaggeration level"), fontsize=10)
     ax.legend(fontsize=7)
@@ -60,7 +60,7 @@ def plot_accuracy(r: dict, path: Path) -> Path:
     if any(not p["fitted"] for p in lv):
         ax.legend(fontsize=7)
     ax.set_ylim(0, 1.05)
-    ax.set_xlabel("exaggeration level m")
+    ax.set_xlabel(f"exaggeration level m ({r['levels']['scale']})")
     ax.set_ylabel("first click on the target (proportion)")
     ax.set_title(_title(r, "Accuracy per exaggeration level"), fontsize=10)
     fig.tight_layout()

@@ -73,10 +73,32 @@ def _answer_line(r: dict) -> str:
     where = "at an end of the tested range" if q["best_on_boundary"] else "inside the tested range"
     paper = "inside" if a["paper_in_set"] else "outside"
     return (f"RT depends on m ({_effect_text(e)}). The fitted {curve} is lowest at **m = {fmt(q['best_m'], d)}** "
+            f"({r['levels']['scale']} m) "
             f"({where} [{fmt(lo, 1)}, {fmt(hi, 1)}]), predicted RT {fmt(q['best_rt'], 3)} s; confidence set of the "
             f"lowest point [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] ({COVERAGE}; "
             f"{b['set_method']})."
             f"{edge} The paper's m = {r['paper_best_m']} lies {paper} it.")
+
+
+def _scale_lines(r: dict) -> list[str]:
+    """Which m the report's levels are, the nominal -> achieved table, and the best m on the other
+    scale where it lies farther off than the confidence set's half-width."""
+    lv, a = r["levels"], r["answer"]
+    scale = ("Levels are **nominal** m: what each trial asked for (`--level achieved` fits the m its stimuli "
+             "achieved)." if lv["scale"] == "nominal" else
+             "Levels are **achieved** m: what each level's stimuli achieved, the mean over its targets "
+             "(`--level achieved`); the nominal m each trial asked for is in the table.")
+    lines = [scale, ""]
+    if lv["achieved"]:
+        lines += ["Nominal -> achieved m (what the targets' stimuli achieved; median and range over targets):", "",
+                  "| nominal m | achieved m: median | range | targets |", "|---|---|---|---|"]
+        lines += [f"| {fmt(x['nominal'], 1)} | {x['median']:+.2f} | {x['low']:+.2f} to {x['high']:+.2f} | "
+                  f"{x['targets']} |" for x in lv["achieved"]] + [""]
+    other = a.get("other_scale")
+    if other and other["differs"]:
+        lines += [f"On the {other['scale']} scale the best m reads m = {fmt(other['best_m'], a['digits'])} (through the "
+                  "medians above), farther from it than half the confidence set's width.", ""]
+    return lines
 
 
 def _worth(b: dict) -> list[str]:
@@ -107,10 +129,12 @@ def markdown(result: AnalysisResult) -> str:
         f"({r['simulated_sessions_found']} simulated).", "",
         "## Answer", "", _answer_line(r), "",
     ]
+    lines += _scale_lines(r)
     if q["note"]:
         lines += [f"Note: {q['note']}.", ""]
     if r["levels"]["missing"]:
-        lines += [f"Missing levels (planned, no trials): {', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
+        lines += [f"Missing levels (planned, no trials; nominal m): "
+                  f"{', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
     for dl in r["levels"]["dropped"]:
         lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']} (a level needs at least 3 correct "
                   f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "
@@ -145,7 +169,8 @@ def markdown(result: AnalysisResult) -> str:
     lines += ["## Mean RT per level (correct first clicks)", "",
               "Levels are weighed in the fit by their correct trials. Accuracy beside RT: a level with few correct "
               "first clicks is fast only for the trials a participant got right.", "",
-              "| m | mean RT s | SE s | subjects | correct RT trials | mean RT s, all trials | accuracy | main trials: "
+              f"| m ({r['levels']['scale']}) | mean RT s | SE s | subjects | correct RT trials | mean RT s, all trials | "
+              "accuracy | main trials: "
               "correct / wrong / timed out | in the fit |", "|---|---|---|---|---|---|---|---|---|"]
     for p in r["per_level"]:
         lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {p['n_trials']} | "

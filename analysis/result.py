@@ -30,12 +30,17 @@ class Inputs:
 class Levels:
     """tested: the levels the fit uses; planned: the protocols' levels; missing: planned, with no
     main trial at all; dropped: levels with data the fit leaves out ({m, correct_trials, subjects, why},
-    analysis/inference.py: usable_levels)."""
+    analysis/inference.py: usable_levels); scale: which m the fit's levels are, "nominal" (what each
+    trial asked for) or "achieved" (what its stimuli achieved, `--level achieved`); achieved: per
+    nominal level, what its targets' stimuli achieved ({nominal, median, low, high, targets}; []
+    where the records do not say)."""
 
     tested: list[float]
     planned: list[float]
     missing: list[float]
     dropped: list[dict] = field(default_factory=list)
+    scale: str = "nominal"
+    achieved: list[dict] = field(default_factory=list)
 
 
 @dataclass

@@ -64,12 +64,28 @@ def _split_simulated(trials: pd.DataFrame, include_simulated: bool) -> tuple[pd.
                                    "(--include-simulated fits both)"]
 
 
+def _achieved_m(trials: pd.DataFrame) -> pd.Series:
+    """Each row's achieved m (NaN where its row does not say: recorded before 0.5.0, or a set that does not)."""
+    if "achieved_m" not in trials:
+        return pd.Series(np.nan, index=trials.index)
+    return pd.to_numeric(trials["achieved_m"].replace("n/a", np.nan), errors="coerce")
+
+
+def achieved_table(trials: pd.DataFrame) -> list[dict]:
+    """Per nominal level, what its targets' stimuli achieved: {nominal, median, low, high, targets}
+    over the targets (each target's stimulus once); [] where the rows do not say."""
+    got = trials.assign(achieved=_achieved_m(trials)).dropna(subset=["achieved"])
+    got = got[~got["practice"].astype(bool)].drop_duplicates(["m", "target"])
+    return [{"nominal": float(m), "median": round(float(g["achieved"].median()), 4),
+             "low": round(float(g["achieved"].min()), 4), "high": round(float(g["achieved"].max()), 4),
+             "targets": int(len(g))} for m, g in got.groupby("m")]
+
+
 def _achieved_levels(trials: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     """The trials with each level m replaced by the mean exaggeration its targets' stimuli achieved
     (the rows' achieved_m), and a note saying what each level became. AnalysisError naming the
     sessions whose rows do not say (recorded before 0.5.0, or from a set that does not)."""
-    got = pd.to_numeric(trials["achieved_m"].replace("n/a", np.nan), errors="coerce") if "achieved_m" in trials \
-        else pd.Series(np.nan, index=trials.index)
+    got = _achieved_m(trials)
     missing = trials.loc[got.isna() & ~trials["practice"].astype(bool), ["subject", "session"]].drop_duplicates()
     if len(missing):
         named = ", ".join(f"sub-{a}/ses-{b}" for a, b in missing.itertuples(index=False))
@@ -106,6 +122,8 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         raise AnalysisError("every session was excluded")
     all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
     trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
+    achieved = achieved_table(trials)
+    nominal_levels = sorted(float(m) for m in trials.loc[~trials["practice"].astype(bool), "m"].unique())
     if level == "achieved":
         trials, note = _achieved_levels(trials)
         split_notes = split_notes + [note]
@@ -147,11 +165,10 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
                   "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct_all)),
                   "fitted_correct_rt_trials": int(len(est.correct))},
-        levels=Levels(sorted(m.tolist()), planned,
-                      [x for x in planned if not np.any(np.isclose(m, x))
-                       and not any(np.isclose(d["m"], x) for d in est.dropped_levels)], est.dropped_levels),
+        levels=Levels(sorted(m.tolist()), planned, _missing(planned, m, est.dropped_levels, nominal_levels, level),
+                      est.dropped_levels, level, achieved),
         effect=est.effect,
-        answer=_answer(est),
+        answer=_with_other_scale(_answer(est), achieved, level),
         per_subject=per_subject(est.cells, est.counts, est.correct, quartic.degree),
         subjects_differ=subjects_differ(est.correct),
         per_level=levels,
@@ -165,6 +182,41 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         paper_best_m=PAPER_BEST_M,
         summary_table=_summary(est.main, est.usable, est.correct_all),
     )
+
+
+def _missing(planned: list[float], tested: np.ndarray, dropped: list[dict], nominal: list[float],
+             level: str) -> list[float]:
+    """The planned levels with no main trial at all: by the nominal levels the trials were run at
+    (on the achieved scale a level with trials stands elsewhere, and is not missing)."""
+    if level == "achieved":
+        return [x for x in planned if not np.any(np.isclose(nominal, x))]
+    return [x for x in planned if not np.any(np.isclose(tested, x)) and not any(np.isclose(d["m"], x) for d in dropped)]
+
+
+def other_scale(best_m: float, achieved: list[dict], level: str) -> float | None:
+    """The best m on the other scale (achieved for a nominal fit, nominal for an achieved one), read
+    off the nominal -> achieved medians piecewise linearly; None without that table."""
+    if len(achieved) < 2:
+        return None
+    nominal = np.array([a["nominal"] for a in achieved])
+    median = np.array([a["median"] for a in achieved])
+    if level == "achieved":
+        order = np.argsort(median)
+        return float(np.interp(best_m, median[order], nominal[order]))
+    return float(np.interp(best_m, nominal, median))
+
+
+def _with_other_scale(answer: dict, achieved: list[dict], level: str) -> dict:
+    """The answer with the best m on the other scale ({scale, best_m, differs}: differs, whether
+    it lies farther from the best m than the confidence set's half-width), where there is one."""
+    if answer.get("best_m") is None:
+        return answer
+    other = other_scale(answer["best_m"], achieved, level)
+    if other is None:
+        return answer
+    half = 0.5 * (answer["ci_high"] - answer["ci_low"])
+    return {**answer, "other_scale": {"scale": "nominal" if level == "achieved" else "achieved",
+                                      "best_m": round(other, 6), "differs": bool(abs(other - answer["best_m"]) > half)}}
 
 
 def _answer(est) -> dict:

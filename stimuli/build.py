@@ -35,6 +35,7 @@ from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, Quality, measure
 from .remake import Remaker, markdown as remake_markdown
+from .targets import choose_targets
 from .store import FORMAT, StimulusSet, foreign_folder, load, new_folder, seal_of, sha256_file, stimulus_file
 
 
@@ -191,20 +192,6 @@ def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms
     return load(out), "built"
 
 
-def _choose_targets(protocol: Protocol, names: list[str], targets: list[str] | None) -> list[str]:
-    wanted = targets if targets is not None else protocol.stimuli.targets
-    if isinstance(wanted, int):
-        if wanted > len(names) - protocol.trial.distractors:
-            raise BuildError(f"stimuli.targets = {wanted} leaves fewer than trial.distractors = "
-                             f"{protocol.trial.distractors} other walkers among {len(names)}")
-        rng = np.random.default_rng(protocol.stimuli.seed)
-        return sorted(rng.choice(names, size=wanted, replace=False).tolist())
-    missing = [t for t in wanted if t not in names]
-    if missing:
-        raise BuildError(f"targets not among the sample walks: {', '.join(missing)}")
-    return list(wanted)
-
-
 @dataclass
 class ComputedSet:
     """Everything a stimulus set holds, computed before anything is written.
@@ -240,7 +227,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     if space is None:
         space = GaitSpace(**_space_settings(protocol)).fit(walks.motions)
     names = space.names_
-    targets = _choose_targets(protocol, names, targets_override)
+    targets, passed_over = choose_targets(protocol, space, targets_override)
     maker = ClipMaker.of(space, float(spec.display_rate), fix_feet=fix_feet, fix_arms=fix_arms)
     figure, parts, rate, floor = maker.figure, maker.figure.parts, maker.rate, maker.floor
     originals = {n: (r.points, r.quality.loop_jump_cm) for n, r in maker.recorded.items()}
@@ -302,6 +289,9 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                            **as_recorded(pts, own.points, parts))
             fidelity.append(Fidelity.of(w.name, m, **row))
     judged = verdict(stimuli)
+    if passed_over:
+        judged["line"] += (f"; {len(passed_over)} walkers passed over as targets, their levels not distinct "
+                           "(quality.md)")
     if spec.extremes == "refuse" and judged["beyond"]:
         raise BuildError("the protocol's stimuli.extremes = \"refuse\" builds no set with a stimulus beyond a person "
                          "(\"flag\" builds it and says so); " + refusal(judged))
@@ -339,6 +329,7 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
         "population": maker.population.as_dict(),
         "plausibility": judge.as_dict(),
         "verdict": judged,
+        "targets_passed_over": passed_over,
         "walkers": [{"name": w.name, "target": w.name in targets, "pc1": round(float(space.scores_[i, 0]), 6),
                      "pc2": round(float(space.scores_[i, 1]), 6) if space.scores_.shape[1] > 1 else 0.0,
                      "duration_s": round(w.duration, 6), "stride_cm": round(w.stride, 4), "one_cycle_twice": w.once}
@@ -364,7 +355,7 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
     pop = Population.from_dict(built.manifest["population"])
     _write_quality(folder, built.stimuli, fix, built.manifest["verdict"]["line"],
-                   remake_markdown(built.stimuli) + population_markdown(built.stimuli, pop)
+                   remake_markdown(built.stimuli, built.manifest["targets_passed_over"]) + population_markdown(built.stimuli, pop)
                    + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)
     from .figures import write_figures

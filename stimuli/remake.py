@@ -223,12 +223,14 @@ def _largest(attempt) -> tuple[tuple[float, tuple[Clip, Judgement]] | None, tupl
     return best, best[1]
 
 
-def markdown(stimuli: list[dict]) -> list[str]:
-    """The quality.md sections on what each level achieved (nominal -> achieved m over the targets)
-    and on the stimuli the judges made again: which judge, how, which joints, what share or level."""
+def markdown(stimuli: list[dict], passed_over: list[dict] = ()) -> list[str]:
+    """The quality.md sections on what each level achieved (nominal -> achieved m over the targets,
+    and the walkers passed over as targets, `passed_over` [{walker, why}]) and on the stimuli the
+    judges made again: which judge, how, which joints, what share or level."""
     got: dict[float, list[float]] = {}
+    targets = {e["walker"] for e in stimuli if e["m"] not in (None, 0.0)}
     for e in stimuli:
-        if e["m"] is not None and (e.get("achieved") or {}).get("m") is not None:
+        if e["walker"] in targets and e["m"] is not None and (e.get("achieved") or {}).get("m") is not None:
             got.setdefault(e["m"], []).append(e["achieved"]["m"])
     lines = ["", "## Levels: nominal and achieved", "",
              "The nominal m is the level a stimulus was asked for; the achieved m, the level its pose reads back at "
@@ -238,6 +240,10 @@ def markdown(stimuli: list[dict]) -> list[str]:
     for m in sorted(got):
         a = np.array(got[m])
         lines.append(f"| {m:+g} | {len(a)} | {np.median(a):+.2f} | {a.min():+.2f} to {a.max():+.2f} |")
+    if passed_over:
+        lines += ["", f"Walkers passed over as targets ({len(passed_over)}; `targets = N` draws walkers whose levels "
+                  "stay distinct, each level past the walker achieving 0.1 more than the one below):", ""]
+        lines += [f"- {p['walker']}: {p['why']}" for p in passed_over]
     remade = [e for e in stimuli if e.get("remade")]
     lines += ["", "## Made again by the judges", ""]
     if not remade:

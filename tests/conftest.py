@@ -229,7 +229,8 @@ LONG_MODULES = [
     "experiment/test_online.py", "stimuli/test_build.py", "synthesis/test_figure.py", "test_faults.py",
     "experiment/test_conformance.py", "analysis/test_analyze.py", "experiment/test_session.py",
     "stimuli/test_person.py", "synthesis/test_limits.py", "synthesis/test_cli.py",
-    "experiment/test_recruiting.py", "synthesis/test_real_data.py",
+    "experiment/test_recruiting.py", "synthesis/test_real_data.py", "stimuli/test_remake.py",
+    "stimuli/test_outside_pooled.py",
 ]
 
 

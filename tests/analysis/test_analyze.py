@@ -352,7 +352,20 @@ def test_a_fit_against_the_level_each_stimulus_achieved(tmp_path, capsys):
     assert got["quartic"]["best_m"] == pytest.approx(M0, abs=1e-3)
     assert nominal["quartic"]["best_m"] == pytest.approx(M0 / 0.8, abs=0.05)
     assert any("achieved" in n for n in got["input"]["notes"])
-    assert main([str(tmp_path), "--level", "achieved", "--bootstrap", "50", "--format", "json"]) == 0
+    # every planned level had trials: none is missing on either scale
+    assert got["levels"]["missing"] == [] and nominal["levels"]["missing"] == []
+    assert (nominal["levels"]["scale"], got["levels"]["scale"]) == ("nominal", "achieved")
+    table = {a["nominal"]: a for a in nominal["levels"]["achieved"]}
+    assert table[4.0]["median"] == pytest.approx(3.2) and table[-2.0]["median"] == pytest.approx(-2.0)
+    # the nominal fit's best m read on the achieved scale: where the achieved fit has it
+    assert nominal["answer"]["other_scale"]["best_m"] == pytest.approx(got["quartic"]["best_m"], abs=0.05)
+    assert main([str(tmp_path), "--level", "achieved", "--bootstrap", "50"]) == 0
+    report = (tmp_path / "derivatives" / "analysis" / "report.md").read_text()
+    assert "Levels are **achieved** m" in report and "| m (achieved) |" in report
+    assert "Missing levels" not in report and "| nominal m | achieved m: median | range | targets |" in report
+    assert main([str(tmp_path), "--bootstrap", "50"]) == 0
+    report = (tmp_path / "derivatives" / "analysis" / "report.md").read_text()
+    assert "Levels are **nominal** m" in report and "| m (nominal) |" in report and "(nominal m)" in report
     write_session(tmp_path, "04", [[curve(m)] * 4 for m in LEVELS])  # an earlier session: no achieved_m
     with pytest.raises(AnalysisError, match=r"sub-04/ses-1 do not say what their stimuli achieved"):
         analyze(tmp_path, n_boot=50, level="achieved")

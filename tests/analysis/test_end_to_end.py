@@ -31,7 +31,7 @@ def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     assert (results / "derivatives" / "analysis" / "fig7_rt_by_level.png").exists()
     # RTs back in real time: at least the observer's non-decision time (0.45 s) plus its decision
     # times; left at --speed FAST they would be 1/FAST of that
-    rts = [p["mean_rt"] for p in report["per_level"] if p["n_correct"]]
+    rts = [p["mean_rt"] for p in report["per_level"] if p["n_correct"] and p["mean_rt"] is not None]
     assert rts and all(0.45 < rt < 10 for rt in rts)
     assert all(p["mean_rt"] is None for p in report["per_level"] if not p["n_correct"])
     assert any(f"--speed {FAST}" in n for n in report["input"]["notes"])

@@ -1,0 +1,74 @@
+"""Which walkers a set makes its targets: the protocol's names, or `targets = N` drawn at random
+(the protocol's seed) among the walkers whose levels stay distinct.
+
+A walker whose exaggeration the synthesis limits hold back hard reaches the same m at two adjacent
+nominal levels (+3 and +4 the same stimulus, in effect): a target's levels then no longer span the
+range the study asks about. So a drawn walker is taken only where each level past the walker
+achieves (:func:`stimuli.fidelity.reprojection`, the synthesis before the clean-up) at least SAME_M
+more than the level below it; those passed over are named with the levels that met. Where fewer
+walkers than N keep their levels apart, the rest are drawn from those passed over, and said.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from synthesis import GaitSpace
+from synthesis.commands import CommandError
+
+from .fidelity import reprojection
+from .population import SAME_M
+from .protocol import Protocol
+
+
+class TargetError(CommandError, ValueError):
+    """The protocol's targets cannot be found among the sample walks (the message says which)."""
+
+
+def choose_targets(protocol: Protocol, space: GaitSpace,
+                   targets: list[str] | None = None) -> tuple[list[str], list[dict]]:
+    """(the target walkers, sorted; those passed over as targets, [{walker, why}] in the order drawn).
+
+    targets: names that override the protocol's (taken as they are: nothing is passed over)."""
+    names = list(space.names_)
+    wanted = targets if targets is not None else protocol.stimuli.targets
+    if not isinstance(wanted, int):
+        missing = [t for t in wanted if t not in names]
+        if missing:
+            raise TargetError(f"targets not among the sample walks: {', '.join(missing)}")
+        return list(wanted), []
+    if wanted > len(names) - protocol.trial.distractors:
+        raise TargetError(f"stimuli.targets = {wanted} leaves fewer than trial.distractors = "
+                          f"{protocol.trial.distractors} other walkers among {len(names)}")
+    # the first draw as before walkers were checked (a set whose walkers all keep their levels apart
+    # keeps its targets), then the others in a random order for the ones passed over
+    rng = np.random.default_rng(protocol.stimuli.seed)
+    first = rng.choice(names, size=wanted, replace=False).tolist()
+    order = first + [n for n in rng.permutation(sorted(names)).tolist() if n not in first]
+    levels = sorted(m for m in protocol.stimuli.levels if m > 0)
+    chosen, passed = [], []
+    for name in order:
+        if len(chosen) == wanted:
+            break
+        why = _levels_met(space, name, levels)
+        if why:
+            passed.append({"walker": name, "why": why})
+        else:
+            chosen.append(name)
+    for p in passed[: wanted - len(chosen)]:  # too few keep their levels apart: say which were taken anyway
+        p["why"] += " (taken all the same: too few walkers keep their levels apart)"
+        chosen.append(p["walker"])
+    return sorted(chosen), passed
+
+
+def _levels_met(space: GaitSpace, name: str, levels: list[float]) -> str:
+    """'' where each level past the walker achieves at least SAME_M more than the one below it (m = 0
+    achieves 0); else which adjacent levels met, and at what."""
+    walk = space.walks_[space.names_.index(name)]
+    own = space.scores(space.synthesise(walk, 0.0).motion)
+    got = [(0.0, 0.0)]
+    for m in levels:
+        rep = reprojection(space, walk, space.synthesise(walk, m).motion, m, own)
+        got.append((m, 4.0 * (rep["share"] - 1.0) if "share" in rep else float("nan")))
+    met = [f"m = {a:+g} and {b:+g} achieve {x:+.2f} and {y:+.2f}" for (a, x), (b, y) in zip(got, got[1:])
+           if not y - x >= SAME_M]
+    return "; ".join(met)
