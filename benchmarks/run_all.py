@@ -1,11 +1,13 @@
 """Run the comparison benchmarks and write their tables into BENCHMARKS.md.
 
-Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing online_loading analyze build]
+Run: python benchmarks/run_all.py [--only dtw bvh_fk pipeline click_timing online_timing online_loading analyze build
+     outside]
      [--reference DIR]
 Each script prints one Markdown section between `<!-- begin: NAME -->` and `<!-- end: NAME -->`;
 this replaces the section of the same name in BENCHMARKS.md (appending it when missing) and adds
 the date and the machine. click_timing needs an X server: $DISPLAY, or an Xvfb started here.
---reference: a checkout of another version for bench_pipeline, bench_analyze and bench_build to time alongside ours.
+--reference: a checkout of another version for bench_pipeline, bench_analyze, bench_build and bench_outside to time
+alongside ours.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ PAGE = HERE.parent / "BENCHMARKS.md"
 SCRIPTS = {"bvh_fk": ["bench_bvh_fk.py"], "dtw": ["bench_dtw.py"], "pipeline": ["bench_pipeline.py"],
            "click_timing": ["bench_click_timing.py"], "online_timing": ["bench_online_timing.py"],
            "online_loading": ["bench_online_loading.py"], "analyze": ["bench_analyze.py"],
-           "build": ["bench_build.py"]}
+           "build": ["bench_build.py"], "outside": ["bench_outside.py"]}
 
 
 def run(name: str, extra: list[str], env: dict) -> str:
@@ -57,7 +59,7 @@ def main() -> None:
     try:
         page = PAGE.read_text()
         for name in args.only:
-            extra = ["--reference", args.reference] if name in ("pipeline", "analyze", "build") and args.reference else []
+            extra = ["--reference", args.reference] if name in ("pipeline", "analyze", "build", "outside") and args.reference else []
             section = run(name, extra, env)
             pattern = re.compile(rf"<!-- begin: {name} -->.*?<!-- end: {name} -->", re.S)
             page = pattern.sub(lambda _: section, page) if pattern.search(page) else page + "\n" + section + "\n"

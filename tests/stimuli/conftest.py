@@ -8,7 +8,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="session")
 def targets_set(real_data, real_space, shared_dir):
     """The paper protocol on the 175 real takes (all in the sample), built once per run on the run's
-    one fit of them (tests/conftest.py: real_space), m = -4..4 for 27 targets: the 8 the protocol
+    one fit of them (tests/conftest.py: real_space), m = -4..4 for 27-28 targets: the 8 the protocol
     itself picks and every eighteenth take of the held-out third and every eighteenth of the rest
     (tests/conftest.py: held_out). Built whatever its verdict (extremes = "flag", where the protocol
     says "refuse") so that the tests judge each stimulus and say which fails; they assert that none

@@ -224,8 +224,9 @@ def test_the_clean_up_keeps_leg_bones(tmp_path, small, demo_walks):
 
 def test_real_set_from_the_shared_takes(targets_set):
     stim = targets_set
-    assert len(stim.walkers) >= 0.95 * 175 and len(stim.targets) == 27
-    assert len(stim.manifest["stimuli"]) == 2 * len(stim.walkers) + 27 * 8
+    # the protocol's 8 and two eighteenths of the takes (tests/stimuli/conftest.py), some of them the same
+    assert len(stim.walkers) >= 0.95 * 175 and 20 + 8 >= len(stim.targets) >= 20
+    assert len(stim.manifest["stimuli"]) == 2 * len(stim.walkers) + len(stim.targets) * 8
     assert stim.manifest["inputs"][0]["source"].endswith(".bvh")
     pts = stim.positions(stim.targets[0], 4.0)
     assert np.isfinite(pts).all() and pts.dtype == np.float32
