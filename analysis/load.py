@@ -103,9 +103,24 @@ def _sidecar(path: Path) -> tuple[dict | None, str | None]:
 
 def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
     """One session's trials (with string `subject` and `session`), and a note when the session is
-    incomplete or of the earlier layout. Raises SessionFileError naming the line."""
+    incomplete or of the earlier layout, or had blank lines (left out, named). Raises
+    SessionFileError naming the line of the file."""
     path = Path(path)
     raw = path.read_bytes()
+    lines = raw.split(b"\n")
+    blank = [k for k, line in enumerate(lines[:-1], start=1) if not line.strip()]
+    if not blank:
+        return _read_session(path, raw)
+    kept = [k for k in range(1, len(lines) + 1) if k not in blank]  # the file's line of each line read
+    try:
+        out, note = _read_session(path, b"\n".join(line for k, line in enumerate(lines, start=1) if k not in blank))
+    except SessionFileError as err:  # its lines, as the file numbers them
+        raise SessionFileError(re.sub(r"line (\d+)", lambda m: f"line {kept[int(m.group(1)) - 1]}", str(err))) from None
+    said = f"{path.name}: blank line{'s' if len(blank) > 1 else ''} {', '.join(map(str, blank))} left out"
+    return out, "; ".join(n for n in (note, said) if n)
+
+
+def _read_session(path: Path, raw: bytes) -> tuple[pd.DataFrame, str | None]:
     if not raw.strip():
         raise SessionFileError("empty file")
     notes = []

@@ -122,6 +122,7 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         raise AnalysisError("every session was excluded")
     all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
     trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
+    split_notes = split_notes + _off_design(trials, _planned_levels(loaded.files))
     achieved = achieved_table(trials)
     nominal_levels = sorted(float(m) for m in trials.loc[~trials["practice"].astype(bool), "m"].unique())
     if level == "achieved":
@@ -182,6 +183,22 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         paper_best_m=PAPER_BEST_M,
         summary_table=_summary(est.main, est.usable, est.correct_all),
     )
+
+
+def _off_design(trials: pd.DataFrame, planned: list[float]) -> list[str]:
+    """A note naming each main trial at a level the protocols do not have (a table edited by hand):
+    fitted like the others, and said."""
+    if not planned:
+        return []
+    main = trials[~trials["practice"].astype(bool)]
+    odd = main[~np.isclose(main["m"].to_numpy(float)[:, None], np.array(planned)[None]).any(axis=1)]
+    if odd.empty:
+        return []
+    where = "; ".join(f"m = {m:g}: " + ", ".join(f"sub-{a}/ses-{b} trial {t}" for a, b, t in
+                                                g[["subject", "session", "trial"]].itertuples(index=False))
+                      for m, g in odd.groupby("m"))
+    return [f"trials at levels not in the protocol's design ({', '.join(f'{x:g}' for x in planned)}), fitted as "
+            f"recorded: {where}"]
 
 
 def _missing(planned: list[float], tested: np.ndarray, dropped: list[dict], nominal: list[float],

@@ -21,8 +21,8 @@ from stimuli import load, load_protocol
 
 from .design import session_seed
 from .script import load_schedule
-from .records import (RecordError, SessionComplete, TrialLog, end_session, finished_trials, run_entry, stamp, start_session,
-                      validate_label, write_json_atomic)
+from .records import (RecordError, SessionComplete, TrialLog, check_before_start, end_session, finished_trials, run_entry,
+                      stamp, start_session, validate_label, write_json_atomic)
 
 
 def stimulus_set_for(protocol, path: str | None):
@@ -66,6 +66,9 @@ def parse(argv):
     ap.add_argument("--screen", type=int, default=0, help="monitor index for the window")
     ap.add_argument("--resume", action="store_true", help="continue an aborted or killed session")
     ap.add_argument("--force", action="store_true", help="start over, keeping the old files as *.bak-<time>")
+    ap.add_argument("--alike-label", action="store_true",
+                    help="record a new participant whose label differs from an existing one's only by case or "
+                         "leading zeros (1 beside sub-01), which is refused without it")
     ap.add_argument("--autopilot", action="store_true",
                     help="a model observer answers from the figures on the screen (tests, demos)")
     ap.add_argument("--observer", choices=OBSERVERS, default="template",
@@ -148,6 +151,9 @@ def _main(args) -> int:
         if mode == "offscreen" and not (args.autopilot or args.replay):
             raise RecordError("--offscreen has no participant input; use it with --autopilot or --replay")
         protocol = load_protocol(args.protocol)
+        # what the results folder says comes before any build: a look-alike label, nothing to resume
+        check_before_start(Path(args.results), protocol.study.name, subject, session, resume=args.resume,
+                           alike=args.alike_label)
         stim = stimulus_set_for(protocol, args.stimuli)
         setup = _Setup(mode, protocol, stim, session_seed(subject, session, protocol.study.name),
                        load_params(args.observer_params, args.observer) if args.autopilot else None,

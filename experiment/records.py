@@ -177,19 +177,67 @@ class DatasetSource:
         return cls(protocol.study.name, strings(protocol)["instructions"], str(stim.path), stim.manifest_sha256())
 
 
+# the files that make a folder one of this project's other kinds: never a results folder
+OTHER_KINDS = (("manifest.json", "gait-stimuli/", "a stimulus set (build_stimuli)"),
+               ("study.json", "gait-online/", "an online study's export (export_online)"))
+
+
 def check_study(results: Path, study: str) -> None:
-    """RecordError where `results` is already the dataset of another study (its description's Name);
-    called before a writer makes anything there, its lock files included."""
-    description = Path(results) / "dataset_description.json"
+    """RecordError where `results` is already the dataset of another study (its description's Name),
+    is a stimulus set or an online export, or has a description that is not JSON (named by file and
+    line); called before a writer makes anything there, its lock files included."""
+    results = Path(results)
+    for marker, prefix, kind in OTHER_KINDS:
+        try:
+            fmt = json.loads((results / marker).read_text()).get("format", "")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(fmt, str) and fmt.startswith(prefix):
+            raise RecordError(f"{results} is {kind} ({results / marker}), not a results folder: a session recorded "
+                              "there would be lost when it is built or exported again; give --results a folder of "
+                              "its own")
+    description = results / "dataset_description.json"
     if not description.exists():
         return
     try:
         name = json.loads(description.read_text()).get("Name")
+    except json.JSONDecodeError as err:
+        raise RecordError(f"{description}:{err.lineno}: not valid JSON ({err.msg}, column {err.colno}); it says "
+                          "which study this results folder holds: correct it (or move it away) and run again") from None
     except (OSError, ValueError, AttributeError):
         name = None
     if isinstance(name, str) and name and name != study:
         raise RecordError(f"{results} is the dataset of the study {name!r} ({description}); this protocol's study is "
                           f"{study!r}: give this study its own --results folder (analyze cannot pool the two)")
+
+
+def alike_participant(results: Path, subject: str) -> str | None:
+    """The existing participant whose label differs from `subject` only by case or leading zeros
+    (sub-01 for 1, sub-AB for ab), None where there is none or `subject` itself exists."""
+    folders = [p.name.removeprefix("sub-") for p in Path(results).glob("sub-*") if p.is_dir()]
+    if subject in folders:
+        return None
+    key = lambda label: (label.lstrip("0") or "0").lower()
+    return next((f for f in sorted(folders) if key(f) == key(subject)), None)
+
+
+def check_before_start(results: Path, study: str, subject: str, session: str, *, resume: bool = False,
+                       alike: bool = False) -> None:
+    """What a results folder says before a session's set is built or its display opened: another
+    study's, another kind of folder (:func:`check_study`), a label that looks like an existing
+    participant's (refused unless `alike`: on a case-insensitive disk the two would share a folder),
+    and --resume with no session to resume. RecordError saying what to give."""
+    results = Path(results)
+    check_study(results, study)
+    other = alike_participant(results, subject)
+    if other is not None and not alike:
+        raise RecordError(f"--subject {subject} looks like the existing participant sub-{other} ({results / f'sub-{other}'}): "
+                          f"give --subject {other} to record them, or --alike-label to record a new participant "
+                          f"labelled {subject}")
+    tsv, _ = session_paths(results, subject, session)
+    if resume and not tsv.exists():
+        raise RecordError(f"nothing to resume: there is no session {session} of sub-{subject} in {results} ({tsv}); "
+                          "run the same command without --resume to start it")
 
 
 def prepare_dataset(results: Path, source: DatasetSource) -> None:

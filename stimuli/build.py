@@ -25,7 +25,7 @@ from synthesis.timing import stride_length
 
 from .clips import ClipMaker, changes, taken_points
 from .fidelity import Fidelity, as_recorded, as_taken, markdown as fidelity_markdown
-from .fidelity import phase_distance, reprojection
+from .fidelity import phase_distance
 from .fidelity import summary as fidelity_summary, write_fidelity
 from .measures import ClipMeasures, measure_clip
 from .plausibility import Plausibility
@@ -35,7 +35,7 @@ from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, Quality, measure
 from .remake import Remaker, markdown as remake_markdown
-from .targets import choose_targets
+from .targets import AchievedLevels, choose_targets
 from .store import FORMAT, StimulusSet, foreign_folder, load, new_folder, seal_of, sha256_file, stimulus_file
 
 
@@ -227,8 +227,9 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     if space is None:
         space = GaitSpace(**_space_settings(protocol)).fit(walks.motions)
     names = space.names_
-    targets, passed_over = choose_targets(protocol, space, targets_override)
     maker = ClipMaker.of(space, float(spec.display_rate), fix_feet=fix_feet, fix_arms=fix_arms)
+    levels_read = AchievedLevels(space, maker.synthesis)
+    targets, passed_over = choose_targets(protocol, space, targets_override, levels_read=levels_read)
     figure, parts, rate, floor = maker.figure, maker.figure.parts, maker.rate, maker.floor
     originals = {n: (r.points, r.quality.loop_jump_cm) for n, r in maker.recorded.items()}
     judge = Plausibility.fit({n: r.points for n, r in maker.recorded.items()}, parts.root, rate)
@@ -246,7 +247,6 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                               taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4)))
         levels = spec.levels if w.name in targets else [0.0]
         clips = {m: remaker.clip(w, m) for m in levels}
-        own_back = space.scores(clips[0.0][0].syn.motion) if w.name in targets else None
         for m, (clip, judged, remade) in clips.items():
             syn, raw, pts = clip.syn, clip.raw, clip.points
             stride = stride_length(syn.motion.positions(), space.root_, space.feet_, syn.motion.fps)
@@ -262,7 +262,8 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
             why = judged.why
             far = float(judge.distances(pts, parts.root, rate, w.name).max())
             # the level it achieved: its scores against the walker's (a distractor's m = 0 is the walker)
-            rep = reprojection(space, w, syn.motion, m, own_back) if w.name in targets else {}
+            rep = {} if w.name not in targets else \
+                levels_read.read(w, m, None if remade is None else syn.motion)
             share = rep.get("share", 1.0 if m == 0.0 else None)
             level = None if share is None else {"share": round(share, 6), "m": round(4.0 * (share - 1.0), 6),
                                                 "kept": None if m == -4.0 else round(share / (1.0 + m / 4.0), 6)}

@@ -2,7 +2,7 @@
 standing on its own stance feet, cleaned up, and judged against the recorded walkers."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -165,6 +165,7 @@ class ClipMaker:
     leg_least: np.ndarray
     height: float
     floor: float = 0.0
+    _synthesised: dict = field(default_factory=dict, repr=False)  # (walker, level) -> Synthesis, nothing held
 
     @classmethod
     def of(cls, space: GaitSpace, rate: float, *, fix_feet: bool, fix_arms: bool) -> "ClipMaker":
@@ -186,7 +187,7 @@ class ClipMaker:
 
     def make(self, walk: PreparedWalk, level: float, hold: np.ndarray | None = None) -> Clip:
         """The clip of `walk` at `level`, its joints held back by `hold` (:meth:`GaitSpace.synthesise`)."""
-        syn = self.space.synthesise(walk, level, hold=hold)
+        syn = self.space.synthesise(walk, level, hold=hold) if hold is not None else self.synthesis(walk, level)
         pts, jump = loop_points(Pose.from_motion(syn.motion), self.rate, self.figure.keep)
         raw = standing(pts, self.figure.parts, syn.contact, syn.times)
         # m = 0 is the walker as recorded (within a few millimetres): nothing to clean
@@ -197,6 +198,13 @@ class ClipMaker:
         slide = walker_slide(own.points, walk.times, self.contacts[walk.name], syn.times, len(raw),
                              list(self.figure.parts.legs))
         return Clip(syn, raw, self._clean(raw, contact, slide, level, own), jump, level, hold)
+
+    def synthesis(self, walk: PreparedWalk, level: float) -> Synthesis:
+        """The walk at `level` as synthesised, nothing held back (made once per walker and level)."""
+        key = (walk.name, float(level))
+        if key not in self._synthesised:
+            self._synthesised[key] = self.space.synthesise(walk, level)
+        return self._synthesised[key]
 
     def judge(self, walker: str, clip: Clip) -> Judgement:
         """The clip measured from its points and judged against the recorded walkers and its own."""

@@ -153,11 +153,16 @@ def new_folder(out: Path):
 def foreign_folder(out: Path, marker: str, format_prefix: str) -> list[str]:
     """What makes `out` a folder a command must never replace, with or without --force: the first
     entries of a folder that exists, is not empty, and is not one that command made (its `marker`
-    JSON file with a `format` beginning `format_prefix`): a results folder, a lab's own files.
-    Empty when `out` may be replaced."""
+    JSON file with a `format` beginning `format_prefix`): a results folder, a lab's own files; and,
+    whatever made it, the participants' sessions in it (`sub-*/.../*_beh.tsv`). Empty when `out` may be
+    replaced."""
     out = Path(out)
     if not out.is_dir() or not any(out.iterdir()):
         return []
+    # a participant's session recorded into it (run_session --results pointed here) is never replaced
+    sessions = sorted(str(p.relative_to(out)) for p in out.glob("sub-*/**/*_beh.tsv"))
+    if sessions:
+        return [f"a participant's session: {s}" for s in sessions[:4]] + (["..."] if len(sessions) > 4 else [])
     try:
         fmt = json.loads((out / marker).read_text()).get("format", "")
     except (OSError, ValueError, AttributeError):

@@ -24,11 +24,40 @@ class TargetError(CommandError, ValueError):
     """The protocol's targets cannot be found among the sample walks (the message says which)."""
 
 
-def choose_targets(protocol: Protocol, space: GaitSpace,
-                   targets: list[str] | None = None) -> tuple[list[str], list[dict]]:
+class AchievedLevels:
+    """The level a walker's walk at m achieves (:func:`stimuli.fidelity.reprojection` against the
+    walker's own m = 0 walk put back through the space), kept per walker and level for the walk as
+    synthesised, so that choosing targets and building their stimuli read each once. synthesise:
+    (walk, m) -> Synthesis, the space's by default (a build passes its clip maker's, which keeps them)."""
+
+    def __init__(self, space: GaitSpace, synthesise=None):
+        self.space = space
+        self.synthesise = synthesise or space.synthesise  # (walk, m) -> Synthesis
+        self._own: dict[str, np.ndarray] = {}
+        self._read: dict[tuple[str, float], dict] = {}
+
+    def own(self, walk) -> np.ndarray:
+        """(K,) the walker's m = 0 walk's scores."""
+        if walk.name not in self._own:
+            self._own[walk.name] = self.space.scores(self.synthesise(walk, 0.0).motion)
+        return self._own[walk.name]
+
+    def read(self, walk, m: float, motion=None) -> dict:
+        """reprojection's dict for the walk at m: as synthesised (motion None, kept), or of `motion`."""
+        if motion is not None:
+            return reprojection(self.space, walk, motion, m, self.own(walk))
+        key = (walk.name, float(m))
+        if key not in self._read:
+            self._read[key] = reprojection(self.space, walk, self.synthesise(walk, m).motion, m, self.own(walk))
+        return self._read[key]
+
+
+def choose_targets(protocol: Protocol, space: GaitSpace, targets: list[str] | None = None, *,
+                   levels_read: AchievedLevels | None = None) -> tuple[list[str], list[dict]]:
     """(the target walkers, sorted; those passed over as targets, [{walker, why}] in the order drawn).
 
-    targets: names that override the protocol's (taken as they are: nothing is passed over)."""
+    targets: names that override the protocol's (taken as they are: nothing is passed over);
+    levels_read: where the levels read are kept (a build reads its targets' stimuli through it)."""
     names = list(space.names_)
     wanted = targets if targets is not None else protocol.stimuli.targets
     if not isinstance(wanted, int):
@@ -45,11 +74,12 @@ def choose_targets(protocol: Protocol, space: GaitSpace,
     first = rng.choice(names, size=wanted, replace=False).tolist()
     order = first + [n for n in rng.permutation(sorted(names)).tolist() if n not in first]
     levels = sorted(m for m in protocol.stimuli.levels if m > 0)
+    reader = levels_read or AchievedLevels(space)
     chosen, passed = [], []
     for name in order:
         if len(chosen) == wanted:
             break
-        why = _levels_met(space, name, levels)
+        why = _levels_met(reader, space.walks_[space.names_.index(name)], levels)
         if why:
             passed.append({"walker": name, "why": why})
         else:
@@ -60,14 +90,12 @@ def choose_targets(protocol: Protocol, space: GaitSpace,
     return sorted(chosen), passed
 
 
-def _levels_met(space: GaitSpace, name: str, levels: list[float]) -> str:
+def _levels_met(reader: AchievedLevels, walk, levels: list[float]) -> str:
     """'' where each level past the walker achieves at least SAME_M more than the one below it (m = 0
     achieves 0); else which adjacent levels met, and at what."""
-    walk = space.walks_[space.names_.index(name)]
-    own = space.scores(space.synthesise(walk, 0.0).motion)
     got = [(0.0, 0.0)]
     for m in levels:
-        rep = reprojection(space, walk, space.synthesise(walk, m).motion, m, own)
+        rep = reader.read(walk, m)
         got.append((m, 4.0 * (rep["share"] - 1.0) if "share" in rep else float("nan")))
     met = [f"m = {a:+g} and {b:+g} achieve {x:+.2f} and {y:+.2f}" for (a, x), (b, y) in zip(got, got[1:])
            if not y - x >= SAME_M]

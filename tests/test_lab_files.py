@@ -126,3 +126,73 @@ def test_a_person_labelled_like_the_simulated_prefix_does_not_block_simulate(sma
         assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
                               "--out", str(results), *extra]) == 0
     assert (results / "sub-simon" / "ses-1" / "beh" / "sub-simon_ses-1_task-gaitsearch_beh.tsv").exists()
+
+
+def test_a_results_folder_is_never_a_set_or_an_export_and_their_force_keeps_a_session(small, tmp_path, capsys):
+    """Issue 45: a session recorded inside an export folder was deleted by the next export --force.
+    run_session, simulate and import's --results refuse a stimulus set or an export; a session that
+    got into one anyway (an earlier version wrote it) stops their --force, naming it."""
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    export = tmp_path / "online"
+    assert export_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--out", str(export)]) == 0
+    for folder, kind in ((export, "an online study's export"), (stim.path, "a stimulus set")):
+        before = _digest(folder)
+        assert session_main(_session(proto, stim, folder)) == 2
+        err = capsys.readouterr().err
+        _no_traceback(err)
+        assert kind in err and "not a results folder" in err, err
+        assert simulate_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--subjects", "1",
+                              "--out", str(folder)]) == 2
+        assert kind in capsys.readouterr().err
+        assert _digest(folder) == before
+    # a session written there by hand (or by an earlier version): export --force refuses, naming it
+    beh = export / "sub-07" / "ses-1" / "beh"
+    beh.mkdir(parents=True)
+    (beh / "sub-07_ses-1_task-gaitsearch_beh.tsv").write_text("trial\trt\n1\t1.2\n")
+    before = _digest(export)
+    assert export_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--out", str(export), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "a participant's session: sub-07/ses-1/beh/sub-07_ses-1_task-gaitsearch_beh.tsv" in err, err
+    assert _digest(export) == before
+
+
+def test_a_results_description_that_is_not_json_is_refused_by_line(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "dataset_description.json").write_text('{\n  "Name": "paper",\n  "BIDSVersion": 1.8\n  "x": 1\n}\n')
+    before = _digest(results)
+    assert session_main(_session(proto, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "dataset_description.json:4: not valid JSON" in err, err
+    assert _digest(results) == before and not (results / "sub-01").exists()
+
+
+@pytest.mark.parametrize("existing, given", [("01", "1"), ("003", "3"), ("Ab", "ab")])
+def test_a_label_alike_an_existing_participants_is_refused_before_anything_is_built(small, tmp_path, capsys,
+                                                                                    existing, given):
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results, "--subject", existing)) == 0
+    before = _digest(results)
+    assert session_main(_session(proto, stim, results, "--subject", given)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert f"looks like the existing participant sub-{existing}" in err and "--alike-label" in err, err
+    assert _digest(results) == before
+    assert session_main(_session(proto, stim, results, "--subject", given, "--alike-label")) == 0
+    assert (results / f"sub-{given}").is_dir()
+
+
+def test_resume_with_no_session_is_answered_before_the_set_is_built(small, tmp_path, capsys):
+    proto, _ = small
+    results = tmp_path / "results"
+    missing_set = tmp_path / "never-built"
+    assert session_main(["--subject", "05", "--protocol", str(proto), "--stimuli", str(missing_set),
+                         "--results", str(results), "--offscreen", "--autopilot", "--resume"]) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "nothing to resume: there is no session 1 of sub-05" in err, err
+    assert not missing_set.exists() and not results.exists()

@@ -1,0 +1,49 @@
+"""Session tables edited by hand (issue 45): blank lines are left out and named, never a lost session;
+an error past a blank line names the file's own line."""
+import pytest
+
+from analysis import analyze
+from analysis.load import SessionFileError, read_session
+
+from .sessions import LEVELS, curve, write_session
+
+
+def _tables(tmp_path):
+    return [write_session(tmp_path, s, [[curve(m)] * 3 for m in LEVELS]) for s in ("01", "02")]
+
+
+def test_blank_lines_in_a_session_table_are_left_out_and_named(tmp_path):
+    first, second = _tables(tmp_path)
+    lines = first.read_text().split("\n")
+    first.write_text("\n".join(lines[:5] + [""] + lines[5:]) + "\n")  # one inside, one trailing
+    rows, note = read_session(first)
+    assert len(rows) == len(lines) - 2 and "blank lines 6, " in note
+    got = analyze(tmp_path, n_boot=50).as_dict()
+    assert got["sessions"] == 2 and not got["input"]["skipped"]
+    assert any("blank lines" in n for n in got["input"]["notes"])
+
+
+def test_an_error_past_a_blank_line_names_the_files_line(tmp_path):
+    first, _ = _tables(tmp_path)
+    lines = first.read_text().rstrip("\n").split("\n")
+    header = lines[0].split("\t")
+    row = lines[7].split("\t")
+    row[header.index("correct")] = "maybe"
+    lines[7] = "\t".join(row)
+    first.write_text("\n".join(lines[:3] + [""] + lines[3:]) + "\n")
+    with pytest.raises(SessionFileError, match="line 9"):
+        read_session(first)
+
+
+def test_a_level_not_in_the_design_is_named(tmp_path):
+    first, _ = _tables(tmp_path)
+    lines = first.read_text().rstrip("\n").split("\n")
+    header = lines[0].split("\t")
+    row = lines[6].split("\t")
+    trial = row[header.index("trial")]
+    row[header.index("m")] = "0.5"
+    lines[6] = "\t".join(row)
+    first.write_text("\n".join(lines) + "\n")
+    notes = analyze(tmp_path, n_boot=50).as_dict()["input"]["notes"]
+    said = [n for n in notes if "not in the protocol's design" in n]
+    assert said and f"m = 0.5: sub-01/ses-1 trial {trial}" in said[0]
