@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from experiment.schema import BY_NAME, COLUMNS, SchemaError, check_table
+from experiment.schema import BY_NAME, COLUMNS, SchemaError, check_table, contradiction
 from synthesis.commands import CommandError
 
 LEGACY_REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
@@ -91,6 +91,21 @@ def _check_legacy(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _check_rows(trials: pd.DataFrame) -> None:
+    """The row checks import_online runs (:func:`experiment.schema.contradiction`: `correct` against
+    the first click, `rt` against `timed_out` and the last click); SessionFileError naming the line."""
+    for k, row in enumerate(trials[["clicks", "rt", "timed_out", "correct", "target_position"]].itertuples(index=False)):
+        try:
+            clicks = json.loads(row.clicks)
+        except ValueError:
+            raise SessionFileError(f"line {k + 2}: column clicks must be a JSON list, got {row.clicks!r}") from None
+        why = contradiction({"clicks": clicks, "rt": None if pd.isna(row.rt) else float(row.rt),
+                             "timed_out": bool(row.timed_out), "correct": bool(row.correct),
+                             "target_position": int(row.target_position)})
+        if why:
+            raise SessionFileError(f"line {k + 2}: {why} (the row contradicts itself: edited by hand?)")
+
+
 def _sidecar(path: Path) -> tuple[dict | None, str | None]:
     sidecar = path.with_suffix(".json")
     if not sidecar.exists():
@@ -156,6 +171,7 @@ def _read_session(path: Path, raw: bytes) -> tuple[pd.DataFrame, str | None]:
         except SchemaError as err:
             raise SessionFileError(str(err)) from None
         out = _typed(df, list(df.columns))
+        _check_rows(out)
         out.insert(0, "subject", path.parts[-4].removeprefix("sub-"))
         out.insert(1, "session", path.parts[-3].removeprefix("ses-"))
         if (out["rt"] < 0).any():

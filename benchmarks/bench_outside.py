@@ -45,7 +45,7 @@ for name, (folder, all_targets) in sources.items():
     names = sorted(space.names_)
     targets = names[: len(names) - paper.trial.distractors] if all_targets else None
     t = time.process_time()
-    build_set(paper, walks, out / name, targets=targets, progress=False, space=space, force=True)
+    build_set(paper, walks, out / name, targets=targets, progress=False, space=space)
     times[name] = time.process_time() - t
 print(json.dumps(times))
 """
@@ -99,7 +99,8 @@ def main() -> None:
     times = {v: {s: [] for s in sources} for v in versions}
     for k in range(args.rounds):
         for name, checkout in versions.items():
-            r = fresh_round(checkout, ROUND, str(base / name), json.dumps(sources), OPENBLAS_NUM_THREADS="1")
+            # a folder per round: a set already there would be up to date, not built
+            r = fresh_round(checkout, ROUND, str(base / name / f"round-{k}"), json.dumps(sources), OPENBLAS_NUM_THREADS="1")
             for s in sources:
                 times[name][s].append(r[s])
             print(f"round {k + 1} {name:9s}: " + ", ".join(f"{s} {r[s]:.1f} s" for s in sources), flush=True)
@@ -111,7 +112,7 @@ def main() -> None:
             row += [spread(times["reference"][s], 1),
                     f"{statistics.median(times['ours'][s]) / statistics.median(times['reference'][s]):.2f}"]
         rows.append(row)
-    found = {s: _summary(base / "ours" / s) for s in sources}
+    found = {s: _summary(base / "ours" / f"round-{args.rounds - 1}" / s) for s in sources}
     what = [[s, f"{f['read']} ({f['skipped']} skipped)", f"{f['beyond']} of {f['stimuli']}",
              f"{f['remade']}: " + (", ".join(f"{k} {n}" for k, n in f["remade_by"].items()) or "none"),
              ", ".join(f"{k} {n}" for k, n in f["stages"].items()) or "none",

@@ -687,6 +687,10 @@ class TrialLog:
             self._fd = None
 
 
+def _numbers(values: list[int], most: int = 12) -> str:
+    return ", ".join(map(str, values[:most])) + (", ..." if len(values) > most else "")
+
+
 def finished_trials(path: Path) -> list[int]:
     """Trial numbers of the complete rows of a session TSV (a row cut short by a crash is ignored)."""
     lines = Path(path).read_text().split("\n")
@@ -800,6 +804,10 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
     from stimuli.protocol import protocol_hash
 
     from .design import TrialSpec, session_design
+    for path in (tsv, sidecar, *tsv.parents[:3]):
+        if path.is_symlink():
+            raise RecordError(f"{path} is a symbolic link (to {os.readlink(path)}): a session is never written through "
+                              f"a link out of its results folder; put the real files in {results}")
     if tsv.exists() and not (resume or force):
         raise RecordError(f"{tsv} exists: pass --resume to continue that session, or --force to start over "
                           "(the old files are kept as *.bak-<time>)")
@@ -818,7 +826,16 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
         if problems:
             raise RecordError(f"cannot resume {tsv}: {' and '.join(problems)} from the session's start")
         check_header(tsv)
-        done = set(finished_trials(tsv))
+        recorded = finished_trials(tsv)
+        expected = [t.trial for t in trials[:len(recorded)]]
+        if recorded != expected:
+            gone = sorted(set(expected) - set(recorded))
+            raise RecordError(f"cannot resume {tsv}: its rows hold trials {_numbers(recorded)}, not the design's first "
+                              f"{len(recorded)} in order" + (f" (trial {_numbers(gone)} missing: a row deleted by hand?)"
+                                                             if gone else "")
+                              + "; restore the rows, or start the session over with --force (the old files are kept "
+                              "as *.bak-<time>)")
+        done = set(recorded)
         if trials and done >= {t.trial for t in trials}:
             if meta.get("Status") == "running":  # its last write failed (a full disk): the sidecar put right
                 end = (meta.get("Runs") or [{}])[-1].get("End") or stamp()

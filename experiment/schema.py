@@ -225,6 +225,27 @@ def validate_row(row: dict) -> None:
         raise SchemaError(f"column disturbances must list {', '.join(DISPLAY_CHANGES)}, got {row['disturbances']!r}")
 
 
+def contradiction(row: dict) -> str | None:
+    """Why a trial row (as JSON gives it) contradicts itself, or None (import_online and analyze both ask): the first click on a figure decides `correct`; the
+    last click ends the trial, at `rt`; no rt exactly when the search timed out."""
+    clicks, rt = row["clicks"], row["rt"]
+    answered = [c for c in clicks if c[1] is not None]
+    first_right = bool(answered) and answered[0][1] == row["target_position"]
+    if row["correct"] != first_right:
+        return f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on the target"
+    if (rt is None) != row["timed_out"]:
+        return f"rt is {rt!r} but timed_out is {row['timed_out']}"
+    early = [c for c in clicks if c[0] < 0]
+    if early:
+        return f"a click at {early[0][0]} s, before the search display's onset"
+    if rt is not None:
+        if rt < 0:
+            return f"column rt must be seconds >= 0 or null, got {rt!r}"
+        if not clicks or clicks[-1][1] is None or abs(clicks[-1][0] - rt) > 1e-3:
+            return f"rt {rt} is not the time of the last click, the one that ended the trial ({clicks[-1] if clicks else 'none'})"
+    return None
+
+
 def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time: float, speed: float,
               dropped_frames: int, max_frame_interval_ms: float, timed_out: bool, click_clock: str,
               frame_timing: str, simulated: bool, interruptions: int = 0, disturbances: tuple[str, ...] = ()) -> dict:

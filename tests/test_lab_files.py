@@ -11,7 +11,7 @@ from experiment.records import write_session
 from simulation.cli import main as simulate_main
 from stimuli.cli import main as build_main
 
-from .test_faults import _no_traceback, _session
+from .test_faults import _no_traceback, _session, _tsv
 
 # a lab's participants.tsv as Excel's "CSV UTF-8" and Notepad save it: a byte-order mark, CRLF line
 # ends, a quoted cell holding a tab-free comma and quotes, and columns of the lab's own
@@ -196,3 +196,36 @@ def test_resume_with_no_session_is_answered_before_the_set_is_built(small, tmp_p
     _no_traceback(err)
     assert "nothing to resume: there is no session 1 of sub-05" in err, err
     assert not missing_set.exists() and not results.exists()
+
+
+def test_a_row_deleted_by_hand_stops_resume_naming_the_trial(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results)) == 0
+    tsv = _tsv(results)
+    lines = tsv.read_text().split("\n")
+    tsv.write_text("\n".join(lines[:2] + lines[3:]))  # trial 2's row taken out
+    before = _digest(results)
+    assert session_main(_session(proto, stim, results, "--resume")) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "trial 2 missing" in err and "--force" in err, err
+    assert _digest(results) == before
+
+
+def test_a_session_table_that_is_a_link_out_of_the_folder_is_never_written_through(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results)) == 0
+    tsv = _tsv(results)
+    outside = tmp_path / "elsewhere.tsv"
+    lines = tsv.read_text().split("\n")
+    outside.write_text("\n".join(lines[:4]) + "\n")
+    tsv.unlink()
+    tsv.symlink_to(outside)
+    before = outside.read_bytes()
+    assert session_main(_session(proto, stim, results, "--resume")) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "is a symbolic link" in err and str(outside) in err, err
+    assert outside.read_bytes() == before

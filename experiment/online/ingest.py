@@ -38,7 +38,7 @@ from synthesis.commands import handle_signals, interrupted
 from ..design import TrialSpec
 from ..records import (DatasetSource, RecordError, add_participant, check_study, end_session, prepare_dataset,
                        run_entry, session_lock, session_paths, stamp, table_text, validate_label, write_session)
-from ..schema import COLUMNS, NAMES, SchemaError, check_table, validate_row
+from ..schema import COLUMNS, NAMES, SchemaError, check_table, contradiction, validate_row
 from .export import FORMAT
 from synthesis.commands import CommandError
 
@@ -286,7 +286,7 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
             bad = ["m"]
         if bad:
             raise OnlineImportError(f"{where}: trial {row['trial']} differs from the planned trial in {', '.join(bad)}")
-        why = _inconsistent(row)
+        why = contradiction(row)
         if why:
             raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
     try:  # what analyze will read, checked as analyze checks it
@@ -301,27 +301,6 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
 
 
 ADDED = tuple(c.name for c in COLUMNS if c.added and c.nullable)
-
-
-def _inconsistent(row: dict) -> str | None:
-    """Why a trial row contradicts itself, or None: the first click on a figure decides `correct`; the
-    last click ends the trial, at `rt`; no rt exactly when the search timed out."""
-    clicks, rt = row["clicks"], row["rt"]
-    answered = [c for c in clicks if c[1] is not None]
-    first_right = bool(answered) and answered[0][1] == row["target_position"]
-    if row["correct"] != first_right:
-        return f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on the target"
-    if (rt is None) != row["timed_out"]:
-        return f"rt is {rt!r} but timed_out is {row['timed_out']}"
-    early = [c for c in clicks if c[0] < 0]
-    if early:
-        return f"a click at {early[0][0]} s, before the search display's onset"
-    if rt is not None:
-        if rt < 0:
-            return f"column rt must be seconds >= 0 or null, got {rt!r}"
-        if not clicks or clicks[-1][1] is None or abs(clicks[-1][0] - rt) > 1e-3:
-            return f"rt {rt} is not the time of the last click, the one that ended the trial ({clicks[-1] if clicks else 'none'})"
-    return None
 
 
 def write(session: OnlineSession, export: Export, results: Path) -> str:

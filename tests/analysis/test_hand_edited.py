@@ -47,3 +47,21 @@ def test_a_level_not_in_the_design_is_named(tmp_path):
     notes = analyze(tmp_path, n_boot=50).as_dict()["input"]["notes"]
     said = [n for n in notes if "not in the protocol's design" in n]
     assert said and f"m = 0.5: sub-01/ses-1 trial {trial}" in said[0]
+
+
+@pytest.mark.parametrize("column, value, says", [
+    ("correct", "0", "correct is False but the first click on a figure was on the target"),
+    ("rt", "n/a", "rt is None but timed_out is False"),
+])
+def test_a_row_that_contradicts_itself_is_named_by_line(tmp_path, column, value, says):
+    first, _ = _tables(tmp_path)
+    lines = first.read_text().rstrip("\n").split("\n")
+    header = lines[0].split("\t")
+    row = lines[4].split("\t")
+    row[header.index(column)] = value
+    lines[4] = "\t".join(row)
+    first.write_text("\n".join(lines) + "\n")
+    with pytest.raises(SessionFileError, match=f"line 5: {says}"):
+        read_session(first)
+    got = analyze(tmp_path, n_boot=50).as_dict()
+    assert got["sessions"] == 1 and any("line 5" in s["reason"] for s in got["input"]["skipped"])
