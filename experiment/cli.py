@@ -66,6 +66,8 @@ def parse(argv):
     ap.add_argument("--screen", type=int, default=0, help="monitor index for the window")
     ap.add_argument("--resume", action="store_true", help="continue an aborted or killed session")
     ap.add_argument("--force", action="store_true", help="start over, keeping the old files as *.bak-<time>")
+    ap.add_argument("--long-session", action="store_true",
+                    help="run a design planned past 3 hours at the protocol's timing, which is refused without it")
     ap.add_argument("--alike-label", action="store_true",
                     help="record a new participant whose label differs from an existing one's only by case or "
                          "leading zeros (1 beside sub-01), which is refused without it")
@@ -174,7 +176,7 @@ def _main(args) -> int:
     try:
         start = start_session(
             Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
-            simulated=setup.simulated, Speed=args.speed, Autopilot=args.autopilot,
+            simulated=setup.simulated, long_ok=args.long_session, Speed=args.speed, Autopilot=args.autopilot,
             **({"Observer": observer.model_dump(), "ObserverSeed": setup.seed} if observer is not None else {}),
             **({"Replay": str(args.replay)} if setup.replay is not None else {}),
             Runs=[], Status="running", StartTime=stamp(), EndTime=None)

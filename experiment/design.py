@@ -90,3 +90,27 @@ def session_design(protocol, stim, subject: str, session: str) -> tuple[int, lis
                 if e.get("m") is not None and (e.get("achieved") or {}).get("m") is not None}
     return seed, make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions,
                              p.design.practice_trials, p.trial.distractors, p.design.break_every, seed, achieved)
+
+
+# a session planned past this long (hours, at the protocol's timing) is refused unless asked for
+LONGEST_SESSION_H = 3.0
+# the search's length where the protocol sets no timeout (s): a recognition takes 1-3 s
+SEARCH_GUESS_S = 3.0
+
+
+def planned_length(protocol, trials: int) -> float:
+    """Hours a session of `trials` trials lasts at the protocol's timing (fixation, target, blank and
+    inter-trial times, the search at its timeout or SEARCH_GUESS_S), breaks not counted."""
+    t = protocol.trial
+    search = min(t.search_timeout_s, SEARCH_GUESS_S) if t.search_timeout_s else SEARCH_GUESS_S
+    return trials * (t.fixation_s + t.target_s + t.blank_s + search + t.iti_s) / 3600.0
+
+
+def check_length(protocol, trials: int, *, long_ok: bool = False) -> None:
+    """ValueError naming the trial count and the hours where a session is planned past
+    LONGEST_SESSION_H (`long_ok`: --long-session, the lab means it)."""
+    hours = planned_length(protocol, trials)
+    if hours > LONGEST_SESSION_H and not long_ok:
+        raise ValueError(f"the protocol's design gives {trials} trials a session, about {hours:.1f} hours at its "
+                         f"timing (over {LONGEST_SESSION_H:g}): fewer levels, targets or repetitions, or "
+                         "--long-session to run it as it is")

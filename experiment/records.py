@@ -775,13 +775,15 @@ class SessionStart:
 
 
 def start_session(results: Path, protocol, stim, subject: str, session: str, *, resume: bool = False,
-                  force: bool = False, simulated: bool = False, **sidecar_extra) -> SessionStart:
+                  force: bool = False, simulated: bool = False, long_ok: bool = False,
+                  **sidecar_extra) -> SessionStart:
     """New, resumed or restarted (force) session of `subject`; the one place that decides.
 
     A session that exists is refused without resume or force; resume continues the recorded trial
     list if the protocol's settings and the stimulus set are the ones it started with; force keeps
     the old files as *.bak-<time>, moved by SessionStart.begin when the new session starts. A new
     session makes the results folder a BIDS dataset and adds the subject to participants.tsv.
+    long_ok: run a design planned past experiment.design.LONGEST_SESSION_H (--long-session).
     sidecar_extra: further keys of a new session's sidecar. Raises RecordError saying why (Busy when
     another process is writing the same session). The returned start holds the session's lock: call
     its close() when the session ends.
@@ -792,7 +794,8 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     lock = contextlib.ExitStack()
     try:
         lock.enter_context(session_lock(results, subject, session))
-        start = _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra)
+        start = _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra,
+                       long_ok)
     except BaseException:
         lock.close()
         raise
@@ -800,10 +803,11 @@ def start_session(results: Path, protocol, stim, subject: str, session: str, *, 
     return start
 
 
-def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra):
+def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, force, simulated, sidecar_extra,
+           long_ok=False):
     from stimuli.protocol import protocol_hash
 
-    from .design import TrialSpec, session_design
+    from .design import TrialSpec, check_length, session_design
     for path in (tsv, sidecar, *tsv.parents[:3]):
         if path.is_symlink():
             raise RecordError(f"{path} is a symbolic link (to {os.readlink(path)}): a session is never written through "
@@ -851,8 +855,12 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise RecordError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-    prepare_dataset(results, DatasetSource.of(protocol, stim))
     seed, trials = session_design(protocol, stim, subject, session)
+    try:
+        check_length(protocol, len(trials), long_ok=long_ok)
+    except ValueError as err:
+        raise RecordError(str(err)) from None
+    prepare_dataset(results, DatasetSource.of(protocol, stim))
     meta = session_sidecar(protocol, stim, seed, trials, simulated, **sidecar_extra)
     meta["Software"]["GitCommit"] = _git_commit()
     return SessionStart(tsv, sidecar, meta, trials, set(), [p for p in (tsv, sidecar) if p.exists()],

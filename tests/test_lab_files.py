@@ -229,3 +229,26 @@ def test_a_session_table_that_is_a_link_out_of_the_folder_is_never_written_throu
     _no_traceback(err)
     assert "is a symbolic link" in err and str(outside) in err, err
     assert outside.read_bytes() == before
+
+
+def test_a_design_too_long_to_run_is_refused_naming_its_trials_and_hours(small, tmp_path, capsys, monkeypatch):
+    """The refusal past experiment.design.LONGEST_SESSION_H (3 h), tried with the limit lowered to 0.1 h
+    (a set holds the protocol's levels and targets, so only repetitions can grow here: 201 trials)."""
+    import experiment.design as design
+    from experiment.online.export import main as export_main
+    proto, stim = small
+    text = proto.read_text()
+    reps = next(line for line in text.splitlines() if line.startswith("repetitions"))
+    long = tmp_path / "long.toml"
+    long.write_text(text.replace(reps, "repetitions = 50"))
+    monkeypatch.setattr(design, "LONGEST_SESSION_H", 0.1)
+    results = tmp_path / "results"
+    assert session_main(_session(long, stim, results)) == 2
+    err = capsys.readouterr().err
+    _no_traceback(err)
+    assert "gives 201 trials a session, about 0.4 hours" in err and "--long-session" in err, err
+    assert not (results / "sub-01").exists()
+    assert export_main(["--protocol", str(long), "--stimuli", str(stim.path), "--out", str(tmp_path / "e")]) == 2
+    assert "--long-session" in capsys.readouterr().err and not (tmp_path / "e").exists()
+    assert export_main(["--protocol", str(long), "--stimuli", str(stim.path), "--out", str(tmp_path / "e"),
+                        "--long-session"]) == 0

@@ -48,7 +48,7 @@ from stimuli.protocol import PLATFORM_IDS, protocol_hash
 from stimuli.store import clear_leftovers, foreign_folder, new_folder, project
 
 from ..autopilot import Autopilot
-from ..design import session_design
+from ..design import check_length, session_design
 from ..records import session_sidecar, software, validate_label
 from ..task import definition
 
@@ -148,7 +148,7 @@ def _copy(src: Path, dst: Path) -> None:
 
 
 def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], observer=None,
-           force: bool = False, jatos: bool = False, testing: bool = False) -> Path:
+           force: bool = False, jatos: bool = False, testing: bool = False, long_ok: bool = False) -> Path:
     """Write the export folder (to a temporary folder beside `out`, renamed into place when whole) and
     with `jatos` its JATOS archive <out>.jzip, made from the new folder before it is put in place:
     the old archive is removed first and the new one renamed in last, so no folder ever stands beside
@@ -171,6 +171,8 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     if missing:
         raise ExportError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
     planned = {f"{s}/{ses}": session_design(protocol, stim, s, ses) for s in subjects for ses in sessions}
+    for _, trials in list(planned.values())[:1]:  # every session of a design has its length
+        check_length(protocol, len(trials), long_ok=long_ok)
     files = {}
 
     def put(folder: Path, name: str, data: bytes) -> None:
@@ -324,6 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--observer-params", help="TOML file of observer parameters (with --autopilot)")
     ap.add_argument("--jatos", action="store_true", help="also write <out>.jzip, a JATOS study archive (Import study)")
     ap.add_argument("--force", action="store_true", help="replace an existing export folder")
+    ap.add_argument("--long-session", action="store_true",
+                    help="export a design planned past 3 hours at the protocol's timing, which is refused without it")
     args = ap.parse_args(argv)
     from ..cli import stimulus_set_for
     handle_signals()
@@ -334,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
         out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force, args.jatos,
-                     args.testing)
+                     args.testing, long_ok=args.long_session)
         archive = out.with_name(out.name + ".jzip") if args.jatos else None
     except KeyboardInterrupt as err:
         return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")
