@@ -111,6 +111,29 @@ def _cannot(err: OSError, where) -> str:
     return f"cannot write {err.filename or where}: {err.strerror or err}"
 
 
+def _clock_backwards(runs: list[dict], now: str) -> str | None:
+    """What is wrong where this machine's clock reads earlier than an earlier run of the session
+    started or ended (a resume after the clock was set back, a laptop's clock reset); None if not."""
+    import datetime as dt
+    try:
+        at = dt.datetime.fromisoformat(now)
+        seen = [dt.datetime.fromisoformat(t) for r in runs for t in (r.get("Start"), r.get("End")) if t]
+    except (TypeError, ValueError):
+        return None
+    latest = max(seen, default=None)
+    if latest is None or at >= latest:
+        return None
+    return f"the clock reads {now}, earlier than this session's earlier run at {latest.isoformat()}"
+
+
+def _cause(err: OSError) -> str:
+    """An OSError raised while a session runs, as it was: a file's (named) or the system's (a display's
+    sleep, a signal), never called a write it was not."""
+    if err.filename:
+        return f"cannot write {err.filename}: {err.strerror or err}"
+    return f"the system said {err.strerror or err} ({type(err).__name__}, errno {err.errno}), not while writing a file"
+
+
 def main(argv: list[str] | None = None) -> int:
     handle_signals()
     args = parse(sys.argv[1:] if argv is None else argv)
@@ -246,6 +269,11 @@ def _run(args, setup: _Setup, start) -> int:
     expected = protocol.monitor.expected_refresh_hz
     if expected and display.vsync and abs(display.refresh_hz - expected) > 1:
         print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)
+    backwards = _clock_backwards(meta["Runs"], run_info["Start"])
+    if backwards:
+        run_info["ClockBackwards"] = backwards
+        print(f"warning: {backwards}; the trials' onset times of this run are on another clock than the earlier "
+              "runs' (the RTs are not: each is timed within its trial)", file=sys.stderr)
     meta["Runs"].append(run_info)
     meta["Status"] = "running"
     writing, log = tsv, None
@@ -291,9 +319,9 @@ def _run(args, setup: _Setup, start) -> int:
         sess.run(remaining, resumed=len(remaining) < len(start.trials), shown_before=shown)
     except Aborted:
         status = "aborted"
-    except (RecordError, OSError) as err:  # the disk: a clear message, the sidecar says aborted
-        status = f"aborted: {_cannot(err, tsv) if isinstance(err, OSError) else err}; once it can be written to, " \
-                 "continue with --resume"
+    except (RecordError, OSError) as err:  # the disk (or the system): its real cause, the sidecar says aborted
+        status = f"aborted: {_cause(err) if isinstance(err, OSError) else err}; once it is put right, continue with " \
+                 "--resume"
     except KeyboardInterrupt as err:
         status = "aborted: interrupted" if not isinstance(err, synthesis.commands.Terminated) else "aborted: terminated"
         raise

@@ -252,3 +252,36 @@ def test_a_design_too_long_to_run_is_refused_naming_its_trials_and_hours(small, 
     assert "--long-session" in capsys.readouterr().err and not (tmp_path / "e").exists()
     assert export_main(["--protocol", str(long), "--stimuli", str(stim.path), "--out", str(tmp_path / "e"),
                         "--long-session"]) == 0
+
+
+def test_an_os_error_in_the_session_loop_is_reported_as_what_it_was(small, tmp_path, capsys, monkeypatch):
+    """Not "cannot write <table>" for an error the display's sleep raised (issue 45)."""
+    import errno
+
+    import experiment.session as session
+    proto, stim = small
+
+    def broken(self, *args, **kwargs):
+        raise OSError(errno.EINTR, "Interrupted system call")
+    monkeypatch.setattr(session.Session, "run", broken)
+    assert session_main(_session(proto, stim, tmp_path / "results")) == 1
+    err = capsys.readouterr().err
+    assert "the system said Interrupted system call" in err and "cannot write" not in err, err
+
+
+def test_a_resume_after_the_clock_went_backwards_says_so_and_records_it(small, tmp_path, capsys):
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results)) == 0
+    tsv = _tsv(results)
+    lines = tsv.read_text().split("\n")
+    tsv.write_text("\n".join(lines[:3]) + "\n")  # the first two trials done
+    sidecar = tsv.with_suffix(".json")
+    meta = json.loads(sidecar.read_text())
+    meta["Runs"][-1]["End"] = "2999-01-01T00:00:00+00:00"  # an earlier run, on a clock set later than now
+    meta["Status"] = "aborted"
+    sidecar.write_text(json.dumps(meta))
+    assert session_main(_session(proto, stim, results, "--resume")) == 0
+    err = capsys.readouterr().err
+    assert "earlier than this session's earlier run at 2999-01-01" in err, err
+    assert "ClockBackwards" in json.loads(sidecar.read_text())["Runs"][-1]
