@@ -67,8 +67,8 @@ def _main(argv: list[str] | None) -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
         except OSError as err:
-            print(f"error: cannot write the report to {out}: {err.strerror or err}; pass --out to put it elsewhere",
-                  file=sys.stderr)
+            elsewhere = "give another --out" if args.out else "pass --out to put it elsewhere"
+            print(f"error: cannot write the report to {out}: {err.strerror or err}; {elsewhere}", file=sys.stderr)
             return 2
     try:
         r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,

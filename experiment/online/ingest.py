@@ -63,6 +63,7 @@ class OnlineSession:
     start: dict
     resumes: list[dict] = field(default_factory=list)  # a reload on a static host continues the chain
     rows: list[dict] = field(default_factory=list)
+    row_sources: list[str] = field(default_factory=list)  # file:line of each row
     resumed_at: list[int] = field(default_factory=list)  # how many rows came before each resume
     displays: list[tuple[int, dict]] = field(default_factory=list)  # (run, "display" record): the display changed
     fullscreen: list[tuple[int, dict]] = field(default_factory=list)  # (run, "fullscreen" record): began, ended, refused
@@ -95,7 +96,8 @@ class OnlineSession:
         self.superseded += [{"Trial": None, "Record": r, "From": self.source}
                             for r in self.resumes[resumes:] + [d for run, d in self.displays[displays:] +
                                                                self.fullscreen[full:] if run > resumes]]
-        del self.rows[rows:], self.frame_intervals[rows:], self.resumes[resumes:], self.resumed_at[resumes:]
+        del self.rows[rows:], self.row_sources[rows:], self.frame_intervals[rows:], self.resumes[resumes:], \
+            self.resumed_at[resumes:]
         self.displays = [(run, d) for run, d in self.displays if run <= resumes]
         self.fullscreen = [(run, f) for run, f in self.fullscreen if run <= resumes]
         offset = self.counts()
@@ -107,6 +109,7 @@ class OnlineSession:
         self.displays += [(runs + run, d) for run, d in part.displays]
         self.fullscreen += [(runs + run, f) for run, f in part.fullscreen]
         self.rows += part.rows
+        self.row_sources += part.row_sources
         self.frame_intervals += part.frame_intervals
         self.end, self.cut, self.tail = part.end, part.cut, part.tail
         if self.received is not None:
@@ -190,6 +193,7 @@ def parse(name: str, text: str) -> list[OnlineSession]:
             raise OnlineImportError(f"{where}: a {kind!r} record after the session's end record")
         elif kind == "trial":
             sessions[-1].rows.append(payload.get("row"))
+            sessions[-1].row_sources.append(where)
             sessions[-1].frame_intervals.append(payload.get("frame_intervals_ms") or [])
         elif kind == "resume":
             first = sessions[-1].start  # a continuation's resumes are checked against its own first, then on joining
@@ -260,6 +264,7 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     by_number = {t["trial"]: t for t in plan}
     seen = set()
     for k, row in enumerate(session.rows):
+        where = session.row_sources[k] if k < len(session.row_sources) else session.source  # the row's own line
         if isinstance(row, dict):  # a page of an earlier version wrote no column added since
             for c in ADDED:
                 row.setdefault(c, None)
@@ -289,6 +294,7 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
         why = contradiction(row)
         if why:
             raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
+    where = session.source
     try:  # what analyze will read, checked as analyze checks it
         import pandas as pd
         check_table(pd.read_csv(io.StringIO(table_text(session.rows)), sep="\t", dtype=str, keep_default_na=False))

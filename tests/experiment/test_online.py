@@ -548,6 +548,8 @@ def test_import_checks_every_value_as_analyze_reads_it_and_each_row_against_itse
         code = import_main([str(f), "--export", str(exported), "--results", str(results)])
         err = capsys.readouterr().err
         assert code == 2 and message in err and f"{name}.jsonl" in err and "Traceback" not in err, (name, err)
+        if name.startswith(("rt-off", "correct-after", "early-click", "text-bool")):  # a row's fault: that row's line
+            assert f"{name}.jsonl:{trial_at + 1}:" in err, (name, err)
     f = tmp_path / "prev.jsonl"
     outer = json.loads(lines[1])
     f.write_text("\n".join(lines[:1] + [json.dumps(dict(outer, prev=5))] + lines[2:]) + "\n")
