@@ -112,8 +112,11 @@ def _sidecar(path: Path) -> tuple[dict | None, str | None]:
         return None, None
     try:
         return json.loads(sidecar.read_text()), None
-    except (json.JSONDecodeError, OSError):
-        return None, f"{path.name}: its JSON sidecar could not be read"
+    except json.JSONDecodeError as err:
+        return None, (f"{path.name}: its JSON sidecar could not be read ({sidecar.name}:{err.lineno}: {err.msg}); "
+                      "the table is read without it")
+    except OSError as err:
+        return None, f"{path.name}: its JSON sidecar could not be read ({err.strerror or err})"
 
 
 def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:

@@ -687,6 +687,21 @@ class TrialLog:
             self._fd = None
 
 
+def _recorded_in_order(tsv: Path, planned: list[int]) -> list[int]:
+    """The trials a session's table holds, which must be the first of its plan in order (RecordError
+    naming the ones missing: a row deleted by hand is never run again out of order)."""
+    recorded = finished_trials(tsv)
+    expected = planned[:len(recorded)]
+    if recorded != expected:
+        gone = sorted(set(expected) - set(recorded))
+        raise RecordError(f"cannot resume {tsv}: its rows hold trials {_numbers(recorded)}, not the design's first "
+                          f"{len(recorded)} in order" + (f" (trial {_numbers(gone)} missing: a row deleted by hand?)"
+                                                         if gone else "")
+                          + "; restore the rows, or start the session over with --force (the old files are kept "
+                          "as *.bak-<time>)")
+    return recorded
+
+
 def _numbers(values: list[int], most: int = 12) -> str:
     return ", ".join(map(str, values[:most])) + (", ..." if len(values) > most else "")
 
@@ -830,16 +845,7 @@ def _start(results, protocol, stim, subject, session, tsv, sidecar, resume, forc
         if problems:
             raise RecordError(f"cannot resume {tsv}: {' and '.join(problems)} from the session's start")
         check_header(tsv)
-        recorded = finished_trials(tsv)
-        expected = [t.trial for t in trials[:len(recorded)]]
-        if recorded != expected:
-            gone = sorted(set(expected) - set(recorded))
-            raise RecordError(f"cannot resume {tsv}: its rows hold trials {_numbers(recorded)}, not the design's first "
-                              f"{len(recorded)} in order" + (f" (trial {_numbers(gone)} missing: a row deleted by hand?)"
-                                                             if gone else "")
-                              + "; restore the rows, or start the session over with --force (the old files are kept "
-                              "as *.bak-<time>)")
-        done = set(recorded)
+        done = set(_recorded_in_order(tsv, [t.trial for t in trials]))
         if trials and done >= {t.trial for t in trials}:
             if meta.get("Status") == "running":  # its last write failed (a full disk): the sidecar put right
                 end = (meta.get("Runs") or [{}])[-1].get("End") or stamp()

@@ -67,6 +67,8 @@ def walks_from_dataset(name: str, protocol: Protocol) -> SampleWalks:
                    "source": f"synthesis.demo_walkers(n={n}, seed={seed}) (synthetic)"} for m in motions]
         return SampleWalks(motions, inputs, "demo")
     folder = synthesis.datasets.fetch(name)
+    ds = synthesis.datasets.DATASETS[name]
+    print(f"sample walks: the {name} data set ({ds.licence}; {ds.citation}), in {folder}", file=sys.stderr)
     walks = walks_from_folder(folder)
     return SampleWalks(walks.motions, walks.inputs, name)
 

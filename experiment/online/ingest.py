@@ -489,10 +489,19 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
                                        f"({others}); nothing of {s.key} was imported: import one of them"))
     for s in (s for s in unique if keys.count(s.key) == 1):
         try:
-            outcomes.append((s.source, write(s, export, Path(results))))
+            outcomes.append((s.source, f"{write(s, export, Path(results))}: {_said(s, export, Path(results))}"))
         except OnlineImportError as err:
             outcomes.append((s.source, f"refused: {err}"))
     return outcomes
+
+
+def _said(session: OnlineSession, export: Export, results: Path) -> str:
+    """Whose session it is, how many of its trials, and where it went: what the experimenter checks."""
+    subject, ses = str(session.start["subject"]), str(session.start["session"])
+    planned = len(export.designs["sessions"].get(session.key) or [])
+    status = "completed" if session.end is not None and len(session.rows) == planned else "incomplete"
+    tsv, _ = session_paths(results, subject, ses)
+    return f"sub-{subject} ses-{ses}, {len(session.rows)} of {planned} trials, {status}, in {tsv}"
 
 
 def _join(sessions: list[OnlineSession], parts: list[OnlineSession], export: Export,
@@ -592,7 +601,8 @@ def main(argv: list[str] | None = None) -> int:
     refused = [outcome.removeprefix("refused: ") for _, outcome in outcomes if outcome.startswith("refused: ")]
     for source, outcome in outcomes:
         if not outcome.startswith("refused: "):
-            print(f"{outcome}: {source}")
+            what, _, said = outcome.partition(": sub-")
+            print(f"{what}: {source}" + (f" -> sub-{said}" if said else ""))
     for why in refused:
         print(f"error: {why}", file=sys.stderr)
     if refused:

@@ -65,3 +65,10 @@ def test_a_row_that_contradicts_itself_is_named_by_line(tmp_path, column, value,
         read_session(first)
     got = analyze(tmp_path, n_boot=50).as_dict()
     assert got["sessions"] == 1 and any("line 5" in s["reason"] for s in got["input"]["skipped"])
+
+
+def test_a_sidecar_that_is_not_json_is_named_by_line(tmp_path):
+    first, _ = _tables(tmp_path)
+    first.with_suffix(".json").write_text('{\n  "Status": "completed",\n  "Design" {}\n}\n')
+    _, note = read_session(first)
+    assert f"{first.with_suffix('.json').name}:3:" in note, note

@@ -172,6 +172,8 @@ def test_tampered_cut_and_repeated_results(exported, browser_run, tmp_path, caps
     code, out = attempt("cut.jsonl", "\n".join(lines[:11]) + "\n")
     assert code == 0 and "imported (incomplete)" in out.out
     tsv, sidecar = session_paths(results, "07", "1")
+    # issue 44: whose session, how many trials, its status and where it went
+    assert f"-> sub-07 ses-1, 10 of " in out.out and f"incomplete, in {tsv}" in out.out, out.out
     meta = json.loads(sidecar.read_text())
     assert meta["Status"] == "incomplete" and meta["TrialsFinished"] == 10 == len(finished_trials(tsv))
     before = tsv.read_bytes()

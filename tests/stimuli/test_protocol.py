@@ -115,3 +115,18 @@ def test_figures_the_colour_of_the_background_are_refused(tmp_path, colour, ok):
     else:
         msg = error(tmp_path, text)
         assert "display.figure_colour" in msg and "luminance contrast ratio of 1.0" in msg and "at least 1.5" in msg
+
+
+def test_the_papers_protocol_names_the_real_walks_and_reads_them_from_the_cache(real_data, tmp_path, monkeypatch,
+                                                                               capsys):
+    """Issue 44: the paper's design on the 175 real walks by default (the downloader's, fetched once and
+    cached, its licence named); the demo protocol stays on the built-in walkers (no network)."""
+    from stimuli import walks_from_dataset
+    paper = load_protocol(ROOT / "protocols" / "paper.toml")
+    assert paper.stimuli.dataset == "bandai-namco" and load_protocol(ROOT / "protocols" / "demo.toml").stimuli.dataset == "demo"
+    (tmp_path / "bandai-namco").symlink_to(real_data)  # the cache as a first download leaves it
+    monkeypatch.setenv("GAIT_EXAGGERATION_CACHE", str(tmp_path))
+    monkeypatch.setenv("GAIT_EXAGGERATION_DATA_URL", "http://127.0.0.1:9/")  # no download: every file is there
+    walks = walks_from_dataset(paper.stimuli.dataset, paper)
+    assert len(walks.motions) == 175 and walks.label == "bandai-namco"
+    assert "CC BY-NC 4.0" in capsys.readouterr().err
