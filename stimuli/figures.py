@@ -80,7 +80,8 @@ def preview(stimulus_set: StimulusSet, walker: str, m: float | None, out: Path, 
             fps: float = 30.0, loops: int = 2) -> Path:
     """An animated GIF of one stimulus (m=None: the walker's original walk), `loops` times round."""
     pts = stimulus_set.positions(walker, m)
-    step = max(1, int(round(stimulus_set.display_rate / fps)))
+    rate = stimulus_set.display_rate
+    step = _gif_step(rate, fps)
     frames = np.concatenate([np.arange(0, len(pts), step)] * loops)
     p2 = project(pts, azimuth_deg)
     lo, hi = p2.reshape(-1, 2).min(0), p2.reshape(-1, 2).max(0)
@@ -89,6 +90,7 @@ def preview(stimulus_set: StimulusSet, walker: str, m: float | None, out: Path, 
 
     def draw(k):
         ax.clear()
+        ax.axhline(0.0, color="0.6", lw=1)  # the floor the figure stands on (height 0, level in this view)
         _draw(ax, p2[k], parents, color="k", lw=2)
         ax.set_xlim(lo[0] - 10, hi[0] + 10)
         ax.set_ylim(lo[1] - 5, hi[1] + 5)
@@ -98,6 +100,17 @@ def preview(stimulus_set: StimulusSet, walker: str, m: float | None, out: Path, 
 
     anim = FuncAnimation(fig, draw, frames=frames, interval=1000 / fps)
     out = Path(out)
-    anim.save(out, writer=PillowWriter(fps=stimulus_set.display_rate / step))
+    anim.save(out, writer=PillowWriter(fps=rate / step))
     plt.close(fig)
     return out
+
+
+def _gif_step(rate: float, fps: float) -> int:
+    """Every how many clip frames a GIF shows one: the fewest that keep it at or under `fps` and
+    whose time is a whole number of centiseconds (a GIF's unit, so it plays at the clip's own speed;
+    60 Hz: every 3rd, 50 ms), else the nearest to `fps`."""
+    least = max(1, int(np.ceil(rate / fps - 1e-9)))
+    for step in range(least, least + 12):
+        if abs(step * 100.0 / rate - round(step * 100.0 / rate)) < 1e-6:
+            return step
+    return least

@@ -241,6 +241,13 @@ def test_cli_and_preview(tmp_path, demo_set, capsys):
     from PIL import Image
     with Image.open(gif) as im:
         assert im.n_frames > 20
+        shown = 0
+        for k in range(im.n_frames):
+            im.seek(k)
+            shown += im.info["duration"]
+    # issue 44: at the clip's own speed (two loops; a GIF counts in centiseconds)
+    clip_s = demo_set.entry(demo_set.targets[0], 4.0)["duration_s"]
+    assert abs(shown / 1000 / 2 - clip_s) < 0.05 * clip_s, (shown, clip_s)
     assert main(["preview", "--stimuli", str(demo_set.path), "--walker", "nobody"]) == 2
 
 
