@@ -191,6 +191,13 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     return out
 
 
+def try_url(protocol, subject: str) -> str:
+    """The local link that opens the export as its first participant would (this machine only), with
+    test values for the recruiting platform's IDs, which the page requires."""
+    ids = PLATFORM_IDS.get(protocol.online.platform, ())
+    return f"http://127.0.0.1:8000/?subject={subject}" + "".join(f"&{name}=TEST_{name.upper()}" for name in ids)
+
+
 def _online(online) -> dict:
     """What the page needs of the protocol's [online]: the platform, the link parameters that
     identify its participant (the first is their own ID), where to send them back and with which code."""
@@ -353,8 +360,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{' with the model observer answers (autopilot)' if observer is not None else ''}")
     if archive is not None:
         print(f"JATOS study archive: {archive} (JATOS: Study > Import; link participants with ?subject=<label>)")
-    print(f"try it: python -m http.server --directory {out} 8000, then open "
-          f"http://127.0.0.1:8000/?subject={subjects[0]}")
+    print(f"try it: python -m http.server --bind 127.0.0.1 --directory {out} 8000, then open {try_url(protocol, subjects[0])}")
     return 0
 
 

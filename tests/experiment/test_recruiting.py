@@ -392,3 +392,28 @@ def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, one
     assert import_main([str(forged), "--export", str(testing), "--results", str(tmp_path / "results")]) != 0
     assert "from an export made for testing" in capsys.readouterr().err
     assert not (tmp_path / "results" / "sub-01").exists()
+
+
+@pytest.mark.parametrize("online", [PROLIFIC, ""])
+def test_the_try_it_link_binds_this_machine_and_carries_the_platforms_test_ids(tmp_path, one_target_set, online,
+                                                                              capsys):
+    """Issue 44: export_online's "try it" line serves on 127.0.0.1 only and opens a link the page takes:
+    on a Prolific export, with test values of every ID the page asks the link for (its own pattern)."""
+    import re
+    from urllib.parse import parse_qs, urlparse
+
+    from experiment.online.export import main as export_main
+    from stimuli.protocol import PLATFORM_IDS
+    proto = tmp_path / "recruit.toml"
+    proto.write_text(one_target(60) + online)
+    stim = one_target_set(60, tmp_path / "set")
+    assert export_main(["--protocol", str(proto), "--stimuli", str(stim.path), "--out", str(tmp_path / "e"),
+                        "--subjects", "01"]) == 0
+    line = next(t for t in capsys.readouterr().out.splitlines() if t.startswith("try it:"))
+    assert "--bind 127.0.0.1" in line
+    query = parse_qs(urlparse(line.split(" then open ")[1]).query)
+    pattern = re.search(r"const PLATFORM_ID = /(.+)/;", (ROOT / "experiment/online/web/experiment.js").read_text())[1]
+    wanted = PLATFORM_IDS.get(load_protocol(proto).online.platform, ())
+    assert query["subject"] == ["01"] and set(query) == {"subject", *wanted}
+    for name in wanted:
+        assert re.fullmatch(pattern, query[name][0]), (name, query[name])
