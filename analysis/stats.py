@@ -257,6 +257,9 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     correct trial with an RT is left, or fewer than two levels hold enough of them.
     """
     main, cleaning = clean(trials, rule, k, rt_min, rt_max)
+    if main.empty:
+        raise ValueError(f"only practice trials ({len(trials)}): no main trial to fit (a session stopped during its "
+                         "practice?)")
     usable = main[main["rt"].notna() & ~main["outlier"]]
     correct = correct_all = usable[usable["correct"]]
     if correct.empty:

@@ -72,3 +72,11 @@ def test_a_sidecar_that_is_not_json_is_named_by_line(tmp_path):
     first.with_suffix(".json").write_text('{\n  "Status": "completed",\n  "Design" {}\n}\n')
     _, note = read_session(first)
     assert f"{first.with_suffix('.json').name}:3:" in note, note
+
+
+def test_practice_trials_alone_are_called_so(tmp_path):
+    """Issue 44: a session stopped during its practice is no fit, and the error says why."""
+    from analysis import AnalysisError
+    write_session(tmp_path, "01", [], levels=LEVELS[:1], practice=3)
+    with pytest.raises(AnalysisError, match=r"only practice trials \(3\)"):
+        analyze(tmp_path, n_boot=50)
