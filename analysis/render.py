@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .quality import markdown as quality_markdown
 from .result import AnalysisResult
 from synthesis.commands import CommandError
 
@@ -130,6 +131,12 @@ def markdown(result: AnalysisResult) -> str:
         "## Answer", "", _answer_line(r), "",
     ]
     lines += _scale_lines(r)
+    chance = [x for x in r.get("session_quality", []) if x["at_chance"]]
+    if chance:
+        lines += ["Sessions at chance (first clicks on the target no more often than one figure in "
+                  f"{round(1 / chance[0]['chance'])}; fitted, see \"Data quality per session\"): " + ", ".join(
+                      f"sub-{x['subject']}/ses-{x['session']} ({x['accuracy']:.2f}, p = {x['p_above_chance']:.2g})"
+                      for x in chance) + ".", ""]
     if q["note"]:
         lines += [f"Note: {q['note']}.", ""]
     if r["levels"]["missing"]:
@@ -213,6 +220,7 @@ def markdown(result: AnalysisResult) -> str:
               f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']} ({cl['fitted_correct_rt_trials']} "
               "on the fitted levels). Outliers per subject: " + ", ".join(
                   f"{k} {v}" for k, v in cl["counts"].get("outliers_by_subject", {}).items()) + ".", ""]
+    lines += [""] + quality_markdown(r.get("session_quality", []))
     for s in r["input"]["skipped"]:
         lines.append(f"- skipped `{s['file']}`: {s['reason']}")
     for n in r["input"]["notes"]:

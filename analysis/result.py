@@ -114,6 +114,7 @@ class AnalysisResult:
     best_degree_by_aic: int | None
     paper_best_m: float
     summary_table: list[dict]
+    session_quality: list[dict] = field(default_factory=list)  # analysis/quality.py: per session
 
     def as_dict(self) -> dict:
         """report.json's content."""

@@ -10,6 +10,7 @@ import pandas as pd
 
 from .inference import PAPER_BEST_M, digits_for, per_subject, subjects_differ
 from .load import ORIGINS, SessionFileError, load_results
+from .quality import session_quality
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
@@ -182,6 +183,7 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         best_degree_by_aic=min(ranked, key=lambda c: c.aic).degree if ranked else None,
         paper_best_m=PAPER_BEST_M,
         summary_table=_summary(est.main, est.usable, est.correct_all),
+        session_quality=session_quality(trials),
     )
 
 

@@ -111,6 +111,20 @@ def _cannot(err: OSError, where) -> str:
     return f"cannot write {err.filename or where}: {err.strerror or err}"
 
 
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software")
+
+
+def _display_doubts(display) -> list[str]:
+    """What makes a display's frame times doubtful for a timed study: a software renderer (no GPU), no vsync."""
+    doubts = []
+    name = str(getattr(display, "renderer_name", "") or "")
+    if any(s in name.lower() for s in SOFTWARE_RENDERERS):
+        doubts.append(f"a software renderer ({name}): frames may come late under load, not a GPU's")
+    if not display.vsync:
+        doubts.append("no vsync: frames are paced by the clock, not the screen's refresh")
+    return doubts
+
+
 def _clock_backwards(runs: list[dict], now: str) -> str | None:
     """What is wrong where this machine's clock reads earlier than an earlier run of the session
     started or ended (a resume after the clock was set back, a laptop's clock reset); None if not."""
@@ -266,6 +280,10 @@ def _run(args, setup: _Setup, start) -> int:
                          first_trial=remaining[0].trial if remaining else None)
     if not display.vsync:
         run_info["Display"]["Pacing"] = f"no vsync: frames paced by the clock at {display.refresh_hz:g} Hz"
+    doubts = _display_doubts(display)
+    if doubts:
+        run_info["Display"]["Warnings"] = doubts
+        print(f"warning: {'; '.join(doubts)} (kept in the session's sidecar)", file=sys.stderr)
     expected = protocol.monitor.expected_refresh_hz
     if expected and display.vsync and abs(display.refresh_hz - expected) > 1:
         print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)

@@ -285,3 +285,16 @@ def test_a_resume_after_the_clock_went_backwards_says_so_and_records_it(small, t
     err = capsys.readouterr().err
     assert "earlier than this session's earlier run at 2999-01-01" in err, err
     assert "ClockBackwards" in json.loads(sidecar.read_text())["Runs"][-1]
+
+
+def test_a_session_on_a_software_renderer_warns_and_its_sidecar_keeps_it(small, tmp_path, capsys):
+    """Issue 44: this machine's EGL is Mesa's llvmpipe, a software renderer."""
+    proto, stim = small
+    results = tmp_path / "results"
+    assert session_main(_session(proto, stim, results)) == 0
+    err = capsys.readouterr().err
+    run = json.loads(_tsv(results).with_suffix(".json").read_text())["Runs"][-1]
+    renderer = run["Display"]["GLRenderer"]
+    if "llvmpipe" not in renderer.lower():
+        pytest.skip(f"this machine renders on {renderer}, not a software renderer")
+    assert "warning: a software renderer" in err and any("software renderer" in w for w in run["Display"]["Warnings"])

@@ -80,3 +80,20 @@ def test_practice_trials_alone_are_called_so(tmp_path):
     write_session(tmp_path, "01", [], levels=LEVELS[:1], practice=3)
     with pytest.raises(AnalysisError, match=r"only practice trials \(3\)"):
         analyze(tmp_path, n_boot=50)
+
+
+def test_a_session_at_chance_is_named_with_its_binomial_test_and_kept(tmp_path):
+    """Issue 44: the report's data-quality section per session; a session whose first clicks find the
+    target no more often than chance (1/6) is named near the top, and fitted unless excluded."""
+    write_session(tmp_path, "01", [[curve(m)] * 6 for m in LEVELS])
+    write_session(tmp_path, "02", [[curve(m)] * 6 for m in LEVELS], correct=lambda m, j: j == 0)  # 1 in 6
+    got = analyze(tmp_path, n_boot=50).as_dict()
+    quality = {q["subject"]: q for q in got["session_quality"]}
+    assert not quality["01"]["at_chance"] and quality["01"]["p_above_chance"] < 1e-6
+    assert quality["02"]["at_chance"] and quality["02"]["accuracy"] == pytest.approx(1 / 6, abs=1e-3)
+    assert quality["02"]["chance"] == pytest.approx(1 / 6, abs=1e-3) and got["sessions"] == 2
+    from analysis.render import markdown
+    from analysis.study import analyze as again
+    report = markdown(again(tmp_path, n_boot=50))
+    assert "Sessions at chance" in report and "sub-02/ses-1 (0.17" in report
+    assert "## Data quality per session" in report and "sub-02/ses-1 **at chance**" in report
