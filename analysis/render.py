@@ -180,7 +180,10 @@ def markdown(result: AnalysisResult) -> str:
               "accuracy | main trials: "
               "correct / wrong / timed out | in the fit |", "|---|---|---|---|---|---|---|---|---|"]
     for p in r["per_level"]:
-        lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {p['n_trials']} | "
+        outliers = p["n_correct"] - p["n_trials"]  # correct first clicks the outlier rule left out (or without an RT)
+        counted = f"{p['n_trials']}" + (f" ({p['n_correct']} correct, {outliers} left out as outliers)" if outliers > 0
+                                        else "")
+        lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {counted} | "
                      f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} | {p['n_correct']} / {p['n_wrong']} / "
                      f"{p['n_timed_out']} | {'yes' if p['fitted'] else 'no (left out, above)'} |")
     lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",

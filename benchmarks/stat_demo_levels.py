@@ -4,11 +4,13 @@ commands" analyse it; a level is lost when the fit leaves it out (fewer than 3 c
 
 Run: python benchmarks/stat_demo_levels.py [--seeds 50] [--repetitions 1 2 3]
 Prints, per design, the share of sessions that lose at least one level, the levels lost per session
-and the trials a session has (its length at the protocol's timing).
+and the trials a session has (its length at the protocol's timing). A session keeps an answer
+(a quartic with residual degrees of freedom) while it keeps 6 levels or more.
 """
 from __future__ import annotations
 
 import argparse
+import re
 import tempfile
 import warnings
 from pathlib import Path
@@ -33,8 +35,8 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for reps in args.repetitions:
         proto = base / f"demo-{reps}.toml"
-        proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("repetitions = 1",
-                                                                                 f"repetitions = {reps}"))
+        proto.write_text(re.sub(r"(?m)^repetitions = \d+", f"repetitions = {reps}",
+                                (ROOT / "protocols" / "demo.toml").read_text()))
         lost = []
         for seed in range(args.seeds):
             out = base / f"r{reps}-s{seed}"

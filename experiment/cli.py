@@ -283,7 +283,7 @@ def _run(args, setup: _Setup, start) -> int:
     doubts = _display_doubts(display)
     if doubts:
         run_info["Display"]["Warnings"] = doubts
-        print(f"warning: {'; '.join(doubts)} (kept in the session's sidecar)", file=sys.stderr)
+        print(f"warning: {'; '.join(doubts)} (kept in the session's sidecar)")
     expected = protocol.monitor.expected_refresh_hz
     if expected and display.vsync and abs(display.refresh_hz - expected) > 1:
         print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)

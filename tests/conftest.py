@@ -17,7 +17,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 
 # --speed for the sessions of tests that check what a session records, not when. run_session: every
-# hold a frame or two, so a session takes about its frames (the demo's 29 trials: 5 s against 14 s at
+# hold a frame or two, so a session takes about its frames (the demo's 56 trials at two repetitions; at one, 29: 5 s against 14 s at
 # --speed 20); its model observer's clicks are due at times it stamps itself, so no load makes one
 # late. The page: a click is sent by the driver, so a search's timeout (30 s / 25) stays long enough
 # for a loaded machine's late click. Timing tests choose their own speed.
@@ -128,7 +128,8 @@ def demo_set(shared_dir, demo_protocol, demo_walks):
 
 
 SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
-    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1")
+    .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1") \
+    .replace("repetitions = 2", "repetitions = 1")
 
 
 @pytest.fixture(scope="session")
@@ -150,7 +151,8 @@ def one_target(rate: int = 60) -> str:
     """The demo protocol cut to m = 0 and 4 and one target, at `rate` Hz (the online tests' sessions)."""
     return (ROOT / "protocols" / "demo.toml").read_text() \
         .replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
-        .replace("display_rate = 60", f"display_rate = {rate}").replace("targets = 3", "targets = 1")
+        .replace("display_rate = 60", f"display_rate = {rate}").replace("targets = 3", "targets = 1") \
+        .replace("repetitions = 2", "repetitions = 1")
 
 
 @pytest.fixture(scope="session")

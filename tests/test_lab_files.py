@@ -292,9 +292,9 @@ def test_a_session_on_a_software_renderer_warns_and_its_sidecar_keeps_it(small, 
     proto, stim = small
     results = tmp_path / "results"
     assert session_main(_session(proto, stim, results)) == 0
-    err = capsys.readouterr().err
+    said = capsys.readouterr().out
     run = json.loads(_tsv(results).with_suffix(".json").read_text())["Runs"][-1]
     renderer = run["Display"]["GLRenderer"]
     if "llvmpipe" not in renderer.lower():
         pytest.skip(f"this machine renders on {renderer}, not a software renderer")
-    assert "warning: a software renderer" in err and any("software renderer" in w for w in run["Display"]["Warnings"])
+    assert "warning: a software renderer" in said and any("software renderer" in w for w in run["Display"]["Warnings"])

@@ -27,7 +27,7 @@ def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     assert sorted(levels["tested"] + list(dropped)) == [float(m) for m in range(-4, 5)] and levels["missing"] == []
     assert all(d["correct_trials"] < 3 for d in dropped.values()) and len(levels["tested"]) >= 6
     assert report["quartic"]["degree"] == 4
-    assert report["cleaning"]["main_trials"] == 2 * 27 and not report["input"]["skipped"]
+    assert report["cleaning"]["main_trials"] == 2 * 54 and not report["input"]["skipped"]
     assert (results / "derivatives" / "analysis" / "fig7_rt_by_level.png").exists()
     # RTs back in real time: at least the observer's non-decision time (0.45 s) plus its decision
     # times; left at --speed FAST they would be 1/FAST of that

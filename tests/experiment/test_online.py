@@ -89,7 +89,7 @@ def test_a_whole_browser_session_is_run_sessions_session(exported, browser_run, 
     tsv, sidecar = session_paths(online, "07", "1")
     meta = json.loads(sidecar.read_text())
     _, planned = session_design(load_protocol(ROOT / "protocols" / "demo.toml"), demo_set, "07", "1")
-    assert finished_trials(tsv) == [t.trial for t in planned] == list(range(1, 30))
+    assert finished_trials(tsv) == [t.trial for t in planned] == list(range(1, 57))  # 2 practice + 54
     assert meta["Status"] == "completed" and meta["Simulated"] is True and meta["Online"]["ExportId"]
     _, issues = validate(online)  # the official BIDS validator: what run_session's folders get
     assert [i for i in issues if i[0] == "error" or (i[1], i[2]) not in LAB_ONLY] == []
@@ -226,7 +226,7 @@ def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_o
         z.writestr("copy again/data.txt", text)
     assert import_main([str(archive), "--export", str(exported), "--results", str(tmp_path / "r3")]) == 0
     assert capsys.readouterr().out.count("imported:") == 1
-    assert finished_trials(session_paths(tmp_path / "r3", "07", "1")[0]) == list(range(1, 30))
+    assert finished_trials(session_paths(tmp_path / "r3", "07", "1")[0]) == list(range(1, 57))
     # two different sessions of one subject: that subject is refused, the archive's others imported
     # (issue 30: every subject in it was refused)
     eight = _as_subject(lines, exported, "08")
@@ -240,7 +240,7 @@ def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_o
     assert err.count("another session of 07/1 is in this import") == 2 and "2 refused" in err, err
     assert out.count("imported:") == 1 and "c/data.txt" in out
     assert not session_paths(tmp_path / "r4", "07", "1")[0].exists()
-    assert finished_trials(session_paths(tmp_path / "r4", "08", "1")[0]) == list(range(1, 30))
+    assert finished_trials(session_paths(tmp_path / "r4", "08", "1")[0]) == list(range(1, 57))
     # a study result with an empty data.txt (a participant who opened the link and left) beside a
     # session: the session is imported, the empty file named (issue 30: every subject refused)
     empty = tmp_path / "empty.zip"
@@ -251,7 +251,7 @@ def test_a_file_cut_mid_line_keeps_its_whole_lines_and_a_session_twice_imports_o
     said, err = capsys.readouterr()
     assert code == 0, err
     assert said.count("imported:") == 1 and f"empty (no records): {empty}:study_result_2/comp-result_1/data.txt\n" in said, said
-    assert finished_trials(session_paths(tmp_path / "r5", "07", "1")[0]) == list(range(1, 30))
+    assert finished_trials(session_paths(tmp_path / "r5", "07", "1")[0]) == list(range(1, 57))
 
 
 def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_protocol):

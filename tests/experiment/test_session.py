@@ -51,7 +51,7 @@ def test_full_demo_session_in_autopilot(windowed_demo, demo_set):
     assert res.returncode == 0, res.stderr
     tsv = tmp_path / "sub-07" / "ses-1" / "beh" / "sub-07_ses-1_task-gaitsearch_beh.tsv"
     rows = read_tsv(tsv)
-    assert len(rows) == 2 + 3 * 9
+    assert len(rows) == 2 + 3 * 9 * 2  # the demo: 2 practice, 3 targets x 9 levels x 2 repetitions
     assert list(rows[0]) == list(NAMES)
     for r in rows:
         positions = json.loads(r["positions"])

@@ -36,7 +36,7 @@ def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo
     assert len(files) == 4
     for f in files:
         df, note = read_session(f)  # the validation analyze applies to recorded sessions
-        assert note is None and len(df) == 2 + 3 * 9  # the demo: 2 practice, 3 targets x 9 levels
+        assert note is None and len(df) == 2 + 3 * 9 * 2  # the demo: 2 practice, 3 targets x 9 levels x 2
         assert f.read_text().splitlines()[0].split("\t") == list(NAMES)
         assert df["simulated"].all()
         meta = json.loads(f.with_suffix(".json").read_text())
@@ -140,7 +140,7 @@ def test_an_interrupted_simulate_leaves_whole_sessions_only(demo_set, tmp_path, 
 
     def append(self, row):
         count[0] += 1
-        if count[0] == 40:  # the second subject's 11th trial (29 per subject)
+        if count[0] == 70:  # the second subject's 14th trial (56 per subject)
             raise KeyboardInterrupt
         real_append(self, row)
     monkeypatch.setattr(TrialLog, "append", append)
