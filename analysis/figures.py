@@ -32,10 +32,11 @@ def plot_rt(r: dict, path: Path) -> Path:
     if out:  # a level the fit leaves out (too few correct trials) is drawn hollow, never dropped without a mark
         ax.plot([p["m"] for p in out], [p["mean_rt"] for p in out], "o", mec="k", mfc="white",
                 label="left out of the fit (too few correct trials)")
-    gone = [p for p in r["per_level"] if not p["fitted"] and p["mean_rt"] is None]
-    for p in gone:  # no correct trial at all: marked on the axis
-        ax.annotate(f"m = {p['m']:g}: no correct trial", (p["m"], 0.02), xycoords=("data", "axes fraction"),
-                    fontsize=6, rotation=90, ha="center", va="bottom", color="0.4")
+    every = [p["m"] for p in r["per_level"]]
+    ax.set_xlim(min(every) - 0.4, max(every) + 0.4)  # every level with trials in view, those left out too
+    for p in (p for p in r["per_level"] if not p["fitted"] and p["mean_rt"] is None):  # no correct trial at all
+        ax.annotate("no correct trial", (p["m"], 0.03), xycoords=("data", "axes fraction"), fontsize=6, rotation=90,
+                    ha="center", va="bottom", color="0.4")
     if not q["saturated"] and r["answer"]["best_m"] is not None:
         from .render import MEASURED_COVERAGE, fmt
         d = r["answer"]["digits"]  # the digits the set supports, as report.md prints them
