@@ -40,6 +40,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from observers import OBSERVERS, ModelParticipant, load_params
 from synthesis.commands import CommandError, handle_signals, interrupted
@@ -170,7 +171,10 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise ExportError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-    planned = {f"{s}/{ses}": session_design(protocol, stim, s, ses) for s in subjects for ses in sessions}
+    keys = [(s, ses) for s in subjects for ses in sessions]
+    # a study of hundreds of participants takes a while: a bar where someone watches (never in a log)
+    bar = tqdm(keys, desc="trial lists", unit="session", disable=not sys.stderr.isatty(), leave=False)
+    planned = {f"{s}/{ses}": session_design(protocol, stim, s, ses) for s, ses in bar}
     for _, trials in list(planned.values())[:1]:  # every session of a design has its length
         check_length(protocol, len(trials), long_ok=long_ok)
     files = {}
