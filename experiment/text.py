@@ -43,6 +43,8 @@ STRINGS = {
         "study_full": "Sorry, this study has no places left. Please return it where you found it.",
         "preview": "This is a preview. Accept the task first, then the study starts.",
         "code": "Your completion code: {code}",
+        "code_aborted": "Your code for a stopped session (not a completion code): {code}",
+        "code_screened_out": "Your code for a session this display could not run (not a completion code): {code}",
         "sending_back": "You are now taken back to where you came from.",
         "return_link": "Then go back to where you came from",
         "broken": "The study cannot run here: something went wrong. Please tell the experimenter "
@@ -82,6 +84,8 @@ STRINGS = {
         "study_full": "申し訳ありません。この研究の募集は終了しました。研究を見つけたページで返却してください。",
         "preview": "これはプレビューです。課題を受諾すると研究が始まります。",
         "code": "完了コード: {code}",
+        "code_aborted": "中断したセッションのコード（完了コードではありません）: {code}",
+        "code_screened_out": "この画面では実施できなかったセッションのコード（完了コードではありません）: {code}",
         "sending_back": "元のページに戻ります。",
         "return_link": "その後、元のページに戻る",
         "broken": "問題が起きたため、研究を実行できません。実験者に知らせてください（詳細はブラウザのコンソールにあります）。",

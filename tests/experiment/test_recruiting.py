@@ -358,10 +358,13 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     # on a static host one platform link cannot give each participant their own label
     run = run_browser_session(slow, "", timeout_s=60, query=ids)
     assert run.state == "refused" and "on a static host" in run.error
-    run = run_browser_session(slow, "01", timeout_s=60, query=ids, collect="gait.sentBack")
+    run = run_browser_session(slow, "01", timeout_s=60, query=ids,
+                              collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent}")
     assert run.state == "refused" and "Hz needed" in run.error
-    assert run.collected == {"how": "screened_out", "code": "SCRN7",
-                             "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
+    assert run.collected["back"] == {"how": "screened_out", "code": "SCRN7",
+                                     "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
+    # issue 44: labelled as what it is, never as a completion code
+    assert run.collected["code"].split("\n")[0] == strings["code_screened_out"].replace("{code}", "SCRN7")
 
 
 @pytest.mark.parametrize("browser", ["chromium", "firefox"])

@@ -115,7 +115,9 @@
     gait.sentBack = { how: how, code: code, url: url };
     const text = document.createElement("p");
     text.id = "gait-code";
-    text.textContent = [code ? strings.code.replace("{code}", code) : "", url && leave ? strings.sending_back : ""]
+    // a stopped or screened-out session's code is labelled as what it is, never as a completion code
+    const label = strings[`code_${how}`] || strings.code;
+    text.textContent = [code ? label.replace("{code}", code) : "", url && leave ? strings.sending_back : ""]
       .filter((t) => t).join("\n");
     box.appendChild(text);
     if (url && !leave) {
