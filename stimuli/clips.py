@@ -47,7 +47,7 @@ class Figure:
                 names.append(f"{sk.names[par]}_end")
                 parents.append(int(par))
         below = lambda j: tuple(i for i, p in enumerate(keep)
-                                if i != j and sk.is_below(_joint_of(sk, p), j, inclusive=True))
+                                if i != j and sk.is_below(joint_of(sk, p), j, inclusive=True))
         legs = tuple(Leg(sk.index(f"UpperLeg_{s}"), sk.index(f"LowerLeg_{s}"), sk.index(f"Foot_{s}"),
                          sk.index(f"Toes_{s}"), below(sk.index(f"Foot_{s}"))) for s in "LR")
         arms = tuple(Arm(sk.index(f"UpperArm_{s}"), sk.index(f"LowerArm_{s}"), sk.index(f"Hand_{s}"),
@@ -58,7 +58,7 @@ class Figure:
         return cls(np.array(keep), names, parents, parts, BodyPoints.of(names))
 
 
-def _joint_of(sk, point: int) -> int:
+def joint_of(sk, point: int) -> int:
     """The joint an FK point is (joints, then End Sites by their parent joint)."""
     return point if point < sk.n_joints else int(sk.end_sites[point - sk.n_joints])
 

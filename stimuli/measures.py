@@ -80,10 +80,10 @@ def body_axes(points: np.ndarray, parts) -> tuple[np.ndarray, np.ndarray]:
     return lateral, forward
 
 
-def bone_speeds(points: np.ndarray, parents: list[int], rate: float) -> np.ndarray:
-    """(P,) largest angular speed (degrees per second) of each bone's direction over a loop; the
-    bone of point p runs from its parent to p (0 for the root and zero-length bones)."""
-    out = np.zeros(points.shape[1])
+def bone_turns(points: np.ndarray, parents: list[int], rate: float) -> np.ndarray:
+    """(F, P) how fast (degrees per second) each bone's direction turns from each frame to the next
+    round the loop; the bone of point p runs from its parent to p (0 for the root and zero-length bones)."""
+    out = np.zeros(points.shape[:2])
     kids = [p for p, par in enumerate(parents) if par >= 0]
     if not kids:
         return out
@@ -93,8 +93,14 @@ def bone_speeds(points: np.ndarray, parents: list[int], rate: float) -> np.ndarr
     unit = bone / np.maximum(size, 1e-9)[..., None]
     nxt = np.roll(unit, -1, axis=0)
     turn = np.arctan2(np.linalg.norm(np.cross(unit, nxt), axis=-1), np.sum(unit * nxt, axis=-1))
-    out[np.array(kids)[ok]] = np.degrees(turn.max(axis=0))[ok] * rate
+    out[:, np.array(kids)[ok]] = np.degrees(turn[:, ok]) * rate
     return out
+
+
+def bone_speeds(points: np.ndarray, parents: list[int], rate: float) -> np.ndarray:
+    """(P,) largest angular speed (degrees per second) of each bone's direction over a loop
+    (:func:`bone_turns`)."""
+    return bone_turns(points, parents, rate).max(axis=0)
 
 
 def _circular_peaks(signal: np.ndarray, min_gap: int) -> np.ndarray:

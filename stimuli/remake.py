@@ -21,8 +21,8 @@ import numpy as np
 
 from synthesis import PreparedWalk
 
-from .clips import Clip, ClipMaker, Judgement
-from .measures import Limb, body_axes, flexion
+from .clips import Clip, ClipMaker, Judgement, joint_of
+from .measures import Limb, body_axes, bone_turns, flexion
 from .population import EXTENSION_DEG, FOLD_TOLERANCE_DEG, SPEED_MARGIN
 
 # the frames a rule breaks in are widened by this much (s) each side, and the hold eased back out over as much again
@@ -66,7 +66,7 @@ def blamed_joints(maker: ClipMaker, measure: str, judgement: Judgement, points: 
     if measure == "bone speed":
         out = set()
         for p in _fast_points(maker, judgement.speeds):  # a bone's direction turns with the two joints above it
-            j = _joint(maker, maker.figure.parents[p])
+            j = joint_of(sk, maker.figure.parents[p])
             out |= {j, int(sk.parents[j])} if sk.parents[j] >= 0 else {j}
         return out
     if measure.split(" ")[0] in ("upper_arm", "forearm", "hand", "forearm_axis"):
@@ -98,11 +98,6 @@ def _bends_broken(maker: ClipMaker, measure: str, points: np.ndarray) -> np.ndar
     return None
 
 
-def _joint(maker: ClipMaker, point: int) -> int:
-    sk = maker.space.skeleton_
-    return point if point < sk.n_joints else int(sk.end_sites[point - sk.n_joints])
-
-
 def _fast_points(maker: ClipMaker, speeds: np.ndarray) -> list[int]:
     pop = np.asarray(maker.population.bone_speed_deg_s)
     ok = pop > 1e-6
@@ -125,18 +120,9 @@ def broken_frames(maker: ClipMaker, measures: list[str], points: np.ndarray) -> 
 
 def _bone_turns(maker: ClipMaker, points: np.ndarray) -> np.ndarray:
     """(P, F) where each bone turns (frame to the next) faster than the fastest recorded of it."""
-    parents, rate = maker.figure.parents, maker.rate
     pop = np.asarray(maker.population.bone_speed_deg_s)
-    out = np.zeros((points.shape[1], len(points)), dtype=bool)
-    for p, par in enumerate(parents):
-        if par < 0 or pop[p] <= 1e-6:
-            continue
-        bone = points[:, p] - points[:, par]
-        unit = bone / np.maximum(np.linalg.norm(bone, axis=-1, keepdims=True), 1e-9)
-        nxt = np.roll(unit, -1, axis=0)
-        turn = np.degrees(np.arctan2(np.linalg.norm(np.cross(unit, nxt), axis=-1), np.sum(unit * nxt, axis=-1))) * rate
-        out[p] = turn > (1 + SPEED_MARGIN) * pop[p]
-    return out
+    fast = bone_turns(points, maker.figure.parents, maker.rate).T > (1 + SPEED_MARGIN) * pop[:, None]
+    return fast & (pop > 1e-6)[:, None]
 
 
 def frame_weights(clip: Clip, frames: np.ndarray) -> np.ndarray:

@@ -198,12 +198,17 @@ def test_resume_with_no_session_is_answered_before_the_set_is_built(small, tmp_p
     assert not missing_set.exists() and not results.exists()
 
 
-def test_a_row_deleted_by_hand_stops_resume_naming_the_trial(small, tmp_path, capsys):
+def _recorded(small, tmp_path):
+    """A whole session of the small protocol: (protocol, set, results folder, its table, the table's lines)."""
     proto, stim = small
     results = tmp_path / "results"
     assert session_main(_session(proto, stim, results)) == 0
     tsv = _tsv(results)
-    lines = tsv.read_text().split("\n")
+    return proto, stim, results, tsv, tsv.read_text().split("\n")
+
+
+def test_a_row_deleted_by_hand_stops_resume_naming_the_trial(small, tmp_path, capsys):
+    proto, stim, results, tsv, lines = _recorded(small, tmp_path)
     tsv.write_text("\n".join(lines[:2] + lines[3:]))  # trial 2's row taken out
     before = _digest(results)
     assert session_main(_session(proto, stim, results, "--resume")) == 2
@@ -214,12 +219,8 @@ def test_a_row_deleted_by_hand_stops_resume_naming_the_trial(small, tmp_path, ca
 
 
 def test_a_session_table_that_is_a_link_out_of_the_folder_is_never_written_through(small, tmp_path, capsys):
-    proto, stim = small
-    results = tmp_path / "results"
-    assert session_main(_session(proto, stim, results)) == 0
-    tsv = _tsv(results)
+    proto, stim, results, tsv, lines = _recorded(small, tmp_path)
     outside = tmp_path / "elsewhere.tsv"
-    lines = tsv.read_text().split("\n")
     outside.write_text("\n".join(lines[:4]) + "\n")
     tsv.unlink()
     tsv.symlink_to(outside)
@@ -270,11 +271,7 @@ def test_an_os_error_in_the_session_loop_is_reported_as_what_it_was(small, tmp_p
 
 
 def test_a_resume_after_the_clock_went_backwards_says_so_and_records_it(small, tmp_path, capsys):
-    proto, stim = small
-    results = tmp_path / "results"
-    assert session_main(_session(proto, stim, results)) == 0
-    tsv = _tsv(results)
-    lines = tsv.read_text().split("\n")
+    proto, stim, results, tsv, lines = _recorded(small, tmp_path)
     tsv.write_text("\n".join(lines[:3]) + "\n")  # the first two trials done
     sidecar = tsv.with_suffix(".json")
     meta = json.loads(sidecar.read_text())
