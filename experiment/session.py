@@ -24,7 +24,7 @@ from .layout import Layout
 from .records import stamp
 from .render import Renderer, box_segments, cross_segments
 from .schema import trial_row
-from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, strings
+from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, click_mark, strings
 from .text import render_text
 
 
@@ -237,6 +237,8 @@ class Session:
         for p, kind in shown:
             segs.append(box_segments(self.layout.centres[[p]], self.layout.cell, LOOK["mark_line_px"],
                                      tuple(colours[kind]) + (1.0,)))
+            if kind not in self.strings:
+                continue  # a mark without a word
             x, y = self.layout.centres[p]
             texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 - LOOK["word_gap"] * self.text_px)))
         return segs, texts
@@ -301,7 +303,7 @@ class Session:
             self.screenshots.mkdir(parents=True, exist_ok=True)
             Image.fromarray(shot).save(self.screenshots / f"trial-{spec.trial:03d}-search.png")
         self._phase("search", spec, onset)
-        feedback_until = tr.feedback_s / self.speed if tr.feedback else None
+        mark = click_mark(tr)
         frames = 0
         while s.rt is None:
             frames += 1
@@ -320,8 +322,8 @@ class Session:
                 s.clock = c.clock
                 if pos == spec.target_position or (tr.response == "single_choice" and pos is not None):
                     s.rt = c.t - onset
-                elif pos is not None and feedback_until is not None:
-                    s.marks.append((pos, "wrong", c.t + feedback_until))
+                elif pos is not None and mark is not None:
+                    s.marks.append((pos, mark["kind"], c.t + mark["s"] / self.speed))
             if s.rt is None and tr.search_timeout_s > 0 and t - onset >= tr.search_timeout_s / self.speed:
                 s.timed_out = True
                 break

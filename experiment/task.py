@@ -26,9 +26,11 @@ The definition (a JSON object):
     escape     Escape shows `ask` until Y or N. Y ends the session (after what is committed). N
                before the commit shows the trial again from its first phase, the row counting the
                interruption and keeping no click from before it; N after the commit goes on.
-    marks      how a click is answered on screen (with feedback = true): in until_correct a wrong
-               click is marked where it was made at once, for feedback_s, while the search goes on;
-               the answer is marked in the feedback phase: the figure clicked (right or wrong) or,
+    click_mark how a click on a figure that does not end the trial is marked at once, where it was
+               made, while the search goes on: {"kind", "s"} (seconds, divided by --speed), or null.
+               With feedback = true it is "wrong" for feedback_s; otherwise "seen" (a blue box, no
+               word: the click was taken, nothing said of right or wrong) for click_mark_s, if > 0.
+    marks      how an answer is shown (with feedback = true): the answer is marked in the feedback phase: the figure clicked (right or wrong) or,
                after a timeout, where the target was (`reveal`), each with its word at the bottom
                of its own box (under the figure's feet, never in the box below).
     strings    every text the participant reads, in the protocol's language, made for its settings.
@@ -48,7 +50,8 @@ LOOK = {
     "bone_min_px": 1.0,
     "fit": 0.98,                   # the search display may fill this share of the window's width and height
     "dropped_frame_periods": 1.5,  # a frame interval over this many refresh periods counts as dropped
-    "colours": {"right": (0.1, 0.8, 0.2), "wrong": (0.9, 0.15, 0.1), "reveal": (1.0, 0.8, 0.1)},
+    "colours": {"right": (0.1, 0.8, 0.2), "wrong": (0.9, 0.15, 0.1), "reveal": (1.0, 0.8, 0.1),
+                "seen": (0.2, 0.55, 1.0)},
 }
 
 SEQUENCE = {
@@ -91,9 +94,20 @@ def strings(protocol) -> dict[str, str]:
     words = _NUMBERS[lang]
     n = protocol.figures
     out = {k: v for k, v in base.items() if not k.startswith("instructions_")}
-    rule = base["instructions_until_correct" if protocol.trial.response == "until_correct" else "instructions_single"]
+    mark = click_mark(protocol.trial)
+    if protocol.trial.response == "single_choice":
+        rule = base["instructions_single"]
+    else:
+        rule = base["instructions_until_correct" if mark is None else f"instructions_mark_{mark['kind']}"]
     out["instructions"] = base["instructions"].format(figures=words[n] if n < len(words) else str(n), rule=rule)
     return out
+
+
+def click_mark(trial) -> dict | None:
+    """The mark of a click that does not end the trial, for the protocol's [trial] section."""
+    if trial.feedback:
+        return {"kind": "wrong", "s": trial.feedback_s}
+    return {"kind": "seen", "s": trial.click_mark_s} if trial.click_mark_s > 0 else None
 
 
 def between(a, b) -> str | None:
@@ -110,4 +124,4 @@ def definition(protocol) -> dict:
     """The task as the page receives it (JSON): see the module notes."""
     from .layout import positions_deg
     return {"look": LOOK, "layout": positions_deg(protocol.display, protocol.figures), "sequence": SEQUENCE, "phases": PHASES, "commit": COMMIT, "escape": ESCAPE,
-            "keys": KEYS, "display_changed": DISPLAY_CHANGED, "strings": strings(protocol)}
+            "click_mark": click_mark(protocol.trial), "keys": KEYS, "display_changed": DISPLAY_CHANGED, "strings": strings(protocol)}

@@ -97,6 +97,9 @@ class Trial(_Section):
     response: Literal["until_correct", "single_choice"] = "until_correct"
     feedback: bool = False
     feedback_s: Union[int, float] = Field(0.6, ge=0, le=10)
+    # a neutral mark on a click that does not end the trial, so the participant sees it was taken;
+    # it says nothing of right or wrong, which keeps the paper's "until correct" as it was
+    click_mark_s: Union[int, float] = Field(0.25, ge=0, le=2)
 
 
 class Design(_Section):

@@ -33,6 +33,7 @@ import base64
 import hashlib
 import html
 import json
+import math
 import os
 import re
 import shutil
@@ -49,7 +50,7 @@ from stimuli.protocol import PLATFORM_IDS, protocol_hash
 from stimuli.store import clear_leftovers, foreign_folder, new_folder, project
 
 from ..autopilot import Autopilot
-from ..design import check_length, session_design
+from ..design import check_length, planned_length, session_design
 from ..records import session_sidecar, software, validate_label
 from ..task import definition
 
@@ -244,6 +245,11 @@ def _write_export(protocol, stim, out, planned, files, put, observer, jatos, mad
         for k in ("Seed", "Design", "Simulated"):
             sidecar.pop(k)
         task = definition(protocol)
+        # the participant's first screen says how long the study is, before anything is asked of them
+        n_trials = len(next(iter(planned.values()))[1])
+        minutes = max(1, math.ceil(60 * planned_length(protocol, n_trials)))
+        task["strings"]["loading"] = (task["strings"].pop("length").format(minutes=minutes, trials=n_trials)
+                                      + "\n\n" + task["strings"]["loading"])
         study = {
             "format": FORMAT, "study": protocol.study.name, "software": software(),
             "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol)},

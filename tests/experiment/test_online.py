@@ -277,6 +277,21 @@ def test_the_export_plans_run_sessions_trial_lists(exported, demo_set, demo_prot
     assert subject_labels("01-03,7") == ["01", "02", "03", "7"]
 
 
+def test_the_first_screen_gives_the_studys_length(exported, demo_set, demo_protocol):
+    import re
+    study = json.loads((exported / "study.json").read_text())
+    n = len(session_design(demo_protocol, demo_set, "07", "1")[1])
+    t = demo_protocol.trial
+    # at least the holds of every trial, read from the protocol here, not from the export's rule
+    least = n * (t.fixation_s + t.target_s + t.blank_s + t.iti_s) / 60
+    first = re.search(r'<p id="gait-loading"[^>]*>([^<]*)</p>', (exported / "index.html").read_text()).group(1)
+    said = re.fullmatch(r"This study takes about (\d+) minutes: (\d+) short trials of finding a walker\.\n\n"
+                        r"Loading the experiment: 0 %", first)
+    assert said, first
+    assert int(said.group(2)) == n and least <= int(said.group(1)) <= 2 * least + 1
+    assert "{percent}" in study["task"]["strings"]["loading"]  # the page goes on counting the download
+
+
 def test_a_participant_downloads_only_their_own_trial_list(exported, browser_run):
     run, _ = browser_run
     study = json.loads((exported / "study.json").read_text())

@@ -341,10 +341,12 @@ GaitScreenPlugin.info = {
   data: { screen: { type: ParameterType.STRING }, quit: { type: ParameterType.BOOL } },
 };
 
-/** A mark of the task's feedback: the position's box in the kind's colour, its word under the box. */
+/** A mark of a click or of the feedback: the position's box in the kind's colour, its word (if the kind
+ * has one) under the box. */
 function drawMark(ctx, lay, pos, kind) {
   const look = gait.study.task.look, colour = look.colours[kind], c = lay.centres[pos], px = gait.textPx(lay);
   drawBox(ctx, c, lay.cell, look.mark_line_px, colour);
+  if (gait.study.task.strings[kind] === undefined) return;
   gait.drawText(ctx, gait.study.task.strings[kind], c[0], c[1] + lay.cell[1] / 2 - look.word_gap * px, px, colour);
 }
 
@@ -449,7 +451,7 @@ class GaitSearchPlugin {
   async search(spec, figures, intervals) {
     const tr = gait.study.trial;
     const s = { clicks: [], rt: null, timedOut: false, onset: null, elapsed: 0, marks: [] };
-    const feedbackMs = tr.feedback ? (1000 * tr.feedback_s) / gait.speed : null;
+    const mark = gait.study.task.click_mark, markMs = mark ? (1000 * mark.s) / gait.speed : null;
     let last = null;
     gait.clicks = [];
     while (s.rt === null) {
@@ -476,8 +478,8 @@ class GaitSearchPlugin {
         s.clicks.push([(click.t - s.onset) / 1000, pos]);
         if (pos === spec.target_position || (tr.response === "single_choice" && pos !== null)) {
           s.rt = (click.t - s.onset) / 1000;
-        } else if (pos !== null && feedbackMs !== null) {
-          s.marks.push([pos, "wrong", click.t + feedbackMs]);
+        } else if (pos !== null && mark) {
+          s.marks.push([pos, mark.kind, click.t + markMs]);
         }
       }
       if (s.rt === null && tr.search_timeout_s > 0 && t - s.onset >= (1000 * tr.search_timeout_s) / gait.speed) {

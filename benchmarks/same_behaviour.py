@@ -1,0 +1,117 @@
+"""Does this version behave as another one does? The check a redesign answers to (issue 48).
+
+Run: python benchmarks/same_behaviour.py --reference DIR [--motions FOLDER]
+  (DIR: a checkout of another version, e.g. made with `git worktree add /tmp/ref <rev>`; FOLDER: the
+  175 shared takes, ../shared/data/bandai-namco-walks by default).
+Each version runs through its own commands (the console scripts its pyproject.toml names), in fresh
+processes:
+  1. build_stimuli on the demo protocol and on the paper protocol with the real takes: the digest of
+     every stimulus file (the manifest apart, which names the code's version);
+  2. run_session with --autopilot --offscreen on the demo set it built, subject 01: every column of
+     every trial row but those read off the clock (rt, clicks, onset_time, the frame counts);
+  3. analyze on one study of 8 sessions written once, by this version's test generator: every file of
+     the report, byte for byte, with the lines that give the date or the software's version masked.
+Prints one Markdown section (`same_behaviour`) saying, for each, same or not, and exits 1 when not.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLOCK = {"rt", "clicks", "onset_time", "dropped_frames", "max_frame_interval_ms", "click_clock"}
+# a report line that names when it was made or by which version of the code: the only lines allowed to differ
+STAMP = re.compile(rb"(20\d\d-\d\d-\d\d[T ][\d:.]+|\"(version|commit|software|generated|date)\"\s*:\s*\"[^\"]*\""
+                   rb"|gait-exaggeration [\w.+-]+|git [0-9a-f]{7,40}|Generated [^\n]*|Made [^\n]*)")
+
+
+def command(checkout: Path, name: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run the console script `name` of `checkout` as its pyproject.toml defines it."""
+    scripts = tomllib.loads((checkout / "pyproject.toml").read_text())["project"]["scripts"]
+    module, func = scripts[name].split(":")
+    code = f"import sys; from {module} import {func}; sys.exit({func}(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd or checkout, capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1"))
+
+
+def digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != "manifest.json":
+            h.update(p.relative_to(folder).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def rows(results: Path) -> list[dict]:
+    tsv = next(results.rglob("*_beh.tsv"))
+    with tsv.open(newline="") as f:
+        return [{k: v for k, v in r.items() if k not in CLOCK} for r in csv.DictReader(f, delimiter="\t")]
+
+
+def report(folder: Path) -> dict[str, str]:
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(STAMP.sub(b"<stamp>", p.read_bytes())).hexdigest()[:16]
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def run_version(checkout: Path, work: Path, motions: Path, study: Path) -> dict:
+    work.mkdir(parents=True)
+    out: dict = {}
+    for name, extra in (("demo", []), ("paper", ["--motions", str(motions)])):
+        protocol = checkout / "protocols" / f"{name}.toml"
+        done = command(checkout, "build_stimuli", "--protocol", str(protocol), *extra, "--out", str(work / name),
+                       "--quiet")
+        out[f"{name} set"] = digest(work / name) if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
+    done = command(checkout, "run_session", "--subject", "01", "--protocol", str(checkout / "protocols" / "demo.toml"),
+                   "--stimuli", str(work / "demo"), "--results", str(work / "results"), "--offscreen", "--autopilot",
+                   "--speed", "20")
+    out["autopilot session"] = rows(work / "results") if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
+    shutil.copytree(study, work / "study")
+    done = command(checkout, "analyze", str(work / "study"), "--out", str(work / "report"), "--bootstrap", "400")
+    out["analyze report"] = report(work / "report") if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reference", type=Path, required=True)
+    ap.add_argument("--motions", type=Path, default=ROOT.parent / "shared" / "data" / "bandai-namco-walks")
+    args = ap.parse_args()
+    if not any(args.motions.glob("*.bvh")):
+        sys.exit(f"the real takes are not at {args.motions}: give --motions")
+    work = Path(tempfile.mkdtemp(prefix="same-behaviour-"))
+    study = work / "study"
+    subprocess.run([sys.executable, "-c", "import sys, numpy as np; from pathlib import Path; "
+                    "from tests.analysis.test_analyze import noisy; noisy(Path(sys.argv[1]), np.random.default_rng(0))",
+                    str(study)], cwd=ROOT, check=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    found = {name: run_version(path.resolve(), work / name, args.motions, study)
+             for name, path in (("ours", ROOT), ("reference", args.reference))}
+    lines = ["<!-- begin: same_behaviour -->", "| what | same | ours | reference |", "|---|---|---|---|"]
+    same_all = True
+    for what in found["ours"]:
+        a, b = found["ours"][what], found["reference"][what]
+        same = a == b and not str(a).startswith("failed")
+        same_all &= same
+        def show(v):
+            return v if isinstance(v, str) else f"{len(v)} {'rows' if isinstance(v, list) else 'files'}"
+        lines.append(f"| {what} | {'yes' if same else 'NO'} | {show(a)} | {show(b)} |")
+        if not same and isinstance(a, dict) and isinstance(b, dict):
+            lines += [f"|  differs: {k} | | {a.get(k)} | {b.get(k)} |" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    lines.append("<!-- end: same_behaviour -->")
+    print("\n".join(lines))
+    shutil.rmtree(work, ignore_errors=True)
+    return 0 if same_all else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
