@@ -2,7 +2,7 @@
 
 study.py computes (`analyze` -> result.AnalysisResult), render.py writes the report files."""
 from .load import load_results
-from .render import write_report
+from .report import write_report
 from .result import AnalysisResult
 from .study import AnalysisError, analyze
 

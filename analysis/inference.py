@@ -132,7 +132,7 @@ class Resamples:
 
 
 def resample(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, n_boot: int,
-             rng: np.random.Generator) -> Resamples:
+             *, rng: np.random.Generator) -> Resamples:
     """Subjects resampled (two or more), else the one subject's trials within each level."""
     levels = cells.columns.to_numpy(float)
     if len(cells) >= 2:
@@ -164,7 +164,7 @@ CONCAVE_ALPHA = 0.005
 HIGHER_ALPHA = 0.01
 
 
-def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, degree: int):
+def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, *, degree: int):
     """The weighted polynomial's coefficients as a fixed weighted sum of the level means, (degree + 1,
     L), and a function that gives any such sum's estimate, SE and degrees of freedom: what(F) for F
     (K, L) -> (mean (K,), se (K,), df, how). Over the subjects, each subject's own sum of its level
@@ -193,7 +193,7 @@ def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, leve
     return a, what
 
 
-def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, degree: int,
+def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, *, degree: int,
                 xs: np.ndarray) -> tuple[np.ndarray, str]:
     """(grid,) which of the points xs may be the lowest point of the weighted polynomial through the
     true level means (on the tested range), at SET_LEVEL; and how it was found.
@@ -207,7 +207,7 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     leaves where the curve there lies significantly above the fitted lowest point (HIGHER_ALPHA, a
     critical value simultaneous over every pair of points): a far end the curve bends back down
     towards is no candidate when it is clearly slower than the best m."""
-    a, what = _linear(cells, correct, weight, levels, degree)
+    a, what = _linear(cells, correct, weight, levels, degree=degree)
     powers = np.arange(degree + 1)
     slope_of = (np.where(powers >= 1, powers, 0) * np.power(xs[:, None], np.maximum(powers - 1, 0))) @ a  # (grid, L)
     bend_of = (np.where(powers >= 2, powers * (powers - 1), 0) * np.power(xs[:, None], np.maximum(powers - 2, 0))) @ a
@@ -229,7 +229,7 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     return inside, "the slope's test by " + how
 
 
-def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, degree: int, best_m: float,
+def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, degree: int, *, best_m: float,
                      boot: Resamples, n_subjects: int, paper_m: float, grid: int = 1401,
                      cells: pd.DataFrame | None = None, correct: pd.DataFrame | None = None) -> dict:
     """The confidence set of the lowest point of the fitted curve on the tested range, and what the
@@ -249,7 +249,7 @@ def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, d
     k0 = int(np.argmin(np.abs(xs - best_m)))
     curves = weighted_coefficients(boot.means, boot.weights, levels, degree) @ at  # (B, grid)
     p = 1.0 - SET_LEVEL
-    inside, how = minimum_set(cells, correct, weight, levels, degree, xs)
+    inside, how = minimum_set(cells, correct, weight, levels, degree=degree, xs=xs)
     inside[k0] = True  # the estimate itself (its slope is zero)
     pieces = int(np.sum(np.diff(inside.astype(int)) == 1) + inside[0])
     members = xs[inside]
@@ -257,7 +257,7 @@ def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, d
     x0 = int(np.argmin(np.abs(xs - 0.0))) if lo <= 0 <= hi else None
     xp = int(np.argmin(np.abs(xs - paper_m))) if lo <= paper_m <= hi else None
 
-    coef_of, what = _linear(cells, correct, weight, levels, degree)
+    coef_of, what = _linear(cells, correct, weight, levels, degree=degree)
     value_of = design(xs, degree) @ coef_of  # (grid, L): the curve at each grid point as a sum of the means
 
     def delta(k):
@@ -307,7 +307,7 @@ def per_subject(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame
             xs = np.linspace(levels.min(), levels.max(), 801)
             best = xs[int(np.argmin(design(xs, degree) @ coef))]
             own = correct[correct["subject"] == subject]
-            inside, _ = minimum_set(row.to_frame().T.loc[:, have], own, weight, levels, degree, xs)
+            inside, _ = minimum_set(row.to_frame().T.loc[:, have], own, weight, levels, degree=degree, xs=xs)
             inside[int(np.argmin(np.abs(xs - best)))] = True
             entry.update(best_m=float(best), interior=bool(levels.min() < best < levels.max()),
                          ci_low=float(xs[inside].min()), ci_high=float(xs[inside].max()))

@@ -1,7 +1,7 @@
 """Reading session files: find every session TSV under a folder, validate it, collect the trials.
 
 Current records (experiment/records.py) are a BIDS dataset: sub-<label>/ses-<label>/beh/*_beh.tsv
-with the columns of experiment/schema.py; the subject and session come from the path and stay
+with the columns of core/trial_schema.py; the subject and session come from the path and stay
 strings ("01" is "01"); `rt` is already in the protocol's time. Records of the earlier layout (no
 beh/ folder, `subject` and `session` columns, RTs of a `--speed N` session stored N times too
 short with the speed only in the sidecar) are still read, with a note that says so.
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from experiment.schema import BY_NAME, COLUMNS, SchemaError, check_table, contradiction
-from synthesis.commands import CommandError
+from core.commands import CommandError
+from core.trial_schema import BY_NAME, COLUMNS, SchemaError, check_table, contradiction
 
 LEGACY_REQUIRED = ["subject", "session", "trial", "block", "practice", "target", "m", "distractors", "positions",
                    "target_position", "rt", "correct", "n_clicks", "clicks", "onset_time", "dropped_frames"]
@@ -92,9 +92,10 @@ def _check_legacy(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _check_rows(trials: pd.DataFrame) -> None:
-    """The row checks import_online runs (:func:`experiment.schema.contradiction`: `correct` against
+    """The row checks import_online runs (:func:`core.trial_schema.contradiction`: `correct` against
     the first click, `rt` against `timed_out` and the last click); SessionFileError naming the line."""
-    for k, row in enumerate(trials[["clicks", "rt", "timed_out", "correct", "target_position"]].itertuples(index=False)):
+    for k, row in enumerate(trials[["clicks", "rt", "timed_out", "correct",
+                                    "target_position"]].itertuples(index=False)):
         try:
             clicks = json.loads(row.clicks)
         except ValueError:
@@ -139,6 +140,36 @@ def read_session(path: Path) -> tuple[pd.DataFrame, str | None]:
 
 
 def _read_session(path: Path, raw: bytes) -> tuple[pd.DataFrame, str | None]:
+    df, notes = _table(path, raw)
+    meta, note = _sidecar(path)
+    if note:
+        notes.append(note)
+    elif meta is None:
+        notes.append(f"{path.name}: no JSON sidecar, so whether the session is complete is unknown "
+                     "(a run killed before it wrote one?)")
+    out = _checked(path, df, notes) if path.parent.name == "beh" else _legacy(path, df, meta, notes)
+    if out["trial"].duplicated().any():
+        raise SessionFileError(f"trial {int(out['trial'][out['trial'].duplicated()].iloc[0])} appears twice")
+    if meta:
+        planned = len(meta.get("Design", {}).get("Trials", []))
+        if planned and len(out) < planned:
+            notes.insert(0,
+                f"{path.name}: incomplete session ({len(out)} of {planned} trials, status {meta.get('Status')})")
+        if meta.get("Simulated", meta.get("simulated")):  # the earlier layout's key was lower case
+            out["simulated"] = True
+    speeds = sorted(set(out["speed"])) if "speed" in out.columns else []
+    if any(v != 1.0 for v in speeds):
+        notes.append(f"{path.name}: run at --speed {', '.join(f'{v:g}' for v in speeds)} (RTs stored in the "
+                     f"protocol's time)")
+    out["origin"] = origin(meta)
+    out["file"] = str(path)
+    return out, "; ".join(notes) or None
+
+
+
+
+def _table(path: Path, raw: bytes) -> tuple[pd.DataFrame, list[str]]:
+    """The session table's cells as text, its whole rows only; and the notes on it."""
     if not raw.strip():
         raise SessionFileError("empty file")
     notes = []
@@ -156,51 +187,40 @@ def _read_session(path: Path, raw: bytes) -> tuple[pd.DataFrame, str | None]:
     df = pd.read_csv(io.BytesIO(raw), sep="\t", dtype=str, keep_default_na=False)
     if df.empty:
         raise SessionFileError("no trials")
-    meta, note = _sidecar(path)
-    if note:
-        notes.append(note)
-    elif meta is None:
-        notes.append(f"{path.name}: no JSON sidecar, so whether the session is complete is unknown "
-                     "(a run killed before it wrote one?)")
-    if path.parent.name == "beh":
-        older = [c for c in COLUMNS if c.added and c.name not in df.columns]
-        for c in older:  # a table written before these columns existed
-            df[c.name] = "n/a"
-        if older:
-            notes.append(f"{path.name}: written before column {', '.join(c.name for c in older)} "
-                         f"(version {older[0].added}); read as n/a")
-        try:
-            check_table(df)
-        except SchemaError as err:
-            raise SessionFileError(str(err)) from None
-        out = _typed(df, list(df.columns))
-        _check_rows(out)
-        out.insert(0, "subject", path.parts[-4].removeprefix("sub-"))
-        out.insert(1, "session", path.parts[-3].removeprefix("ses-"))
-        if (out["rt"] < 0).any():
-            k = out.index[out["rt"] < 0][0]
-            raise SessionFileError(f"line {k + 2}: column rt must be seconds >= 0 or n/a, got {df['rt'][k]!r}")
-    else:
-        out = _check_legacy(df)
-        notes.append(f"{path.name}: earlier record layout (no beh/ folder); read as such")
-        speed = float((meta or {}).get("Speed") or 1.0)
-        if speed != 1.0:
-            out["rt"] = out["rt"] * speed
-            notes.append(f"{path.name}: run at --speed {speed:g}: RTs multiplied by {speed:g}")
-    if out["trial"].duplicated().any():
-        raise SessionFileError(f"trial {int(out['trial'][out['trial'].duplicated()].iloc[0])} appears twice")
-    if meta:
-        planned = len(meta.get("Design", {}).get("Trials", []))
-        if planned and len(out) < planned:
-            notes.insert(0, f"{path.name}: incomplete session ({len(out)} of {planned} trials, status {meta.get('Status')})")
-        if meta.get("Simulated", meta.get("simulated")):  # the earlier layout's key was lower case
-            out["simulated"] = True
-    speeds = sorted(set(out["speed"])) if "speed" in out.columns else []
-    if any(v != 1.0 for v in speeds):
-        notes.append(f"{path.name}: run at --speed {', '.join(f'{v:g}' for v in speeds)} (RTs stored in the protocol's time)")
-    out["origin"] = origin(meta)
-    out["file"] = str(path)
-    return out, "; ".join(notes) or None
+    return df, notes
+
+
+def _checked(path: Path, df: pd.DataFrame, notes: list[str]) -> pd.DataFrame:
+    """A table of this layout typed and checked against the records' contract (core/trial_schema.py)."""
+    older = [c for c in COLUMNS if c.added and c.name not in df.columns]
+    for c in older:  # a table written before these columns existed
+        df[c.name] = "n/a"
+    if older:
+        notes.append(f"{path.name}: written before column {', '.join(c.name for c in older)} "
+                     f"(version {older[0].added}); read as n/a")
+    try:
+        check_table(df)
+    except SchemaError as err:
+        raise SessionFileError(str(err)) from None
+    out = _typed(df, list(df.columns))
+    _check_rows(out)
+    out.insert(0, "subject", path.parts[-4].removeprefix("sub-"))
+    out.insert(1, "session", path.parts[-3].removeprefix("ses-"))
+    if (out["rt"] < 0).any():
+        k = out.index[out["rt"] < 0][0]
+        raise SessionFileError(f"line {k + 2}: column rt must be seconds >= 0 or n/a, got {df['rt'][k]!r}")
+    return out
+
+
+def _legacy(path: Path, df: pd.DataFrame, meta: dict | None, notes: list[str]) -> pd.DataFrame:
+    """A table of the earlier layout (no beh/ folder), its RTs in the protocol's time."""
+    out = _check_legacy(df)
+    notes.append(f"{path.name}: earlier record layout (no beh/ folder); read as such")
+    speed = float((meta or {}).get("Speed") or 1.0)
+    if speed != 1.0:
+        out["rt"] = out["rt"] * speed
+        notes.append(f"{path.name}: run at --speed {speed:g}: RTs multiplied by {speed:g}")
+    return out
 
 
 ORIGINS = {"lab": "run_session", "online": "import_online", "simulate": "simulate",
@@ -244,6 +264,37 @@ def load_results(folder: str | Path) -> Loaded:
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no such folder")
     loaded = Loaded(pd.DataFrame())
+    bodies = _session_files(folder, loaded)
+    _tables_missing(folder, loaded)
+    candidates = []
+    for paths in bodies.values():
+        if len(paths) > 1:
+            names = ", ".join(str(p.relative_to(folder)) for p in paths)
+            for p in paths:
+                loaded.skipped.append((str(p), f"the same trials are in {names}: one is a copy; none of them is "
+                                       "read until the copies are removed"))
+        else:
+            candidates.append(paths[0])
+    _one_study(folder, candidates)
+    frames = []
+    for path in sorted(candidates):
+        try:
+            df, note = read_session(path)
+        except (SessionFileError, UnicodeDecodeError, pd.errors.ParserError) as err:
+            loaded.skipped.append((str(path), str(err)))
+            continue
+        frames.append(df)
+        loaded.files.append(str(path))
+        if note:
+            loaded.notes.append(note)
+    if frames:
+        loaded.trials = pd.concat(frames, ignore_index=True)
+    return loaded
+
+
+def _session_files(folder: Path, loaded: Loaded) -> dict[str, list[Path]]:
+    """The session tables at their place in the dataset, by the digest of their trials; the others
+    said in `loaded`."""
     bodies: dict[str, list[Path]] = {}
     for path in sorted(folder.rglob(PATTERN)):
         rel = path.relative_to(folder)
@@ -263,24 +314,26 @@ def load_results(folder: str | Path) -> Loaded:
             loaded.skipped.append((str(path), f"cannot be read ({err.strerror})"))
             continue
         bodies.setdefault(hashlib.sha256(body).hexdigest(), []).append(path)
+    return bodies
+
+
+def _tables_missing(folder: Path, loaded: Loaded) -> None:
+    """Each session sidecar whose trial table is gone, said in `loaded`."""
     for sidecar in sorted(folder.glob("sub-*/ses-*/beh/*_task-gaitsearch_beh.json")):
         if not sidecar.with_suffix(".tsv").exists():
             try:
                 meta = json.loads(sidecar.read_text())
-                said = f" (it says {meta.get('Status')}, {meta.get('TrialsFinished')} trials)" if isinstance(meta, dict) else ""
+                said = f" (it says {meta.get('Status')}, {meta.get('TrialsFinished')} trials)" if isinstance(meta,
+                    dict) else ""
             except (OSError, ValueError):
                 said = ""
             loaded.skipped.append((str(sidecar), f"a session sidecar without its trial table{said}: the table was "
                                    "deleted or never written; that session is not in the analysis"))
-    candidates = []
-    for paths in bodies.values():
-        if len(paths) > 1:
-            names = ", ".join(str(p.relative_to(folder)) for p in paths)
-            for p in paths:
-                loaded.skipped.append((str(p), f"the same trials are in {names}: one is a copy; none of them is "
-                                       "read until the copies are removed"))
-        else:
-            candidates.append(paths[0])
+
+
+def _one_study(folder: Path, candidates: list[Path]) -> None:
+    """SessionFileError naming the files of each where sessions of different protocol settings or
+    stimulus sets would be pooled."""
     studies: dict[tuple[str, str] | None, list[Path]] = {}
     for path in sorted(candidates):
         studies.setdefault(_study(path), []).append(path)
@@ -290,17 +343,3 @@ def load_results(folder: str | Path) -> Loaded:
                            + ", ".join(str(p.relative_to(folder)) for p in studies[k]) for k in known)
         raise SessionFileError(f"{folder} holds sessions of {len(known)} different protocols or stimulus sets, which "
                                f"cannot be pooled ({groups}); put each study's sessions in a dataset of its own")
-    frames = []
-    for path in sorted(candidates):
-        try:
-            df, note = read_session(path)
-        except (SessionFileError, UnicodeDecodeError, pd.errors.ParserError) as err:
-            loaded.skipped.append((str(path), str(err)))
-            continue
-        frames.append(df)
-        loaded.files.append(str(path))
-        if note:
-            loaded.notes.append(note)
-    if frames:
-        loaded.trials = pd.concat(frames, ignore_index=True)
-    return loaded

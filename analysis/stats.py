@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+
 # the two models, not statsmodels.api: that loads all of statsmodels (its plots, time series, data
 # sets), 0.45 s more in every command that analyses
 from statsmodels.regression.linear_model import OLS, WLS
@@ -131,7 +132,8 @@ def mixed_model(trials: pd.DataFrame, degree: int, lo: float, hi: float) -> dict
     ci = res.conf_int().loc[X.columns]
     return {"fitted": True, "n_subjects": int(n_subj), "n_trials": int(len(data)), "converged": bool(res.converged),
             "coef": fe.tolist(), "ci_low": ci[0].tolist(), "ci_high": ci[1].tolist(),
-            "subject_sd": float(np.sqrt(max(float(res.cov_re.iloc[0, 0]), 0.0))), "residual_sd": float(np.sqrt(res.scale)),
+            "subject_sd": float(np.sqrt(max(float(res.cov_re.iloc[0, 0]), 0.0))),
+            "residual_sd": float(np.sqrt(res.scale)),
             "best_m": best, "best_on_boundary": boundary,
             "warnings": sorted({str(w.message).splitlines()[0] for w in caught})[:5]}
 
@@ -166,7 +168,7 @@ class Cleaning:
 
 
 def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15,
-          rt_max: float = 30.0) -> tuple[pd.DataFrame, Cleaning]:
+          *, rt_max: float = 30.0) -> tuple[pd.DataFrame, Cleaning]:
     """Drop practice trials and outliers; returns the trials kept for RT analyses (with column
     `outlier` on all main trials) and what was dropped.
 
@@ -249,14 +251,14 @@ class Estimate:
         return self.fit.best_m if self.effect.get("evidence") and not self.fit.saturated else None
 
 
-def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15, rt_max: float = 30.0,
+def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15, *, rt_max: float = 30.0,
              n_boot: int = 4000, rng: np.random.Generator | None = None, degree: int = 4) -> Estimate:
     """Clean, average, test and fit exactly as `analyze` does; `simulate power` calls this too.
 
     trials: one row per trial with subject, m, rt (s), correct, practice. Raises ValueError when no
     correct trial with an RT is left, or fewer than two levels hold enough of them.
     """
-    main, cleaning = clean(trials, rule, k, rt_min, rt_max)
+    main, cleaning = clean(trials, rule, k, rt_min, rt_max=rt_max)
     if main.empty:
         raise ValueError(f"only practice trials ({len(trials)}): no main trial to fit (a session stopped during its "
                          "practice?)")
@@ -267,7 +269,8 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     # every level with main trials, so a level without one correct trial is left out by name, not lost
     every = sorted(main["m"].unique())
     cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean").reindex(columns=every)
-    counts = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="size").reindex_like(cells).fillna(0)
+    counts = correct.pivot_table(index="subject", columns="m", values="rt",
+                                 aggfunc="size").reindex_like(cells).fillna(0)
     kept, dropped = usable_levels(cells, counts)
     if len(kept) < 2:
         why = "; ".join(f"m = {d['m']:g}: {d['why']}" for d in dropped)
@@ -282,7 +285,8 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     boot = None
     if not fit.saturated:
         rng = rng if rng is not None else np.random.default_rng(0)
-        boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, fit.best_m,
-                                resample(cells, counts, correct, n_boot, rng), len(cells), PAPER_BEST_M,
+        boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, best_m=fit.best_m,
+                                boot=resample(cells, counts, correct, n_boot, rng=rng), n_subjects=len(cells),
+                                paper_m=PAPER_BEST_M,
                                 cells=cells, correct=correct)
     return Estimate(main, cleaning, usable, correct_all, correct, cells, counts, levels, dropped, fit, effect, boot)

@@ -1,5 +1,5 @@
 """The analysis of a results folder: read, validate, keep human and simulated sessions apart,
-clean, fit, check; returns an `AnalysisResult` (analysis/result.py). Rendering is analysis/render.py."""
+clean, fit, check; returns an `AnalysisResult` (analysis/result.py). Rendering is analysis/report.py."""
 from __future__ import annotations
 
 import json
@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from core.commands import CommandError
+
 from .inference import PAPER_BEST_M, digits_for, per_subject, subjects_differ
 from .load import ORIGINS, SessionFileError, load_results
 from .quality import session_quality
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
 from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
-from synthesis.commands import CommandError
 
 
 class AnalysisError(CommandError, ValueError):
@@ -101,7 +102,7 @@ def _achieved_levels(trials: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     return out, note
 
 
-def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, rt_min: float = 0.15,
+def analyze(folder: str | Path, exclude: list[str] = (), *, rt_max: float = 30.0, rt_min: float = 0.15,
             rule: str = "mad", k: float = 3.0, n_boot: int = 4000, seed: int = 0,
             include_simulated: bool = False, level: str = "nominal") -> AnalysisResult:
     """The study's answer from a results folder (see analysis/result.py for what it holds).
@@ -109,6 +110,62 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     level: 'nominal' fits RT against the level each trial asked for; 'achieved' against the mean
     exaggeration that level's stimuli achieved (the rows' achieved_m), so a level the limits held
     back stands where its stimuli are."""
+    loaded, trials, dropped, all_sessions, data_kind, notes, achieved, nominal_levels = _to_fit(
+        folder, list(exclude), include_simulated, level)
+    try:
+        est = estimate(trials, rule, k, rt_min, rt_max=rt_max, n_boot=n_boot, rng=np.random.default_rng(seed))
+    except ValueError as err:
+        raise AnalysisError(str(err)) from None
+    quartic = est.fit
+    levels = _level_means(est)
+    m = np.array([lv.m for lv in levels if lv.fitted])
+    rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
+    weights = est.counts.sum(axis=0).to_numpy(float)
+    lo, hi = quartic.tested_range
+    comparison = _degree_comparison(m, rt, weights)
+    ranked = [c for c in comparison if not c.saturated]
+    planned = _planned_levels(loaded.files) or sorted(m.tolist())
+    sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    origins, origin_notes = _origins(trials)
+    split_notes = notes
+    return AnalysisResult(
+        data=data_kind,
+        input=Inputs(str(folder), loaded.files, loaded.notes + split_notes + origin_notes,
+                     [{"file": f, "reason": r} for f, r in loaded.skipped], dropped,
+                     {k: int(v) for k, v in origins.items()}),
+        subjects=sorted(trials["subject"].unique().tolist()),
+        sessions=int(len(sessions)), simulated_sessions=int(sessions.sum()),
+        sessions_found=int(len(all_sessions)), simulated_sessions_found=int(all_sessions.sum()),
+        observers=_observers(loaded.files) if data_kind != "human" else [],
+        cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
+                  "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct_all)),
+                  "fitted_correct_rt_trials": int(len(est.correct))},
+        levels=Levels(sorted(m.tolist()), planned, _missing(planned, m, est.dropped_levels, nominal_levels,
+                                                            level=level),
+                      est.dropped_levels, level, achieved),
+        effect=est.effect,
+        answer=_with_other_scale(_answer(est), achieved, level),
+        per_subject=per_subject(est.cells, est.counts, est.correct, quartic.degree),
+        subjects_differ=subjects_differ(est.correct),
+        per_level=levels,
+        quartic=quartic,
+        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4),
+        bootstrap=est.bootstrap,
+        mixed_model=mixed_model(est.correct, quartic.degree, lo, hi) if not quartic.saturated else
+        {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
+        model_comparison=comparison,
+        best_degree_by_aic=min(ranked, key=lambda c: c.aic).degree if ranked else None,
+        paper_best_m=PAPER_BEST_M,
+        summary_table=_summary(est.main, est.usable, est.correct_all),
+        session_quality=session_quality(trials),
+    )
+
+
+
+
+def _to_fit(folder, exclude: list[str], include_simulated: bool, level: str):
+    """The trials to fit, read and checked: (loaded, trials, sessions excluded, every session found (its
+    simulated flag), the data's kind, notes, the achieved-level table, the nominal levels)."""
     if level not in ("nominal", "achieved"):
         raise AnalysisError(f"level must be 'nominal' or 'achieved', got {level!r}")
     try:
@@ -129,25 +186,23 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
     if level == "achieved":
         trials, note = _achieved_levels(trials)
         split_notes = split_notes + [note]
-    try:
-        est = estimate(trials, rule, k, rt_min, rt_max, n_boot, np.random.default_rng(seed))
-    except ValueError as err:
-        raise AnalysisError(str(err)) from None
-    quartic = est.fit
-    levels = _level_means(est)
-    m = np.array([lv.m for lv in levels if lv.fitted])
-    rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
-    weights = est.counts.sum(axis=0).to_numpy(float)
-    lo, hi = quartic.tested_range
+    return loaded, trials, dropped, all_sessions, data_kind, split_notes, achieved, nominal_levels
+
+
+def _degree_comparison(m: np.ndarray, rt: np.ndarray, weights: np.ndarray) -> list[DegreeFit]:
+    """Polynomials of degree 2-4 on the level means, where there are more levels than the degree."""
     comparison = []
     for degree in (2, 3, 4):
         if degree < len(m):
             f = fit_polynomial(m, rt, degree, weights)
             comparison.append(DegreeFit(degree, None if f.saturated else f.aic, None if f.saturated else f.bic, f.r2,
                                         f.saturated, leave_one_level_out(m, rt, degree), f.best_m))
-    ranked = [c for c in comparison if not c.saturated]
-    planned = _planned_levels(loaded.files) or sorted(m.tolist())
-    sessions = trials.groupby(["subject", "session"])["simulated"].any()
+    return comparison
+
+
+def _origins(trials: pd.DataFrame) -> tuple[dict, list[str]]:
+    """How many sessions came from each place ({origin: count}), and a note naming them where any
+    came from elsewhere than the lab."""
     origins = trials.groupby(["subject", "session"])["origin"].first().value_counts().to_dict()
     origin_notes = []
     if set(origins) - {"lab"}:
@@ -155,36 +210,7 @@ def analyze(folder: str | Path, exclude: list[str] = (), rt_max: float = 30.0, r
         origin_notes.append("sessions by where they were recorded: " + "; ".join(
             f"{n} {o} ({ORIGINS[o]}): " + ", ".join(f"sub-{a}/ses-{b}" for (a, b), v in where.items() if v == o)
             for o, n in sorted(origins.items())))
-    return AnalysisResult(
-        data=data_kind,
-        input=Inputs(str(folder), loaded.files, loaded.notes + split_notes + origin_notes,
-                     [{"file": f, "reason": r} for f, r in loaded.skipped], dropped,
-                     {k: int(v) for k, v in origins.items()}),
-        subjects=sorted(trials["subject"].unique().tolist()),
-        sessions=int(len(sessions)), simulated_sessions=int(sessions.sum()),
-        sessions_found=int(len(all_sessions)), simulated_sessions_found=int(all_sessions.sum()),
-        observers=_observers(loaded.files) if data_kind != "human" else [],
-        cleaning={**{k_: v for k_, v in vars(est.cleaning).items()}, "main_trials": int(len(est.main)),
-                  "rt_trials": int(len(est.usable)), "correct_rt_trials": int(len(est.correct_all)),
-                  "fitted_correct_rt_trials": int(len(est.correct))},
-        levels=Levels(sorted(m.tolist()), planned, _missing(planned, m, est.dropped_levels, nominal_levels, level),
-                      est.dropped_levels, level, achieved),
-        effect=est.effect,
-        answer=_with_other_scale(_answer(est), achieved, level),
-        per_subject=per_subject(est.cells, est.counts, est.correct, quartic.degree),
-        subjects_differ=subjects_differ(est.correct),
-        per_level=levels,
-        quartic=quartic,
-        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4),
-        bootstrap=est.bootstrap,
-        mixed_model=mixed_model(est.correct, quartic.degree, lo, hi) if not quartic.saturated else
-        {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
-        model_comparison=comparison,
-        best_degree_by_aic=min(ranked, key=lambda c: c.aic).degree if ranked else None,
-        paper_best_m=PAPER_BEST_M,
-        summary_table=_summary(est.main, est.usable, est.correct_all),
-        session_quality=session_quality(trials),
-    )
+    return origins, origin_notes
 
 
 def _off_design(trials: pd.DataFrame, planned: list[float]) -> list[str]:
@@ -204,7 +230,7 @@ def _off_design(trials: pd.DataFrame, planned: list[float]) -> list[str]:
 
 
 def _missing(planned: list[float], tested: np.ndarray, dropped: list[dict], nominal: list[float],
-             level: str) -> list[float]:
+             *, level: str) -> list[float]:
     """The planned levels with no main trial at all: by the nominal levels the trials were run at
     (on the achieved scale a level with trials stands elsewhere, and is not missing)."""
     if level == "achieved":
@@ -279,8 +305,10 @@ def _level_means(est) -> list[LevelMean]:
         here = per_correct.loc[m] if per_correct is not None and m in per_correct.index else None
         out.append(LevelMean(float(m), None if here is None else finite_or_none(here["mean_rt"]),
                              None if here is None else finite_or_none(here["se"]),
-                             0 if here is None else int(here["n_subjects"]), 0 if here is None else int(here["n_trials"]),
-                             get(per_all["mean_rt"]), get(per_all["se"]), get(acc), get(acc_se), int(len(rows)), n_correct,
+                             0 if here is None else int(here["n_subjects"]), 0 if here is None
+                             else int(here["n_trials"]),
+                             get(per_all["mean_rt"]), get(per_all["se"]), get(acc), get(acc_se), int(len(rows)),
+                             n_correct,
                              int(len(rows)) - n_correct - n_timed, n_timed, float(m) in fitted))
     return out
 

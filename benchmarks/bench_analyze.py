@@ -1,7 +1,7 @@
 """analyze on a study of 8 sessions, ours against another version.
 
 Run: python benchmarks/bench_analyze.py [--rounds 5] [--reference DIR]
-  (DIR: a checkout of another version of this project, e.g. made with `git worktree add /tmp/ref <rev>`).
+  (DIR: a checkout of another version of this project, e.g. made with `git worktree add ../ref <rev>`).
 Each round, in a fresh Python process: 8 subjects x 9 levels x 6 trials written in run_session's
 format from a quartic with its minimum at m = 0.821898 (SD 0.15 s, subject offsets SD 0.1 s; the
 tests' generator, tests/analysis), then `analyze` on them 10 times (200 resamples each, seeds 0-9);

@@ -3,7 +3,7 @@ on the 175 shared takes.
 
 Run: python benchmarks/bench_build.py [--rounds 5] [--reference DIR]
   (real takes from ../shared/data; DIR: a checkout of another version of this project, e.g. made
-  with `git worktree add /tmp/ref <rev>`).
+  with `git worktree add ../ref <rev>`).
 Each round, in a fresh Python process: the demo set (26 built-in walkers, 3 targets, m = -4..4, feet
 cleaned up), then the paper protocol's set for its own 8 targets on a space fitted beforehand (not
 timed; the fit is bench_pipeline's), CPU seconds of each build. With --reference the versions
@@ -66,7 +66,8 @@ def main() -> None:
                        ("paper_s", "the paper set on the 175 takes (8 targets, a given space)")):
         row = [what] + [spread(results[n][step], 2) for n in versions]
         if args.reference:
-            row.append(f"{statistics.median(results['ours'][step]) / statistics.median(results['reference'][step]):.2f}")
+            ratio = statistics.median(results['ours'][step]) / statistics.median(results['reference'][step])
+            row.append(f"{ratio:.2f}")
         rows.append(row)
     header = ["build, CPU s", "ours"] + (["reference", "ratio of medians ours / reference"] if args.reference else [])
     same = "" if not args.reference else (

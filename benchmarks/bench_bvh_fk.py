@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-
 from common import alternate, emit, med, real_files, spread, table
+
 from synthesis import read_bvh
 
 ap = argparse.ArgumentParser()
@@ -82,8 +82,8 @@ if "fairmotion 0.0.4" in available:
     split = alternate({"parse": lambda: fm_bvh.load(str(path)), "fk": lambda: loaded.to_matrix(local=False)},
                       rounds=args.rounds, inner=3, warmup=1)
     b = fairmotion_fk(path)
-    lines.append(f"fairmotion on {path.name}: parse {spread(split['parse'], 1)} ms, FK {spread(split['fk'], 1)} ms. Its "
-                 "parser builds a 4x4 transform in Python for every channel of every joint in every frame "
+    lines.append(f"fairmotion on {path.name}: parse {spread(split['parse'], 1)} ms, FK {spread(split['fk'], 1)} ms. "
+                 "Its parser builds a 4x4 transform in Python for every channel of every joint in every frame "
                  f"({sizes[path]} frames x 22 joints x 6 channels here), so its time grows with frames x channels. "
                  "Its positions are wrong on these files: it adds each joint's OFFSET to the joint's position "
                  "channels, and every joint here has them, so relative to the Hips its joints lie up to "

@@ -4,9 +4,9 @@ Run under an X server (Xvfb is fine): DISPLAY=:99 python benchmarks/bench_click_
 A window runs the experiment's frame loop at 60 Hz while a separate process injects left clicks
 with python-xlib's XTest at random moments, reading the clock (time.perf_counter, CLOCK_MONOTONIC,
 the same clock in every process) just before each; a separate process, so that the true times are
-not delayed by the frame loop holding Python's interpreter lock. For every click the session's timestamp (what run_session logs) minus the true
-time is the measurement error; with the same clicks, the time at which glfw delivered the event to
-the frame loop is what a once-per-frame poll (like PsychoPy Builder's mouse) would have logged.
+not delayed by the frame loop holding Python's interpreter lock. For every click the session's timestamp (what
+run_session logs) minus the true time is the measurement error; with the same clicks, the time at which glfw delivered
+the event to the frame loop is what a once-per-frame poll (like PsychoPy Builder's mouse) would have logged.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import sys
 import time
 
 import numpy as np
-
 from common import emit, spread, table
+
 from experiment.display import open_display
 from experiment.inputs import Inputs
 
@@ -79,6 +79,7 @@ def on_button(window, button, action, mods):
 
 
 import glfw  # noqa: E402
+
 glfw.set_mouse_button_callback(disp.window, on_button)
 clicks = []
 while injector.poll() is None:
@@ -113,7 +114,8 @@ def per_round(values, mask):
 def row(label, e, mask):
     sds = per_round(e, mask)
     return [label, int(mask.sum()), f"{e[mask].mean():+.3f}", f"{np.std(e[mask], ddof=1):.3f}", spread(sds),
-            f"{np.median(e[mask]):+.3f}", f"{np.percentile(e[mask], 99):+.3f}", f"[{e[mask].min():+.2f}, {e[mask].max():+.2f}]"]
+            f"{np.median(e[mask]):+.3f}", f"{np.percentile(e[mask], 99):+.3f}",
+            f"[{e[mask].min():+.2f}, {e[mask].max():+.2f}]"]
 
 
 every = np.ones(len(rows), bool)
@@ -123,11 +125,13 @@ table_rows = [row("run_session timestamps, all clicks", err, every),
               row("once-per-frame poll, server round trip <= 1 ms", poll, keep)]
 print(f"{len(truth)} clicks injected, {len(rows)} paired by position, {lost} lost; "
       f"{sum(r[4] == 'x-server' for r in rows)} stamped from X server event times")
-lines = [f"`DISPLAY=:99 python benchmarks/bench_click_timing.py --clicks {args.clicks} --rounds {args.rounds}` under Xvfb: "
+lines = [f"`DISPLAY=:99 python benchmarks/bench_click_timing.py --clicks {args.clicks} --rounds "
+         f"{args.rounds}` under Xvfb: "
          f"{len(truth)} XTest clicks at random moments, each at its own pixel so that every logged click is paired "
          f"with its true click by position ({len(rows)} paired, {lost} lost), error = logged minus true time in ms. "
          f"The per-round SD is over {args.rounds} consecutive blocks of clicks: median (range). The filtered rows "
-         f"keep the clicks that the X server processed within 1 ms of the true time ({int(keep.sum())} of {len(rows)}); "
+         f"keep the clicks that the X server processed within 1 ms of the true time ({int(keep.sum())} of "
+         f"{len(rows)}); "
          "the others waited in a busy Xvfb before it stamped them, which no software after the server can see.", "",
          table(["clock", "clicks", "mean", "SD", "SD per round", "median", "99th pct", "range"], table_rows), "",
          f"Ratio of SDs over all clicks, poll / run_session: {np.std(poll, ddof=1) / np.std(err, ddof=1):.1f}x; "

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-
 from common import alternate, emit, med, real_files, spread, table
+
 from synthesis import GaitSpace, read_bvh
 from synthesis.dtw import dtw_path
 from synthesis.registration import frame_distances

@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import emit, med, spread, table  # noqa: E402
-from experiment.online.driver import find_chromium, static_server  # noqa: E402
+from experiment.online.browsers import find_chromium  # noqa: E402
+from experiment.online.driver import static_server  # noqa: E402
 from experiment.online.export import JSPSYCH, export  # noqa: E402
 from stimuli import build_set, load_protocol, walks_from_dataset  # noqa: E402
 
@@ -83,7 +84,7 @@ def main() -> None:
         protocol = load_protocol(ROOT / "protocols" / "paper.toml")
         stim, _ = build_set(protocol, walks_from_dataset("demo", protocol), work / "set", progress=False)
         subjects = [f"{k:03d}" for k in range(1, args.subjects + 1)]
-        out = export(protocol, stim, work / "export", subjects, ["1"])
+        out = export(protocol, stim, work / "export", subjects, sessions=["1"])
         study = json.loads((out / "study.json").read_text())
         sizes = {name: (out / name).stat().st_size / 1e6 for name in ("designs.json", "clips.bin", "study.json")}
         rounds = []

@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.common import emit, med, spread, table  # noqa: E402
-from experiment.online.bidi import find_firefox  # noqa: E402
-from experiment.online.driver import BROWSERS, browser_page, find_chromium, run_browser_session, static_server  # noqa: E402
+from experiment.online.browsers import find_chromium, find_firefox  # noqa: E402
+from experiment.online.driver import BROWSERS, PageRun, browser_page, run_browser_session, static_server  # noqa: E402
 from experiment.online.export import JSPSYCH, WEB, export  # noqa: E402
 from observers import load_params  # noqa: E402
 from stimuli import build_set, load_protocol, walks_from_dataset  # noqa: E402
@@ -62,7 +62,7 @@ WAIT = """async (due) => {
 
 
 def ours(export_dir: Path, subject: str, browser: str) -> tuple[list[float], list[float]]:
-    run = run_browser_session(export_dir, subject, speed=1.0, timeout_s=600, browser=browser)
+    run = run_browser_session(export_dir, subject, PageRun(speed=1.0, timeout_s=600, browser=browser))
     if run.state != "finished":
         raise SystemExit(f"the session did not finish in {browser}: {run.state} {run.error}")
     rows, intervals = [], []
@@ -122,13 +122,13 @@ def main() -> None:
         protocol = load_protocol(proto_path)
         stim, _ = build_set(protocol, walks_from_dataset("demo", protocol), work / "set", progress=False)
         subjects = [f"{k:02d}" for k in range(1, 2 * args.rounds + 1)]
-        out = export(protocol, stim, work / "export", subjects, ["1"], load_params(None, "template"))
+        out = export(protocol, stim, work / "export", subjects, sessions=["1"], observer=load_params(None, "template"))
         ref = work / "reference"
         ref.mkdir()
         shutil.copyfile(JSPSYCH / "dist" / "index.browser.min.js", ref / "jspsych.js")
         shutil.copyfile(JSPSYCH / "css" / "jspsych.css", ref / "jspsych.css")
-        shutil.copyfile(WEB / "node_modules" / "@jspsych" / "plugin-html-button-response" / "dist" / "index.browser.min.js",
-                        ref / "button.js")
+        plugin = WEB / "node_modules" / "@jspsych" / "plugin-html-button-response" / "dist"
+        shutil.copyfile(plugin / "index.browser.min.js", ref / "button.js")
         (ref / "index.html").write_text(REFERENCE % args.reference_trials)
         rng = random.Random(0)
         per_round = {(b, who): [] for b in BROWSERS for who in ("ours", "reference")}
@@ -149,7 +149,8 @@ def main() -> None:
 
     rows = [[browser, who, f"{sum(r['n'] for r in per_round[browser, who])}", col((browser, who), "mean"),
              col((browser, who), "sd"), col((browser, who), "median"),
-             f"{min(r['min'] for r in per_round[browser, who]):.2f} to {max(r['max'] for r in per_round[browser, who]):.2f}"]
+             f"{min(r['min'] for r in per_round[browser, who]):.2f} to "
+             f"{max(r['max'] for r in per_round[browser, who]):.2f}"]
             for browser in BROWSERS for who in ("ours", "reference")]
     period = 1000 / 60
     frame_rows = []

@@ -6,7 +6,7 @@ Run: python benchmarks/bench_outside.py [--rounds 5] [--reference DIR]
   github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset, dataset-1/data/dataset-1_walk_*),
   all 30 and, apart, its held-out third (every third style in sorted order, both takes: 10 takes, a
   lab sample of its own); and the 175 shared takes (the protocol's 8 targets).
-  DIR: a checkout of another version (`git worktree add /tmp/ref <rev>`), timed alongside.
+  DIR: a checkout of another version (`git worktree add ../ref <rev>`), timed alongside.
 
 Each round, in a fresh process per version: each source's set built with the paper protocol, every
 take a target that leaves five distractors (25 of 30, 5 of 10; the shared sample: the protocol's 8)
@@ -100,7 +100,8 @@ def main() -> None:
     for k in range(args.rounds):
         for name, checkout in versions.items():
             # a folder per round: a set already there would be up to date, not built
-            r = fresh_round(checkout, ROUND, str(base / name / f"round-{k}"), json.dumps(sources), OPENBLAS_NUM_THREADS="1")
+            r = fresh_round(checkout, ROUND, str(base / name / f"round-{k}"), json.dumps(sources),
+                            OPENBLAS_NUM_THREADS="1")
             for s in sources:
                 times[name][s].append(r[s])
             print(f"round {k + 1} {name:9s}: " + ", ".join(f"{s} {r[s]:.1f} s" for s in sources), flush=True)

@@ -19,7 +19,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +51,8 @@ def build(checkout: Path, motions: Path, out: Path, every: bool) -> float:
     timer), with every take a target or the protocol's own targets; `out` removed first, so the
     set is built, not found up to date."""
     shutil.rmtree(out, ignore_errors=True)
-    res = subprocess.run([sys.executable, "-c", BUILD, str(motions), str(out), str(checkout / "protocols" / "paper.toml"),
+    res = subprocess.run([sys.executable, "-c", BUILD, str(motions), str(out),
+                          str(checkout / "protocols" / "paper.toml"),
                           "every" if every else "own"], cwd=checkout,
                          env={"PYTHONPATH": str(checkout), "PATH": "/usr/bin:/bin"}, capture_output=True, text=True,
                          check=True)
@@ -82,7 +82,8 @@ def tables(path: Path) -> None:
           "(beyond) | bone speed / fastest recorded max (beyond) | unlike every recorded walker | achieved / asked: "
           "median (min) | below 0.75 |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    print(f"| recorded | all | {pop['walkers']} | | {arm_rec:.1f} | {leg_rec:.1f} | {pop['stance_slide_median_cm']:.2f}, "
+    print(f"| recorded | all | {pop['walkers']} | | {arm_rec:.1f} | {leg_rec:.1f} | "
+          f"{pop['stance_slide_median_cm']:.2f}, "
           f"{pop['stance_slide_max_cm']:.2f} | {pop['cycle_s'][0]:.3f}-{pop['cycle_s'][1]:.3f} | "
           f"{pop['knee_speed_deg_s']:.0f} / {pop['elbow_speed_deg_s']:.0f} | 1 | | | |")
     for m in sorted({e["m"] for e in stimuli if e["m"] is not None}):
@@ -91,7 +92,8 @@ def tables(path: Path) -> None:
             if not es:
                 continue
             by = lambda key: sum(key in e.get("beyond_by", []) for e in es)
-            arm = min(min(v for k, v in e["clearance"].items() if k in ("upper_arm", "forearm", "hand") and v is not None)
+            arm = min(min(v for k, v in e["clearance"].items() if k in ("upper_arm", "forearm", "hand")
+                          and v is not None)
                       for e in es)
             leg = min(min(v for k, v in e["clearance"].items() if k in ("thigh", "shank", "foot") and v is not None)
                       for e in es)
@@ -105,8 +107,10 @@ def tables(path: Path) -> None:
                   f"({sum(by(k + ' clearance') for k in ('thigh', 'shank', 'foot'))}) | {np.median(slides):.2f}, "
                   f"{worst:.2f} ({by('stance slide')}) | {min(cyc):.3f}-{max(cyc):.3f} ({by('cycle')}) | "
                   f"{max(e['measures']['knee_speed_max_deg_s'] for e in es):.0f} / "
-                  f"{max(e['measures']['elbow_speed_max_deg_s'] for e in es):.0f} ({by('knee speed') + by('elbow speed')}) | "
-                  f"{max(e['speed_ratio'] for e in es):.3f} ({by('bone speed')}) | {sum(bool(e.get('unlike')) for e in es)} | "
+                  f"{max(e['measures']['elbow_speed_max_deg_s'] for e in es):.0f} "
+                  f"({by('knee speed') + by('elbow speed')}) | "
+                  f"{max(e['speed_ratio'] for e in es):.3f} ({by('bone speed')}) | "
+                  f"{sum(bool(e.get('unlike')) for e in es)} | "
                   f"{kept_txt} | {sum(k < 0.75 for k in kept) if kept and m != 0.0 else ''} |")
     # the recording shown as recorded
     print("\n| group | walkers | shown alone vs the take as recorded, cm p95: median (max) | max: median (max) | "

@@ -2,7 +2,7 @@
 
 Run: python benchmarks/bench_pipeline.py [--rounds 5] [--reference DIR]
   (real takes from ../shared/data; DIR: a checkout of another version of this project, e.g. made
-  with `git worktree add /tmp/ref <rev>`, timed the same way).
+  with `git worktree add ../ref <rev>`, timed the same way).
 Each round times, in a fresh Python process so that nothing is cached between rounds: reading the
 175 BVH files, fitting the space (retarget, face, gait cycles, registration, PCA, stride fit), and
 9 exaggerated walks (m = -4..4). With --reference the two versions alternate round by round. Prints

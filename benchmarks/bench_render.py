@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
-from experiment.figures import FigureBank
-from experiment.layout import make_layout
-from experiment.render import Renderer, box_segments
-from stimuli import build_set, load_protocol, walks_from_dataset
 from experiment.display import open_display
+from experiment.figure_bank import FigureBank
+from experiment.gl_renderer import Renderer, box_segments
+from experiment.layout import make_layout
+from stimuli import build_set, load_protocol, walks_from_dataset
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--frames", type=int, default=1200)
@@ -26,12 +26,12 @@ args = ap.parse_args()
 protocol = load_protocol("protocols/paper.toml")
 stim, _ = build_set(protocol, walks_from_dataset("demo", protocol), "stimulus-sets/paper-demo", progress=False)
 display = open_display("offscreen", size=(1920, 1080), display_rate=1000.0)
-layout = make_layout(protocol.display, protocol.monitor, 6, display.size, 1920)
+layout = make_layout(protocol.display, protocol.monitor, 6, display.size, screen_width_px=1920)
 walkers = stim.walkers[:6]
 keys = {(w, 0.0) for w in walkers}
 d = protocol.display
-bank = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px, d.bone_width_deg * layout.ppd,
-                  d.joint_size_deg * layout.ppd, d.figure_colour)
+bank = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px, bone_px=d.bone_width_deg * layout.ppd,
+                  joint_px=d.joint_size_deg * layout.ppd, colour=d.figure_colour)
 renderer = Renderer(display.ctx, display.size)
 boxes = box_segments(layout.centres, layout.cell, 2.0, (0.7, 0.7, 0.7, 1.0))
 phases = np.random.default_rng(0).random(6)

@@ -28,16 +28,28 @@ def main() -> None:
     ap.add_argument("--checkout", type=Path, help="the synthesis package of this checkout instead")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
-    from tests.synthesis.test_figure import (MIXAMO, MOTIONBUILDER, MOTIVE, UNREAL, XSENS, least_flexion, nameless,
-                                             no_neck, no_toes, renamed, reoriented)
+    from tests.synthesis.test_figure import (
+        MIXAMO,
+        MOTIONBUILDER,
+        MOTIVE,
+        UNREAL,
+        XSENS,
+        least_flexion,
+        nameless,
+        no_neck,
+        no_toes,
+        renamed,
+        reoriented,
+    )
     if args.checkout:
         for name in [m for m in sys.modules if m == "synthesis" or m.startswith("synthesis.")]:
             del sys.modules[name]
         sys.path.insert(0, str(args.checkout.resolve()))
     from scipy.spatial.transform import Rotation
+
+    import synthesis
     from synthesis import GaitSpace, Motion, Pose, read_bvh
     from synthesis.figure import to_figure
-    import synthesis
     print(f"synthesis from {Path(synthesis.__file__).parent.parent}")
     warnings.simplefilter("ignore")
     data = ROOT.parent / "shared" / "data"

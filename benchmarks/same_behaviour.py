@@ -1,7 +1,7 @@
 """Does this version behave as another one does? The check a redesign answers to (issue 48).
 
 Run: python benchmarks/same_behaviour.py --reference DIR [--motions FOLDER]
-  (DIR: a checkout of another version, e.g. made with `git worktree add /tmp/ref <rev>`; FOLDER: the
+  (DIR: a checkout of another version, e.g. made with `git worktree add ../ref <rev>`; FOLDER: the
   175 shared takes, ../shared/data/bandai-namco-walks by default).
 Each version runs through its own commands (the console scripts its pyproject.toml names), in fresh
 processes:
@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import csv
 import hashlib
-import json
 import os
 import re
 import shutil
@@ -31,8 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CLOCK = {"rt", "clicks", "onset_time", "dropped_frames", "max_frame_interval_ms", "click_clock"}
 # a report line that names when it was made or by which version of the code: the only lines allowed to differ
-STAMP = re.compile(rb"(20\d\d-\d\d-\d\d[T ][\d:.]+|\"(version|commit|software|generated|date)\"\s*:\s*\"[^\"]*\""
-                   rb"|gait-exaggeration [\w.+-]+|git [0-9a-f]{7,40}|Generated [^\n]*|Made [^\n]*)")
+STAMP = re.compile(rb"(20\d\d-\d\d-\d\d[T ][\d:.+-]+|/CreationDate \(D:[^)]*\)|code SHA-256 [0-9a-f]{64}"
+                   rb"|\"(Version|CodeSHA256|GitCommit)\"\s*:\s*\"[^\"]*\")")
 
 
 def command(checkout: Path, name: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -64,7 +63,7 @@ def report(folder: Path) -> dict[str, str]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def run_version(checkout: Path, work: Path, motions: Path, study: Path) -> dict:
+def run_version(checkout: Path, work: Path, motions: Path) -> dict:
     work.mkdir(parents=True)
     out: dict = {}
     for name, extra in (("demo", []), ("paper", ["--motions", str(motions)])):
@@ -76,10 +75,13 @@ def run_version(checkout: Path, work: Path, motions: Path, study: Path) -> dict:
                    "--stimuli", str(work / "demo"), "--results", str(work / "results"), "--offscreen", "--autopilot",
                    "--speed", "20")
     out["autopilot session"] = rows(work / "results") if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
-    shutil.copytree(study, work / "study")
-    done = command(checkout, "analyze", str(work / "study"), "--out", str(work / "report"), "--bootstrap", "400")
-    out["analyze report"] = report(work / "report") if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
     return out
+
+
+def analyze_report(checkout: Path, study: Path, out: Path) -> dict | str:
+    """Each version analyses the same folder (the report names it), into its own `out`."""
+    done = command(checkout, "analyze", str(study), "--out", str(out), "--bootstrap", "400")
+    return report(out) if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
 
 
 def main() -> int:
@@ -94,8 +96,10 @@ def main() -> int:
     subprocess.run([sys.executable, "-c", "import sys, numpy as np; from pathlib import Path; "
                     "from tests.analysis.test_analyze import noisy; noisy(Path(sys.argv[1]), np.random.default_rng(0))",
                     str(study)], cwd=ROOT, check=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    found = {name: run_version(path.resolve(), work / name, args.motions, study)
-             for name, path in (("ours", ROOT), ("reference", args.reference))}
+    versions = {"ours": ROOT, "reference": args.reference.resolve()}
+    found = {name: run_version(path, work / name, args.motions) for name, path in versions.items()}
+    for name, path in versions.items():
+        found[name]["analyze report"] = analyze_report(path, study, work / name / "report")
     lines = ["<!-- begin: same_behaviour -->", "| what | same | ours | reference |", "|---|---|---|---|"]
     same_all = True
     for what in found["ours"]:
@@ -106,7 +110,8 @@ def main() -> int:
             return v if isinstance(v, str) else f"{len(v)} {'rows' if isinstance(v, list) else 'files'}"
         lines.append(f"| {what} | {'yes' if same else 'NO'} | {show(a)} | {show(b)} |")
         if not same and isinstance(a, dict) and isinstance(b, dict):
-            lines += [f"|  differs: {k} | | {a.get(k)} | {b.get(k)} |" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+            lines += [f"|  differs: {k} | | {a.get(k)} | {b.get(k)} |" for k in sorted(set(a) | set(b))
+                      if a.get(k) != b.get(k)]
     lines.append("<!-- end: same_behaviour -->")
     print("\n".join(lines))
     shutil.rmtree(work, ignore_errors=True)

@@ -121,7 +121,8 @@ def main() -> None:
             found = covered = tested = delta_hit = delta_n = 0
             widths = []
             for r in range(args.studies):
-                rng = np.random.default_rng([args.seed, n, r, zlib.crc32(kind.encode())])  # str hash() differs per process
+                rng = np.random.default_rng([args.seed, n, r,
+                                             zlib.crc32(kind.encode())])  # str hash() differs per process
                 trials = pd.DataFrame([t for s in range(n) for t in subject_trials(kind, f"s{s}", rng)])
                 est = estimate(trials, n_boot=args.boot, rng=rng)
                 b = est.bootstrap

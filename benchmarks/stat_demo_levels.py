@@ -24,15 +24,16 @@ def main() -> None:
     ap.add_argument("--repetitions", type=int, nargs="+", default=[1, 2, 3])
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    from common import emit, table
+
     from analysis import analyze
     from experiment.design import planned_length
-    from simulation.cli import main as simulate
+    from simulation.simulate_cli import main as simulate
     from stimuli import build_set, load_protocol, walks_from_dataset
     base = Path(tempfile.mkdtemp())
     demo = load_protocol(ROOT / "protocols" / "demo.toml")
     stim, _ = build_set(demo, walks_from_dataset("demo", demo), base / "set", progress=False)
-    print("| repetitions | trials | minutes | sessions losing a level | levels lost per session: mean (max) |")
-    print("|---|---|---|---|---|")
+    rows = []
     for reps in args.repetitions:
         proto = base / f"demo-{reps}.toml"
         proto.write_text(re.sub(r"(?m)^repetitions = \d+", f"repetitions = {reps}",
@@ -47,8 +48,17 @@ def main() -> None:
         p = load_protocol(proto)
         trials = len(stim.targets) * len(p.stimuli.levels) * reps + p.design.practice_trials
         share = sum(n > 0 for n in lost) / len(lost)
-        print(f"| {reps} | {trials} | {60 * planned_length(p, trials):.1f} | {share:.0%} ({sum(n > 0 for n in lost)} "
-              f"of {len(lost)}) | {sum(lost) / len(lost):.2f} ({max(lost)}) |")
+        rows.append([reps, trials, f"{60 * planned_length(p, trials):.1f}",
+                     f"{share:.0%} ({sum(n > 0 for n in lost)} of {len(lost)})",
+                     f"{sum(lost) / len(lost):.2f} ({max(lost)})"])
+    emit("demo_levels",
+        f"`python benchmarks/stat_demo_levels.py --seeds {args.seeds}`: the demo protocol's one session "
+         "answered by the template model observer (`simulate`, as `run_session --autopilot` answers it), "
+         f"{args.seeds} seeds per design, each analysed alone. A level is lost when the fit leaves it out (fewer "
+         "than 3 correct trials); a session keeps an answer (a quartic with residual degrees of freedom) while it "
+         "keeps 6 levels or more.\n\n"
+         + table(["repetitions", "trials", "minutes", "sessions losing a level", "levels lost per session: mean (max)"],
+                 rows))
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from simulation.sessions import Simulator  # noqa: E402
 from stimuli import load, load_protocol  # noqa: E402
 
 
-def study(sim, n, tag, rng, shuffle=False):
+def study(sim, n, tag, rng, *, shuffle=False):
     trials = pd.concat([_subject_trials(sim, f"{tag}s{k}", rng) for k in range(n)], ignore_index=True)
     if shuffle:
         main = ~trials["practice"]

@@ -19,7 +19,7 @@ from .inputs import now
 class Autopilot:
     """participant: an observers.ModelParticipant; seed: its random stream (recorded in the sidecar)."""
 
-    def __init__(self, display, inputs, participant, seed: int, speed: float):
+    def __init__(self, display, inputs, participant, seed: int, *, speed: float):
         self.display = display
         self.inputs = inputs
         self.participant = participant
@@ -29,7 +29,8 @@ class Autopilot:
         self.xtest = None
         if display.window is not None:
             try:
-                from Xlib import X, XK, display as xdisplay
+                from Xlib import XK, X
+                from Xlib import display as xdisplay
                 from Xlib.ext import xtest
                 self._X, self._xtest = X, xtest
                 self.xtest = xdisplay.Display()

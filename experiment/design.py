@@ -52,7 +52,7 @@ def session_seed(subject: str, session: str, study: str) -> int:
     return int.from_bytes(digest[:8], "big") >> 1
 
 
-def make_trials(targets: list[str], walkers: list[str], levels: list[float], repetitions: int, practice: int,
+def make_trials(targets: list[str], walkers: list[str], levels: list[float], repetitions: int, *, practice: int,
                 distractors: int, break_every: int, seed: int,
                 achieved: dict[tuple[str, float], float] | None = None) -> list[TrialSpec]:
     """The session's trials: `practice` practice trials (random target and level), then every
@@ -89,7 +89,8 @@ def session_design(protocol, stim, subject: str, session: str) -> tuple[int, lis
     achieved = {(e["walker"], float(e["m"])): float(e["achieved"]["m"]) for e in stim.manifest["stimuli"]
                 if e.get("m") is not None and (e.get("achieved") or {}).get("m") is not None}
     return seed, make_trials(stim.targets, stim.walkers, p.stimuli.levels, p.design.repetitions,
-                             p.design.practice_trials, p.trial.distractors, p.design.break_every, seed, achieved)
+                             practice=p.design.practice_trials, distractors=p.trial.distractors,
+                             break_every=p.design.break_every, seed=seed, achieved=achieved)
 
 
 # a session planned past this long (hours, at the protocol's timing) is refused unless asked for

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
-from synthesis.commands import CommandError
+
+from core.commands import CommandError
 
 now = time.perf_counter
 
@@ -58,7 +59,8 @@ class Display:
         """Whether the window is as it opened: shown, at its size (always, offscreen)."""
         if self.window is None:
             return True
-        return not self._glfw.get_window_attrib(self.window, self._glfw.ICONIFIED) and tuple(self.window_size()) == self.size
+        return not self._glfw.get_window_attrib(self.window,
+                                                self._glfw.ICONIFIED) and tuple(self.window_size()) == self.size
 
     @property
     def renderer_name(self) -> str:
@@ -105,46 +107,59 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
         fbo.use()
         disp = Display("offscreen", size, size[0], ctx)
     else:
-        import glfw
-        with warnings.catch_warnings(record=True) as said:  # glfw's reason, in our one line, not as a warning
-            warnings.simplefilter("always")
-            started = glfw.init()
-        if not started:
-            # pyglfw words its warnings "(code) b'description'"
-            why = "; ".join(re.sub(r"^\(\d+\) b'(.*)'$", r"\1", str(w.message)) for w in said) or "no display?"
-            raise DisplayError(f"cannot start glfw ({why}): set DISPLAY, or use --offscreen")
-        monitors = glfw.get_monitors()
-        if not 0 <= screen < len(monitors):
-            glfw.terminate()
-            raise DisplayError(f"--screen {screen}: there are {len(monitors)} screens (0..{len(monitors) - 1})")
-        monitor = monitors[screen]
-        vidmode = glfw.get_video_mode(monitor)
-        for hint, value in ((glfw.CONTEXT_VERSION_MAJOR, 3), (glfw.CONTEXT_VERSION_MINOR, 3),
-                            (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE), (glfw.RESIZABLE, False),
-                            (glfw.SAMPLES, 0)):
-            glfw.window_hint(hint, value)
-        if mode == "fullscreen":
-            size = (vidmode.size.width, vidmode.size.height)
-            window = glfw.create_window(*size, "gait search", monitor, None)
-        else:
-            window = glfw.create_window(*size, "gait search", None, None)
-            if window:
-                mx, my = glfw.get_monitor_pos(monitor)
-                glfw.set_window_pos(window, mx, my)
-        if not window:
-            glfw.terminate()
-            raise DisplayError("glfw could not open an OpenGL 3.3 window")
-        glfw.make_context_current(window)
-        glfw.swap_interval(1)
-        ctx = moderngl.create_context(require=330)
-        disp = Display(mode, tuple(glfw.get_framebuffer_size(window)), vidmode.size.width, ctx, window, _glfw=glfw)
-        disp.mode_hz = float(vidmode.refresh_rate or 0)
-        for _ in range(10):  # let the window appear and the compositor settle
-            glfw.poll_events()
-            glfw.swap_buffers(window)
-        glfw.set_framebuffer_size_callback(window, lambda w, width, height: disp._changed("resize")
-                                           if (width, height) != disp.size else None)
-        glfw.set_window_iconify_callback(window, lambda w, iconified: disp._changed("hidden") if iconified else None)
+        disp = _window(mode, screen, size)
+    _measure_refresh(disp, display_rate)
+    return disp
+
+
+def _window(mode: str, screen: int, size: tuple[int, int]) -> Display:
+    """A glfw window, full screen or not, on `screen`, its OpenGL 3.3 context current and swaps vsynced."""
+    import glfw
+    with warnings.catch_warnings(record=True) as said:  # glfw's reason, in our one line, not as a warning
+        warnings.simplefilter("always")
+        started = glfw.init()
+    if not started:
+        # pyglfw words its warnings "(code) b'description'"
+        why = "; ".join(re.sub(r"^\(\d+\) b'(.*)'$", r"\1", str(w.message)) for w in said) or "no display?"
+        raise DisplayError(f"cannot start glfw ({why}): set DISPLAY, or use --offscreen")
+    monitors = glfw.get_monitors()
+    if not 0 <= screen < len(monitors):
+        glfw.terminate()
+        raise DisplayError(f"--screen {screen}: there are {len(monitors)} screens (0..{len(monitors) - 1})")
+    monitor = monitors[screen]
+    vidmode = glfw.get_video_mode(monitor)
+    for hint, value in ((glfw.CONTEXT_VERSION_MAJOR, 3), (glfw.CONTEXT_VERSION_MINOR, 3),
+                        (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE), (glfw.RESIZABLE, False),
+                        (glfw.SAMPLES, 0)):
+        glfw.window_hint(hint, value)
+    if mode == "fullscreen":
+        size = (vidmode.size.width, vidmode.size.height)
+        window = glfw.create_window(*size, "gait search", monitor, None)
+    else:
+        window = glfw.create_window(*size, "gait search", None, None)
+        if window:
+            mx, my = glfw.get_monitor_pos(monitor)
+            glfw.set_window_pos(window, mx, my)
+    if not window:
+        glfw.terminate()
+        raise DisplayError("glfw could not open an OpenGL 3.3 window")
+    glfw.make_context_current(window)
+    glfw.swap_interval(1)
+    ctx = moderngl.create_context(require=330)
+    disp = Display(mode, tuple(glfw.get_framebuffer_size(window)), vidmode.size.width, ctx, window, _glfw=glfw)
+    disp.mode_hz = float(vidmode.refresh_rate or 0)
+    for _ in range(10):  # let the window appear and the compositor settle
+        glfw.poll_events()
+        glfw.swap_buffers(window)
+    glfw.set_framebuffer_size_callback(window, lambda w, width, height: disp._changed("resize")
+                                       if (width, height) != disp.size else None)
+    glfw.set_window_iconify_callback(window, lambda w, iconified: disp._changed("hidden") if iconified else None)
+    return disp
+
+
+def _measure_refresh(disp: Display, display_rate: float) -> None:
+    """The display's refresh: measured over 60 swaps where they wait for the vertical blank, else the
+    stimuli's own rate, the frames then paced by the clock."""
     disp.period = 1.0 / display_rate
     stamps = []
     for _ in range(61):
@@ -156,8 +171,8 @@ def open_display(mode: str = "fullscreen", screen: int = 0, size: tuple[int, int
     interval = float(np.median(np.diff(stamps)))
     # swaps wait for the vertical blank when they come at the monitor's own rate; slow swaps at
     # another rate (a software copy, as under Xvfb) are not a refresh
-    disp.vsync = disp.window is not None and disp.mode_hz > 0 and abs(1.0 / interval - disp.mode_hz) < 0.1 * disp.mode_hz
+    disp.vsync = (disp.window is not None and disp.mode_hz > 0
+                  and abs(1.0 / interval - disp.mode_hz) < 0.1 * disp.mode_hz)
     disp.refresh_hz = 1.0 / interval if disp.vsync else float(display_rate)
     disp.period = 1.0 / disp.refresh_hz
     disp._next = now()
-    return disp

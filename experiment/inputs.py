@@ -133,7 +133,8 @@ class Inputs:
             import glfw
             self._glfw = glfw
             glfw.set_mouse_button_callback(display.window, self._on_button)
-            glfw.set_key_callback(display.window, self._on_key)
+            # glfw calls back with (window, key, scancode, action, mods)
+            glfw.set_key_callback(display.window, lambda _window, key, _scan, action, _mods: self._on_key(key, action))
 
     @property
     def clock(self) -> str:
@@ -166,7 +167,7 @@ class Inputs:
 
     _KEYS = {"SPACE": "space", "ESCAPE": "escape", "Y": "y", "N": "n"}
 
-    def _on_key(self, window, key, scancode, action, mods) -> None:
+    def _on_key(self, key: int, action: int) -> None:
         if action != self._glfw.PRESS:
             return
         for name, label in self._KEYS.items():

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .look import LOOK
+
 
 def pixels_per_degree(viewing_distance_cm: float, screen_width_cm: float, screen_width_px: int) -> float:
     """Pixels per degree of visual angle at the screen centre: one degree spans
@@ -35,7 +37,6 @@ class Layout:
     def hit(self, x: float, y: float) -> int | None:
         """The display position whose box (its outline's outer edge, edges included) contains
         (x, y), or None: the space between two boxes belongs to neither (experiment/task.py)."""
-        from .task import LOOK
         inset = LOOK["box_line_px"] / 2
         dx = np.abs(self.centres[:, 0] - x) <= self.cell[0] / 2 - inset
         dy = np.abs(self.centres[:, 1] - y) <= self.cell[1] / 2 - inset
@@ -63,10 +64,9 @@ def positions_deg(display, figures: int) -> dict:
     return {"centres": centres.tolist(), "cell": cell, "extent": extent}
 
 
-def make_layout(display, monitor, figures: int, size: tuple[int, int], screen_width_px: int) -> Layout:
+def make_layout(display, monitor, figures: int, size: tuple[int, int], *, screen_width_px: int) -> Layout:
     """The layout of `figures` positions for protocol sections `display` and `monitor` in a
     window of `size` pixels on a screen `screen_width_px` wide."""
-    from .task import LOOK
     ppd = pixels_per_degree(monitor.viewing_distance_cm, monitor.screen_width_cm, screen_width_px)
     w, h = size
     middle = (w / 2, h / 2)

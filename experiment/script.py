@@ -18,7 +18,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from synthesis.commands import CommandError
+
+from core.commands import CommandError
 
 OUTSIDE = (5.0, 5.0)  # pixels from the window's top left: outside every figure's box in every layout
 KEYS = ("space", "escape", "y", "n")
@@ -76,7 +77,7 @@ class Schedule:
         self.steps = list(steps)
         self.speed = speed
 
-    def due(self, name: str, trial: int | None, target_position: int | None, centres, t: float) -> list[Action]:
+    def due(self, name: str, trial: int | None, target_position: int | None, centres, *, t: float) -> list[Action]:
         out = []
         while self.steps and self.steps[0]["on"] == name and self.steps[0].get("trial", trial) == trial:
             step = self.steps.pop(0)
@@ -87,7 +88,8 @@ class Schedule:
             named = {"target": target_position, "other": (target_position + 1) % len(centres), "outside": None,
                      "between": None}
             pos = named[step["click"]] if step["click"] in named else step["click"]
-            xy = (tuple((float(a) + float(b)) / 2 for a, b in zip(centres[0], centres[1])) if step["click"] == "between" else
+            xy = (tuple((float(a) + float(b)) / 2 for a, b in zip(centres[0], centres[1]))
+                  if step["click"] == "between" else
                   OUTSIDE if pos is None else tuple(float(v) for v in centres[pos]))
             out.append(Action(at, xy=xy, pos=pos))
         return out
@@ -97,7 +99,7 @@ class Replay:
     """run_session's driver for a schedule: keys and clicks handed to the session at their times;
     shots read from the offscreen framebuffer into `shots` (a folder) after the frame is drawn."""
 
-    def __init__(self, inputs, steps: list[dict], speed: float, display=None, shots: Path | None = None):
+    def __init__(self, inputs, steps: list[dict], speed: float, display=None, *, shots: Path | None = None):
         self.inputs = inputs
         self.schedule = Schedule(steps, speed)
         self.queue: list[Action] = []
@@ -105,7 +107,7 @@ class Replay:
 
     def phase(self, name: str, spec, layout, t: float) -> None:
         self.queue += self.schedule.due(name, spec.trial if spec is not None else None,
-                                        spec.target_position if spec is not None else None, layout.centres, t)
+                                        spec.target_position if spec is not None else None, layout.centres, t=t)
 
     def tick(self) -> None:
         from .inputs import now

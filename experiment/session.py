@@ -17,14 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
+from core.provenance import stamp
+from core.trial_schema import trial_row
+
 from .design import TrialSpec
-from .figures import FigureBank
+from .figure_bank import FigureBank
+from .gl_renderer import Renderer, box_segments, cross_segments
 from .inputs import now
 from .layout import Layout
-from .records import stamp
-from .render import Renderer, box_segments, cross_segments
-from .schema import trial_row
-from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, LOOK, PHASES, SEQUENCE, between, click_mark, strings
+from .look import LOOK
+from .task import COMMIT, DISPLAY_CHANGED, ESCAPE, KEYS, PHASES, SEQUENCE, between, click_mark, strings
 from .text import render_text
 
 
@@ -110,7 +112,7 @@ class Session:
     def _text(self, key: str, colour) -> np.ndarray:
         if (key, colour) not in self._texts:
             self._texts[key, colour] = render_text(self.strings.get(key, key), self.lang, self.text_px, colour,
-                                                   LOOK["line_spacing"])
+                                                   line_spacing=LOOK["line_spacing"])
         return self._texts[key, colour]
 
     def _screen_text(self, key: str):
@@ -240,7 +242,8 @@ class Session:
             if kind not in self.strings:
                 continue  # a mark without a word
             x, y = self.layout.centres[p]
-            texts.append((kind, tuple(colours[kind]), (x, y + self.layout.cell[1] / 2 - LOOK["word_gap"] * self.text_px)))
+            texts.append((kind, tuple(colours[kind]), (x,
+                                                       y + self.layout.cell[1] / 2 - LOOK["word_gap"] * self.text_px)))
         return segs, texts
 
     def _trial(self, spec: TrialSpec, interruptions: int, disturbances: list[str]) -> dict | None:
@@ -286,7 +289,7 @@ class Session:
                     raise
                 return row  # after the commit: on to the next trial
             if phase["name"] == COMMIT:
-                row = self._commit(spec, found, first, interruptions, disturbances)
+                row = self._commit(spec, found, first, interruptions, disturbances=disturbances)
         return row
 
     def _search(self, spec: TrialSpec, search_segments) -> _Search:
@@ -332,7 +335,7 @@ class Session:
             else [(spec.target_position, "reveal", None)]
         return s
 
-    def _commit(self, spec: TrialSpec, s: _Search, first: int, interruptions: int, disturbances: list[str]) -> dict:
+    def _commit(self, spec: TrialSpec, s: _Search, first: int, interruptions: int, *, disturbances: list[str]) -> dict:
         tr = self.protocol.trial
         answered = [c for c in s.clicks if c[1] is not None]
         intervals = np.array(self.intervals[first:])

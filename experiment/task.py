@@ -30,29 +30,17 @@ The definition (a JSON object):
                made, while the search goes on: {"kind", "s"} (seconds, divided by --speed), or null.
                With feedback = true it is "wrong" for feedback_s; otherwise "seen" (a blue box, no
                word: the click was taken, nothing said of right or wrong) for click_mark_s, if > 0.
-    marks      how an answer is shown (with feedback = true): the answer is marked in the feedback phase: the figure clicked (right or wrong) or,
+    marks      how an answer is shown (with feedback = true): the answer is marked in the feedback phase: the figure
+    clicked (right or wrong) or,
                after a timeout, where the target was (`reveal`), each with its word at the bottom
                of its own box (under the figure's feet, never in the box below).
     strings    every text the participant reads, in the protocol's language, made for its settings.
 """
 from __future__ import annotations
 
+from .layout import positions_deg
+from .look import LOOK
 from .text import STRINGS
-
-LOOK = {
-    "box_figure_share": 0.35,      # box outline colour: this share of the figure colour, the rest background
-    "box_line_px": 2.0,
-    "mark_line_px": 4.0,
-    "text_deg": 0.6, "text_min_px": 14,
-    "line_spacing": 0.5,           # extra space between text lines, in text heights
-    "word_gap": 0.8,               # a mark's word: its centre this many text heights above its box's bottom
-    "cross_arm_deg": 0.4, "cross_line_deg": 0.08, "cross_line_min_px": 2.0,
-    "bone_min_px": 1.0,
-    "fit": 0.98,                   # the search display may fill this share of the window's width and height
-    "dropped_frame_periods": 1.5,  # a frame interval over this many refresh periods counts as dropped
-    "colours": {"right": (0.1, 0.8, 0.2), "wrong": (0.9, 0.15, 0.1), "reveal": (1.0, 0.8, 0.1),
-                "seen": (0.2, 0.55, 1.0)},
-}
 
 SEQUENCE = {
     "first": "instructions",
@@ -122,6 +110,7 @@ def between(a, b) -> str | None:
 
 def definition(protocol) -> dict:
     """The task as the page receives it (JSON): see the module notes."""
-    from .layout import positions_deg
-    return {"look": LOOK, "layout": positions_deg(protocol.display, protocol.figures), "sequence": SEQUENCE, "phases": PHASES, "commit": COMMIT, "escape": ESCAPE,
-            "click_mark": click_mark(protocol.trial), "keys": KEYS, "display_changed": DISPLAY_CHANGED, "strings": strings(protocol)}
+    return {"look": LOOK, "layout": positions_deg(protocol.display, protocol.figures), "sequence": SEQUENCE,
+            "phases": PHASES, "commit": COMMIT, "escape": ESCAPE,
+            "click_mark": click_mark(protocol.trial), "keys": KEYS, "display_changed": DISPLAY_CHANGED,
+            "strings": strings(protocol)}

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
-from synthesis.commands import CommandError
+
+from core.commands import CommandError
 
 STRINGS = {
     "en": {
@@ -17,8 +18,10 @@ STRINGS = {
                         "as fast and as accurately as you can.{rule}\n\nPress SPACE to start.",
         "instructions_until_correct": "\nIf you click someone else, keep looking until you find them.",
         "instructions_single": "\nYou have one click in each trial.",
-        "instructions_mark_seen": "\nIf you click someone else, a blue box flashes there:\nkeep looking until you find them.",
-        "instructions_mark_wrong": "\nIf you click someone else, it is marked \"Not this one\":\nkeep looking until you find them.",
+        "instructions_mark_seen": "\nIf you click someone else, a blue box flashes there:\nkeep looking until "
+                                  "you find them.",
+        "instructions_mark_wrong": "\nIf you click someone else, it is marked \"Not this one\":\nkeep looking until "
+                                   "you find them.",
         "resumed": "The session goes on where it stopped.\nEverything so far is saved.\n\nPress SPACE to continue.",
         "practice_done": "Practice is over. The real trials start now.\n\nPress SPACE to continue.",
         "break": "Take a short break.\n\nPress SPACE to continue.",
@@ -63,8 +66,10 @@ STRINGS = {
                         "スペースキーで開始します。",
         "instructions_until_correct": "\n違う人をクリックしたら、見つかるまで探し続けてください。",
         "instructions_single": "\nクリックは一回の試行につき一回です。",
-        "instructions_mark_seen": "\n違う人をクリックするとそこに青い枠が一瞬表示されます。\n見つかるまで探し続けてください。",
-        "instructions_mark_wrong": "\n違う人をクリックすると「違います」と表示されます。\n見つかるまで探し続けてください。",
+        "instructions_mark_seen": "\n違う人をクリックするとそこに青い枠が一瞬表示されます。\n"
+                                  "見つかるまで探し続けてください。",
+        "instructions_mark_wrong": "\n違う人をクリックすると「違います」と表示されます。\n"
+                                   "見つかるまで探し続けてください。",
         "resumed": "中断したところから続けます。\nここまでの記録は保存されています。\n\nスペースキーで続けます。",
         "practice_done": "練習は終わりです。これから本番です。\n\nスペースキーで続けます。",
         "break": "少し休憩してください。\n\nスペースキーで続けます。",
@@ -77,13 +82,16 @@ STRINGS = {
                      "矢印キーで枠の幅をカードに合わせ、スペースキーを押してください。",
         "slow_display": "この画面は更新が遅すぎて歩く人を表示できません。別の画面を使ってください。",
         "too_small": "ウィンドウが小さすぎます。大きくする（または全画面にする）と再読み込みしてください。",
-        "download": "ありがとうございました。セッションは終了です。\n下のリンクから結果をダウンロードし、そのファイルを実験者に送ってください。\n"
+        "download": "ありがとうございました。セッションは終了です。\n"
+                    "下のリンクから結果をダウンロードし、そのファイルを実験者に送ってください。\n"
                     "その後このページを閉じてください。",
         "download_link": "結果をダウンロード",
         "sent": "ありがとうございました。セッションは終了し、結果は送信されました。\nこのページを閉じてください。",
-        "stopped_download": "セッションは中断されました。ここまでの記録は保存されています。\n下のリンクから結果をダウンロードし、"
+        "stopped_download": "セッションは中断されました。ここまでの記録は保存されています。\n"
+                            "下のリンクから結果をダウンロードし、"
                             "そのファイルを実験者に送ってください。\nその後このページを閉じてください。",
-        "stopped_sent": "セッションは中断されました。ここまでの記録は保存され、送信されました。\nこのページを閉じてください。",
+        "stopped_sent": "セッションは中断されました。ここまでの記録は保存され、送信されました。\n"
+                        "このページを閉じてください。",
         "loading": "実験を読み込んでいます: {percent} %",
         "length": "この実験の所要時間は約{minutes}分です（歩く人を探す短い試行が{trials}回）。",
         "link_incomplete": "このリンクは不完全です。研究を見つけたページからもう一度開いてください。",
@@ -94,7 +102,8 @@ STRINGS = {
         "code_screened_out": "この画面では実施できなかったセッションのコード（完了コードではありません）: {code}",
         "sending_back": "元のページに戻ります。",
         "return_link": "その後、元のページに戻る",
-        "broken": "問題が起きたため、研究を実行できません。実験者に知らせてください（詳細はブラウザのコンソールにあります）。",
+        "broken": "問題が起きたため、研究を実行できません。"
+                  "実験者に知らせてください（詳細はブラウザのコンソールにあります）。",
         "display_restore": "ウィンドウが変わりました（大きさ、拡大率、全画面、または非表示）。\n"
                            "元に戻してください（同じ拡大率、十分な大きさ）。このページを前面に表示したままにしてください。",
         "display_fullscreen": "全画面表示が解除されました。\n\nスペースキーで全画面表示に戻ります。",
@@ -105,10 +114,13 @@ STRINGS = {
 # fonts that cover Japanese, then fonts for Latin text only
 _CANDIDATES = {
     "ja": ["/usr/share/fonts/opentype/ipafont-gothic/ipag.ttf", "/usr/share/fonts/truetype/fonts-japanese-gothic.ttf",
-           "/usr/share/fonts/opentype/noto/NotoSansCJK-Regular.ttc", "/usr/share/fonts/truetype/takao-gothic/TakaoGothic.ttf",
-           "/usr/share/fonts/truetype/vlgothic/VL-Gothic-Regular.ttf", "/System/Library/Fonts/ヒラギノ角ゴシック W3.ttc",
+           "/usr/share/fonts/opentype/noto/NotoSansCJK-Regular.ttc",
+           "/usr/share/fonts/truetype/takao-gothic/TakaoGothic.ttf",
+           "/usr/share/fonts/truetype/vlgothic/VL-Gothic-Regular.ttf",
+           "/System/Library/Fonts/ヒラギノ角ゴシック W3.ttc",
            "C:/Windows/Fonts/msgothic.ttc"],
-    "en": ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "en": ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+           "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
            "/System/Library/Fonts/Helvetica.ttc", "C:/Windows/Fonts/arial.ttf"],
 }
 
@@ -126,7 +138,8 @@ def find_font(language: str) -> str | None:
     if shutil.which("fc-match"):
         query = "sans-serif:lang=ja" if language == "ja" else "sans-serif"
         try:
-            found = subprocess.run(["fc-match", "-f", "%{file}", query], capture_output=True, text=True, timeout=5).stdout
+            found = subprocess.run(["fc-match", "-f", "%{file}", query], capture_output=True, text=True,
+                                   timeout=5).stdout
         except (OSError, subprocess.TimeoutExpired):
             found = ""
         if found and Path(found).is_file():
@@ -136,7 +149,8 @@ def find_font(language: str) -> str | None:
     return None
 
 
-def render_text(text: str, language: str, size_px: int, colour=(1.0, 1.0, 1.0), line_spacing: float = 0.5) -> np.ndarray:
+def render_text(text: str, language: str, size_px: int, colour=(1.0, 1.0, 1.0),
+                *, line_spacing: float = 0.5) -> np.ndarray:
     """(h, w, 4) uint8 RGBA image of centred multi-line text, transparent background; lines
     `line_spacing` text heights apart beyond the font's own line height."""
     path = find_font(language)

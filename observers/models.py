@@ -158,7 +158,7 @@ def _mvn(cov: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.einsum("tij,tj->ti", chol, rng.standard_normal(cov.shape[:2]))
 
 
-def respond(scores: np.ndarray, target_col: np.ndarray, params: ObserverParams, unit: float, until_correct: bool,
+def respond(scores: np.ndarray, target_col: np.ndarray, params: ObserverParams, unit: float, *, until_correct: bool,
             rng: np.random.Generator) -> dict:
     """Clicks, RTs and correctness from (T, n) scores; target_col: (T,) column of the target.
 

@@ -43,4 +43,4 @@ class ModelParticipant:
         figures = np.array([[idx[(w, s.m if w == s.target else 0.0)] for w in s.positions] for s in specs])
         cols = np.array([s.target_position for s in specs])
         scores = self.observer.score(target, figures, rng)
-        return respond(scores, cols, self.params, self.observer.unit, self.until_correct, rng)
+        return respond(scores, cols, self.params, self.observer.unit, until_correct=self.until_correct, rng=rng)

@@ -41,7 +41,7 @@ def truth(sim: Simulator, subjects: int, seed: int) -> float:
     return float(estimate(trials, n_boot=20, rng=rng, degree=DEGREE).fit.best_m)
 
 
-def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, n_boot: int = 4000,
+def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_boot: int = 4000,
                 truth_subjects: int = 400) -> pd.DataFrame:
     """Per number of subjects: how often an effect is found, how often the confidence set covers the
     truth, how often a named best m's set excludes 0, and the estimate's spread.
@@ -102,12 +102,14 @@ def write_power(table: pd.DataFrame, out: Path, observer: str) -> list[Path]:
              f"Truth: the fit's lowest point on a large simulated sample, m = {table['truth'].iloc[0]:.3f}. Coverage: "
              "how often the confidence set of the lowest point holds it (binomial SE about 1.5 points at 200 studies).",
              "",
-             "| subjects | reps | studies without a test | P(m effect found) | coverage of the truth | median set width | "
-             "P(a best m named, its set excluding 0) | best m mean | SD | IQR | best m at a range end |",
+             "| subjects | reps | studies without a test | P(m effect found) | coverage of the truth | median set "
+             "width | P(a best m named, its set excluding 0) | best m mean | SD | IQR | best m at a range end |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
-        lines.append(f"| {r.subjects} | {r.reps} | {r.studies_without_a_test} | {r.effect_found:.3f} | {r.coverage:.3f} | "
-                     f"{r.ci_width_median:.2f} | {r.power_ci_excludes_0:.3f} | {r.best_m_mean:.3f} | {r.best_m_sd:.3f} | "
+        lines.append(f"| {r.subjects} | {r.reps} | {r.studies_without_a_test} | {r.effect_found:.3f} | "
+                     f"{r.coverage:.3f} | "
+                     f"{r.ci_width_median:.2f} | {r.power_ci_excludes_0:.3f} | {r.best_m_mean:.3f} | "
+                     f"{r.best_m_sd:.3f} | "
                      f"{r.best_m_q25:.3f} to {r.best_m_q75:.3f} | {r.share_best_on_boundary:.3f} |")
     (out / "power.md").write_text("\n".join(lines) + "\n")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))

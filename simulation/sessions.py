@@ -7,14 +7,16 @@ from pathlib import Path
 
 import numpy as np
 
+from core.provenance import stamp
+from core.trial_schema import session_paths, trial_row
+from experiment.dataset import DatasetSource, prepare_dataset
 from experiment.design import session_design
-from experiment.records import (LOCKS, DatasetSource, RecordError, add_participant, end_session, hold,
-                                prepare_dataset, remove_simulated_participants, run_entry, session_is_simulated,
-                                session_lock, session_paths, session_sidecar, stamp, write_session)
-from experiment.schema import trial_row
-from stimuli import Protocol, StimulusSet
-
+from experiment.locks import LOCKS, hold, session_lock
+from experiment.participants import add_participant, remove_simulated_participants, session_is_simulated
+from experiment.record_errors import RecordError
+from experiment.records import end_session, run_entry, session_sidecar, write_session
 from observers import ModelParticipant, ObserverParams
+from stimuli import Protocol, StimulusSet
 
 
 @dataclass
@@ -38,7 +40,7 @@ class Simulator:
         return self.participant.answer(specs, rng)
 
 
-def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: bool = False,
+def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force: bool = False,
                    prefix: str = "sim") -> list[Path]:
     """`subjects` simulated sessions sub-<prefix>01.., ses-1, in run_session's files and columns.
 
@@ -63,11 +65,13 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
         for subject in names + stale:
             said = session_is_simulated(out, subject, "1")
             if said is False:
-                raise RecordError(f"{out}/sub-{subject}/ses-1 is a person's session (its records say so); simulate never "
+                raise RecordError(f"{out}/sub-{subject}/ses-1 is a person's session (its records say so); "
+                                  f"simulate never "
                                   f"replaces one: choose another --out, or simulated labels that are free")
             if said and not force:
                 raise RecordError(f"{out} has simulated sessions (sub-{subject}); pass --force to replace them")
-        remove_simulated_participants(out, stale)  # a --force run with fewer subjects leaves none of the last run's behind
+        remove_simulated_participants(out,
+                                      stale)  # a --force run with fewer subjects leaves none of the last run's behind
         written = []
         for k, subject in enumerate(names):
             trial_seed, specs = sim.trials(subject)
@@ -78,17 +82,20 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, force: b
                 n = int(res["n_clicks"][j])
                 clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
                 rows.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
-                                      onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
+                                      onset_time=round(clock, 6), speed=1.0, dropped_frames=0,
+                                      max_frame_interval_ms=0.0,
                                       timed_out=False, click_clock="simulated", frame_timing="simulated",
                                       simulated=True))
                 clock += float(res["rt"][j]) + tr.iti_s
             started = stamp()
-            meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, True, Observer=sim.params.model_dump(),
+            meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, simulated=True,
+                                   Observer=sim.params.model_dump(),
                                    ObserverSeed=seed, ObserverStream=k, StartTime=started,
-                                   Runs=[run_entry(started, {"Mode": "simulated"}, "completed", started, 1)])
+                                   Runs=[run_entry(started, {"Mode": "simulated"}, "completed", started,
+                                                   first_trial=1)])
             end_session(meta, len(rows), "incomplete", started)
             with session_lock(out, subject, "1"):
-                write_session(out, subject, "1", rows, meta)
+                write_session(out, subject, "1", rows, meta=meta)
                 add_participant(out, subject, True)
             written.append(session_paths(out, subject, "1")[0])
         return written

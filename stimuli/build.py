@@ -16,27 +16,39 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import synthesis
+from core.atomic import new_folder
+from core.commands import CommandError
 from synthesis import GaitSpace, Motion
 from synthesis.bvh import bvh_text
-from synthesis.commands import CommandError
 from synthesis.contacts import CONTACT_TOLERANCE_CM, STANCE_FLOOR_PERCENTILE
 from synthesis.figure import capture_line
+from synthesis.levels import level_of_scale, level_scale
 from synthesis.timing import stride_length
 
 from .clips import ClipMaker, changes, taken_points
-from .fidelity import Fidelity, as_recorded, as_taken, markdown as fidelity_markdown
-from .fidelity import phase_distance
-from .fidelity import summary as fidelity_summary, write_fidelity
+from .fidelity import Fidelity, as_recorded, as_taken, phase_distance, write_fidelity
+from .fidelity import markdown as fidelity_markdown
+from .fidelity import summary as fidelity_summary
 from .measures import ClipMeasures, measure_clip
 from .plausibility import Plausibility
-from .population import (BELOW_FLOOR_CM, CLEARANCE_TOLERANCE_CM, EXTENSION_DEG, SLIDE_MEDIAN_FACTOR, SPEED_MARGIN,
-                         Population, in_margin, refusal, verdict)
+from .population import (
+    BELOW_FLOOR_CM,
+    CLEARANCE_TOLERANCE_CM,
+    EXTENSION_DEG,
+    SLIDE_MEDIAN_FACTOR,
+    SPEED_MARGIN,
+    Population,
+    in_margin,
+    refusal,
+    verdict,
+)
 from .population import markdown as population_markdown
 from .protocol import Protocol, protocol_hash
 from .quality import TORSO_RADIUS_CM, Quality, measure
-from .remake import Remaker, markdown as remake_markdown
+from .remake import Remaker
+from .remake import markdown as remake_markdown
+from .store import FORMAT, StimulusSet, foreign_folder, load, seal_of, sha256_file, stimulus_file
 from .targets import AchievedLevels, choose_targets
-from .store import FORMAT, StimulusSet, foreign_folder, load, new_folder, seal_of, sha256_file, stimulus_file
 
 
 class BuildError(CommandError, RuntimeError):
@@ -89,7 +101,7 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, fix_arms: bool) -> str:
+def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, *, fix_arms: bool) -> str:
     # a set is made from the protocol's [stimuli] alone: the run's sections (timing, display, its text
     # and language, the online platform) never make it stale
     stimuli = hashlib.sha256(json.dumps(protocol.stimuli.model_dump(), sort_keys=True).encode()).hexdigest()
@@ -100,7 +112,7 @@ def _input_key(protocol: Protocol, walks: SampleWalks, targets, fix_feet: bool, 
 
 
 def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: list[str] | None = None,
-              fix_feet: bool | None = None, fix_arms: bool | None = None, force: bool = False,
+              *, fix_feet: bool | None = None, fix_arms: bool | None = None, force: bool = False,
               progress: bool = True, space: GaitSpace | None = None) -> tuple[StimulusSet, str]:
     """Build (or find up to date) the stimulus set of a protocol; returns (set, 'built' | 'up to date').
 
@@ -116,14 +128,15 @@ def build_set(protocol: Protocol, walks: SampleWalks, out: str | Path, targets: 
     out = Path(out)
     fix = protocol.stimuli.fix_feet if fix_feet is None else fix_feet
     arms = protocol.stimuli.fix_arms if fix_arms is None else fix_arms
-    key = _input_key(protocol, walks, targets, fix, arms)
+    key = _input_key(protocol, walks, targets, fix, fix_arms=arms)
     if _manifest_key(out) == key:  # up to date: read it, with no lock (the folder may be read-only)
         return load(out), "up to date"
     if space is not None:
         _check_space(space, protocol, walks)
     out.parent.mkdir(parents=True, exist_ok=True)
     with _build_lock(out):
-        return _build_locked(protocol, walks, out, key, targets, fix, arms, force, progress, space)
+        return _build_locked(protocol, walks, out, key, targets=targets, fix=fix, arms=arms, force=force,
+                             progress=progress, space=space)
 
 
 def _space_settings(protocol: Protocol) -> dict:
@@ -175,7 +188,7 @@ def _build_lock(out: Path):
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms: bool, force: bool,
+def _build_locked(protocol, walks, out: Path, key: str, *, targets, fix: bool, arms: bool, force: bool,
                   progress: bool, space: GaitSpace | None) -> tuple[StimulusSet, str]:
     foreign = foreign_folder(out, "manifest.json", "gait-stimuli/")
     if foreign:  # a results folder, a lab's files: never replaced, --force or not
@@ -190,7 +203,8 @@ def _build_locked(protocol, walks, out: Path, key: str, targets, fix: bool, arms
     for stale in out.parent.glob(f".{out.name}.partial-*"):  # a killed build's (the lock says none is running)
         shutil.rmtree(stale, ignore_errors=True)
     with new_folder(out) as tmp:
-        _write_set(tmp, _compute_set(protocol, walks, key, targets, fix, arms, progress, space))
+        _write_set(tmp, _compute_set(protocol, walks, key, targets, fix_feet=fix, fix_arms=arms, progress=progress,
+                                     space=space))
     return load(out), "built"
 
 
@@ -212,7 +226,7 @@ class ComputedSet:
     parents: list[int]
 
 
-def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float, stride: float, quality: Quality,
+def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, *, rate: float, stride: float, quality: Quality,
            measures: ClipMeasures, speed_ratio: float, **extra) -> dict:
     """A stimulus's manifest entry."""
     return {"id": Path(rel).stem, "walker": walker, "kind": "original" if m is None else "synthesised", "m": m,
@@ -221,76 +235,103 @@ def _entry(walker: str, m: float | None, rel: str, pts: np.ndarray, rate: float,
             "measures": measures.as_dict(), "speed_ratio": round(speed_ratio, 4), **extra}
 
 
-def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_override, fix_feet: bool, fix_arms: bool,
+@dataclass
+class _Making:
+    """What making every walker's stimuli shares in one build."""
+
+    space: GaitSpace
+    maker: ClipMaker
+    remaker: Remaker
+    judge: Plausibility
+    levels_read: AchievedLevels
+    targets: list[str]
+    levels: list[float]
+
+    def recorded(self, w) -> tuple[dict, np.ndarray, dict]:
+        """The walk the participant first sees alone: the recording, never cleaned. (entry, points, taken)"""
+        maker, parts = self.maker, self.maker.figure.parts
+        own = maker.recorded[w.name]
+        taken = taken_points(w.raw, maker.rate, maker.figure.keep)
+        entry = _entry(w.name, None, stimulus_file(w.name, None), own.points, rate=maker.rate, stride=w.stride,
+                       quality=own.quality, measures=own.measures,
+                       speed_ratio=maker.population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
+                       taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4))
+        return entry, own.points, taken
+
+    def level(self, w, m: float, made, taken) -> tuple[dict, Fidelity]:
+        """One stimulus of walker `w` at level `m` (the remaker's clip, judgement and remake): its
+        manifest entry and its fidelity row."""
+        clip, judged, remade = made
+        maker, space = self.maker, self.space
+        figure, parts, rate = maker.figure, maker.figure.parts, maker.rate
+        own = maker.recorded[w.name]
+        syn, raw, pts = clip.syn, clip.raw, clip.points
+        stride = stride_length(syn.motion.positions(), space.root_, space.feet_, syn.motion.fps)
+        extra = {}
+        if pts is not raw:
+            extra = {"quality_before_fix": measure(raw, parts, rate, maker.floor, loop_jump=clip.jump).as_dict(),
+                     "cleanup": changes(raw, pts, parts),
+                     "measures_before_fix": measure_clip(raw, parts, figure.parents, rate)[0].as_dict()}
+        if remade is not None:
+            extra["remade"] = remade.as_dict()
+        why = judged.why
+        far = float(self.judge.distances(pts, parts.root, rate, w.name).max())
+        # the level it achieved: its scores against the walker's (a distractor's m = 0 is the walker)
+        target = w.name in self.targets
+        rep = {} if not target else self.levels_read.read(w, m, None if remade is None else syn.motion)
+        share = rep.get("share", 1.0 if m == 0.0 else None)
+        level = None if share is None else {"share": round(share, 6), "m": round(level_of_scale(share), 6),
+                                            "kept": None if m == -4.0 else round(share / level_scale(m), 6)}
+        limits = {"binds": syn.binds, "joints": syn.limited.changed, "duration_factor": round(syn.duration_factor, 6),
+                  "timing_share": round(syn.timing_share, 6)}
+        speed_ratio = maker.population.speed_ratio(judged.speeds)
+        entry = _entry(w.name, m, stimulus_file(w.name, m), pts, rate=rate, stride=stride, quality=judged.quality,
+                       measures=judged.measures, speed_ratio=speed_ratio, limits=limits, beyond=list(why.values()),
+                       beyond_by=list(why), achieved=level, clearance=judged.clearance.as_dict(),
+                       plausibility_cm=round(far, 4), unlike=far > self.judge.limit_cm,
+                       in_margin=in_margin(judged.measures, judged.speeds, maker.population), **extra)
+        row = {"measures": judged.measures, "speed_ratio": speed_ratio, "beyond": list(why.values()),
+               "limits_bind": syn.binds, "cleanup": extra.get("cleanup"), "plausibility_cm": far,
+               "achieved_share": share, "achieved_m": None if share is None else level_of_scale(share)}
+        if target:
+            row.update({k: v for k, v in rep.items() if k != "share"})
+        if m == 0.0:
+            shown = as_taken(own.points, taken, parts.root)
+            row.update(duration_error=len(pts) / len(own.points) - 1,
+                       joint_distance_cm=phase_distance(raw, own.points),
+                       skate_cm=judged.quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
+                       seam_cm=w.seam_cm, floor_rise_cm_per_m=round(w.floor_rise, 4),
+                       original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
+                       **{f"taken_{k}": v for k, v in as_taken(pts, taken, parts.root).items()},
+                       **as_recorded(pts, own.points, parts))
+        return entry, Fidelity.of(w.name, m, **row)
+
+
+def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_override, *, fix_feet: bool, fix_arms: bool,
                  progress: bool, space: GaitSpace | None) -> ComputedSet:
     spec = protocol.stimuli
     if len(walks.motions) < protocol.figures:
         raise BuildError(f"{len(walks.motions)} sample walks cannot fill {protocol.figures} figures")
     if space is None:
         space = GaitSpace(**_space_settings(protocol)).fit(walks.motions)
-    names = space.names_
     maker = ClipMaker.of(space, float(spec.display_rate), fix_feet=fix_feet, fix_arms=fix_arms)
     levels_read = AchievedLevels(space, maker.synthesis)
     targets, passed_over = choose_targets(protocol, space, targets_override, levels_read=levels_read)
-    figure, parts, rate, floor = maker.figure, maker.figure.parts, maker.rate, maker.floor
     originals = {n: (r.points, r.quality.loop_jump_cm) for n, r in maker.recorded.items()}
-    judge = Plausibility.fit({n: r.points for n, r in maker.recorded.items()}, parts.root, rate)
-    remaker = Remaker(maker)
+    judge = Plausibility.fit({n: r.points for n, r in maker.recorded.items()}, maker.figure.parts.root, maker.rate)
+    making = _Making(space, maker, Remaker(maker), judge, levels_read, targets, list(spec.levels))
     arrays, stimuli, fidelity = {}, [], []
-    bar = tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress)
-    for w in bar:
-        own = maker.recorded[w.name]
-        rel = stimulus_file(w.name, None)
-        arrays[rel] = own.points.astype(np.float32)
-        taken = taken_points(w.raw, rate, figure.keep)
-        # the walk the participant first sees alone is the recording: never cleaned
-        stimuli.append(_entry(w.name, None, rel, own.points, rate, w.stride, own.quality, own.measures,
-                              maker.population.speed_ratio(own.speeds), clearance=own.clearance.as_dict(),
-                              taken=as_taken(own.points, taken, parts.root), seam_cm=round(w.seam_cm, 4)))
-        levels = spec.levels if w.name in targets else [0.0]
-        clips = {m: remaker.clip(w, m) for m in levels}
-        for m, (clip, judged, remade) in clips.items():
-            syn, raw, pts = clip.syn, clip.raw, clip.points
-            stride = stride_length(syn.motion.positions(), space.root_, space.feet_, syn.motion.fps)
-            extra = {}
-            if pts is not raw:
-                extra = {"quality_before_fix": measure(raw, parts, rate, floor, clip.jump).as_dict(),
-                         "cleanup": changes(raw, pts, parts),
-                         "measures_before_fix": measure_clip(raw, parts, figure.parents, rate)[0].as_dict()}
-            if remade is not None:
-                extra["remade"] = remade.as_dict()
-            rel = stimulus_file(w.name, m)
-            arrays[rel] = pts.astype(np.float32)
-            why = judged.why
-            far = float(judge.distances(pts, parts.root, rate, w.name).max())
-            # the level it achieved: its scores against the walker's (a distractor's m = 0 is the walker)
-            rep = {} if w.name not in targets else \
-                levels_read.read(w, m, None if remade is None else syn.motion)
-            share = rep.get("share", 1.0 if m == 0.0 else None)
-            level = None if share is None else {"share": round(share, 6), "m": round(4.0 * (share - 1.0), 6),
-                                                "kept": None if m == -4.0 else round(share / (1.0 + m / 4.0), 6)}
-            limits = {"binds": syn.binds, "joints": syn.limited.changed, "duration_factor": round(syn.duration_factor, 6),
-                      "timing_share": round(syn.timing_share, 6)}
-            speed_ratio = maker.population.speed_ratio(judged.speeds)
-            stimuli.append(_entry(w.name, m, rel, pts, rate, stride, judged.quality, judged.measures, speed_ratio,
-                                  limits=limits, beyond=list(why.values()), beyond_by=list(why), achieved=level,
-                                  clearance=judged.clearance.as_dict(), plausibility_cm=round(far, 4),
-                                  unlike=far > judge.limit_cm,
-                                  in_margin=in_margin(judged.measures, judged.speeds, maker.population), **extra))
-            row = {"measures": judged.measures, "speed_ratio": speed_ratio, "beyond": list(why.values()),
-                   "limits_bind": syn.binds, "cleanup": extra.get("cleanup"), "plausibility_cm": far,
-                   "achieved_share": share, "achieved_m": None if share is None else 4.0 * (share - 1.0)}
-            if w.name in targets:
-                row.update({k: v for k, v in rep.items() if k != "share"})
-            if m == 0.0:
-                shown = as_taken(own.points, taken, parts.root)
-                row.update(duration_error=len(pts) / len(own.points) - 1,
-                           joint_distance_cm=phase_distance(raw, own.points),
-                           skate_cm=judged.quality.foot_skate_cm, skate_recorded_cm=own.quality.foot_skate_cm,
-                           seam_cm=w.seam_cm, floor_rise_cm_per_m=round(w.floor_rise, 4), original_taken_p95_cm=shown["p95_cm"], original_taken_max_cm=shown["max_cm"],
-                           **{f"taken_{k}": v for k, v in as_taken(pts, taken, parts.root).items()},
-                           **as_recorded(pts, own.points, parts))
-            fidelity.append(Fidelity.of(w.name, m, **row))
+    for w in tqdm(space.walks_, desc="stimuli", unit="walker", disable=not progress):
+        entry, points, taken = making.recorded(w)
+        arrays[entry["file"]] = points.astype(np.float32)
+        stimuli.append(entry)
+        levels = making.levels if w.name in targets else [0.0]
+        clips = {m: making.remaker.clip(w, m) for m in levels}
+        for m, made in clips.items():
+            entry, row = making.level(w, m, made, taken)
+            arrays[entry["file"]] = made[0].points.astype(np.float32)
+            stimuli.append(entry)
+            fidelity.append(row)
     judged = verdict(stimuli)
     if passed_over:
         judged["line"] += (f"; {len(passed_over)} walkers passed over as targets, their levels not distinct "
@@ -298,8 +339,18 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
     if spec.extremes == "refuse" and judged["beyond"]:
         raise BuildError("the protocol's stimuli.extremes = \"refuse\" builds no set with a stimulus beyond a person "
                          "(\"flag\" builds it and says so); " + refusal(judged))
+    manifest = _manifest(protocol, walks, key, making, fix_feet=fix_feet, fix_arms=fix_arms, stimuli=stimuli,
+                         fidelity=fidelity, judged=judged, passed_over=passed_over)
+    return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, maker.figure.parents)
+
+
+def _manifest(protocol: Protocol, walks: SampleWalks, key: str, making: _Making, *, fix_feet: bool, fix_arms: bool,
+              stimuli: list[dict], fidelity: list, judged: dict, passed_over) -> dict:
+    """The set's manifest (the schema in stimuli/store.py), its seal added when it is written."""
+    spec, space, maker, judge, targets = protocol.stimuli, making.space, making.maker, making.judge, making.targets
+    figure, parts, rate, floor, names = maker.figure, maker.figure.parts, maker.rate, maker.floor, space.names_
     fit = space.stride_fit_
-    manifest = {
+    return {
         "format": FORMAT,
         "software": {"name": "gait-exaggeration", "version": synthesis.__version__, "code_sha256": code_fingerprint()},
         "key": key,
@@ -339,7 +390,6 @@ def _compute_set(protocol: Protocol, walks: SampleWalks, key: str, targets_overr
                     for i, w in enumerate(space.walks_)],
         "stimuli": stimuli,
     }
-    return ComputedSet(manifest, arrays, stimuli, fidelity, space, targets, originals, figure.parents)
 
 
 def _once_line(space: GaitSpace) -> str:
@@ -358,17 +408,19 @@ def _write_set(folder: Path, built: ComputedSet) -> None:
     fix = built.manifest["fix_feet"] or built.manifest["fix_arms"]
     pop = Population.from_dict(built.manifest["population"])
     _write_quality(folder, built.stimuli, fix, built.manifest["verdict"]["line"],
-                   remake_markdown(built.stimuli, built.manifest["targets_passed_over"]) + population_markdown(built.stimuli, pop)
+                   more_lines=remake_markdown(built.stimuli,
+                                   built.manifest["targets_passed_over"]) + population_markdown(built.stimuli, pop)
                    + fidelity_markdown(built.fidelity))
     write_fidelity(folder, built.fidelity)
-    from .figures import write_figures
-    write_figures(folder / "figures", built.space, built.targets, built.originals, built.arrays, built.parents,
-                  built.manifest["protocol"]["settings"]["stimuli"]["levels"])
+    from .plots import write_figures
+    write_figures(folder / "figures", built.space, built.targets, built.originals, arrays=built.arrays,
+                  parents=built.parents,
+                  levels=built.manifest["protocol"]["settings"]["stimuli"]["levels"])
     built.manifest["seal"] = seal_of(built.manifest)
     (folder / "manifest.json").write_text(json.dumps(built.manifest, indent=1))
 
 
-def _write_quality(folder: Path, table: list[dict], fix: bool, verdict: str, more_lines: list[str]) -> None:
+def _write_quality(folder: Path, table: list[dict], fix: bool, verdict: str, *, more_lines: list[str]) -> None:
     fields = list(table[0]["quality"])
     measured = list(table[0]["measures"])
     with open(folder / "quality.csv", "w", newline="") as f:
@@ -393,7 +445,8 @@ def _write_quality(folder: Path, table: list[dict], fix: bool, verdict: str, mor
              "walkers' range are in \"A person's range\" below; the faithfulness of every stimulus to its walker in "
              "\"Fidelity to the walker\".", "",
              "Per group, by the clean-up's own rules (so not a check of it; the independent measures follow): mean "
-             "foot skating per contact (cm, overground frame, contact by height), the lowest point over the floor (cm), "
+             "foot skating per contact (cm, overground frame, contact by height), the lowest point over "
+             "the floor (cm), "
              "frames with a point below the floor, frames with a hand inside the torso radius, loop jump closed (cm). "
              "The original clips (the recorded walks) and m = 0 (the walker) are never cleaned."
              + (" Clean-up applied to the other levels: before -> after." if fix else ""), "",

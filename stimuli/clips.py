@@ -9,6 +9,7 @@ import numpy as np
 from synthesis import GaitSpace, Pose, PreparedWalk, Synthesis
 from synthesis.clearance import Arm, arm_distances, clear_arms, clear_legs, leg_distances
 from synthesis.contacts import Leg, contact_at, lift_feet, plant_feet, stance_floor, walker_slide
+from synthesis.levels import level_scale
 
 from .body import BodyPoints, Clearances, clearances, figure_height
 from .fidelity import limb_difference, limbs
@@ -108,9 +109,9 @@ class Walker:
     leg_least: np.ndarray
 
     @classmethod
-    def of(cls, pts: np.ndarray, jump: float, figure: Figure, rate: float, floor: float, height: float) -> "Walker":
+    def of(cls, pts: np.ndarray, jump: float, figure: Figure, rate: float, *, floor: float, height: float) -> "Walker":
         parts = figure.parts
-        quality = measure(pts, parts, rate, floor, jump)
+        quality = measure(pts, parts, rate, floor, loop_jump=jump)
         measures, speeds = measure_clip(pts, parts, figure.parents, rate)
         hips = (parts.legs[0].hip, parts.legs[1].hip)
         arms = np.min([arm_distances(pts, arm, list(parts.spine), hips).min(axis=0) for arm in parts.arms], axis=0)
@@ -177,7 +178,7 @@ class ClipMaker:
         clips = {w.name: (standing(clips[w.name][0], figure.parts, contacts[w.name], w.times), clips[w.name][1])
                  for w in space.walks_}
         height = float(np.median([figure_height(pts) for pts, _ in clips.values()]))
-        recorded = {n: Walker.of(pts, jump, figure, rate, 0.0, height) for n, (pts, jump) in clips.items()}
+        recorded = {n: Walker.of(pts, jump, figure, rate, floor=0.0, height=height) for n, (pts, jump) in clips.items()}
         population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()],
                                    [r.clearance for r in recorded.values()])
         arm_least = np.min([r.arm_least for r in recorded.values()], axis=0)
@@ -195,9 +196,9 @@ class ClipMaker:
             return Clip(syn, raw, raw, jump, level, hold)
         own = self.recorded[walk.name]
         contact = syn.contact_at(np.arange(len(raw)) / len(raw) * syn.times[-1])
-        slide = walker_slide(own.points, walk.times, self.contacts[walk.name], syn.times, len(raw),
-                             list(self.figure.parts.legs))
-        return Clip(syn, raw, self._clean(raw, contact, slide, level, own), jump, level, hold)
+        slide = walker_slide(own.points, walk.times, self.contacts[walk.name], syn.times, n=len(raw),
+                             legs=list(self.figure.parts.legs))
+        return Clip(syn, raw, self._clean(raw, contact, slide, level, own=own), jump, level, hold)
 
     def synthesis(self, walk: PreparedWalk, level: float) -> Synthesis:
         """The walk at `level` as synthesised, nothing held back (made once per walker and level)."""
@@ -209,13 +210,14 @@ class ClipMaker:
     def judge(self, walker: str, clip: Clip) -> Judgement:
         """The clip measured from its points and judged against the recorded walkers and its own."""
         own = self.recorded[walker]
-        quality = measure(clip.points, self.figure.parts, self.rate, self.floor, clip.jump)
+        quality = measure(clip.points, self.figure.parts, self.rate, self.floor, loop_jump=clip.jump)
         measures, speeds = measure_clip(clip.points, self.figure.parts, self.figure.parents, self.rate)
         clear = clearances(clip.points, self.figure.body, self.height)
-        why = beyond(measures, speeds, quality, clear, own.quality, own.clearance, self.population, self.rate)
+        why = beyond(measures, speeds, quality, clear, own_quality=own.quality, own_clear=own.clearance,
+                     pop=self.population, rate=self.rate)
         return Judgement(measures, speeds, quality, clear, why)
 
-    def _clean(self, pts: np.ndarray, contact: np.ndarray, slide: np.ndarray, m: float, own: Walker) -> np.ndarray:
+    def _clean(self, pts: np.ndarray, contact: np.ndarray, slide: np.ndarray, m: float, *, own: Walker) -> np.ndarray:
         """The clean-up of one synthesised clip. contact: (F, 2, 2) its feet's contact timing (the
         walker's, exaggerated with the level); slide: (F, 2, 2, 2) how the walker's own feet move over
         the floor at each frame's phase (:func:`synthesis.contacts.walker_slide`). Feet move over the
@@ -228,18 +230,19 @@ class ClipMaker:
         Between the mean walk (m = -4) and the walker (m = 0) the walker's own allowances count in
         proportion, so the mean walk is cleaned alike for every walker."""
         parts, rate = self.figure.parts, self.rate
-        share = float(np.clip(1.0 + m / 4.0, 0.0, 1.0))
+        share = float(np.clip(level_scale(m), 0.0, 1.0))
         blend = lambda pop, mine: pop + share * (np.minimum(pop, mine) - pop)
         if self.fix_feet:
             # the walker's own slide is no part of its individuality: it fades away from m = 0 both ways
-            fades = 1.0 + m / 4.0 if m <= 0 else 1.0 / (1.0 + m / 4.0)
-            pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate, max(fades, 0.0) * slide)
-            pts = clear_legs(pts, parts.legs, blend(self.leg_least, own.leg_least), ~contact.any(axis=2), rate)
-            pts = lift_feet(pts, list(parts.legs), self.floor + share * min(0.0, own.quality.lowest_cm), rate, contact)
+            fades = level_scale(m) if m <= 0 else 1.0 / level_scale(m)
+            pts, _ = plant_feet(pts, list(parts.legs), parts.root, contact, rate=rate, slide=max(fades, 0.0) * slide)
+            pts = clear_legs(pts, parts.legs, blend(self.leg_least, own.leg_least), ~contact.any(axis=2), rate=rate)
+            pts = lift_feet(pts, list(parts.legs), self.floor + share * min(0.0, own.quality.lowest_cm), rate,
+                            contact=contact)
         if self.fix_arms:
             hips = (parts.legs[0].hip, parts.legs[1].hip)
             pts = clear_arms(pts, list(parts.arms), list(parts.spine), hips,
-                             blend(self.arm_least, own.arm_least) + CLEAR_MARGIN_CM, rate)
+                             least=blend(self.arm_least, own.arm_least) + CLEAR_MARGIN_CM, rate=rate)
         return pts
 
 

@@ -19,10 +19,10 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from synthesis import GaitCycleError, GaitSpace, Motion, PreparedWalk
-
-from scipy.spatial.transform import Rotation
+from synthesis.levels import level_scale
 
 from .measures import ClipMeasures, Limb
 
@@ -32,9 +32,9 @@ class Fidelity:
     """One stimulus against its walker. scale: |alpha(stimulus)| / |alpha(walker)|; scale_ratio:
     scale / (1 + m/4); cosine: of the two score vectors (both None at m = -4, and None where the
     stimulus was not re-projected); survival_scores: scale_ratio x cosine (for targets; the share
-    of the asked-for exaggeration the scores hold, what the manifest's ``achieved.kept`` says); limits_bind: whether a limit of the synthesis changed the
-    walk. The walk as shipped: the :class:`stimuli.measures.ClipMeasures` fields, speed_ratio (its
-    fastest bone against the fastest recorded of that bone), cleanup_* (what the clean-up changed:
+    of the asked-for exaggeration the scores hold, what the manifest's ``achieved.kept`` says); limits_bind: whether a
+    limit of the synthesis changed the walk. The walk as shipped: the :class:`stimuli.measures.ClipMeasures` fields,
+    speed_ratio (its fastest bone against the fastest recorded of that bone), cleanup_* (what the clean-up changed:
     points cm, knee and elbow degrees, largest), beyond ('; '-joined reasons it lies beyond a person,
     '' when it does not). At m = 0 only: duration_error (stimulus / recorded - 1), joint_distance_cm
     (phase-normalised mean joint distance to the recorded loop, cm, both as synthesised, before the
@@ -43,8 +43,8 @@ class Fidelity:
     recorded_points_p95_cm (the shipped clip against the recorded loop, phase by phase: knee and
     elbow angles, points), seam_cm (how far apart the take's poses at the cut's ends were: what
     closing the loop took), floor_rise_cm_per_m (how far the take's floor rose per metre walked,
-    levelled out: :func:`synthesis.inplace.level_floor`), original_taken_* and taken_* (the walk shown alone and the m = 0 clip
-    against the take as recorded, before its loop was closed: body frame, 95th percentile and largest
+    levelled out: :func:`synthesis.inplace.level_floor`), original_taken_* and taken_* (the walk shown alone and the m
+    = 0 clip against the take as recorded, before its loop was closed: body frame, 95th percentile and largest
     point distance, cm, :func:`as_taken`). Every row: achieved_share (how much of the walker's
     deviation from the mean walk the shipped clip holds; 1 + m/4 is asked, :func:`stimuli.build.achieved`)
     and achieved_m (the level that is: 4 (share - 1)), plausibility_cm (its farthest frame from every
@@ -95,7 +95,7 @@ class Fidelity:
     plausibility_cm: float | None = None
 
     @classmethod
-    def of(cls, walker: str, m: float, measures: ClipMeasures, speed_ratio: float, beyond: list[str],
+    def of(cls, walker: str, m: float, measures: ClipMeasures, speed_ratio: float, *, beyond: list[str],
            limits_bind: bool, cleanup: dict | None = None, **rest) -> "Fidelity":
         """A row from a stimulus's measures, clean-up changes ({points_p95_cm, points_max_cm,
         knee_max_deg, elbow_max_deg}) and the other fields by name."""
@@ -107,7 +107,7 @@ class Fidelity:
 
 
 def reprojection(space: GaitSpace, walk: PreparedWalk, motion: Motion, m: float,
-                 own: np.ndarray | None = None) -> dict:
+                 *, own: np.ndarray | None = None) -> dict:
     """scale, scale_ratio, cosine and share of a synthesised walk put back through the space ({} when
     the space cannot take it back: no usable gait cycles, far outside the sample). share: how much
     of the walker's deviation the walk's scores hold, alpha(walk) . alpha(own) / |alpha(own)|^2
@@ -122,7 +122,7 @@ def reprojection(space: GaitSpace, walk: PreparedWalk, motion: Motion, m: float,
     ref = mine if own is None else own
     scale = float(np.linalg.norm(back) / max(np.linalg.norm(mine), 1e-12))
     share = float(ref @ back / max(float(ref @ ref), 1e-24))
-    expected = 1.0 + m / 4.0
+    expected = level_scale(m)
     if abs(expected) < 1e-9:
         return {"scale": scale, "share": share}
     cosine = float(mine @ back / max(np.linalg.norm(mine) * np.linalg.norm(back), 1e-12))
@@ -234,7 +234,8 @@ def summary_line(s: dict) -> str:
             f"walker; past the walker {_fmt(s['survival_scores_median'], '.0%')} of the intended exaggeration kept "
             f"(median, scores; limits bound {s['limits_bind']} of {s['stimuli_past_the_walker']}); m = 0 vs the "
             f"recorded loop ({s['m0_walkers']} walkers): duration off by at most "
-            f"{_fmt(s['m0_duration_error_max'], '.2%')}, joint distance {_fmt(s['m0_joint_distance_cm_median'], '.2f')} cm "
+            f"{_fmt(s['m0_duration_error_max'], '.2%')}, joint distance "
+            f"{_fmt(s['m0_joint_distance_cm_median'], '.2f')} cm "
             f"median (worst {_fmt(s['m0_joint_distance_cm_max'], '.2f')}), knee and elbow angles within "
             f"{_fmt(s['m0_angle_p95_deg_max'], '.2f')} deg at the 95th percentile, skating "
             f"{_fmt(s['m0_skate_excess_cm_median'], '+.2f')} cm median")

@@ -124,7 +124,7 @@ class Events:
 
 
 def gait_events(points: np.ndarray, root: int, ankles: tuple[int, int], toes: tuple[int, int],
-                rate: float) -> Events:
+                *, rate: float) -> Events:
     """Heel strikes and toe-offs of a looping clip facing +Z (points: (F, P, 3))."""
     gap = int(0.35 * rate)  # no two strikes of one foot closer than 0.35 s (a cycle lasts 0.7 s or more)
     ahead = [points[:, a, 2] - points[:, root, 2] for a in ankles]
@@ -149,7 +149,7 @@ def _stances(strikes: np.ndarray, toe_offs: np.ndarray, n: int) -> list[tuple[fl
 
 
 def belt_speed(points: np.ndarray, ankles: tuple[int, int], toes: tuple[int, int], events: Events,
-               rate: float) -> float:
+               *, rate: float) -> float:
     """The treadmill speed (cm/s) of a walk in place: the median backward speed of the ankles and
     toes over the middle half of every stance (strike to toe-off), when the foot is flat."""
     n = len(points)
@@ -172,7 +172,7 @@ def _flat(s: float, e: float, n: int) -> np.ndarray:
 DOWN_CM = 2.5
 
 
-def stance_slide(points: np.ndarray, ankle: int, toe: int, stances: list[tuple[float, float]], belt: float,
+def stance_slide(points: np.ndarray, ankle: int, toe: int, stances: list[tuple[float, float]], *, belt: float,
                  rate: float) -> np.ndarray:
     """(stances,) how far (cm, floor plane) the flat foot moves in the middle half of each stance
     (strike, toe-off: fractional frames, the toe-off may lie past the loop's end), in the overground
@@ -180,7 +180,8 @@ def stance_slide(points: np.ndarray, ankle: int, toe: int, stances: list[tuple[f
     steps where the foot is on the floor (its ankle or toes within DOWN_CM of their lowest; a foot
     already lifted off is not sliding)."""
     n = len(points)
-    down = (points[:, ankle, 1] <= points[:, ankle, 1].min() + DOWN_CM) | (points[:, toe, 1] <= points[:, toe, 1].min() + DOWN_CM)
+    down = (points[:, ankle, 1] <= points[:, ankle, 1].min() + DOWN_CM) | (points[:, toe, 1] <= points[:, toe,
+        1].min() + DOWN_CM)
     out = []
     for s, e in stances:
         frames = _flat(s, e, n)
@@ -215,7 +216,8 @@ class ClipMeasures:
     alternates: bool
 
     def as_dict(self) -> dict:
-        return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else round(float(v), 4)) for k, v in asdict(self).items()}
+        return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else round(float(v), 4))
+                for k, v in asdict(self).items()}
 
 
 def measure_clip(points: np.ndarray, parts, parents: list[int], rate: float) -> tuple[ClipMeasures, np.ndarray]:
@@ -232,15 +234,16 @@ def measure_clip(points: np.ndarray, parts, parents: list[int], rate: float) -> 
     speeds = bone_speeds(points, parents, rate)
     ankles = tuple(leg.ankle for leg in parts.legs)
     toes = tuple(leg.toes for leg in parts.legs)
-    ev = gait_events(points, parts.root, ankles, toes, rate)
+    ev = gait_events(points, parts.root, ankles, toes, rate=rate)
     n = len(points)
     ok = alternates(ev, n)
     cycles = len(ev.strikes[0])
     cycle = n / rate / cycles if cycles else float("nan")
-    belt = belt_speed(points, ankles, toes, ev, rate)
+    belt = belt_speed(points, ankles, toes, ev, rate=rate)
     stride = belt * cycle
     stances = tuple(_stances(s, o, n) for s, o in zip(ev.strikes, ev.toe_offs))
-    slides = np.concatenate([stance_slide(points, a, t, st, belt, rate) for a, t, st in zip(ankles, toes, stances)])
+    slides = np.concatenate([stance_slide(points, a, t, st, belt=belt, rate=rate) for a, t, st in zip(ankles, toes,
+                                                                                                      stances)])
     return ClipMeasures(
         knee_min_deg=float(knees.min()), knee_max_deg=float(knees.max()),
         elbow_min_deg=float(elbows.min()), elbow_max_deg=float(elbows.max()),

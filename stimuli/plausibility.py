@@ -111,6 +111,8 @@ class Plausibility:
         return self._nearest(q, own)
 
     def as_dict(self) -> dict:
-        return {"walkers": len(self.names_), "frames": int(len(self.reference_)), "components": int(len(self.components_)),
+        return {"walkers": len(self.names_), "frames": int(len(self.reference_)),
+                "components": int(len(self.components_)),
                 "limit_cm": round(self.limit_cm, 4), "lowo_median_cm": round(float(np.median(self.lowo_)), 4),
-                "lowo_p99_cm": round(float(np.percentile(self.lowo_, 99)), 4), "tau_s": TAU_S, "every_s": round(EVERY_S, 6)}
+                "lowo_p99_cm": round(float(np.percentile(self.lowo_, 99)), 4), "tau_s": TAU_S,
+                "every_s": round(EVERY_S, 6)}

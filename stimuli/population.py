@@ -16,8 +16,8 @@ gait events). A synthesised stimulus is beyond a person when
 - its gait cycle lies outside the recorded range by more than half a display frame per cycle;
 - a stance slides farther than the farthest-sliding recorded stance;
 - an arm segment (upper arm, forearm, hand) comes nearer the torso or pelvis, a forearm nearer the
-  trunk's axis, or one leg segment nearer the other leg's, than in any recorded walker's clip (capsules, :mod:`stimuli.body`; or than
-  in the walker's own, where that comes nearer) by more than CLEARANCE_TOLERANCE_CM;
+  trunk's axis, or one leg segment nearer the other leg's, than in any recorded walker's clip (capsules,
+  :mod:`stimuli.body`; or than in the walker's own, where that comes nearer) by more than CLEARANCE_TOLERANCE_CM;
 - a point is more than BELOW_FLOOR_CM below the floor (or below the walker's own lowest point,
   where its recording walks lower);
 - its feet do not alternate (a cycle without exactly one strike of each foot).
@@ -130,7 +130,7 @@ class Population:
         return float(np.max(speeds[ok] / pop[ok])) if ok.any() else 0.0
 
 
-def beyond(m: ClipMeasures, speeds: np.ndarray, quality: Quality, clear: Clearances, own_quality: Quality,
+def beyond(m: ClipMeasures, speeds: np.ndarray, quality: Quality, clear: Clearances, *, own_quality: Quality,
            own_clear: Clearances, pop: Population, rate: float) -> dict[str, str]:
     """Why a synthesised stimulus lies beyond a person, by measure ({} when it does not). m, speeds,
     quality, clear: the stimulus as shipped; own_*: its walker's original clip; rate: the display rate."""
@@ -152,7 +152,8 @@ def beyond(m: ClipMeasures, speeds: np.ndarray, quality: Quality, clear: Clearan
                             ("elbow speed", m.elbow_speed_max_deg_s, pop.elbow_speed_deg_s)):
         if got > (1 + SPEED_MARGIN) * most:
             a, b = apart(got, most, 0)
-            why[what] = f"{'a knee' if what == 'knee speed' else 'an elbow'} turning at {a} deg/s (recorded: {b} at most)"
+            why[what] = (f"{'a knee' if what == 'knee speed' else 'an elbow'} turning at {a} deg/s "
+                         f"(recorded: {b} at most)")
     ratio = pop.speed_ratio(speeds)
     if ratio > 1 + SPEED_MARGIN:
         why["bone speed"] = f"a bone turning {ratio:.3f} times as fast as the fastest recorded"
@@ -194,7 +195,8 @@ def verdict(stimuli: list[dict]) -> dict:
     unlike = [e["id"] for e in synthesised if e.get("unlike")]
     short = [e["id"] for e in synthesised if (e.get("achieved") or {}).get("kept") is not None
              and e["m"] != 0.0 and e["achieved"]["kept"] < KEPT_LEAST]
-    unclosed = [e["walker"] for e in stimuli if e["m"] is None and (e.get("taken") or {}).get("p95_cm", 0.0) > TAKEN_P95_CM]
+    unclosed = [e["walker"] for e in stimuli if e["m"] is None and (e.get("taken") or {}).get("p95_cm",
+                                                                                              0.0) > TAKEN_P95_CM]
     margin = [e["id"] for e in synthesised if e.get("in_margin") and not e.get("beyond")]
     remade = [e for e in synthesised if e.get("remade")]
     remade_by = Counter(k for e in remade for k in e["remade"]["by"])
@@ -219,7 +221,8 @@ def verdict(stimuli: list[dict]) -> dict:
     if short:
         line += f"; {len(short)} keeping less than {KEPT_LEAST:.0%} of the exaggeration their level asks for"
     if unclosed:
-        line += f"; {len(unclosed)} walkers not shown as recorded (their loop closes only {TAKEN_P95_CM:g} cm or more away)"
+        line += (f"; {len(unclosed)} walkers not shown as recorded (their loop closes only {TAKEN_P95_CM:g} cm or "
+                 "more away)")
     if margin:
         line += f"; {len(margin)} faster than the fastest recorded within the {100 * SPEED_MARGIN:g} % measuring margin"
     return {"synthesised": len(synthesised), "beyond": len(bad), "by_measure": dict(by.most_common()), "line": line,
@@ -267,12 +270,15 @@ def markdown(stimuli: list[dict], pop: Population) -> list[str]:
              "by rules neither the synthesis nor the clean-up enforces (stimuli/measures.py, stimuli/body.py, "
              "stimuli/population.py): knee and elbow flexion (degrees, negative past straight), the fastest knee and "
              "elbow angle speed and the fastest bone against the fastest recorded of that bone, gait cycle (s), the "
-             "foot's slide per stance (cm, median and largest; gait events from the feet), the least clearance of an arm "
+             "foot's slide per stance (cm, median and largest; gait events from the feet), the least "
+             "clearance of an arm "
              "to the torso and of one leg to the other (capsules, cm), and what the clean-up moved. Beyond a person: a "
-             f"knee or elbow more than {EXTENSION_DEG:g} deg past the recorded extremes (a forearm past the most folded), "
+             f"knee or elbow more than {EXTENSION_DEG:g} deg past the recorded extremes (a forearm past the "
+             f"most folded), "
              f"a speed more than {100 * SPEED_MARGIN:g} % past the fastest recorded (the measuring margin), a cycle "
              "outside the recorded range, a stance sliding more than any recorded, a limb nearer the body than any "
-             "recorded walker's, a point under the floor, feet that do not alternate. A level's median slide should lie "
+             "recorded walker's, a point under the floor, feet that do not alternate. A level's median "
+             "slide should lie "
              f"within {SLIDE_MEDIAN_FACTOR:g} times the recorded median.", "",
              "| stimuli | n | beyond a person | knee deg | elbow deg | knee / elbow speed deg/s | bone speed / fastest "
              "recorded | cycle s | slide per stance cm: median (max) | arm clearance cm | leg clearance cm | clean-up "
@@ -283,7 +289,8 @@ def markdown(stimuli: list[dict], pop: Population) -> list[str]:
     fmt = lambda v: "n/a" if v is None else f"{v:.1f}"
     lines.append(f"| recorded walkers | {pop.walkers} | | {rng(*pop.knee_deg)} | {rng(*pop.elbow_deg)} | "
                  f"{pop.knee_speed_deg_s:.0f} / {pop.elbow_speed_deg_s:.0f} | 1 | {rng(*pop.cycle_s, '.3f')} | "
-                 f"{pop.stance_slide_median_cm:.2f} ({pop.stance_slide_max_cm:.2f}) | {fmt(arm_least)} | {fmt(leg_least)} | | |")
+                 f"{pop.stance_slide_median_cm:.2f} ({pop.stance_slide_max_cm:.2f}) | {fmt(arm_least)} | "
+                 f"{fmt(leg_least)} | | |")
     levels = sorted({e["m"] for e in stimuli if e["m"] is not None})
     for m in levels:
         es = [e for e in stimuli if e["m"] == m]
@@ -291,8 +298,8 @@ def markdown(stimuli: list[dict], pop: Population) -> list[str]:
         cl = lambda ks: min(min(e["clearance"][k] for k in ks if e["clearance"].get(k) is not None) for e in es)
         clean = [e["cleanup"] for e in es if e.get("cleanup")]
         moved = f"{max(c['points_max_cm'] for c in clean):.2f}" if clean else "none"
-        angles = f"{max(c['knee_max_deg'] for c in clean):.1f} / {max(c['elbow_max_deg'] for c in clean):.1f}" if clean \
-            else "none"
+        angles = (f"{max(c['knee_max_deg'] for c in clean):.1f} / {max(c['elbow_max_deg'] for c in clean):.1f}"
+                  if clean else "none")
         lines.append(f"| m = {m:+g} | {len(es)} | {sum(bool(e.get('beyond')) for e in es)} | "
                      f"{rng(ms('knee_min_deg').min(), ms('knee_max_deg').max())} | "
                      f"{rng(ms('elbow_min_deg').min(), ms('elbow_max_deg').max())} | "

@@ -9,7 +9,8 @@ from typing import Literal, Optional, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-from synthesis.commands import CommandError
+
+from core.commands import CommandError
 
 
 class ProtocolError(CommandError, ValueError):
@@ -37,7 +38,8 @@ class StimuliSpec(_Section):
     feet: Optional[list[str]] = Field(None, min_length=2, max_length=2)
     joint_map: Optional[dict[str, str]] = None
     # one unit for every take, or take-name patterns to units (one rig's in a pooled folder)
-    unit: Union[Literal["auto", "mm", "cm", "m", "in", "cmu"], dict[str, Literal["auto", "mm", "cm", "m", "in", "cmu"]]] = "auto"
+    unit: Union[Literal["auto", "mm", "cm", "m", "in", "cmu"], dict[str, Literal["auto", "mm", "cm", "m", "in",
+                                                                                 "cmu"]]] = "auto"
     up: Literal["auto", "x", "y", "z", "-x", "-y", "-z"] = "auto"
     fix_feet: bool = True
     fix_arms: bool = True
@@ -185,7 +187,8 @@ class Online(_Section):
         if self.platform == "prolific" and not self.completed_code:
             raise ValueError("online.platform = \"prolific\" needs completed_code (the study's completion code)")
         if self.platform == "mturk" and not self.completed_code:
-            raise ValueError("online.platform = \"mturk\" needs completed_code (the code the worker pastes into the HIT)")
+            raise ValueError("online.platform = \"mturk\" needs completed_code (the code the worker pastes "
+                             "into the HIT)")
         if self.platform == "sona" and "{id}" not in url:
             raise ValueError("online.platform = \"sona\" needs completion_url: the study's client-side completion URL "
                              "from SONA with {id} in place of its survey code (survey_code={id})")

@@ -27,7 +27,8 @@ class FigurePoints:
 @dataclass(frozen=True)
 class Quality:
     """belt_speed_cm_s: the walk's treadmill speed; foot_skate_cm / foot_skate_max_cm: mean /
-    largest slide of a stance foot per contact (cm, overground frame at that speed); lowest_cm: the lowest point's height over the floor (negative: below it);
+    largest slide of a stance foot per contact (cm, overground frame at that speed); lowest_cm: the lowest point's
+    height over the floor (negative: below it);
     below_floor_frames: frames with any point below the floor (more than 0.5 cm); hand_torso_cm:
     the least distance of a hand from the spine line (hips to neck); hand_in_torso_frames: frames
     with a hand closer than the torso radius; loop_jump_cm: mean point distance between the clip's
@@ -46,7 +47,7 @@ class Quality:
         return {k: round(float(v), 4) if isinstance(v, float) else int(v) for k, v in asdict(self).items()}
 
 
-def measure(points: np.ndarray, parts: FigurePoints, rate: float, floor: float, loop_jump: float,
+def measure(points: np.ndarray, parts: FigurePoints, rate: float, floor: float, *, loop_jump: float,
             torso_radius: float = TORSO_RADIUS_CM, contact_tolerance: float = 1.0) -> Quality:
     """Quality of a (F, P, 3) clip in cm at `rate` Hz walking in place.
 
@@ -56,7 +57,8 @@ def measure(points: np.ndarray, parts: FigurePoints, rate: float, floor: float, 
     speed = belt_speed(feet, rate, contact_tolerance)
     skates = [foot_skate(f, speed, rate, contact_tolerance) for f in feet]
     heights = points[..., 1].min(axis=1) - floor
-    hand = np.stack([spine_distance(points[:, h], points[:, parts.root], points[:, parts.neck])[0] for h in parts.hands])
+    hand = np.stack([spine_distance(points[:, h], points[:, parts.root], points[:, parts.neck])[0]
+                     for h in parts.hands])
     return Quality(
         belt_speed_cm_s=speed,
         foot_skate_cm=float(np.mean([s[0] for s in skates])),

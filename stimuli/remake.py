@@ -163,7 +163,8 @@ class Remaker:
                 joints: set[int] = set()
                 current = (clip, original)
                 for _ in range(3):  # a hold may move the break to joints not yet held: they join
-                    more = set().union(*(blamed_joints(maker, k, current[1], current[0].points) for k in current[1].why))
+                    more = set().union(*(blamed_joints(maker, k, current[1], current[0].points)
+                                         for k in current[1].why))
                     if not more - joints:
                         break
                     joints |= more

@@ -37,18 +37,15 @@ manifest, e.g. another display_rate, is refused) and every file's SHA-256.
 """
 from __future__ import annotations
 
-import contextlib
-import glob
 import hashlib
 import json
-import os
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
-from synthesis.commands import CommandError
+
+from core.commands import CommandError
 
 FORMAT = "gait-stimuli/2"  # 2: the manifest is sealed
 
@@ -89,65 +86,6 @@ class Manifest(_Open):
     walkers: list[WalkerEntry] = Field(min_length=2)
     stimuli: list[StimulusEntry] = Field(min_length=1)
     seal: str = Field(pattern=r"^[0-9a-f]{64}$")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        pass
-    return True
-
-
-def clear_leftovers(out: Path) -> list[Path]:
-    """What a killed writer of `out` left beside it, removed: its `.<name>.partial-<pid>` and
-    `.<name>.old-<pid>` (a folder or file) whose process is gone; an old `out` swapped out just before
-    the kill is put back first where `out` is missing, so nothing whole is lost. A living process's
-    are left alone. Returns what was removed."""
-    out = Path(out)
-    removed = []
-    for kind in ("old", "partial"):
-        for p in sorted(out.parent.glob(f".{glob.escape(out.name)}.*{kind}-*")):
-            pid = p.name.rsplit("-", 1)[-1]
-            if not pid.isdigit() or _alive(int(pid)):
-                continue
-            if kind == "old" and not out.exists():
-                os.replace(p, out)
-                continue
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
-            removed.append(p)
-    return removed
-
-
-@contextlib.contextmanager
-def new_folder(out: Path):
-    """Yields a fresh temporary folder beside `out`; when the block ends without an error it is
-    fsynced and renamed to `out` (an old `out` is swapped out and removed), else removed. So `out`
-    is always either the old folder or the whole new one, never half of one; a killed earlier
-    writer's leftovers are cleared first (:func:`clear_leftovers`)."""
-    out = Path(out)
-    clear_leftovers(out)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
-        yield tmp
-        for p in tmp.rglob("*"):
-            if p.is_file():
-                with open(p, "rb") as f:
-                    os.fsync(f.fileno())
-        if out.exists():
-            trash = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, trash)
-            os.replace(tmp, out)
-            shutil.rmtree(trash)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def foreign_folder(out: Path, marker: str, format_prefix: str) -> list[str]:
@@ -251,12 +189,15 @@ class StimulusSet:
         differ = sorted(k for k in set(asked) | set(built) if k != "levels" and asked.get(k) != built.get(k))
         if differ:
             said = "; ".join(f"{k} = {json.dumps(asked.get(k))} (the set: {json.dumps(built.get(k))})" for k in differ)
-            raise StimulusSetError(f"{protocol.path}: [stimuli] differs from what the stimulus set {self.path} was built "
-                                   f"from: {said}; run with the protocol it was built from, or build a set for this one")
+            raise StimulusSetError(f"{protocol.path}: [stimuli] differs from what the stimulus set "
+                                   f"{self.path} was built "
+                                   f"from: {said}; run with the protocol it was built from, or build a "
+                                   f"set for this one")
 
     def entry(self, walker: str, m: float | None) -> dict:
         for s in self.manifest["stimuli"]:
-            if s["walker"] == walker and (s["m"] is None if m is None else s["m"] is not None and abs(s["m"] - m) < 1e-9):
+            if s["walker"] == walker and (s["m"] is None if m is None else s["m"] is not None
+                                          and abs(s["m"] - m) < 1e-9):
                 return s
         what = "original walk" if m is None else f"m = {m:g}"
         raise KeyError(f"{self.path}: no stimulus for walker {walker!r} at {what}")
@@ -304,7 +245,8 @@ def load(path: str | Path, verify: bool = True) -> StimulusSet:
     names = {w["name"] for w in manifest["walkers"]}
     for s in manifest["stimuli"]:
         if s["walker"] not in names:
-            raise StimulusSetError(f"{manifest_path}: stimulus {s['file']} belongs to {s['walker']!r}, not a walker of the set")
+            raise StimulusSetError(f"{manifest_path}: stimulus {s['file']} belongs to {s['walker']!r}, not a "
+                                   f"walker of the set")
     if verify:
         for s in manifest["stimuli"]:
             f = path / s["file"]

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.commands import CommandError
 from synthesis import GaitSpace
-from synthesis.commands import CommandError
+from synthesis.levels import level_of_scale
 
 from .fidelity import reprojection
 from .population import SAME_M
@@ -45,10 +46,10 @@ class AchievedLevels:
     def read(self, walk, m: float, motion=None) -> dict:
         """reprojection's dict for the walk at m: as synthesised (motion None, kept), or of `motion`."""
         if motion is not None:
-            return reprojection(self.space, walk, motion, m, self.own(walk))
+            return reprojection(self.space, walk, motion, m, own=self.own(walk))
         key = (walk.name, float(m))
         if key not in self._read:
-            self._read[key] = reprojection(self.space, walk, self.synthesise(walk, m).motion, m, self.own(walk))
+            self._read[key] = reprojection(self.space, walk, self.synthesise(walk, m).motion, m, own=self.own(walk))
         return self._read[key]
 
 
@@ -96,7 +97,7 @@ def _levels_met(reader: AchievedLevels, walk, levels: list[float]) -> str:
     got = [(0.0, 0.0)]
     for m in levels:
         rep = reader.read(walk, m)
-        got.append((m, 4.0 * (rep["share"] - 1.0) if "share" in rep else float("nan")))
+        got.append((m, level_of_scale(rep["share"]) if "share" in rep else float("nan")))
     met = [f"m = {a:+g} and {b:+g} achieve {x:+.2f} and {y:+.2f}" for (a, x), (b, y) in zip(got, got[1:])
            if not y - x >= SAME_M]
     return "; ".join(met)

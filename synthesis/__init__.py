@@ -10,18 +10,19 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.5.0"
+from core.provenance import VERSION as __version__
 
 # name -> the submodule that defines it
 _WHERE = {
     "BVHError": "bvh", "bvh_files": "bvh", "read_bvh": "bvh", "read_bvh_folder": "bvh", "write_bvh": "bvh",
     "demo_walkers": "demo", "Capture": "figure", "to_figure": "figure", "GaitCycleError": "gait_events",
     "CaptureError": "joint_map", "JointMapError": "joint_map", "read_joint_map": "joint_map", "Motion": "motion",
-    "Pose": "pose", "Skeleton": "skeleton", "GaitSpace": "space", "PreparedWalk": "space", "Synthesis": "space",
+    "Pose": "pose", "Skeleton": "skeleton", "GaitSpace": "space", "PreparedWalk": "preparation",
+    "Synthesis": "exaggeration",
     "StrideFit": "timing",
 }
 
-__all__ = sorted(_WHERE) + ["datasets", "__version__"]
+__all__ = sorted(_WHERE) + ["datasets", "__version__"]  # noqa: F822 (loaded on first use, below)
 
 
 def __getattr__(name: str):

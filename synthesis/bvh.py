@@ -14,13 +14,16 @@ from __future__ import annotations
 import io
 import math
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from core.atomic import write_text
+from core.commands import CommandError
+
 from .motion import Motion
 from .skeleton import CHANNEL_NAMES, Skeleton
-from .commands import CommandError
 
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
 
@@ -99,7 +102,7 @@ def read_bvh(path: str | os.PathLike) -> Motion:
 def parse_bvh(data: bytes | str, name: str = "", path: str = "<bvh>") -> Motion:
     """Parse BVH text or bytes; ``path`` is only used in error messages."""
     lines = _decode(data, path) if isinstance(data, bytes) else data.splitlines()
-    motion_line = next((i for i, l in enumerate(lines) if l.strip().upper() == "MOTION"), None)
+    motion_line = next((i for i, text in enumerate(lines) if text.strip().upper() == "MOTION"), None)
     if motion_line is None:
         raise BVHError(path, len(lines) or None, "expected a MOTION section after the HIERARCHY")
     tokens = _Tokens(path, motion_line + 1)
@@ -116,77 +119,91 @@ def _parse_hierarchy(t: _Tokens) -> Skeleton:
     tok, line = t.next("'ROOT'")
     if tok.upper() != "ROOT":
         raise BVHError(t.path, line, f"expected 'ROOT', got {tok!r}")
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[list[float]] = []
-    channels: list[tuple[str, ...]] = []
-    end_parents: list[int] = []
-    end_offsets: list[list[float]] = []
+    h = _Hierarchy(t)
+    h.joint(-1, line)
+    if t.peek() is not None:
+        tok, tline = t.next("")
+        if tok.upper() == "ROOT":
+            raise BVHError(t.path, tline, "more than one ROOT; this reader supports one skeleton per file")
+        raise BVHError(t.path, tline, f"expected 'MOTION' after the root's closing brace, got {tok!r}")
+    return Skeleton(tuple(h.names), np.array(h.parents), np.array(h.offsets), tuple(h.channels),
+                    np.array(h.end_parents, dtype=int), np.array(h.end_offsets).reshape(-1, 3))
 
-    def joint_name(line: int) -> str:
-        parts = []
+
+@dataclass
+class _Hierarchy:
+    """The joints read so far from a HIERARCHY section, in file order."""
+
+    t: _Tokens
+    names: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)
+    offsets: list[list[float]] = field(default_factory=list)
+    channels: list[tuple[str, ...]] = field(default_factory=list)
+    end_parents: list[int] = field(default_factory=list)
+    end_offsets: list[list[float]] = field(default_factory=list)
+
+    def joint_name(self, line: int) -> str:
+        t, parts = self.t, []
         while t.peek() is not None and t.peek() != "{" and t.items[t.pos][1] == line:
             parts.append(t.next("a joint name")[0])
         if not parts:
             raise t.fail("expected a joint name")
         name = " ".join(parts)
-        if name in names:
+        if name in self.names:
             raise BVHError(t.path, line, f"joint name {name!r} is used twice")
         return name
 
-    def parse_joint(parent: int, line: int) -> None:
-        name = joint_name(line)
-        index = len(names)
-        names.append(name)
-        parents.append(parent)
+    def joint(self, parent: int, line: int) -> None:
+        """A ROOT or JOINT block and everything in it."""
+        t = self.t
+        name = self.joint_name(line)
+        index = len(self.names)
+        self.names.append(name)
+        self.parents.append(parent)
         t.expect("{")
         t.expect("OFFSET")
-        offsets.append([t.number(f"OFFSET of {name}") for _ in range(3)])
-        chans: tuple[str, ...] = ()
-        if (t.peek() or "").upper() == "CHANNELS":
-            _, cline = t.next("CHANNELS")
-            count_tok, nline = t.next("a channel count")
-            if not count_tok.isdigit() or int(count_tok) > 6:
-                raise BVHError(t.path, nline, f"expected a channel count from 0 to 6 for {name}, got {count_tok!r}")
-            found = []
-            for _ in range(int(count_tok)):
-                ctok, cl = t.next(f"{count_tok} channel names for {name}")
-                if ctok.lower() not in _CHANNEL_LOOKUP:
-                    raise BVHError(t.path, cl, f"expected a channel name ({', '.join(CHANNEL_NAMES)}), got {ctok!r}")
-                found.append(_CHANNEL_LOOKUP[ctok.lower()])
-            if len(set(found)) != len(found):
-                raise BVHError(t.path, cline, f"joint {name}: a channel is listed twice")
-            chans = tuple(found)
-        channels.append(chans)
+        self.offsets.append([t.number(f"OFFSET of {name}") for _ in range(3)])
+        self.channels.append(self.joint_channels(name) if (t.peek() or "").upper() == "CHANNELS" else ())
         while True:
             tok, tline = t.next("'JOINT', 'End Site' or '}'")
             up = tok.upper()
             if up == "}":
                 return
             if up == "JOINT":
-                parse_joint(index, tline)
+                self.joint(index, tline)
             elif up == "END":
-                site_tok, sline = t.next("'Site'")
-                if site_tok.upper() != "SITE":
-                    raise BVHError(t.path, sline, f"expected 'Site' after 'End', got {site_tok!r}")
-                t.expect("{")
-                t.expect("OFFSET")
-                end_parents.append(index)
-                end_offsets.append([t.number(f"End Site OFFSET of {name}") for _ in range(3)])
-                t.expect("}")
+                self.end_site(index, name)
             elif up == "ROOT":
                 raise BVHError(t.path, tline, "a second ROOT inside a joint; expected 'JOINT', 'End Site' or '}'")
             else:
                 raise BVHError(t.path, tline, f"unknown keyword {tok!r}; expected 'JOINT', 'End Site' or '}}'")
 
-    parse_joint(-1, line)
-    if t.peek() is not None:
-        tok, tline = t.next("")
-        if tok.upper() == "ROOT":
-            raise BVHError(t.path, tline, "more than one ROOT; this reader supports one skeleton per file")
-        raise BVHError(t.path, tline, f"expected 'MOTION' after the root's closing brace, got {tok!r}")
-    return Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(channels),
-                    np.array(end_parents, dtype=int), np.array(end_offsets).reshape(-1, 3))
+    def joint_channels(self, name: str) -> tuple[str, ...]:
+        t = self.t
+        _, cline = t.next("CHANNELS")
+        count_tok, nline = t.next("a channel count")
+        if not count_tok.isdigit() or int(count_tok) > 6:
+            raise BVHError(t.path, nline, f"expected a channel count from 0 to 6 for {name}, got {count_tok!r}")
+        found = []
+        for _ in range(int(count_tok)):
+            ctok, cl = t.next(f"{count_tok} channel names for {name}")
+            if ctok.lower() not in _CHANNEL_LOOKUP:
+                raise BVHError(t.path, cl, f"expected a channel name ({', '.join(CHANNEL_NAMES)}), got {ctok!r}")
+            found.append(_CHANNEL_LOOKUP[ctok.lower()])
+        if len(set(found)) != len(found):
+            raise BVHError(t.path, cline, f"joint {name}: a channel is listed twice")
+        return tuple(found)
+
+    def end_site(self, index: int, name: str) -> None:
+        t = self.t
+        site_tok, sline = t.next("'Site'")
+        if site_tok.upper() != "SITE":
+            raise BVHError(t.path, sline, f"expected 'Site' after 'End', got {site_tok!r}")
+        t.expect("{")
+        t.expect("OFFSET")
+        self.end_parents.append(index)
+        self.end_offsets.append([t.number(f"End Site OFFSET of {name}") for _ in range(3)])
+        t.expect("}")
 
 
 def _header_value(lines: list[str], i: int, key: str, path: str) -> str:
@@ -221,7 +238,7 @@ def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -
     last = len(body)
     while last > 0 and not body[last - 1].strip():
         last -= 1
-    rows = [l.split() for l in body[:last]]
+    rows = [row.split() for row in body[:last]]
     n_ch = sk.n_channels
     if len(rows) < n_frames:
         raise BVHError(path, first + len(rows) or None,
@@ -279,7 +296,8 @@ def bvh_files(folder: str | os.PathLike) -> list[Path]:
     stems = [p.stem for p in paths]
     twice = sorted({s for s in stems if stems.count(s) > 1})
     if twice:
-        raise BVHError(folder, None, f"two files for one take name: {', '.join(p.name for p in paths if p.stem in twice)}; "
+        raise BVHError(folder, None,
+                       f"two files for one take name: {', '.join(p.name for p in paths if p.stem in twice)}; "
                        "a take's name is its file's without the extension: rename one")
     return paths
 
@@ -305,16 +323,7 @@ def write_bvh(motion: Motion, path: str | os.PathLike) -> None:
 
     Written under a temporary name in the same folder and renamed when complete, so a full disk or
     a kill never leaves a truncated file under the final name."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "w", newline="\n") as f:
-            f.write(bvh_text(motion))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_text(Path(path), bvh_text(motion), newline="\n")
 
 
 def bvh_text(motion: Motion) -> str:

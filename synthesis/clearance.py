@@ -4,13 +4,14 @@ exaggerated gait can swing one leg through the other, the failures the paper nam
 The rule here is distances of points to lines: along each arm (the upper arm half and three quarters
 down, the elbow, the forearm a quarter, half and three quarters down, the wrist, the hand's tip) to
 the trunk's lines (the spine through the body root, spine, chest and neck joints, and the pelvis from
-one hip joint to the other), and between the legs (each of one leg's knee, shank a quarter, half and three quarters down, ankle, foot
-middle and toes, and each of the other's). Each point has its own least
+one hip joint to the other), and between the legs (each of one leg's knee, shank a quarter, half and three quarters
+down, ankle, foot middle and toes, and each of the other's). Each point has its own least
 distance, the one the walker's recording (or the recorded walkers) come to. Where a point comes
 nearer, the whole limb is turned out about its top joint (the arm at the shoulder, the leg at the
 hip) about the body's forward axis: an abduction, by the least angle that clears every point of the
-limb, changing no faster than TURN_DEG_S (so the turn adds little to how fast the limb's bones turn). The limb keeps its shape (elbow or knee angle) and its swing
-forward and back; only a leg off the floor is turned (a foot on it stays planted).
+limb, changing no faster than TURN_DEG_S (so the turn adds little to how fast the limb's bones turn). The limb keeps
+its shape (elbow or knee angle) and its swing forward and back; only a leg off the floor is turned (a foot on it stays
+planted).
 """
 from __future__ import annotations
 
@@ -18,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-
 
 ARM_POINTS = ("upper_arm_half", "upper_arm_three_quarters", "elbow", "forearm_quarter", "forearm_half",
               "forearm_three_quarters", "wrist", "tip")
@@ -44,7 +44,8 @@ class Arm:
 def spine_line_distance(point: np.ndarray, spine: np.ndarray) -> np.ndarray:
     """Distance (...) of points (..., 3) from the polyline through `spine` (..., S, 3) (the body root,
     spine, chest and neck joints), each frame's own."""
-    return np.min([spine_distance(point, spine[..., k, :], spine[..., k + 1, :])[0] for k in range(spine.shape[-2] - 1)],
+    return np.min([spine_distance(point, spine[..., k, :], spine[..., k + 1, :])[0]
+                   for k in range(spine.shape[-2] - 1)],
                   axis=0)
 
 
@@ -89,7 +90,7 @@ def leg_distances(points: np.ndarray, legs) -> np.ndarray:
     return np.linalg.norm(a[:, :, None] - b[:, None, :], axis=-1)
 
 
-def _turns(points: np.ndarray, top: np.ndarray, forward: np.ndarray, sign: float, angles: np.ndarray) -> np.ndarray:
+def _turns(points: np.ndarray, top: np.ndarray, forward: np.ndarray, sign: float, *, angles: np.ndarray) -> np.ndarray:
     """(F, K, Q, 3) points (F, Q, 3) turned about the forward axis (F, 3) through `top` (F, 3) by each
     of `angles` (K,) degrees, the way `sign` says (+1 for the figure's left side)."""
     f, k = len(points), len(angles)
@@ -106,7 +107,7 @@ def _body_axes(points: np.ndarray, hips: tuple[int, int]) -> np.ndarray:
     return forward / np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-9)
 
 
-def _turn_limb(points: np.ndarray, top: int, chain: list[int], angle: np.ndarray, forward: np.ndarray,
+def _turn_limb(points: np.ndarray, top: int, chain: list[int], angle: np.ndarray, *, forward: np.ndarray,
                sign: float) -> np.ndarray:
     """The points with `chain` turned about the forward axis through `top` by `angle` (F,) degrees."""
     out = points.copy()
@@ -139,7 +140,7 @@ def _needed(dist_at, n: int, least: np.ndarray, chunk: int = 16) -> np.ndarray:
     return need
 
 
-def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tuple[int, int], least: np.ndarray,
+def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tuple[int, int], *, least: np.ndarray,
                rate: float) -> np.ndarray:
     """New (F, P, 3) points of a looping clip in which no arm point (ARM_POINTS) comes nearer the trunk's
     lines (:func:`trunk_distance`; `spine`: the body root, spine, chest and neck points, `hips`: the
@@ -159,22 +160,22 @@ def clear_arms(points: np.ndarray, arms: list[Arm], spine: list[int], hips: tupl
         sub = out[near]
         own, fwd = arm_points(sub, arm), forward[near]
 
-        def dist_at(k: np.ndarray, angles: np.ndarray, sub=sub, own=own, fwd=fwd, arm=arm, sign=sign) -> np.ndarray:
-            turned = _turns(own[k], sub[k, arm.shoulder], fwd[k], sign, angles)
+        def dist_at(k: np.ndarray, angles: np.ndarray, sub=sub, own=own, *, fwd=fwd, arm=arm, sign=sign) -> np.ndarray:
+            turned = _turns(own[k], sub[k, arm.shoulder], fwd[k], sign, angles=angles)
             return trunk_distance(turned, sub[k][:, None, None, spine], sub[k][:, None, None, list(hips)])
         need = np.zeros(len(out))
         need[near] = _needed(dist_at, len(near), least)
         need = _cone(need, TURN_DEG_S / rate)
-        out = _turn_limb(out, arm.shoulder, [arm.elbow, arm.hand, *arm.below], need, forward, sign)
+        out = _turn_limb(out, arm.shoulder, [arm.elbow, arm.hand, *arm.below], need, forward=forward, sign=sign)
     return out
 
 
-def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray, rate: float) -> np.ndarray:
+def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray, *, rate: float) -> np.ndarray:
     """New (F, P, 3) points of a loop at `rate` Hz in which each of the legs' LEG_POINTS is at least
-    `least` (7, 7: left point by right point) cm from each of the other leg's where a leg is off the floor (airborne (F, 2), left and right): that leg turned out
-    at the hip by the least angle that clears them, changing by at most TURN_DEG_S while the leg is
-    in the air (:func:`_cone`); a turn still needed as the foot comes down is kept, unchanged, while
-    the foot stands (the foot lands that much wider and stays planted there) and eased away in the
+    `least` (7, 7: left point by right point) cm from each of the other leg's where a leg is off the floor (airborne
+    (F, 2), left and right): that leg turned out at the hip by the least angle that clears them, changing by at most
+    TURN_DEG_S while the leg is in the air (:func:`_cone`); a turn still needed as the foot comes down is kept,
+    unchanged, while the foot stands (the foot lands that much wider and stays planted there) and eased away in the
     next swing."""
     hips = (legs[0].hip, legs[1].hip)
     forward = _body_axes(points, hips)
@@ -189,8 +190,8 @@ def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray
         mine, theirs = leg_points(out, leg)[air], leg_points(out, other)[air]
         hip, fwd = out[air, leg.hip], forward[air]
 
-        def dist_at(f: np.ndarray, angles: np.ndarray, mine=mine, theirs=theirs, hip=hip, fwd=fwd, sign=sign):
-            turned = _turns(mine[f], hip[f], fwd[f], sign, angles)  # (A, K, 7, 3)
+        def dist_at(f: np.ndarray, angles: np.ndarray, mine=mine, theirs=theirs, *, hip=hip, fwd=fwd, sign=sign):
+            turned = _turns(mine[f], hip[f], fwd[f], sign, angles=angles)  # (A, K, 7, 3)
             dist = np.linalg.norm(turned[:, :, :, None] - theirs[f][:, None, None], axis=-1)  # (A, K, 7, 7)
             return dist.reshape(len(f), len(angles), -1)
         pairs = np.asarray(least, dtype=float) if k == 0 else np.asarray(least, dtype=float).T
@@ -200,7 +201,7 @@ def clear_legs(points: np.ndarray, legs, least: np.ndarray, airborne: np.ndarray
         # the turn changes only in the air: the airborne frames one after the other, round the loop
         in_air = _cone(need, step)
         angle = in_air[np.searchsorted(air, np.arange(len(points)), side="right") - 1]  # a stance holds the last
-        out = _turn_limb(out, leg.hip, [leg.knee, leg.ankle, *leg.foot], angle, forward, sign)
+        out = _turn_limb(out, leg.hip, [leg.knee, leg.ankle, *leg.foot], angle, forward=forward, sign=sign)
     return out
 
 

@@ -33,7 +33,6 @@ from scipy.spatial.transform import Rotation
 
 from .pose import Pose
 
-
 # a foot point touches the floor while it lies within this (cm) of its own lowest height in a clip
 CONTACT_TOLERANCE_CM = 1.0
 # how long (s) the clean-up holds a foot that leaves the floor still moving backwards
@@ -54,6 +53,12 @@ class Leg:
     ankle: int
     toes: int
     foot: tuple[int, ...] = ()
+
+
+def legs_of(skeleton, feet: Sequence[int]) -> list[Leg]:
+    """The left and right foot (ankle and toe joints, `feet` the ankles) of a figure `skeleton` as Legs."""
+    kids = skeleton.children
+    return [Leg(0, 0, f, kids(f)[0] if kids(f) else f) for f in feet]
 
 
 def heel(ankle: np.ndarray, toes: np.ndarray) -> np.ndarray:
@@ -172,7 +177,7 @@ def circular_mean(x: np.ndarray, half: int) -> np.ndarray:
     return x[idx].mean(axis=1)
 
 
-def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarray, rate: float,
+def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarray, *, rate: float,
                slide: np.ndarray | None = None, ease_s: float = 0.05, pass_s: float = 0.15,
                release_s: float = 0.4) -> tuple[np.ndarray, np.ndarray]:
     """A walk in place whose feet move over the floor while they touch it as `slide` says (stand
@@ -197,15 +202,32 @@ def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarr
        go over `release_s` after the foot leaves the floor (slowly: a leg swung fast would turn
        faster than anyone's).
     """
+    slide = np.zeros((len(points), len(legs), 2, 2)) if slide is None else slide
+    out, belt = _track_the_stance(points, legs, root, contact, rate=rate, slide=slide, ease_s=ease_s)
+    # 2: each touching point held on its path
+    # the walk goes straight ahead: whatever sideways travel the weight-bearing steps add up to over
+    # a loop is taken out of the body's track, and the feet are held against a belt along +Z only
+    belt = np.array([0.0, belt[1]])
+    passing = max(1, int(round(pass_s * rate)))
+    release = max(1, int(round(release_s * rate)))
+    moves = [_hold_foot(out, leg, contact[:, k], slide[:, k], belt=belt, rate=rate, passing=passing, release=release)
+             for k, leg in enumerate(legs)]
+    return _swing_legs(out, legs, moves), belt * rate / len(points)
+
+
+def _track_the_stance(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarray, *, rate: float,
+                      slide: np.ndarray, ease_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1 of :func:`plant_feet`: the figure moved over the floor frame by frame so that its
+    weight-bearing points move as `slide` says; (the points, the body's travel (2,) cm over the loop)."""
     n = len(points)
-    slide = np.zeros((n, len(legs), 2, 2)) if slide is None else slide
     feet = [foot_points(points, leg) for leg in legs]  # (F, 2, 3) heel, toes
     rel = [f[..., [0, 2]] - points[:, root, None][..., [0, 2]] for f in feet]  # (F, 2, 2) floor-plane, body-relative
     step = [np.roll(r, -1, axis=0) - r for r in rel]  # frame k to k + 1, looping
     both = contact & np.roll(contact, -1, axis=0)  # (F, 2, 2) touching at both ends of the step
     own = np.stack([np.sum(s * both[:, k, :, None], axis=1) / np.maximum(both[:, k].sum(axis=1), 1)[:, None]
                     for k, s in enumerate(step)], axis=1)  # (F, 2, 2) each foot's mean touching step
-    wanted = np.stack([np.sum(slide[:, k] * both[:, k, :, None], axis=1) / np.maximum(both[:, k].sum(axis=1), 1)[:, None]
+    wanted = np.stack([np.sum(slide[:, k] * both[:, k, :, None], axis=1) / np.maximum(both[:, k].sum(axis=1), 1)[:,
+                                                                                                                 None]
                        for k in range(len(legs))], axis=1)  # (F, 2, 2) how far they should move over the floor
     # a foot bears the body only as far as it moves backwards under it, as a planted foot does: one
     # that touches while still swinging forward (or already lifting forward) bears nothing
@@ -214,7 +236,6 @@ def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarr
     backwards = np.clip(-own[..., 1] / max(0.5 * typical, 1e-9), 0.0, 1.0)
     bears = both.any(axis=2) * backwards  # (F, 2)
     half = int(round(ease_s * rate))
-    passing = max(1, int(round(pass_s * rate)))
     weight = circular_mean(bears, half)
     total = weight.sum(axis=1, keepdims=True)
     on_floor = total[:, 0] > 1e-9
@@ -229,58 +250,58 @@ def plant_feet(points: np.ndarray, legs: list[Leg], root: int, contact: np.ndarr
     out = points.copy()
     out[..., 0] += shift[:, 0, None]
     out[..., 2] += shift[:, 1, None]
-    # 2: each touching point held on its path
-    # the walk goes straight ahead: whatever sideways travel the weight-bearing steps add up to over
-    # a loop is taken out of the body's track, and the feet are held against a belt along +Z only
-    belt = np.array([0.0, belt[1]])
+    return out, belt
+
+
+def _hold_foot(out: np.ndarray, leg: Leg, contact: np.ndarray, slide: np.ndarray, *, belt: np.ndarray, rate: float,
+               passing: int, release: int) -> np.ndarray:
+    """Step 2 of :func:`plant_feet` for one leg: (F, 3) how far its touching points must be moved to
+    hold them on their paths (contact (F, 2) and slide (F, 2, 2) that leg's)."""
+    n = len(out)
     travel = np.arange(n)[:, None] / n * belt[None, :]  # (F, 2) the belt's displacement (the loop from frame 0)
-    release = max(1, int(round(release_s * rate)))
     longest = max(1, int(round(HOLD_ON_S * rate)))
-    moves = []
-    for k, leg in enumerate(legs):
-        foot = foot_points(out, leg)[..., [0, 2]] + travel[:, None, :]  # (F, 2, 2) overground
-        hold = contact[:, k].copy()
-        touch = hold.any(axis=1)
-        # a foot that leaves the floor still going backwards (an exaggerated push-off) is held on
-        # until it swings forward, for HOLD_ON_S at most
-        for start, length in circular_runs(touch):
-            last = (start + length - 1) % n
-            p = 1 if hold[last, 1] else 0
-            for j in range(1, longest + 1):
-                f = (last + j) % n
-                if touch[f] or foot[f, p, 1] - foot[(f - 1) % n, p, 1] + (belt[1] if f == 0 else 0.0) >= 0.0:
-                    break
-                hold[f, p] = True
-        touch = hold.any(axis=1)
-        fix = np.zeros((n, 2))
-        held = np.zeros(n, dtype=bool)
-        for start, length in circular_runs(touch):
-            idx = (start + np.arange(length)) % n
-            c = hold[idx]  # (L, 2)
-            first = np.argmax(c, axis=0)  # where each point first touches in the run
-            # a point's hold: where it first touched; unwrapping the belt across the loop's end
-            unwrap = np.where(idx < idx[0], 1.0, 0.0)[:, None] * belt[None, :]
-            at = foot[idx] + unwrap[:, None, :]
-            # each point's path: from where it first touched, moving as `slide` says after that
-            path = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(slide[idx, k][:-1], axis=0)])
-            anchor = at[first, [0, 1]][None] + path - path[first, [0, 1]][None]  # (L, 2, 2)
-            # a point's share of the hold fades in and out over `pass_s`, so the leg does not swing fast
-            # as the hold passes from the heel to the toes
-            share = np.clip(np.stack([_ramp(c[:, p], passing) for p in range(2)], axis=1), 0.0, 1.0)
-            want = share[..., None] * (anchor - at)
-            fix[idx] = want.sum(axis=1) / np.maximum(share.sum(axis=1), 1e-9)[:, None]
-            held[idx] = True
-            after = (start + length + np.arange(1, release + 1)) % n
-            fade = (1 - np.arange(1, release + 1) / (release + 1))[:, None]
-            free = ~held[after] & ~touch[after]
-            fix[after[free]] = (fix[idx[-1]] * fade)[free]
-        d = np.zeros((n, 3))
-        d[:, [0, 2]] = circular_mean(fix, passing) * touch_or_near(touch, release)[:, None]
-        moves.append(d)
-    return _swing_legs(out, legs, moves), belt * rate / n
+    foot = foot_points(out, leg)[..., [0, 2]] + travel[:, None, :]  # (F, 2, 2) overground
+    hold = contact.copy()
+    touch = hold.any(axis=1)
+    # a foot that leaves the floor still going backwards (an exaggerated push-off) is held on
+    # until it swings forward, for HOLD_ON_S at most
+    for start, length in circular_runs(touch):
+        last = (start + length - 1) % n
+        p = 1 if hold[last, 1] else 0
+        for j in range(1, longest + 1):
+            f = (last + j) % n
+            if touch[f] or foot[f, p, 1] - foot[(f - 1) % n, p, 1] + (belt[1] if f == 0 else 0.0) >= 0.0:
+                break
+            hold[f, p] = True
+    touch = hold.any(axis=1)
+    fix = np.zeros((n, 2))
+    held = np.zeros(n, dtype=bool)
+    for start, length in circular_runs(touch):
+        idx = (start + np.arange(length)) % n
+        c = hold[idx]  # (L, 2)
+        first = np.argmax(c, axis=0)  # where each point first touches in the run
+        # a point's hold: where it first touched; unwrapping the belt across the loop's end
+        unwrap = np.where(idx < idx[0], 1.0, 0.0)[:, None] * belt[None, :]
+        at = foot[idx] + unwrap[:, None, :]
+        # each point's path: from where it first touched, moving as `slide` says after that
+        path = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(slide[idx][:-1], axis=0)])
+        anchor = at[first, [0, 1]][None] + path - path[first, [0, 1]][None]  # (L, 2, 2)
+        # a point's share of the hold fades in and out over `pass_s`, so the leg does not swing fast
+        # as the hold passes from the heel to the toes
+        share = np.clip(np.stack([_ramp(c[:, p], passing) for p in range(2)], axis=1), 0.0, 1.0)
+        want = share[..., None] * (anchor - at)
+        fix[idx] = want.sum(axis=1) / np.maximum(share.sum(axis=1), 1e-9)[:, None]
+        held[idx] = True
+        after = (start + length + np.arange(1, release + 1)) % n
+        fade = (1 - np.arange(1, release + 1) / (release + 1))[:, None]
+        free = ~held[after] & ~touch[after]
+        fix[after[free]] = (fix[idx[-1]] * fade)[free]
+    d = np.zeros((n, 3))
+    d[:, [0, 2]] = circular_mean(fix, passing) * touch_or_near(touch, release)[:, None]
+    return d
 
 
-def walker_slide(own: np.ndarray, own_times: np.ndarray, ref_contact: np.ndarray, clip_times: np.ndarray, n: int,
+def walker_slide(own: np.ndarray, own_times: np.ndarray, ref_contact: np.ndarray, clip_times: np.ndarray, *, n: int,
                  legs: list[Leg]) -> np.ndarray:
     """(n, 2, 2, 2) how far each leg's heel and toes move over the floor (cm, x and z) from each frame
     of a synthesised loop of n frames to the next, as the walker's own recorded feet do at the same
@@ -331,14 +352,14 @@ def touch_or_near(touch: np.ndarray, release: int) -> np.ndarray:
     return near.astype(float)
 
 
-def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, rate: float, contact: np.ndarray) -> np.ndarray:
+def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, rate: float, *, contact: np.ndarray) -> np.ndarray:
     """New (F, P, 3) points of a looping clip at `rate` Hz in which no foot point (heel, ankle, toes
     and the points below the ankle) goes below `floor` (cm). A foot standing on the floor (contact
     (F, 2, 2), the walker's timing), or within NEAR_FLOOR_S of standing, that would sink lifts the
     whole body by the shortfall, so no straight knee is bent (a knee near straight turns fast under
     the least change of the leg's length); a foot in the air that would scrape the floor is raised
-    with leg IK (:func:`limb_ik`; its knee is bent then, far from the straight knee's fast turn). Each lift comes and goes at LIFT_CM_S at most; frames where no
-    foot is below and no lift is coming or going are unchanged."""
+    with leg IK (:func:`limb_ik`; its knee is bent then, far from the straight knee's fast turn). Each lift comes and
+    goes at LIFT_CM_S at most; frames where no foot is below and no lift is coming or going are unchanged."""
     n = len(points)
     gap = np.abs(np.arange(n)[:, None] - np.arange(n)[None, :])
     gap = np.minimum(gap, n - gap)
@@ -347,10 +368,11 @@ def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, rate: float, co
     # a foot about to land or just leaving has its knee near straight: it lifts the body too
     near = max(1, int(round(NEAR_FLOOR_S * rate)))
     stands = np.stack([touch_or_near(contact[:, k].any(axis=1), near).astype(bool)
-                       | touch_or_near(contact[::-1, k].any(axis=1), near)[::-1].astype(bool) for k in range(len(legs))],
+                       | touch_or_near(contact[::-1, k].any(axis=1), near)[::-1].astype(bool)
+                       for k in range(len(legs))],
                       axis=1)
-    short = np.max([np.where(stands[:, k], np.maximum(floor - low(points, leg), 0.0), 0.0) for k, leg in enumerate(legs)],
-                   axis=0)
+    short = np.max([np.where(stands[:, k], np.maximum(floor - low(points, leg), 0.0), 0.0)
+                    for k, leg in enumerate(legs)], axis=0)
     out = points.copy()
     out[..., 1] += cone(short)[:, None]
     for k, leg in enumerate(legs):
@@ -360,7 +382,7 @@ def lift_feet(points: np.ndarray, legs: list[Leg], floor: float, rate: float, co
     return out
 
 
-def limb_ik(top: np.ndarray, middle: np.ndarray, end: np.ndarray, target: np.ndarray, upper: float,
+def limb_ik(top: np.ndarray, middle: np.ndarray, end: np.ndarray, target: np.ndarray, *, upper: float,
             lower: float, bend: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Middle joint (F, 3) and the end it reaches (F, 3) of a two-bone limb (top, middle, end: (F, 3)
     each; a hip, knee and ankle) aimed at `target` (F, 3) with bone lengths `upper` and `lower` (cm).
@@ -401,7 +423,8 @@ def _lift_in_air(points: np.ndarray, leg: Leg, lift: np.ndarray) -> np.ndarray:
     upper = float(np.linalg.norm(points[:, leg.knee] - points[:, leg.hip], axis=1).mean())
     lower = float(np.linalg.norm(points[:, leg.ankle] - points[:, leg.knee], axis=1).mean())
     forward = np.tile([0.0, 0.0, 1.0], (len(moved), 1))
-    new_knee, new_ankle = limb_ik(hip, knee, ankle, ankle + lift[moved, None] * [0.0, 1.0, 0.0], upper, lower, forward)
+    new_knee, new_ankle = limb_ik(hip, knee, ankle, ankle + lift[moved, None] * [0.0, 1.0, 0.0], upper=upper,
+                                  lower=lower, bend=forward)
     out[moved, leg.knee] = new_knee
     out[moved, leg.ankle] = new_ankle
     for p in leg.foot:

@@ -24,7 +24,8 @@ import platformdirs
 import pooch
 import requests
 from tqdm.auto import tqdm
-from .commands import CommandError
+
+from core.commands import CommandError
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,7 @@ def cache_folder(name: str, cache_dir: str | os.PathLike | None = None) -> Path:
 
 
 def fetch(name: str = "bandai-namco", cache_dir: str | os.PathLike | None = None, base_url: str | None = None,
-          files: list[str] | None = None, progress: bool = True) -> Path:
+          files: list[str] | None = None, *, progress: bool = True) -> Path:
     """Download (or find in the cache) a data set's files, verified; returns their folder.
 
     files: a subset of the data set's file names (default: all). progress: a tqdm bar over files.

@@ -29,6 +29,7 @@ from .motion import Motion
 from .pose import Pose
 from .skeleton import Skeleton
 
+
 def demo_skeleton(scale: float = 1.0) -> Skeleton:
     """The demo walkers' skeleton: the figure's template (a 1.7 m figure), lengths scaled by `scale`."""
     return figure_skeleton(TEMPLATE * scale, TEMPLATE_ENDS * scale)
@@ -80,7 +81,8 @@ def _joint_angles(w: _Walker, phase: np.ndarray, amp: np.ndarray) -> np.ndarray:
         ankle = _ANKLE(ph) * w.ankle_amp
         arm = -15 * w.arm_amp * np.cos(two_pi * ph) + w.arm_off + 3
         elbow = w.elbow + 8 * w.arm_amp * (1 - np.cos(two_pi * ph)) / 2
-        j = {n: FIGURE_NAMES.index(f"{n}_{side}") for n in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm", "Shoulder")}
+        j = {n: FIGURE_NAMES.index(f"{n}_{side}") for n in ("UpperLeg", "LowerLeg", "Foot", "UpperArm", "LowerArm",
+                                                            "Shoulder")}
         # X: positive moves a downward bone backward, so flexion of hip, shoulder, elbow is negative X
         ang[:, j["UpperLeg"], 1] = -amp * hip
         ang[:, j["UpperLeg"], 0] = sign * w.width * amp - sign * 2 * (1 - amp)
@@ -102,7 +104,7 @@ def _joint_angles(w: _Walker, phase: np.ndarray, amp: np.ndarray) -> np.ndarray:
     return ang
 
 
-def _walk(w: _Walker, fps: float, cycles: float, ramp: float, name: str) -> Motion:
+def _walk(w: _Walker, fps: float, cycles: float, ramp: float, *, name: str) -> Motion:
     sk = demo_skeleton(w.size)
     n = int(round(cycles * w.cycle * fps)) + 1
     t = np.arange(n) / fps
@@ -148,4 +150,4 @@ def demo_walkers(n: int = 26, seed: int = 0, fps: float = 30.0, cycles: float = 
         raise ValueError(f"n must be at least 1, got {n}")
     rng = np.random.default_rng(seed)
     walkers = [_Walker(rng) for _ in range(n)]
-    return [_walk(w, fps, cycles, 1.0, f"demo_{i:02d}") for i, w in enumerate(walkers)]
+    return [_walk(w, fps, cycles, 1.0, name=f"demo_{i:02d}") for i, w in enumerate(walkers)]

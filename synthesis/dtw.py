@@ -16,6 +16,15 @@ _INF = np.inf
 
 @njit(cache=True, nogil=True)
 def _dtw_kernel(cost, limit, code):
+    total = _dtw_fill(cost, limit, code)
+    if total == _INF:
+        return np.empty((0, 2), dtype=np.int64), total
+    return _dtw_backtrack(code, limit), total
+
+
+@njit(cache=True, nogil=True)
+def _dtw_fill(cost, limit, code):
+    """The accumulated cost of the cheapest slope-limited path, `code` filled for its backtrack."""
     n, m = cost.shape
     s = 2 * limit + 1  # state 0: diagonal/start; 1..limit: k vertical steps; limit+1..2limit: k horizontal
     # Two rolling rows of accumulated cost per state, and of the cheapest over all states and over
@@ -54,24 +63,7 @@ def _dtw_kernel(cost, limit, code):
                 if x < h:
                     h = x
                     kh = k
-            if d <= h:
-                dh = d
-                adh = 0
-            else:
-                dh = h
-                adh = kh
-            if d <= v:
-                dv = d
-                adv = 0
-            else:
-                dv = v
-                adv = kv
-            if dv <= h:
-                best = dv
-                aall = adv
-            else:
-                best = h
-                aall = kh
+            dh, adh, dv, adv, best, aall = _cheapest(d, (v, kv), (h, kh))
             cur_all[q] = best
             cur_dh[q] = dh
             left_dv = dv
@@ -80,10 +72,27 @@ def _dtw_kernel(cost, limit, code):
         prev_all, cur_all = cur_all, prev_all
         prev_dh, cur_dh = cur_dh, prev_dh
         prev_all[0] = _INF
-    total = prev_all[m]
+    return prev_all[m]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cheapest(d, vertical, horizontal):
+    """Of a cell's diagonal (d), cheapest vertical (v, state kv) and horizontal (h, state kh) costs:
+    the cheapest over {diagonal, horizontal}, over {diagonal, vertical} and over all, each with its state."""
+    v, kv = vertical
+    h, kh = horizontal
+    dh, adh = (d, 0) if d <= h else (h, kh)
+    dv, adv = (d, 0) if d <= v else (v, kv)
+    best, aall = (dv, adv) if dv <= h else (h, kh)
+    return dh, adh, dv, adv, best, aall
+
+
+@njit(cache=True, nogil=True)
+def _dtw_backtrack(code, limit):
+    """The cheapest path (L, 2) from (0, 0) to the last cell, read back from `code`."""
+    n, m = code.shape
+    s = 2 * limit + 1
     path = np.empty((n + m, 2), dtype=np.int64)
-    if total == _INF:
-        return path[:0], total
     i, j = n - 1, m - 1
     state = code[i, j] % s
     length = 0
@@ -103,7 +112,9 @@ def _dtw_kernel(cost, limit, code):
         else:
             j -= 1
             state = code[i, j] // (s * s) if state == limit + 1 else state - 1
-    return path[:length][::-1].copy(), total
+    return path[:length][::-1].copy()
+
+
 
 
 @njit(cache=True, nogil=True)

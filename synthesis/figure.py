@@ -30,19 +30,27 @@ joint), ``LowerArm`` (elbow), ``Hand`` (wrist), ``UpperLeg`` (hip joint), ``Lowe
 """
 from __future__ import annotations
 
-import fnmatch
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .joint_map import (FIGURE_NAMES, FIGURE_PARENTS, CaptureError, JointMapError, body_left, map_joints, side_votes,
-                        windows_text)
+from .joint_map import (
+    FIGURE_NAMES,
+    FIGURE_PARENTS,
+    CaptureError,
+    JointMapError,
+    body_left,
+    map_joints,
+    side_votes,
+    windows_text,
+)
 from .pose import Pose
 from .retarget import STUB_CM
 from .skeleton import Skeleton
+from .units import UNITS, walker_unit
 
 _ROT = ("Zrotation", "Xrotation", "Yrotation")
 # rest offsets (cm) of a 1.7 m figure, arms hanging, +X to the figure's left, +Z forward; their
@@ -58,41 +66,14 @@ TEMPLATE_ENDS = np.array([[0, 14, 1], [0, -17, 0], [0, -17, 0], [0, 0, 6], [0, 0
 # where a missing joint goes on the line from its figure parent to its figure child (the template's share)
 _FILL_AT = {"Spine": 0.4, "Neck": 0.7, "Shoulder_L": 0.55, "Shoulder_R": 0.55, "Toes_L": 0.7, "Toes_R": 0.7}
 
-UNITS = {"mm": 0.1, "cm": 1.0, "m": 100.0, "in": 2.54, "cmu": 2.54 / 0.45}  # cm per file unit
-HEIGHT_CM = (90.0, 220.0)  # lowest foot point to top of head, walking: a child of four to a tall adult
 UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
-
-
-def unit_for(name: str, unit: str | Mapping[str, str]) -> str:
-    """A take's unit setting: `unit` itself, or from a table of take-name patterns (shell-style,
-    ``child_*``) to units, the first pattern the name matches ('auto' where none does): one rig's
-    takes in a pooled folder given their unit, the others' found."""
-    if isinstance(unit, str):
-        return unit
-    return next((u for pattern, u in unit.items() if fnmatch.fnmatchcase(name, pattern)), "auto")
-
-
-def parse_units(values: Sequence[str]) -> str | dict[str, str]:
-    """The --unit options of a command: one UNIT for every take, or PATTERN=UNIT each (ValueError
-    naming the one that is neither)."""
-    table = {}
-    for v in values:
-        pattern, _, unit = v.rpartition("=")
-        if unit not in ("auto", *UNITS) or (not pattern and "=" in v):
-            raise ValueError(f"--unit {v}: expected a unit ({', '.join(('auto', *UNITS))}) or PATTERN=UNIT "
-                             "(a take-name pattern such as 'child_*=in')")
-        if not pattern:
-            if len(values) > 1:
-                raise ValueError(f"--unit {v}: with more than one --unit, each is PATTERN=UNIT")
-            return unit
-        table[pattern] = unit
-    return table
 
 
 def figure_skeleton(offsets: np.ndarray | None = None, end_offsets: np.ndarray | None = None) -> Skeleton:
     """The figure's skeleton with the given (21, 3) offsets and (5, 3) End Site offsets in cm
     (the template's when None). The root has position and ZXY rotation channels, the rest ZXY."""
-    channels = tuple(("Xposition", "Yposition", "Zposition") + _ROT if j == 0 else _ROT for j in range(len(FIGURE_NAMES)))
+    channels = tuple(("Xposition", "Yposition", "Zposition") + _ROT if j == 0 else _ROT
+                     for j in range(len(FIGURE_NAMES)))
     return Skeleton(FIGURE_NAMES, np.array(FIGURE_PARENTS), TEMPLATE if offsets is None else offsets, channels,
                     np.array(END_JOINTS), TEMPLATE_ENDS if end_offsets is None else end_offsets)
 
@@ -167,19 +148,33 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
     """
     sk = pose.skeleton
     glob_r, glob_p = pose.global_transforms()
-    roles = map_joints(sk, joint_map, pose.name, glob_p, pose.fps)
+    roles = map_joints(sk, joint_map, pose.name, glob_p, fps=pose.fps)
     rest = _rest_positions(sk, pose.translations.mean(axis=0))
     leaves = {f: roles[FIGURE_NAMES[f]] if roles[FIGURE_NAMES[f]] is not None else roles[FIGURE_NAMES[f - 1]]
               for f in END_JOINTS}
-    tips = {f: _tip(pose, glob_r, glob_p, rest, j) for f, j in leaves.items()}
+    tips = {f: _tip(pose, glob_r, glob_p, rest, joint=j) for f, j in leaves.items()}
     up_axis, turn = _up_axis(pose.name, glob_p, roles, up)
-    scale_unit, height = _unit(pose.name, glob_p @ turn.T, {f: None if t is None else t[0] @ turn.T
-                                                            for f, t in tips.items()}, roles, unit)
+    scale_unit, height = walker_unit(pose.name, glob_p @ turn.T, {f: None if t is None else t[0] @ turn.T
+                                                            for f, t in tips.items()}, roles, unit=unit)
     s = UNITS[scale_unit]
     glob_p = s * glob_p @ turn.T
     tips = {f: None if t is None else (s * t[0] @ turn.T, s * t[1] @ turn.T) for f, t in tips.items()}
 
-    n, frames = len(FIGURE_NAMES), pose.n_frames
+    point, end_point = _figure_points(glob_p, roles, tips, pose.n_frames)
+    _check_sides(pose.name, point, pose.fps, capture_names={r: None if roles[r] is None else sk.names[roles[r]]
+                                                  for r in ("UpperLeg_L", "UpperLeg_R", "UpperArm_L", "UpperArm_R")})
+    figure = _figure_pose(pose, point, end_point, tips, height=height)
+    mapped = {j for j in roles.values() if j is not None}
+    capture = Capture(scale_unit, up_axis, height,
+                      {r: None if roles[r] is None else sk.names[roles[r]] for r in FIGURE_NAMES},
+                      tuple(sk.names[j] for j in range(sk.n_joints) if j not in mapped), unit == up == "auto")
+    return figure, capture
+
+
+def _figure_points(glob_p: np.ndarray, roles: dict, tips: dict, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 21, 3) each figure joint's position (cm, +Y up), from the capture's joint or filled in
+    along its bone, and (F, ends, 3) each end joint's End Site (NaN where the take has none)."""
+    n = len(FIGURE_NAMES)
     point = np.zeros((frames, n, 3))  # each figure joint, from the capture
     for f, role in enumerate(FIGURE_NAMES):
         if roles[role] is not None:
@@ -199,12 +194,17 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
             child = point[:, f + 1]
         point[:, f] = point[:, p] + lam * (child - point[:, p])
 
-    _check_sides(pose.name, point, pose.fps, capture_names={r: None if roles[r] is None else sk.names[roles[r]]
-                                                  for r in ("UpperLeg_L", "UpperLeg_R", "UpperArm_L", "UpperArm_R")})
+    return point, end_point
+
+
+def _figure_pose(pose: Pose, point: np.ndarray, end_point: np.ndarray, tips: dict, *, height: float) -> Pose:
+    """The figure's pose (its skeleton's bones the median over frames) that puts its joints at `point`."""
+    n, frames = len(FIGURE_NAMES), pose.n_frames
     world = _frames(point, end_point)
     offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
     for c in range(1, n):  # a bone in its joint's frame: the median over frames (a folded joint may bend)
-        offsets[c] = np.median(np.einsum("fji,fj->fi", world[:, FIGURE_PARENTS[c]], point[:, c] - point[:, FIGURE_PARENTS[c]]),
+        offsets[c] = np.median(np.einsum("fji,fj->fi", world[:, FIGURE_PARENTS[c]], point[:, c] - point[:,
+            FIGURE_PARENTS[c]]),
                                axis=0)
     for e, f in enumerate(END_JOINTS):
         if tips[f] is None:  # no End Site: the template's, for the walker's height
@@ -220,11 +220,7 @@ def to_figure(pose: Pose, joint_map: Mapping[str, str | None] | None = None, uni
     trans[:, 0] = point[:, 0]
     quat = Rotation.from_matrix(local_r.reshape(-1, 3, 3)).as_quat().reshape(frames, n, 4)
     figure = Pose(figure_skeleton(offsets, end_offsets), quat, trans, pose.fps, pose.name)
-    mapped = {j for j in roles.values() if j is not None}
-    capture = Capture(scale_unit, up_axis, height,
-                      {r: None if roles[r] is None else sk.names[roles[r]] for r in FIGURE_NAMES},
-                      tuple(sk.names[j] for j in range(sk.n_joints) if j not in mapped), unit == up == "auto")
-    return figure, capture
+    return figure
 
 
 # each single-bone joint's twist about its bone comes from a direction the figure itself shows: a
@@ -241,7 +237,8 @@ def _check_sides(name: str, point: np.ndarray, fps: float, capture_names: dict) 
     forward is where the knees bend), or whose legs and arms disagree on it, naming the joints and
     the windows."""
     at = {r: point[:, FIGURE_NAMES.index(r)] for r in FIGURE_NAMES}
-    left = body_left(at["Chest"] - at["Hips"], [(at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"]) for s in "LR"])
+    left = body_left(at["Chest"] - at["Hips"], [(at[f"UpperLeg_{s}"], at[f"LowerLeg_{s}"], at[f"Foot_{s}"])
+                                                for s in "LR"])
     label = name or "walk"
     for what, role in (("legs", "UpperLeg"), ("arms", "UpperArm")):
         votes, bounds = side_votes(at[f"{role}_L"], at[f"{role}_R"], left, fps)
@@ -251,9 +248,10 @@ def _check_sides(name: str, point: np.ndarray, fps: float, capture_names: dict) 
         where = (f"right at {windows_text(votes, bounds, -1, fps)} and on its left at "
                  f"{windows_text(votes, bounds, 1, fps)}" if (votes > 0).any() else "right over the whole take")
         why = " (the legs and the arms disagree on which side is left)" if what == "arms" and (votes < 0).all() else ""
-        raise JointMapError(f"{label}: of the {what}' joints {joints}, the one named left lies on the walker's {where}, "
-                            f"forward being where its knees bend{why}; correct the sides in a joint map (README 'Your own "
-                            "motion capture')")
+        raise JointMapError(f"{label}: of the {what}' joints {joints}, the one named left lies on the "
+                            f"walker's {where}, "
+                            f"forward being where its knees bend{why}; correct the sides in a joint map "
+                            "(docs/motion-capture.md)")
 
 
 def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:
@@ -423,7 +421,7 @@ def _rest_positions(sk: Skeleton, offsets: np.ndarray) -> np.ndarray:
 
 
 def _tip(pose: Pose, glob_r: np.ndarray, glob_p: np.ndarray, rest: np.ndarray,
-         joint: int) -> tuple[np.ndarray, np.ndarray] | None:
+         *, joint: int) -> tuple[np.ndarray, np.ndarray] | None:
     """(F, 3) positions and (3,) rest position of the End Site below `joint` farthest from it at
     rest (a fingertip rather than a thumb, the head's top), or None when there is none."""
     sk = pose.skeleton
@@ -449,31 +447,6 @@ def _up_axis(name: str, positions: np.ndarray, roles: dict, up: str) -> tuple[st
     vec = np.zeros(3)
     vec["xyz".index(up[-1])] = -1.0 if up.startswith("-") else 1.0
     return up, _arc(vec[None], np.array([[0.0, 1.0, 0.0]]))[0].round(12)
-
-
-def _unit(name: str, positions: np.ndarray, tips: dict, roles: dict, unit: str) -> tuple[str, float]:
-    """The file's length unit and the walker's height (cm), lowest foot point to the top of the
-    head (the head's End Site where it has one), median over frames; positions already +Y up."""
-    head = [positions[:, roles["Head"], 1]] + ([tips[4][:, 1]] if tips.get(4) is not None else [])
-    feet = [positions[:, roles[r], 1] for r in ("Foot_L", "Foot_R", "Toes_L", "Toes_R") if roles[r] is not None]
-    feet += [tips[f][:, 1] for f in (16, 20) if tips.get(f) is not None]
-    height = float(np.median(np.max(head, axis=0) - np.min(feet, axis=0)))
-    if unit == "auto":
-        fits = [u for u, cm in UNITS.items() if HEIGHT_CM[0] <= height * cm <= HEIGHT_CM[1]]
-        give = (f"give the unit: --unit UNIT (build_stimuli, exaggerate) or the protocol's unit, or for these takes "
-                f"alone --unit '{name or 'NAME'}*=UNIT' beside the others'")
-        if not fits:
-            raise CaptureError(f"{name or 'walk'}: the walker is {height:.4g} file units tall (lowest foot point to the "
-                               f"top of the head), which is a person's {HEIGHT_CM[0] / 100:g}-{HEIGHT_CM[1] / 100:g} m "
-                               f"in none of the units {', '.join(UNITS)}; {give}")
-        if len(fits) > 1:
-            heights = " or ".join(f"{height * UNITS[u] / 100:.2f} m in {u}" for u in fits)
-            raise CaptureError(f"{name or 'walk'}: the walker is {height:.4g} file units tall (lowest foot point to the "
-                               f"top of the head), which is {heights}: the unit cannot be told; {give}")
-        unit = fits[0]
-    if unit not in UNITS:
-        raise CaptureError(f"{name or 'walk'}: the unit must be one of {', '.join(UNITS)}, got {unit!r}")
-    return unit, height * UNITS[unit]
 
 
 _REST_FRAMES = _template_frames()  # after the helpers it is computed with

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
+from core.commands import CommandError
+
 from .skeleton import Skeleton
-from .commands import CommandError
 
 
 class GaitCycleError(CommandError, ValueError):
@@ -94,7 +95,7 @@ def _periodic(positions: np.ndarray, events) -> GaitEvents:
     return GaitEvents(keep(ev.left), keep(ev.right))
 
 
-def is_loop(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, tolerance: float = 6.0) -> bool:
+def is_loop(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, *, tolerance: float = 6.0) -> bool:
     """Whether a clip loops: its last frame repeats its first phase, and it holds at most two
     gait cycles (fewer than four left heel strikes), as the loops this package writes do.
 
@@ -134,7 +135,7 @@ class CycleCut:
     speed: float
 
 
-def steady_pairs(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "",
+def steady_pairs(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, *, name: str = "",
                  tolerance: float = 0.15) -> list[CycleCut]:
     """Every pair of consecutive steady gait cycles starting at a left heel strike, nearest the
     middle of the take first.
@@ -193,7 +194,7 @@ def one_cycle(positions: np.ndarray, root: int, feet: tuple[int, int], fps: floa
     return CycleCut(s, e, e, (r, r), speed)
 
 
-def loop_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, name: str = "") -> CycleCut:
+def loop_cycles(positions: np.ndarray, root: int, feet: tuple[int, int], fps: float, *, name: str = "") -> CycleCut:
     """Two gait cycles of a looping clip (last frame = first phase), from the left heel strike
     nearest its first frame.
 

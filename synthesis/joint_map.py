@@ -19,12 +19,14 @@ from __future__ import annotations
 import re
 import tomllib
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from core.commands import CommandError
+
 from .skeleton import Skeleton
-from .commands import CommandError
 
 FIGURE_NAMES = ("Hips", "Spine", "Chest", "Neck", "Head",
                 "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
@@ -117,7 +119,8 @@ def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str |
     for role, joint in table.items():
         if role not in FIGURE_NAMES:
             raise JointMapError(f"{where}: {role!r} is not a role of the figure; roles are {', '.join(FIGURE_NAMES)}")
-        joint = MISSING if joint is None else joint  # a map already checked says "none" as None: checking it again is a no-op
+        # a map already checked says "none" as None: checking it again is a no-op
+        joint = MISSING if joint is None else joint
         if not isinstance(joint, str) or not joint:
             raise JointMapError(f"{where}: {role} must be a joint name (or \"{MISSING}\" for none), got {joint!r}")
         if joint == MISSING and role not in FILLABLE:
@@ -127,7 +130,7 @@ def check_joint_map(table: Mapping, where: str = "joint_map") -> dict[str, str |
 
 
 def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None,
-               name: str = "", positions: np.ndarray | None = None, fps: float = 30.0) -> dict[str, int | None]:
+               name: str = "", positions: np.ndarray | None = None, *, fps: float = 30.0) -> dict[str, int | None]:
     """Figure role -> joint index in `skeleton` (None: filled in by the figure).
 
     given: a lab's map (role -> joint name, None for none), used before anything the names say, for
@@ -143,7 +146,8 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
     given = check_joint_map(given or {}, f"{label}: joint map")
     named = {r: j for r, j in given.items() if j is not None}
     present = [r for r, j in named.items() if j in sk.names]
-    if named and not present:  # a lab's map is for its own rig: a take of another (the shared sample's) goes by its names
+    # a lab's map is for its own rig: a take of another (the shared sample's) goes by its names
+    if named and not present:
         given = {}
     roles: dict[str, int | None] = {}
     for role, joint in given.items():
@@ -152,7 +156,8 @@ def map_joints(skeleton: Skeleton, given: Mapping[str, str | None] | None = None
             continue
         if joint not in sk.names:
             raise JointMapError(f"{label}: the joint map gives {role} = {joint!r}, which is not a joint of it (it has "
-                                f"{', '.join(repr(named[r]) for r in present)} of the map's joints, so the map is taken "
+                                f"{', '.join(repr(named[r]) for r in present)} of the map's joints, so the "
+                                f"map is taken "
                                 f"to be for its rig); its joints are {', '.join(sk.names)}")
         roles[role] = sk.names.index(joint)
     split = [split_name(n) for n in sk.names]
@@ -283,79 +288,115 @@ def by_structure(sk: Skeleton, positions: np.ndarray, fps: float = 30.0, name: s
     Joints at one place (zero-length ones) count as one. Left and right: :func:`side_votes` over
     the take (positions (F, J, 3) at `fps` Hz); a take whose windows disagree raises JointMapError
     naming it and them."""
-    pose = np.median(positions, axis=0)
-    kids = [sk.children(j) for j in range(sk.n_joints)]
-    size = np.ones(sk.n_joints, dtype=int)
-    for j in range(sk.n_joints - 1, 0, -1):
-        size[sk.parents[j]] += size[j]
+    tree = _Tree.of(sk, positions)
+    found = _body_limbs(tree)
+    if found is None:
+        return {}
+    pelvis, chest, legs, arms, head_path = found
+    left = body_left(positions[:, head_path[-1]] - positions[:, pelvis],
+                     [tuple(positions[:, g[i][-1]] for i in (1, 2, 3)) for g in legs])
+    leg_of = _sides(sk, positions, left, fps, name=name, what="leg", limbs=legs, joint=1)
+    arm_of = _sides(sk, positions, left, fps, name=name, what="arm", limbs=arms, joint=-3)
+    return _roles(tree, pelvis, chest, legs, arms=arms, head_path=head_path, leg_of=leg_of, arm_of=arm_of)
 
-    def fork(j: int) -> int | None:
-        while len(kids[j]) < 3:
-            if len(kids[j]) != 1:
+
+@dataclass(frozen=True, eq=False)
+class _Tree:
+    """A skeleton with its take's median pose (J, 3), each joint's children and subtree size."""
+
+    sk: Skeleton
+    pose: np.ndarray
+    kids: list
+    size: np.ndarray
+
+    @classmethod
+    def of(cls, sk: Skeleton, positions: np.ndarray) -> "_Tree":
+        size = np.ones(sk.n_joints, dtype=int)
+        for j in range(sk.n_joints - 1, 0, -1):
+            size[sk.parents[j]] += size[j]
+        return cls(sk, np.median(positions, axis=0), [sk.children(j) for j in range(sk.n_joints)], size)
+
+    def fork(self, j: int) -> int | None:
+        """The first joint from j down with three branches, or None where a branch ends first."""
+        while len(self.kids[j]) < 3:
+            if len(self.kids[j]) != 1:
                 return None
-            j = kids[j][0]
+            j = self.kids[j][0]
         return j
 
-    def path(j: int, start: int) -> list[int]:
+    def path(self, j: int, start: int) -> list[int]:
         """From j down to the leaf of its subtree farthest from `start`."""
+        sk, pose = self.sk, self.pose
         below = [k for k in range(j, sk.n_joints) if sk.is_below(k, j, inclusive=True)]
-        leaf = max((k for k in below if not kids[k]), key=lambda k: np.linalg.norm(pose[k] - pose[start]))
+        leaf = max((k for k in below if not self.kids[k]), key=lambda k: np.linalg.norm(pose[k] - pose[start]))
         return sk.chain(int(sk.parents[j]), leaf)
 
-    def groups(start: int, chain: list[int]) -> list[list[int]]:
-        out, here = [[start]], pose[start]
+    def groups(self, start: int, chain: list[int]) -> list[list[int]]:
+        """The chain's joints grouped where they lie at one place (zero-length bones)."""
+        out, here = [[start]], self.pose[start]
         for k in chain:
-            if np.linalg.norm(pose[k] - here) <= 1e-6 * (1 + np.abs(here).max()):
+            if np.linalg.norm(self.pose[k] - here) <= 1e-6 * (1 + np.abs(here).max()):
                 out[-1].append(k)
             else:
                 out.append([k])
-                here = pose[k]
+                here = self.pose[k]
         return out
 
-    pelvis = fork(0)
+
+def _body_limbs(tree: _Tree):
+    """(pelvis, chest, the two legs' and arms' joint groups, the head's path), or None where the
+    hierarchy is not a body's."""
+    pelvis = tree.fork(0)
     if pelvis is None:
-        return {}
-    branches = sorted(kids[pelvis], key=lambda k: -size[k])
-    chest = fork(branches[0])
+        return None
+    branches = sorted(tree.kids[pelvis], key=lambda k: -tree.size[k])
+    chest = tree.fork(branches[0])
     if chest is None or len(branches) < 3:
-        return {}
-    legs = [groups(pelvis, path(k, pelvis)) for k in branches[1:3]]
-    tops = kids[chest]
+        return None
+    legs = [tree.groups(pelvis, tree.path(k, pelvis)) for k in branches[1:3]]
+    tops = tree.kids[chest]
     if len(tops) < 3 or any(len(g) < 4 for g in legs):
-        return {}
+        return None
     # the arms are the two branches most alike (as many joints, as long), whatever the pose; the
     # head the one of the others reaching farthest from the pelvis
-    reach = {k: sum(np.linalg.norm(sk.offsets[c]) for c in path(k, chest)[1:]) for k in tops}
+    reach = {k: sum(np.linalg.norm(tree.sk.offsets[c]) for c in tree.path(k, chest)[1:]) for k in tops}
     pair = min(((a, b) for i, a in enumerate(tops) for b in tops[i + 1:]),
-               key=lambda ab: (size[ab[0]] != size[ab[1]], abs(reach[ab[0]] - reach[ab[1]]) / max(*map(reach.get, ab), 1e-12)))
-    head_path = path(max((k for k in tops if k not in pair),
-                         key=lambda k: np.linalg.norm(pose[path(k, pelvis)[-1]] - pose[pelvis])), pelvis)
-    arm_paths = [path(k, chest) for k in pair]
+               key=lambda ab: (tree.size[ab[0]] != tree.size[ab[1]],
+                               abs(reach[ab[0]] - reach[ab[1]]) / max(*map(reach.get, ab), 1e-12)))
+    head_path = tree.path(max((k for k in tops if k not in pair),
+                              key=lambda k: np.linalg.norm(tree.pose[tree.path(k, pelvis)[-1]] - tree.pose[pelvis])),
+                          pelvis)
+    arm_paths = [tree.path(k, chest) for k in pair]
     arms = []
     for p in arm_paths:
-        hand = next((i for i, k in enumerate(p) if len(kids[k]) > 1), len(p) - 1)
-        arms.append(groups(chest, p[:hand + 1]))
+        hand = next((i for i, k in enumerate(p) if len(tree.kids[k]) > 1), len(p) - 1)
+        arms.append(tree.groups(chest, p[:hand + 1]))
     if any(len(g) < 4 for g in arms):
-        return {}
-    left = body_left(positions[:, head_path[-1]] - positions[:, pelvis],
-                     [tuple(positions[:, g[i][-1]] for i in (1, 2, 3)) for g in legs])
+        return None
+    return pelvis, chest, legs, arms, head_path
 
-    def sides(what: str, limbs: list, joint: int) -> tuple[str, str]:
-        """'L' or 'R' for each of the two limbs, from where their joint `joint` lies."""
-        votes, bounds = side_votes(positions[:, limbs[0][joint][-1]], positions[:, limbs[1][joint][-1]], left, fps)
-        if (votes > 0).any() and (votes < 0).any():
-            raise JointMapError(f"{name or 'walk'}: left and right cannot be told by structure: the {what} ending in "
-                                f"{sk.names[limbs[0][-1][-1]]} is on the left at {windows_text(votes, bounds, 1, fps)} "
-                                f"and on the right at {windows_text(votes, bounds, -1, fps)} (forward being where the "
-                                "knees bend); name the sides in a joint map (README 'Your own motion capture')")
-        return ("L", "R") if votes.sum() > 0 else ("R", "L")
 
-    leg_of, arm_of = sides("leg", legs, 1), sides("arm", arms, -3)
+def _sides(sk: Skeleton, positions: np.ndarray, left, fps: float, *, name: str, what: str, limbs: list,
+           joint: int) -> tuple[str, str]:
+    """'L' or 'R' for each of the two limbs, from where their joint `joint` lies."""
+    votes, bounds = side_votes(positions[:, limbs[0][joint][-1]], positions[:, limbs[1][joint][-1]], left, fps)
+    if (votes > 0).any() and (votes < 0).any():
+        raise JointMapError(f"{name or 'walk'}: left and right cannot be told by structure: the {what} ending in "
+                            f"{sk.names[limbs[0][-1][-1]]} is on the left at {windows_text(votes, bounds, 1, fps)} "
+                            f"and on the right at {windows_text(votes, bounds, -1, fps)} (forward being where the "
+                            "knees bend); name the sides in a joint map (docs/motion-capture.md)")
+    return ("L", "R") if votes.sum() > 0 else ("R", "L")
+
+
+def _roles(tree: _Tree, pelvis: int, chest: int, legs: list, *, arms: list, head_path: list[int], leg_of,
+           arm_of) -> dict:
+    """The figure's roles from the limbs found and their sides."""
     found: dict[str, int | None] = {"Hips": pelvis, "Chest": chest}
-    ends = [h for h in head_path if not kids[h] or np.any(sk.end_sites == h)]
+    ends = [h for h in head_path if not tree.kids[h] or np.any(tree.sk.end_sites == h)]
     head = ends[0] if ends else head_path[-1]
-    if not kids[head] and _TIP.search(sk.names[head]) and int(sk.parents[head]) in head_path:
-        head = int(sk.parents[head])  # a joint that only marks the top of the head (Mixamo's HeadTop_End) is no head
+    if not tree.kids[head] and _TIP.search(tree.sk.names[head]) and int(tree.sk.parents[head]) in head_path:
+        # a joint that only marks the top of the head (Mixamo's HeadTop_End) is no head
+        head = int(tree.sk.parents[head])
     found["Head"] = head
     for i, g in enumerate(legs):
         s = leg_of[i]
@@ -374,9 +415,10 @@ def _check(sk: Skeleton, roles: dict, label: str) -> None:
         roles.setdefault(r, None)
     if missing:
         raise JointMapError(f"{label}: cannot tell which joints are the figure's {', '.join(missing)} from the "
-                            f"names {', '.join(sk.names)}; name them in a joint map ([joints] role = \"joint\"; exaggerate "
-                            "--joint-map FILE or the protocol's joint_map; the feet alone: exaggerate --feet LEFT RIGHT "
-                            "or the protocol's feet; README 'Your own motion capture')")
+                            f"names {', '.join(sk.names)}; name them in a joint map ([joints] role = "
+                            f"\"joint\"; exaggerate "
+                            "--joint-map FILE or the protocol's joint_map; the feet alone: exaggerate --feet LEFT "
+                            "RIGHT or the protocol's feet; docs/motion-capture.md)")
     wrong = []
     for f, role in enumerate(FIGURE_NAMES):
         j, p = roles[role], FIGURE_PARENTS[f]
@@ -393,7 +435,7 @@ def _check(sk: Skeleton, roles: dict, label: str) -> None:
             wrong.append(f"Toes_{side} is missing and {sk.names[roles[f'Foot_{side}']]} has no End Site to place it by")
     if wrong:
         raise JointMapError(f"{label}: the joints found for the figure do not form a body: {'; '.join(wrong)}; "
-                            "correct them in a joint map (README 'Your own motion capture')")
+                            "correct them in a joint map (docs/motion-capture.md)")
 
 
 def _meet(sk: Skeleton, a: int, b: int) -> int:

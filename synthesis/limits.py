@@ -18,8 +18,8 @@ range is learned from the registered sample walks, per joint:
 Limits act only on the part of an exaggerated walk that lies past the walker (m > 0), so m = 0 is
 the walker and nothing changes where no limit binds. Joints are taken parents first. Each keeps the
 largest share of its extra deviation (one share for the whole loop, so its motion keeps its shape)
-that turns it in the world no faster than SPEED_LIMIT times the sample's fastest; then, frame by frame, a value that runs past
-the box or the bend range is softly compressed towards it: ``K + w tanh((v - K) / w)`` above the
+that turns it in the world no faster than SPEED_LIMIT times the sample's fastest; then, frame by frame, a value that
+runs past the box or the bend range is softly compressed towards it: ``K + w tanh((v - K) / w)`` above the
 knee point ``K`` (the bound less the soft width ``w``, never below the walker's own value), which stays
 inside the bound and is smooth in time. A walker who is itself outside the range (out of the sample)
 is never pulled in: its own value is the bound.
@@ -84,7 +84,7 @@ def _largest_of(ok, top: np.ndarray, steps: int = 16) -> np.ndarray:
     return out
 
 
-def soft_limit(value: np.ndarray, own: np.ndarray, lo: np.ndarray, hi: np.ndarray, width: float) -> np.ndarray:
+def soft_limit(value: np.ndarray, own: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, width: float) -> np.ndarray:
     """`value` kept within [lo, hi] widened to hold `own` (the walker's own value), compressed
     smoothly over the last `width` before either bound; all arrays broadcast together."""
     upper = np.maximum(hi, own)
@@ -139,6 +139,26 @@ class LimitReport:
 
 
 @dataclass(frozen=True, eq=False)
+class _LimitJob:
+    """One walk being limited (PoseRange.limit): the walker and its exaggeration, their principal-axis
+    coordinates c_own and c (F, J, 3) degrees, the frames' times (F,) s, the caps of each joint and its bones
+    (J, 1 + C) and of its bend (J,) deg/s, and what the rounds fill in: most (J,) the share each joint may
+    keep, quat and world (F, J, 4) its local and world rotations, shares (J,) the share it kept."""
+
+    own: Pose
+    pose: Pose
+    c_own: np.ndarray
+    c: np.ndarray
+    times: np.ndarray
+    caps: np.ndarray
+    bend_caps: np.ndarray
+    most: np.ndarray
+    quat: np.ndarray
+    world: np.ndarray
+    shares: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class PoseRange:
     """The sample's range of joint rotations, bends, angular speeds and body root translation.
 
@@ -146,8 +166,8 @@ class PoseRange:
     tangent space; lo, hi: (J, 3) degrees along them (the margin included); bend_in, bend_out: (J, 3)
     the bone into each joint (its offset) and the bone out of it (its one child's offset; zero for
     joints without a single child); bend_axis: (J, 3) the joint's usual bending axis (the sample's
-    mean normal of the two bones); bend_lo, bend_hi: (J,) signed degrees; speed: (J,) the fastest each joint turned in the
-    world (its rotation with its parents'), deg/s; bones: (J, C, 3) the bones each joint carries
+    mean normal of the two bones); bend_lo, bend_hi: (J,) signed degrees; speed: (J,) the fastest each joint turned in
+    the world (its rotation with its parents'), deg/s; bones: (J, C, 3) the bones each joint carries
     (its children's offsets, zero-padded); bone_speed: (J, C) the fastest each bone's direction
     turned, deg/s; bend_speed: (J,) the fastest each joint's bend opened or closed, deg/s (0 for
     joints without one);
@@ -194,7 +214,8 @@ class PoseRange:
         worlds = [(global_rotations(p), np.asarray(c)) for p, c in zip(poses, curves)]
         speed = np.max([angular_speeds(w, c).max(axis=0) for w, c in worlds], axis=0)
         bone_speed = np.max([direction_speeds(w, bones, c).max(axis=0) for w, c in worlds], axis=0)
-        bend_speed = np.max([bend_speeds(p.rotations, c, bend_in, bend_out, axis) for p, c in zip(poses, curves)], axis=0)
+        bend_speed = np.max([bend_speeds(p.rotations, c, bend_in, bend_out, axis=axis) for p, c in zip(poses, curves)],
+                            axis=0)
         trans = np.concatenate([p.translations[:, root] for p in poses])
         lo, hi = coords.min(axis=0), coords.max(axis=0)
         margin = np.minimum(MARGIN_DEG, 0.25 * (hi - lo))
@@ -239,7 +260,7 @@ class PoseRange:
         return _largest(lambda u: bool(np.all(self.fastest(world, timed(u)) <= cap)))
 
     def limit(self, own: Pose, pose: Pose, times: np.ndarray, cap: np.ndarray | None = None,
-              own_times: np.ndarray | None = None) -> tuple[Pose, LimitReport]:
+              *, own_times: np.ndarray | None = None) -> tuple[Pose, LimitReport]:
         """`pose`, an exaggeration of the walker `own` (same frames and skeleton) whose frames will
         fall at `times` (F,) seconds, kept within the range; and what was changed.
 
@@ -259,14 +280,16 @@ class PoseRange:
         caps = np.concatenate([cap[:n_joints, None], cap[n_joints:].reshape(n_joints, -1)], axis=1)
         c_own, c = self.coords(own), self.coords(pose)
         own_bends = bend_speeds(own.rotations, times if own_times is None else own_times, self.bend_in, self.bend_out,
-                                self.bend_axis)
+                                axis=self.bend_axis)
         bend_caps = np.maximum(SPEED_LIMIT * self.bend_speed, own_bends)
         parents = pose.skeleton.parents
         most, shares = np.ones(n_joints), np.zeros(n_joints)
         quat, world = np.empty_like(pose.rotations), np.empty_like(pose.rotations)
+        job = _LimitJob(own, pose, c_own, c, times=times, caps=caps, bend_caps=bend_caps, most=most, quat=quat,
+                        world=world, shares=shares)
         todo = np.ones(n_joints, dtype=bool)
         for _ in range(_ROUNDS):
-            over = self._shares(own, pose, c_own, c, times, caps, bend_caps, most, todo, quat, world, shares)
+            over = self._shares(job, todo)
             # blame the nearest ancestor that still moves past the walker
             blamed = set()
             for j in over:
@@ -283,7 +306,7 @@ class PoseRange:
                 todo |= subtree(parents, k)
         t_own, t = own.translations[:, self.root], pose.translations[:, self.root]
         trans = pose.translations.copy()
-        trans[:, self.root] = soft_limit(t, t_own, self.root_lo, self.root_hi, SOFT_CM)
+        trans[:, self.root] = soft_limit(t, t_own, self.root_lo, self.root_hi, width=SOFT_CM)
         change = 2 * np.degrees(np.arccos(np.clip(np.abs(np.sum(quat * pose.rotations, -1)), 0, 1))).max(axis=0)
         changed = {self.names[j]: round(float(change[j]), 3) for j in np.flatnonzero(change > 0.01)}
         moved = float(np.abs(trans[:, self.root] - t).max())
@@ -291,14 +314,12 @@ class PoseRange:
             changed[f"{self.names[self.root]} translation"] = round(moved, 3)
         return pose.replace(rotations=quat, translations=trans), LimitReport(changed)
 
-    def _shares(self, own: Pose, pose: Pose, c_own: np.ndarray, c: np.ndarray, times: np.ndarray, caps: np.ndarray,
-                bend_caps: np.ndarray, most: np.ndarray, todo: np.ndarray, quat: np.ndarray, world: np.ndarray,
-                shares: np.ndarray) -> list[int]:
-        """One round of :meth:`limit` over the joints marked in `todo` (J,), parents first, into quat
-        and world (F, J, 4) and shares (J,); returns the joints carried past their cap by their
-        parents' motion alone. The joints of one depth hang on parents taken already, so each depth's
-        are searched together: the same search for each, in one array."""
-        parents = pose.skeleton.parents
+    def _shares(self, job: _LimitJob, todo: np.ndarray) -> list[int]:
+        """One round of :meth:`limit` over the joints marked in `todo` (J,), parents first, into the job's
+        quat, world and shares; returns the joints carried past their cap by their parents' motion alone.
+        The joints of one depth hang on parents taken already, so each depth's are searched together: the
+        same search for each, in one array."""
+        parents = job.pose.skeleton.parents
         depth = np.zeros(len(parents), dtype=int)
         for j, p in enumerate(parents):
             depth[j] = 0 if p < 0 else depth[p] + 1
@@ -306,15 +327,15 @@ class PoseRange:
         for level in range(depth.max() + 1):
             js = np.flatnonzero((depth == level) & todo)
             if len(js):
-                over += self._level(js, own, pose, c_own, c, times, caps, bend_caps, most, quat, world, shares)
+                over += self._level(js, job)
         return over
 
-    def _level(self, js: np.ndarray, own: Pose, pose: Pose, c_own: np.ndarray, c: np.ndarray, times: np.ndarray,
-               caps: np.ndarray, bend_caps: np.ndarray, most: np.ndarray, quat: np.ndarray, world: np.ndarray,
-               shares: np.ndarray) -> list[int]:
-        """:meth:`_shares` for joints `js` (n,) of one depth, whose parents' world rotations are in `world`."""
+    def _level(self, js: np.ndarray, job: _LimitJob) -> list[int]:
+        """:meth:`_shares` for joints `js` (n,) of one depth, whose parents' world rotations are in the job's."""
+        own, pose, c_own, c, times, most = job.own, job.pose, job.c_own, job.c, job.times, job.most
+        caps, bend_caps = job.caps, job.bend_caps
         parents = pose.skeleton.parents[js]
-        above = None if parents[0] < 0 else world[:, parents]  # (F, n, 4)
+        above = None if parents[0] < 0 else job.world[:, parents]  # (F, n, 4)
         extra, base = c[:, js] - c_own[:, js], c_own[:, js]  # (F, n, 3)
         own_bend = _bend(own.rotations[:, js], self.bend_in[js], self.bend_out[js], self.bend_axis[js])  # (F, n)
         # a zero-padded bone turns at no speed, within any cap
@@ -325,7 +346,7 @@ class PoseRange:
             """(F, m, K, 4) the joints `sel` (m,) (of js) with shares u (m, K) of their extra deviation,
             kept within the box and (bend) the bend range: what is shipped."""
             kept = soft_limit(base[:, sel, None] + u[None, :, :, None] * extra[:, sel, None], base[:, sel, None],
-                              self.lo[js[sel]][:, None], self.hi[js[sel]][:, None], SOFT_DEG)
+                              self.lo[js[sel]][:, None], self.hi[js[sel]][:, None], width=SOFT_DEG)
             q = self._rotations(kept, js[sel])
             return self._bend_limited(js[sel], own_bend[:, sel], q) if bend else q
 
@@ -364,9 +385,9 @@ class PoseRange:
         if len(rest):
             q[:, rest] = final(rest, np.zeros((len(rest), 1)))[:, :, 0]
         q[np.sum(q * pose.rotations[:, js], axis=-1) < 0] *= -1  # the input's side, so slerp takes the short way
-        shares[js] = share
-        quat[:, js] = q
-        world[:, js] = q if above is None else compose(above, q)
+        job.shares[js] = share
+        job.quat[:, js] = q
+        job.world[:, js] = q if above is None else compose(above, q)
         return [int(j) for j in js[~none]]
 
     def _rotations(self, coords: np.ndarray, js: np.ndarray) -> np.ndarray:
@@ -383,7 +404,7 @@ class PoseRange:
         bends, which widen the range)."""
         bone_in, bone_out, axis = self.bend_in[js], self.bend_out[js], self.bend_axis[js]
         b = _bend(quat, bone_in[:, None], bone_out[:, None], axis[:, None])  # (F, m, K)
-        want = soft_limit(b, b_own[..., None], self.bend_lo[js][:, None], self.bend_hi[js][:, None], SOFT_DEG)
+        want = soft_limit(b, b_own[..., None], self.bend_lo[js][:, None], self.bend_hi[js][:, None], width=SOFT_DEG)
         fix = (np.abs(want - b) > 1e-6) & (np.linalg.norm(bone_out, axis=-1) > 1e-9)[:, None]
         if not fix.any():
             return quat
@@ -408,7 +429,7 @@ class PoseRange:
 
 
 def bend_speeds(rotations: np.ndarray, times: np.ndarray, bend_in: np.ndarray, bend_out: np.ndarray,
-                axis: np.ndarray) -> np.ndarray:
+                *, axis: np.ndarray) -> np.ndarray:
     """(J,) the fastest (deg/s) each joint's bend (:func:`_bend`, unsigned) opens or closes, local
     rotations (F, J, 4) at `times` (F,) s; 0 for joints without a bend."""
     size = np.abs(_bend(rotations, bend_in, bend_out, axis))

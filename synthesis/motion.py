@@ -106,7 +106,7 @@ class Motion:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_pose(cls, skeleton: Skeleton, rotations: np.ndarray, translations: np.ndarray, fps: float,
-                  name: str = "") -> "Motion":
+                  *, name: str = "") -> "Motion":
         """Build a motion from local rotations (frames, joints, 4 quaternions xyzw) and local
         translations (frames, joints, 3, file units); only components that have channels are stored.
 

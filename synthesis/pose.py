@@ -30,7 +30,7 @@ class Pose:
         return cls(motion.skeleton, motion.rotations(), motion.translations(), motion.fps, motion.name)
 
     def to_motion(self) -> Motion:
-        return Motion.from_pose(self.skeleton, self.rotations, self.translations, self.fps, self.name)
+        return Motion.from_pose(self.skeleton, self.rotations, self.translations, self.fps, name=self.name)
 
     @property
     def n_frames(self) -> int:

@@ -71,7 +71,7 @@ def warp_from_path(path: np.ndarray, n_ref: int, n: int, smooth: int = 2) -> np.
 
 
 def register(reference: np.ndarray, sample: np.ndarray, window: int = 2, slope_limit: int | None = 2,
-             smooth: int = 2, loop: bool = False) -> np.ndarray:
+             *, smooth: int = 2, loop: bool = False) -> np.ndarray:
     """Time warp (n_ref,) of a sample walk onto a reference, in fractional sample frames.
 
     reference: (n_ref, J, 3), sample: (n, J, 3) joint positions of walks in place; loop: both are

@@ -18,7 +18,8 @@ def canonical_skeleton(poses: Sequence[Pose]) -> Skeleton:
     Each joint's offset is its mean local translation (OFFSET, or the mean of its position
     channels) averaged over walks. An End Site is the mean of the walks that have it (STUB_CM or
     longer) where at least half of them do, and none (zero length) otherwise: a tip most walks lack
-    would be a stub every figure carries. The channel layout is the first walk's. Raises ValueError naming the first walk whose joints differ from the first's.
+    would be a stub every figure carries. The channel layout is the first walk's. Raises ValueError naming the first
+    walk whose joints differ from the first's.
     """
     if not poses:
         raise ValueError("no walks given")

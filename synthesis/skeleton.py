@@ -47,7 +47,8 @@ class Skeleton:
         n = len(self.names)
         if not (len(self.parents) == len(self.offsets) == len(self.channels) == n):
             raise ValueError("names, parents, offsets and channels must have one entry per joint")
-        if n == 0 or self.parents[0] != -1 or np.any(self.parents[1:] >= np.arange(1, n)) or np.any(self.parents[1:] < 0):
+        if n == 0 or self.parents[0] != -1 or np.any(self.parents[1:] >= np.arange(1,
+                                                                                   n)) or np.any(self.parents[1:] < 0):
             raise ValueError("joints must be ordered parents first, with a single root at index 0")
         for name, chans in zip(self.names, self.channels):
             bad = [c for c in chans if c not in CHANNEL_NAMES]

@@ -111,7 +111,7 @@ class TimingModel:
         return self.curve(self.log_duration_mean, self.log_shape_mean)
 
     def exaggerate(self, curve: np.ndarray, factor: float, limit: bool = True, shape_share: float = 1.0,
-                   shortest: float = 0.0) -> tuple[np.ndarray, float]:
+                   *, shortest: float = 0.0) -> tuple[np.ndarray, float]:
         """A walker's curve (n_ref,) exaggerated by `factor` (1 + m/4) and the factor its duration got.
 
         The duration as a ratio to the mean: T = T0 (T_w / T0)^factor, so m = -4 lasts the mean

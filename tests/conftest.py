@@ -17,10 +17,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 
 # --speed for the sessions of tests that check what a session records, not when. run_session: every
-# hold a frame or two, so a session takes about its frames (the demo's 56 trials at two repetitions; at one, 29: 5 s against 14 s at
-# --speed 20); its model observer's clicks are due at times it stamps itself, so no load makes one
-# late. The page: a click is sent by the driver, so a search's timeout (30 s / 25) stays long enough
-# for a loaded machine's late click. Timing tests choose their own speed.
+# hold a frame or two, so a session takes about its frames (the demo's 56 trials at two repetitions; at
+# one, 29: 5 s against 14 s at --speed 20); its model observer's clicks are due at times it stamps itself,
+# so no load makes one late. The page: a click is sent by the driver, so a search's timeout (30 s / 25)
+# stays long enough for a loaded machine's late click. Timing tests choose their own speed.
 FAST = 100
 FAST_PAGE = 25
 
@@ -127,7 +127,8 @@ def demo_set(shared_dir, demo_protocol, demo_walks):
     return stim
 
 
-SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", "levels = [0, 4]") \
+SMALL = (ROOT / "protocols" / "demo.toml").read_text().replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]",
+                                                               "levels = [0, 4]") \
     .replace("targets = 3", "targets = 2").replace("practice_trials = 2", "practice_trials = 1") \
     .replace("repetitions = 2", "repetitions = 1")
 
@@ -209,7 +210,8 @@ def xserver():
 QUICK_MODULES = {
     "synthesis/test_bvh.py", "synthesis/test_bvh_fuzz.py", "synthesis/test_dtw.py", "synthesis/test_registration.py",
     "synthesis/test_known_answers.py", "synthesis/test_gait_events.py", "synthesis/test_contacts.py",
-    "synthesis/test_clearance.py", "synthesis/test_demo.py", "synthesis/test_units.py", "synthesis/test_pose.py", "stimuli/test_protocol.py",
+    "synthesis/test_clearance.py", "synthesis/test_demo.py", "synthesis/test_units.py", "synthesis/test_pose.py",
+    "stimuli/test_protocol.py",
     "stimuli/test_view.py", "stimuli/test_body.py", "experiment/test_design_records.py", "experiment/test_text.py",
     "experiment/test_inputs.py", "observers/test_participant.py", "test_faults_table.py",
 }

@@ -15,14 +15,15 @@ import time
 
 import pytest
 
-from analysis.cli import main as analyze_main
-from experiment.cli import main as session_main
+from analysis.analyze_cli import main as analyze_main
 from experiment.records import finished_trials
-from simulation.cli import main as simulate_main
-from stimuli.cli import main as build_main
+from experiment.run_session_cli import main as session_main
+from simulation.simulate_cli import main as simulate_main
+from stimuli.build_cli import main as build_main
 
 from .conftest import FAST, ROOT, SMALL
 from .faults import FullDisk, read_only
+
 
 def _session(proto, stim, results, *extra, speed: float = FAST):
     return ["--subject", "01", "--protocol", str(proto), "--stimuli", str(stim.path), "--results", str(results),
@@ -52,7 +53,7 @@ def test_a_full_disk_mid_session_keeps_every_finished_trial_and_resume_completes
     proto, stim = small
     results = tmp_path / "results"
     tsv = _tsv(results)
-    header = len("\t".join(__import__("experiment.schema", fromlist=["NAMES"]).NAMES)) + 1
+    header = len("\t".join(__import__("core.trial_schema", fromlist=["NAMES"]).NAMES)) + 1
     disk = FullDisk(monkeypatch, results, budget=header + 2 * 300 + 120)  # rows are ~250-330 bytes
     code = session_main(_session(proto, stim, results))
     out, err = capsys.readouterr()
@@ -95,11 +96,11 @@ def test_a_session_whose_last_write_fails_exits_non_zero_and_resume_puts_its_sid
     --resume changes nothing."""
     import errno
 
-    import experiment.cli as cli
+    import experiment.run_session_cli as cli
     proto, stim = small
     results = tmp_path / "results"
     tsv = _tsv(results)
-    real, calls = cli.write_json_atomic, []
+    real, calls = cli.write_json, []
 
     def full_at_the_end(path, data):
         calls.append(path)
@@ -107,7 +108,7 @@ def test_a_session_whose_last_write_fails_exits_non_zero_and_resume_puts_its_sid
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         real(path, data)
     with monkeypatch.context() as mp:
-        mp.setattr(cli, "write_json_atomic", full_at_the_end)
+        mp.setattr(cli, "write_json", full_at_the_end)
         assert session_main(_session(proto, stim, results)) == 1
     out, err = capsys.readouterr()
     assert "the sidecar could not be updated" in err and str(tsv.with_suffix(".json")) in err and "Traceback" not in err
@@ -158,12 +159,15 @@ def test_analyze_with_an_unwritable_report_folder_stops_before_computing(tmp_pat
     for subject in ("01", "02"):
         write_session(tmp_path, subject, [[curve(m)] * 3 for m in LEVELS])
     read_only(monkeypatch, tmp_path / "derivatives")
-    start = time.perf_counter()
+    import analysis.stats
+
+    def never(*args, **kwargs):
+        raise AssertionError("the resamples were drawn before the report folder was found unwritable")
+    monkeypatch.setattr(analysis.stats, "resample", never)
     assert analyze_main([str(tmp_path), "--bootstrap", "5000"]) == 2
     err = capsys.readouterr().err
     _no_traceback(err)
     assert "cannot write the report" in err and "--out" in err
-    assert time.perf_counter() - start < 5  # 5000 resamples were not drawn first
 
 
 def _dead_pid() -> int:
@@ -175,8 +179,8 @@ def _dead_pid() -> int:
 def test_a_killed_runs_leftovers_are_cleared_by_the_next_run_and_a_living_ones_kept(tmp_path, capsys):
     """Issue 30 (6): what a killed analyze left beside its report (a half-written report folder) is
     removed by the next analyze; a running process's is left alone; a folder swapped out just before
-    a kill comes back where the folder is missing (stimuli.store.clear_leftovers)."""
-    from stimuli.store import clear_leftovers
+    a kill comes back where the folder is missing (core.atomic.clear_leftovers)."""
+    from core.atomic import clear_leftovers
 
     from .analysis.sessions import LEVELS, curve, write_session
     for subject in ("01", "02"):
@@ -223,7 +227,8 @@ def test_sigkill_of_a_session_at_random_moments_then_resume(small, tmp_path, rou
     proto, stim = small
     rng = random.Random(round_)
     tsv = _tsv(tmp_path)
-    cmd = ["experiment.cli", *_session(proto, stim, tmp_path, speed=20)]  # slow enough that a kill comes mid-session
+    cmd = ["experiment.run_session_cli", *_session(proto, stim, tmp_path,
+                                                   speed=20)]  # slow enough that a kill comes mid-session
     _kill_at_random(cmd, rng, lambda: tsv.exists() and len(finished_trials(tsv)) >= rng.randint(0, 3))
     before = tsv.read_bytes() if tsv.exists() else b""
     resumed = subprocess.run([sys.executable, "-m", *cmd, "--resume"], cwd=ROOT, capture_output=True, text=True,
@@ -243,7 +248,8 @@ def test_sigkill_of_simulate_then_rerun(small, tmp_path, round_):
     proto, stim = small
     rng = random.Random(10 + round_)
     out = tmp_path / "sim"
-    cmd = ["simulation.cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "40", "--out", str(out)]
+    cmd = ["simulation.simulate_cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "40",
+           "--out", str(out)]
     _kill_at_random(cmd, rng, lambda: len(list(out.glob("sub-*/ses-1/beh/*.tsv"))) >= rng.randint(1, 5))
     from analysis.load import load_results
     loaded = load_results(out)
@@ -266,10 +272,10 @@ def test_sigkill_of_analyze_leaves_the_records_and_the_next_run_works(tmp_path):
     records = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
     report = tmp_path / "derivatives" / "analysis"
     rng = random.Random(5)
-    _kill_at_random(["analysis.cli", str(tmp_path), "--bootstrap", "3000"], rng,
+    _kill_at_random(["analysis.analyze_cli", str(tmp_path), "--bootstrap", "3000"], rng,
                     lambda: report.exists(), deadline_s=60)
     assert all(p.read_bytes() == data for p, data in records.items())
-    done = subprocess.run([sys.executable, "-m", "analysis.cli", str(tmp_path), "--bootstrap", "200"], cwd=ROOT,
+    done = subprocess.run([sys.executable, "-m", "analysis.analyze_cli", str(tmp_path), "--bootstrap", "200"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads((report / "report.json").read_text())["sessions"] == 3
@@ -315,6 +321,7 @@ def test_every_command_refuses_a_broken_stimulus_set_in_one_line(small, tmp_path
     """One base error type: a set whose manifest was edited is refused by each command that loads
     it, with one line and no traceback (export_online once printed one)."""
     import shutil
+
     from experiment.online.export import main as export_main
     proto, stim = small
     broken = tmp_path / "broken"
@@ -338,18 +345,37 @@ def test_every_command_refuses_a_broken_stimulus_set_in_one_line(small, tmp_path
 
 
 def test_every_packages_errors_are_the_one_base_error_type():
-    from synthesis.commands import CommandError
-    import analysis.load, analysis.render, analysis.study, experiment.display, experiment.online.bidi
-    import experiment.online.export, experiment.online.ingest, experiment.records, experiment.schema
-    import experiment.script, experiment.text, stimuli.build, stimuli.protocol, stimuli.store, synthesis.bvh
-    import synthesis.datasets, synthesis.gait_events, synthesis.joint_map
-    modules = [analysis.load, analysis.render, analysis.study, experiment.display, experiment.online.bidi,
-               experiment.online.export, experiment.online.ingest, experiment.records, experiment.schema,
+    import analysis.load
+    import analysis.report
+    import analysis.study
+    import core.trial_schema
+    import experiment.display
+    import experiment.online.bidi
+    import experiment.online.export
+    import experiment.online.ingest
+    import experiment.online.result_files
+    import experiment.record_errors
+    import experiment.records
+    import experiment.script
+    import experiment.text
+    import stimuli.build
+    import stimuli.protocol
+    import stimuli.store
+    import synthesis.bvh
+    import synthesis.datasets
+    import synthesis.gait_events
+    import synthesis.joint_map
+    import synthesis.preparation
+    from core.commands import CommandError
+    modules = [experiment.record_errors, experiment.online.result_files, synthesis.preparation, analysis.load,
+               analysis.report, analysis.study, experiment.display, experiment.online.bidi,
+               experiment.online.export, experiment.online.ingest, experiment.records, core.trial_schema,
                experiment.script, experiment.text, stimuli.build, stimuli.protocol, stimuli.store, synthesis.bvh,
                synthesis.datasets, synthesis.gait_events, synthesis.joint_map]
     errors = [v for m in modules for k, v in vars(m).items()
-              if isinstance(v, type) and issubclass(v, Exception) and k.endswith("Error") and v.__module__ == m.__name__]
-    assert len(errors) >= 18 and all(issubclass(e, CommandError) for e in errors), \
+              if isinstance(v, type) and issubclass(v, Exception) and k.endswith("Error")
+              and v.__module__ == m.__name__]
+    assert len(errors) >= 20 and all(issubclass(e, CommandError) for e in errors), \
         [e.__name__ for e in errors if not issubclass(e, CommandError)]
 
 
@@ -361,7 +387,8 @@ def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
     args = _session(proto, stim, results, "--size", "200x150")
     args[args.index("--offscreen")] = "--windowed"
     bare = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-m", "experiment.run_session_cli", *args], cwd=ROOT, capture_output=True,
+                         text=True,
                          timeout=120, env=bare)
     assert res.returncode == 2, res.stderr
     _no_traceback(res.stderr)
@@ -370,7 +397,8 @@ def test_a_start_the_display_refuses_leaves_no_records(small, tmp_path):
     if not os.environ.get("DISPLAY"):
         pytest.skip("the window part needs an X display (.ci/run starts Xvfb)")
     # its own process: a GLX window after this process's EGL contexts is not something Mesa survives
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-m", "experiment.run_session_cli", *args], cwd=ROOT, capture_output=True,
+                         text=True,
                          timeout=120)
     assert res.returncode == 2, res.stderr
     err = res.stderr

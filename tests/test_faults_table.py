@@ -1,4 +1,4 @@
-"""README's faults table names, for each row, the tests that try it (issue 30: the table is what
+"""The faults table (docs/faults.md) names, for each row, the tests that try it (issue 30: the table is what
 happens, each row tested); a row without one, or naming a test that is gone, fails here."""
 import ast
 import re
@@ -15,8 +15,7 @@ def _tests() -> set[str]:
 
 
 def _rows() -> list[list[str]]:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split("\n## Faults and bad inputs\n", 1)[1].split("\n## ", 1)[0]
+    section = (ROOT / "docs" / "faults.md").read_text(encoding="utf-8")
     table = [line for line in section.splitlines() if line.startswith("|")]
     assert table[0].startswith("| fault or input |") and set(table[1]) <= {"|", "-"}
     # a cell's text may hold "|" inside backticks (none does yet): split on the cell borders only
@@ -28,6 +27,6 @@ def test_every_row_of_the_faults_table_names_tests_that_exist():
     assert len(rows) >= 60
     for fault, command, happens, tested in rows:
         named = re.findall(r"`(test_\w+)`", tested)
-        assert named, f"README faults row {fault!r} names no test"
+        assert named, f"docs/faults.md row {fault!r} names no test"
         gone = [t for t in named if t not in tests]
-        assert not gone, f"README faults row {fault!r} names tests that are not in tests/: {gone}"
+        assert not gone, f"docs/faults.md row {fault!r} names tests that are not in tests/: {gone}"

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from experiment.cli import main as session_main
 from experiment.records import write_session
-from simulation.cli import main as simulate_main
-from stimuli.cli import main as build_main
+from experiment.run_session_cli import main as session_main
+from simulation.simulate_cli import main as simulate_main
+from stimuli.build_cli import main as build_main
 
 from .test_faults import _no_traceback, _session, _tsv
 
@@ -94,7 +94,7 @@ def test_a_labs_files_beside_the_session_tables_survive_simulate_and_import(smal
     # import_online's path: the same whole-session write
     meta = json.loads((beh / "sub-sim01_ses-1_task-gaitsearch_beh.json").read_text())
     rows = []
-    write_session(results, "sim01", "1", rows, meta)
+    write_session(results, "sim01", "1", rows, meta=meta)
     assert {k: _digest(results).get(k) for k in lab} == lab
     assert (beh / "sub-sim01_ses-1_task-gaitsearch_beh.tsv").read_text().count("\n") == 1
 

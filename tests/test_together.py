@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from experiment.records import add_participant, finished_trials, participants
-from simulation.cli import main as simulate_main
+from experiment.participants import add_participant, participants
+from experiment.records import finished_trials
+from simulation.simulate_cli import main as simulate_main
 
 from .conftest import ROOT
 from .test_faults import _session, _tsv
@@ -44,7 +45,7 @@ def together(tmp_path, *commands):
 def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
-    cmd = ["experiment.cli", *_session(proto, stim, results)]
+    cmd = ["experiment.run_session_cli", *_session(proto, stim, results)]
     outcomes = together(tmp_path, cmd, cmd)
     codes = sorted(c for c, _, _ in outcomes)
     refused = [err for c, _, err in outcomes if c == 2]
@@ -58,15 +59,16 @@ def test_two_sessions_of_one_subject_started_at_once(small, tmp_path):
 def test_two_resumes_of_one_session_started_at_once(small, tmp_path):
     proto, stim = small
     results = tmp_path / "r"
-    cmd = ["experiment.cli", *_session(proto, stim, results, speed=8)]  # slow enough to stop mid-session
-    first = subprocess.Popen([sys.executable, "-m", *cmd], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cmd = ["experiment.run_session_cli", *_session(proto, stim, results, speed=8)]  # slow enough to stop mid-session
+    first = subprocess.Popen([sys.executable, "-m", *cmd], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
     tsv = _tsv(results)
     _wait_for(lambda: tsv.exists() and len(finished_trials(tsv)) >= 2)
     first.send_signal(signal.SIGINT)
     first.wait(timeout=60)
     plan = json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"]
     assert first.returncode == 130 and len(finished_trials(tsv)) < len(plan)  # stopped, so there is something to resume
-    resume = ["experiment.cli", *_session(proto, stim, results, "--resume")]
+    resume = ["experiment.run_session_cli", *_session(proto, stim, results, "--resume")]
     outcomes = together(tmp_path, resume, resume)
     assert sorted(c for c, _, _ in outcomes) == [0, 2], outcomes
     assert finished_trials(tsv) == list(range(1, len(plan) + 1))  # every trial once
@@ -104,7 +106,7 @@ def test_a_labs_participant_columns_survive_every_writer(small, tmp_path):
     results = tmp_path / "r"
     results.mkdir()
     (results / "participants.tsv").write_text("participant_id\tage\tsex\thandedness\nsub-05\t23\tF\tR\n")
-    from experiment.cli import main as session_main
+    from experiment.run_session_cli import main as session_main
     assert session_main(_session(proto, stim, results)) == 0
     assert simulate_main(["--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "2",
                           "--out", str(results)]) == 0
@@ -116,7 +118,7 @@ def test_a_labs_participant_columns_survive_every_writer(small, tmp_path):
 
 def _person(results: Path, stim, proto, label="sim01"):
     """A person's session under a label like the simulated ones (as import_online would write it)."""
-    from experiment.cli import main as session_main
+    from experiment.run_session_cli import main as session_main
     args = _session(proto, stim, results)
     args[args.index("--subject") + 1] = label
     assert session_main(args) == 0
@@ -150,7 +152,8 @@ def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys)
 def test_two_simulate_force_runs_into_one_folder_at_once(small, tmp_path):
     proto, stim = small
     out = tmp_path / "sim"
-    cmd = ["simulation.cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "20", "--out", str(out),
+    cmd = ["simulation.simulate_cli", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "20",
+           "--out", str(out),
            "--force"]
     outcomes = together(tmp_path, cmd + ["--seed", "1"], cmd + ["--seed", "2"])
     assert [c for c, _, _ in outcomes] == [0, 0], outcomes
@@ -180,11 +183,13 @@ def _wait_for(pred, timeout=60):
     assert pred()
 
 
-@pytest.mark.parametrize("sig,word", [(signal.SIGINT, "interrupted (Ctrl-C)"), (signal.SIGTERM, "terminated (SIGTERM)")])
+@pytest.mark.parametrize("sig,word", [(signal.SIGINT, "interrupted (Ctrl-C)"), (signal.SIGTERM,
+                                                                                "terminated (SIGTERM)")])
 def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted(small, tmp_path, sig, word):
     proto, stim = small
     results = tmp_path / "r"
-    cmd = [sys.executable, "-m", "experiment.cli", *_session(proto, stim, results, speed=6)]  # signalled mid-session
+    cmd = [sys.executable, "-m", "experiment.run_session_cli", *_session(proto, stim, results,
+                                                                         speed=6)]  # signalled mid-session
     # started as a script's background job is: with SIGINT ignored, which Python would keep
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
@@ -203,7 +208,8 @@ def test_a_session_stopped_by_a_signal_says_so_in_one_line_and_is_marked_aborted
 
 def test_exaggerate_stopped_by_sigterm_leaves_no_temporary_files(tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "synthesis.cli", "--m", "-4", "-2", "0", "2", "4", "8", "12",
+    proc = subprocess.Popen([sys.executable, "-m", "synthesis.exaggerate_cli", "--m", "-4", "-2", "0", "2", "4", "8",
+                             "12",
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for(lambda: out.exists() and len(list(out.glob("*.bvh"))) >= 3)
     proc.send_signal(signal.SIGTERM)

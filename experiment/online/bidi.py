@@ -13,9 +13,11 @@ import tempfile
 import threading
 import time
 from contextlib import contextmanager
-from synthesis.commands import CommandError
 
-FIREFOX_NAMES = ("firefox-esr", "firefox")
+from core.commands import CommandError
+
+from .browsers import FIREFOX_NAMES, find_firefox
+
 _LISTENING = re.compile(r"WebDriver BiDi listening on (ws://\S+)")
 # the WebDriver key values of the schedule's keys (experiment/script.py)
 _KEYS = {"space": " ", "escape": "\ue00c", "y": "y", "n": "n"}
@@ -23,11 +25,6 @@ _KEYS = {"space": " ", "escape": "\ue00c", "y": "y", "n": "n"}
 
 class BiDiError(CommandError, RuntimeError):
     """Firefox answered a command with an error, or could not be started."""
-
-
-def find_firefox() -> str | None:
-    from .driver import first_on_path  # driver imports this module only when Firefox is asked for
-    return first_on_path(FIREFOX_NAMES)
 
 
 class BiDiPage:
@@ -42,7 +39,8 @@ class BiDiPage:
 
     def viewport(self, size: tuple[int, int], device_pixel_ratio: float = 1.0) -> None:
         """The page's size (CSS px) and device pixel ratio (what a browser zoom changes)."""
-        self.send("browsingContext.setViewport", {"context": self.context, "viewport": {"width": size[0], "height": size[1]},
+        self.send("browsingContext.setViewport", {"context": self.context, "viewport": {"width": size[0],
+                                                                                        "height": size[1]},
                                                   "devicePixelRatio": device_pixel_ratio})
 
     def send(self, method: str, params: dict) -> dict:

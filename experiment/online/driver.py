@@ -13,7 +13,6 @@ phase as it begins; the driver turns them into the schedule's keys and clicks, s
 from __future__ import annotations
 
 import atexit
-import shutil
 import threading
 import time
 from contextlib import contextmanager
@@ -24,17 +23,7 @@ from pathlib import Path
 from urllib.parse import urlencode
 
 from ..script import Schedule
-
-CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-
-
-def first_on_path(names) -> str | None:
-    """The first of the program `names` found on PATH, or None."""
-    return next((path for path in map(shutil.which, names) if path), None)
-
-
-def find_chromium() -> str | None:
-    return first_on_path(CHROMIUM_NAMES)
+from .browsers import CHROMIUM_NAMES, find_chromium
 
 
 class _Quiet(SimpleHTTPRequestHandler):
@@ -101,7 +90,8 @@ class _PlaywrightPage:
         if self._cdp is None:
             self._cdp = self.page.context.new_cdp_session(self.page)
         self._cdp.send("Emulation.setDeviceMetricsOverride", {"width": size[0], "height": size[1],
-                                                               "deviceScaleFactor": device_pixel_ratio, "mobile": False})
+                                                               "deviceScaleFactor": device_pixel_ratio,
+                                                               "mobile": False})
 
     def fullscreen(self) -> None:
         """The page put in full screen as by a participant's key press (a request a user gesture allows)."""
@@ -170,43 +160,69 @@ def browser_page(browser: str, size: tuple[int, int], executable: str | None = N
     return _chromium_page(size, executable)
 
 
-def run_browser_session(export_dir: Path, subject: str, session: str = "1", speed: float = 1.0,
-                        px_per_cm: float = 37.8, size: tuple[int, int] = (1280, 800), timeout_s: float = 600,
-                        browser: str = "chromium", executable: str | None = None, collect: str | None = None,
-                        reload_after_clicks: int | None = None, schedule: list[dict] | None = None,
-                        shots: Path | None = None, query: dict[str, str] | None = None,
-                        reload_in_search: int | None = None, disturb_in_search: tuple[int, str] | None = None) -> BrowserRun:
-    """Run one whole session of an export in `browser` with the model observer's clicks, or with
-    `schedule`'s keys and clicks (experiment/script.py: the page publishes each screen and phase as
-    it begins, and the same Schedule as run_session --replay's turns them into input); returns its
-    records. collect: a JavaScript expression evaluated in the page at the end (for checks);
+@dataclass(frozen=True)
+class PageRun:
+    """How run_browser_session drives one session of an export: the link, the browser, and what it does
+    beside the model observer's clicks.
+
+    session, speed: the link's session label and speed (the export must be a testing one for speed != 1).
+    px_per_cm: the calibration the link gives (skips the card); size: the viewport (px); timeout_s: the
+    whole session's limit (s). browser: 'chromium' or 'firefox', executable: its binary (default: the
+    system's). query: more URL parameters (a recruiting platform's). schedule: keys and clicks to replay
+    instead of the observer's (experiment/script.py: the page publishes each screen and phase as it begins,
+    and the same Schedule as run_session --replay's turns them into input); shots: the folder for the
+    schedule's shots (PNG). collect: a JavaScript expression evaluated in the page at the end (for checks).
     reload_after_clicks: reload the page once after that many clicks (a participant's reload);
-    reload_in_search: reload it once instead, while that trial's search display waits for its click;
-    shots: the folder for the schedule's shots (PNG); query: more URL parameters (a recruiting
-    platform's); subject "" leaves the subject out of the link; disturb_in_search: (trial, how) change
-    the display once while that trial's search waits for its click, and put it back once the page has
-    paused: how is 'resize' (half the size), 'zoom' (device pixel ratio 1.25), 'hidden' (the page
-    told its tab is hidden: a headless browser has no tab to hide) or 'fullscreen' (Chromium: the
-    session put in full screen from its start, left in the trial, then a SPACE pressed)."""
+    reload_in_search: reload it once instead, while that trial's search display waits for its click.
+    disturb_in_search: (trial, how) change the display once while that trial's search waits for its
+    click, and put it back once the page has paused: how is 'resize' (half the size), 'zoom' (device
+    pixel ratio 1.25), 'hidden' (the page told its tab is hidden: a headless browser has no tab to
+    hide) or 'fullscreen' (Chromium: the session put in full screen from its start, left in the trial,
+    then a SPACE pressed)."""
+
+    session: str = "1"
+    speed: float = 1.0
+    px_per_cm: float = 37.8
+    size: tuple[int, int] = (1280, 800)
+    timeout_s: float = 600
+    browser: str = "chromium"
+    executable: str | None = None
+    query: dict[str, str] | None = None
+    schedule: list[dict] | None = None
+    shots: Path | None = None
+    collect: str | None = None
+    reload_after_clicks: int | None = None
+    reload_in_search: int | None = None
+    disturb_in_search: tuple[int, str] | None = None
+
+
+def run_browser_session(export_dir: Path, subject: str, run: PageRun = PageRun()) -> BrowserRun:
+    """Run one whole session of an export in a browser, as `run` says, with the model observer's clicks
+    or a schedule's input; returns its records. subject "" leaves the subject out of the link."""
     clicks = []
-    link = {"subject": subject, "session": session, "speed": f"{speed:g}", "pxPerCm": f"{px_per_cm:g}",
-            "autopilot": "replay" if schedule is not None else "external", **(query or {})}
-    with static_server(Path(export_dir)) as base, browser_page(browser, size, executable) as page:
+    link = {"subject": subject, "session": run.session, "speed": f"{run.speed:g}", "pxPerCm": f"{run.px_per_cm:g}",
+            "autopilot": "replay" if run.schedule is not None else "external", **(run.query or {})}
+    with static_server(Path(export_dir)) as base, browser_page(run.browser, run.size, run.executable) as page:
         page.goto(f"{base}index.html?{urlencode({k: v for k, v in link.items() if v != ''})}")
-        if disturb_in_search is not None and disturb_in_search[1] == "fullscreen":
+        if run.disturb_in_search is not None and run.disturb_in_search[1] == "fullscreen":
             page.fullscreen()  # the session in full screen from its start, as a participant's SPACE asks
-        if schedule is not None:
-            state = _replay(page, Schedule(schedule, speed), clicks, time.time() + timeout_s, shots)
+        if run.schedule is not None:
+            state = _replay(page, Schedule(run.schedule, run.speed), clicks, time.time() + run.timeout_s,
+                            shots=run.shots)
         else:
-            disturb = None if disturb_in_search is None else (disturb_in_search[0], partial(_disturb, page, size,
-                                                                                            disturb_in_search[1]))
-            state = _observer(page, clicks, time.time() + timeout_s, reload_after_clicks, reload_in_search, disturb)
+            disturb = None
+            if run.disturb_in_search is not None:
+                trial, how = run.disturb_in_search
+                disturb = (trial, partial(_disturb, page, run.size, how))
+            state = _observer(page, clicks, time.time() + run.timeout_s, run.reload_after_clicks,
+                              reload_in_search=run.reload_in_search, disturb=disturb)
         records = page.evaluate("() => gait.records ? gait.records() : ''") if state.get("state") != "refused" else ""
-        collected = page.evaluate(f"() => ({collect})") if collect else None
+        collected = page.evaluate(f"() => ({run.collect})") if run.collect else None
         return BrowserRun(records, clicks, state.get("state") or "", state.get("error"), collected)
 
 
-_STATE = "() => ({state: window.gait && gait.state, pending: window.gait && gait.pending, error: window.gait && gait.error})"
+_STATE = ("() => ({state: window.gait && gait.state, pending: window.gait && gait.pending, "
+          "error: window.gait && gait.error})")
 
 
 _HIDDEN = """(hidden) => {
@@ -238,7 +254,7 @@ def _disturb(page, size: tuple[int, int], how: str, deadline: float) -> None:
 
 
 def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | None,
-              reload_in_search: int | None = None, disturb=None, stop_after_records: int | None = None) -> dict:
+              *, reload_in_search: int | None = None, disturb=None, stop_after_records: int | None = None) -> dict:
     """The model observer's clicks, each where and when the page says it is due; disturb: (trial,
     function(deadline)) run once while that trial's search waits; stop_after_records: return once the
     page holds that many records (a participant who leaves)."""
@@ -268,7 +284,7 @@ def _observer(page, clicks: list, deadline: float, reload_after_clicks: int | No
     return state
 
 
-def _replay(page, schedule: Schedule, clicks: list, deadline: float, shots: Path | None) -> dict:
+def _replay(page, schedule: Schedule, clicks: list, deadline: float, *, shots: Path | None) -> dict:
     """The schedule's keys and clicks, due from the screens and phases the page reports."""
     state, queue = {}, []
     while time.time() < deadline:
@@ -276,7 +292,7 @@ def _replay(page, schedule: Schedule, clicks: list, deadline: float, shots: Path
                             "events: window.gait && gait.events ? gait.events.splice(0) : [], now: performance.now()})")
         state = {"state": got.get("s"), "error": got.get("error")}  # JSON (Firefox) drops what is undefined
         for e in got.get("events") or []:
-            queue += schedule.due(e["name"], e["trial"], e["target_position"], e["centres"], e["t"] / 1000)
+            queue += schedule.due(e["name"], e["trial"], e["target_position"], e["centres"], t=e["t"] / 1000)
         if state["state"] in ("finished", "refused"):
             break
         queue.sort(key=lambda a: a.at)

@@ -43,15 +43,17 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from core.atomic import clear_leftovers, new_folder
+from core.commands import CommandError, handle_signals, interrupted
+from core.provenance import software
 from observers import OBSERVERS, ModelParticipant, load_params
-from synthesis.commands import CommandError, handle_signals, interrupted
 from stimuli import load_protocol
 from stimuli.protocol import PLATFORM_IDS, protocol_hash
-from stimuli.store import clear_leftovers, foreign_folder, new_folder, project
+from stimuli.store import foreign_folder, project
 
 from ..autopilot import Autopilot
 from ..design import check_length, planned_length, session_design
-from ..records import session_sidecar, software, validate_label
+from ..records import session_sidecar, validate_label
 from ..task import definition
 
 FORMAT = "gait-online/2"
@@ -149,7 +151,7 @@ def _copy(src: Path, dst: Path) -> None:
         raise OSError(err.errno, err.strerror, str(dst)) from None
 
 
-def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], observer=None,
+def export(protocol, stim, out: Path, subjects: list[str], *, sessions: list[str], observer=None,
            force: bool = False, jatos: bool = False, testing: bool = False, long_ok: bool = False) -> Path:
     """Write the export folder (to a temporary folder beside `out`, renamed into place when whole) and
     with `jatos` its JATOS archive <out>.jzip, made from the new folder before it is put in place:
@@ -187,8 +189,9 @@ def export(protocol, stim, out: Path, subjects: list[str], sessions: list[str], 
     out.parent.mkdir(parents=True, exist_ok=True)
     archive_made: list[Path] = []
     try:
-        _write_export(protocol, stim, out, planned, files, put, observer, jatos, lambda a: archive_made.append(a),
-                      testing or observer is not None)
+        _write_export(protocol, stim, out, planned, files=files, put=put, observer=observer, jatos=jatos,
+                      made=lambda a: archive_made.append(a),
+                      testing=testing or observer is not None)
     except BaseException:
         for a in archive_made:
             a.unlink(missing_ok=True)
@@ -216,76 +219,96 @@ def _sri(data: bytes) -> str:
     return "sha384-" + base64.b64encode(hashlib.sha384(data).digest()).decode()
 
 
-def _write_export(protocol, stim, out, planned, files, put, observer, jatos, made, testing: bool) -> None:
+def _write_export(protocol, stim, out, planned, *, files, put, observer, jatos, made, testing: bool) -> None:
     with new_folder(out) as tmp:
         index, clips = _clips(stim, protocol)
         put(tmp, "clips.bin", clips)
         designs = {"sessions": {k: [t.as_dict() for t in trials] for k, (_, trials) in planned.items()},
                    "seeds": {k: seed for k, (seed, _) in planned.items()}}
         put(tmp, "designs.json", json.dumps(designs, separators=(",", ":")).encode())
-        # each participant's page downloads its own trial list only
-        (tmp / "sessions").mkdir()
-        own = {}
-        for key, trials in designs["sessions"].items():
-            name = f"sessions/{key.replace('/', '_')}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.json"
-            # each trial names the clips it shows, so the page holds no rule for naming them
-            shown = [dict(t, clips={"alone": clip_key(t["target"], None),
-                                    "search": [clip_key(w, t["m"] if w == t["target"] else 0.0) for w in t["positions"]]})
-                     for t in trials]
-            data = json.dumps(shown, separators=(",", ":")).encode()
-            (tmp / name).write_bytes(data)
-            own[key] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+        own = _own_trial_lists(tmp, designs)
         if observer is not None:
             put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned),
                                                    "space_after_s": Autopilot.SPACE_AFTER_S},
                                                   separators=(",", ":")).encode())
-        d, lang = protocol.display, protocol.display.language
-        parents = stim.parents
-        sidecar = session_sidecar(protocol, stim, 0, [], False)
-        for k in ("Seed", "Design", "Simulated"):
-            sidecar.pop(k)
-        task = definition(protocol)
-        # the participant's first screen says how long the study is, before anything is asked of them
-        n_trials = len(next(iter(planned.values()))[1])
-        minutes = max(1, math.ceil(60 * planned_length(protocol, n_trials)))
-        task["strings"]["loading"] = (task["strings"].pop("length").format(minutes=minutes, trials=n_trials)
-                                      + "\n\n" + task["strings"]["loading"])
-        study = {
-            "format": FORMAT, "study": protocol.study.name, "software": software(),
-            "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol)},
-            "stimulus_set": {"path": str(stim.path), "manifest_sha256": stim.manifest_sha256()},
-            "display_rate": stim.display_rate, "figures": protocol.figures,
-            "trial": protocol.trial.model_dump(), "display": d.model_dump(),
-            "monitor": {"viewing_distance_cm": protocol.monitor.viewing_distance_cm},
-            "task": task, "language": lang,
-            "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
-            "clips": index, "files": dict(files, sessions=own), "sidecar": sidecar,
-            "online": _online(protocol.online), "testing": testing,
-        }
-        # what the results must have been made with: the settings, the set, the trial lists, the clips
-        study["export_id"] = hashlib.sha256(json.dumps(
-            [study["protocol"]["settings_sha256"], study["stimulus_set"]["manifest_sha256"],
-             files["designs"]["sha256"], files["clips"]["sha256"]]).encode()).hexdigest()
-        study_text = json.dumps(study, indent=1)
-        (tmp / "study.json").write_text(study_text)
-        (tmp / "jspsych").mkdir()
-        _copy(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
-        _copy(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
-        for name in ("gait-search.js", "experiment.js"):
-            _copy(WEB / name, tmp / name)
-        sri = {name: _sri((tmp / name).read_bytes())
-               for name in ("jspsych/jspsych.js", "jspsych/jspsych.css", "gait-search.js", "experiment.js")}
-        bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
-        (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
-            lang=lang, title=html.escape(protocol.study.name), background=bg, sri=sri,
-            loading=html.escape(task["strings"]["loading"].format(percent=0)), broken=html.escape(task["strings"]["broken"]),
-            study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
+        study = _study(protocol, stim, planned, index, files=dict(files, sessions=own), testing=testing)
+        _page(tmp, protocol, study)
         if jatos:
             archive = jatos_archive(tmp, protocol.study.name, out)
             made(archive)
         out.with_name(out.name + ".jzip").unlink(missing_ok=True)
     if jatos:
         os.replace(archive, out.with_name(out.name + ".jzip"))
+
+
+def _own_trial_lists(tmp: Path, designs: dict) -> dict:
+    """Each participant's page downloads its own trial list only: the lists written under sessions/,
+    and {key: {name, sha256, bytes}}."""
+    # each participant's page downloads its own trial list only
+    (tmp / "sessions").mkdir()
+    own = {}
+    for key, trials in designs["sessions"].items():
+        name = f"sessions/{key.replace('/', '_')}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.json"
+        # each trial names the clips it shows, so the page holds no rule for naming them
+        shown = [dict(t, clips={"alone": clip_key(t["target"], None),
+                                "search": [clip_key(w, t["m"] if w == t["target"] else 0.0) for w in t["positions"]]})
+                 for t in trials]
+        data = json.dumps(shown, separators=(",", ":")).encode()
+        (tmp / name).write_bytes(data)
+        own[key] = {"name": name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    return own
+
+
+def _study(protocol, stim, planned: dict, index: dict, *, files: dict, testing: bool) -> dict:
+    """study.json: what the page runs, and what the results must have been made with (its export_id)."""
+    d, lang = protocol.display, protocol.display.language
+    parents = stim.parents
+    sidecar = session_sidecar(protocol, stim, 0, [], simulated=False)
+    for k in ("Seed", "Design", "Simulated"):
+        sidecar.pop(k)
+    task = definition(protocol)
+    # the participant's first screen says how long the study is, before anything is asked of them
+    n_trials = len(next(iter(planned.values()))[1])
+    minutes = max(1, math.ceil(60 * planned_length(protocol, n_trials)))
+    task["strings"]["loading"] = (task["strings"].pop("length").format(minutes=minutes, trials=n_trials)
+                                  + "\n\n" + task["strings"]["loading"])
+    study = {
+        "format": FORMAT, "study": protocol.study.name, "software": software(),
+        "protocol": {"path": protocol.path, "sha256": protocol.sha256, "settings_sha256": protocol_hash(protocol)},
+        "stimulus_set": {"path": str(stim.path), "manifest_sha256": stim.manifest_sha256()},
+        "display_rate": stim.display_rate, "figures": protocol.figures,
+        "trial": protocol.trial.model_dump(), "display": d.model_dump(),
+        "monitor": {"viewing_distance_cm": protocol.monitor.viewing_distance_cm},
+        "task": task, "language": lang,
+        "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
+        "clips": index, "files": files, "sidecar": sidecar,
+        "online": _online(protocol.online), "testing": testing,
+    }
+    # what the results must have been made with: the settings, the set, the trial lists, the clips
+    study["export_id"] = hashlib.sha256(json.dumps(
+        [study["protocol"]["settings_sha256"], study["stimulus_set"]["manifest_sha256"],
+         files["designs"]["sha256"], files["clips"]["sha256"]]).encode()).hexdigest()
+    return study
+
+
+def _page(tmp: Path, protocol, study: dict) -> None:
+    """study.json, the page and its scripts, each script sealed in index.html (Subresource Integrity)."""
+    d, lang, task = protocol.display, protocol.display.language, study["task"]
+    study_text = json.dumps(study, indent=1)
+    (tmp / "study.json").write_text(study_text)
+    (tmp / "jspsych").mkdir()
+    _copy(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
+    _copy(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
+    for name in ("gait-search.js", "experiment.js"):
+        _copy(WEB / name, tmp / name)
+    sri = {name: _sri((tmp / name).read_bytes())
+           for name in ("jspsych/jspsych.js", "jspsych/jspsych.css", "gait-search.js", "experiment.js")}
+    bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
+    (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
+        lang=lang, title=html.escape(protocol.study.name), background=bg, sri=sri,
+        loading=html.escape(task["strings"]["loading"].format(percent=0)),
+        broken=html.escape(task["strings"]["broken"]),
+        study_sha256=hashlib.sha256(study_text.encode()).hexdigest()))
 
 
 def jatos_archive(folder: Path, title: str, final: Path) -> Path:
@@ -335,7 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--subjects", default="01-40", help="planned subject labels: a range 01-40 and/or a list 03,07")
     ap.add_argument("--sessions", default="1", help="session labels, comma-separated (default 1)")
     ap.add_argument("--autopilot", action="store_true",
-                    help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL; implies --testing)")
+                    help="include the model observer's answers (tests, demos: ?autopilot=1 in the URL; "
+                         "implies --testing)")
     ap.add_argument("--testing", action="store_true",
                     help="an export for tests and demos: the page takes ?autopilot= and ?speed=, and every session "
                          "from it is simulated (never a person's data)")
@@ -346,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-session", action="store_true",
                     help="export a design planned past 3 hours at the protocol's timing, which is refused without it")
     args = ap.parse_args(argv)
-    from ..cli import stimulus_set_for
+    from ..run_session_cli import stimulus_set_for
     handle_signals()
     try:
         subjects = subject_labels(args.subjects)
@@ -354,8 +378,9 @@ def main(argv: list[str] | None = None) -> int:
         protocol = load_protocol(args.protocol)
         stim = stimulus_set_for(protocol, args.stimuli)
         observer = load_params(args.observer_params, args.observer) if args.autopilot else None
-        out = export(protocol, stim, Path(args.out), subjects, sessions, observer, args.force, args.jatos,
-                     args.testing, long_ok=args.long_session)
+        out = export(protocol, stim, Path(args.out), subjects, sessions=sessions, observer=observer, force=args.force,
+                     jatos=args.jatos,
+                     testing=args.testing, long_ok=args.long_session)
         archive = out.with_name(out.name + ".jzip") if args.jatos else None
     except KeyboardInterrupt as err:
         return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")
@@ -370,7 +395,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{' with the model observer answers (autopilot)' if observer is not None else ''}")
     if archive is not None:
         print(f"JATOS study archive: {archive} (JATOS: Study > Import; link participants with ?subject=<label>)")
-    print(f"try it: python -m http.server --bind 127.0.0.1 --directory {out} 8000, then open {try_url(protocol, subjects[0])}")
+    print(f"try it: python -m http.server --bind 127.0.0.1 --directory {out} 8000, then open "
+          f"{try_url(protocol, subjects[0])}")
     return 0
 
 

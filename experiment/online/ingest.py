@@ -11,209 +11,49 @@ that fails any check is refused by name, line and reason, and nothing is written
 sessions of the same files are imported. In a JATOS archive a session must have been recorded for
 the study result whose folder holds it (and the worker metadata.json gives that result).
 
-Every value is checked as analyze reads it (experiment/schema.py: validate_row, then check_table on
+Every value is checked as analyze reads it (core/trial_schema.py: validate_row, then check_table on
 the table it makes), and each row against itself (the first click on a figure decides `correct`, the
 last click is at `rt`). A session is written once and whole (experiment/records.py: write_session,
 table and sidecar, with Online = where it came from), under its lock, in sub-<subject>/ses-<session>/beh/. A session
 already imported with the same trials is left as it is; one with other trials is refused (nothing
 already imported is changed). A session reloaded on a static host continues its chain with a
-"resume" record and gets one entry in Runs per start or reload. A participant who stopped early is kept, marked incomplete
-(Status "incomplete", TrialsFinished) and so reported by analyze.
+"resume" record and gets one entry in Runs per start or reload. A participant who stopped early is kept, marked
+incomplete (Status "incomplete", TrialsFinished) and so reported by analyze.
 """
 from __future__ import annotations
 
 import argparse
-import hashlib
 import io
 import json
-import re
 import sys
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
+from core.commands import CommandError, handle_signals, interrupted
+from core.provenance import stamp
+from core.trial_schema import COLUMNS, NAMES, SchemaError, check_table, contradiction, session_paths, validate_row
 from stimuli.protocol import PLATFORM_IDS
-from synthesis.commands import handle_signals, interrupted
 
+from ..dataset import DatasetSource, check_study, prepare_dataset
 from ..design import TrialSpec
-from ..records import (DatasetSource, RecordError, add_participant, check_study, end_session, prepare_dataset,
-                       run_entry, session_lock, session_paths, stamp, table_text, validate_label, write_session)
-from ..schema import COLUMNS, NAMES, SchemaError, check_table, contradiction, validate_row
+from ..locks import session_lock
+from ..participants import add_participant
+from ..record_errors import RecordError
+from ..records import end_session, run_entry, table_text, validate_label, write_session
 from .export import FORMAT
-from synthesis.commands import CommandError
-
-# what is read from one file, and from all members of one archive (uncompressed): a result file of a
-# whole session is well under a megabyte, so these only stop a mistaken or hostile file
-MAX_FILE_BYTES = 64 * 2 ** 20
-MAX_ARCHIVE_BYTES = 256 * 2 ** 20
+from .result_files import (
+    OnlineImportError,
+    OnlineSession,
+    how_received,
+    jatos_workers,
+    parse,
+    result_texts,
+    same_records,
+)
 
 # the row's fields that the plan fixes; the rest are the participant's answers and the timing
 PLANNED = ("trial", "block", "practice", "target", "m", "distractors", "positions", "target_position")
-
-
-class OnlineImportError(CommandError, ValueError):
-    """A result file cannot be imported; the message names the file and line."""
-
-
-@dataclass
-class OnlineSession:
-    """One subject's session as the page recorded it."""
-
-    source: str
-    start: dict
-    resumes: list[dict] = field(default_factory=list)  # a reload on a static host continues the chain
-    rows: list[dict] = field(default_factory=list)
-    row_sources: list[str] = field(default_factory=list)  # file:line of each row
-    resumed_at: list[int] = field(default_factory=list)  # how many rows came before each resume
-    displays: list[tuple[int, dict]] = field(default_factory=list)  # (run, "display" record): the display changed
-    fullscreen: list[tuple[int, dict]] = field(default_factory=list)  # (run, "fullscreen" record): began, ended, refused
-    frame_intervals: list[list[float]] = field(default_factory=list)
-    end: dict | None = None
-    cut: str | None = None  # where the file was cut off mid-line: the line dropped, those before it kept
-    received: dict | None = None  # how the records reached the lab (:func:`_received`)
-    # a part that continues another result's chain (under JATOS, a participant who came back in a new
-    # study result): the hash of the line it follows; `start` is then its first record, a "resume"
-    continues: str | None = None
-    tail: str = ""  # the hash of its last line
-    # after each line (by its hash): how many rows, resumes, display and full-screen records came
-    marks: dict[str, tuple[int, int, int, int]] = field(default_factory=dict)
-    superseded: list[dict] = field(default_factory=list)  # rows a continuation ran again (:meth:`join`)
-
-    def counts(self) -> tuple[int, int, int, int]:
-        return len(self.rows), len(self.resumes), len(self.displays), len(self.fullscreen)
-
-    def join(self, part: "OnlineSession") -> None:
-        """Append a part that continues this session's chain after one of its lines (part.continues):
-        its last, or an earlier one where the participant left before the batch session heard of the
-        last records (the page's progress is written after JATOS takes each record). The records after
-        that line were run again by the part: their rows are kept in `superseded`, not in the table. A
-        display or full-screen record after it happened all the same (the tab hidden as the
-        participant left): it stays with its run, or, where that run is superseded too (a reload
-        after that line), goes to `superseded` with the run's resume."""
-        rows, resumes, displays, full = self.marks[part.continues]
-        self.superseded += [{"Trial": r.get("trial") if isinstance(r, dict) else None, "Row": r, "From": self.source}
-                            for r in self.rows[rows:]]
-        self.superseded += [{"Trial": None, "Record": r, "From": self.source}
-                            for r in self.resumes[resumes:] + [d for run, d in self.displays[displays:] +
-                                                               self.fullscreen[full:] if run > resumes]]
-        del self.rows[rows:], self.row_sources[rows:], self.frame_intervals[rows:], self.resumes[resumes:], \
-            self.resumed_at[resumes:]
-        self.displays = [(run, d) for run, d in self.displays if run <= resumes]
-        self.fullscreen = [(run, f) for run, f in self.fullscreen if run <= resumes]
-        offset = self.counts()
-        self.marks.update({h: (r + offset[0], k + offset[1] + 1, d + offset[2], f + offset[3])
-                           for h, (r, k, d, f) in part.marks.items()})
-        runs = 1 + len(self.resumes)
-        self.resumes += [part.start] + part.resumes
-        self.resumed_at += [len(self.rows)] + [len(self.rows) + k for k in part.resumed_at]
-        self.displays += [(runs + run, d) for run, d in part.displays]
-        self.fullscreen += [(runs + run, f) for run, f in part.fullscreen]
-        self.rows += part.rows
-        self.row_sources += part.row_sources
-        self.frame_intervals += part.frame_intervals
-        self.end, self.cut, self.tail = part.end, part.cut, part.tail
-        if self.received is not None:
-            self.received = dict(self.received, Continued=self.received.get("Continued", []) + [part.received])
-
-    @property
-    def key(self) -> str:
-        return f"{self.start['subject']}/{self.start['session']}"
-
-
-def _bounded(stream, name: str, limit: int) -> bytes:
-    """All of a stream, or OnlineImportError once it passes `limit` bytes (read in blocks, so a
-    compressed bomb is never inflated past the limit)."""
-    chunks, size = [], 0
-    while block := stream.read(1 << 20):
-        size += len(block)
-        if size > limit:
-            raise OnlineImportError(f"{name}: larger than {limit >> 20} MB uncompressed; a session's results are far "
-                                    "smaller: not read")
-        chunks.append(block)
-    return b"".join(chunks)
-
-
-def _texts(path: Path) -> list[tuple[str, str, str | None]]:
-    """(name, text, archive member or None) of each result text in a file: the file itself, or each
-    data file of an archive (each at most MAX_FILE_BYTES, an archive's together at most MAX_ARCHIVE_BYTES)."""
-    with open(path, "rb") as f:
-        if not zipfile.is_zipfile(f):
-            f.seek(0)
-            return [(str(path), _bounded(f, str(path), MAX_FILE_BYTES).decode("utf-8"), None)]
-    out, total = [], 0
-    with zipfile.ZipFile(path) as z:
-        for info in sorted(z.infolist(), key=lambda i: i.filename):
-            n = info.filename
-            if n.endswith("/") or not (n.endswith(".txt") or n.endswith(".jsonl")):
-                continue
-            with z.open(info) as member:
-                data = _bounded(member, f"{path}:{n}", min(MAX_FILE_BYTES, MAX_ARCHIVE_BYTES - total))
-            total += len(data)
-            out.append((f"{path}:{n}", data.decode("utf-8"), n))
-    return out
-
-
-def parse(name: str, text: str) -> list[OnlineSession]:
-    """The sessions in one result text (a chain may start again: JATOS appends study runs); none
-    in a blank text."""
-    sessions: list[OnlineSession] = []
-    prev = ""
-    # only "\n" ends a line: str.splitlines() also splits at U+2028 and other characters a string may hold
-    lines = [line.removesuffix("\r") for line in text.split("\n")]
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        where = f"{name}:{number}"
-        try:
-            outer = json.loads(line)
-            body, link, digest = outer["body"], outer["prev"], outer["hash"]
-            if not all(isinstance(x, str) for x in (body, link, digest)):
-                raise TypeError("body, prev and hash must be text")
-            payload = json.loads(body)
-        except (ValueError, KeyError, TypeError, RecursionError):  # RecursionError: JSON nested thousands deep
-            if number == len(lines) and not text.endswith("\n") and sessions:
-                # the file ends inside its last line (a download or copy cut short): that line is lost,
-                # every whole line before it is kept, and the session is incomplete
-                sessions[-1].cut = where
-                break
-            raise OnlineImportError(f"{where}: not a result line of this experiment (expected JSON with body, prev, hash)") from None
-        if hashlib.sha256((link + body).encode()).hexdigest() != digest:
-            raise OnlineImportError(f"{where}: the line was changed after the page wrote it (its hash does not match)")
-        kind = payload.get("type") if isinstance(payload, dict) else None
-        if kind == "start":
-            if link != "":
-                raise OnlineImportError(f"{where}: a session start that continues another chain")
-            sessions.append(OnlineSession(where, payload))
-        elif kind == "resume" and link != prev and link != "":
-            # the first record of a study result that continues another's chain (joined on import)
-            sessions.append(OnlineSession(where, payload, continues=link))
-        elif link != prev or not sessions:
-            raise OnlineImportError(f"{where}: a line is missing or out of order before this one (the chain is broken)")
-        elif sessions[-1].end is not None:  # the page writes nothing after a session's end but a new start
-            raise OnlineImportError(f"{where}: a {kind!r} record after the session's end record")
-        elif kind == "trial":
-            sessions[-1].rows.append(payload.get("row"))
-            sessions[-1].row_sources.append(where)
-            sessions[-1].frame_intervals.append(payload.get("frame_intervals_ms") or [])
-        elif kind == "resume":
-            first = sessions[-1].start  # a continuation's resumes are checked against its own first, then on joining
-            if any(payload.get(k) != first.get(k) for k in ("export_id", "subject", "session")):
-                raise OnlineImportError(f"{where}: a resumed session that is not the one it continues")
-            sessions[-1].resumes.append(payload)
-            sessions[-1].resumed_at.append(len(sessions[-1].rows))
-        elif kind == "display":
-            sessions[-1].displays.append((len(sessions[-1].resumes), payload))
-        elif kind == "fullscreen":
-            sessions[-1].fullscreen.append((len(sessions[-1].resumes), payload))
-        elif kind == "end":
-            sessions[-1].end = payload
-        else:
-            raise OnlineImportError(f"{where}: unknown record type {kind!r}")
-        prev = sessions[-1].tail = digest
-        sessions[-1].marks[digest] = sessions[-1].counts()
-    if not sessions and text.strip():  # a blank text holds none (JATOS's data.txt of a participant who left)
-        raise OnlineImportError(f"{name}: no session in this file")
-    return sessions
 
 
 @dataclass(frozen=True)
@@ -234,13 +74,39 @@ class Export:
             raise OnlineImportError(f"{folder}: not an export_online folder ({err})") from None
         if study.get("format") != FORMAT:
             raise OnlineImportError(f"{folder}: an export of format {study.get('format')!r}, made by another version; "
-                                    f"this version reads {FORMAT!r}: import its results with the version that exported it")
+                                    f"this version reads {FORMAT!r}: import its results with the version "
+                                    f"that exported it")
         return cls(folder, study, designs)
 
 
 def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     """The planned trials of a recorded session, after checking that it is the export's and that its
     rows are the planned trials. Raises OnlineImportError naming the file and what differs."""
+    simulated = _checked_start(session, export)
+    plan = export.designs["sessions"].get(session.key)
+    if plan is None:
+        raise OnlineImportError(f"{session.source}: the export planned no session {session.key}")
+    specs = [TrialSpec.from_dict(t) for t in plan]
+    by_number = {t["trial"]: t for t in plan}
+    seen = set()
+    for k, row in enumerate(session.rows):
+        _check_row(session, k, row, by_number, seen=seen, simulated=simulated)
+    where = session.source
+    try:  # what analyze will read, checked as analyze checks it
+        import pandas as pd
+        check_table(pd.read_csv(io.StringIO(table_text(session.rows)), sep="\t", dtype=str, keep_default_na=False))
+    except SchemaError as err:
+        raise OnlineImportError(f"{where}: {err}") from None
+    if export.study.get("testing") and not simulated:
+        raise OnlineImportError(f"{where}: a session that says it is a person's, from an export made for testing "
+                                "(export_online --testing or --autopilot), whose every session is simulated; refused")
+    return specs
+
+
+
+
+def _checked_start(session: OnlineSession, export: Export) -> bool:
+    """The session's start record checked against the export; whether it says a model observer answered."""
     s, where = session.start, session.source
     if s.get("export_id") != export.study["export_id"]:
         raise OnlineImportError(f"{where}: recorded with another export (export_id {str(s.get('export_id'))[:12]}, "
@@ -257,53 +123,41 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     if not simulated and speed != 1:  # a link with speed=: every hold shortened, every time scaled
         raise OnlineImportError(f"{where}: a person's session recorded at speed {speed!r}: its times are not a "
                                 "person's (speed is for the model observer's demos); refused")
-    plan = export.designs["sessions"].get(session.key)
-    if plan is None:
-        raise OnlineImportError(f"{where}: the export planned no session {session.key}")
-    specs = [TrialSpec.from_dict(t) for t in plan]
-    by_number = {t["trial"]: t for t in plan}
-    seen = set()
-    for k, row in enumerate(session.rows):
-        where = session.row_sources[k] if k < len(session.row_sources) else session.source  # the row's own line
-        if isinstance(row, dict):  # a page of an earlier version wrote no column added since
-            for c in ADDED:
-                row.setdefault(c, None)
-        if not isinstance(row, dict) or set(row) != set(NAMES):
-            raise OnlineImportError(f"{where}: trial record {k + 1} does not have the record schema's columns")
-        try:
-            validate_row(row)  # the types first: a list or text where a number belongs is named, never a traceback
-        except SchemaError as err:
-            raise OnlineImportError(f"{where}: trial record {k + 1}: {err}") from None
-        want = by_number.get(row["trial"])
-        if want is None or row["trial"] in seen:
-            raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
-        if seen and row["trial"] < max(seen):
-            raise OnlineImportError(f"{where}: trial {row['trial']} comes after trial {max(seen)}: the page records "
-                                    "trials in their planned order")
-        if row["simulated"] is not None and bool(row["simulated"]) != simulated:
-            raise OnlineImportError(f"{where}: trial {row['trial']} says simulated = {row['simulated']} but the "
-                                    f"session's start says {'a model observer' if simulated else 'a person'}")
-        seen.add(row["trial"])
-        row["achieved_m"] = want.get("achieved_m")  # the export's plan says what each stimulus achieved
-        try:
-            bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
-        except (TypeError, ValueError):
-            bad = ["m"]
-        if bad:
-            raise OnlineImportError(f"{where}: trial {row['trial']} differs from the planned trial in {', '.join(bad)}")
-        why = contradiction(row)
-        if why:
-            raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
-    where = session.source
-    try:  # what analyze will read, checked as analyze checks it
-        import pandas as pd
-        check_table(pd.read_csv(io.StringIO(table_text(session.rows)), sep="\t", dtype=str, keep_default_na=False))
+    return simulated
+
+
+def _check_row(session: OnlineSession, k: int, row, by_number: dict, *, seen: set, simulated: bool) -> None:
+    """Trial record k checked as analyze reads it and against the planned trial (`seen` the trials before it)."""
+    where = session.row_sources[k] if k < len(session.row_sources) else session.source  # the row's own line
+    if isinstance(row, dict):  # a page of an earlier version wrote no column added since
+        for c in ADDED:
+            row.setdefault(c, None)
+    if not isinstance(row, dict) or set(row) != set(NAMES):
+        raise OnlineImportError(f"{where}: trial record {k + 1} does not have the record schema's columns")
+    try:
+        validate_row(row)  # the types first: a list or text where a number belongs is named, never a traceback
     except SchemaError as err:
-        raise OnlineImportError(f"{where}: {err}") from None
-    if export.study.get("testing") and not simulated:
-        raise OnlineImportError(f"{where}: a session that says it is a person's, from an export made for testing "
-                                "(export_online --testing or --autopilot), whose every session is simulated; refused")
-    return specs
+        raise OnlineImportError(f"{where}: trial record {k + 1}: {err}") from None
+    want = by_number.get(row["trial"])
+    if want is None or row["trial"] in seen:
+        raise OnlineImportError(f"{where}: trial {row['trial']} was not planned, or appears twice")
+    if seen and row["trial"] < max(seen):
+        raise OnlineImportError(f"{where}: trial {row['trial']} comes after trial {max(seen)}: the page records "
+                                "trials in their planned order")
+    if row["simulated"] is not None and bool(row["simulated"]) != simulated:
+        raise OnlineImportError(f"{where}: trial {row['trial']} says simulated = {row['simulated']} but the "
+                                f"session's start says {'a model observer' if simulated else 'a person'}")
+    seen.add(row["trial"])
+    row["achieved_m"] = want.get("achieved_m")  # the export's plan says what each stimulus achieved
+    try:
+        bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
+    except (TypeError, ValueError):
+        bad = ["m"]
+    if bad:
+        raise OnlineImportError(f"{where}: trial {row['trial']} differs from the planned trial in {', '.join(bad)}")
+    why = contradiction(row)
+    if why:
+        raise OnlineImportError(f"{where}: trial {row['trial']}: {why}")
 
 
 ADDED = tuple(c.name for c in COLUMNS if c.added and c.nullable)
@@ -326,13 +180,14 @@ def write(session: OnlineSession, export: Export, results: Path) -> str:
             if old == text and sidecar.exists():
                 return "unchanged"
             if not _continues(old, text, sidecar, export):
-                raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of sub-{subject} ses-{ses}; "
+                raise OnlineImportError(f"{session.source}: {tsv} already holds other trials of "
+                                        f"sub-{subject} ses-{ses}; "
                                         "nothing was changed (an imported session is never overwritten)")
         study = export.study
         prepare_dataset(results, DatasetSource(study["study"], study["task"]["strings"]["instructions"],
                                                study["stimulus_set"]["path"], study["stimulus_set"]["manifest_sha256"]))
         simulated = s.get("simulated") is True
-        write_session(results, subject, ses, session.rows, _sidecar(session, export, specs, simulated))
+        write_session(results, subject, ses, session.rows, meta=_sidecar(session, export, specs, simulated))
         add_participant(results, subject, simulated)
     if len(session.rows) == len(specs):
         return "imported"
@@ -345,7 +200,8 @@ def _who(recruitment) -> tuple[str, str] | None:
     if not isinstance(recruitment, dict) or not isinstance(recruitment.get("ids"), dict):
         return None
     own = PLATFORM_IDS.get(recruitment.get("platform"), ())
-    return (recruitment["platform"], str(recruitment["ids"].get(own[0]))) if own and own[0] in recruitment["ids"] else None
+    return (recruitment["platform"],
+            str(recruitment["ids"].get(own[0]))) if own and own[0] in recruitment["ids"] else None
 
 
 def _same_person(session: OnlineSession, results: Path, subject: str) -> None:
@@ -412,10 +268,12 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
                 # rows of a study result the participant left that their return ran again (not in the table)
                 **({"Superseded": session.superseded} if session.superseded else {})},
         Runs=[run_entry(r.get("started"), {"Mode": "browser", "Resolution": r.get("window_px"),
-                                           "ScreenPx": r.get("screen_px"), "DevicePixelRatio": r.get("device_pixel_ratio"),
+                                           "ScreenPx": r.get("screen_px"),
+                                           "DevicePixelRatio": r.get("device_pixel_ratio"),
                                            "MeasuredRefreshHz": r.get("refresh_hz"), "PixelsPerDegree": r.get("ppd"),
                                            "PxPerCm": r.get("px_per_cm"), "FigureScale": 1.0,
-                                           "FullScreen": _fullscreen(r, [f for run, f in session.fullscreen if run == k])},
+                                           "FullScreen": _fullscreen(r, [f for run, f in session.fullscreen
+                                                                         if run == k])},
                         "resumed" if k + 1 < len(runs) else (status or "cut off"), end=ends[k], first_trial=first[k],
                         display_changes=[_display_change(d) for run, d in session.displays if run == k])
               for k, r in enumerate(runs)],
@@ -428,7 +286,8 @@ def _fullscreen(start: dict, changes: list[dict]) -> dict:
     the browser refused it, and each change after (the page's "fullscreen" records)."""
     return {"AtStart": start.get("fullscreen"), "Refused": bool(start.get("fullscreen_refused"))
             or any(c.get("refused") for c in changes),
-            "Changes": [{"On": c.get("on"), "Refused": c.get("refused"), "WindowPx": c.get("window_px"), "At": c.get("at")}
+            "Changes": [{"On": c.get("on"), "Refused": c.get("refused"), "WindowPx": c.get("window_px"),
+                         "At": c.get("at")}
                         for c in changes]}
 
 
@@ -450,14 +309,14 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
     outcomes: list[tuple[str, str]] = []
     for path in paths:
         try:
-            texts = _texts(Path(path))
+            texts = result_texts(Path(path))
         except (OSError, UnicodeDecodeError, zipfile.BadZipFile) as err:
             outcomes.append((str(path), f"refused: {path}: cannot be read ({err})"))
             continue
         except OnlineImportError as err:
             outcomes.append((str(path), f"refused: {err}"))
             continue
-        workers = _jatos_workers(Path(path))
+        workers = jatos_workers(Path(path))
         for name, text, member in texts:
             try:
                 found = parse(name, text)
@@ -470,7 +329,7 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
                 try:
                     if session.continues is None:
                         check(session, export)
-                    session.received = _received(session, member, workers)
+                    session.received = how_received(session, member, workers)
                 except OnlineImportError as err:
                     outcomes.append((session.source, f"refused: {err}"))
                     continue
@@ -479,7 +338,7 @@ def import_files(paths: list[Path], export: Export, results: Path) -> list[tuple
     # the same session twice over (an archive holding a result twice, a file given twice): imported once
     unique: list[OnlineSession] = []
     for s in sessions:
-        if not any(_same(s, u) for u in unique):
+        if not any(same_records(s, u) for u in unique):
             unique.append(s)
     keys = [s.key for s in unique]
     for s in unique:
@@ -522,7 +381,8 @@ def _join(sessions: list[OnlineSession], parts: list[OnlineSession], export: Exp
                                           "in this import (import the participant's earlier study result with it)"))
             continue
         if any(part.start.get(k) != base.start.get(k) for k in ("export_id", "subject", "session")):
-            outcomes.append((part.source, f"refused: {part.source}: continues {base.source} but is not the same session"))
+            outcomes.append((part.source,
+                             f"refused: {part.source}: continues {base.source} but is not the same session"))
             continue
         base.join(part)
         try:
@@ -532,57 +392,10 @@ def _join(sessions: list[OnlineSession], parts: list[OnlineSession], export: Exp
             outcomes.append((base.source, f"refused: {err} (with {part.source}, which continues it)"))
 
 
-JATOS_FOLDER = re.compile(r"(?:^|/)study_result_(\d+)/")
-
-
-def _jatos_workers(path: Path) -> dict[int, int | None]:
-    """study result id -> worker id from a JATOS results archive's metadata.json (none where the
-    archive has no such file or it is not JATOS's)."""
-    try:
-        with zipfile.ZipFile(path) as z, z.open("metadata.json") as member:
-            meta = json.loads(_bounded(member, f"{path}:metadata.json", MAX_FILE_BYTES))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, OnlineImportError):
-        return {}
-    studies = meta.get("data") if isinstance(meta, dict) else None
-    found = {}
-    for study in studies if isinstance(studies, list) else []:
-        for result in (study.get("studyResults") or []) if isinstance(study, dict) else []:
-            if isinstance(result, dict) and isinstance(result.get("id"), int):
-                found[result["id"]] = result.get("workerId")
-    return found
-
-
-def _received(session: OnlineSession, member: str | None, workers: dict[int, int | None]) -> dict:
-    """How the session's records reached the lab (the sidecar's Online.Received), refusing a session
-    found under a JATOS study result it was not recorded for: JATOS files each result's data under
-    study_result_<id>/ (and its worker in metadata.json), and the page records the ids JATOS gave it,
-    so a session in another result's folder is not what JATOS received for that result."""
-    folder = JATOS_FOLDER.search(member) if member is not None else None
-    if folder is None:
-        return {"From": "file", "Checked": "the chain and the export only: as trustworthy as the file's sender"}
-    result = int(folder.group(1))
-    ids = session.start.get("jatos_ids") if isinstance(session.start.get("jatos_ids"), dict) else {}
-    where = session.source
-    if ids.get("study_result_id") != result:
-        raise OnlineImportError(f"{where}: in JATOS's folder of study result {result}, but recorded "
-                                + (f"for study result {ids.get('study_result_id')}" if ids else "outside JATOS")
-                                + ": not the data JATOS received for that result (a file put there by hand?)")
-    if result in workers and workers[result] != ids.get("worker_id"):
-        raise OnlineImportError(f"{where}: JATOS's metadata.json gives study result {result} to worker "
-                                f"{workers[result]}, the records say worker {ids.get('worker_id')}")
-    return {"From": "JATOS", "StudyResultId": result, "WorkerId": ids.get("worker_id"),
-            "Checked": "the study result's folder" + (" and metadata.json's worker" if result in workers else "")}
-
-
-def _same(a: OnlineSession, b: OnlineSession) -> bool:
-    """Whether two parsed sessions hold the same records (wherever they were read from)."""
-    return (a.start, a.resumes, a.rows, a.frame_intervals, a.end, a.cut is None) == \
-        (b.start, b.resumes, b.rows, b.frame_intervals, b.end, b.cut is None)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="import_online", description="Import online results as BIDS session records.")
-    ap.add_argument("files", nargs="+", help="result files: the page's .jsonl downloads, JATOS data or .jrzip/.zip archives")
+    ap.add_argument("files", nargs="+",
+                    help="result files: the page's .jsonl downloads, JATOS data or .jrzip/.zip archives")
     ap.add_argument("--export", required=True, help="the export_online folder the study ran from")
     ap.add_argument("--results", default="results", help="results folder (default ./results)")
     args = ap.parse_args(argv)

@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 
-from experiment.records import TrialLog, session_paths
-from experiment.schema import NAMES
+from core.trial_schema import NAMES, session_paths
+from experiment.records import TrialLog
 
 M0 = 0.821898
 LEVELS = [float(m) for m in range(-4, 5)]
@@ -57,7 +57,8 @@ def _row(subject, session, trial, m, rt, correct, practice, simulated, achieved=
              positions=["w1", "w2", "w3", "w4", "w5", "w6"], target_position=0, rt=rt, correct=correct,
              n_clicks=1 if correct else 2, clicks=[[rt, 0]] if correct else [[rt / 2, 1], [rt, 0]],
              onset_time=_clock(subject, session) + trial, dropped_frames=0,
-             max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", frame_timing="frames", simulated=simulated)
+             max_frame_interval_ms=16.7, timed_out=False, click_clock="x-server", frame_timing="frames",
+             simulated=simulated)
     if rt is None or not np.isfinite(rt):  # timed out: no click on the target
         r.update(rt=None, correct=False, n_clicks=1, clicks=[[20.0, 2]], timed_out=True)
     return r

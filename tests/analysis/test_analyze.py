@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from analysis import AnalysisError, analyze, load_results, write_report
-from analysis.cli import main
+from analysis.analyze_cli import main
 
 from .sessions import LEVELS, M0, curve, write_session
 
@@ -94,7 +94,8 @@ def test_sessions_of_different_protocols_are_refused_with_their_files(tmp_path, 
     write_session(tmp_path, "01", [[curve(m)] * 3 for m in LEVELS], study=("a" * 64, "c" * 64))
     write_session(tmp_path, "02", [[curve(m)] * 3 for m in LEVELS], study=("a" * 64, "c" * 64))
     write_session(tmp_path, "03", [[curve(m)] * 3 for m in LEVELS], study=("b" * 64, "c" * 64))
-    with pytest.raises(AnalysisError, match=r"2 different protocols.*aaaaaaaaaaaa.*sub-01.*sub-02.*bbbbbbbbbbbb.*sub-03"):
+    with pytest.raises(AnalysisError,
+                       match=r"2 different protocols.*aaaaaaaaaaaa.*sub-01.*sub-02.*bbbbbbbbbbbb.*sub-03"):
         analyze(tmp_path, n_boot=50)
     assert main([str(tmp_path)]) == 2 and "cannot be pooled" in capsys.readouterr().err
 
@@ -231,7 +232,8 @@ def test_the_result_is_typed_and_report_json_is_its_dict(tmp_path):
     assert isinstance(r, AnalysisResult) and all(isinstance(lv, LevelMean) for lv in r.per_level)
     assert r.quartic.best_m == pytest.approx(M0, abs=1e-4) and r.data == "human" and r.levels.missing == []
     write_report(r, tmp_path / "out", ["json"])
-    assert json.loads((tmp_path / "out" / "report.json").read_text()) == json.loads(json.dumps(r.as_dict(), default=float))
+    assert json.loads((tmp_path / "out" / "report.json").read_text()) == json.loads(json.dumps(r.as_dict(),
+                                                                                               default=float))
 
 
 def test_folders_of_the_earlier_layout_are_still_read(tmp_path):
@@ -249,7 +251,8 @@ def test_folders_of_the_earlier_layout_are_still_read(tmp_path):
                 trial += 1
                 rt = curve(m) / 10  # run at --speed 10
                 lines.append("\t".join([subject, "1", str(trial), "1", "0", "w1", f"{m:.6f}", "[]", "[]", "0",
-                                        f"{rt:.6f}", "1", "1", f"[[{rt:.6f},0]]", "1.0", "0", "16.7", "0", "x-server", "0"]))
+                                        f"{rt:.6f}", "1", "1", f"[[{rt:.6f},0]]", "1.0", "0", "16.7", "0", "x-server",
+                                        "0"]))
         (folder / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv").write_text("\n".join(lines) + "\n")
         (folder / f"sub-{subject}_ses-1_task-gaitsearch_beh.json").write_text(json.dumps(
             {"Speed": 10, "Status": "completed", "Design": {"Trials": [{}] * trial},
@@ -321,7 +324,7 @@ def test_the_report_folder_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch
     assert main([str(tmp_path), "--bootstrap", "50"]) == 0
     report = tmp_path / "derivatives" / "analysis"
     before = {p.name: p.read_bytes() for p in report.iterdir()}
-    import analysis.figures as figures
+    import analysis.plots as figures
 
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -375,8 +378,9 @@ def test_a_fit_against_the_level_each_stimulus_achieved(tmp_path, capsys):
 def test_tables_of_every_earlier_schema_version_are_read(tmp_path, version):
     """A table written before a column existed lacks it (frame_timing came with 0.2.0, interruptions
     with 0.4.0, achieved_m with 0.5.0): it is read with that column as n/a, never a traceback."""
-    from experiment.schema import COLUMNS
-    later = [c.name for c in COLUMNS if c.added and tuple(map(int, c.added.split("."))) > tuple(map(int, version.split(".")))]
+    from core.trial_schema import COLUMNS
+    later = [c.name for c in COLUMNS if c.added and tuple(map(int, c.added.split("."))) > tuple(map(int,
+        version.split(".")))]
     for s in ("01", "02", "03"):
         tsv = write_session(tmp_path, s, [[curve(m)] * 4 for m in LEVELS])
         lines = tsv.read_text().splitlines()
@@ -394,7 +398,8 @@ def test_every_count_in_the_report_is_the_rows(tmp_path):
     correct and one wrong. Every count in report.json, report.md, summary.csv and the per-level table
     is the rows'."""
     import csv as csvmod
-    plan = {m: (["c", "w", "t"] if m == -4 else ["w", "w", "w"] if m == 2 else ["c", "c", "c", "c", "w"]) for m in LEVELS}
+    plan = {m: (["c", "w", "t"] if m == -4 else ["w", "w", "w"] if m == 2 else ["c", "c", "c", "c", "w"])
+            for m in LEVELS}
     for s in ("01", "02"):
         rts = [[curve(m) if k != "t" else float("nan") for k in plan[m]] for m in LEVELS]
         write_session(tmp_path, s, rts, correct=lambda m, j: plan[m][j] == "c")

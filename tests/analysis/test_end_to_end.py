@@ -3,14 +3,14 @@ import json
 import subprocess
 import sys
 
-from analysis.cli import main
+from analysis.analyze_cli import main
 
 from ..conftest import FAST, ROOT
 
 
 def test_analyze_sessions_recorded_by_run_session(demo_set, tmp_path):
     results = tmp_path / "results"
-    runs = [subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol",
+    runs = [subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", "--subject", subject, "--protocol",
                               str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results",
                               str(results), "--offscreen", "--autopilot", "--speed", str(FAST)],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -92,7 +92,7 @@ def test_a_session_at_chance_is_named_with_its_binomial_test_and_kept(tmp_path):
     assert not quality["01"]["at_chance"] and quality["01"]["p_above_chance"] < 1e-6
     assert quality["02"]["at_chance"] and quality["02"]["accuracy"] == pytest.approx(1 / 6, abs=1e-3)
     assert quality["02"]["chance"] == pytest.approx(1 / 6, abs=1e-3) and got["sessions"] == 2
-    from analysis.render import markdown
+    from analysis.report import markdown
     from analysis.study import analyze as again
     report = markdown(again(tmp_path, n_boot=50))
     assert "Sessions at chance" in report and "sub-02/ses-1 (0.17" in report

@@ -78,7 +78,8 @@ def test_the_confidence_set_covers_the_truth(demo_set, protocol, observer, n):
 def _trials(rt_of_m, subjects: int, rng, per_level: int = 6, noise: float = 0.08) -> pd.DataFrame:
     rows = [{"subject": f"{s:02d}", "m": m, "rt": rt_of_m(m) + shift + rng.normal(0, noise), "correct": True,
              "practice": False}
-            for s, shift in zip(range(subjects), rng.normal(0, 0.1, subjects)) for m in LEVELS for _ in range(per_level)]
+            for s, shift in zip(range(subjects), rng.normal(0, 0.1, subjects)) for m in LEVELS
+            for _ in range(per_level)]
     return pd.DataFrame(rows)
 
 
@@ -95,7 +96,8 @@ def test_an_edge_is_said_and_a_starved_level_left_out(demo_set, protocol, tmp_pa
     starved.loc[starved.index[hard][:2], "correct"] = True  # two lucky trials of one subject
     est = estimate(starved, n_boot=500, rng=rng)
     assert [d["m"] for d in est.dropped_levels] == [-4.0]
-    assert "2 correct trials" in est.dropped_levels[0]["why"] and "from 1 of 10 subjects" in est.dropped_levels[0]["why"]
+    why = est.dropped_levels[0]["why"]
+    assert "2 correct trials" in why and "from 1 of 10 subjects" in why
     assert est.fit.tested_range == (-3.0, 4.0)
 
 
@@ -113,7 +115,7 @@ def test_the_report_gives_what_a_reviewer_asks_for(tmp_path):
     assert {c["degree"] for c in r["model_comparison"]} == {2, 3, 4} and all(np.isfinite(c["loo_rmse_s"])
                                                                             for c in r["model_comparison"])
     md = (tmp_path / "report.md")
-    from analysis.render import markdown
+    from analysis.report import markdown
     from analysis.study import analyze as study
     text = markdown(study(tmp_path, n_boot=2000))
     assert "RT depends on m (repeated-measures ANOVA" in text and "RT at the best m minus RT at m = 0" in text

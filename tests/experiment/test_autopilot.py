@@ -13,7 +13,6 @@ from stimuli import load_protocol
 
 from ..conftest import FAST, ROOT
 
-
 OBSERVERS = ("template", "norm")
 
 
@@ -24,7 +23,7 @@ def sessions(demo_set, tmp_path_factory):
     runs = {}
     for observer in OBSERVERS:
         results = tmp_path_factory.mktemp(observer)
-        cmd = [sys.executable, "-m", "experiment.cli", "--subject", "11", "--protocol",
+        cmd = [sys.executable, "-m", "experiment.run_session_cli", "--subject", "11", "--protocol",
                str(ROOT / "protocols" / "demo.toml"), "--stimuli", str(demo_set.path), "--results", str(results),
                "--offscreen", "--autopilot", "--observer", observer, "--speed", str(float(FAST))]
         runs[observer] = results, subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from experiment.schema import NAMES, markdown_table
+from core.trial_schema import NAMES, markdown_table
 
 from ..conftest import FAST, ROOT
 
@@ -23,11 +23,14 @@ def results(demo_set, tmp_path_factory):
     """One run_session --offscreen --autopilot session and two simulated ones in one folder."""
     out = tmp_path_factory.mktemp("bids") / "results"
     protocol = str(ROOT / "protocols" / "demo.toml")
-    res = subprocess.run([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol", protocol, "--stimuli",
-                          str(demo_set.path), "--results", str(out), "--offscreen", "--autopilot", "--speed", str(FAST)],
+    res = subprocess.run([sys.executable, "-m", "experiment.run_session_cli", "--subject", "01", "--protocol",
+                          protocol, "--stimuli",
+                          str(demo_set.path), "--results", str(out), "--offscreen", "--autopilot", "--speed",
+                          str(FAST)],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    res = subprocess.run([sys.executable, "-m", "simulation.cli", "--stimuli", str(demo_set.path), "--protocol", protocol,
+    res = subprocess.run([sys.executable, "-m", "simulation.simulate_cli", "--stimuli", str(demo_set.path),
+                          "--protocol", protocol,
                           "--subjects", "2", "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     return out
@@ -74,11 +77,11 @@ def test_dataset_files_participants_and_the_derivative(results):
     assert set(NAMES) <= set(columns) and columns["max_frame_interval_ms"]["Units"] == "ms"
     assert set(columns["click_clock"]["Levels"]) == {"x-server", "receipt", "poll", "scheduled", "browser-event",
                                                      "simulated"}
-    from analysis.cli import main
+    from analysis.analyze_cli import main
     assert main([str(results), "--bootstrap", "50", "--format", "json"]) == 0
     derivative = json.loads((results / "derivatives" / "analysis" / "dataset_description.json").read_text())
     assert derivative["DatasetType"] == "derivative" and derivative["GeneratedBy"][0]["Name"].endswith("analyze")
 
 
-def test_readme_documents_every_column_from_the_schema():
-    assert markdown_table() in (ROOT / "README.md").read_text()
+def test_the_docs_document_every_column_from_the_schema():
+    assert markdown_table() in (ROOT / "docs" / "results-folder.md").read_text()

@@ -5,9 +5,10 @@ import json
 import numpy as np
 from PIL import Image
 
-from experiment import cli
+from experiment import run_session_cli
 from experiment.layout import make_layout
-from experiment.task import LOOK, click_mark, strings
+from experiment.look import LOOK
+from experiment.task import click_mark, strings
 from stimuli import load_protocol
 from stimuli.protocol import Trial
 
@@ -27,11 +28,12 @@ def _schedule():
 
 
 def _seen_in_boxes(png, protocol) -> list[int]:
-    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, SIZE, SIZE[0])
+    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, SIZE, screen_width_px=SIZE[0])
     img = np.asarray(Image.open(png).convert("RGB")).astype(int)
     near = (np.abs(img - np.array(LOOK["colours"]["seen"]) * 255) < 20).all(axis=-1)
     w, h = layout.cell
-    return [int(near[int(cy - h / 2):int(cy + h / 2), int(cx - w / 2):int(cx + w / 2)].sum()) for cx, cy in layout.centres]
+    return [int(near[int(cy - h / 2):int(cy + h / 2), int(cx - w / 2):int(cx + w / 2)].sum()) for cx,
+            cy in layout.centres]
 
 
 def test_a_wrong_click_shows_a_blue_box_there_for_a_moment(small, tmp_path):
@@ -42,9 +44,10 @@ def test_a_wrong_click_shows_a_blue_box_there_for_a_moment(small, tmp_path):
     assert "blue box" in strings(protocol)["instructions"]
     (tmp_path / "schedule.json").write_text(json.dumps(_schedule()))
     shots = tmp_path / "shots"
-    assert cli.main(["--subject", "01", "--protocol", str(path), "--stimuli", str(small[1].path),
+    assert run_session_cli.main(["--subject", "01", "--protocol", str(path), "--stimuli", str(small[1].path),
                      "--results", str(tmp_path / "results"), "--offscreen", "--size", "1280x800",
-                     "--replay", str(tmp_path / "schedule.json"), "--screenshots", str(shots)]) == 1  # stopped after trial 1
+                     "--replay", str(tmp_path / "schedule.json"), "--screenshots",
+                     str(shots)]) == 1  # stopped after trial 1
     tsv = next((tmp_path / "results").rglob("*_beh.tsv"))
     header, row = [line.split("\t") for line in tsv.read_text().splitlines()[:2]]
     clicks = json.loads(dict(zip(header, row))["clicks"])

@@ -14,10 +14,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from experiment.online.driver import run_browser_session
+from core.trial_schema import session_paths
+from experiment.online.driver import PageRun, run_browser_session
 from experiment.online.export import export
 from experiment.online.ingest import main as import_main
-from experiment.records import session_paths
 from stimuli import build_set, load_protocol
 
 from ..conftest import ROOT
@@ -100,9 +100,9 @@ SAME = PLANNED + ("correct", "n_clicks", "timed_out", "interruptions", "speed", 
 
 def _page(browser: str, tmp, out):
     # the lab's pixels per cm (1280 px over the protocol's 53 cm): the same layout in both runners
-    return run_browser_session(out, "01", speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
+    return run_browser_session(out, "01", PageRun(speed=SPEED, size=SIZE, px_per_cm=SIZE[0] / 53.0, timeout_s=300,
                                schedule=SCHEDULE, browser=browser, shots=tmp / f"shots-{browser}",
-                               collect="document.getElementById('gait-end').innerText")
+                               collect="document.getElementById('gait-end').innerText"))
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def lab(tmp_path_factory, demo_walks):
     protocol = load_protocol(tmp / "conformance.toml")
     stim, _ = build_set(protocol, demo_walks, tmp / "set", progress=False)
     (tmp / "schedule.json").write_text(json.dumps(SCHEDULE))
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "01", "--protocol",
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", "--subject", "01", "--protocol",
                              str(tmp / "conformance.toml"), "--stimuli", str(tmp / "set"),
                              "--results", str(tmp / "lab"),
                              "--offscreen", "--size", "1280x800", "--replay", str(tmp / "schedule.json"),
@@ -128,7 +128,7 @@ def lab(tmp_path_factory, demo_walks):
     def finished() -> subprocess.CompletedProcess:
         out, err = proc.communicate(timeout=300)
         return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
-    out = export(protocol, stim, tmp / "export", ["01"], ["1"], testing=True)
+    out = export(protocol, stim, tmp / "export", ["01"], sessions=["1"], testing=True)
     pool = ThreadPoolExecutor(1)
     pages = {}
     try:
@@ -212,9 +212,10 @@ def test_the_lab_and_the_page_record_the_same_session_from_the_same_input(confor
 def _marked(png, kind, protocol) -> list[int]:
     """How many pixels of the mark colour of `kind` each position's box holds in a screenshot."""
     from PIL import Image
+
     from experiment.layout import make_layout
-    from experiment.task import LOOK
-    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, SIZE, SIZE[0])
+    from experiment.look import LOOK
+    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, SIZE, screen_width_px=SIZE[0])
     img = np.asarray(Image.open(png).convert("RGB")).astype(int)
     colour = np.array(LOOK["colours"][kind]) * 255
     near = (np.abs(img - colour) < 40).all(axis=-1)

@@ -4,11 +4,13 @@ import math
 import numpy as np
 import pytest
 
+from core.atomic import write_json
+from core.trial_schema import NAMES
 from experiment.design import TrialSpec, make_trials, session_seed
-from experiment.task import LOOK
 from experiment.layout import make_layout, pixels_per_degree
-from experiment.records import RecordError, TrialLog, finished_trials, validate_label, write_json_atomic
-from experiment.schema import NAMES
+from experiment.look import LOOK
+from experiment.record_errors import RecordError
+from experiment.records import TrialLog, finished_trials, validate_label
 from stimuli.protocol import Display, Monitor
 
 WALKERS = [f"w{i:02d}" for i in range(12)]
@@ -90,8 +92,8 @@ def test_a_writer_cannot_add_a_column_the_schema_lacks(tmp_path):
 
 def test_sidecar_is_replaced_atomically(tmp_path):
     path = tmp_path / "s.json"
-    write_json_atomic(path, {"a": 1})
-    write_json_atomic(path, {"a": 2})
+    write_json(path, {"a": 1})
+    write_json(path, {"a": 2})
     assert json.loads(path.read_text()) == {"a": 2}
     assert not (tmp_path / "s.json.tmp").exists()
 
@@ -106,7 +108,7 @@ def test_degrees_to_pixels():
         ppd = pixels_per_degree(d, width_cm, px)
         assert math.degrees(2 * math.atan(0.5 * ppd * cm_per_px / d)) == pytest.approx(1.0, abs=1e-9)
         assert math.degrees(2 * math.atan(5 * ppd * cm_per_px / d)) == pytest.approx(9.975, abs=0.002)
-    lay = make_layout(Display(), Monitor(), 6, (1920, 1080), 1920)
+    lay = make_layout(Display(), Monitor(), 6, (1920, 1080), screen_width_px=1920)
     assert lay.scale == 1.0
     assert lay.cell[0] == pytest.approx(8 * lay.ppd)
     inset = LOOK["box_line_px"] / 2
@@ -119,15 +121,15 @@ def test_degrees_to_pixels():
     middle = (lay.centres[0] + lay.centres[1]) / 2
     assert [lay.hit(middle[0] + dx, middle[1]) for dx in (-0.9 * inset, 0.0, 0.9 * inset)] == [None] * 3
     assert lay.hit(*(lay.centres[0] + lay.centres[3]) / 2) is None  # a row below
-    small = make_layout(Display(), Monitor(), 6, (640, 360), 1920)
+    small = make_layout(Display(), Monitor(), 6, (640, 360), screen_width_px=1920)
     assert small.scale < 1 and small.centres[:, 0].max() + small.cell[0] / 2 <= 640
 
 
 def test_each_trial_carries_the_level_its_target_achieved(demo_set, demo_protocol):
     """The trial list takes each target's achieved level from the set's manifest, and the row writes
     it (achieved_m); a plan of an earlier version, without it, reads as None."""
+    from core.trial_schema import trial_row
     from experiment.design import session_design
-    from experiment.schema import trial_row
     _, trials = session_design(demo_protocol, demo_set, "01", "1")
     got = {(e["walker"], e["m"]): e["achieved"]["m"] for e in demo_set.manifest["stimuli"] if e["m"] is not None
            and e.get("achieved")}

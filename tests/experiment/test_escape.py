@@ -1,7 +1,7 @@
 """Escape then N in the pause after a trial carries on; it does not run (and record) the trial again."""
 import json
 
-from experiment import autopilot, cli
+from experiment import autopilot, run_session_cli
 from experiment.records import finished_trials
 
 from ..conftest import ROOT, SMALL
@@ -24,7 +24,7 @@ def test_escape_then_n_in_the_pause_after_a_trial_records_it_once(small, tmp_pat
     monkeypatch.setattr(autopilot.Autopilot, "search", search)
     args = ["--subject", "13", "--protocol", str(protocol), "--stimuli", str(small[1].path), "--results", str(tmp_path),
             "--offscreen", "--autopilot", "--speed", "30"]  # each pause 1 s, the longest a protocol may ask at 30
-    assert cli.main(args) == 0
+    assert run_session_cli.main(args) == 0
     tsv = tmp_path / "sub-13" / "ses-1" / "beh" / "sub-13_ses-1_task-gaitsearch_beh.tsv"
     trials = finished_trials(tsv)
     meta = json.loads(tsv.with_suffix(".json").read_text())
@@ -47,14 +47,14 @@ def test_a_trial_a_run_ended_inside_is_shown_again_and_its_row_says_so(demo_set,
         {"on": "search", "trial": 2, "after_s": 0.3, "key": "escape"}, {"on": "confirm", "after_s": 0.2, "key": "y"}]))
     common = ["--subject", "21", "--protocol", str(protocol), "--stimuli", str(demo_set.path), "--results",
               str(tmp_path), "--offscreen", "--speed", "20"]
-    assert cli.main(common + ["--replay", str(schedule)]) == 1  # aborted
+    assert run_session_cli.main(common + ["--replay", str(schedule)]) == 1  # aborted
     tsv = tmp_path / "sub-21" / "ses-1" / "beh" / "sub-21_ses-1_task-gaitsearch_beh.tsv"
     meta = json.loads(tsv.with_suffix(".json").read_text())
     assert finished_trials(tsv) == [1] and meta["Runs"][0]["InProgressTrial"] == 2
     schedule.write_text(json.dumps([{"on": "screen:resumed", "after_s": 0.2, "key": "space"}]
                                    + [{"on": "search", "trial": k, "after_s": 0.3, "click": "target"}
                                       for k in range(2, 40)]))
-    assert cli.main(common + ["--replay", str(schedule), "--resume"]) == 0
+    assert run_session_cli.main(common + ["--replay", str(schedule), "--resume"]) == 0
     rows = [dict(zip(lines[0].split("\t"), line.split("\t"))) for lines in [tsv.read_text().splitlines()]
             for line in lines[1:]]
     by_trial = {int(r["trial"]): r for r in rows}

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from experiment.online.driver import _PlaywrightPage, _observer, chromium_browser, run_browser_session
+from core.trial_schema import session_paths
+from experiment.online.driver import PageRun, _observer, _PlaywrightPage, chromium_browser, run_browser_session
 from experiment.online.export import export
 from experiment.online.ingest import main as import_main
-from experiment.records import session_paths
 from observers import load_params
 from stimuli import load_protocol
 from stimuli.protocol import ProtocolError
@@ -134,8 +134,8 @@ def _export(tmp_path, one_target_set, online: str, subjects=("01",), rate=60, ja
     proto = tmp_path / "recruit.toml"
     proto.write_text(one_target(rate) + online)
     stim = one_target_set(rate, tmp_path / "set")
-    return export(load_protocol(proto), stim, tmp_path / "export", list(subjects), ["1"],
-                  load_params(None, "template") if observer else None, jatos=jatos)
+    return export(load_protocol(proto), stim, tmp_path / "export", list(subjects), sessions=["1"],
+                  observer=load_params(None, "template") if observer else None, jatos=jatos)
 
 
 @pytest.mark.parametrize("text,said", [
@@ -316,9 +316,9 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     out = _export(tmp_path, one_target_set, PROLIFIC, jatos=True)
     (out / "jatos.js").write_text(JATOS_BATCH_STUB)
     ids = {"PROLIFIC_PID": "5f0a1b2c3d4e5f6a7b8c9d0e", "STUDY_ID": "st9", "SESSION_ID": "se9"}
-    run = run_browser_session(out, "01", speed=FAST_PAGE, timeout_s=120, query=ids,
+    run = run_browser_session(out, "01", PageRun(speed=FAST_PAGE, timeout_s=120, query=ids,
                               collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent, "
-                                      "ended: jatos.ended, redirected: jatos.redirected || null}")
+                                      "ended: jatos.ended, redirected: jatos.redirected || null}"))
     assert run.state == "finished", run.error
     assert run.collected["back"] == {"how": "completed", "code": "C1A2B3",
                                      "url": "https://app.prolific.com/submissions/complete?cc=C1A2B3"}
@@ -340,7 +340,7 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
 
     # a link without the participant's ID: the study's own words, the detail for the experimenter
     strings = json.loads((out / "study.json").read_text())["task"]["strings"]
-    run = run_browser_session(out, "", timeout_s=60, collect="document.body.innerText")
+    run = run_browser_session(out, "", PageRun(timeout_s=60, collect="document.body.innerText"))
     assert run.state == "refused" and "the link has no PROLIFIC_PID" in run.error
     assert run.collected.strip() == strings["link_incomplete"]
 
@@ -349,17 +349,17 @@ def test_the_end_screen_sends_a_participant_back_with_the_code_for_how_it_ended(
     data = bytearray(clips.read_bytes())
     data[0] ^= 1
     clips.write_bytes(bytes(data))
-    run = run_browser_session(out, "01", timeout_s=60, query=ids, collect="document.body.innerText")
+    run = run_browser_session(out, "01", PageRun(timeout_s=60, query=ids, collect="document.body.innerText"))
     assert run.state == "refused" and "does not match its SHA-256" in run.error
     assert run.collected.strip() == strings["broken"]
 
     (tmp_path / "slow").mkdir()
     slow = _export(tmp_path / "slow", one_target_set, PROLIFIC, rate=200)
     # on a static host one platform link cannot give each participant their own label
-    run = run_browser_session(slow, "", timeout_s=60, query=ids)
+    run = run_browser_session(slow, "", PageRun(timeout_s=60, query=ids))
     assert run.state == "refused" and "on a static host" in run.error
-    run = run_browser_session(slow, "01", timeout_s=60, query=ids,
-                              collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent}")
+    run = run_browser_session(slow, "01", PageRun(timeout_s=60, query=ids,
+                              collect="{back: gait.sentBack, code: document.getElementById('gait-code').textContent}"))
     assert run.state == "refused" and "Hz needed" in run.error
     assert run.collected["back"] == {"how": "screened_out", "code": "SCRN7",
                                      "url": "https://app.prolific.com/submissions/complete?cc=SCRN7"}
@@ -379,7 +379,7 @@ def test_a_participants_link_cannot_script_or_speed_up_the_session(tmp_path, one
     study = json.loads((out / "study.json").read_text())
     assert study["testing"] is False
     for query in ({}, {"autopilot": "replay"}):
-        run = run_browser_session(out, "01", timeout_s=60, query=query, browser=browser)
+        run = run_browser_session(out, "01", PageRun(timeout_s=60, query=query, browser=browser))
         assert run.state == "refused" and "only in an export made for testing" in run.error, run.error
     if browser == "firefox":  # what follows is the import's, the same whichever browser recorded it
         return

@@ -10,16 +10,16 @@ import time
 import numpy as np
 import pytest
 
+from core.trial_schema import NAMES
 from experiment.layout import make_layout
 from experiment.records import finished_trials
-from experiment.schema import NAMES
 from stimuli import load_protocol
 
 from ..conftest import FAST, ROOT
 
 
 def run_session(*args, env=None, **kw):
-    cmd = [sys.executable, "-m", "experiment.cli", *map(str, args)]
+    cmd = [sys.executable, "-m", "experiment.run_session_cli", *map(str, args)]
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env, **kw)
 
 
@@ -82,7 +82,7 @@ def test_search_display_shows_six_figures_in_six_boxes(windowed_demo):
     _, shots, res = windowed_demo
     assert res.returncode == 0, res.stderr
     protocol = load_protocol(ROOT / "protocols" / "demo.toml")
-    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
+    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), screen_width_px=1920)
     img = np.asarray(Image.open(sorted(shots.glob("*.png"))[0]).convert("L")).astype(int)
     figure = img > 240  # white figure pixels; boxes are mid grey, the background grey
     counted = np.zeros_like(figure)
@@ -100,13 +100,14 @@ def test_search_display_shows_six_figures_in_six_boxes(windowed_demo):
 @pytest.mark.skipif(shutil.which("xdotool") is None, reason="xdotool not installed (apt-get install xdotool)")
 def test_clicks_injected_with_xdotool_select_the_intended_figure(xserver, small, tmp_path):
     proto_path, stim = small
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", "09", "--protocol", proto_path,
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", "--subject", "09", "--protocol",
+                             proto_path,
                              "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--speed", "10"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     tsv = tmp_path / "sub-09" / "ses-1" / "beh" / "sub-09_ses-1_task-gaitsearch_beh.tsv"
     sidecar = tsv.with_suffix(".json")
     protocol = load_protocol(proto_path)
-    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), 1920)
+    layout = make_layout(protocol.display, protocol.monitor, 6, (1280, 720), screen_width_px=1920)
     deadline = time.time() + 120
     while not sidecar.exists() and time.time() < deadline:
         time.sleep(0.05)
@@ -150,7 +151,7 @@ def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_p
     args = ["--subject", "11", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
             "--windowed", "--autopilot", "--speed", "6"]
     tsv = tmp_path / "sub-11" / "ses-1" / "beh" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", *map(str, args)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", *map(str, args)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 2):
@@ -185,7 +186,8 @@ def _windowed_autopilot(small, tmp_path, subject: str, rows: int):
     path once `rows` trials are recorded."""
     proto_path, stim = small
     tsv = tmp_path / f"sub-{subject}" / "ses-1" / "beh" / f"sub-{subject}_ses-1_task-gaitsearch_beh.tsv"
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.cli", "--subject", subject, "--protocol", proto_path,
+    proc = subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", "--subject", subject, "--protocol",
+                             proto_path,
                              "--stimuli", stim.path, "--results", tmp_path, "--windowed", "--autopilot",
                              "--speed", str(SLOW)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120

@@ -25,7 +25,7 @@ def test_every_screen_is_drawn_as_pillow_renders_it_without_losing_a_pixel_row(l
     laid over the background: the same pixels, every row and column (the window is odd-sized, so a
     centred text lands on half pixels unless the renderer puts it on whole ones)."""
     from experiment.display import open_display
-    from experiment.figures import FigureBank
+    from experiment.figure_bank import FigureBank
     from experiment.inputs import Inputs
     from experiment.layout import make_layout
     from experiment.session import Session
@@ -36,9 +36,9 @@ def test_every_screen_is_drawn_as_pillow_renders_it_without_losing_a_pixel_row(l
     p = demo_protocol.model_copy(update={"display": demo_protocol.display.model_copy(update={"language": language})})
     display = open_display("offscreen", size=(1281, 801), display_rate=60.0)
     try:
-        layout = make_layout(p.display, p.monitor, p.figures, display.size, display.screen_width_px)
+        layout = make_layout(p.display, p.monitor, p.figures, display.size, screen_width_px=display.screen_width_px)
         figures = FigureBank(demo_set, {(demo_set.targets[0], None)}, p.display.view_azimuth_deg, layout.figure_px,
-                             2.0, 2.0, p.display.figure_colour)
+                             bone_px=2.0, joint_px=2.0, colour=p.display.figure_colour)
         s = Session(p, display, Inputs(display), layout, figures)
         bg = np.round(255 * np.array(p.display.background)).astype(int)
         for key in ("instructions", "resumed", "practice_done", "break", "end", "confirm_quit"):

@@ -26,7 +26,8 @@ def _best_m(stim, protocol, params, subjects=12):
     levels = np.array(protocol.stimuli.levels)
     sums, counts = np.zeros(len(levels)), np.zeros(len(levels))
     for k in range(subjects):
-        specs = make_trials(stim.targets, stim.walkers, list(levels), 4, 0, protocol.trial.distractors, 0, 100 + k)
+        specs = make_trials(stim.targets, stim.walkers, list(levels), 4, practice=0,
+                            distractors=protocol.trial.distractors, break_every=0, seed=100 + k)
         res = participant.answer(specs, rng)
         m = np.array([s.m for s in specs])
         for j, lvl in enumerate(levels):

@@ -7,10 +7,10 @@ import pytest
 
 from analysis import analyze
 from analysis.load import read_session
-from experiment.schema import NAMES
-from simulation.cli import main
+from core.trial_schema import NAMES
 from observers import ObserverParams, load_params
 from simulation.sessions import Simulator, write_sessions
+from simulation.simulate_cli import main
 from stimuli import load_protocol
 
 from ..conftest import ROOT
@@ -40,7 +40,8 @@ def test_sessions_have_run_sessions_format_and_analyze_reads_them(demo_set, demo
         assert f.read_text().splitlines()[0].split("\t") == list(NAMES)
         assert df["simulated"].all()
         meta = json.loads(f.with_suffix(".json").read_text())
-        assert meta["Simulated"] is True and meta["Observer"]["observer"] == "template"  # key renamed: BIDS column "simulated" is inherited
+        # key renamed: BIDS column "simulated" is inherited
+        assert meta["Simulated"] is True and meta["Observer"]["observer"] == "template"
         assert meta["StimulusManifestSHA256"] == demo_set.manifest_sha256()
         clicks = [json.loads(c) for c in df["clicks"]]
         assert all(c[-1][1] == tp for c, tp in zip(clicks, df["target_position"]))
@@ -107,7 +108,8 @@ def test_power_table(demo_set, tmp_path):
     # and the template observer (best at the walker as recorded) puts them near m = 0
     assert np.allclose(table["power_ci_excludes_0"] * 6, np.round(table["power_ci_excludes_0"] * 6))
     assert (table["best_m_sd"] > 0).all()
-    assert ((-4 <= table["best_m_q25"]) & (table["best_m_q25"] <= table["best_m_q75"]) & (table["best_m_q75"] <= 4)).all()
+    q25, q75 = table["best_m_q25"], table["best_m_q75"]
+    assert ((-4 <= q25) & (q25 <= q75) & (q75 <= 4)).all()
     assert abs(table["best_m_mean"].iloc[-1]) < 2
     assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 | 0 |" in (out / "power.md").read_text()
     assert main(args[:-1] + [str(tmp_path / "again")]) == 0
@@ -159,7 +161,8 @@ def test_an_interrupted_simulate_leaves_whole_sessions_only(demo_set, tmp_path, 
 
 
 def test_force_with_fewer_subjects_leaves_no_stale_sessions(demo_set, tmp_path, capsys):
-    args = ["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"), "--out", str(tmp_path)]
+    args = ["--stimuli", str(demo_set.path), "--protocol", str(ROOT / "protocols" / "demo.toml"), "--out",
+            str(tmp_path)]
     assert main(args + ["--subjects", "3"]) == 0
     assert main(args + ["--subjects", "2", "--observer", "norm"]) == 2
     assert "pass --force" in capsys.readouterr().err

@@ -18,7 +18,8 @@ def targets_set(real_data, real_space, shared_dir):
     walks = walks_from_folder(real_data)
     names = sorted(m.name for m in walks.motions)
     protocol = load_protocol(ROOT / "protocols" / "paper.toml")
-    targets = sorted(set(choose_targets(protocol, real_space)[0]) | {n for i, n in enumerate(names) if i % 18 in (0, 2)})
+    targets = sorted(set(choose_targets(protocol, real_space)[0]) | {n for i, n in enumerate(names) if i % 18 in (0,
+                                                                                                                  2)})
     protocol = protocol.model_copy(update={"stimuli": protocol.stimuli.model_copy(update={"extremes": "flag"})})
     stim, _ = build_set(protocol, walks, shared_dir / "sets" / "real-targets", targets=targets, progress=False,
                         space=real_space)

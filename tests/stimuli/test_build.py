@@ -1,7 +1,7 @@
 import dataclasses
 import json
-import re
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stimuli import BuildError, StimulusSetError, build_set, load, load_protocol, walks_from_folder
-from stimuli.cli import main
+from stimuli.build_cli import main
 
 from .conftest import ROOT
 
@@ -102,7 +102,8 @@ def test_other_inputs_need_force(tmp_path, demo_walks, small):
     for i, (section, key) in enumerate((("display", 'language = "ja"'), ("trial", "iti_s = 1.5"),
                                         ("online", 'platform = "prolific"\ncompleted_code = "C1"'))):
         other = tmp_path / f"other{i}.toml"
-        other.write_text(re.sub(rf"(?m)^{key.split()[0]} = .*\n", "", text).replace(f"[{section}]\n", f"[{section}]\n{key}\n")
+        other.write_text(re.sub(rf"(?m)^{key.split()[0]} = .*\n", "", text).replace(f"[{section}]\n",
+                                                                                    f"[{section}]\n{key}\n")
                          if f"[{section}]" in text else text + f"\n[{section}]\n{key}\n")
         changed = load_protocol(other)
         assert changed.content() != protocol.content() and changed.stimuli == protocol.stimuli
@@ -172,7 +173,7 @@ def _build_command(tmp_path, out):
     them) into `out`."""
     proto = tmp_path / "one-target.toml"
     proto.write_text((ROOT / "protocols" / "demo.toml").read_text().replace("targets = 3", "targets = 1"))
-    return [sys.executable, "-m", "stimuli.cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
+    return [sys.executable, "-m", "stimuli.build_cli", "--protocol", str(proto), "--out", str(out), "--quiet"]
 
 
 def test_concurrent_builds_of_one_set_take_turns(tmp_path):
@@ -191,7 +192,8 @@ def test_concurrent_builds_of_one_set_take_turns(tmp_path):
 
 def test_an_interrupted_build_leaves_no_set(tmp_path, small):
     out = tmp_path / "killed"
-    proc = subprocess.Popen(_build_command(tmp_path, out), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(_build_command(tmp_path, out), cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     partial = None
     while time.time() < deadline and proc.poll() is None:
@@ -260,8 +262,8 @@ def test_a_stricter_judge_makes_stimuli_again_and_refuses_only_walkers_beyond_it
     import stimuli.clips as clips
     original = clips.beyond
 
-    def strict(measures, *rest):
-        why = original(measures, *rest)
+    def strict(measures, *rest, **named):
+        why = original(measures, *rest, **named)
         if measures.knee_max_deg > 60:
             why["knee flexion"] = f"a knee flexed to {measures.knee_max_deg:.1f} deg (recorded: 60.0 at most)"
         return why
@@ -282,7 +284,8 @@ def test_a_stricter_judge_makes_stimuli_again_and_refuses_only_walkers_beyond_it
     assert "## Made again by the judges" in (flagged.path / "quality.md").read_text()
     if not flexed:
         pytest.fail("no demo walker's own knee flexes past 60 degrees: the refusal is not tested")
-    refusing = demo_protocol.model_copy(update={"stimuli": demo_protocol.stimuli.model_copy(update={"extremes": "refuse"})})
+    refusing = demo_protocol.model_copy(
+        update={"stimuli": demo_protocol.stimuli.model_copy(update={"extremes": "refuse"})})
     with pytest.raises(BuildError) as err:
         build_set(refusing, demo_walks, tmp_path / "refuse", progress=False)
     text = str(err.value)

@@ -1,9 +1,6 @@
 """Every stimulus set carries its fidelity report; on the real takes the paper protocol meets issue 9's numbers."""
 import csv
 
-import numpy as np
-
-
 
 def test_the_demo_set_has_a_fidelity_report(demo_set, demo_protocol):
     rows = list(csv.DictReader(open(demo_set.path / "fidelity.csv")))

@@ -11,8 +11,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from synthesis import Motion, Pose, write_bvh
-from tests.synthesis.test_units import child
 from tests.synthesis.test_lab_rigs import NO_CLAVICLE, _bends, lab_19
+from tests.synthesis.test_units import child
 
 ROOT = Path(__file__).resolve().parents[2]
 DATASET_1 = ROOT.parent / "shared" / "data" / "bandai-namco-dataset-1"
@@ -91,8 +91,8 @@ def test_the_paper_protocol_builds_on_a_pooled_folder_of_labs(pooled):
 def test_pooled_m0_bends_as_each_lab_take(pooled):
     """The set's m = 0 of each lab-rig target against its take's own joints: within 1 deg away from the
     loop's seam, never bent the other way at it (the figure points are the set's, float32)."""
-    from synthesis import read_bvh
     from stimuli.fidelity import resample_loop
+    from synthesis import read_bvh
     folder, stim, groups, _ = pooled
     names = stim.manifest["skeleton"]["points"]
     figure_ix = {n: names.index(n) for n in NO_CLAVICLE}

@@ -72,7 +72,8 @@ def test_bad_choice(tmp_path):
 
 
 def test_missing_required_key(tmp_path):
-    assert "stimuli.levels: required key is missing" in error(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", ""))
+    assert "stimuli.levels: required key is missing" in error(tmp_path,
+        DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", ""))
 
 
 def test_layout_must_fit_the_figures(tmp_path):
@@ -94,15 +95,18 @@ def test_levels_must_include_0_and_differ_in_six_digits(tmp_path):
     with a KeyError); each level names a stimulus file with six significant digits."""
     for levels, word in (("[-4, -2, 2, 4]", "must include 0"), ("[0, 1.0000001, 1.0000002]", "six significant digits")):
         with pytest.raises(ProtocolError, match=f"stimuli.levels: .*{word}"):
-            load_protocol(write(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {levels}")))
+            load_protocol(write(tmp_path, DEMO.replace("levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]",
+                                                       f"levels = {levels}")))
 
 
 def test_a_joint_map_unit_and_up_axis_are_checked_where_they_are_written(tmp_path):
     ok = load_protocol(write(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\nunit = "mm"\nup = "z"\n'
                                                     'joint_map = { Hips = "pelvis", Neck = "-" }', 1)))
     assert ok.stimuli.joint_map == {"Hips": "pelvis", "Neck": "-"} and ok.stimuli.unit == "mm"
-    assert "'Knee_L' is not a role" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Knee_L = "k" }', 1))
-    assert "Head cannot be missing" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\njoint_map = { Head = "-" }', 1))
+    assert "'Knee_L' is not a role" in error(tmp_path, DEMO.replace("[stimuli]",
+                                                                    '[stimuli]\njoint_map = { Knee_L = "k" }', 1))
+    assert "Head cannot be missing" in error(tmp_path, DEMO.replace("[stimuli]",
+                                                                    '[stimuli]\njoint_map = { Head = "-" }', 1))
     assert "stimuli.unit" in error(tmp_path, DEMO.replace("[stimuli]", '[stimuli]\nunit = "furlong"', 1))
 
 
@@ -123,7 +127,8 @@ def test_the_papers_protocol_names_the_real_walks_and_reads_them_from_the_cache(
     cached, its licence named); the demo protocol stays on the built-in walkers (no network)."""
     from stimuli import walks_from_dataset
     paper = load_protocol(ROOT / "protocols" / "paper.toml")
-    assert paper.stimuli.dataset == "bandai-namco" and load_protocol(ROOT / "protocols" / "demo.toml").stimuli.dataset == "demo"
+    assert paper.stimuli.dataset == "bandai-namco"
+    assert load_protocol(ROOT / "protocols" / "demo.toml").stimuli.dataset == "demo"
     (tmp_path / "bandai-namco").symlink_to(real_data)  # the cache as a first download leaves it
     monkeypatch.setenv("GAIT_EXAGGERATION_CACHE", str(tmp_path))
     monkeypatch.setenv("GAIT_EXAGGERATION_DATA_URL", "http://127.0.0.1:9/")  # no download: every file is there

@@ -30,11 +30,11 @@ def test_the_lab_draws_the_documented_view(demo_set):
     """The figure bank (run_session's projected clips) and the GL renderer: at 90 the left hand lies to
     the screen's right of the right hand, in the pixels read back from the framebuffer."""
     moderngl = pytest.importorskip("moderngl")
-    from experiment.figures import FigureBank
-    from experiment.render import Renderer
+    from experiment.figure_bank import FigureBank
+    from experiment.gl_renderer import Renderer
     hands = demo_set.manifest["skeleton"]["hands"]  # (left, right)
     key = (demo_set.walkers[0], None)
-    bank = FigureBank(demo_set, {key}, 90.0, 300.0, 3.0, 0.0, (1.0, 1.0, 1.0))
+    bank = FigureBank(demo_set, {key}, 90.0, 300.0, bone_px=3.0, joint_px=0.0, colour=(1.0, 1.0, 1.0))
     clip = bank.clips[key]
     assert np.mean(clip[:, hands[0], 0] > clip[:, hands[1], 0]) > 0.95
     ctx = moderngl.create_standalone_context(backend="egl")
@@ -61,6 +61,7 @@ def test_the_online_clips_are_projected_the_same_way(demo_set, demo_protocol):
     entry = index[key]
     xy = np.frombuffer(data, dtype="<f4", offset=entry["offset"],
                        count=entry["frames"] * entry["points"] * 2).reshape(entry["frames"], entry["points"], 2)
-    expected = project(demo_set.positions(demo_set.targets[0], None).astype(float), demo_protocol.display.view_azimuth_deg)
+    expected = project(demo_set.positions(demo_set.targets[0], None).astype(float),
+                       demo_protocol.display.view_azimuth_deg)
     assert np.corrcoef(xy[..., 0].ravel(), expected[..., 0].ravel())[0, 1] > 0.999  # the page draws x as given
     assert np.mean(xy[:, hands[0], 0] > xy[:, hands[1], 0]) > 0.5  # at 45 the left hand is the right one on screen

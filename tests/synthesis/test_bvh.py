@@ -10,7 +10,8 @@ ORDERS = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
 
 def chain_bvh(order_root="ZXY", order_child="XYZ", child_pos=False, frames=((1, 2, 3, 10, 20, 30, 40, 50, 60),)):
     rot = lambda o: " ".join(f"{a}rotation" for a in o)
-    child_channels = f"CHANNELS {6 if child_pos else 3} {'Xposition Yposition Zposition ' if child_pos else ''}{rot(order_child)}"
+    positions = 'Xposition Yposition Zposition ' if child_pos else ''
+    child_channels = f"CHANNELS {6 if child_pos else 3} {positions}{rot(order_child)}"
     lines = [
         "HIERARCHY", "ROOT mixamorig:Hips", "{", "  OFFSET 100 200 300",
         f"  CHANNELS 6 Xposition Yposition Zposition {rot(order_root)}",
@@ -115,16 +116,19 @@ MALFORMED = {
     "non-numeric value": (GOOD.replace("40 50 60", "40 abc 60", 1), 19, "expected a number, got 'abc'"),
     "nan value": (GOOD.replace("40 50 60", "40 nan 60", 1), 19, "finite"),
     "inf value": (GOOD.replace("40 50 60", "40 50 inf", 1), 19, "finite"),
-    "zero frames": (GOOD.replace("Frames: 2", "Frames: 0").split("Frame Time: 0.04")[0] + "Frame Time: 0.04\n", 17, "zero frames"),
+    "zero frames": (GOOD.replace("Frames: 2", "Frames: 0").split("Frame Time: 0.04")[0] + "Frame Time: 0.04\n", 17,
+                    "zero frames"),
     "brace mismatch": (GOOD.replace("    }\n  }\n}", "    }\n  }", 1), 15, "is a '}' missing?"),
     "second root": (GOOD.replace("MOTION", "ROOT Other\n{\n OFFSET 0 0 0\n}\nMOTION"), 16, "more than one ROOT"),
     "unknown keyword": (GOOD.replace("    End Site", "    Bogus Site"), 10, "unknown keyword 'Bogus'"),
-    "bad channel name": (GOOD.replace("Xrotation Yrotation Zrotation", "Xrotation Wrotation Zrotation"), 9, "Wrotation"),
+    "bad channel name": (GOOD.replace("Xrotation Yrotation Zrotation", "Xrotation Wrotation Zrotation"), 9,
+                         "Wrotation"),
     "no motion section": (GOOD.split("MOTION")[0], None, "MOTION"),
     "bad offset": (GOOD.replace("OFFSET 0 -10 0", "OFFSET 0 x 0"), 8, "expected a number for OFFSET"),
     "bad frame time": (GOOD.replace("Frame Time: 0.04", "Frame Time: -1"), 18, "positive Frame Time"),
     "too many frames": (GOOD + "1 2 3 10 20 30 40 50 60\n", 21, "found more"),
-    "a frame count that is a digit to Python only": (GOOD.replace("Frames: 2", "Frames: \u00b2"), 17, "whole number of frames"),
+    "a frame count that is a digit to Python only": (GOOD.replace("Frames: 2", "Frames: \u00b2"), 17,
+                                                     "whole number of frames"),
 }
 
 

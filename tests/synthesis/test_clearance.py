@@ -32,7 +32,7 @@ def test_an_arm_swung_across_the_belly_is_turned_out_whole():
     pts[:, 6] = pts[:, 5] + 25 * np.stack([-np.sin(swing), -np.cos(swing) * 0.6, np.cos(swing) * 0.8], axis=1)
     # a little nearer than either arm comes at the loop's start
     least = np.min([arm_distances(pts[:30], a, SPINE, HIPS).min(axis=0) for a in ARMS], axis=0) - 1.0
-    out = clear_arms(pts, ARMS, SPINE, HIPS, least, rate)
+    out = clear_arms(pts, ARMS, SPINE, HIPS, least=least, rate=rate)
     body = BodyPoints.of(NAMES)
     before = clearance_curves(pts, body, 170.0)["forearm"]
     after = clearance_curves(out, body, 170.0)["forearm"]
@@ -41,7 +41,8 @@ def test_an_arm_swung_across_the_belly_is_turned_out_whole():
     assert before.min() < before[:30].min() - 5 and after.min() >= before[:30].min() - 1.5
     assert np.all(arm_distances(out, ARMS[0], SPINE, HIPS) >= least - 1e-6)
     np.testing.assert_allclose(_elbow_angle(out, ARMS[0]), _elbow_angle(pts, ARMS[0]), atol=1e-6)  # its shape
-    np.testing.assert_allclose(np.linalg.norm(out[:, 5] - out[:, 4], axis=1), np.linalg.norm(pts[:, 5] - pts[:, 4], axis=1))
+    np.testing.assert_allclose(np.linalg.norm(out[:, 5] - out[:, 4], axis=1), np.linalg.norm(pts[:, 5] - pts[:, 4],
+                                                                                             axis=1))
     # the swing forward and back kept: the forearm's forward reach unchanged where nothing needed a turn
     moved = np.any(out != pts, axis=(1, 2))
     assert (~moved).sum() > 10 and np.array_equal(out[~moved], pts[~moved])
@@ -59,7 +60,7 @@ def test_a_leg_in_the_air_is_turned_out_and_a_planted_one_kept():
     cross = np.where(airborne[:, 0], 16 * np.sin(np.pi * (np.arange(n) - 40) / 40).clip(0), 0.0)
     pts[:, 11:14, 0] -= cross[:, None] * np.array([0.6, 1.0, 1.0])[None]
     least = np.full((7, 7), 12.0)
-    out = clear_legs(pts, LEGS, least, airborne, rate)
+    out = clear_legs(pts, LEGS, least, airborne, rate=rate)
     d = leg_distances(out, LEGS)
     assert leg_distances(pts, LEGS)[airborne[:, 0]].min() < 12.0 <= d[airborne[:, 0]].min() + 1e-6
     assert np.array_equal(out[:, 14:], pts[:, 14:])  # the standing leg is not moved

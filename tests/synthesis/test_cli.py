@@ -1,11 +1,11 @@
 import json
-import re
 import os
+import re
 
 import pytest
 
 from synthesis import read_bvh, write_bvh
-from synthesis.cli import main
+from synthesis.exaggerate_cli import main
 
 
 def test_exaggerate_writes_bvh_and_summary(tmp_path, capsys):
@@ -70,7 +70,7 @@ def test_a_take_with_a_wrong_frame_time_is_skipped_and_named_not_fitted(tmp_path
 
 def test_a_take_whose_unit_fits_no_persons_height_is_skipped_with_its_height_and_the_unit_given_reads_it(tmp_path,
                                                                                                        capsys):
-    """README's faults row "a unit that fits no person's height": toddlers captured in metres are
+    """the faults row (docs/faults.md) "a unit that fits no person's height": toddlers captured in metres are
     0.8 file units tall, a person (0.9-2.2 m) in none of the units; the take is named with that
     height, and `--unit m` reads them."""
     from synthesis import demo_walkers, write_bvh

@@ -21,7 +21,8 @@ def _knee_angles(p, legs):
     out = []
     for leg in legs:
         u, v = p[:, leg.knee] - p[:, leg.hip], p[:, leg.ankle] - p[:, leg.knee]
-        out.append(np.degrees(np.arccos(np.clip(np.sum(u * v, 1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1), -1, 1))))
+        out.append(np.degrees(np.arccos(np.clip(np.sum(u * v, 1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v,
+            axis=1), -1, 1))))
     return np.stack(out, axis=1)
 
 
@@ -55,7 +56,7 @@ def test_a_sliding_stance_foot_is_planted_and_no_knee_changes(demo_space, parts)
         for p in (leg.knee, leg.ankle, *leg.foot):
             slid[:, p] = pts[:, leg.hip] + turn.apply(pts[:, p] - pts[:, leg.hip])
     before = measure_clip(slid, fig, parents, rate)[0]
-    planted, belt = plant_feet(slid, list(fig.legs), fig.root, contact, rate)
+    planted, belt = plant_feet(slid, list(fig.legs), fig.root, contact, rate=rate)
     after = measure_clip(planted, fig, parents, rate)[0]
     recorded = measure_clip(pts, fig, parents, rate)[0]
     print(f"slide per stance: recorded {recorded.stance_slide_max_cm:.2f}, slid {before.stance_slide_max_cm:.2f}, "
@@ -70,7 +71,7 @@ def test_feet_that_already_stand_are_left_standing(demo_space, parts):
     keep, names, parents, fig = parts
     rate = 60.0
     pts, contact = _walker_at_m0(demo_space, keep, 1, rate)
-    planted, _ = plant_feet(pts, list(fig.legs), fig.root, contact, rate)
+    planted, _ = plant_feet(pts, list(fig.legs), fig.root, contact, rate=rate)
     rel = lambda p: p - p[:, fig.root:fig.root + 1]
     # the body's shape is kept exactly up to the legs' small holds; the walker's own feet barely move
     assert np.abs(rel(planted) - rel(pts))[:, list(fig.spine)].max() < 1e-9

@@ -156,7 +156,7 @@ def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_pat
     # through a command: one line, no traceback
     import os
 
-    from stimuli.cli import main
+    from stimuli.build_cli import main
     os.environ["GAIT_EXAGGERATION_DATA_URL"], os.environ["GAIT_EXAGGERATION_CACHE"] = dead, str(tmp_path / "empty")
     try:
         assert main(["--dataset", "bandai-namco", "--quiet", "--out", str(tmp_path / "set")]) == 2

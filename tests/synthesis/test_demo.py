@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from synthesis import demo_walkers, write_bvh, read_bvh
+from synthesis import demo_walkers, read_bvh, write_bvh
 
 
 def test_deterministic_for_a_seed():

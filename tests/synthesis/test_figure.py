@@ -66,7 +66,7 @@ def z_up(motion: Motion) -> Motion:
     trans = turn.apply(pose.translations.reshape(-1, 3)).reshape(n, j, 3)
     sk = motion.skeleton.replace(offsets=turn.apply(motion.skeleton.offsets),
                                  end_offsets=turn.apply(motion.skeleton.end_offsets))
-    return Motion.from_pose(sk, rot, trans, motion.fps, motion.name)
+    return Motion.from_pose(sk, rot, trans, motion.fps, name=motion.name)
 
 
 def resampled(motion: Motion, fps: float) -> Motion:
@@ -87,7 +87,7 @@ def turned(motion: Motion, degrees: float) -> Motion:
 def _rebuilt(motion: Motion, names, parents, offsets, channels, end_sites, end_offsets, rotations, translations):
     sk = Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(channels), np.array(end_sites),
                   np.array(end_offsets))
-    return Motion.from_pose(sk, np.asarray(rotations), np.asarray(translations), motion.fps, motion.name)
+    return Motion.from_pose(sk, np.asarray(rotations), np.asarray(translations), motion.fps, name=motion.name)
 
 
 def extra_spine(motion: Motion) -> Motion:
@@ -311,7 +311,7 @@ def test_an_unmappable_skeleton_names_the_joints_it_could_not_place():
     with pytest.raises(JointMapError, match="snake: cannot tell which joints are the figure's Hips, Chest, Head, "
                                             "UpperArm_L, LowerArm_L, Hand_L, .* from the names a, b, c, d"):
         to_figure(Pose.from_motion(take))
-    # README's faults row: in a sample the take is skipped and named with that reason, the others fitted
+    # the faults row (docs/faults.md): in a sample the take is skipped and named with that reason, the others fitted
     from synthesis import GaitSpace, demo_walkers
     with pytest.warns(UserWarning, match="skipped snake: cannot tell which joints"):  # the command prints it
         space = GaitSpace(on_error="skip").fit(demo_walkers(n=4, seed=3) + [take])
@@ -340,6 +340,7 @@ def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
     # so a lab's takes and the shared sample pool; a map whose joints no take has is a mistake
     assert map_joints(sk, names, "shared take") == map_joints(sk, None, "shared take")
     from synthesis import GaitSpace
+    from synthesis.space import check_params
     pooled = GaitSpace(joint_map=names)
     pooled.fit([take] + real_motions[1:40:4])
     assert pooled.captures_[take.name].joints["UpperLeg_L"] == names["UpperLeg_L"]
@@ -348,8 +349,8 @@ def test_a_labs_joint_map_places_what_names_cannot(tmp_path, real_motions):
     # README's own example: a role the rig has no joint for, through the map file and the estimator alike
     path.write_text('[joints]\nNeck = "-"\n')
     assert read_joint_map(path) == {"Neck": None}
-    GaitSpace(joint_map=read_joint_map(path))._check_params()
-    GaitSpace(joint_map={"Neck": "-"})._check_params()
+    check_params(GaitSpace(joint_map=read_joint_map(path)))
+    check_params(GaitSpace(joint_map={"Neck": "-"}))
 
 
 def test_best_rotation_finds_a_known_turn():
@@ -456,7 +457,8 @@ def test_a_sample_of_takes_at_30_120_and_24_fps_gives_the_walks_a_30_fps_sample_
     base, mix, half = (GaitSpace().fit(s) for s in (takes, mixed, later))
     assert mix.fps_ == pytest.approx(30.0, rel=1e-3)
     for m in (0.0, 4.0):
-        d = lambda other: np.array([phase_distance(base.exaggerate(a, m).positions(), other.exaggerate(b, m).positions())
+        d = lambda other: np.array([phase_distance(base.exaggerate(a, m).positions(), other.exaggerate(b,
+                                                                                                       m).positions())
                                     for a, b in zip(base.walks_, other.walks_)])
         got, shifted = d(mix), d(half)
         print(f"m = {m:g}: mixed rates {np.median(got):.3f} cm median ({got.max():.3f} max), half a frame later "

@@ -43,7 +43,7 @@ def test_heel_strikes_of_a_demo_walk_fall_at_phase_zero():
 def test_steady_cycles_avoid_start_and_stop():
     walk = demo_walkers(1, seed=1, cycles=7)[0]
     pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
-    cut = steady_pairs(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, walk.name)[0]
+    cut = steady_pairs(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, name=walk.name)[0]
     from synthesis.demo import _Walker
     cycle = _Walker(np.random.default_rng(1)).cycle * walk.fps
     assert cut.start > cycle * 0.9 and cut.end < walk.n_frames - 1 - cycle * 0.9
@@ -54,4 +54,4 @@ def test_a_take_without_two_steady_cycles_is_named():
     walk = demo_walkers(1, seed=2, cycles=2.5)[0]
     pose, _ = face_forward(Pose.from_motion(walk), 0, body_sides(walk.skeleton, find_feet(walk.skeleton)))
     with pytest.raises(GaitCycleError, match="demo_00"):
-        steady_pairs(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, walk.name)
+        steady_pairs(pose.positions(), 0, find_feet(walk.skeleton), walk.fps, name=walk.name)

@@ -30,14 +30,14 @@ def phase_distance(a, b, n=100):
 
 def test_soft_limit_keeps_what_is_inside_and_never_passes_a_bound():
     v = np.linspace(-30, 30, 601)
-    out = soft_limit(v, np.zeros_like(v), -10.0, 10.0, 5.0)
+    out = soft_limit(v, np.zeros_like(v), -10.0, 10.0, width=5.0)
     inside = np.abs(v) <= 5
     np.testing.assert_array_equal(out[inside], v[inside])  # inside the knee points: exactly as it was
     assert out.max() < 10 and out.min() > -10
     assert np.all(np.diff(out) > 0)  # still increasing: the order of poses is kept
     # a walker already past the bound is its own bound: nothing beyond it, nothing pulled in
     own = np.full_like(v, 12.0)
-    held = soft_limit(v, own, -10.0, 10.0, 5.0)
+    held = soft_limit(v, own, -10.0, 10.0, width=5.0)
     assert held.max() <= 12.0 + 1e-9 and held[v == 12.0] == pytest.approx(12.0)
 
 
@@ -49,7 +49,8 @@ def test_limits_leave_the_walker_and_everything_inside_alone(real_space):
                                own.rotations, atol=1e-9)
     assert not report.binds
     # m = 0 is the walker with limits on, to the last digit of the maths
-    np.testing.assert_allclose(real_space.exaggerate(w, 0.0, retime=False).positions(), w.aligned.positions(), atol=1e-6)
+    np.testing.assert_allclose(real_space.exaggerate(w, 0.0, retime=False).positions(), w.aligned.positions(),
+                               atol=1e-6)
 
 
 def test_limited_walks_turn_no_faster_than_the_cap(real_space):
@@ -61,7 +62,7 @@ def test_limited_walks_turn_no_faster_than_the_cap(real_space):
         syn = real_space.synthesise(w, 4.0, retime=False)
         own = real_space.coder_.decode(real_space.coder_.encode(w.aligned), w.aligned.fps)
         times, _ = real_space.timing_model_.exaggerate(w.times, 2.0, True, syn.timing_share,
-                                                       r.shortest_duration(global_rotations(own), w.times))
+                                                       shortest=r.shortest_duration(global_rotations(own), w.times))
         cap = r.speed_cap(global_rotations(own), w.times)
         fast = r.fastest(global_rotations(Pose.from_motion(syn.motion)), times)
         ok = cap > 0
@@ -80,11 +81,10 @@ def test_the_joints_of_one_depth_searched_together_get_what_each_gets_alone(real
     together = [real_space.synthesise(w, 4.0) for w in walks]
     assert sum(len(s.limited.changed) for s in together) >= 2 * len(walks)  # the limits bind, in many joints
 
-    def alone(self, own, pose, c_own, c, times, caps, bend_caps, most, todo, quat, world, shares):
+    def alone(self, job, todo):
         over = []
         for j in np.flatnonzero(todo):  # a BVH joint comes after its parent
-            over += self._level(np.array([j]), own, pose, c_own, c, times, caps, bend_caps, most, quat, world,
-                                shares)
+            over += self._level(np.array([j]), job)
         return over
     monkeypatch.setattr(PoseRange, "_shares", alone)
     for w, syn in zip(walks, together):

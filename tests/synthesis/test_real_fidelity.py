@@ -155,7 +155,8 @@ def test_the_built_in_walkers_plant_their_feet_like_real_takes(real_space, demo_
 def test_face_forward_turns_the_positions_it_returns(real_space, real_motions):
     """The positions face_forward hands back (turned, not recomputed) are those of the turned walk."""
     from synthesis.retarget import retarget
-    take = retarget(real_space.capture(real_motions[10])[0], real_space.skeleton_, real_space.root_, real_space.feet_[0])
+    take = retarget(real_space.capture(real_motions[10])[0], real_space.skeleton_, real_space.root_,
+                    real_space.feet_[0])
     turned = move_body(take, real_space.root_, 2.0, np.zeros((take.n_frames, 3)))
     faced, positions = face_forward(turned, real_space.root_, real_space.sides_)
     np.testing.assert_allclose(positions, faced.positions(), atol=1e-6)

@@ -41,7 +41,8 @@ def test_register_recovers_a_known_time_warp():
     t = np.linspace(0, 1, 80)
     ref = np.stack([np.sin(2 * np.pi * t), np.cos(4 * np.pi * t), t], axis=-1)[:, None, :] * [10, 10, 1]
     warped_t = np.linspace(0, 1, 95) ** 1.3
-    sample = np.stack([np.sin(2 * np.pi * warped_t), np.cos(4 * np.pi * warped_t), warped_t], axis=-1)[:, None, :] * [10, 10, 1]
+    sample = np.stack([np.sin(2 * np.pi * warped_t), np.cos(4 * np.pi * warped_t), warped_t], axis=-1)[:, None,
+                                                                                                       :] * [10, 10, 1]
     w = register(ref, sample, window=0)
     truth = np.interp(t, warped_t, np.arange(95))
     assert np.all(np.diff(w) > 0)

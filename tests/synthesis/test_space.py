@@ -186,20 +186,20 @@ def test_the_same_take_under_another_name_is_kept_once_and_said(real_data, tmp_p
 
 
 def test_a_walk_far_from_the_samples_median_cycle_or_stride_is_skipped_and_named():
-    """README's faults row: a cycle over 2 times the sample's median, or a stride over 2.5 times
+    """the faults row (docs/faults.md): a cycle over 2 times the sample's median, or a stride over 2.5 times
     (or under 1/2.5), skips the walk naming the measure; one within both is kept; under 5 walks none is judged."""
     from types import SimpleNamespace
 
     def walk(name, cycle_s, stride_cm):
         return SimpleNamespace(name=name, duration=2 * cycle_s, stride=stride_cm)
-    space = GaitSpace(on_error="skip")
-    space.skipped_ = []
+    from synthesis.space import drop_outliers
+    skipped = []
     walks = [walk(f"w{k}", 1.0 + 0.02 * k, 130 + k) for k in range(6)]
     walks += [walk("slow", 2.3, 130), walk("short", 1.0, 50), walk("edge", 2.0, 130 / 2.4)]
-    kept = space._drop_outliers(walks)
+    kept = drop_outliers(walks, "skip", skipped)
     assert [w.name for w in kept] == [f"w{k}" for k in range(6)] + ["edge"]
-    why = dict(space.skipped_)
+    why = dict(skipped)
     assert sorted(why) == ["short", "slow"]
     assert why["slow"].startswith("slow: a cycle of 2.3 s is 2.17 times the sample's median (1.06 s)")
     assert why["short"].startswith("short: a stride of 50 cm is 0.38 times the sample's median (131 cm)")
-    assert GaitSpace()._drop_outliers(walks[:3] + [walk("slow", 2.3, 130)])[-1].name == "slow"  # too few to judge
+    assert drop_outliers(walks[:3] + [walk("slow", 2.3, 130)], "raise", [])[-1].name == "slow"  # too few to judge

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from synthesis import GaitSpace, Pose
-from synthesis.figure import UNITS, parse_units, to_figure, unit_for
+from synthesis.figure import to_figure
 from synthesis.joint_map import CaptureError
+from synthesis.units import UNITS, parse_units, unit_for
 from tests.synthesis.test_figure import scaled
 
 

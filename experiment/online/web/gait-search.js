@@ -76,7 +76,7 @@ function hit(lay, x, y) {
   return null;
 }
 
-/** Frame of a clip `elapsed` seconds into its loop from start phase `phase` (as experiment/figures.py). */
+/** Frame of a clip `elapsed` seconds into its loop from start phase `phase` (as experiment/figure_bank.py). */
 function frameOf(clip, elapsed, phase) {
   const n = clip.frames;
   return (((Math.floor(elapsed * gait.study.display_rate + phase * n)) % n) + n) % n;
@@ -109,7 +109,7 @@ gait.drawFigure = function (ctx, key, centre, elapsed, phase, lay) {
   }
 };
 
-/** A box outline `width` px wide inside the cell around `centre` (as experiment/render.py's box_segments). */
+/** A box outline `width` px wide inside the cell around `centre` (as experiment/gl_renderer.py's box_segments). */
 function drawBox(ctx, centre, cell, width, colour) {
   ctx.strokeStyle = rgb(colour);
   ctx.lineWidth = width;
@@ -494,7 +494,7 @@ class GaitSearchPlugin {
     return s;
   }
 
-  /** The trial's record (experiment/schema.py's row) and its frame intervals. */
+  /** The trial's record (core/trial_schema.py's row) and its frame intervals. */
   row(spec, s, intervals, interruptions, disturbances) {
     const tr = gait.study.trial, period = 1000 / gait.refreshHz;
     const answered = s.clicks.filter((c) => c[1] !== null);

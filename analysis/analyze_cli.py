@@ -6,21 +6,23 @@ import os
 import sys
 from pathlib import Path
 
-from synthesis.commands import CommandError, run
+from core.commands import CommandError, run
 
-from .render import FORMATS, ReportFolderError, check_report_folder, data_label, fmt, write_report
+from .report import FORMATS, ReportFolderError, check_report_folder, write_report
 from .study import analyze
+from .wording import data_label, fmt
 
 
 def main(argv: list[str] | None = None) -> int:
     return run(_main, argv, "the records are untouched and the report folder as it was; run it again")
 
 
-def _main(argv: list[str] | None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="analyze", description=__doc__)
     ap.add_argument("results", help="results folder (BIDS: sub-*/ses-*/*_task-gaitsearch_beh.tsv)")
     ap.add_argument("--out", help="report folder (default <results>/derivatives/analysis)")
-    ap.add_argument("--exclude", nargs="*", default=[], help="subjects or sessions to leave out: sub-03 or sub-03/ses-1")
+    ap.add_argument("--exclude", nargs="*", default=[],
+                    help="subjects or sessions to leave out: sub-03 or sub-03/ses-1")
     ap.add_argument("--rt-max", type=float, default=30.0, help="RTs above this (s) are outliers (default 30)")
     ap.add_argument("--rt-min", type=float, default=0.15, help="RTs below this (s) are outliers (default 0.15)")
     ap.add_argument("--outliers", choices=["mad", "sd", "none"], default="mad",
@@ -34,15 +36,12 @@ def _main(argv: list[str] | None) -> int:
                          "achieved (the rows' achieved_m)")
     ap.add_argument("--include-simulated", action="store_true",
                     help="fit simulated sessions together with human ones (default: human only when both are present)")
-    args = ap.parse_args(argv)
-    import math
-    problems = []
-    if args.bootstrap < 10:
-        problems.append(f"--bootstrap must be at least 10 resamples, got {args.bootstrap}")
-    if not (math.isfinite(args.outlier_k) and args.outlier_k > 0):
-        problems.append(f"--outlier-k must be a positive number, got {args.outlier_k}")
-    if not (math.isfinite(args.rt_min) and math.isfinite(args.rt_max) and 0 <= args.rt_min < args.rt_max):
-        problems.append(f"--rt-min and --rt-max must be numbers with 0 <= rt-min < rt-max, got {args.rt_min}, {args.rt_max}")
+    return ap
+
+
+def _main(argv: list[str] | None) -> int:
+    args = _parser().parse_args(argv)
+    problems = _problems(args)
     if problems:
         print("error: " + "; ".join(problems), file=sys.stderr)
         return 2
@@ -52,27 +51,12 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: unknown --format {', '.join(bad)}; choose from {', '.join(FORMATS)}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
-    if Path(args.results).is_dir():
-        try:  # before the computation, not after it (the report is written beside its folder, then put in place)
-            check_report_folder(out)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            probe = out.parent / f".write-test-{os.getpid()}"
-            probe.write_text("")
-            probe.unlink()
-            if out.exists():
-                probe = out / f".write-test-{os.getpid()}"
-                probe.write_text("")
-                probe.unlink()
-        except ReportFolderError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        except OSError as err:
-            elsewhere = "give another --out" if args.out else "pass --out to put it elsewhere"
-            print(f"error: cannot write the report to {out}: {err.strerror or err}; {elsewhere}", file=sys.stderr)
-            return 2
+    if Path(args.results).is_dir() and not _writable(out, args):
+        return 2
     try:
-        r = analyze(args.results, args.exclude, args.rt_max, args.rt_min, args.outliers, args.outlier_k,
-                    args.bootstrap, args.seed, args.include_simulated, args.level)
+        r = analyze(args.results, args.exclude, rt_max=args.rt_max, rt_min=args.rt_min, rule=args.outliers,
+                    k=args.outlier_k, n_boot=args.bootstrap, seed=args.seed, include_simulated=args.include_simulated,
+                    level=args.level)
     except (CommandError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -85,6 +69,49 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: cannot write the report to {out}: {err.strerror or err}{where}; the report folder is as it was "
               "(written whole or not at all)", file=sys.stderr)
         return 2
+    _said(r, written)
+    return 0
+
+
+def _problems(args) -> list[str]:
+    """What is wrong with the numbers given, each said."""
+    import math
+    problems = []
+    if args.bootstrap < 10:
+        problems.append(f"--bootstrap must be at least 10 resamples, got {args.bootstrap}")
+    if not (math.isfinite(args.outlier_k) and args.outlier_k > 0):
+        problems.append(f"--outlier-k must be a positive number, got {args.outlier_k}")
+    if not (math.isfinite(args.rt_min) and math.isfinite(args.rt_max) and 0 <= args.rt_min < args.rt_max):
+        problems.append(f"--rt-min and --rt-max must be numbers with 0 <= rt-min < rt-max, got {args.rt_min}, "
+                        f"{args.rt_max}")
+    return problems
+
+
+def _writable(out: Path, args) -> bool:
+    """Whether the report folder can be written (found before the computation, not after it: the report
+    is written beside its folder, then put in place); said where not."""
+    try:
+        check_report_folder(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = out.parent / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+        if out.exists():
+            probe = out / f".write-test-{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+    except ReportFolderError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return False
+    except OSError as err:
+        elsewhere = "give another --out" if args.out else "pass --out to put it elsewhere"
+        print(f"error: cannot write the report to {out}: {err.strerror or err}; {elsewhere}", file=sys.stderr)
+        return False
+    return True
+
+
+def _said(r, written: list[Path]) -> None:
+    """The answer in a line or two, and where the report is."""
     q, b = r.quartic, r.bootstrap
     label = data_label(r)
     if label:
@@ -106,7 +133,8 @@ def _main(argv: list[str] | None) -> int:
         print(head + f"lowest RT at m = {fmt(q.best_m, d)} (confidence set {fmt(b['ci_low'], d)} to "
                      f"{fmt(b['ci_high'], d)}){edge}; paper: {r.paper_best_m}")
     print(f"wrote {', '.join(str(p) for p in written)}")
-    return 0
+
+
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ def _draw(ax, pts2d: np.ndarray, parents: list[int], **style) -> None:
             ax.plot(pts2d[[parent, child], 0], pts2d[[parent, child], 1], solid_capstyle="round", **style)
 
 
-def write_figures(folder: Path, space, targets: list[str], originals: dict, arrays: dict[str, np.ndarray],
+def write_figures(folder: Path, space, targets: list[str], originals: dict, *, arrays: dict[str, np.ndarray],
                   parents: list[int], levels: list[float]) -> None:
     """fig1_pc_plane.png, fig2_stride_duration.png and fig4_exaggeration.png in `folder`."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -76,7 +76,7 @@ def write_figures(folder: Path, space, targets: list[str], originals: dict, arra
     plt.close(fig)
 
 
-def preview(stimulus_set: StimulusSet, walker: str, m: float | None, out: Path, azimuth_deg: float = 45.0,
+def preview(stimulus_set: StimulusSet, walker: str, m: float | None, out: Path, *, azimuth_deg: float = 45.0,
             fps: float = 30.0, loops: int = 2) -> Path:
     """An animated GIF of one stimulus (m=None: the walker's original walk), `loops` times round."""
     pts = stimulus_set.positions(walker, m)

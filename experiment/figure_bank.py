@@ -15,7 +15,7 @@ class FigureBank:
     """
 
     def __init__(self, stim: StimulusSet, keys: set[tuple[str, float | None]], azimuth_deg: float,
-                 figure_px: float, bone_px: float, joint_px: float, colour):
+                 figure_px: float, *, bone_px: float, joint_px: float, colour):
         parents = np.array(stim.parents)
         self.bones = np.array([(p, c) for c, p in enumerate(parents) if p >= 0])
         self.rate = stim.display_rate

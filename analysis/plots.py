@@ -9,6 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .wording import MEASURED_COVERAGE, fmt  # noqa: E402
+
 
 def _title(r: dict, text: str) -> str:
     kind = {"simulated": "SIMULATED: ", "human and simulated": "HUMAN + SIMULATED: "}.get(r["data"], "")
@@ -38,7 +40,6 @@ def plot_rt(r: dict, path: Path) -> Path:
         ax.annotate("no correct trial", (p["m"], 0.03), xycoords=("data", "axes fraction"), fontsize=6, rotation=90,
                     ha="center", va="bottom", color="0.4")
     if not q["saturated"] and r["answer"]["best_m"] is not None:
-        from .render import MEASURED_COVERAGE, fmt
         d = r["answer"]["digits"]  # the digits the set supports, as report.md prints them
         ax.axvline(q["best_m"], c="C3", ls="--", lw=1)
         ax.plot([q["best_m"]], [q["best_rt"]], "v", c="C3", ms=9, label=f"lowest: m = {fmt(q['best_m'], d)}")

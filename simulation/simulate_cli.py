@@ -10,11 +10,11 @@ import sys
 import time
 from pathlib import Path
 
-from experiment.records import WriteError
+from core.commands import CommandError, run
+from experiment.record_errors import WriteError
+from observers import OBSERVERS, load_params
 from stimuli import load, load_protocol
 
-from observers import OBSERVERS, load_params
-from synthesis.commands import CommandError, run
 from .sessions import Simulator, write_sessions
 
 
@@ -46,7 +46,8 @@ def _main(argv: list[str] | None) -> int:
     if power:
         ap.add_argument("--subjects", default="5,10,20,40", help="numbers of subjects, comma-separated")
         ap.add_argument("--reps", type=int, default=200)
-        ap.add_argument("--bootstrap", type=int, default=4000, help="bootstrap resamples per analysis (default 4000, as analyze)")
+        ap.add_argument("--bootstrap", type=int, default=4000,
+                        help="bootstrap resamples per analysis (default 4000, as analyze)")
         ap.add_argument("--truth-subjects", type=int, default=400,
                         help="simulated subjects whose fit is the truth the coverage is judged against (default 400)")
         ap.add_argument("--out", default="power")
@@ -63,22 +64,25 @@ def _main(argv: list[str] | None) -> int:
             try:
                 counts = [int(v) for v in args.subjects.split(",")]
             except ValueError:
-                raise ValueError(f"--subjects must be whole numbers separated by commas, got {args.subjects!r}") from None
+                raise ValueError(f"--subjects must be whole numbers separated by commas, got "
+                                 f"{args.subjects!r}") from None
             if min(counts) < 2:
                 raise ValueError("power needs at least 2 subjects per study (subjects are resampled)")
             if args.reps < 1 or args.bootstrap < 10:
-                raise ValueError(f"--reps must be at least 1 and --bootstrap at least 10, got {args.reps} and {args.bootstrap}")
+                raise ValueError(f"--reps must be at least 1 and --bootstrap at least 10, got {args.reps} and "
+                                 f"{args.bootstrap}")
         elif args.subjects < 1:
             raise ValueError(f"--subjects must be at least 1, got {args.subjects}")
         sim = _setup(args)
         if power:
             from .power import power_table, write_power
-            table = power_table(sim, counts, args.reps, args.seed, args.bootstrap, args.truth_subjects)
+            table = power_table(sim, counts, args.reps, args.seed, n_boot=args.bootstrap,
+                                truth_subjects=args.truth_subjects)
             files = write_power(table, Path(args.out), sim.params.observer)
             print((Path(args.out) / "power.md").read_text())
             print(f"wrote {', '.join(map(str, files))} in {time.perf_counter() - start:.1f} s")
         else:
-            files = write_sessions(sim, args.subjects, args.seed, Path(args.out), args.force)
+            files = write_sessions(sim, args.subjects, args.seed, Path(args.out), force=args.force)
             print(f"wrote {len(files)} simulated sessions ({sim.params.observer} observer) to {args.out} "
                   f"in {time.perf_counter() - start:.1f} s")
     except WriteError as err:

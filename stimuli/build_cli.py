@@ -11,11 +11,11 @@ import sys
 import time
 from pathlib import Path
 
-from synthesis.commands import CommandError, run
-from synthesis.figure import parse_units
+from core.commands import CommandError, run
+from synthesis.units import parse_units
 
-from .fidelity import summary_line
 from .build import build_set, default_set_path, walks_from_dataset, walks_from_folder
+from .fidelity import summary_line
 from .protocol import load_protocol
 from .store import load
 
@@ -69,7 +69,7 @@ def _build(argv: list[str]) -> int:
 
 
 def _preview(argv: list[str]) -> int:
-    from .figures import preview
+    from .plots import preview
     ap = argparse.ArgumentParser(prog="build_stimuli preview", description="Animated GIF of one stimulus.")
     ap.add_argument("--stimuli", required=True)
     ap.add_argument("--walker", required=True)
@@ -86,9 +86,10 @@ def _preview(argv: list[str]) -> int:
     except (CommandError, KeyError) as err:
         print(f"error: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else Path(args.stimuli) / "previews" / f"{args.walker}_{'original' if m is None else f'm{m:+g}'}.gif"
+    name = f"{args.walker}_{'original' if m is None else f'm{m:+g}'}.gif"
+    out = Path(args.out) if args.out else Path(args.stimuli) / "previews" / name
     out.parent.mkdir(parents=True, exist_ok=True)
-    print(f"wrote {preview(stim, args.walker, m, out, args.azimuth)}")
+    print(f"wrote {preview(stim, args.walker, m, out, azimuth_deg=args.azimuth)}")
     return 0
 
 

@@ -2,42 +2,27 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
+
+from core.atomic import new_folder, write_json
+from core.commands import CommandError
+from core.provenance import software
+from core.trial_schema import BIDS_VERSION
 
 from .quality import markdown as quality_markdown
 from .result import AnalysisResult
-from synthesis.commands import CommandError
+from .wording import COVERAGE, data_label, fmt
 
 FORMATS = ("md", "json", "csv", "png", "pdf")
-
-
-def fmt(x, digits: int = 4) -> str:
-    """How report.md writes a number (report.json keeps full precision)."""
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
-        return "n/a"
-    return f"{x:.{digits}f}"
-
-
-def data_label(r: AnalysisResult | dict) -> str:
-    """What the fitted sessions are, in words, for the report's first line and figure titles."""
-    r = r.as_dict() if isinstance(r, AnalysisResult) else r
-    if r["data"] == "human":
-        return ""
-    who = f"model observer{'s' if len(r['observers']) != 1 else ''} {', '.join(r['observers']) or '(unnamed)'}"
-    if r["data"] == "simulated":
-        return f"SIMULATED DATA: every session was answered by the {who}, not by people."
-    return f"HUMAN AND SIMULATED DATA: the fit includes sessions answered by the {who}."
 
 
 def _effect_text(e: dict) -> str:
     if not e.get("test"):
         return f"no test of an m effect ({e.get('note')})"
-    df = (f"{e['epsilon'] * e['df1']:.2f}, {e['epsilon'] * e['df2']:.2f}" if e["epsilon"] < 1 else f"{e['df1']}, {e['df2']}")
+    df = (f"{e['epsilon'] * e['df1']:.2f}, {e['epsilon'] * e['df2']:.2f}" if e["epsilon"] < 1
+          else f"{e['df1']}, {e['df2']}")
     return f"{e['test']}: F({df}) = {e['F']:.2f}, {_p(e['p'])}"
 
 
@@ -46,11 +31,6 @@ def _p(p: float) -> str:
     return "p < .001" if p < 0.001 else "p = " + f"{p:.3f}".lstrip("0")
 
 
-# what the set's coverage was measured to be (STATISTICS.md, benchmarks/stat_coverage.py): the one figure
-# the report quotes
-MEASURED_COVERAGE = 94  # per cent, the lowest cell of STATISTICS.md's table
-COVERAGE = (f"it held the truth in {MEASURED_COVERAGE} % or more of studies with a known truth, on curves that are "
-            "not quartics, 5 to 40 subjects: STATISTICS.md")
 
 
 def _answer_line(r: dict) -> str:
@@ -65,12 +45,14 @@ def _answer_line(r: dict) -> str:
     lo, hi = q["tested_range"]
     if a["best_m"] is None:
         return (f"**No evidence that RT depends on m** ({_effect_text(e)}): no best m is named. The fitted {curve} is "
-                f"lowest at m = {fmt(q['best_m'], d)}, but its confidence set [{fmt(a['ci_low'], d)}, {fmt(a['ci_high'], d)}] "
+                f"lowest at m = {fmt(q['best_m'], d)}, but its confidence set [{fmt(a['ci_low'], d)}, "
+                f"{fmt(a['ci_high'], d)}] "
                 f"is no answer without an effect. The paper found m = {r['paper_best_m']}.")
     edge = ""
     if a["reaches_low"] or a["reaches_high"]:
         ends = [fmt(x, 1) for x, hit in ((lo, a["reaches_low"]), (hi, a["reaches_high"])) if hit]
-        edge = f" The set reaches the end of the tested range at m = {' and '.join(ends)}: the minimum may lie at or beyond it."
+        edge = (f" The set reaches the end of the tested range at m = {' and '.join(ends)}: the minimum may lie at or "
+                "beyond it.")
     where = "at an end of the tested range" if q["best_on_boundary"] else "inside the tested range"
     paper = "inside" if a["paper_in_set"] else "outside"
     return (f"RT depends on m ({_effect_text(e)}). The fitted {curve} is lowest at **m = {fmt(q['best_m'], d)}** "
@@ -97,8 +79,8 @@ def _scale_lines(r: dict) -> list[str]:
                   f"{x['targets']} |" for x in lv["achieved"]] + [""]
     other = a.get("other_scale")
     if other and other["differs"]:
-        lines += [f"On the {other['scale']} scale the best m reads m = {fmt(other['best_m'], a['digits'])} (through the "
-                  "medians above), farther from it than half the confidence set's width.", ""]
+        lines += [f"On the {other['scale']} scale the best m reads m = {fmt(other['best_m'], a['digits'])} (through "
+                  "the medians above), farther from it than half the confidence set's width.", ""]
     return lines
 
 
@@ -111,8 +93,8 @@ def _worth(b: dict) -> list[str]:
                          f"[{1000 * dlt['ci_low']:+.0f}, {1000 * dlt['ci_high']:+.0f}]")
     lines.append(f"- resamples whose own curve is lowest at an end of the range: {100 * b['share_on_boundary']:.1f} %")
     if b["dropped"]:
-        lines.append(f"- {b['dropped']} of {b['drawn']} resamples dropped: they drew no subject with a correct trial at "
-                     "some level, so that level had no mean in them")
+        lines.append(f"- {b['dropped']} of {b['drawn']} resamples dropped: they drew no subject with a correct trial "
+                     "at some level, so that level had no mean in them")
     if b["pieces"] > 1:
         lines.append(f"- the confidence set is {b['pieces']} separate stretches; the interval given is their hull")
     return lines
@@ -121,7 +103,6 @@ def _worth(b: dict) -> list[str]:
 def markdown(result: AnalysisResult) -> str:
     """report.md."""
     r = result.as_dict()
-    q, mm = r["quartic"], r["mixed_model"]
     label = data_label(r)
     lines = ([f"**{label}**", ""] if label else []) + [
         "# Gait search: which exaggeration is recognised fastest", "",
@@ -130,6 +111,15 @@ def markdown(result: AnalysisResult) -> str:
         f"({r['simulated_sessions_found']} simulated).", "",
         "## Answer", "", _answer_line(r), "",
     ]
+    for section in (_answer_notes, _per_subject, _level_table, _quartic, _robustness, _data):
+        lines += section(r)
+    return "\n".join(lines) + "\n"
+
+
+def _answer_notes(r: dict) -> list[str]:
+    """What qualifies the answer: its scale, sessions at chance, levels left out, what the lowest point is worth."""
+    q = r["quartic"]
+    lines = []
     lines += _scale_lines(r)
     chance = [x for x in r.get("session_quality", []) if x["at_chance"]]
     if chance:
@@ -147,7 +137,8 @@ def markdown(result: AnalysisResult) -> str:
                   f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "
                   f"{fmt(q['tested_range'][1], 1)}].", ""]
     if r["bootstrap"] is not None and r["answer"]["best_m"] is not None:  # no effect size without an effect
-        lines += [f"What the lowest point is worth ({100 * r['bootstrap']['level']:.0f} % limits, the widest over every "
+        lines += [f"What the lowest point is worth ({100 * r['bootstrap']['level']:.0f} % limits, the "
+                  f"widest over every "
                   "m of the confidence set, so they carry the best m's having been chosen from the same data; their "
                   "coverage in STATISTICS.md):", ""] + _worth(r["bootstrap"]) + [""]
     if r["answer"].get("accuracy_peak_m") is not None:
@@ -155,6 +146,13 @@ def markdown(result: AnalysisResult) -> str:
                   f"{fmt(r['answer']['accuracy_peak_m'], 2)} (a quadratic through the levels' accuracies, weighted by "
                   "their trials). RT is fitted on correct first clicks only: where accuracy is low, the RT mean holds "
                   "few trials and weighs little.", ""]
+    return lines
+
+
+def _per_subject(r: dict) -> list[str]:
+    """Each subject's own curve and whether subjects differ."""
+    q = r["quartic"]
+    lines = []
     subs = [s for s in r["per_subject"] if s["best_m"] is not None]
     if subs:
         inner = sum(bool(s["interior"]) for s in subs)
@@ -168,16 +166,23 @@ def markdown(result: AnalysisResult) -> str:
             differ = (f"No evidence that subjects differ in how RT depends on m ({sd['test']}: F({sd['df1']}, "
                       f"{sd['df2']}) = {sd['F']:.2f}, {_p(sd['p'])}): the spread of their own lowest points below is "
                       "what their trials' noise gives, and the data cannot tell individual minima apart.")
-        lines += [f"Each subject's own {q['degree']}-degree curve, on its own trials: lowest inside the range for {inner} "
+        lines += [f"Each subject's own {q['degree']}-degree curve, on its own trials: lowest inside the "
+                  f"range for {inner} "
                   f"of {len(subs)}. {differ} Each subject's 95 % set says how little one subject's trials fix it.", "",
                   "| subject | levels | lowest at m | 95 % set | inside the range |", "|---|---|---|---|---|"]
         lines += [f"| {s['subject']} | {s['levels']} | {fmt(s['best_m'], 2)} | [{fmt(s['ci_low'], 1)}, "
                   f"{fmt(s['ci_high'], 1)}] | {'yes' if s['interior'] else 'no (an end)'} |" for s in subs] + [""]
+    return lines
+
+
+def _level_table(r: dict) -> list[str]:
+    """Mean RT per level, with what each level kept and left out."""
+    lines = []
     lines += ["## Mean RT per level (correct first clicks)", "",
               "Levels are weighed in the fit by their correct trials. Accuracy beside RT: a level with few correct "
               "first clicks is fast only for the trials a participant got right.", "",
-              f"| m ({r['levels']['scale']}) | mean RT s | SE s | subjects | correct RT trials | mean RT s, all trials | "
-              "accuracy | main trials: "
+              f"| m ({r['levels']['scale']}) | mean RT s | SE s | subjects | correct RT trials | mean RT s, all "
+              "trials | accuracy | main trials: "
               "correct / wrong / timed out | in the fit |", "|---|---|---|---|---|---|---|---|---|"]
     for p in r["per_level"]:
         outliers = p["n_correct"] - p["n_trials"]  # correct first clicks the outlier rule left out (or without an RT)
@@ -186,24 +191,41 @@ def markdown(result: AnalysisResult) -> str:
         lines.append(f"| {fmt(p['m'], 1)} | {fmt(p['mean_rt'])} | {fmt(p['se'])} | {p['n_subjects']} | {counted} | "
                      f"{fmt(p['mean_rt_all'])} | {fmt(p['accuracy'])} | {p['n_correct']} / {p['n_wrong']} / "
                      f"{p['n_timed_out']} | {'yes' if p['fitted'] else 'no (left out, above)'} |")
+    return lines
+
+
+def _quartic(r: dict) -> list[str]:
+    """The quartic on the level means, its critical points, and the all-trials fit."""
+    q = r["quartic"]
+    lines = []
     lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",
               f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", "",
               "| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
     for k, c in enumerate(q["coef"]):
-        lines.append(f"| m^{k} | {fmt(c, 6)} | {fmt(q['se'][k], 6)} | [{fmt(q['ci_low'][k], 6)}, {fmt(q['ci_high'][k], 6)}] | "
+        lines.append(f"| m^{k} | {fmt(c, 6)} | {fmt(q['se'][k], 6)} | [{fmt(q['ci_low'][k], 6)}, "
+                     f"{fmt(q['ci_high'][k], 6)}] | "
                      f"{fmt(q['pvalues'][k])} |")
     lines += ["", "Critical points: " + ("; ".join(f"{c['kind']} at m = {fmt(c['m'])} (RT {fmt(c['rt'])} s"
                                                   f"{'' if c['in_range'] else ', outside the range'})"
                                                   for c in q["critical_points"]) or "none") + ".", ""]
     qa = r["quartic_all_trials"]
-    lines += [f"All trials (RT to the click on the target, first click right or wrong): lowest at m = {fmt(qa['best_m'])}.", ""]
+    lines += [f"All trials (RT to the click on the target, first click right or wrong): lowest at m = "
+              f"{fmt(qa['best_m'])}.", ""]
+    return lines
+
+
+def _robustness(r: dict) -> list[str]:
+    """The mixed model and the degree sensitivity."""
+    mm = r["mixed_model"]
+    lines = []
     lines += ["## Robustness", "", "Mixed model, log RT ~ polynomial in m, random intercept per subject (MixedLM): "]
     if mm["fitted"]:
         lines[-1] += (f"lowest at m = {fmt(mm['best_m'])}; subject SD {fmt(mm['subject_sd'])}, residual SD "
                       f"{fmt(mm['residual_sd'])} (log s); {mm['n_trials']} trials; "
                       + ("the fit converged." if mm["converged"] else "the fit did NOT converge: its numbers are the "
                          "optimiser's last step, not an estimate; the answer above does not use them.")
-                      + (" The subject SD is at its lower bound 0: the model finds no variation between subjects beyond "
+                      + (" The subject SD is at its lower bound 0: the model finds no variation between "
+                         "subjects beyond "
                          "the trials' own, which with few subjects says little." if mm["subject_sd"] < 1e-6 else ""))
     else:
         lines[-1] += mm["note"] + "."
@@ -212,15 +234,24 @@ def markdown(result: AnalysisResult) -> str:
               "| degree | AIC | BIC | R² | leave-one-level-out RMSE s | best m |", "|---|---|---|---|---|---|"]
     for c in r["model_comparison"]:
         aic, bic = ("saturated, not ranked",) * 2 if c["saturated"] else (fmt(c["aic"], 2), fmt(c["bic"], 2))
-        lines.append(f"| {c['degree']} | {aic} | {bic} | {fmt(c['r2'])} | {fmt(c['loo_rmse_s'])} | {fmt(c['best_m'])} |")
+        lines.append(f"| {c['degree']} | {aic} | {bic} | {fmt(c['r2'])} | {fmt(c['loo_rmse_s'])} | "
+                     f"{fmt(c['best_m'])} |")
     lines += ["", f"Lowest AIC among the fits that leave residual degrees of freedom: "
                   f"{'degree ' + str(r['best_degree_by_aic']) if r['best_degree_by_aic'] else 'none'}."]
+    return lines
+
+
+def _data(r: dict) -> list[str]:
+    """What the cleaning dropped, the data quality per session, and what was skipped."""
+    lines = []
     cl = r["cleaning"]
     lines += ["", "## Data", "",
               f"Practice trials dropped: {cl['counts']['practice']}. Main trials: {cl['main_trials']}; without an RT "
               f"(timed out): {cl['counts']['no_rt']}; outliers: {cl['counts']['outliers']} (RT outside "
-              f"[{cl['rt_min']}, {cl['rt_max']}] s, then rule '{cl['rule']}' with k = {cl['k']}: log RT residuals from the other trials of each subject x level cell against the subject's spread). "
-              f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']} ({cl['fitted_correct_rt_trials']} "
+              f"[{cl['rt_min']}, {cl['rt_max']}] s, then rule '{cl['rule']}' with k = {cl['k']}: log RT residuals "
+              f"from the other trials of each subject x level cell against the subject's spread). "
+              f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']} "
+              f"({cl['fitted_correct_rt_trials']} "
               "on the fitted levels). Outliers per subject: " + ", ".join(
                   f"{k} {v}" for k, v in cl["counts"].get("outliers_by_subject", {}).items()) + ".", ""]
     lines += [""] + quality_markdown(r.get("session_quality", []))
@@ -230,17 +261,15 @@ def markdown(result: AnalysisResult) -> str:
         lines.append(f"- {n}")
     if r["input"]["excluded"]:
         lines.append(f"- excluded: {', '.join(r['input']['excluded'])}")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _derivative_description(result: AnalysisResult, out: Path) -> Path:
     """The report folder is a BIDS derivative dataset of the results folder it analyses."""
-    from experiment.records import software, write_json_atomic
-    from experiment.schema import BIDS_VERSION
     sw = software()
     source = Path(result.input.folder).resolve()
     path = out / "dataset_description.json"
-    write_json_atomic(path, {
+    write_json(path, {
         "Name": f"analysis of {source.name}", "BIDSVersion": BIDS_VERSION, "DatasetType": "derivative",
         "GeneratedBy": [{"Name": f"{sw['Name']} analyze", "Version": sw["Version"],
                          "Description": f"code SHA-256 {sw['CodeSHA256']}"}],
@@ -260,33 +289,20 @@ def check_report_folder(out: Path) -> None:
     """ReportFolderError if `out` holds files analyze does not write: the report folder is replaced whole."""
     foreign = sorted(p.name for p in Path(out).iterdir() if p.name not in REPORT_FILES) if Path(out).is_dir() else []
     if foreign:
-        raise ReportFolderError(f"{out} holds files analyze did not write ({', '.join(foreign[:5])}); the report folder "
-                                "is replaced whole: pass another --out")
+        raise ReportFolderError(f"{out} holds files analyze did not write ({', '.join(foreign[:5])}); the report "
+                                "folder is replaced whole: pass another --out")
 
 
 def write_report(result: AnalysisResult, out: Path, formats=FORMATS) -> list[Path]:
     """Write the chosen report files as the folder `out`, whole: into a temporary folder beside it,
-    which then replaces it (experiment.records.replace_folder), so a reader, or a rerun after a kill
+    which then replaces it (core.atomic.new_folder), so a reader, or a rerun after a kill
     or a full disk, finds the old report whole or the new one whole, never a new report.md beside old
     figures. Returns the final paths. ReportFolderError if `out` holds files analyze does not write."""
-    from experiment.records import replace_folder
-    from stimuli.store import clear_leftovers
     out = Path(out)
     check_report_folder(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    clear_leftovers(out)  # a killed run's half-written report
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
+    with new_folder(out) as tmp:  # a killed run's half-written report is cleared first
         names = _write_files(result, tmp, formats)
-        for p in tmp.iterdir():
-            with open(p, "rb") as f:
-                os.fsync(f.fileno())
-        replace_folder(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return [out / n for n in names]
 
 
@@ -304,7 +320,7 @@ def _write_files(result: AnalysisResult, folder: Path, formats) -> list[str]:
         written.append("summary.csv")
     figure_formats = [f for f in ("png", "pdf") if f in formats]
     if figure_formats:
-        from .figures import plot_accuracy, plot_rt
+        from .plots import plot_accuracy, plot_rt
         for f in figure_formats:
             written += [plot_rt(r, folder / f"fig7_rt_by_level.{f}").name,
                         plot_accuracy(r, folder / f"accuracy_by_level.{f}").name]

@@ -14,7 +14,9 @@ nothing is scaled. The subject and session are not columns: they are the path's 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from synthesis.commands import CommandError
+from pathlib import Path
+
+from .commands import CommandError
 
 TASK = "gaitsearch"
 BIDS_VERSION = "1.10.0"
@@ -76,8 +78,8 @@ COLUMNS: tuple[Column, ...] = (
            levels={"0": "answered", "1": "timed out"}),
     Column("interruptions", "int", "times the trial was interrupted before its answer and shown again from its "
            "fixation: Escape, then N (go on), and a run that ended inside it (Escape then Y, or an error, and "
-           "--resume; online, a reload; a display changed, see disturbances); clicks and RT are those of the showing that was answered (n/a: recorded "
-           "before this column existed)", nullable=True, added="0.4.0"),
+           "--resume; online, a reload; a display changed, see disturbances); clicks and RT are those of the showing "
+           "that was answered (n/a: recorded before this column existed)", nullable=True, added="0.4.0"),
     Column("disturbances", "json", "JSON list of what changed the display during the trial before its answer, one "
            "entry per showing it ended (online: 'resize', 'zoom' (the device pixel ratio calibrated at), "
            "'fullscreen' (left), 'hidden' (the tab or window); in the lab: 'resize' (the window no longer its "
@@ -169,7 +171,7 @@ def cells(row: dict) -> list[str]:
     """A row (one value per column) as TSV cells. A key outside the schema, or a missing one, is an error."""
     extra = [k for k in row if k not in BY_NAME]
     if extra:
-        raise SchemaError(f"columns {', '.join(extra)} are not in the record schema (experiment/schema.py)")
+        raise SchemaError(f"columns {', '.join(extra)} are not in the record schema (core/trial_schema.py)")
     missing = [n for n in NAMES if n not in row]
     if missing:
         raise SchemaError(f"row lacks {', '.join(missing)}")
@@ -226,13 +228,15 @@ def validate_row(row: dict) -> None:
 
 
 def contradiction(row: dict) -> str | None:
-    """Why a trial row (as JSON gives it) contradicts itself, or None (import_online and analyze both ask): the first click on a figure decides `correct`; the
-    last click ends the trial, at `rt`; no rt exactly when the search timed out."""
+    """Why a trial row (as JSON gives it) contradicts itself, or None (import_online and analyze both ask): the first
+    click on a figure decides `correct`; the last click ends the trial, at `rt`; no rt exactly when the search timed
+    out."""
     clicks, rt = row["clicks"], row["rt"]
     answered = [c for c in clicks if c[1] is not None]
     first_right = bool(answered) and answered[0][1] == row["target_position"]
     if row["correct"] != first_right:
-        return f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on the target"
+        return (f"correct is {row['correct']} but the first click on a figure was {'' if first_right else 'not '}on "
+                "the target")
     if (rt is None) != row["timed_out"]:
         return f"rt is {rt!r} but timed_out is {row['timed_out']}"
     early = [c for c in clicks if c[0] < 0]
@@ -242,7 +246,8 @@ def contradiction(row: dict) -> str | None:
         if rt < 0:
             return f"column rt must be seconds >= 0 or null, got {rt!r}"
         if not clicks or clicks[-1][1] is None or abs(clicks[-1][0] - rt) > 1e-3:
-            return f"rt {rt} is not the time of the last click, the one that ended the trial ({clicks[-1] if clicks else 'none'})"
+            return (f"rt {rt} is not the time of the last click, the one that ended the trial "
+                    f"({clicks[-1] if clicks else 'none'})")
     return None
 
 
@@ -258,7 +263,8 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
             "clicks": [[round(float(t) * speed, 6), p] for t, p in clicks], "onset_time": float(onset_time),
             "speed": float(speed), "dropped_frames": int(dropped_frames),
             "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
-            "interruptions": int(interruptions), "disturbances": list(disturbances), "click_clock": click_clock, "frame_timing": frame_timing, "simulated": bool(simulated)}
+            "interruptions": int(interruptions), "disturbances": list(disturbances), "click_clock": click_clock,
+            "frame_timing": frame_timing, "simulated": bool(simulated)}
 
 
 def check_table(df, where: str = "") -> None:
@@ -304,3 +310,9 @@ def markdown_table() -> str:
                                    and c.kind != "bool" else "")
         lines.append(f"| `{c.name}` | {c.kind}{', n/a allowed' if c.nullable else ''} | {c.units or ''} | {meaning} |")
     return "\n".join(lines)
+
+
+def session_paths(results: Path, subject: str, session: str) -> tuple[Path, Path]:
+    stem = f"sub-{subject}_ses-{session}_task-{TASK}_beh"
+    folder = Path(results) / f"sub-{subject}" / f"ses-{session}" / "beh"
+    return folder / f"{stem}.tsv", folder / f"{stem}.json"

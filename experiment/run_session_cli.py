@@ -13,16 +13,27 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import synthesis
-import synthesis.commands
+import core.commands
+from core.atomic import write_json
+from core.commands import CommandError, handle_signals, interrupted
+from core.provenance import stamp
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
-from synthesis.commands import CommandError, handle_signals, interrupted
 from stimuli import load, load_protocol
 
+from .dataset import check_before_start
 from .design import session_seed
+from .record_errors import RecordError
+from .records import (
+    SessionComplete,
+    StartMode,
+    TrialLog,
+    end_session,
+    finished_trials,
+    run_entry,
+    start_session,
+    validate_label,
+)
 from .script import load_schedule
-from .records import (RecordError, SessionComplete, TrialLog, check_before_start, end_session, finished_trials, run_entry,
-                      stamp, start_session, validate_label, write_json_atomic)
 
 
 def stimulus_set_for(protocol, path: str | None):
@@ -211,12 +222,13 @@ def _main(args) -> int:
     setup.display, setup.layout = opened
     observer = setup.observer
     try:
-        start = start_session(
-            Path(args.results), protocol, stim, subject, session, resume=args.resume, force=args.force,
-            simulated=setup.simulated, long_ok=args.long_session, Speed=args.speed, Autopilot=args.autopilot,
-            **({"Observer": observer.model_dump(), "ObserverSeed": setup.seed} if observer is not None else {}),
-            **({"Replay": str(args.replay)} if setup.replay is not None else {}),
-            Runs=[], Status="running", StartTime=stamp(), EndTime=None)
+        mode = StartMode(resume=args.resume, force=args.force, simulated=setup.simulated, long_ok=args.long_session)
+        sidecar = {"Speed": args.speed, "Autopilot": args.autopilot,
+                   **({"Observer": observer.model_dump(), "ObserverSeed": setup.seed} if observer is not None else {}),
+                   **({"Replay": str(args.replay)} if setup.replay is not None else {}),
+                   "Runs": [], "Status": "running", "StartTime": stamp(), "EndTime": None}
+        start = start_session(Path(args.results), protocol, stim, subject, session=session, mode=mode,
+                              sidecar_extra=sidecar)
     except SessionComplete as done:
         setup.display.close()
         print(f"completed: {done}")
@@ -249,14 +261,17 @@ def _open_display(args, mode, protocol, stim):
     except DisplayError as err:
         print(f"error: {err}; nothing was recorded", file=sys.stderr)
         return None
-    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, display.size, display.screen_width_px)
+    layout = make_layout(protocol.display, protocol.monitor, protocol.figures, display.size,
+                         screen_width_px=display.screen_width_px)
     if layout.scale < 1.0:
-        need = f"the search display does not fit the {display.size[0]}x{display.size[1]} window at {layout.ppd:.1f} px/degree: " \
-               f"figures would be drawn at {100 * layout.scale:.1f} % of the protocol's sizes"
+        need = (f"the search display does not fit the {display.size[0]}x{display.size[1]} window at "
+                f"{layout.ppd:.1f} px/degree: figures would be drawn at {100 * layout.scale:.1f} % of the protocol's "
+                "sizes")
         if not args.allow_shrink:
             display.close()
             print(f"error: {need}. Use a larger screen or window, or smaller sizes or a shorter viewing distance in "
-                  f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded; nothing was recorded",
+                  f"{args.protocol}, or pass --allow-shrink to run smaller with the scale recorded; "
+                  f"nothing was recorded",
                   file=sys.stderr)
             return None
         print(f"warning: {need} (--allow-shrink; recorded as Display.FigureScale)", file=sys.stderr)
@@ -264,16 +279,57 @@ def _open_display(args, mode, protocol, stim):
 
 
 def _run(args, setup: _Setup, start) -> int:
-    protocol, stim, display, layout, mode = setup.protocol, setup.stim, setup.display, setup.layout, setup.mode
     meta, sidecar, tsv = start.meta, start.sidecar, start.tsv
     remaining = [t for t in start.trials if t.trial not in start.done]
-    from .autopilot import Autopilot
-    from .figures import FigureBank
-    from .inputs import Inputs
-    from .script import Replay
-    from .session import Aborted, Session
+    run_info = _run_info(setup, meta, remaining)
+    meta["Runs"].append(run_info)
+    meta["Status"] = "running"
+    log = _begin(args, setup, start)
+    if log is None:
+        return 2
+    from .session import Aborted
+    sess, inputs, driver = _session(args, setup, start, remaining, run_info=run_info, log=log)
+    status, unsaved = "completed", False
+    # the first trial still to do was shown before by every earlier run that ended inside it
+    shown = sum(r.get("InProgressTrial") == remaining[0].trial for r in meta["Runs"][:-1]) if remaining else 0
+    try:
+        sess.run(remaining, resumed=len(remaining) < len(start.trials), shown_before=shown)
+    except Aborted:
+        status = "aborted"
+    except (RecordError, OSError) as err:  # the disk (or the system): its real cause, the sidecar says aborted
+        status = f"aborted: {_cause(err) if isinstance(err, OSError) else err}; once it is put right, continue with " \
+                 "--resume"
+    except KeyboardInterrupt as err:
+        status = "aborted: interrupted" if not isinstance(err, core.commands.Terminated) else "aborted: terminated"
+        raise
+    except BaseException as err:
+        status = f"aborted: {type(err).__name__}: {err}"
+        raise
+    finally:
+        log.close()
+        inputs.close()
+        if driver is not None:
+            driver.close()
+        setup.display.close()
+        run_info.update(End=stamp(), Status=status, InProgressTrial=sess.in_progress)
+        finished = len(finished_trials(tsv))
+        end_session(meta, finished, status.split(":")[0], stamp())
+        try:
+            write_json(sidecar, meta)
+        except OSError as err:
+            unsaved = True  # a session whose last write failed exits non-zero
+            print(f"error: the sidecar could not be updated ({_cannot(err, sidecar)}); it still says running. "
+                  f"The {finished} finished trials are in {tsv}; once it can be written to, --resume "
+                  f"{'puts the sidecar right' if finished == len(meta['Design']['Trials']) else 'continues'}",
+                  file=sys.stderr)
+    return _said(args, setup, meta, tsv, status=status, finished=finished, unsaved=unsaved)
 
-    run_info = run_entry(stamp(), {"Mode": mode, "Resolution": list(display.size), "ScreenWidthPx": display.screen_width_px,
+
+def _run_info(setup: _Setup, meta: dict, remaining: list) -> dict:
+    """This run's entry in the sidecar's Runs, with the display's doubts said on the terminal too."""
+    protocol, display, layout, mode = setup.protocol, setup.display, setup.layout, setup.mode
+    run_info = run_entry(stamp(), {"Mode": mode, "Resolution": list(display.size),
+                                   "ScreenWidthPx": display.screen_width_px,
                                    "MeasuredRefreshHz": round(display.refresh_hz, 3), "ModeRefreshHz": display.mode_hz,
                                    "VSync": display.vsync, "FigureScale": round(layout.scale, 4),
                                    "GLRenderer": display.renderer_name},
@@ -286,20 +342,26 @@ def _run(args, setup: _Setup, start) -> int:
         print(f"warning: {'; '.join(doubts)} (kept in the session's sidecar)")
     expected = protocol.monitor.expected_refresh_hz
     if expected and display.vsync and abs(display.refresh_hz - expected) > 1:
-        print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz", file=sys.stderr)
+        print(f"warning: measured refresh {display.refresh_hz:.2f} Hz, the protocol expects {expected} Hz",
+              file=sys.stderr)
     backwards = _clock_backwards(meta["Runs"], run_info["Start"])
     if backwards:
         run_info["ClockBackwards"] = backwards
         print(f"warning: {backwards}; the trials' onset times of this run are on another clock than the earlier "
               "runs' (the RTs are not: each is timed within its trial)", file=sys.stderr)
-    meta["Runs"].append(run_info)
-    meta["Status"] = "running"
+    return run_info
+
+
+def _begin(args, setup: _Setup, start):
+    """The session's table opened and its sidecar and participant written: the TrialLog, or None when
+    that failed (said; nothing left that says a session ran)."""
+    tsv, sidecar, meta, display = start.tsv, start.sidecar, start.meta, setup.display
     writing, log = tsv, None
     try:
         start.begin()
         log = TrialLog(tsv)
         writing = sidecar
-        write_json_atomic(sidecar, meta)
+        write_json(sidecar, meta)
         writing = Path(args.results) / "participants.tsv"
         start.started()
     except (OSError, RecordError) as err:
@@ -308,61 +370,48 @@ def _run(args, setup: _Setup, start) -> int:
         start.undo()  # nothing left that says a session ran: no table, no running sidecar, no participant
         display.close()
         print(f"error: {_cannot(err, writing) if isinstance(err, OSError) else err}; nothing was run", file=sys.stderr)
-        return 2
+        return None
 
+    return log
+
+
+def _session(args, setup: _Setup, start, remaining: list, *, run_info: dict, log):
+    """The Session that runs the remaining trials, its inputs and what answers it (the autopilot, a
+    replay, or None: a participant)."""
+    from .autopilot import Autopilot
+    from .figure_bank import FigureBank
+    from .inputs import Inputs
+    from .script import Replay
+    from .session import Session
+    protocol, stim, display, layout = setup.protocol, setup.stim, setup.display, setup.layout
+    meta, sidecar = start.meta, start.sidecar
     inputs = Inputs(display)
     d = protocol.display
     keys = {(t.target, None) for t in remaining} | {(t.target, t.m) for t in remaining}
     keys |= {(w, 0.0) for t in remaining for w in t.distractors}
-    figures = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px, d.bone_width_deg * layout.ppd * layout.scale,
-                         d.joint_size_deg * layout.ppd * layout.scale, d.figure_colour)
+    figures = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px,
+                         bone_px=d.bone_width_deg * layout.ppd * layout.scale,
+                         joint_px=d.joint_size_deg * layout.ppd * layout.scale, colour=d.figure_colour)
     driver = None
     if args.autopilot:
         # a resumed session's observer continues from its own stream: seed + the trials already done
         participant = ModelParticipant.create(stim, protocol, setup.observer)
         driver = Autopilot(display, inputs, participant, setup.seed + len(meta["Design"]["Trials"]) - len(remaining),
-                           args.speed)
+                           speed=args.speed)
     elif setup.replay is not None:
-        driver = Replay(inputs, setup.replay, args.speed, display, Path(args.screenshots) if args.screenshots else None)
+        driver = Replay(inputs, setup.replay, args.speed, display, shots=Path(args.screenshots) if args.screenshots
+                        else None)
     def display_changed(change: dict) -> None:
         run_info["DisplayChanges"].append(change)
-        write_json_atomic(sidecar, meta)
+        write_json(sidecar, meta)
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
                    Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated,
                    on_display_change=display_changed)
-    status, unsaved = "completed", False
-    # the first trial still to do was shown before by every earlier run that ended inside it
-    shown = sum(r.get("InProgressTrial") == remaining[0].trial for r in meta["Runs"][:-1]) if remaining else 0
-    try:
-        sess.run(remaining, resumed=len(remaining) < len(start.trials), shown_before=shown)
-    except Aborted:
-        status = "aborted"
-    except (RecordError, OSError) as err:  # the disk (or the system): its real cause, the sidecar says aborted
-        status = f"aborted: {_cause(err) if isinstance(err, OSError) else err}; once it is put right, continue with " \
-                 "--resume"
-    except KeyboardInterrupt as err:
-        status = "aborted: interrupted" if not isinstance(err, synthesis.commands.Terminated) else "aborted: terminated"
-        raise
-    except BaseException as err:
-        status = f"aborted: {type(err).__name__}: {err}"
-        raise
-    finally:
-        log.close()
-        inputs.close()
-        if driver is not None:
-            driver.close()
-        display.close()
-        run_info.update(End=stamp(), Status=status, InProgressTrial=sess.in_progress)
-        finished = len(finished_trials(tsv))
-        end_session(meta, finished, status.split(":")[0], stamp())
-        try:
-            write_json_atomic(sidecar, meta)
-        except OSError as err:
-            unsaved = True  # a session whose last write failed exits non-zero
-            print(f"error: the sidecar could not be updated ({_cannot(err, sidecar)}); it still says running. "
-                  f"The {finished} finished trials are in {tsv}; once it can be written to, --resume "
-                  f"{'puts the sidecar right' if finished == len(meta['Design']['Trials']) else 'continues'}",
-                  file=sys.stderr)
+    return sess, inputs, driver
+
+
+def _said(args, setup: _Setup, meta: dict, tsv, *, status: str, finished: int, unsaved: bool) -> int:
+    """The run's last lines, and its exit status."""
     if status.startswith("aborted: "):
         print(f"error: {status.removeprefix('aborted: ')}", file=sys.stderr)
     print(f"{status.split(':')[0]}: {tsv} ({finished} of {len(meta['Design']['Trials'])} trials)"
@@ -370,8 +419,11 @@ def _run(args, setup: _Setup, start) -> int:
           + (f"; continue it with: {_resume_command(args)}" if (status != "completed" or unsaved)
              and finished < len(meta["Design"]["Trials"]) else ""))
     if setup.observer is not None:
-        print(f"answered by the {setup.observer.observer} model observer (--autopilot): {PREDICTS[setup.observer.observer]}")
+        print(f"answered by the {setup.observer.observer} model observer (--autopilot): "
+              f"{PREDICTS[setup.observer.observer]}")
     return 0 if status == "completed" and not unsaved else 1
+
+
 
 
 if __name__ == "__main__":

@@ -2,21 +2,22 @@
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from core.atomic import write_json
+from core.commands import CommandError, run
+
 from . import __version__
 from .bvh import read_bvh_folder, write_bvh
-from .commands import CommandError, run
 from .contacts import on_stance_feet
-from .figure import UNITS, UP_AXES, capture_line, parse_units
+from .figure import UP_AXES, capture_line
 from .joint_map import read_joint_map
 from .motion import Motion
 from .space import GaitSpace
+from .units import UNITS, parse_units
 
 
 def load_walks(dataset: str | None, motions: str | None) -> tuple[list[Motion], list[Motion]]:
@@ -51,12 +52,12 @@ def main(argv: list[str] | None = None) -> int:
 TILT_SAID_CM_PER_M = 0.5
 
 
-def _main(argv: list[str] | None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="exaggerate", description=__doc__)
     ap.add_argument("--dataset", choices=["demo", "bandai-namco"],
                     help="sample walks: the built-in synthetic population (the default without --motions) or the "
                          "real data set; with --motions, pooled with the folder's takes")
-    ap.add_argument("--motions", help="folder of BVH sample walks, any skeleton (README 'Your own motion capture'); "
+    ap.add_argument("--motions", help="folder of BVH sample walks, any skeleton (docs/motion-capture.md); "
                                       "with --dataset, a lab's takes (one is enough) against that sample")
     ap.add_argument("--walkers", nargs="*", help="names of the walks to exaggerate (default: all; with --dataset "
                                                  "and --motions, the folder's)")
@@ -78,7 +79,11 @@ def _main(argv: list[str] | None) -> int:
     ap.add_argument("--up", default="auto", choices=["auto", *UP_AXES],
                     help="the takes' up axis (default: found from feet to head)")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _main(argv: list[str] | None) -> int:
+    args = _parser().parse_args(argv)
     bad = [m for m in args.m if not (np.isfinite(m) and M_RANGE[0] <= m <= M_RANGE[1])]
     if bad:
         print(f"error: --m must be numbers from {M_RANGE[0]:g} to {M_RANGE[1]:g} (the mean walk to four times the "
@@ -89,7 +94,8 @@ def _main(argv: list[str] | None) -> int:
         unit = parse_units(args.unit) if args.unit else "auto"
         walks, own = load_walks(args.dataset, args.motions)
         lab = {m.name for m in own} if args.motions and args.dataset else None
-        n_comp = None if args.components is None else (int(args.components) if args.components >= 1 else args.components)
+        n_comp = None if args.components is None else (int(args.components) if args.components >= 1
+                                                       else args.components)
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
                           feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=unit,
                           up=args.up).fit(walks)
@@ -104,6 +110,14 @@ def _main(argv: list[str] | None) -> int:
             print(f"error: {skipped[n]}" if n in skipped else f"error: no walk named {n}", file=sys.stderr)
             return 2
     out = Path(args.out)
+    if _write(space, prepared, names, args.m, out=out) != 0:
+        return 2
+    _said(space, len(names) * len(args.m), out)
+    return 0
+
+
+def _write(space: GaitSpace, prepared: dict, names: list[str], levels: list[float], *, out: Path) -> int:
+    """Each walk at each level as BVH on its own stance feet, then space.json; 2 where the disk refused."""
     summary = {
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,
         "reference": space.names_[space.reference_], "components": len(space.components_),
@@ -118,30 +132,33 @@ def _main(argv: list[str] | None) -> int:
         sk = space.skeleton_
         feet = [(sk.index(f"Foot_{s}"), sk.index(f"Toes_{s}")) for s in "LR"]
         for name in names:
-            for m in args.m:
+            for m in levels:
                 syn = space.synthesise(prepared[name], m)
                 walk, _ = on_stance_feet(syn.motion, syn.contact_at(np.arange(syn.motion.n_frames) / syn.motion.fps),
                                          feet)
                 write_bvh(walk, out / f"{name}_m{m:+g}.bvh")
-        tmp = out / f".space.json.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(summary, indent=2))
-        os.replace(tmp, out / "space.json")
+        write_json(out / "space.json", summary, indent=2)
     except OSError as err:
         print(f"error: cannot write to {out}: {err.strerror or err} ({err.filename or out}); the files written "
               "before it are complete (each is renamed into place only when whole)", file=sys.stderr)
         return 2
-    print(f"fitted {len(space.names_)} walks ({len(space.skipped_)} skipped), reference {summary['reference']}, "
+    return 0
+
+
+def _said(space: GaitSpace, written: int, out: Path) -> None:
+    print(f"fitted {len(space.names_)} walks ({len(space.skipped_)} skipped), reference "
+          f"{space.names_[space.reference_]}, "
           f"PC1-3 explain {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
           f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "
           f"(r2 {space.stride_fit_.r2:.2f})")
     print(f"takes: {capture_line(space.captures_.values())}")
     tilted = [w for w in space.walks_ if abs(w.floor_rise) >= TILT_SAID_CM_PER_M]
     if tilted:
-        print("floors levelled: " + ", ".join(f"{w.name} {'rose' if w.floor_rise > 0 else 'fell'} {abs(w.floor_rise):.1f} "
+        print("floors levelled: " + ", ".join(f"{w.name} {'rose' if w.floor_rise > 0 else 'fell'} "
+                                              f"{abs(w.floor_rise):.1f} "
                                               "cm per m" for w in tilted))
-    print(f"wrote {len(names) * len(args.m)} BVH files to {out}/ (on the figure: cm, Y up; space.json says what was "
+    print(f"wrote {written} BVH files to {out}/ (on the figure: cm, Y up; space.json says what was "
           "found in each take)")
-    return 0
 
 
 if __name__ == "__main__":
