@@ -46,6 +46,7 @@ SECTIONS = (
     Section("online_timing", "bench_online_timing.py", "The study online: timing in headless Chromium and Firefox ESR"),
     Section("online_loading", "bench_online_loading.py", "The study online: loading over a slow line"),
     Section("demo_levels", "stat_demo_levels.py", "The demo's first result: levels the model observer's session keeps"),
+    Section("suite", "bench_suite.py", "The test suite on a clean clone", True),
 )
 
 HEADER = """# Benchmarks

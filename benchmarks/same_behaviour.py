@@ -84,6 +84,14 @@ def analyze_report(checkout: Path, study: Path, out: Path) -> dict | str:
     return report(out) if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
 
 
+def _commit(checkout: Path) -> str:
+    """The checkout's commit, and whether its working tree holds changes beside it."""
+    head = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    dirty = subprocess.run(["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True).stdout.strip()
+    return (head.stdout.strip() or "not a git checkout") + (" with uncommitted changes" if dirty else "")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reference", type=Path, required=True)
@@ -100,7 +108,13 @@ def main() -> int:
     found = {name: run_version(path, work / name, args.motions) for name, path in versions.items()}
     for name, path in versions.items():
         found[name]["analyze report"] = analyze_report(path, study, work / name / "report")
-    lines = ["<!-- begin: same_behaviour -->", "| what | same | ours | reference |", "|---|---|---|---|"]
+    lines = ["<!-- begin: same_behaviour -->",
+             "`python benchmarks/same_behaviour.py --reference DIR`: each version's own commands in fresh processes; "
+             "the stimulus sets' digests (every file but the manifest, which names the code's version), the trial "
+             "rows of one seeded autopilot session (the columns read off the clock apart) and analyze's report on "
+             f"one study, byte for byte with the date and the code's version masked. Ours: {_commit(ROOT)}; the "
+             f"reference: {_commit(args.reference)}.", "",
+             "| what | same | ours | reference |", "|---|---|---|---|"]
     same_all = True
     for what in found["ours"]:
         a, b = found["ours"][what], found["reference"][what]

@@ -18,10 +18,17 @@ class CommandError(Exception):
     RecordError, ...)."""
 
 
-def report(err: Exception) -> int:
-    """Print the one line a refused command ends with; return its exit status (2)."""
+def cannot_write(err: OSError, where=None) -> str:
+    """What a failed write says: the file (or `where`, the folder being written) and the system's reason."""
+    return f"cannot write {err.filename or where or 'a file'}: {err.strerror or err}"
+
+
+def report(err: Exception, *, where=None, kept: str = "") -> int:
+    """Print the one line a command ends with when it refuses (a CommandError, or a ValueError of an option)
+    or cannot write (an OSError: the file, or `where`, and what is still whole, `kept`); return its exit
+    status (2)."""
     if isinstance(err, OSError):
-        print(f"error: cannot use {err.filename or 'a file'}: {err.strerror or err}", file=sys.stderr)
+        print(f"error: {cannot_write(err, where)}" + (f"; {kept}" if kept else ""), file=sys.stderr)
     else:
         print(f"error: {err}", file=sys.stderr)
     return 2

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import core.commands
 from core.atomic import write_json
-from core.commands import CommandError, handle_signals, interrupted
+from core.commands import CommandError, cannot_write, handle_signals, interrupted, report
 from core.provenance import stamp
 from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
 from stimuli import load, load_protocol
@@ -118,10 +118,6 @@ def _resume_command(args) -> str:
     return " ".join(shlex.quote(v) for v in out + ["--resume"])
 
 
-def _cannot(err: OSError, where) -> str:
-    return f"cannot write {err.filename or where}: {err.strerror or err}"
-
-
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "software")
 
 
@@ -155,7 +151,7 @@ def _cause(err: OSError) -> str:
     """An OSError raised while a session runs, as it was: a file's (named) or the system's (a display's
     sleep, a signal), never called a write it was not."""
     if err.filename:
-        return f"cannot write {err.filename}: {err.strerror or err}"
+        return cannot_write(err)
     return f"the system said {err.strerror or err} ({type(err).__name__}, errno {err.errno}), not while writing a file"
 
 
@@ -208,12 +204,8 @@ def _main(args) -> int:
         setup = _Setup(mode, protocol, stim, session_seed(subject, session, protocol.study.name),
                        load_params(args.observer_params, args.observer) if args.autopilot else None,
                        load_schedule(args.replay) if args.replay else None)
-    except (CommandError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: {_cannot(err, args.results)}", file=sys.stderr)
-        return 2
+    except (CommandError, ValueError, OSError) as err:
+        return report(err, where=args.results)
     print(f"stimulus set: {stim.path} ({_walkers(stim)})")
     # the display first: a start it refuses (no display, a window too small) leaves no records behind
     opened = _open_display(args, mode, protocol, stim)
@@ -235,8 +227,7 @@ def _main(args) -> int:
         return 0
     except (RecordError, OSError) as err:
         setup.display.close()
-        print(f"error: {_cannot(err, args.results) if isinstance(err, OSError) else err}", file=sys.stderr)
-        return 2
+        return report(err, where=args.results)
     try:
         return _run(args, setup, start)
     finally:
@@ -318,7 +309,7 @@ def _run(args, setup: _Setup, start) -> int:
             write_json(sidecar, meta)
         except OSError as err:
             unsaved = True  # a session whose last write failed exits non-zero
-            print(f"error: the sidecar could not be updated ({_cannot(err, sidecar)}); it still says running. "
+            print(f"error: the sidecar could not be updated ({cannot_write(err, sidecar)}); it still says running. "
                   f"The {finished} finished trials are in {tsv}; once it can be written to, --resume "
                   f"{'puts the sidecar right' if finished == len(meta['Design']['Trials']) else 'continues'}",
                   file=sys.stderr)
@@ -369,7 +360,8 @@ def _begin(args, setup: _Setup, start):
             log.close()
         start.undo()  # nothing left that says a session ran: no table, no running sidecar, no participant
         display.close()
-        print(f"error: {_cannot(err, writing) if isinstance(err, OSError) else err}; nothing was run", file=sys.stderr)
+        print(f"error: {cannot_write(err, writing) if isinstance(err, OSError) else err}; nothing was run",
+              file=sys.stderr)
         return None
 
     return log

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from core.commands import CommandError, run
+from core.commands import CommandError, report, run
 from experiment.record_errors import WriteError
 from observers import OBSERVERS, load_params
 from stimuli import load, load_protocol
@@ -89,13 +89,8 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: {err}; the sessions before it are complete (rerun with --force once there is space)",
               file=sys.stderr)
         return 2
-    except (CommandError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}; the sessions finished "
-              "before it are complete", file=sys.stderr)
-        return 2
+    except (CommandError, ValueError, OSError) as err:
+        return report(err, where=args.out, kept="the sessions finished before it are complete")
     return 0
 
 

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from core.commands import CommandError, run
+from core.commands import CommandError, report, run
 from synthesis.units import parse_units
 
 from .build import build_set, default_set_path, walks_from_dataset, walks_from_folder
@@ -51,13 +51,9 @@ def _build(argv: list[str]) -> int:
         out = Path(args.out) if args.out else default_set_path(protocol, walks.label)
         stim, status = build_set(protocol, walks, out, targets=args.targets, fix_feet=args.fix_feet,
                                  fix_arms=args.fix_arms, force=args.force, progress=not args.quiet)
-    except (CommandError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}; an existing set there is "
-              "unchanged (a set is written to a temporary folder and renamed into place)", file=sys.stderr)
-        return 2
+    except (CommandError, ValueError, OSError) as err:
+        return report(err, where=args.out, kept="an existing set there is unchanged (a set is written to a "
+                                               "temporary folder and renamed into place)")
     n = len(stim.manifest["stimuli"])
     print(f"{status}: {stim.path} ({n} stimuli, {len(stim.walkers)} walkers, targets {', '.join(stim.targets)}) "
           f"in {time.perf_counter() - start:.1f} s")

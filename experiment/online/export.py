@@ -44,7 +44,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from core.atomic import clear_leftovers, new_folder
-from core.commands import CommandError, handle_signals, interrupted
+from core.commands import CommandError, handle_signals, interrupted, report
 from core.provenance import software
 from observers import OBSERVERS, ModelParticipant, load_params
 from stimuli import load_protocol
@@ -384,12 +384,8 @@ def main(argv: list[str] | None = None) -> int:
         archive = out.with_name(out.name + ".jzip") if args.jatos else None
     except KeyboardInterrupt as err:
         return interrupted(err, f"{args.out} is as it was (an export is written whole, then put in place)")
-    except (CommandError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write {err.filename or args.out}: {err.strerror or err}", file=sys.stderr)
-        return 2
+    except (CommandError, ValueError, OSError) as err:
+        return report(err, where=args.out)
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     print(f"exported {len(subjects)} subjects x {len(sessions)} sessions to {out} ({size / 1e6:.1f} MB)"
           f"{' with the model observer answers (autopilot)' if observer is not None else ''}")

@@ -30,7 +30,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from core.commands import CommandError, handle_signals, interrupted
+from core.commands import CommandError, handle_signals, interrupted, report
 from core.provenance import stamp
 from core.trial_schema import COLUMNS, NAMES, SchemaError, check_table, contradiction, session_paths, validate_row
 from stimuli.protocol import PLATFORM_IDS
@@ -405,12 +405,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as err:
         return interrupted(err, "the sessions imported before it are whole; nothing is half written; run it again to "
                                 "import the rest")
-    except CommandError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write {err.filename or args.results}: {err.strerror or err}", file=sys.stderr)
-        return 2
+    except (CommandError, OSError) as err:
+        return report(err, where=args.results)
     refused = [outcome.removeprefix("refused: ") for _, outcome in outcomes if outcome.startswith("refused: ")]
     for source, outcome in outcomes:
         if not outcome.startswith("refused: "):
