@@ -8,9 +8,8 @@ from pathlib import Path
 
 from core.commands import CommandError, run
 
-from .report import FORMATS, ReportFolderError, check_report_folder, write_report
-from .study import analyze
-from .wording import data_label, fmt
+# the analysis (pandas, statsmodels) is loaded once the arguments are read: --help starts at once
+from .wording import FORMATS, data_label, fmt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,6 +52,8 @@ def _main(argv: list[str] | None) -> int:
     out = Path(args.out) if args.out else Path(args.results) / "derivatives" / "analysis"
     if Path(args.results).is_dir() and not _writable(out, args):
         return 2
+    from .report import write_report
+    from .study import analyze
     try:
         r = analyze(args.results, args.exclude, rt_max=args.rt_max, rt_min=args.rt_min, rule=args.outliers,
                     k=args.outlier_k, n_boot=args.bootstrap, seed=args.seed, include_simulated=args.include_simulated,
@@ -90,6 +91,7 @@ def _problems(args) -> list[str]:
 def _writable(out: Path, args) -> bool:
     """Whether the report folder can be written (found before the computation, not after it: the report
     is written beside its folder, then put in place); said where not."""
+    from .report import ReportFolderError, check_report_folder
     try:
         check_report_folder(out)
         out.parent.mkdir(parents=True, exist_ok=True)

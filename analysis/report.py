@@ -13,9 +13,7 @@ from core.trial_schema import BIDS_VERSION
 
 from .quality import markdown as quality_markdown
 from .result import AnalysisResult
-from .wording import COVERAGE, data_label, fmt
-
-FORMATS = ("md", "json", "csv", "png", "pdf")
+from .wording import COVERAGE, FORMATS, data_label, fmt
 
 
 def _effect_text(e: dict) -> str:

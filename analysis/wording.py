@@ -2,9 +2,14 @@
 fitted sessions are, and the one measured claim it quotes."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .result import AnalysisResult
+if TYPE_CHECKING:
+    from .result import AnalysisResult
+
+FORMATS = ("md", "json", "csv", "png", "pdf")  # the report's files, by kind
 
 
 def fmt(x, digits: int = 4) -> str:
@@ -14,9 +19,9 @@ def fmt(x, digits: int = 4) -> str:
     return f"{x:.{digits}f}"
 
 
-def data_label(r: AnalysisResult | dict) -> str:
+def data_label(r: "AnalysisResult | dict") -> str:
     """What the fitted sessions are, in words, for the report's first line and figure titles."""
-    r = r.as_dict() if isinstance(r, AnalysisResult) else r
+    r = r if isinstance(r, dict) else r.as_dict()
     if r["data"] == "human":
         return ""
     who = f"model observer{'s' if len(r['observers']) != 1 else ''} {', '.join(r['observers']) or '(unnamed)'}"

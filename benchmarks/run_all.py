@@ -40,6 +40,8 @@ SECTIONS = (
     Section("dtw", "bench_dtw.py", "DTW with a slope limit on a 300 x 300 cost matrix, against tslearn and dtw-python"),
     Section("pipeline", "bench_pipeline.py", "Whole pipeline, 175 real takes -> fitted space", True),
     Section("build", "bench_build.py", "Building stimulus sets", True),
+    Section("fast_builds", "bench_fast.py", "Fast builds: the space, the paper set, a rebuild, the 33-level grid, "
+            "the commands' start", True),
     Section("outside", "bench_outside.py", "The paper protocol on performers nobody tuned to", True),
     Section("analyze", "bench_analyze.py", "Analysis", True),
     Section("click_timing", "bench_click_timing.py", "Reaction-time measurement error at the display"),

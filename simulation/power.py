@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.stats import estimate
+from core.jobs import map_jobs
 
 from .sessions import Simulator
 
@@ -42,13 +43,15 @@ def truth(sim: Simulator, subjects: int, seed: int) -> float:
 
 
 def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_boot: int = 4000,
-                truth_subjects: int = 400) -> pd.DataFrame:
+                truth_subjects: int = 400, n_jobs: int | None = None) -> pd.DataFrame:
     """Per number of subjects: how often an effect is found, how often the confidence set covers the
     truth, how often a named best m's set excludes 0, and the estimate's spread.
 
     Every simulated study goes through `analysis.stats.estimate`, the cleaning, outlier rule, level
     means, quartic and bootstrap of `analyze`. A protocol whose levels would make the quartic
-    saturated (as many coefficients as levels) is refused: such a fit tests nothing.
+    saturated (as many coefficients as levels) is refused: such a fit tests nothing. The studies run
+    on n_jobs workers (joblib's; a Dask cluster through its backend, docs/fast-builds.md), each on
+    its own random stream, so the table is the same whatever n_jobs is.
     """
     levels = sorted(sim.protocol.stimuli.levels)
     if len(levels) <= DEGREE + 1:
@@ -56,40 +59,45 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_
                          f"of freedom (it interpolates the means), so there is no power to compute. Use at least "
                          f"{DEGREE + 2} levels (the paper: 9)")
     target = truth(sim, truth_subjects, seed)
-    rows = []
     root = np.random.SeedSequence(seed)
-    for n, child in zip(subjects, root.spawn(len(subjects))):
-        best, excludes, boundary, failed, found, covers, widths = [], 0, 0, 0, 0, 0, []
-        for r, stream in enumerate(child.spawn(reps)):
-            rng = np.random.default_rng(stream)
-            trials = pd.concat([_subject_trials(sim, f"pw{n}r{r}s{k}", rng) for k in range(n)], ignore_index=True)
-            try:
-                est = estimate(trials, n_boot=n_boot, rng=rng, degree=DEGREE)
-            except ValueError:
-                failed += 1
-                continue
-            if est.fit.saturated:  # levels lost to cleaning: no test in this study
-                failed += 1
-                continue
-            b = est.bootstrap
-            best.append(est.fit.best_m)
-            found += est.answer is not None
-            covers += b["ci_low"] <= target <= b["ci_high"]
-            widths.append(b["ci_high"] - b["ci_low"])
-            excludes += est.answer is not None and not (b["ci_low"] <= 0.0 <= b["ci_high"])
-            boundary += est.fit.best_on_boundary
-        best = np.array(best)
-        done = max(len(best), 1)
-        rows.append({"subjects": n, "reps": reps, "studies_without_a_test": failed, "truth": target,
-                     "effect_found": found / reps, "coverage": covers / done,
+    studies = [(n, r, stream) for n, child in zip(subjects, root.spawn(len(subjects)))
+               for r, stream in enumerate(child.spawn(reps))]
+    outcomes = map_jobs(_study, studies, sim, n_boot, n_jobs=n_jobs)
+    rows = []
+    for n in subjects:
+        done = [o for (k, _, _), o in zip(studies, outcomes) if k == n and o is not None]
+        best = np.array([o["best_m"] for o in done])
+        widths = [o["ci_high"] - o["ci_low"] for o in done]
+        kept = max(len(best), 1)
+        rows.append({"subjects": n, "reps": reps, "studies_without_a_test": reps - len(done), "truth": target,
+                     "effect_found": sum(o["found"] for o in done) / reps,
+                     "coverage": sum(o["ci_low"] <= target <= o["ci_high"] for o in done) / kept,
                      "ci_width_median": float(np.median(widths)) if widths else np.nan,
-                     "power_ci_excludes_0": excludes / reps,
+                     "power_ci_excludes_0": sum(o["found"] and not (o["ci_low"] <= 0.0 <= o["ci_high"])
+                                                for o in done) / reps,
                      "best_m_mean": best.mean() if best.size else np.nan,
                      "best_m_sd": best.std(ddof=1) if best.size > 1 else 0.0,
                      "best_m_q25": np.percentile(best, 25) if best.size else np.nan,
                      "best_m_q75": np.percentile(best, 75) if best.size else np.nan,
-                     "share_best_on_boundary": boundary / done})
+                     "share_best_on_boundary": sum(o["on_boundary"] for o in done) / kept})
     return pd.DataFrame(rows)
+
+
+def _study(study: tuple, sim: Simulator, n_boot: int) -> dict | None:
+    """One simulated study of n subjects (repetition r, its own random stream): what its estimate
+    found, or None where it has no test (an error, or levels lost to cleaning)."""
+    n, r, stream = study
+    rng = np.random.default_rng(stream)
+    trials = pd.concat([_subject_trials(sim, f"pw{n}r{r}s{k}", rng) for k in range(n)], ignore_index=True)
+    try:
+        est = estimate(trials, n_boot=n_boot, rng=rng, degree=DEGREE)
+    except ValueError:
+        return None
+    if est.fit.saturated:
+        return None
+    b = est.bootstrap
+    return {"best_m": est.fit.best_m, "found": est.answer is not None, "ci_low": b["ci_low"], "ci_high": b["ci_high"],
+            "on_boundary": bool(est.fit.best_on_boundary)}
 
 
 def write_power(table: pd.DataFrame, out: Path, observer: str) -> list[Path]:

@@ -48,6 +48,8 @@ def _main(argv: list[str] | None) -> int:
         ap.add_argument("--reps", type=int, default=200)
         ap.add_argument("--bootstrap", type=int, default=4000,
                         help="bootstrap resamples per analysis (default 4000, as analyze)")
+        ap.add_argument("--jobs", type=int, default=-1, metavar="N",
+                        help="workers the simulated studies run on (default -1: every core; the table is the same)")
         ap.add_argument("--truth-subjects", type=int, default=400,
                         help="simulated subjects whose fit is the truth the coverage is judged against (default 400)")
         ap.add_argument("--out", default="power")
@@ -77,7 +79,7 @@ def _main(argv: list[str] | None) -> int:
         if power:
             from .power import power_table, write_power
             table = power_table(sim, counts, args.reps, args.seed, n_boot=args.bootstrap,
-                                truth_subjects=args.truth_subjects)
+                                truth_subjects=args.truth_subjects, n_jobs=args.jobs)
             files = write_power(table, Path(args.out), sim.params.observer)
             print((Path(args.out) / "power.md").read_text())
             print(f"wrote {', '.join(map(str, files))} in {time.perf_counter() - start:.1f} s")

@@ -10,8 +10,8 @@ import importlib
 
 # name -> the submodule that defines it
 _WHERE = {
-    "BuildError": "build", "build_set": "build", "default_set_path": "build", "walks_from_dataset": "build",
-    "walks_from_folder": "build", "Protocol": "protocol", "ProtocolError": "protocol", "load_protocol": "protocol",
+    "BuildError": "build", "build_set": "build", "default_set_path": "build", "walks_from_dataset": "sample",
+    "walks_from_folder": "sample", "Protocol": "protocol", "ProtocolError": "protocol", "load_protocol": "protocol",
     "StimulusSet": "store", "StimulusSetError": "store", "load": "store",
 }
 

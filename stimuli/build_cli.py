@@ -2,6 +2,7 @@
 
     build_stimuli --protocol protocols/paper.toml [--motions DIR | --dataset demo|bandai-namco]
                   [--targets NAME ...] [--out DIR] [--no-fix-feet] [--no-fix-arms] [--force]
+                  [--jobs N] [--no-cache]
     build_stimuli preview --stimuli DIR --walker NAME [--m M | --original] [--out FILE.gif]
 """
 from __future__ import annotations
@@ -12,11 +13,13 @@ import time
 from pathlib import Path
 
 from core.commands import CommandError, report, run
-from synthesis.units import parse_units
+from core.jobs import jobs_for
 
-from .build import build_set, default_set_path, walks_from_dataset, walks_from_folder
-from .fidelity import summary_line
+# the synthesis is loaded when a set must be computed: --help, a set up to date and one kept in the
+# cache start in a fraction of a second
+from .build import build_set, default_set_path
 from .protocol import load_protocol
+from .sample import walks_from_dataset, walks_from_folder
 from .store import load
 
 
@@ -38,19 +41,26 @@ def _build(argv: list[str]) -> int:
                     help="the takes' length unit (mm, cm, m, in, cmu; default: the protocol's, found from the "
                     "walker's height), or for the takes whose names match PATTERN alone ('child_*=in'; repeat it)")
     ap.add_argument("--force", action="store_true", help="replace a set built from other inputs")
+    ap.add_argument("--jobs", type=int, metavar="N",
+                    help="workers to build on, -1 every core (default: every core for 60 takes or more, else one); "
+                    "the set is the same whatever N is")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="build from nothing: read no take, space or set kept in the user cache folder, keep none")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     start = time.perf_counter()
     try:
         protocol = load_protocol(args.protocol)
         if args.unit:
+            from synthesis.units import parse_units
             protocol = protocol.model_copy(update={"stimuli": protocol.stimuli.model_copy(
                 update={"unit": parse_units(args.unit)})})
         walks = walks_from_folder(args.motions) if args.motions else \
             walks_from_dataset(args.dataset or protocol.stimuli.dataset, protocol)
         out = Path(args.out) if args.out else default_set_path(protocol, walks.label)
         stim, status = build_set(protocol, walks, out, targets=args.targets, fix_feet=args.fix_feet,
-                                 fix_arms=args.fix_arms, force=args.force, progress=not args.quiet)
+                                 fix_arms=args.fix_arms, force=args.force, progress=not args.quiet,
+                                 n_jobs=jobs_for(len(walks.inputs), args.jobs), cache=not args.no_cache)
     except (CommandError, ValueError, OSError) as err:
         return report(err, where=args.out, kept="an existing set there is unchanged (a set is written to a "
                                                "temporary folder and renamed into place)")
@@ -62,6 +72,25 @@ def _build(argv: list[str]) -> int:
     print(summary_line(stim.manifest["fidelity"]))
     print(f"report: {stim.path / 'quality.md'} (per stimulus: quality.csv, fidelity.csv)")
     return 0
+
+
+def _fmt(v, spec: str) -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def summary_line(s: dict) -> str:
+    """One line for build_stimuli's output, from the manifest's fidelity summary."""
+    return (f"fidelity: re-projected scale off by {_fmt(s['scale_error_median'], '.1%')} median "
+            f"(worst {_fmt(s['scale_error_max'], '.1%')}), cosine {_fmt(s['cosine_median'], '.3f')} median "
+            f"(worst {_fmt(s['cosine_min'], '.3f')}), mean walk at {_fmt(s['mean_walk_scale_max'], '.1%')} of the "
+            f"walker; past the walker {_fmt(s['survival_scores_median'], '.0%')} of the intended exaggeration kept "
+            f"(median, scores; limits bound {s['limits_bind']} of {s['stimuli_past_the_walker']}); m = 0 vs the "
+            f"recorded loop ({s['m0_walkers']} walkers): duration off by at most "
+            f"{_fmt(s['m0_duration_error_max'], '.2%')}, joint distance "
+            f"{_fmt(s['m0_joint_distance_cm_median'], '.2f')} cm "
+            f"median (worst {_fmt(s['m0_joint_distance_cm_max'], '.2f')}), knee and elbow angles within "
+            f"{_fmt(s['m0_angle_p95_deg_max'], '.2f')} deg at the 95th percentile, skating "
+            f"{_fmt(s['m0_skate_excess_cm_median'], '+.2f')} cm median")
 
 
 def _preview(argv: list[str]) -> int:

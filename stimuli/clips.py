@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.jobs import map_jobs
 from synthesis import GaitSpace, Pose, PreparedWalk, Synthesis
 from synthesis.clearance import Arm, arm_distances, clear_arms, clear_legs, leg_distances
 from synthesis.contacts import Leg, contact_at, lift_feet, plant_feet, stance_floor, walker_slide
@@ -169,16 +170,17 @@ class ClipMaker:
     _synthesised: dict = field(default_factory=dict, repr=False)  # (walker, level) -> Synthesis, nothing held
 
     @classmethod
-    def of(cls, space: GaitSpace, rate: float, *, fix_feet: bool, fix_arms: bool) -> "ClipMaker":
+    def of(cls, space: GaitSpace, rate: float, *, fix_feet: bool, fix_arms: bool,
+           n_jobs: int | None = None) -> "ClipMaker":
         """The clip maker of a fitted space's walkers at `rate` Hz: their recordings' clips (each
-        standing on its own stance feet, whatever sample or capture it came from) and their range."""
+        standing on its own stance feet, whatever sample or capture it came from) and their range,
+        made on n_jobs workers (:func:`core.jobs.map_jobs`)."""
         figure = Figure.of(space)
-        contacts = {w.name: space.contact_pattern(w) for w in space.walks_}
-        clips = {w.name: loop_points(w.cut, rate, figure.keep) for w in space.walks_}
-        clips = {w.name: (standing(clips[w.name][0], figure.parts, contacts[w.name], w.times), clips[w.name][1])
-                 for w in space.walks_}
-        height = float(np.median([figure_height(pts) for pts, _ in clips.values()]))
-        recorded = {n: Walker.of(pts, jump, figure, rate, floor=0.0, height=height) for n, (pts, jump) in clips.items()}
+        contacts = dict(zip(space.names_, space.contacts_))
+        clips = map_jobs(_recorded_clip, list(zip(space.walks_, space.contacts_)), figure, rate, n_jobs=n_jobs)
+        height = float(np.median([figure_height(pts) for pts, _ in clips]))
+        walkers = map_jobs(_walker_of, clips, figure, rate, height, n_jobs=n_jobs)
+        recorded = dict(zip(space.names_, walkers))
         population = Population.of([r.measures for r in recorded.values()], [r.speeds for r in recorded.values()],
                                    [r.clearance for r in recorded.values()])
         arm_least = np.min([r.arm_least for r in recorded.values()], axis=0)
@@ -199,6 +201,13 @@ class ClipMaker:
         slide = walker_slide(own.points, walk.times, self.contacts[walk.name], syn.times, n=len(raw),
                              legs=list(self.figure.parts.legs))
         return Clip(syn, raw, self._clean(raw, contact, slide, level, own=own), jump, level, hold)
+
+    def kept(self, name: str) -> dict:
+        """The syntheses of walker `name` made so far (for :meth:`keep` in another process)."""
+        return {k: v for k, v in self._synthesised.items() if k[0] == name}
+
+    def keep(self, kept: dict) -> None:
+        self._synthesised.update(kept)
 
     def synthesis(self, walk: PreparedWalk, level: float) -> Synthesis:
         """The walk at `level` as synthesised, nothing held back (made once per walker and level)."""
@@ -244,6 +253,16 @@ class ClipMaker:
             pts = clear_arms(pts, list(parts.arms), list(parts.spine), hips,
                              least=blend(self.arm_least, own.arm_least) + CLEAR_MARGIN_CM, rate=rate)
         return pts
+
+
+def _recorded_clip(walk_contact: tuple, figure: Figure, rate: float) -> tuple[np.ndarray, float]:
+    walk, contact = walk_contact
+    pts, jump = loop_points(walk.cut, rate, figure.keep)
+    return standing(pts, figure.parts, contact, walk.times), jump
+
+
+def _walker_of(clip: tuple[np.ndarray, float], figure: Figure, rate: float, height: float) -> Walker:
+    return Walker.of(clip[0], clip[1], figure, rate, floor=0.0, height=height)
 
 
 def changes(before: np.ndarray, after: np.ndarray, parts: FigurePoints) -> dict:

@@ -222,25 +222,6 @@ def summary(rows: list[Fidelity]) -> dict:
             "m0_skate_excess_cm_median": q(excess, np.median), "m0_skate_excess_cm_max": q(excess, np.max)}
 
 
-def _fmt(v, spec: str) -> str:
-    return "n/a" if v is None else format(v, spec)
-
-
-def summary_line(s: dict) -> str:
-    """One line for build_stimuli's output."""
-    return (f"fidelity: re-projected scale off by {_fmt(s['scale_error_median'], '.1%')} median "
-            f"(worst {_fmt(s['scale_error_max'], '.1%')}), cosine {_fmt(s['cosine_median'], '.3f')} median "
-            f"(worst {_fmt(s['cosine_min'], '.3f')}), mean walk at {_fmt(s['mean_walk_scale_max'], '.1%')} of the "
-            f"walker; past the walker {_fmt(s['survival_scores_median'], '.0%')} of the intended exaggeration kept "
-            f"(median, scores; limits bound {s['limits_bind']} of {s['stimuli_past_the_walker']}); m = 0 vs the "
-            f"recorded loop ({s['m0_walkers']} walkers): duration off by at most "
-            f"{_fmt(s['m0_duration_error_max'], '.2%')}, joint distance "
-            f"{_fmt(s['m0_joint_distance_cm_median'], '.2f')} cm "
-            f"median (worst {_fmt(s['m0_joint_distance_cm_max'], '.2f')}), knee and elbow angles within "
-            f"{_fmt(s['m0_angle_p95_deg_max'], '.2f')} deg at the 95th percentile, skating "
-            f"{_fmt(s['m0_skate_excess_cm_median'], '+.2f')} cm median")
-
-
 def markdown(rows: list[Fidelity]) -> list[str]:
     """The fidelity section of quality.md: per level, medians and worst cases."""
     lines = ["", "## Fidelity to the walker", "",

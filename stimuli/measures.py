@@ -30,7 +30,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
+
+from synthesis.peaks import find_peaks
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,7 @@ def _circular_peaks(signal: np.ndarray, min_gap: int) -> np.ndarray:
     """Sub-frame maxima of a looping (F,) signal, each in [0, F)."""
     n = len(signal)
     tiled = np.concatenate([signal, signal, signal])
-    peaks, _ = find_peaks(tiled, distance=max(1, min_gap), prominence=0.3 * max(np.ptp(signal), 1e-9))
+    peaks = find_peaks(tiled, distance=max(1, min_gap), prominence=0.3 * max(np.ptp(signal), 1e-9))
     peaks = peaks[(peaks >= n) & (peaks < 2 * n)]
     y0, y1, y2 = tiled[peaks - 1], tiled[peaks], tiled[peaks + 1]
     denom = y0 - 2 * y1 + y2

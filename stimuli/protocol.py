@@ -288,3 +288,10 @@ def load_protocol(path: str | Path) -> Protocol:
 def protocol_hash(proto: Protocol) -> str:
     """SHA-256 of the protocol's validated settings (independent of comments and formatting)."""
     return hashlib.sha256(json.dumps(proto.content(), sort_keys=True).encode()).hexdigest()
+
+
+def space_settings(protocol: Protocol) -> dict:
+    """The GaitSpace parameters a protocol's [stimuli] asks for."""
+    spec = protocol.stimuli
+    return dict(n_components=spec.components, pose=spec.pose, timing=spec.timing, on_error="skip",
+                feet=tuple(spec.feet) if spec.feet else None, joint_map=spec.joint_map, unit=spec.unit, up=spec.up)

@@ -43,6 +43,16 @@ class AchievedLevels:
             self._own[walk.name] = self.space.scores(self.synthesise(walk, 0.0).motion)
         return self._own[walk.name]
 
+    def kept(self, name: str) -> dict:
+        """What was read of walker `name` (for :meth:`keep` in another process)."""
+        return {"own": {k: v for k, v in self._own.items() if k == name},
+                "read": {k: v for k, v in self._read.items() if k[0] == name}}
+
+    def keep(self, kept: dict) -> None:
+        """Take what :meth:`kept` gave in another process."""
+        self._own.update(kept["own"])
+        self._read.update(kept["read"])
+
     def read(self, walk, m: float, motion=None) -> dict:
         """reprojection's dict for the walk at m: as synthesised (motion None, kept), or of `motion`."""
         if motion is not None:
@@ -54,11 +64,15 @@ class AchievedLevels:
 
 
 def choose_targets(protocol: Protocol, space: GaitSpace, targets: list[str] | None = None, *,
-                   levels_read: AchievedLevels | None = None) -> tuple[list[str], list[dict]]:
+                   levels_read: AchievedLevels | None = None, met=None, ahead: int = 1) -> tuple[list[str], list[dict]]:
     """(the target walkers, sorted; those passed over as targets, [{walker, why}] in the order drawn).
 
     targets: names that override the protocol's (taken as they are: nothing is passed over);
-    levels_read: where the levels read are kept (a build reads its targets' stimuli through it)."""
+    levels_read: where the levels read are kept (a build reads its targets' stimuli through it);
+    met: (walks, levels) -> [:func:`levels_met` of each], levels_read's one by one when None (a
+    build's reads them in parallel). The walkers are read in the order drawn, as many at once as
+    are still wanted, or `ahead` (a build's workers) where more: the same walkers are chosen and
+    passed over as when read one by one, those read ahead and not needed left out."""
     names = list(space.names_)
     wanted = targets if targets is not None else protocol.stimuli.targets
     if not isinstance(wanted, int):
@@ -76,22 +90,25 @@ def choose_targets(protocol: Protocol, space: GaitSpace, targets: list[str] | No
     order = first + [n for n in rng.permutation(sorted(names)).tolist() if n not in first]
     levels = sorted(m for m in protocol.stimuli.levels if m > 0)
     reader = levels_read or AchievedLevels(space)
+    met = met or (lambda walks, levels: [levels_met(reader, w, levels) for w in walks])
     chosen, passed = [], []
-    for name in order:
-        if len(chosen) == wanted:
-            break
-        why = _levels_met(reader, space.walks_[space.names_.index(name)], levels)
-        if why:
-            passed.append({"walker": name, "why": why})
-        else:
-            chosen.append(name)
+    while len(chosen) < wanted and order:
+        size = max(wanted - len(chosen), ahead)
+        batch, order = order[:size], order[size:]
+        for name, why in zip(batch, met([space.walks_[space.names_.index(n)] for n in batch], levels)):
+            if len(chosen) == wanted:
+                break
+            if why:
+                passed.append({"walker": name, "why": why})
+            else:
+                chosen.append(name)
     for p in passed[: wanted - len(chosen)]:  # too few keep their levels apart: say which were taken anyway
         p["why"] += " (taken all the same: too few walkers keep their levels apart)"
         chosen.append(p["walker"])
     return sorted(chosen), passed
 
 
-def _levels_met(reader: AchievedLevels, walk, levels: list[float]) -> str:
+def levels_met(reader: AchievedLevels, walk, levels: list[float]) -> str:
     """'' where each level past the walker achieves at least SAME_M more than the one below it (m = 0
     achieves 0); else which adjacent levels met, and at what."""
     got = [(0.0, 0.0)]

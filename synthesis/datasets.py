@@ -20,11 +20,11 @@ from importlib.resources import files as package_files
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
-import platformdirs
 import pooch
 import requests
 from tqdm.auto import tqdm
 
+from core.cache import cache_root
 from core.commands import CommandError
 
 
@@ -115,8 +115,7 @@ class ResumableDownloader:
 
 def cache_folder(name: str, cache_dir: str | os.PathLike | None = None) -> Path:
     """Where a data set is (or will be) kept."""
-    base = cache_dir or os.environ.get("GAIT_EXAGGERATION_CACHE") or platformdirs.user_cache_dir("gait-exaggeration")
-    return Path(base) / name
+    return Path(cache_dir or cache_root()) / name
 
 
 def fetch(name: str = "bandai-namco", cache_dir: str | os.PathLike | None = None, base_url: str | None = None,

@@ -4,25 +4,27 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from core.atomic import write_json
 from core.commands import CommandError, run
+from core.jobs import jobs_for
 
 from . import __version__
-from .bvh import read_bvh_folder, write_bvh
-from .contacts import on_stance_feet
-from .figure import UP_AXES, capture_line
-from .joint_map import read_joint_map
-from .motion import Motion
-from .space import GaitSpace
-from .units import UNITS, parse_units
+from .units import UNITS, UP_AXES, parse_units
+
+# the synthesis is loaded once the arguments are read: --help starts at once
+if TYPE_CHECKING:
+    from .motion import Motion
+    from .space import GaitSpace
 
 
-def load_walks(dataset: str | None, motions: str | None) -> tuple[list[Motion], list[Motion]]:
+def load_walks(dataset: str | None, motions: str | None) -> "tuple[list[Motion], list[Motion]]":
     """(sample walks, the folder's) from a folder of BVH files, a named data set ('demo',
     'bandai-namco'), or both (a lab's takes pooled with a data set); neither: 'demo'."""
+    from .bvh import read_bvh_folder
     own = read_bvh_folder(motions) if motions else []
     if motions and dataset is None:
         return own, own
@@ -79,6 +81,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--up", default="auto", choices=["auto", *UP_AXES],
                     help="the takes' up axis (default: found from feet to head)")
     ap.add_argument("--components", type=float, help="components kept: a count, or a variance fraction < 1")
+    ap.add_argument("--jobs", type=int, metavar="N",
+                    help="workers the takes are prepared on, -1 every core (default: every core for 60 takes or "
+                    "more, else one); the space is the same whatever N is")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="fit from nothing: read no take or space kept in the user cache folder, keep none")
     return ap
 
 
@@ -89,6 +96,8 @@ def _main(argv: list[str] | None) -> int:
         print(f"error: --m must be numbers from {M_RANGE[0]:g} to {M_RANGE[1]:g} (the mean walk to four times the "
               f"walker's deviation), got {', '.join(f'{m:g}' for m in bad)}", file=sys.stderr)
         return 2
+    from .joint_map import read_joint_map
+    from .space import GaitSpace
     try:
         joint_map = read_joint_map(args.joint_map) if args.joint_map else None
         unit = parse_units(args.unit) if args.unit else "auto"
@@ -98,7 +107,8 @@ def _main(argv: list[str] | None) -> int:
                                                        else args.components)
         space = GaitSpace(n_components=n_comp, pose=args.pose, timing=args.timing, on_error="skip",
                           feet=tuple(args.feet) if args.feet else None, joint_map=joint_map, unit=unit,
-                          up=args.up).fit(walks)
+                          up=args.up, n_jobs=jobs_for(len(walks), args.jobs),
+                          cache=not args.no_cache).fit(walks)
     except (CommandError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -116,7 +126,7 @@ def _main(argv: list[str] | None) -> int:
     return 0
 
 
-def _write(space: GaitSpace, prepared: dict, names: list[str], levels: list[float], *, out: Path) -> int:
+def _write(space: "GaitSpace", prepared: dict, names: list[str], levels: list[float], *, out: Path) -> int:
     """Each walk at each level as BVH on its own stance feet, then space.json; 2 where the disk refused."""
     summary = {
         "version": __version__, "walks": space.names_, "skipped": space.skipped_,
@@ -127,6 +137,8 @@ def _write(space: GaitSpace, prepared: dict, names: list[str], levels: list[floa
         "stride_fit": {"slope_s_per_cm": space.stride_fit_.slope, "intercept_s": space.stride_fit_.intercept,
                        "r2": space.stride_fit_.r2},
     }
+    from .bvh import write_bvh
+    from .contacts import on_stance_feet
     try:
         out.mkdir(parents=True, exist_ok=True)
         sk = space.skeleton_
@@ -145,12 +157,13 @@ def _write(space: GaitSpace, prepared: dict, names: list[str], levels: list[floa
     return 0
 
 
-def _said(space: GaitSpace, written: int, out: Path) -> None:
+def _said(space: "GaitSpace", written: int, out: Path) -> None:
     print(f"fitted {len(space.names_)} walks ({len(space.skipped_)} skipped), reference "
           f"{space.names_[space.reference_]}, "
           f"PC1-3 explain {np.round(100 * space.explained_variance_ratio_[:3], 1).tolist()} %, "
           f"stride fit T = {space.stride_fit_.slope:.4f} l + {space.stride_fit_.intercept:.3f} "
           f"(r2 {space.stride_fit_.r2:.2f})")
+    from .figure import capture_line
     print(f"takes: {capture_line(space.captures_.values())}")
     tilted = [w for w in space.walks_ if abs(w.floor_rise) >= TILT_SAID_CM_PER_M]
     if tilted:

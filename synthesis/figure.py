@@ -50,7 +50,7 @@ from .joint_map import (
 from .pose import Pose
 from .retarget import STUB_CM
 from .skeleton import Skeleton
-from .units import UNITS, walker_unit
+from .units import UNITS, UP_AXES, walker_unit
 
 _ROT = ("Zrotation", "Xrotation", "Yrotation")
 # rest offsets (cm) of a 1.7 m figure, arms hanging, +X to the figure's left, +Z forward; their
@@ -66,7 +66,6 @@ TEMPLATE_ENDS = np.array([[0, 14, 1], [0, -17, 0], [0, -17, 0], [0, 0, 6], [0, 0
 # where a missing joint goes on the line from its figure parent to its figure child (the template's share)
 _FILL_AT = {"Spine": 0.4, "Neck": 0.7, "Shoulder_L": 0.55, "Shoulder_R": 0.55, "Toes_L": 0.7, "Toes_R": 0.7}
 
-UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
 
 
 def figure_skeleton(offsets: np.ndarray | None = None, end_offsets: np.ndarray | None = None) -> Skeleton:

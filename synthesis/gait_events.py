@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from core.commands import CommandError
 
+from .peaks import find_peaks
 from .skeleton import Skeleton
 
 
@@ -52,7 +52,7 @@ def _strikes(signal: np.ndarray, fps: float) -> np.ndarray:
     span = np.ptp(signal)
     if span < 1e-9:
         return np.zeros(0)
-    peaks, _ = find_peaks(signal, distance=max(1, int(0.5 * fps)), prominence=0.3 * span)
+    peaks = find_peaks(signal, distance=max(1, int(0.5 * fps)), prominence=0.3 * span)
     return _refine_peaks(signal, peaks)
 
 

@@ -67,16 +67,15 @@ class Motion:
         quat = np.zeros((self.n_frames, sk.n_joints, 4))
         quat[..., 3] = 1.0
         for seq, (joints, cols) in sk.rotation_layout.items():
-            angles = self.channels[:, cols].reshape(-1, len(seq))
-            quat[:, joints] = Rotation.from_euler(seq, angles, degrees=True).as_quat().reshape(
-                self.n_frames, len(joints), 4)
+            angles = self.channels[:, cols].reshape(self.n_frames, len(joints), len(seq))
+            quat[:, joints] = euler_quaternions(seq, angles)
         quat.setflags(write=False)
         return quat
 
     def rotations(self) -> np.ndarray:
         """(frames, joints, 4) local rotations as unit quaternions, scalar last (scipy's order).
-        Converted once per motion (the channels cannot change): scipy's from_euler takes 7 ms a take,
-        and a take is posed again for every space, level and check it goes through."""
+        Converted once per motion (the channels cannot change): a take is posed again for every
+        space, level and check it goes through."""
         return self._rotations.copy()
 
     def translations(self) -> np.ndarray:
@@ -129,6 +128,31 @@ class Motion:
 
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+def euler_quaternions(seq: str, angles: np.ndarray) -> np.ndarray:
+    """Unit quaternions (scalar last) of Euler angles in degrees, (..., len(seq)) -> (..., 4): upper
+    case intrinsic, lower case extrinsic, as ``Rotation.from_euler(seq, angles, degrees=True).as_quat()``
+    to the last bit (tested), which takes 1.4 us a rotation (7 ms a take) against this one's 0.3."""
+    half = np.radians(angles) / 2.0
+    c, s = np.cos(half), np.sin(half)
+    out = None
+    for k, axis in enumerate(seq):
+        q = np.zeros(angles.shape[:-1] + (4,))
+        q[..., _AXIS[axis.upper()]] = s[..., k]
+        q[..., 3] = c[..., k]
+        # intrinsic: each turn about the axes as already turned (on the right)
+        out = q if out is None else _quat_product(out, q) if axis.isupper() else _quat_product(q, out)
+    return out
+
+
+def _quat_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # synthesis.pose.compose is the same product (pose is above this module); this one sums in
+    # scipy's order, so a take's rotations are scipy's bit for bit and its stimuli unchanged
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + bw * ax + ay * bz - az * by, aw * by + bw * ay + az * bx - ax * bz,
+                     aw * bz + bw * az + ax * by - ay * bx, aw * bw - (ax * bx + ay * by + az * bz)], axis=-1)
 
 
 def euler_matrices(seq: str, angles: np.ndarray) -> np.ndarray:

@@ -4,12 +4,14 @@ A take is made ready for it by :mod:`synthesis.preparation` and exaggerated in i
 :mod:`synthesis.exaggeration` (eq. 4); this module fits the space and puts walks in it."""
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 
+from core.jobs import map_jobs, one_blas_thread
+
+from . import fitting
 from .exaggeration import Synthesis, contact_pattern, synthesise, walk_of_scores
 from .figure import Capture, fill_joints, to_figure, typical_rotations
 from .gait_events import GaitCycleError, find_feet
@@ -28,7 +30,7 @@ from .units import unit_for
 
 TIMINGS = ("registration", "stride")
 _PARAMS = ("n_components", "pose", "timing", "reference", "window", "slope_limit", "tolerance", "feet",
-           "skeleton", "loop", "limits", "joint_map", "unit", "up", "on_error")
+           "skeleton", "loop", "limits", "joint_map", "unit", "up", "on_error", "n_jobs", "cache")
 # and how far one take may lie from the sample's median (a factor either way, from 5 takes on);
 # the 175 real takes lie within 0.78-1.25 (cycle duration) and 0.55-1.26 (stride) of theirs
 CYCLE_FACTOR, STRIDE_FACTOR, FACTOR_FROM = 2.0, 2.5, 5
@@ -93,6 +95,10 @@ class GaitSpace(_Estimator):
         cycle duration or stride is not a person's (FRAME_RATE_HZ, CYCLE_S, STRIDE_CM) or lies far
         from the other walks' (CYCLE_FACTOR, STRIDE_FACTOR) (skipped ones are listed in
         ``skipped_`` with the reason, and a warning is given).
+    n_jobs: workers for the per-take steps (joblib's: None is 1 unless a ``joblib.parallel_config``
+        says otherwise, -1 every core; docs/fast-builds.md); the space is the same whatever it is.
+    cache: True keeps each take on the figure and the fitted space in the user cache folder and
+        reads them back for the same takes, parameters and code (:mod:`synthesis.fitting`).
 
     Learned attributes (after ``fit``; a failed fit changes none of them):
     mean_ (D,) theta0; components_ (K, D) E, rows orthonormal; explained_variance_ (K,);
@@ -118,7 +124,7 @@ class GaitSpace(_Estimator):
                  slope_limit: int | None = 2, tolerance: float = 0.15, feet: tuple[str, str] | None = None,
                  skeleton: Skeleton | None = None, loop: str | bool = "auto", limits: bool = True,
                  joint_map: dict[str, str | None] | None = None, unit: str | dict[str, str] = "auto", up: str = "auto",
-                 on_error: str = "raise"):
+                 on_error: str = "raise", n_jobs: int | None = None, cache: bool = False):
         self.n_components = n_components
         self.pose = pose
         self.timing = timing
@@ -134,6 +140,8 @@ class GaitSpace(_Estimator):
         self.unit = unit
         self.up = up
         self.on_error = on_error
+        self.n_jobs = n_jobs
+        self.cache = cache
 
     def _map(self) -> dict[str, str | None]:
         """The joint map with `feet` in it, checked."""
@@ -192,36 +200,36 @@ class GaitSpace(_Estimator):
         has succeeded.
         """
         check_params(self)
-        work = type(self)(**self.get_params())
-        work._fit([m if isinstance(m, Pose) else Pose.from_motion(m) for m in motions])
-        for k, v in vars(work).items():
-            if k.endswith("_"):
-                setattr(self, k, v)
+        with one_blas_thread():
+            fitting.fit_or_read(self, motions)
+        fitting.warn_skipped(self)
         return self
 
-    def _fit(self, poses: list[Pose]) -> None:
+    def _fit(self, poses: list[Pose], keys: list[bytes]) -> None:
         if len(poses) < 2:
             raise ValueError(f"a gait space needs at least two walks, got {len(poses)}")
-        self._fit_space(self._prepared(self._on_figure(poses)))
+        self._fit_space(self._prepared(self._on_figure(poses, keys)))
 
-    def _on_figure(self, poses: list[Pose]) -> list[Pose]:
+    def _on_figure(self, poses: list[Pose], keys: list[bytes]) -> list[Pose]:
         """Each recording once, put on the figure, the joints a take lacks filled in; sets captures_,
         fill_rotations_ and skipped_ (the copies and the takes that cannot be put on it)."""
         self.skipped_, figures, self.captures_ = [], [], {}
-        poses, self.skipped_ = once_each(poses)
+        unique, self.skipped_ = once_each(poses)
+        keys = [keys[i] for i, p in enumerate(poses) if any(p is u for u in unique)]
+        poses = unique
         named = {j for j in check_joint_map(self.joint_map or {}).values() if j is not None}
         if named and not any(named & set(p.skeleton.names) for p in poses):
             # a map for a lab's rig applies to the takes that have its joints: one no take has is a mistake
             raise JointMapError(f"the joint map names {', '.join(map(repr, sorted(named)))}, a joint of none of the "
                                 f"{len(poses)} takes (their first has {', '.join(poses[0].skeleton.names)})")
-        for p in poses:
-            try:
-                figure, self.captures_[p.name] = self.capture(p)
-                figures.append(figure)
-            except FigureError as err:
+        for p, made in zip(poses, fitting.figures(self, poses, keys)):
+            if isinstance(made, Exception):
                 if self.on_error == "raise":
-                    raise
-                self.skipped_.append((p.name, str(err)))
+                    raise made
+                self.skipped_.append((p.name, str(made)))
+            else:
+                figure, self.captures_[p.name] = made
+                figures.append(figure)
         if len(figures) < 2:
             more = f" ({len(self.skipped_) - 1} more takes cannot either)" if len(self.skipped_) > 1 else ""
             raise ValueError(f"fewer than two walks can be put on the figure: {self.skipped_[0][1]}{more}")
@@ -241,20 +249,14 @@ class GaitSpace(_Estimator):
         self.preparation_ = TakePreparation(self.skeleton_, self.root_, self.feet_, self.sides_, self.fps_,
                                             loop=self.loop, tolerance=self.tolerance)
         walks = []
-        for p in figures:
-            try:
-                walks.append(self.preparation_.prepare(p))
-            except GaitCycleError as err:
+        for p, made in zip(figures, map_jobs(fitting.prepared, figures, self.preparation_, n_jobs=self.n_jobs)):
+            if isinstance(made, Exception):
                 if self.on_error == "raise":
-                    raise
-                self.skipped_.append((p.name, str(err)))
+                    raise made
+                self.skipped_.append((p.name, str(made)))
+            else:
+                walks.append(made)
         walks = drop_outliers(walks, self.on_error, self.skipped_)
-        for _, reason in self.skipped_:  # one line each, naming the take (a command prints them as they are)
-            warnings.warn(f"skipped {reason}", stacklevel=4)
-        once = [w.name for w in walks if w.once]
-        if once:
-            warnings.warn(f"{len(once)} short passes with one whole gait cycle, each used as that cycle played twice: "
-                          + ", ".join(once), stacklevel=4)
         if len(walks) < 2:
             raise ValueError("fewer than two walks have two usable gait cycles")
         return walks
@@ -264,6 +266,7 @@ class GaitSpace(_Estimator):
         self.reference_ = _choose_reference(self.reference, walks)
         self.reference_pose_ = walks[self.reference_].cut
         self.reference_positions_ = self.reference_pose_.positions()
+        # one DTW a walk takes 2 ms: sending the walks to workers and back would cost more
         self.walks_ = [self.align(w) for w in walks]
         self.coder_ = PoseCoder(self.pose).fit([w.aligned for w in self.walks_], self.skeleton_, self.root_)
         self.names_ = [w.name for w in self.walks_]

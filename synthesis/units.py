@@ -9,6 +9,7 @@ import numpy as np
 
 from .joint_map import CaptureError
 
+UP_AXES = ("x", "y", "z", "-x", "-y", "-z")  # a take's up axis, as a file may have it
 UNITS = {"mm": 0.1, "cm": 1.0, "m": 100.0, "in": 2.54, "cmu": 2.54 / 0.45}  # cm per file unit
 HEIGHT_CM = (90.0, 220.0)  # lowest foot point to top of head, walking: a child of four to a tall adult
 

@@ -74,6 +74,20 @@ def shared(folder: Path, name: str, make):
         return value
 
 
+@pytest.fixture(scope="session", autouse=True)
+def cache_of_this_run(shared_dir):
+    """What the commands keep (takes on the figure, spaces, sets: core.cache) goes to a folder of this
+    run, shared by its workers, never the user cache folder; set before any command starts, so the
+    ones the tests start as processes keep theirs there too."""
+    old = os.environ.get("GAIT_EXAGGERATION_CACHE")
+    os.environ["GAIT_EXAGGERATION_CACHE"] = str(shared_dir / "cache")
+    yield
+    if old is None:
+        os.environ.pop("GAIT_EXAGGERATION_CACHE", None)
+    else:
+        os.environ["GAIT_EXAGGERATION_CACHE"] = old
+
+
 @pytest.fixture(scope="session")
 def real_data() -> Path:
     if not real_files():

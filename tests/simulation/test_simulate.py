@@ -112,7 +112,8 @@ def test_power_table(demo_set, tmp_path):
     assert ((-4 <= q25) & (q25 <= q75) & (q75 <= 4)).all()
     assert abs(table["best_m_mean"].iloc[-1]) < 2
     assert (out / "power.png").stat().st_size > 5000 and "| 6 | 6 | 0 |" in (out / "power.md").read_text()
-    assert main(args[:-1] + [str(tmp_path / "again")]) == 0
+    # on one worker (the first ran on every core): the same table, each study on its own random stream
+    assert main(args[:-1] + [str(tmp_path / "again"), "--jobs", "1"]) == 0
     assert (tmp_path / "again" / "power.csv").read_text() == (out / "power.csv").read_text()
 
 

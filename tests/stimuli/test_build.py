@@ -83,7 +83,7 @@ def test_a_set_built_on_a_given_space_is_the_one_its_own_fit_gives(tmp_path, dem
         build_set(protocol, demo_walks, tmp_path / "other", progress=False,
                   space=GaitSpace(timing="stride").fit(demo_walks.motions))
     with pytest.raises(BuildError, match=r"other walks than .*: 0 of these not in it, 1 in it not among these"):
-        build_set(protocol, dataclasses.replace(demo_walks, motions=demo_walks.motions[:-1]), tmp_path / "fewer",
+        build_set(protocol, dataclasses.replace(demo_walks, reader=demo_walks.motions[:-1]), tmp_path / "fewer",
                   progress=False, space=space)
     with pytest.raises(BuildError, match="not fitted"):
         build_set(protocol, demo_walks, tmp_path / "unfitted", progress=False, space=GaitSpace())

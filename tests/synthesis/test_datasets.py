@@ -141,7 +141,7 @@ def test_unknown_names():
         datasets.fetch("bandai-namco", files=["nope.bvh"])
 
 
-def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_path, capsys, retry_waits):
+def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_path, capsys, retry_waits, monkeypatch):
     import socket
     _, url = server
     datasets.fetch("bandai-namco", cache_dir=tmp_path, base_url=url, files=FILES[:1], progress=False)
@@ -154,13 +154,9 @@ def test_no_network_is_a_clear_error_that_keeps_the_cached_files(server, tmp_pat
     assert (tmp_path / "bandai-namco" / FILES[0]).exists()
     assert retry_waits == [1, 2]  # tried three times before it said so
     # through a command: one line, no traceback
-    import os
-
     from stimuli.build_cli import main
-    os.environ["GAIT_EXAGGERATION_DATA_URL"], os.environ["GAIT_EXAGGERATION_CACHE"] = dead, str(tmp_path / "empty")
-    try:
-        assert main(["--dataset", "bandai-namco", "--quiet", "--out", str(tmp_path / "set")]) == 2
-    finally:
-        del os.environ["GAIT_EXAGGERATION_DATA_URL"], os.environ["GAIT_EXAGGERATION_CACHE"]
+    monkeypatch.setenv("GAIT_EXAGGERATION_DATA_URL", dead)
+    monkeypatch.setenv("GAIT_EXAGGERATION_CACHE", str(tmp_path / "empty"))
+    assert main(["--dataset", "bandai-namco", "--quiet", "--out", str(tmp_path / "set")]) == 2
     err = capsys.readouterr().err
     assert "\nerror: cannot download" in err and "Traceback" not in err

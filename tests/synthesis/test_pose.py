@@ -1,5 +1,6 @@
 """Quaternion helpers and the motion's rotations against scipy's."""
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from synthesis import Pose, demo_walkers
@@ -35,3 +36,11 @@ def test_a_motions_rotations_are_converted_once_and_handed_out_as_copies():
     for seq, (joints, cols) in sk.rotation_layout.items():
         want = Rotation.from_euler(seq, motion.channels[:, cols].reshape(-1, len(seq)), degrees=True).as_quat()
         np.testing.assert_allclose(again[:, joints].reshape(-1, 4), want, atol=1e-15)
+
+
+@pytest.mark.parametrize("seq", ["XYZ", "ZXY", "YZX", "XZY", "ZYX", "YXZ", "XYX", "ZXZ", "xyz", "zxy", "zyx", "xzx"])
+def test_euler_quaternions_are_scipys_to_the_last_bit(seq):
+    from synthesis.motion import euler_quaternions
+    angles = np.random.default_rng(len(seq) + ord(seq[0])).uniform(-400, 400, (50, 7, 3))
+    want = Rotation.from_euler(seq, angles.reshape(-1, 3), degrees=True).as_quat().reshape(50, 7, 4)
+    np.testing.assert_array_equal(euler_quaternions(seq, angles), want)

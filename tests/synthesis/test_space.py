@@ -203,3 +203,26 @@ def test_a_walk_far_from_the_samples_median_cycle_or_stride_is_skipped_and_named
     assert why["slow"].startswith("slow: a cycle of 2.3 s is 2.17 times the sample's median (1.06 s)")
     assert why["short"].startswith("short: a stride of 50 cm is 0.38 times the sample's median (131 cm)")
     assert drop_outliers(walks[:3] + [walk("slow", 2.3, 130)], "raise", [])[-1].name == "slow"  # too few to judge
+
+
+def test_a_space_fitted_on_two_workers_or_read_from_the_cache_is_the_one_fitted_on_one(demo, tmp_path, monkeypatch):
+    """The learned space the same, bit for bit; the skipped takes said the same way each time."""
+    monkeypatch.setenv("GAIT_EXAGGERATION_CACHE", str(tmp_path))
+    short = demo_walkers(1, seed=9, cycles=0.8)[0]  # skipped, named
+    takes = demo[:10] + [short]
+    spaces = []
+    for n_jobs, cache in ((None, False), (2, False), (2, True), (1, True)):  # the last one read from the cache
+        with pytest.warns(UserWarning, match="skipped demo_00"):
+            spaces.append(GaitSpace(on_error="skip", n_jobs=n_jobs, cache=cache).fit(takes))
+    first = spaces[0]
+    for s in spaces[1:]:
+        for attr in ("mean_", "components_", "scores_", "explained_variance_", "times_mean_", "contacts_"):
+            np.testing.assert_array_equal(getattr(s, attr), getattr(first, attr))
+        assert (s.names_, s.skipped_, s.reference_) == (first.names_, first.skipped_, first.reference_)
+        assert {n: c.as_dict() for n, c in s.captures_.items()} == {n: c.as_dict() for n, c in first.captures_.items()}
+        for w, w0 in zip(s.walks_, first.walks_):
+            np.testing.assert_array_equal(w.aligned.rotations, w0.aligned.rotations)
+            np.testing.assert_array_equal(w.warp, w0.warp)
+    assert len(list((tmp_path / "spaces").glob("*.pickle"))) == 1
+    with pytest.raises(ValueError, match="demo_00"):  # on_error='raise' raises the same error from a worker
+        GaitSpace(n_jobs=2).fit(takes)
