@@ -91,7 +91,7 @@ def one_round(checkout: Path, work: Path, data: Path, grid_protocol: Path) -> di
 LABELS = {"fit_s": "read + fit, 175 takes", "build_s": "paper set, empty cache",
           "rebuild_s": "paper set again, same inputs",
           "grid_s": "paper targets at 33 levels, empty cache", "demo_s": "demo set, empty cache (default workers)",
-          "demo_2_jobs_s": "demo set on 2 workers (--jobs 2)", "start build_stimuli_s": "build_stimuli --help",
+          "demo_2_jobs_s": "demo set on 2 workers (--jobs 2)", "start build_s": "build_stimuli --help",
           "start exaggerate_s": "exaggerate --help", "start analyze_s": "analyze --help",
           "start run_session_s": "run_session --help"}
 
@@ -105,6 +105,10 @@ def main() -> None:
     grid_protocol = base / "paper-grid.toml"
     grid_protocol.write_text((ROOT / "protocols" / "paper.toml").read_text().replace(
         "levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {json.dumps(GRID)}"))
+    warm = "import numpy as np, json; from synthesis.dtw import dtw_path; dtw_path(np.ones((3, 3)), 2); print('{}')"
+    from common import fresh_round
+    for checkout in versions.values():  # numba compiles each version's kernels once, into its own cache
+        fresh_round(checkout, warm)
     try:
         for k in range(args.rounds):
             for name, checkout in versions.items():

@@ -80,14 +80,33 @@ def machine_in_words() -> str:
             f"Python {platform.python_version()}")
 
 
+def _cpu_ticks() -> list[int]:
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    except (OSError, ValueError):
+        return []
+
+
+def quiet_words(load: float, before: list[int], after: list[int]) -> str:
+    """How quiet the machine was: the load when the section began (other work running), and the share
+    of CPU time the host took away (steal) while it ran."""
+    words = f"load average {load:.2f} at its start"
+    if before and after and len(before) > 7:
+        spent = [b - a for a, b in zip(before, after)]
+        words += f", {100 * spent[7] / max(sum(spent), 1):.1f} % of CPU time stolen by the host while it ran"
+    return words
+
+
 def run(section: Section, extra: list[str], env: dict) -> str:
     cmd = [sys.executable, str(HERE / section.script), *extra]
+    load, before = os.getloadavg()[0], _cpu_ticks()
     out = subprocess.run(cmd, cwd=HERE, env=env, capture_output=True, text=True)
+    quiet = quiet_words(load, before, _cpu_ticks())
     found = re.search(rf"<!-- begin: {section.name} -->.*?<!-- end: {section.name} -->", out.stdout, re.S)
     if not found:
         raise SystemExit(f"{' '.join(cmd)} printed no '{section.name}' section (exit {out.returncode}):\n"
                          f"{out.stderr[-3000:]}")
-    stamp = f"Measured {dt.date.today().isoformat()} on {machine_in_words()}."
+    stamp = f"Measured {dt.date.today().isoformat()} on {machine_in_words()}; {quiet}."
     return found.group(0).replace(f"<!-- begin: {section.name} -->\n", f"<!-- begin: {section.name} -->\n{stamp} ")
 
 

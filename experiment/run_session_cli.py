@@ -43,12 +43,14 @@ def stimulus_set_for(protocol, path: str | None):
         stim.check_protocol(protocol)
         return stim
     # only here the synthesis is loaded: a session on a built set starts without it
+    from core.jobs import jobs_for
     from stimuli.build import build_set, default_set_path, walks_from_dataset
     walks = walks_from_dataset(protocol.stimuli.dataset, protocol)
     out = default_set_path(protocol, walks.label)
-    stim, status = build_set(protocol, walks, out, progress=True)
-    if status == "built":
-        print(f"built the stimulus set {out}")
+    stim, status = build_set(protocol, walks, out, progress=True, n_jobs=jobs_for(len(walks.inputs), None),
+                             cache=True)
+    if status != "up to date":
+        print(f"built the stimulus set {out}" + (" (from the cache)" if status == "built from the cache" else ""))
     return stim
 
 

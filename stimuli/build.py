@@ -23,6 +23,7 @@ from .store import StimulusSet, foreign_folder, load
 if TYPE_CHECKING:
     from synthesis import GaitSpace
 
+
 def default_set_path(protocol: Protocol, label: str | None = None) -> Path:
     """Where build_stimuli puts a protocol's set when no --out is given."""
     return Path("stimulus-sets") / f"{protocol.study.name}-{label or protocol.stimuli.dataset}"
