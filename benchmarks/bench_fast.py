@@ -19,7 +19,6 @@ the table says whether both versions and every way of building made the same set
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -48,15 +47,6 @@ print(json.dumps({"fit_s": time.perf_counter() - t0, "walks": len(space.walks_)}
 """
 
 
-def digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(folder.rglob("*")):
-        if p.is_file() and p.name != "manifest.json":
-            h.update(p.relative_to(folder).as_posix().encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def command(checkout: Path, module: str, *args: str, cache: Path | None = None) -> float:
     """Wall seconds of `python -m module args` on the checkout's packages."""
     env = dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1")
@@ -69,7 +59,7 @@ def command(checkout: Path, module: str, *args: str, cache: Path | None = None) 
 
 
 def one_round(checkout: Path, work: Path, data: Path, grid_protocol: Path) -> dict:
-    from common import fresh_round
+    from common import fresh_round, set_digest
     r = {"fit_s": fresh_round(checkout, FIT, str(data))["fit_s"]}
     build = ["--protocol", "protocols/paper.toml", "--motions", str(data), "--quiet"]
     r["build_s"] = command(checkout, "stimuli.build_cli", *build, "--out", str(work / "a"), cache=work / "cache")
@@ -83,7 +73,7 @@ def one_round(checkout: Path, work: Path, data: Path, grid_protocol: Path) -> di
                                      cache=work / "cache-demo2")
     for cli in ("stimuli.build_cli", "synthesis.exaggerate_cli", "analysis.analyze_cli", "experiment.run_session_cli"):
         r[f"start {cli.split('.')[1].removesuffix('_cli')}_s"] = command(checkout, cli, "--help")
-    r["digests"] = {k: digest(work / k) for k in ("a", "b", "grid", "demo") + (("demo2",) if "demo_2_jobs_s" in r
+    r["digests"] = {k: set_digest(work / k) for k in ("a", "b", "grid", "demo") + (("demo2",) if "demo_2_jobs_s" in r
                                                                                  else ())}
     return r
 

@@ -7,6 +7,7 @@ range over rounds, and a headline ratio is the ratio of medians.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -82,3 +83,13 @@ def table(header: list[str], rows: list[list[str]]) -> str:
 def emit(name: str, markdown: str) -> None:
     """Print a section for benchmarks/run_all to put into BENCHMARKS.md."""
     print(f"<!-- begin: {name} -->\n{markdown.strip()}\n<!-- end: {name} -->")
+
+
+def set_digest(folder: Path) -> str:
+    """A stimulus set's files but its manifest (which names the code's version), in 16 hex digits."""
+    h = hashlib.sha256()
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != "manifest.json":
+            h.update(p.relative_to(folder).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]

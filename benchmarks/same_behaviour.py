@@ -27,6 +27,8 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+from common import set_digest  # benchmarks/, the folder of the script
+
 ROOT = Path(__file__).resolve().parents[1]
 CLOCK = {"rt", "clicks", "onset_time", "dropped_frames", "max_frame_interval_ms", "click_clock"}
 # a report line that names when it was made or by which version of the code: the only lines allowed to differ
@@ -41,15 +43,6 @@ def command(checkout: Path, name: str, *args: str, cwd: Path | None = None) -> s
     code = f"import sys; from {module} import {func}; sys.exit({func}(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *args], cwd=cwd or checkout, capture_output=True, text=True,
                           env=dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1"))
-
-
-def digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(folder.rglob("*")):
-        if p.is_file() and p.name != "manifest.json":
-            h.update(p.relative_to(folder).as_posix().encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def rows(results: Path) -> list[dict]:
@@ -70,7 +63,7 @@ def run_version(checkout: Path, work: Path, motions: Path) -> dict:
         protocol = checkout / "protocols" / f"{name}.toml"
         done = command(checkout, "build_stimuli", "--protocol", str(protocol), *extra, "--out", str(work / name),
                        "--quiet")
-        out[f"{name} set"] = digest(work / name) if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
+        out[f"{name} set"] = set_digest(work / name) if done.returncode == 0 else f"failed: {done.stderr[-300:]}"
     done = command(checkout, "run_session", "--subject", "01", "--protocol", str(checkout / "protocols" / "demo.toml"),
                    "--stimuli", str(work / "demo"), "--results", str(work / "results"), "--offscreen", "--autopilot",
                    "--speed", "20")

@@ -6,7 +6,7 @@ used (PEP 562), so that reading a set does not load the synthesis that builds on
 """
 from __future__ import annotations
 
-import importlib
+from core.lazy import exports
 
 # name -> the submodule that defines it
 _WHERE = {
@@ -15,16 +15,4 @@ _WHERE = {
     "StimulusSet": "store", "StimulusSetError": "store", "load": "store",
 }
 
-__all__ = sorted(_WHERE)
-
-
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = exports(__name__, _WHERE)

@@ -8,8 +8,7 @@ start-up, which it would in every process a session or a test starts.
 """
 from __future__ import annotations
 
-import importlib
-
+from core.lazy import exports
 from core.provenance import VERSION as __version__
 
 # name -> the submodule that defines it
@@ -22,19 +21,5 @@ _WHERE = {
     "StrideFit": "timing",
 }
 
-__all__ = sorted(_WHERE) + ["datasets", "__version__"]  # noqa: F822 (loaded on first use, below)
-
-
-def __getattr__(name: str):
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    elif name == "datasets":
-        value = importlib.import_module(".datasets", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__all__, __getattr__, __dir__ = exports(__name__, _WHERE, modules=("datasets",))
+__all__ += ["__version__"]

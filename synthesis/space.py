@@ -373,6 +373,10 @@ def check_params(space: "GaitSpace") -> None:
         raise ValueError(f"slope_limit must be None or a whole number >= 1, got {space.slope_limit!r}")
     if not (isinstance(space.tolerance, (int, float)) and 0 < space.tolerance < 1):
         raise ValueError(f"tolerance must be a fraction in (0, 1), got {space.tolerance!r}")
+    if not (space.n_jobs is None or (isinstance(space.n_jobs, (int, np.integer)) and space.n_jobs != 0)):
+        raise ValueError(f"n_jobs must be None or a whole number other than 0 (-1: every core), got {space.n_jobs!r}")
+    if not isinstance(space.cache, bool):
+        raise ValueError(f"cache must be True or False, got {space.cache!r}")
     PoseCoder(space.pose)
     space._map()
 

@@ -103,7 +103,8 @@ def test_truncated_space_and_option_errors(demo):
     with pytest.raises(ValueError, match="n_components"):
         GaitSpace(n_components=500).fit(demo)
     for bad, word in (({"pose": "quaternion"}, "pose"), ({"timing": "pca"}, "timing"), ({"loop": "yes"}, "loop"),
-                      ({"window": -1}, "window"), ({"tolerance": 2.0}, "tolerance"), ({"on_error": "x"}, "on_error")):
+                      ({"window": -1}, "window"), ({"tolerance": 2.0}, "tolerance"), ({"on_error": "x"}, "on_error"),
+                      ({"n_jobs": 0}, "n_jobs"), ({"n_jobs": "all"}, "n_jobs"), ({"cache": "yes"}, "cache")):
         space = GaitSpace(**bad)  # parameters are checked by fit, as scikit-learn does
         with pytest.raises(ValueError, match=word):
             space.fit(demo)
