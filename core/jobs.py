@@ -43,8 +43,8 @@ def _import(modules: tuple[str, ...]) -> None:
 
 
 # samples of fewer takes are fitted and built on one worker unless a command is told otherwise
-# (--jobs): the demo's 26 walkers build faster so than on two, whose start and the space sent to
-# each cost more than they save (BENCHMARKS.md, "fast builds")
+# (--jobs): the demo's 26 walkers build no faster on two, whose start and the space sent to each
+# cost what they save (BENCHMARKS.md, "fast builds")
 PARALLEL_FROM = 60
 
 
