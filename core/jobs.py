@@ -27,9 +27,9 @@ def one_blas_thread():
 def warm_up(n_jobs: int | None, *modules: str) -> None:
     """Start the workers now and have each import `modules`, while this process reads its inputs:
     a worker's start (Python, numpy, scipy, numba's kernels) takes about a second, otherwise spent
-    at the first job. Nothing is started where n_jobs means one worker."""
+    at the first job. Nothing is started where n_jobs means one worker, or where a warm-up is under way."""
     workers = effective_jobs(n_jobs)
-    if workers == 1:
+    if workers == 1 or _warming:
         return
     from joblib import Parallel, delayed
     _warming.append(Parallel(n_jobs=n_jobs, return_as="generator_unordered")(

@@ -67,6 +67,20 @@ def prepared(figure: Pose, preparation: TakePreparation) -> PreparedWalk | GaitC
         return err
 
 
+def usable(space, takes: list, made: list) -> list[tuple]:
+    """[(take, result)] of the results that are not errors; an error is raised (on_error='raise') or its
+    take skipped with the reason (``space.skipped_``)."""
+    out = []
+    for take, result in zip(takes, made):
+        if not isinstance(result, Exception):
+            out.append((take, result))
+        elif space.on_error == "raise":
+            raise result
+        else:
+            space.skipped_.append((take.name, str(result)))
+    return out
+
+
 def fit_or_read(space, motions: Sequence) -> None:
     """Set the space's learned attributes: fitted on `motions`, or read from the cache where the
     same takes were fitted with the same parameters and code (``space.cache``)."""
@@ -76,7 +90,7 @@ def fit_or_read(space, motions: Sequence) -> None:
     key = space_key(space, keys)
     learnt = kept.get(key) if key else None
     if learnt is None:
-        warm_up(space.n_jobs, "synthesis.space")  # the workers start while the takes' keys are read
+        warm_up(space.n_jobs, "synthesis.space")  # the workers start while the first takes are looked up
         work = type(space)(**space.get_params())
         work._fit(poses, keys)
         learnt = {k: v for k, v in vars(work).items() if k.endswith("_")}

@@ -215,21 +215,17 @@ class GaitSpace(_Estimator):
         fill_rotations_ and skipped_ (the copies and the takes that cannot be put on it)."""
         self.skipped_, figures, self.captures_ = [], [], {}
         unique, self.skipped_ = once_each(poses)
-        keys = [keys[i] for i, p in enumerate(poses) if any(p is u for u in unique)]
+        kept = {id(p) for p in unique}
+        keys = [k for p, k in zip(poses, keys) if id(p) in kept]
         poses = unique
         named = {j for j in check_joint_map(self.joint_map or {}).values() if j is not None}
         if named and not any(named & set(p.skeleton.names) for p in poses):
             # a map for a lab's rig applies to the takes that have its joints: one no take has is a mistake
             raise JointMapError(f"the joint map names {', '.join(map(repr, sorted(named)))}, a joint of none of the "
                                 f"{len(poses)} takes (their first has {', '.join(poses[0].skeleton.names)})")
-        for p, made in zip(poses, fitting.figures(self, poses, keys)):
-            if isinstance(made, Exception):
-                if self.on_error == "raise":
-                    raise made
-                self.skipped_.append((p.name, str(made)))
-            else:
-                figure, self.captures_[p.name] = made
-                figures.append(figure)
+        for p, (figure, found) in fitting.usable(self, poses, fitting.figures(self, poses, keys)):
+            figures.append(figure)
+            self.captures_[p.name] = found
         if len(figures) < 2:
             more = f" ({len(self.skipped_) - 1} more takes cannot either)" if len(self.skipped_) > 1 else ""
             raise ValueError(f"fewer than two walks can be put on the figure: {self.skipped_[0][1]}{more}")
@@ -248,14 +244,8 @@ class GaitSpace(_Estimator):
         self.fps_ = float(np.median([p.fps for p in figures]))
         self.preparation_ = TakePreparation(self.skeleton_, self.root_, self.feet_, self.sides_, self.fps_,
                                             loop=self.loop, tolerance=self.tolerance)
-        walks = []
-        for p, made in zip(figures, map_jobs(fitting.prepared, figures, self.preparation_, n_jobs=self.n_jobs)):
-            if isinstance(made, Exception):
-                if self.on_error == "raise":
-                    raise made
-                self.skipped_.append((p.name, str(made)))
-            else:
-                walks.append(made)
+        made = map_jobs(fitting.prepared, figures, self.preparation_, n_jobs=self.n_jobs)
+        walks = [walk for _, walk in fitting.usable(self, figures, made)]
         walks = drop_outliers(walks, self.on_error, self.skipped_)
         if len(walks) < 2:
             raise ValueError("fewer than two walks have two usable gait cycles")

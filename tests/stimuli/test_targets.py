@@ -44,6 +44,15 @@ def test_walkers_whose_levels_meet_are_passed_over_and_named(demo_space, demo_pr
         if not any(p["walker"] == name for p in passed):
             assert gaps[name] >= strict - 1e-6, name
     assert choose_targets(protocol, demo_space) == (chosen, passed)  # the protocol's seed: the same draw
+    # walkers read ahead (a build reads as many at once as it has workers): the same choice, those read
+    # and not needed left out
+    reader = targets_module.AchievedLevels(demo_space)
+    for ahead in (3, 7):
+        asked = []
+        met = lambda walks, levels: asked.extend(w.name for w in walks) or [
+            targets_module.levels_met(reader, w, levels) for w in walks]
+        assert choose_targets(protocol, demo_space, levels_read=reader, met=met, ahead=ahead) == (chosen, passed)
+        assert set(chosen) | {p["walker"] for p in passed} <= set(asked) and len(asked) >= ahead
 
 
 def test_named_targets_are_taken_as_given(demo_space, demo_protocol):
