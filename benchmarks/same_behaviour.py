@@ -12,6 +12,9 @@ processes:
   3. analyze on one study of 8 sessions written once, by this version's test generator: every file of
      the report, byte for byte, with the lines that give the date or the software's version masked.
 Prints one Markdown section (`same_behaviour`) saying, for each, same or not, and exits 1 when not.
+Where two sets differ it says by how much: the largest difference of any joint position in its loops (cm) and
+of any number in quality.csv, relative to its size (a change of arithmetic moves the last digits, a
+change of behaviour more).
 """
 from __future__ import annotations
 
@@ -71,6 +74,28 @@ def run_version(checkout: Path, work: Path, motions: Path) -> dict:
     return out
 
 
+def set_difference(a: Path, b: Path) -> str:
+    """How far set `b` lies from set `a`: the walk files and quality.csv's numbers compared."""
+    import numpy as np
+    walks = sorted(p.name for p in (a / "walks").glob("*.npy"))
+    if walks != sorted(p.name for p in (b / "walks").glob("*.npy")):
+        return "not the same stimuli"
+    worst = max(float(np.abs(np.load(a / "walks" / n) - np.load(b / "walks" / n)).max()) for n in walks)
+    with (a / "quality.csv").open(newline="") as fa, (b / "quality.csv").open(newline="") as fb:
+        pairs = [(x, y) for ra, rb in zip(csv.DictReader(fa), csv.DictReader(fb)) for x, y in zip(ra.values(),
+                                                                                                     rb.values())]
+    rel, other = 0.0, 0
+    for x, y in pairs:
+        try:
+            fx, fy = float(x), float(y)
+        except ValueError:
+            other += x != y
+            continue
+        rel = max(rel, abs(fx - fy) / max(abs(fx), abs(fy), 1e-9))
+    return (f"joint positions at most {worst:.2g} cm apart; quality.csv numbers at most {100 * rel:.2g} % apart"
+            + (f", {other} words differ" if other else ""))
+
+
 def analyze_report(checkout: Path, study: Path, out: Path) -> dict | str:
     """Each version analyses the same folder (the report names it), into its own `out`."""
     done = command(checkout, "analyze", str(study), "--out", str(out), "--bootstrap", "400")
@@ -116,6 +141,9 @@ def main() -> int:
         def show(v):
             return v if isinstance(v, str) else f"{len(v)} {'rows' if isinstance(v, list) else 'files'}"
         lines.append(f"| {what} | {'yes' if same else 'NO'} | {show(a)} | {show(b)} |")
+        if not same and what.endswith(" set") and not str(a).startswith("failed") and not str(b).startswith("failed"):
+            name = what.removesuffix(" set")
+            lines.append(f"|  how far | | {set_difference(work / 'reference' / name, work / 'ours' / name)} | |")
         if not same and isinstance(a, dict) and isinstance(b, dict):
             lines += [f"|  differs: {k} | | {a.get(k)} | {b.get(k)} |" for k in sorted(set(a) | set(b))
                       if a.get(k) != b.get(k)]

@@ -9,6 +9,7 @@ on one core, on several, or on a cluster.
 from __future__ import annotations
 
 import contextlib
+import itertools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -86,13 +87,16 @@ def map_jobs(func: Callable, items: Sequence, *shared: Any, n_jobs: int | None =
         with contextlib.suppress(Exception):  # a warm-up that failed leaves the jobs to say why
             list(_warming.pop())
     batches = _deal(items, min(workers, len(items)), cost or (lambda _: 1.0))
+    # the caller computes the first batch itself while the workers compute the others: it would
+    # only wait on them, and its batch is neither sent nor sent back
     results = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_run_batch)(func, [items[i] for i in b], shared) for b in batches)
+        delayed(_run_batch)(func, [items[i] for i in b], shared) for b in batches[1:])
     out: list = [None] * len(items)
-    for batch, values in zip(batches, results):
+    own = _run_batch(func, [items[i] for i in batches[0]], shared, done)
+    for batch, values in zip(batches, itertools.chain([own], results)):
         for i, value in zip(batch, values):
             out[i] = value
-        if done:
+        if done and batch is not batches[0]:
             done(len(batch))
     return out
 

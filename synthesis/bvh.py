@@ -238,8 +238,30 @@ def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -
     last = len(body)
     while last > 0 and not body[last - 1].strip():
         last -= 1
-    rows = [row.split() for row in body[:last]]
-    n_ch = sk.n_channels
+    values = _well_formed_values(body[:last], n_frames, sk.n_channels)
+    if values is None:  # something is wrong: the slow reading names the line and the value
+        values = _checked_values(body[:last], n_frames, sk.n_channels, first=first, path=path)
+    return values, 1.0 / frame_time
+
+
+def _well_formed_values(rows: list[str], n_frames: int, n_ch: int) -> np.ndarray | None:
+    """(n_frames, n_ch) the frame lines' values where every line holds n_ch finite numbers of a
+    motion capture's size, else None. numpy's C reader (loadtxt) takes half the time of splitting
+    each line in Python; it passes over blank lines, which the line count catches."""
+    if n_ch == 0 or len(rows) != n_frames:
+        return None
+    try:
+        values = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2)
+    except ValueError:
+        return None
+    if values.shape != (n_frames, n_ch) or not (np.abs(values) <= MAX_VALUE).all():  # NaN fails too
+        return None
+    return values
+
+
+def _checked_values(body: list[str], n_frames: int, n_ch: int, *, first: int, path: str) -> np.ndarray:
+    """The frame lines' values, or BVHError naming the first line that is not n_ch finite numbers."""
+    rows = [row.split() for row in body]
     if len(rows) < n_frames:
         raise BVHError(path, first + len(rows) or None,
                        f"motion block is truncated: expected {n_frames} frame lines, found {len(rows)}")
@@ -250,7 +272,7 @@ def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -
         if len(row) != n_ch:
             raise BVHError(path, first + k + 1, f"expected {n_ch} values on this frame line, found {len(row)}")
     if n_ch == 0:
-        return np.zeros((n_frames, 0)), 1.0 / frame_time
+        return np.zeros((n_frames, 0))
     try:
         values = np.array(rows, dtype=np.float64)
     except ValueError:
@@ -273,7 +295,7 @@ def _parse_motion(lines: list[str], motion_line: int, sk: Skeleton, path: str) -
         k, c = np.argwhere(huge)[0]
         raise BVHError(path, first + int(k) + 1, f"a value of {rows[k][c]} (channel {c + 1}) is no motion capture "
                        f"value (at most {MAX_VALUE:.0e} in size)")
-    return values, 1.0 / frame_time
+    return values
 
 
 def _format_number(x: float) -> str:

@@ -200,24 +200,24 @@ def _figure_pose(pose: Pose, point: np.ndarray, end_point: np.ndarray, tips: dic
     """The figure's pose (its skeleton's bones the median over frames) that puts its joints at `point`."""
     n, frames = len(FIGURE_NAMES), pose.n_frames
     world = _frames(point, end_point)
+    parents = np.array(FIGURE_PARENTS)
     offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
-    for c in range(1, n):  # a bone in its joint's frame: the median over frames (a folded joint may bend)
-        offsets[c] = np.median(np.einsum("fji,fj->fi", world[:, FIGURE_PARENTS[c]], point[:, c] - point[:,
-            FIGURE_PARENTS[c]]),
-                               axis=0)
+    # a bone in its joint's frame: the median over frames (a folded joint may bend)
+    bones = (point[:, 1:] - point[:, parents[1:]])[:, :, None, :] @ world[:, parents[1:]]
+    offsets[1:] = np.median(bones[:, :, 0], axis=0)
     for e, f in enumerate(END_JOINTS):
         if tips[f] is None:  # no End Site: the template's, for the walker's height
             local = TEMPLATE_ENDS[e] * height / 170.0
         else:
-            local = np.median(np.einsum("fji,fj->fi", world[:, f], end_point[:, e] - point[:, f]), axis=0)
+            local = np.median(((end_point[:, e] - point[:, f])[:, None, :] @ world[:, f])[:, 0], axis=0)
         # a stub of an End Site is none (synthesis.retarget.STUB_CM)
         end_offsets[e] = local if np.linalg.norm(local) >= STUB_CM else 0.0
-    parents = np.array(FIGURE_PARENTS)
     local_r = world.copy()
-    local_r[:, 1:] = np.einsum("fkji,fkjl->fkil", world[:, parents[1:]], world[:, 1:])
+    local_r[:, 1:] = world[:, parents[1:]].transpose(0, 1, 3, 2) @ world[:, 1:]
     trans = np.broadcast_to(offsets, (frames, n, 3)).copy()
     trans[:, 0] = point[:, 0]
-    quat = Rotation.from_matrix(local_r.reshape(-1, 3, 3)).as_quat().reshape(frames, n, 4)
+    # products of orthonormal frames: scipy's check of each for orthogonality cost 20 times the conversion
+    quat = Rotation.from_matrix(local_r.reshape(-1, 3, 3), assume_valid=True).as_quat().reshape(frames, n, 4)
     figure = Pose(figure_skeleton(offsets, end_offsets), quat, trans, pose.fps, pose.name)
     return figure
 
@@ -262,8 +262,8 @@ def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:
     chest from their bones (least squares), every other joint from its bone and a twist reference
     (:func:`_joint_frames`)."""
     now, follows = _joint_frames(point, end_point)
-    world = np.einsum("fjab,jcb->fjac", now, _REST_FRAMES)
-    for j in range(1, len(FIGURE_NAMES)):  # parents first: a joint with no end to go by turns with its parent
+    world = now @ _REST_FRAMES.transpose(0, 2, 1)
+    for j in np.flatnonzero(follows.any(axis=0)):  # parents first: a joint with no end to go by turns with its parent
         world[follows[:, j], j] = world[follows[:, j], FIGURE_PARENTS[j]]
     return world
 
@@ -273,35 +273,31 @@ def _joint_frames(point: np.ndarray, end_point: np.ndarray) -> tuple[np.ndarray,
     (F, 5, 3): the pelvis's and the chest's the least-squares turn of the template's bones onto
     theirs, every other joint's with columns its twist reference made square to its bone, the bone,
     their cross product; and (F, 21) where a joint's bone has no end to go by (it turns with its parent)."""
-    frames = len(point)
-    out = np.broadcast_to(np.eye(3), (frames, len(FIGURE_NAMES), 3, 3)).copy()
-    follows = np.zeros((frames, len(FIGURE_NAMES)), dtype=bool)
+    out = np.broadcast_to(np.eye(3), (len(point), len(FIGURE_NAMES), 3, 3)).copy()
     hips = best_rotation(TEMPLATE[None, [1, 13, 17]], point[:, [1, 13, 17]] - point[:, :1])
     chest = best_rotation(TEMPLATE[None, [3, 5, 9]], point[:, [3, 5, 9]] - point[:, 2:3])
     out[:, 0], out[:, 2] = hips, chest
     across = hips[:, :, 0] + chest[:, :, 0]  # the body's left, between pelvis and chest
-
-    def put(j: int, bone: np.ndarray, ref: np.ndarray) -> None:
-        ok = np.isfinite(bone).all(axis=1) & (np.linalg.norm(np.nan_to_num(bone), axis=1) > 1e-9)
-        follows[:, j] = ~ok
-        if ok.any():
-            out[ok, j] = _frame(bone[ok], ref[ok])
-
-    put(1, point[:, 2] - point[:, 1], across)
-    put(3, point[:, 4] - point[:, 3], chest[:, :, 0])
-    put(4, end_point[:, _HEAD_END] - point[:, 4], chest[:, :, 0])
+    joints, bones, refs = [1, 3, 4], [point[:, 2] - point[:, 1], point[:, 4] - point[:, 3],
+                                      end_point[:, _HEAD_END] - point[:, 4]], [across, chest[:, :, 0], chest[:, :, 0]]
     for (clavicle, upper, lower, hand), e in zip(_ARMS, (1, 2)):
-        put(clavicle, point[:, upper] - point[:, clavicle], chest[:, :, 1])
         ref = _bend_plane(point[:, upper], point[:, lower], point[:, hand], -chest[:, :, 0])
-        put(upper, point[:, lower] - point[:, upper], ref)
-        put(lower, point[:, hand] - point[:, lower], ref)
-        put(hand, end_point[:, e] - point[:, hand], ref)
+        joints += [clavicle, upper, lower, hand]
+        bones += [point[:, upper] - point[:, clavicle], point[:, lower] - point[:, upper],
+                  point[:, hand] - point[:, lower], end_point[:, e] - point[:, hand]]
+        refs += [chest[:, :, 1], ref, ref, ref]
     for (thigh, shank, foot, toes), e in zip(_LEGS, (3, 4)):
         ref = _bend_plane(point[:, thigh], point[:, shank], point[:, foot], hips[:, :, 0])
-        put(thigh, point[:, shank] - point[:, thigh], ref)
-        put(shank, point[:, foot] - point[:, shank], ref)
-        put(foot, point[:, toes] - point[:, foot], ref)
-        put(toes, end_point[:, e] - point[:, toes], ref)
+        joints += [thigh, shank, foot, toes]
+        bones += [point[:, shank] - point[:, thigh], point[:, foot] - point[:, shank],
+                  point[:, toes] - point[:, foot], end_point[:, e] - point[:, toes]]
+        refs += [ref] * 4
+    bone, ref = np.stack(bones, axis=1), np.stack(refs, axis=1)
+    ok = np.isfinite(bone).all(axis=-1) & (np.linalg.norm(np.nan_to_num(bone), axis=-1) > 1e-9)
+    follows = np.zeros(out.shape[:2], dtype=bool)
+    follows[:, joints] = ~ok
+    out[:, joints] = np.where(ok[..., None, None], _frame(np.where(ok[..., None], bone, [0.0, 1.0, 0.0]), ref),
+                              out[:, joints])
     return out, follows
 
 
@@ -387,12 +383,10 @@ def best_rotation(a: np.ndarray, b: np.ndarray, weights: np.ndarray | None = Non
         w = w[use] / w[use].sum()
         spread = np.linalg.svd(ua[0] - ua[0].mean(axis=0), compute_uv=False) if len(ua[0]) > 1 else np.zeros(1)
         if len(ua[0]) > 1 and spread[1] > 1e-6:
-            h = np.einsum("c,fci,fcj->fij", w, ua, ub)
-            u, _, vt = np.linalg.svd(h)
-            d = np.sign(np.linalg.det(np.einsum("fji,fkj->fik", vt, u)))
-            fix = np.broadcast_to(np.eye(3), (frames, 3, 3)).copy()
-            fix[:, 2, 2] = d
-            out = np.einsum("fji,fjk,flk->fil", vt, fix, u)
+            u, _, vt = np.linalg.svd((ua * w[:, None]).transpose(0, 2, 1) @ ub)
+            v = vt.transpose(0, 2, 1).copy()
+            v[:, :, 2] *= np.sign(np.linalg.det(u) * np.linalg.det(vt))[:, None]  # a turn, never a mirror
+            out = v @ u.transpose(0, 2, 1)
         else:
             out = _arc(ua[:, 0], ub[:, 0])
     return out[0] if single else out

@@ -1,7 +1,10 @@
-"""Forward kinematics, vectorised over frames."""
+"""Forward kinematics over frames and joints, compiled (numba, as the DTW is): a numpy loop over
+joints made one small matrix product per joint and per call, and a fit computes the positions of
+every take a dozen times."""
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def forward_kinematics(parents: np.ndarray, rotations: np.ndarray, translations: np.ndarray
@@ -10,17 +13,32 @@ def forward_kinematics(parents: np.ndarray, rotations: np.ndarray, translations:
 
     parents: (J,) parent index, -1 for the root, parents before children.
     rotations: (F, J, 3, 3) local rotation matrices; translations: (F, J, 3) local offsets.
-    The only Python loop is over joints; every step is vectorised over frames.
     """
-    glob_r = np.empty_like(rotations)
-    glob_p = np.empty_like(translations)
-    for j, p in enumerate(parents):
-        if p < 0:
-            glob_r[:, j] = rotations[:, j]
-            glob_p[:, j] = translations[:, j]
-        else:
-            glob_r[:, j] = glob_r[:, p] @ rotations[:, j]
-            glob_p[:, j] = glob_p[:, p] + np.einsum("fab,fb->fa", glob_r[:, p], translations[:, j])
+    rotations = np.ascontiguousarray(rotations, dtype=np.float64)
+    translations = np.ascontiguousarray(translations, dtype=np.float64)
+    return _chain(np.asarray(parents, dtype=np.int64), rotations, translations)
+
+
+@njit(cache=True, nogil=True)
+def _chain(parents, rot, trans):
+    glob_r, glob_p = np.empty_like(rot), np.empty_like(trans)
+    for f in range(rot.shape[0]):
+        for j in range(rot.shape[1]):
+            p = parents[j]
+            for a in range(3):
+                if p < 0:
+                    glob_p[f, j, a] = trans[f, j, a]
+                    for b in range(3):
+                        glob_r[f, j, a, b] = rot[f, j, a, b]
+                    continue
+                at = glob_p[f, p, a]
+                for b in range(3):
+                    at += glob_r[f, p, a, b] * trans[f, j, b]
+                    turn = 0.0
+                    for k in range(3):
+                        turn += glob_r[f, p, a, k] * rot[f, j, k, b]
+                    glob_r[f, j, a, b] = turn
+                glob_p[f, j, a] = at
     return glob_r, glob_p
 
 

@@ -129,6 +129,11 @@ MALFORMED = {
     "too many frames": (GOOD + "1 2 3 10 20 30 40 50 60\n", 21, "found more"),
     "a frame count that is a digit to Python only": (GOOD.replace("Frames: 2", "Frames: \u00b2"), 17,
                                                      "whole number of frames"),
+    # the count of lines and of values right, each line's wrong: numpy's reader must not take them
+    "a value moved to the next line": (GOOD.replace("40 50 60\n1 2 3", "40 50\n60 1 2 3", 1), 19, "expected 9 values"),
+    "a blank line among the frames": (GOOD.replace("Frames: 2", "Frames: 3").replace("60\n1 2 3", "60\n\n1 2 3", 1)
+                                      + "1 2 3 4 5 6 7 8 9\n", 22, "expected 3 frame lines as 'Frames:' says"),
+    "a value no capture holds": (GOOD.replace("40 50 60", "40 5e7 60", 1), 19, "no motion capture value"),
 }
 
 
@@ -187,3 +192,34 @@ def test_a_folder_of_takes_as_labs_name_them(tmp_path):
     (tmp_path / "c.bvh").write_text(chain_bvh(frames=((1, 2, 3, 10, 20, 30, 40, 1e300, 60),)))
     with pytest.raises(BVHError, match=r"c.bvh:19: a value of 1e\+300 \(channel 8\) is no motion capture value"):
         read_bvh_folder(tmp_path)
+
+
+def test_numpys_reading_of_the_frames_is_the_line_by_line_one(monkeypatch):
+    """The frame lines read by numpy's C reader give the values Python's float gives them, to the bit,
+    whatever their notation."""
+    import synthesis.bvh as bvh
+    rng = np.random.default_rng(3)
+    values = rng.normal(scale=50.0, size=(40, 9))
+    styles = [lambda v: f"{v:.6f}", lambda v: f"{v:.17g}", lambda v: f"{v:+.4e}", lambda v: f"{round(v)}"]
+    frames = [[styles[(i + c) % 4](v) for c, v in enumerate(row)] for i, row in enumerate(values)]
+    text = chain_bvh(frames=frames).replace("\n1", "\n\t1", 3)  # tabs between values too
+    fast = parse_bvh(text).channels
+    monkeypatch.setattr(bvh, "_well_formed_values", lambda *a: None)
+    np.testing.assert_array_equal(fast, parse_bvh(text).channels)
+
+
+def test_compiled_forward_kinematics_matches_a_per_frame_reference():
+    from synthesis.kinematics import forward_kinematics
+    rng = np.random.default_rng(5)
+    parents = np.array([-1, 0, 1, 2, 1, 4, 0, 6, 7])
+    rot = Rotation.random(30 * len(parents), random_state=4)
+    trans = rng.normal(scale=20.0, size=(30, len(parents), 3))
+    glob_r, glob_p = forward_kinematics(parents, rot.as_matrix().reshape(30, len(parents), 3, 3), trans)
+    local = [[rot[f * len(parents) + j] for j in range(len(parents))] for f in range(30)]
+    for f in (0, 17, 29):
+        world = [None] * len(parents)
+        for j, p in enumerate(parents):
+            world[j] = local[f][j] if p < 0 else world[p] * local[f][j]
+            at = trans[f, j] if p < 0 else glob_p[f, p] + world[p].apply(trans[f, j])
+            np.testing.assert_allclose(glob_r[f, j], world[j].as_matrix(), atol=1e-12)
+            np.testing.assert_allclose(glob_p[f, j], at, atol=1e-10)
