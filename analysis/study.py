@@ -178,6 +178,7 @@ def _to_fit(folder, exclude: list[str], include_simulated: bool, level: str):
     trials, dropped = _exclude(loaded.trials, list(exclude))
     if trials.empty:
         raise AnalysisError("every session was excluded")
+    _refuse_adaptive(trials)
     all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
     trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
     split_notes = split_notes + _off_design(trials, _planned_levels(loaded.files))
@@ -187,6 +188,23 @@ def _to_fit(folder, exclude: list[str], include_simulated: bool, level: str):
         trials, note = _achieved_levels(trials)
         split_notes = split_notes + [note]
     return loaded, trials, dropped, all_sessions, data_kind, split_notes, achieved, nominal_levels
+
+
+def _refuse_adaptive(trials: pd.DataFrame) -> None:
+    """AnalysisError naming the sessions that ran the adaptive design: their levels are uneven and
+    chosen from their own RTs, which the weighted quartic on level means does not allow for (the
+    analysis of adaptive sessions is still to come, issue 47)."""
+    if "level_rule" not in trials:  # the earlier layout's tables: no adaptive design then
+        return
+    rule = trials["level_rule"].astype(str)
+    adaptive = trials.loc[rule.isin(["burn_in", "fixed", "adaptive"]), ["subject", "session"]].drop_duplicates()
+    if len(adaptive):
+        names = ", ".join(f"sub-{r.subject}/ses-{r.session}" for r in adaptive.itertuples())
+        raise AnalysisError(f"{len(adaptive)} sessions ran the adaptive design ({names}): their levels were chosen "
+                            "from their own reaction times, which this version's analysis of fixed levels does not "
+                            "allow for; their rows are kept as recorded. Leave them out with --exclude to analyse "
+                            "the others; each row's lowest_median, lowest_lo and lowest_hi give that participant's "
+                            "posterior of the lowest point as the session saw it")
 
 
 def _degree_comparison(m: np.ndarray, rt: np.ndarray, weights: np.ndarray) -> list[DegreeFit]:

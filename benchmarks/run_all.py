@@ -42,6 +42,7 @@ SECTIONS = (
     Section("build", "bench_build.py", "Building stimulus sets", True),
     Section("fast_builds", "bench_fast.py", "Fast builds: the space, the paper set, a rebuild, the 33-level grid, "
             "the commands' start", True),
+    Section("adaptive", "bench_adaptive.py", "Choosing an adaptive trial's level, in the lab and in the page"),
     Section("outside", "bench_outside.py", "The paper protocol on performers nobody tuned to", True),
     Section("analyze", "bench_analyze.py", "Analysis", True),
     Section("click_timing", "bench_click_timing.py", "Reaction-time measurement error at the display"),

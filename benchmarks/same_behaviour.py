@@ -96,6 +96,26 @@ def set_difference(a: Path, b: Path) -> str:
             + (f", {other} words differ" if other else ""))
 
 
+def rows_difference(a: list[dict], b: list[dict]) -> str:
+    """Which columns of two sessions' rows differ, in how many rows, and by how much where numeric."""
+    if len(a) != len(b):
+        return f"{len(b)} rows against {len(a)}"
+    said = []
+    for column in a[0]:
+        pairs = [(x.get(column), y.get(column)) for x, y in zip(a, b) if x.get(column) != y.get(column)]
+        if not pairs:
+            continue
+        try:
+            most = max(abs(float(x) - float(y)) for x, y in pairs)
+            said.append(f"{column} in {len(pairs)} rows (at most {most:.2g} apart)")
+        except (TypeError, ValueError):
+            said.append(f"{column} in {len(pairs)} rows")
+    new = [c for c in b[0] if c not in a[0]]
+    if new:
+        said.append(f"columns only in ours: {', '.join(new)}")
+    return "; ".join(said) or "the same values"
+
+
 def analyze_report(checkout: Path, study: Path, out: Path) -> dict | str:
     """Each version analyses the same folder (the report names it), into its own `out`."""
     done = command(checkout, "analyze", str(study), "--out", str(out), "--bootstrap", "400")
@@ -144,6 +164,8 @@ def main() -> int:
         if not same and what.endswith(" set") and not str(a).startswith("failed") and not str(b).startswith("failed"):
             name = what.removesuffix(" set")
             lines.append(f"|  how far | | {set_difference(work / 'reference' / name, work / 'ours' / name)} | |")
+        if not same and isinstance(a, list) and isinstance(b, list):
+            lines.append(f"|  how far | | {rows_difference(b, a)} | |")
         if not same and isinstance(a, dict) and isinstance(b, dict):
             lines += [f"|  differs: {k} | | {a.get(k)} | {b.get(k)} |" for k in sorted(set(a) | set(b))
                       if a.get(k) != b.get(k)]

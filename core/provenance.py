@@ -6,7 +6,7 @@ import hashlib
 from pathlib import Path
 
 NAME = "gait-exaggeration"
-VERSION = "0.5.0"
+VERSION = "0.6.0"
 ROOT = Path(__file__).resolve().parent.parent
 # the packages whose code makes a record (analysis reads records; its reports name the version alone)
 RECORDING_PACKAGES = ("core", "synthesis", "stimuli", "observers", "experiment", "simulation")

@@ -101,7 +101,24 @@ COLUMNS: tuple[Column, ...] = (
                    "simulated": "simulate: no display"}),
     Column("simulated", "bool", "whether a model observer answered (run_session --autopilot or simulate)",
            levels={"0": "a person answered", "1": "a model observer answered"}),
+    Column("level_rule", "str", "how the adaptive design chose m (n/a: a fixed design's trial, a practice trial, or "
+           "recorded before this column existed)", nullable=True, added="0.6.0",
+           levels={"burn_in": "the burn-in: each of design.fixed_levels once, in a shuffled order",
+                   "fixed": "the share of trials kept on design.fixed_levels, in turn",
+                   "adaptive": "the candidate expected to shrink the lowest point's posterior variance most, drawn "
+                               "from the design.pick_among best (experiment/adaptive.py)"}),
+    Column("lowest_median", "float", "the adaptive design's posterior median of the participant's lowest-RT level "
+           "before this trial (n/a off the adaptive design)", units="arbitrary", nullable=True, added="0.6.0"),
+    Column("lowest_lo", "float", "lower end of that posterior's 95 % interval", units="arbitrary", nullable=True,
+           added="0.6.0"),
+    Column("lowest_hi", "float", "upper end of that posterior's 95 % interval", units="arbitrary", nullable=True,
+           added="0.6.0"),
+    Column("lowest_at_edge", "float", "the share of that posterior's draws whose lowest point is at m = -4 or 4",
+           nullable=True, added="0.6.0"),
+    Column("level_criterion", "float", "the chosen level's expected shrink of the lowest point's posterior "
+           "variance (0 on the burn-in and fixed rules)", units="arbitrary", nullable=True, added="0.6.0"),
 )
+ADAPTIVE_COLUMNS = ("level_rule", "lowest_median", "lowest_lo", "lowest_hi", "lowest_at_edge", "level_criterion")
 NAMES: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 BY_NAME = {c.name: c for c in COLUMNS}
 
@@ -264,7 +281,22 @@ def trial_row(spec, *, rt: float | None, correct: bool, clicks: list, onset_time
             "speed": float(speed), "dropped_frames": int(dropped_frames),
             "max_frame_interval_ms": float(max_frame_interval_ms), "timed_out": bool(timed_out),
             "interruptions": int(interruptions), "disturbances": list(disturbances), "click_clock": click_clock,
-            "frame_timing": frame_timing, "simulated": bool(simulated)}
+            "frame_timing": frame_timing, "simulated": bool(simulated), **_level_choice(spec.choice)}
+
+
+def _level_choice(choice) -> dict:
+    """The adaptive columns of a trial whose level `choice` (an experiment.adaptive.Choice, or None)
+    chose."""
+    if choice is None:
+        return dict.fromkeys(ADAPTIVE_COLUMNS)
+    return {"level_rule": choice.rule, "lowest_median": choice.lowest_median, "lowest_lo": choice.lowest_lo,
+            "lowest_hi": choice.lowest_hi, "lowest_at_edge": choice.lowest_at_edge, "level_criterion": choice.criterion}
+
+
+def as_recorded(value: float) -> float:
+    """A float column's value as the table holds it (6 decimals): what a session read back from its
+    table sees, and so what a running one must go by where it must choose as a resumed one would."""
+    return float(f"{float(value):.6f}")
 
 
 def check_table(df, where: str = "") -> None:

@@ -46,7 +46,21 @@ def session_sidecar(protocol, stim, seed: int, trials: list, *, simulated: bool,
             "ProtocolSettingsSHA256": protocol_hash(protocol), "ProtocolSettings": protocol.content(),
             "StimulusSet": str(stim.path), "StimulusManifestSHA256": stim.manifest_sha256(),
             "Seed": seed, "SeedFrom": "SHA-256 of '<study>/sub-<subject>/ses-<session>', first 63 bits",
-            "Design": {"Trials": [t.as_dict() for t in trials]}, "Simulated": bool(simulated), **extra}
+            "Design": _design(protocol, seed, trials), "Simulated": bool(simulated), **extra}
+
+
+def _design(protocol, seed: int, trials: list) -> dict:
+    """The sidecar's Design: the trials as planned and, for the adaptive design, what chooses their levels."""
+    if protocol.design.kind != "adaptive":
+        return {"Kind": "fixed", "Trials": [t.as_dict() for t in trials]}
+    from .adaptive import ALGORITHM, VERSION
+    from .design import adaptive_settings
+    return {"Kind": "adaptive", "Trials": [t.as_dict() for t in trials],
+            "Adaptive": {"Algorithm": ALGORITHM, "Version": VERSION, "Settings": adaptive_settings(protocol).as_dict(),
+                         "Seed": seed & 0xFFFFFFFF, "SeedFrom": "the session's Seed, its low 32 bits",
+                         "Model": "ln RT = quartic in m/4 + trial/100 + normal error; Normal-Inverse-Gamma "
+                                  "posterior; next m the candidate expected to shrink the lowest point's posterior "
+                                  "variance most (experiment/adaptive.py)"}}
 
 
 def run_entry(start: str | None, display: dict, status: str = "running", end: str | None = None,
@@ -230,6 +244,18 @@ def _recorded_in_order(tsv: Path, planned: list[int]) -> list[int]:
 
 def _numbers(values: list[int], most: int = 12) -> str:
     return ", ".join(map(str, values[:most])) + (", ..." if len(values) > most else "")
+
+
+def recorded_levels(path: Path) -> list[tuple[float, float | None]]:
+    """(m, rt s or None) of each main trial a session's table holds, in trial order: the history an
+    adaptive session's levels are chosen from."""
+    lines = Path(path).read_text().split("\n")
+    header = lines[0].split("\t")
+    at = {name: header.index(name) for name in ("trial", "practice", "m", "rt")}
+    rows = [line.split("\t") for line in lines[1:-1]]
+    rows = sorted((r for r in rows if len(r) == len(header) and r[at["practice"]] == "0"),
+                  key=lambda r: int(r[at["trial"]]))
+    return [(float(r[at["m"]]), None if r[at["rt"]] == "n/a" else float(r[at["rt"]])) for r in rows]
 
 
 def finished_trials(path: Path) -> list[int]:

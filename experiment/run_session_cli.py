@@ -21,7 +21,7 @@ from observers import OBSERVERS, PREDICTS, ModelParticipant, load_params
 from stimuli import load, load_protocol
 
 from .dataset import check_before_start
-from .design import session_seed
+from .design import level_chooser, session_seed
 from .record_errors import RecordError
 from .records import (
     SessionComplete,
@@ -29,6 +29,7 @@ from .records import (
     TrialLog,
     end_session,
     finished_trials,
+    recorded_levels,
     run_entry,
     start_session,
     validate_label,
@@ -381,7 +382,9 @@ def _session(args, setup: _Setup, start, remaining: list, *, run_info: dict, log
     meta, sidecar = start.meta, start.sidecar
     inputs = Inputs(display)
     d = protocol.display
-    keys = {(t.target, None) for t in remaining} | {(t.target, t.m) for t in remaining}
+    # an adaptive trial may show its target at any of the stimuli's levels
+    keys = {(t.target, None) for t in remaining} | {(t.target, m) for t in remaining
+                                                    for m in ([t.m] if t.m is not None else protocol.stimuli.levels)}
     keys |= {(w, 0.0) for t in remaining for w in t.distractors}
     figures = FigureBank(stim, keys, d.view_azimuth_deg, layout.figure_px,
                          bone_px=d.bone_width_deg * layout.ppd * layout.scale,
@@ -398,9 +401,10 @@ def _session(args, setup: _Setup, start, remaining: list, *, run_info: dict, log
     def display_changed(change: dict) -> None:
         run_info["DisplayChanges"].append(change)
         write_json(sidecar, meta)
+    levels = level_chooser(protocol, stim, meta["Seed"], recorded_levels(start.tsv))
     sess = Session(protocol, display, inputs, layout, figures, args.speed, driver,
                    Path(args.screenshots) if args.screenshots else None, log.append, setup.simulated,
-                   on_display_change=display_changed)
+                   on_display_change=display_changed, levels=levels)
     return sess, inputs, driver
 
 

@@ -75,6 +75,7 @@ class Session:
     simulated: bool = False
     intervals: list[float] = field(default_factory=list)
     on_display_change: object = None  # called with each change of the window during a trial (a Runs entry)
+    levels: object = None  # an adaptive session's design.LevelChooser: each level chosen as its trial starts
 
     def __post_init__(self):
         self.renderer = Renderer(self.display.ctx, self.display.size)
@@ -189,7 +190,7 @@ class Session:
         if trials:
             self.wait_screen(seq["resumed" if resumed else "first"])
         for k, spec in enumerate(trials):
-            self.run_trial(spec, shown_before if k == 0 else 0)
+            self.run_trial(spec if self.levels is None else self.levels.spec(spec), shown_before if k == 0 else 0)
             screen = between(spec, trials[k + 1]) if k + 1 < len(trials) else None
             if screen:
                 self.wait_screen(screen)
@@ -349,5 +350,7 @@ class Session:
                         simulated=self.simulated, interruptions=interruptions, disturbances=tuple(disturbances))
         if self.on_trial is not None:
             self.on_trial(row)
+        if self.levels is not None:
+            self.levels.add(row)
         self.in_progress = None  # on disk: a run ended from here on did not interrupt it
         return row

@@ -53,6 +53,10 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_
     on n_jobs workers (joblib's; a Dask cluster through its backend, docs/fast-builds.md), each on
     its own random stream, so the table is the same whatever n_jobs is.
     """
+    if sim.protocol.design.kind == "adaptive":
+        raise ValueError(f"{sim.protocol.path}: simulate power estimates a fixed design's power through analyze's "
+                         "estimate, which does not yet take adaptive sessions; simulate their sessions instead "
+                         "(simulate --stimuli ... --protocol ...)")
     levels = sorted(sim.protocol.stimuli.levels)
     if len(levels) <= DEGREE + 1:
         raise ValueError(f"{sim.protocol.path}: {len(levels)} levels; a quartic through them has no residual degrees "

@@ -10,7 +10,7 @@ import numpy as np
 from core.provenance import stamp
 from core.trial_schema import session_paths, trial_row
 from experiment.dataset import DatasetSource, prepare_dataset
-from experiment.design import session_design
+from experiment.design import level_chooser, session_design
 from experiment.locks import LOCKS, hold, session_lock
 from experiment.participants import add_participant, remove_simulated_participants, session_is_simulated
 from experiment.record_errors import RecordError
@@ -54,7 +54,6 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force
     """
     out = Path(out)
     streams = np.random.SeedSequence(seed).spawn(subjects)
-    tr = sim.protocol.trial
     prepare_dataset(out, DatasetSource.of(sim.protocol, sim.stim))
     with hold(out / LOCKS / "simulate.lock", f"simulated sessions into {out}", wait=True):
         names = [f"{prefix}{k + 1:02d}" for k in range(subjects)]
@@ -75,18 +74,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force
         written = []
         for k, subject in enumerate(names):
             trial_seed, specs = sim.trials(subject)
-            res = sim.answer(specs, np.random.default_rng(streams[k]))
-            rows, clock = [], 0.0
-            for j, s in enumerate(specs):
-                clock += tr.fixation_s + tr.target_s + tr.blank_s
-                n = int(res["n_clicks"][j])
-                clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
-                rows.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
-                                      onset_time=round(clock, 6), speed=1.0, dropped_frames=0,
-                                      max_frame_interval_ms=0.0,
-                                      timed_out=False, click_clock="simulated", frame_timing="simulated",
-                                      simulated=True))
-                clock += float(res["rt"][j]) + tr.iti_s
+            rows = _rows(sim, specs, trial_seed, np.random.default_rng(streams[k]))
             started = stamp()
             meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, simulated=True,
                                    Observer=sim.params.model_dump(),
@@ -99,3 +87,26 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force
                 add_participant(out, subject, True)
             written.append(session_paths(out, subject, "1")[0])
         return written
+
+
+def _rows(sim: Simulator, specs: list, seed: int, rng: np.random.Generator) -> list[dict]:
+    """The rows of one simulated session: answered all at once, or for an adaptive design trial by
+    trial, each level chosen from the answers before it as run_session chooses it."""
+    tr = sim.protocol.trial
+    levels = level_chooser(sim.protocol, sim.stim, seed)
+    res = sim.answer(specs, rng) if levels is None else None
+    rows, clock = [], 0.0
+    for j, s in enumerate(specs):
+        if levels is not None:
+            s = levels.spec(s)
+            res, j = sim.answer([s], rng), 0
+        clock += tr.fixation_s + tr.target_s + tr.blank_s
+        n = int(res["n_clicks"][j])
+        clicks = [[float(res["click_times"][j, c]), int(res["order"][j, c])] for c in range(n)]
+        rows.append(trial_row(s, rt=float(res["rt"][j]), correct=bool(res["correct"][j]), clicks=clicks,
+                              onset_time=round(clock, 6), speed=1.0, dropped_frames=0, max_frame_interval_ms=0.0,
+                              timed_out=False, click_clock="simulated", frame_timing="simulated", simulated=True))
+        if levels is not None:
+            levels.add(rows[-1])
+        clock += float(res["rt"][j]) + tr.iti_s
+    return rows

@@ -104,10 +104,42 @@ class Trial(_Section):
     click_mark_s: Union[int, float] = Field(0.25, ge=0, le=2)
 
 
+PAPER_LEVELS = [-4, -3, -2, -1, 0, 1, 2, 3, 4]
+# the keys only the adaptive design reads (experiment.adaptive.AdaptiveSettings), and only the fixed one
+ADAPTIVE_KEYS = ("trials", "fixed_levels", "burn_in", "fixed_share", "pick_among", "max_run", "draws")
+
+
 class Design(_Section):
+    """kind = "fixed": every target x level x repetition; "adaptive": `trials` main trials whose levels
+    are chosen one by one from the stimuli's levels (experiment/adaptive.py, protocols/README.md)."""
+
+    kind: Literal["fixed", "adaptive"] = "fixed"
     repetitions: int = Field(1, ge=1, le=50)
     practice_trials: int = Field(3, ge=0, le=50)
     break_every: int = Field(0, ge=0, le=1000)
+    trials: int = Field(144, ge=1, le=2000)
+    fixed_levels: list[Union[int, float]] = Field(default_factory=lambda: list(PAPER_LEVELS), min_length=1)
+    burn_in: int = Field(9, ge=0, le=500)
+    fixed_share: Union[int, float] = Field(0.25, ge=0, le=1)
+    pick_among: int = Field(3, ge=1, le=50)
+    max_run: int = Field(2, ge=1, le=50)
+    draws: int = Field(256, ge=32, le=4096)
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        given = self.model_fields_set
+        if self.kind == "fixed":
+            stray = [k for k in ADAPTIVE_KEYS if k in given]
+            if stray:
+                raise ValueError(f"design.{stray[0]} is a setting of the adaptive design; the fixed design (kind = "
+                                 "\"fixed\", the default) shows every target x level x repetition: set kind = "
+                                 "\"adaptive\" or leave it out")
+        elif "repetitions" in given:
+            raise ValueError("design.repetitions is the fixed design's; the adaptive design runs design.trials main "
+                             "trials")
+        if len(set(self.fixed_levels)) != len(self.fixed_levels):
+            raise ValueError("design.fixed_levels must not repeat")
+        return self
 
 
 class Display(_Section):
@@ -221,6 +253,14 @@ class Protocol(_Section):
         if self.display.layout == "grid" and figures % self.display.columns:
             raise ValueError(f"display.columns = {self.display.columns} does not divide the "
                              f"{figures} figures (trial.distractors + 1)")
+        if self.design.kind == "adaptive":
+            lacking = [m for m in self.design.fixed_levels if m not in self.stimuli.levels]
+            if lacking:
+                raise ValueError(f"design.fixed_levels {lacking} are not among stimuli.levels: every level a trial "
+                                 "may show is a stimulus built beforehand")
+            if len(self.stimuli.levels) < 5 or max(self.stimuli.levels) > 4:
+                raise ValueError("the adaptive design chooses among stimuli.levels within -4..4, at least five of "
+                                 "them (the paper's range; e.g. -4..4 in steps of 0.25)")
         return self
 
     @property

@@ -126,9 +126,17 @@ def _person(results: Path, stim, proto, label="sim01"):
     meta = json.loads(tsv.with_suffix(".json").read_text())
     meta["Simulated"] = False
     tsv.with_suffix(".json").write_text(json.dumps(meta))
-    tsv.write_text(tsv.read_text().replace("\t1\n", "\t0\n"))
+    _say_simulated(tsv, "0")
     add_participant(results, label, False)
     return tsv
+
+
+def _say_simulated(tsv: Path, value: str) -> None:
+    """Every row's `simulated` cell set to value, as a hand edit would."""
+    lines = tsv.read_text().split("\n")
+    k = lines[0].split("\t").index("simulated")
+    rows = [line.split("\t") for line in lines[1:-1]]
+    tsv.write_text("\n".join([lines[0]] + ["\t".join(r[:k] + [value] + r[k + 1:]) for r in rows]) + "\n")
 
 
 def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys):
@@ -143,7 +151,7 @@ def test_simulate_force_never_touches_a_persons_session(small, tmp_path, capsys)
     assert {p: p.read_bytes() for p in tsv.parent.iterdir()} == before
     assert participants(results)["sub-sim01"] == "0"
     # records that disagree (the sidecar says a person, the table a model observer) are refused too
-    tsv.write_text(tsv.read_text().replace("\t0\n", "\t1\n"))
+    _say_simulated(tsv, "1")
     assert simulate_main(["--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "1", "--out",
                           str(results), "--force"]) == 2
     assert "do not agree" in capsys.readouterr().err and tsv.exists()

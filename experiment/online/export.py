@@ -174,6 +174,10 @@ def export(protocol, stim, out: Path, subjects: list[str], *, sessions: list[str
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise ExportError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
+    if protocol.design.kind == "adaptive":
+        raise ExportError(f"{protocol.path}: the adaptive design runs in the lab (run_session) in this version; the "
+                          "page does not yet choose levels (its chooser, web/adaptive.js, is checked against the "
+                          "lab's, but the export does not use it): export a fixed design")
     keys = [(s, ses) for s in subjects for ses in sessions]
     # a study of hundreds of participants takes a while: a bar where someone watches (never in a log)
     bar = tqdm(keys, desc="trial lists", unit="session", disable=not sys.stderr.isatty(), leave=False)

@@ -255,7 +255,9 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
         first.append(next((t.trial for t in specs if t.trial not in done), None))
     ends = [r.get("started") for r in session.resumes] + [(session.end or {}).get("ended")]
     meta.update(
-        Seed=export.designs["seeds"][session.key], Design={"Trials": [t.as_dict() for t in specs]}, Simulated=simulated,
+        # the page runs the fixed design only (export_online refuses an adaptive one)
+        Seed=export.designs["seeds"][session.key], Design={"Kind": "fixed", "Trials": [t.as_dict() for t in specs]},
+        Simulated=simulated,
         Speed=s.get("speed"), Autopilot=simulated,
         **({"Observer": s.get("observer"), "ObserverSeed": export.designs["seeds"][session.key]} if simulated else {}),
         Online={"Export": str(export.path), "ExportId": study["export_id"], "ResultFile": session.source,

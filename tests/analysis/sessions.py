@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from core.trial_schema import NAMES, session_paths
+from core.trial_schema import ADAPTIVE_COLUMNS, NAMES, session_paths
 from experiment.records import TrialLog
 
 M0 = 0.821898
@@ -51,6 +51,7 @@ def _clock(subject, session):
 
 def _row(subject, session, trial, m, rt, correct, practice, simulated, achieved=None):
     r = {c: 0 for c in NAMES}
+    r.update(dict.fromkeys(ADAPTIVE_COLUMNS))  # a fixed design's rows
     r["achieved_m"] = None if achieved is None else float(achieved(m))
     r.update(trial=trial, speed=1.0, block=0 if practice else 1, practice=practice,
              target="w1", m=float(m), distractors=["w2", "w3", "w4", "w5", "w6"],

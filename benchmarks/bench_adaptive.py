@@ -1,0 +1,100 @@
+"""How long choosing an adaptive trial's level takes, in the lab and in the page (issue 47: under 20 ms).
+
+Run: python benchmarks/bench_adaptive.py [--rounds 5]
+Each round, a fresh Python process (experiment/adaptive.py, as run_session calls it) and a fresh node
+process (experiment/online/web/adaptive.js, V8 as in Chromium) each time 50 choices after histories
+of 9, 72, 144 and 288 main trials (the same histories and seed in both, the shipped settings) and
+give their median; printed: per history, the median over rounds and the range. No reference: no
+tool a lab uses chooses levels for the lowest point of a continuous response.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+LENGTHS = (9, 72, 144, 288)
+
+PYTHON = r"""
+import json, sys, time
+from experiment.adaptive import AdaptiveSettings, choose
+histories = json.loads(sys.stdin.read())
+s, out = AdaptiveSettings(), {}
+for n, h in histories.items():
+    times = []
+    for _ in range(50):
+        t = time.perf_counter(); choose(h, 12345, s); times.append(1e3 * (time.perf_counter() - t))
+    out[n] = sorted(times)[25]
+print(json.dumps(out))
+"""
+
+NODE = r"""
+const adaptive = require(process.argv[1]);
+let text = "";
+process.stdin.on("data", (d) => (text += d)).on("end", () => {
+  const histories = JSON.parse(text), settings = JSON.parse(process.argv[2]), out = {};
+  for (const [n, h] of Object.entries(histories)) {
+    const times = [];
+    for (let i = 0; i < 50; i++) {
+      const t = process.hrtime.bigint(); adaptive.choose(h, 12345, settings);
+      times.push(Number(process.hrtime.bigint() - t) / 1e6);
+    }
+    out[n] = times.sort((a, b) => a - b)[25];
+  }
+  console.log(JSON.stringify(out));
+});
+"""
+
+
+def histories() -> dict[str, list]:
+    rng = np.random.default_rng(47)
+    levels = np.arange(-4, 4.25, 0.25)
+    return {str(n): [[float(m), float(np.exp(rng.normal(0.5, 0.3)))] for m in rng.choice(levels, n)] for n in LENGTHS}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    args = ap.parse_args()
+    sys.path.insert(0, str(ROOT))
+    from experiment.adaptive import AdaptiveSettings
+    data = json.dumps(histories())
+    settings = json.dumps(AdaptiveSettings().as_dict())
+    node = shutil.which("node")
+    rows: dict[str, dict[str, list[float]]] = {"lab (Python)": {}, "page (node)": {}}
+    for _ in range(args.rounds):
+        done = subprocess.run([sys.executable, "-c", PYTHON], input=data, capture_output=True, text=True, cwd=ROOT,
+                              check=True)
+        for n, ms in json.loads(done.stdout).items():
+            rows["lab (Python)"].setdefault(n, []).append(ms)
+        if node:
+            done = subprocess.run([node, "-e", NODE, str(ROOT / "experiment/online/web/adaptive.js"), settings],
+                                  input=data, capture_output=True, text=True, check=True)
+            for n, ms in json.loads(done.stdout).items():
+                rows["page (node)"].setdefault(n, []).append(ms)
+    lines = ["<!-- begin: adaptive -->",
+             f"`python benchmarks/bench_adaptive.py --rounds {args.rounds}`: ms to choose one trial's level (the "
+             "median of 50 choices in a fresh process each round; median over rounds, and range), the shipped "
+             "settings (256 draws, 33 candidates); the budget is 20 ms.", "",
+             "| where | " + " | ".join(f"after {n} trials" for n in LENGTHS) + " |",
+             "|---|" + "---|" * len(LENGTHS)]
+    for where, by in rows.items():
+        if by:
+            lines.append(f"| {where} | " + " | ".join(f"{np.median(by[str(n)]):.2f} ({min(by[str(n)]):.2f}-"
+                                                     f"{max(by[str(n)]):.2f})" for n in LENGTHS) + " |")
+        else:
+            lines.append(f"| {where} | node is not installed | | | |")
+    worst = max(np.median(v) for by in rows.values() for v in by.values())
+    lines += ["", f"Slowest median: {worst:.2f} ms, {20 / worst:.0f} times inside the 20 ms budget.",
+              "<!-- end: adaptive -->"]
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
