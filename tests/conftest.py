@@ -22,6 +22,19 @@ ROOT = Path(__file__).resolve().parents[1]
 # so no load makes one late. The page: a click is sent by the driver, so a search's timeout (30 s / 25)
 # stays long enough for a loaded machine's late click. Timing tests choose their own speed.
 FAST = 100
+
+
+def killed_after(cmd: list, tsv: Path, rows: int, *, wait_s: float = 120) -> None:
+    """Run `cmd` (a session) and SIGKILL it once its table `tsv` holds `rows` finished trials."""
+    import signal
+
+    from experiment.records import finished_trials
+    proc = subprocess.Popen([str(c) for c in cmd], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + wait_s
+    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < rows):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
 FAST_PAGE = 25
 
 REAL_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bandai-namco-walks"

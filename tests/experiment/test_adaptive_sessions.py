@@ -3,20 +3,18 @@ trials, each level chosen from the rows before it (live, resumed and simulated a
 commands that do not take it yet saying so."""
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from collections import Counter
 
 import pytest
 
 from experiment.adaptive import choose
 from experiment.design import adaptive_settings, session_design
-from experiment.records import finished_trials, recorded_levels
+from experiment.records import recorded_levels
 from stimuli import ProtocolError, load_protocol
 
-from ..conftest import ROOT
+from ..conftest import ROOT, killed_after
 
 LEVELS = "[-4, -3, -2, -1.5, -1, -0.5, 0, 0.5, 1, 1.5, 2, 3, 4]"
 ADAPTIVE = (ROOT / "protocols" / "demo.toml").read_text() \
@@ -117,12 +115,7 @@ def test_a_killed_session_resumed_chooses_as_it_would_have(adaptive_set, tmp_pat
     args = [sys.executable, "-m", "experiment.run_session_cli", "--subject", "02", "--protocol", str(proto),
             "--stimuli", str(stim.path), "--results", str(tmp_path), "--offscreen", "--autopilot"]
     tsv = _tsv(tmp_path, "02")
-    proc = subprocess.Popen(args + ["--speed", "4"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 180
-    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 13):
-        time.sleep(0.02)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    killed_after(args + ["--speed", "4"], tsv, 13, wait_s=180)
     before = _rows(tsv)
     assert 13 <= len(before) < 25
     resumed = subprocess.run(args + ["--speed", "50", "--resume"], cwd=ROOT, capture_output=True, text=True,

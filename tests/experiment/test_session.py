@@ -2,7 +2,6 @@
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ from experiment.layout import make_layout
 from experiment.records import finished_trials
 from stimuli import load_protocol
 
-from ..conftest import FAST, ROOT
+from ..conftest import FAST, ROOT, killed_after
 
 
 def run_session(*args, env=None, **kw):
@@ -151,13 +150,7 @@ def test_killed_session_resumes_without_loss_or_duplicates(xserver, small, tmp_p
     args = ["--subject", "11", "--protocol", proto_path, "--stimuli", stim.path, "--results", tmp_path,
             "--windowed", "--autopilot", "--speed", "6"]
     tsv = tmp_path / "sub-11" / "ses-1" / "beh" / "sub-11_ses-1_task-gaitsearch_beh.tsv"
-    proc = subprocess.Popen([sys.executable, "-m", "experiment.run_session_cli", *map(str, args)], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and (not tsv.exists() or len(finished_trials(tsv)) < 2):
-        time.sleep(0.02)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    killed_after([sys.executable, "-m", "experiment.run_session_cli", *args], tsv, 2)
     before = read_tsv(tsv)
     total = len(json.loads(tsv.with_suffix(".json").read_text())["Design"]["Trials"])
     assert 2 <= len(before) < total
