@@ -3,8 +3,8 @@
 Run: python benchmarks/bench_adaptive.py [--rounds 5]
 Each round, a fresh Python process (experiment/adaptive.py, as run_session calls it) and a fresh node
 process (experiment/online/web/adaptive.js, V8 as in Chromium) each time 50 choices after histories
-of 9, 72, 144 and 288 main trials (the same histories and seed in both, the shipped settings) and
-give their median; printed: per history, the median over rounds and the range. No reference: no
+of 9, 73, 145 and 289 main trials (each next trial an adaptive one; the same histories and seed in
+both, the shipped settings) and give their median; printed: per history, the median over rounds and the range. No reference: no
 tool a lab uses chooses levels for the lowest point of a continuous response.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-LENGTHS = (9, 72, 144, 288)
+LENGTHS = (9, 73, 145, 289)  # each the place of an adaptive trial (72, 144 and 288 are fixed ones)
 
 PYTHON = r"""
 import json, sys, time

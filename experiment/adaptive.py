@@ -9,14 +9,15 @@ draws of (beta, sigma^2); its summary (median, 95 % interval, the share of draws
 each trial records.
 
 Next level (after a burn-in on the fixed levels, and with a share of trials kept on them): the
-candidate expected to shrink the posterior variance of the lowest point most. Each draw's lowest
-point u* moves with beta as du* = g . dbeta, g_j = -j u*^(j-1) / f''(u*) (the quartic's terms j =
-1..4; f'' floored at CURVE_FLOOR, so an edge or a flat draw counts as a broad one); one trial at
-candidate x shrinks the variance of g . beta by sigma^2 (g . P^-1 x)^2 / (1 + x . P^-1 x) (the
-Bayesian c-optimal criterion, Chaloner 1989), averaged here over the draws. The criterion is rounded
-to six digits of the best before ranking, so this module and the online page's adaptive.js, whose
-log and cosine may differ in the last bit, rank alike; one of the `pick_among` best is drawn at
-random, and no level is chosen more than `max_run` trials running.
+candidate expected to shrink the posterior variance of the lowest point most, found on the draws
+themselves (no linearisation): HYPOTHESES of the draws are each taken in turn as the truth, with an
+outcome at each of the four quartile means Z of its noise; each such outcome reweights every draw by
+its likelihood, and the reweighted variance of the draws' lowest points, averaged over the outcomes, is
+the variance expected after a trial at that candidate (importance reweighting of the posterior sample,
+as in Myung, Cavagnaro & Pitt 2013's design optimisation). The shrink is rounded to six digits of the
+range over candidates before ranking, so this module and the online page's adaptive.js, whose exp, log
+and cosine may differ in the last bit, rank alike; one of the `pick_among` best is drawn at random, and
+no level is chosen more than `max_run` trials running.
 
 Every random number comes from mulberry32 (a counter-based 32-bit generator, exact in integer
 arithmetic in Python and in JavaScript) seeded by the session's 32-bit seed and the trial's place,
@@ -31,14 +32,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-ALGORITHM = "posterior-minimum c-optimal (gait_exaggeration experiment.adaptive)"
+ALGORITHM = "lowest-point variance by reweighted posterior draws (gait_exaggeration experiment.adaptive)"
 VERSION = 1
 # the prior (per trial, on ln RT): a mean RT of 2 s, each quartic coefficient about +-0.4 ln units
 # on u = m / 4, sigma about 0.4
 PRIOR_MEAN = (math.log(2.0), 0.0, 0.0, 0.0, 0.0, 0.0)
 PRIOR_PRECISION = (0.01, 0.5, 0.5, 0.5, 0.5, 1.0)
 PRIOR_A, PRIOR_B = 2.0, 0.18
-CURVE_FLOOR = 0.25  # f'' (ln RT per u^2) below which a draw's lowest point counts as a broad one
+HYPOTHESES = 4  # draws taken as the truth for the expected shrink
+Z = (-1.2711, -0.3246, 0.3246, 1.2711)  # the means of a normal's quartiles: an even four-point quadrature
 GRID_STEPS = 160  # the lowest point searched on u = -1..1 in this many steps, then by Newton's method
 _GOLDEN = 0x9E3779B9  # the trial's place, spread over the 32-bit seeds
 _MULBERRY = 0x6D2B79F5
@@ -216,13 +218,13 @@ def _back(low: list[list[float]], v: Sequence[float]) -> list[float]:
 
 @dataclass(frozen=True)
 class Draws:
-    """Posterior draws: lowest (S,) each draw's lowest point u* on u = m / 4 in [-1, 1], edge (S,)
-    whether it lies at -1 or 1, curve (S,) f''(u*), variance (S,) sigma^2."""
+    """Posterior draws: beta (S, 6), variance (S,) sigma^2, lowest (S,) each draw's lowest point u* on
+    u = m / 4 in [-1, 1], edge (S,) whether it lies at -1 or 1."""
 
+    beta: np.ndarray
+    variance: np.ndarray
     lowest: np.ndarray
     edge: np.ndarray
-    curve: np.ndarray
-    variance: np.ndarray
 
 
 def draw(post: Posterior, u: np.ndarray) -> Draws:
@@ -246,13 +248,13 @@ def draw(post: Posterior, u: np.ndarray) -> Draws:
             s -= low[k][i] * v[:, k]
         v[:, i] = s / low[i][i]
     beta = np.asarray(post.mean)[None, :] + scale[:, None] * v
-    lowest, curve = lowest_points(beta[:, 1:5])
-    return Draws(lowest, np.abs(lowest) >= 1.0 - 1e-12, curve, variance)
+    lowest = lowest_points(beta[:, 1:5])
+    return Draws(beta, variance, lowest, np.abs(lowest) >= 1.0 - 1e-12)
 
 
-def lowest_points(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def lowest_points(c: np.ndarray) -> np.ndarray:
     """(S,) the lowest point u* in [-1, 1] of f(u) = c1 u + c2 u^2 + c3 u^3 + c4 u^4 for each row
-    of c (S, 4), and (S,) f''(u*): the grid's lowest, then three Newton steps within a step of it."""
+    of c (S, 4): the grid's lowest, then three Newton steps within two steps of it."""
     c1, c2, c3, c4 = (c[:, i:i + 1] for i in range(4))
     grid = -1.0 + (2.0 / GRID_STEPS) * np.arange(GRID_STEPS + 1)[None, :]
     f = (((c4 * grid + c3) * grid + c2) * grid + c1) * grid
@@ -264,24 +266,27 @@ def lowest_points(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d2 = (12.0 * c4 * at + 6.0 * c3) * at + 2.0 * c2
         step = np.where(d2 > 0, d1 / np.where(d2 > 0, d2, 1.0), 0.0)
         at = np.minimum(np.maximum(at - step, lo), hi)
-    return at, (12.0 * c4 * at + 6.0 * c3) * at + 2.0 * c2
+    return at
 
 
-def shrink(post: Posterior, d: Draws, candidates: Sequence[float], k: int) -> np.ndarray:
+def shrink(d: Draws, candidates: Sequence[float], k: int) -> np.ndarray:
     """(C,) each candidate level's expected shrink of the lowest point's posterior variance (m^2) for a
-    trial at main place k (the module docstring's criterion)."""
-    u = d.lowest
-    g = -np.stack([np.ones_like(u), 2.0 * u, 3.0 * u * u, 4.0 * u * u * u], axis=1)
-    g = g / np.maximum(d.curve, CURVE_FLOOR)[:, None]  # (S, 4)
-    out = np.zeros(len(candidates))
-    for i, m in enumerate(candidates):
-        x = features(m, k)
-        w = post.solve(x)
-        q = _dot(x, w)
-        h = g[:, 0] * w[1] + g[:, 1] * w[2] + g[:, 2] * w[3] + g[:, 3] * w[4]
-        # summed in order (numpy's mean sums pairwise; the page sums in order)
-        out[i] = 16.0 * (float(np.cumsum(d.variance * h * h)[-1]) / len(h)) / (1.0 + q)
-    return out
+    trial at main place k (the module docstring's rule). Its sums are numpy's (pairwise, BLAS), the
+    page's in order: they differ in the last bits, which the ranking's rounding does not see."""
+    m_low, sd = 4.0 * d.lowest, np.sqrt(d.variance)
+    truth = np.arange(0, len(m_low), max(1, len(m_low) // HYPOTHESES))[:HYPOTHESES]
+    x = np.array([features(m, k) for m in candidates])  # (C, 6)
+    mu = x[:, None, 0] * d.beta[None, :, 0]
+    for j in range(1, 6):
+        mu = mu + x[:, None, j] * d.beta[None, :, j]  # (C, S) each draw's expected ln RT there
+    y = (mu[:, truth, None] + sd[truth][None, :, None] * np.asarray(Z)[None, None, :]).reshape(len(x), -1, 1)
+    r = (y - mu[:, None, :]) * (1.0 / sd)[None, None, :]  # (C, H, S)
+    logw = -0.5 * r * r - np.log(sd)[None, None, :]
+    w = np.exp(logw - logw.max(axis=2, keepdims=True))
+    total = w.sum(axis=2)
+    mean = (w @ m_low) / total
+    after = (w @ (m_low * m_low)) / total - mean * mean  # (C, H) the reweighted variances
+    return float(np.mean(m_low * m_low) - np.mean(m_low) ** 2) - after.mean(axis=1)
 
 
 def choose(history: Sequence[tuple[float, float | None]], seed: int, settings: AdaptiveSettings) -> Choice:
@@ -299,9 +304,9 @@ def choose(history: Sequence[tuple[float, float | None]], seed: int, settings: A
     rule, level = _fixed_rule(k, seed, s)
     if rule is not None:
         return Choice(k, level, rule, *summary, 0.0)
-    crit = shrink(post, d, s.levels, k)
-    best = float(crit.max())
-    score = np.floor(crit / best * 1e6 + 0.5) if best > 0 else np.zeros(len(crit))
+    crit = shrink(d, s.levels, k)
+    best, worst = float(crit.max()), float(crit.min())
+    score = np.floor((crit - worst) / (best - worst) * 1e6 + 0.5) if best > worst else np.zeros(len(crit))
     last = [m for m, _ in history[-s.max_run:]] if s.max_run else []
     banned = last[0] if len(last) == s.max_run and len(set(last)) == 1 else None
     order = sorted((i for i in range(len(s.levels)) if s.levels[i] != banned), key=lambda i: (-score[i], i))

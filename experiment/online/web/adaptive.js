@@ -2,8 +2,9 @@
  * for the model and the rule): the same history and seed give the same next level here and in
  * run_session, checked against the shared vectors tests/experiment/adaptive_vectors.json by
  * tests/experiment/adaptive.test.js (node --test) and tests/experiment/test_adaptive.py alike.
- * Every step is the Python one in the same order; the criterion is rounded to six digits of the best
- * before ranking, so a last-bit difference of Math.log or Math.cos does not change a choice.
+ * Every step is the Python one; the criterion is rounded to six digits of its range over the candidates
+ * before ranking, so a last-bit difference of Math.exp, Math.log or Math.cos, or of a sum's order,
+ * does not change a choice.
  * Loaded in the page as window.gait.adaptive, in node as a module.
  */
 "use strict";
@@ -13,7 +14,8 @@
   const PRIOR_PRECISION = [0.01, 0.5, 0.5, 0.5, 0.5, 1.0];
   const PRIOR_A = 2.0;
   const PRIOR_B = 0.18;
-  const CURVE_FLOOR = 0.25;
+  const HYPOTHESES = 4;
+  const Z = [-1.2711, -0.3246, 0.3246, 1.2711];
   const GRID_STEPS = 160;
   const GOLDEN = 0x9e3779b9;
   const MULBERRY = 0x6d2b79f5;
@@ -134,13 +136,13 @@
       const step = d2 > 0 ? d1 / d2 : 0.0;
       at = Math.min(Math.max(at - step, lo), hi);
     }
-    return [at, (12.0 * c4 * at + 6.0 * c3) * at + 2.0 * c2];
+    return at;
   }
 
   function draw(post, u, draws) {
     const lowest = new Float64Array(draws);
-    const curve = new Float64Array(draws);
     const variance = new Float64Array(draws);
+    const betas = [];
     const dof = 2.0 * post.a;
     const c = 2.0 / (9.0 * dof);
     const low = post.chol;
@@ -162,30 +164,61 @@
         v[i] = t / low[i][i];
       }
       const beta = post.mean.map((mu, i) => mu + scale * v[i]);
-      [lowest[s], curve[s]] = lowestPoint(beta[1], beta[2], beta[3], beta[4]);
+      betas.push(beta);
+      lowest[s] = lowestPoint(beta[1], beta[2], beta[3], beta[4]);
     }
-    return { lowest, curve, variance };
+    return { beta: betas, variance, lowest };
   }
 
-  function shrink(post, d, candidates, k) {
+  function shrink(d, candidates, k) {
     const n = d.lowest.length;
-    const g = [];
-    for (let s = 0; s < n; s++) {
-      const u = d.lowest[s];
-      const floor = Math.max(d.curve[s], CURVE_FLOOR);
-      g.push([-1.0 / floor, -(2.0 * u) / floor, -(3.0 * u * u) / floor, -(4.0 * u * u * u) / floor]);
+    const mLow = Array.from(d.lowest, (x) => 4.0 * x);
+    const sd = Array.from(d.variance, Math.sqrt);
+    const invSd = sd.map((x) => 1.0 / x);
+    const logSd = sd.map(Math.log);
+    const step = Math.max(1, Math.floor(n / HYPOTHESES));
+    const truth = [];
+    for (let i = 0; i < n && truth.length < HYPOTHESES; i += step) truth.push(i);
+    let s1 = 0.0;
+    let s2 = 0.0;
+    for (const v of mLow) {
+      s1 += v;
+      s2 += v * v;
     }
+    const before = s2 / n - (s1 / n) * (s1 / n);
+    const mu = new Float64Array(n);
+    const logw = new Float64Array(n);
     return candidates.map((m) => {
       const x = features(m, k);
-      const w = back(post.chol, forward(post.chol, x));
-      let q = 0.0;
-      for (let j = 0; j < 6; j++) q += x[j] * w[j];
-      let total = 0.0;
       for (let s = 0; s < n; s++) {
-        const h = g[s][0] * w[1] + g[s][1] * w[2] + g[s][2] * w[3] + g[s][3] * w[4];
-        total += d.variance[s] * h * h;
+        let e = x[0] * d.beta[s][0];
+        for (let j = 1; j < 6; j++) e = e + x[j] * d.beta[s][j];
+        mu[s] = e;
       }
-      return (16.0 * (total / n)) / (1.0 + q);
+      let spread = 0.0;
+      for (const t of truth) {
+        for (const z of Z) {
+          const y = mu[t] + sd[t] * z;
+          let top = -Infinity;
+          for (let s = 0; s < n; s++) {
+            const r = (y - mu[s]) * invSd[s];
+            logw[s] = -0.5 * r * r - logSd[s];
+            if (logw[s] > top) top = logw[s];
+          }
+          let total = 0.0;
+          let m1 = 0.0;
+          let m2 = 0.0;
+          for (let s = 0; s < n; s++) {
+            const w = Math.exp(logw[s] - top);
+            total += w;
+            m1 += w * mLow[s];
+            m2 += w * (mLow[s] * mLow[s]);
+          }
+          const mean = m1 / total;
+          spread += m2 / total - mean * mean;
+        }
+      }
+      return before - spread / (truth.length * Z.length);
     });
   }
 
@@ -222,9 +255,10 @@
     };
     const [rule, level] = fixedRule(k, seed, s);
     if (rule !== null) return { k, m: level, rule, ...summary, criterion: 0.0 };
-    const crit = shrink(post, d, s.levels, k);
+    const crit = shrink(d, s.levels, k);
     const best = Math.max(...crit);
-    const score = crit.map((c) => (best > 0 ? Math.floor((c / best) * 1e6 + 0.5) : 0));
+    const worst = Math.min(...crit);
+    const score = crit.map((c) => (best > worst ? Math.floor(((c - worst) / (best - worst)) * 1e6 + 0.5) : 0));
     const last = s.max_run ? history.slice(-s.max_run).map(([m]) => m) : [];
     const banned = last.length === s.max_run && last.every((m) => m === last[0]) ? last[0] : null;
     const order = s.levels.map((_, i) => i).filter((i) => s.levels[i] !== banned);
