@@ -4,8 +4,9 @@ Run: python benchmarks/bench_adaptive.py [--rounds 5]
 Each round, a fresh Python process (experiment/adaptive.py, as run_session calls it) and a fresh node
 process (experiment/online/web/adaptive.js, V8 as in Chromium) each time 50 choices after histories
 of 9, 73, 145 and 289 main trials (each next trial an adaptive one; the same histories and seed in
-both, the shipped settings) and give their median; printed: per history, the median over rounds and the range. No reference: no
-tool a lab uses chooses levels for the lowest point of a continuous response.
+both, the shipped settings) and give their median; printed: per history, the median over rounds and
+the range. No reference: no tool a lab uses chooses levels for the lowest point of a continuous
+response.
 """
 from __future__ import annotations
 

@@ -88,10 +88,10 @@ def make_trials(targets: list[str], walkers: list[str], levels: list[float], rep
         is_practice = k < practice
         main_index = k - practice
         block = 0 if is_practice else (main_index // break_every + 1 if break_every else 1)
-        trials.append(TrialSpec(k + 1, block, is_practice, target, None if m is None else float(m), tuple(picked),
-                                positions,
+        m = None if m is None else float(m)
+        trials.append(TrialSpec(k + 1, block, is_practice, target, m, tuple(picked), positions,
                                 positions.index(target), tuple(float(p) for p in rng.random(len(shown))),
-                                float(rng.random()), None if m is None else (achieved or {}).get((target, float(m)))))
+                                float(rng.random()), None if m is None else (achieved or {}).get((target, m))))
     return trials
 
 
@@ -124,9 +124,8 @@ def adaptive_settings(protocol) -> AdaptiveSettings:
 
 class LevelChooser:
     """An adaptive session's levels, each chosen as its trial starts from the main trials recorded
-    before it (their m and rt; a resumed session's from its table: records.recorded_levels, so it
-    chooses as it would have)
-    and the session's seed (its low 32 bits, as the page takes it)."""
+    before it (their m and rt; a resumed session's from its table, records.recorded_levels, so it
+    chooses as it would have) and the session's seed (its low 32 bits, as the page takes them)."""
 
     def __init__(self, settings: AdaptiveSettings, seed: int, achieved: dict,
                  history: list[tuple[float, float | None]] = ()):
