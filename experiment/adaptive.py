@@ -146,10 +146,6 @@ class Posterior:
     b: float
     n: int
 
-    def solve(self, v: Sequence[float]) -> list[float]:
-        """P^-1 v, by the Cholesky factor (forward, then back)."""
-        return _back(self.chol, _forward(self.chol, v))
-
 
 def posterior(history: Sequence[tuple[float, float | None]]) -> Posterior:
     """The posterior after the main trials `history`: (m, RT s) each in order, RT None (or not a

@@ -105,7 +105,7 @@ class Trial(_Section):
 
 
 PAPER_LEVELS = [-4, -3, -2, -1, 0, 1, 2, 3, 4]
-# the keys only the adaptive design reads (experiment.adaptive.AdaptiveSettings), and only the fixed one
+# the keys only the adaptive design reads (experiment.adaptive.AdaptiveSettings): a fixed design refuses them
 ADAPTIVE_KEYS = ("trials", "fixed_levels", "burn_in", "fixed_share", "pick_among", "max_run", "draws")
 
 
