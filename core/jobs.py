@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import pickle
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -88,9 +89,14 @@ def map_jobs(func: Callable, items: Sequence, *shared: Any, n_jobs: int | None =
             list(_warming.pop())
     batches = _deal(items, min(workers, len(items)), cost or (lambda _: 1.0))
     # the caller computes the first batch itself while the workers compute the others: it would
-    # only wait on them, and its batch is neither sent nor sent back
+    # only wait on them, and its batch is neither sent nor sent back. The shared arguments are
+    # pickled here, before it starts: joblib sends the batches from a thread of its own, and would
+    # otherwise pickle them while the caller's batch fills their caches ("dictionary changed size
+    # during iteration"); pickled once, not once for every batch
+    import cloudpickle  # joblib's (its dependency): what it would have pickled them with
+    sent = cloudpickle.dumps(shared)
     results = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_run_batch)(func, [items[i] for i in b], shared) for b in batches[1:])
+        delayed(_run_sent_batch)(func, [items[i] for i in b], sent) for b in batches[1:])
     out: list = [None] * len(items)
     own = _run_batch(func, [items[i] for i in batches[0]], shared, done)
     for batch, values in zip(batches, itertools.chain([own], results)):
@@ -99,6 +105,10 @@ def map_jobs(func: Callable, items: Sequence, *shared: Any, n_jobs: int | None =
         if done and batch is not batches[0]:
             done(len(batch))
     return out
+
+
+def _run_sent_batch(func: Callable, items: list, sent: bytes) -> list:
+    return _run_batch(func, items, pickle.loads(sent))
 
 
 def _run_batch(func: Callable, items: list, shared: tuple, done: Callable[[int], Any] | None = None) -> list:
