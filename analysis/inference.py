@@ -27,6 +27,7 @@ that lowest point is worth in seconds.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,9 @@ from scipy import stats as sstats
 ALPHA = 0.05
 MIN_LEVEL_TRIALS = 3
 PAPER_BEST_M = 0.821898  # Nakamura & Morishima's answer
+# a linear function of a curve's coefficients, rows G (K, degree + 1) -> (estimate (K,), SE (K,),
+# degrees of freedom, how)
+Functional = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, int, str]]
 
 
 def usable_levels(cells: pd.DataFrame, counts: pd.DataFrame) -> tuple[list[float], list[dict]]:
@@ -130,6 +134,11 @@ class Resamples:
     dropped: int
     method: str
 
+    @property
+    def info(self) -> dict:
+        """How the resamples were drawn, as the report says it."""
+        return {"n_boot": int(len(self.means)), "drawn": self.drawn, "dropped": self.dropped, "method": self.method}
+
 
 def resample(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame, n_boot: int,
              *, rng: np.random.Generator) -> Resamples:
@@ -164,12 +173,14 @@ CONCAVE_ALPHA = 0.005
 HIGHER_ALPHA = 0.01
 
 
-def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, *, degree: int):
-    """The weighted polynomial's coefficients as a fixed weighted sum of the level means, (degree + 1,
-    L), and a function that gives any such sum's estimate, SE and degrees of freedom: what(F) for F
-    (K, L) -> (mean (K,), se (K,), df, how). Over the subjects, each subject's own sum of its level
-    means (a missing one counted at the level's mean) averaged, its SE from their spread (Student's
-    t with n - 1 degrees of freedom); one subject: its trials' spread within each level."""
+def level_means_functional(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, *,
+            degree: int) -> Functional:
+    """Any fixed linear function of the weighted polynomial's coefficients (rows G, (K, degree + 1):
+    the curve, its slope or its bend at some m) as its estimate, SE and degrees of freedom: what(G)
+    -> (mean (K,), se (K,), df, how). The coefficients are a fixed weighted sum of the level means,
+    so over the subjects each subject's own sum of its level means (a missing one counted at the
+    level's mean) is averaged, its SE from their spread (Student's t with n - 1 degrees of freedom);
+    one subject: its trials' spread within each level."""
     x = design(levels, degree)
     a = np.linalg.solve(x.T @ (weight[:, None] * x), x.T * weight[None])
     values = cells.to_numpy(float)
@@ -178,8 +189,8 @@ def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, leve
         filled = np.where(np.isfinite(values), values, means[None])
         n = len(values)
 
-        def what(f):
-            each = filled @ f.T  # (subjects, K)
+        def what(g):
+            each = filled @ (g @ a).T  # (subjects, K)
             return each.mean(axis=0), each.std(axis=0, ddof=1) / np.sqrt(n), n - 1, \
                 f"Student's t over the {n} subjects' own curves ({n - 1} degrees of freedom)"
     else:
@@ -188,29 +199,29 @@ def _linear(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, leve
         var = np.array([r.var(ddof=1) / len(r) if len(r) >= 2 else 0.0 for r in at])
         df = max(int(len(correct)) - len(levels), 1)
 
-        def what(f):
+        def what(g):
+            f = g @ a
             return f @ means, np.sqrt((f ** 2) @ var), df, "Student's t over the one subject's trials"
-    return a, what
+    return what
 
 
-def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, levels: np.ndarray, *, degree: int,
-                xs: np.ndarray) -> tuple[np.ndarray, str]:
-    """(grid,) which of the points xs may be the lowest point of the weighted polynomial through the
-    true level means (on the tested range), at SET_LEVEL; and how it was found.
+def minimum_set(what: Functional, degree: int, xs: np.ndarray) -> tuple[np.ndarray, str]:
+    """(grid,) which of the points xs may be the lowest point of the true curve (on the tested
+    range), at SET_LEVEL; and how it was found. what: the estimate, SE and degrees of freedom of any
+    linear function of the curve's coefficients (:func:`level_means_functional`, or analysis/curves.py's over the
+    subjects' own curves).
 
-    The fitted curve's slope at x is a fixed weighted sum of the level means (:func:`_linear`), so
-    Student's t tests it over the subjects' own slopes. A point inside the range stays where its
-    slope is not told from zero (two-sided) and the curve there is not significantly bent down
-    (one-sided, CONCAVE_ALPHA): so the truth's own lowest point is refused at about SET_LEVEL's rate
-    whatever the curve's shape. An end of the range stays where the slope there does not point into
-    the range (one-sided: a lowest point at the low end has a slope of zero or more). Any point also
-    leaves where the curve there lies significantly above the fitted lowest point (HIGHER_ALPHA, a
-    critical value simultaneous over every pair of points): a far end the curve bends back down
-    towards is no candidate when it is clearly slower than the best m."""
-    a, what = _linear(cells, correct, weight, levels, degree=degree)
+    The curve's slope at x is such a function, so Student's t tests it. A point inside the range
+    stays where its slope is not told from zero (two-sided) and the curve there is not
+    significantly bent down (one-sided, CONCAVE_ALPHA): so the truth's own lowest point is refused
+    at about SET_LEVEL's rate whatever the curve's shape. An end of the range stays where the slope
+    there does not point into the range (one-sided: a lowest point at the low end has a slope of
+    zero or more). Any point also leaves where the curve there lies significantly above the fitted
+    lowest point (HIGHER_ALPHA, a critical value simultaneous over every pair of points): a far end
+    the curve bends back down towards is no candidate when it is clearly slower than the best m."""
     powers = np.arange(degree + 1)
-    slope_of = (np.where(powers >= 1, powers, 0) * np.power(xs[:, None], np.maximum(powers - 1, 0))) @ a  # (grid, L)
-    bend_of = (np.where(powers >= 2, powers * (powers - 1), 0) * np.power(xs[:, None], np.maximum(powers - 2, 0))) @ a
+    slope_of = np.where(powers >= 1, powers, 0) * np.power(xs[:, None], np.maximum(powers - 1, 0))  # (grid, d + 1)
+    bend_of = np.where(powers >= 2, powers * (powers - 1), 0) * np.power(xs[:, None], np.maximum(powers - 2, 0))
     slope, s_slope, df, how = what(slope_of)
     bend, s_bend, _, _ = what(bend_of)
     alpha, tiny = 1.0 - SET_LEVEL, 1e-12
@@ -220,7 +231,7 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     one_sided = sstats.t.ppf(1 - alpha, df)
     inside[0] = t_slope[0] >= -one_sided
     inside[-1] = t_slope[-1] <= one_sided
-    value_of = design(xs, degree) @ a  # (grid, L)
+    value_of = design(xs, degree)  # (grid, d + 1)
     curve, _, _, _ = what(value_of)
     best = int(np.argmin(curve))
     above, s_above, _, _ = what(value_of - value_of[best][None])
@@ -229,11 +240,12 @@ def minimum_set(cells: pd.DataFrame, correct: pd.DataFrame, weight: np.ndarray, 
     return inside, "the slope's test by " + how
 
 
-def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, degree: int, *, best_m: float,
-                     boot: Resamples, n_subjects: int, paper_m: float, grid: int = 1401,
-                     cells: pd.DataFrame | None = None, correct: pd.DataFrame | None = None) -> dict:
-    """The confidence set of the lowest point of the fitted curve on the tested range, and what the
-    lowest point is worth.
+def lowest_point_set(coef: np.ndarray, what: Functional, lo: float, hi: float, *, best_m: float,
+                     boot_coefs: np.ndarray, boot_info: dict, paper_m: float, grid: int = 1401) -> dict:
+    """The confidence set of the lowest point of the fitted curve on the tested range [lo, hi], and
+    what the lowest point is worth. coef: the curve's ascending coefficients (degree + 1,); what: as
+    for :func:`minimum_set`; boot_coefs: (B, degree + 1) resampled curves; boot_info: {n_boot,
+    drawn, dropped, method} of those resamples.
 
     Returns: best_m (the fitted curve's lowest point), ci_low / ci_high (the set's ends: its hull when
     it is not one interval, `pieces` says), level (its nominal confidence), reaches_low / reaches_high
@@ -242,23 +254,20 @@ def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, d
     ci_high}: the curve at best m minus at m = 0 and at the paper's m, seconds, negative = faster),
     paper_in_set, band (the curve's pointwise band), median (of the resamples' own lowest points).
     """
-    lo, hi = float(levels.min()), float(levels.max())
+    degree = len(coef) - 1
     xs = np.unique(np.append(np.linspace(lo, hi, grid), best_m))  # the fitted curve's exact lowest point among them
-    at = design(xs, degree).T  # (degree + 1, grid)
-    curve = (weighted_coefficients(mean[None], weight[None], levels, degree) @ at)[0]
+    value_of = design(xs, degree)  # (grid, degree + 1)
+    curve = value_of @ coef
     k0 = int(np.argmin(np.abs(xs - best_m)))
-    curves = weighted_coefficients(boot.means, boot.weights, levels, degree) @ at  # (B, grid)
+    curves = boot_coefs @ value_of.T  # (B, grid)
     p = 1.0 - SET_LEVEL
-    inside, how = minimum_set(cells, correct, weight, levels, degree=degree, xs=xs)
+    inside, how = minimum_set(what, degree, xs)
     inside[k0] = True  # the estimate itself (its slope is zero)
     pieces = int(np.sum(np.diff(inside.astype(int)) == 1) + inside[0])
     members = xs[inside]
     own_best = xs[np.argmin(curves, axis=1)]
     x0 = int(np.argmin(np.abs(xs - 0.0))) if lo <= 0 <= hi else None
     xp = int(np.argmin(np.abs(xs - paper_m))) if lo <= paper_m <= hi else None
-
-    coef_of, what = _linear(cells, correct, weight, levels, degree=degree)
-    value_of = design(xs, degree) @ coef_of  # (grid, L): the curve at each grid point as a sum of the means
 
     def delta(k):
         """The curve's lowest point minus its value at xs[k], with limits that carry the best m's
@@ -277,8 +286,7 @@ def lowest_point_set(mean: np.ndarray, weight: np.ndarray, levels: np.ndarray, d
             "ci_high": float(members.max()), "pieces": pieces, "level": SET_LEVEL, "set_method": how,
             "reaches_low": bool(inside[0]), "reaches_high": bool(inside[-1]),
             "share_on_boundary": float(np.mean((own_best <= lo + 1e-12) | (own_best >= hi - 1e-12))),
-            "median": float(np.median(own_best)), "n_boot": int(len(boot.means)), "drawn": boot.drawn,
-            "dropped": boot.dropped, "method": boot.method, "grid_step": float(xs[1] - xs[0]),
+            "median": float(np.median(own_best)), **boot_info, "grid_step": float(xs[1] - xs[0]),
             "delta_vs_0": delta(x0), "delta_vs_paper": delta(xp),
             "paper_in_set": bool(xp is not None and inside[xp]),
             "band_m": xs[::step].tolist(), "band_low": band_lo[::step].tolist(), "band_high": band_hi[::step].tolist()}
@@ -307,7 +315,8 @@ def per_subject(cells: pd.DataFrame, counts: pd.DataFrame, correct: pd.DataFrame
             xs = np.linspace(levels.min(), levels.max(), 801)
             best = xs[int(np.argmin(design(xs, degree) @ coef))]
             own = correct[correct["subject"] == subject]
-            inside, _ = minimum_set(row.to_frame().T.loc[:, have], own, weight, levels, degree=degree, xs=xs)
+            what = level_means_functional(row.to_frame().T.loc[:, have], own, weight, levels, degree=degree)
+            inside, _ = minimum_set(what, degree, xs)
             inside[int(np.argmin(np.abs(xs - best)))] = True
             entry.update(best_m=float(best), interior=bool(levels.min() < best < levels.max()),
                          ci_low=float(xs[inside].min()), ci_high=float(xs[inside].max()))

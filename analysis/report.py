@@ -31,6 +31,16 @@ def _p(p: float) -> str:
 
 
 
+METHOD_NOTE = (
+    "**How the curve was found, and what it is not.** Sessions here ran the adaptive design, which shows each "
+    "participant levels chosen from their own reaction times: a level's mean is over whoever was shown it, so no "
+    "curve is fitted through the levels' means. Each subject's own polynomial is fitted by least squares to their "
+    "correct trials, and the group's curve is the mean of those curves; its lowest point's confidence set is the "
+    "slope's test over the subjects' own slopes (its coverage of the true lowest point is measured in STATISTICS.md, "
+    "benchmarks/stat_adaptive_analysis.py). The level mix differs from the paper's (nine levels, each shown "
+    "equally often): the lowest point found here is not directly comparable with the paper's m = 0.821898.")
+
+
 def _answer_line(r: dict) -> str:
     """The study's answer in words, or why there is none."""
     q, b, a, e = r["quartic"], r["bootstrap"], r["answer"], r["effect"]
@@ -118,6 +128,8 @@ def _answer_notes(r: dict) -> list[str]:
     """What qualifies the answer: its scale, sessions at chance, levels left out, what the lowest point is worth."""
     q = r["quartic"]
     lines = []
+    if r.get("method") == "subject curves":
+        lines += [METHOD_NOTE, ""]
     lines += _scale_lines(r)
     chance = [x for x in r.get("session_quality", []) if x["at_chance"]]
     if chance:
@@ -130,10 +142,11 @@ def _answer_notes(r: dict) -> list[str]:
     if r["levels"]["missing"]:
         lines += [f"Missing levels (planned, no trials; nominal m): "
                   f"{', '.join(fmt(x, 1) for x in r['levels']['missing'])}.", ""]
+    rule = "" if r.get("method") == "subject curves" else \
+        " (a level needs at least 3 correct trials, from at least half the subjects)"
     for dl in r["levels"]["dropped"]:
-        lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']} (a level needs at least 3 correct "
-                  f"trials, from at least half the subjects); the tested range is [{fmt(q['tested_range'][0], 1)}, "
-                  f"{fmt(q['tested_range'][1], 1)}].", ""]
+        lines += [f"Level m = {fmt(dl['m'], 1)} left out of the fit: {dl['why']}{rule}; the tested range is "
+                  f"[{fmt(q['tested_range'][0], 1)}, {fmt(q['tested_range'][1], 1)}].", ""]
     if r["bootstrap"] is not None and r["answer"]["best_m"] is not None:  # no effect size without an effect
         lines += [f"What the lowest point is worth ({100 * r['bootstrap']['level']:.0f} % limits, the "
                   f"widest over every "
@@ -176,8 +189,11 @@ def _per_subject(r: dict) -> list[str]:
 def _level_table(r: dict) -> list[str]:
     """Mean RT per level, with what each level kept and left out."""
     lines = []
+    weighed = ("The curve is not fitted through these means (each subject's own curve is fitted to their trials): "
+               "they describe the data, each over whoever was shown the level." if r.get("method") == "subject curves"
+               else "Levels are weighed in the fit by their correct trials.")
     lines += ["## Mean RT per level (correct first clicks)", "",
-              "Levels are weighed in the fit by their correct trials. Accuracy beside RT: a level with few correct "
+              f"{weighed} Accuracy beside RT: a level with few correct "
               "first clicks is fast only for the trials a participant got right.", "",
               f"| m ({r['levels']['scale']}) | mean RT s | SE s | subjects | correct RT trials | mean RT s, all "
               "trials | accuracy | main trials: "
@@ -196,9 +212,15 @@ def _quartic(r: dict) -> list[str]:
     """The quartic on the level means, its critical points, and the all-trials fit."""
     q = r["quartic"]
     lines = []
-    lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",
-              f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", "",
-              "| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
+    if r.get("method") == "subject curves":
+        lines += ["", f"## The group curve (the mean of the subjects' own degree-{q['degree']} curves, each least "
+                      "squares on its own correct trials)", "",
+                  f"Subjects = {len(r['per_subject'])}, levels = {q['n_levels']}; SEs and limits by Student's t over "
+                  "the subjects' own coefficients.", ""]
+    else:
+        lines += ["", "## The quartic (WLS on the level means, weighted by their correct trials)", "",
+                  f"R² = {fmt(q['r2'])}, levels = {q['n_levels']}.", ""]
+    lines += ["| term | coefficient | SE | 95 % CI | p |", "|---|---|---|---|---|"]
     for k, c in enumerate(q["coef"]):
         lines.append(f"| m^{k} | {fmt(c, 6)} | {fmt(q['se'][k], 6)} | [{fmt(q['ci_low'][k], 6)}, "
                      f"{fmt(q['ci_high'][k], 6)}] | "
@@ -227,6 +249,12 @@ def _robustness(r: dict) -> list[str]:
                          "the trials' own, which with few subjects says little." if mm["subject_sd"] < 1e-6 else ""))
     else:
         lines[-1] += mm["note"] + "."
+    if r.get("method") == "subject curves":
+        lines += ["", "Degree sensitivity: does the best m depend on the degree? The subjects' own curves of degree "
+                      "2-4 (no AIC: there is no one table of level means to fit):", "",
+                  "| degree | best m |", "|---|---|"]
+        lines += [f"| {c['degree']} | {fmt(c['best_m'])} |" for c in r["model_comparison"]]
+        return lines
     lines += ["", "Degree sensitivity: is a quartic justified, and does the best m depend on it? Polynomials of degree "
                   "2-4 on the level means:", "",
               "| degree | AIC | BIC | R² | leave-one-level-out RMSE s | best m |", "|---|---|---|---|---|---|"]
@@ -239,6 +267,11 @@ def _robustness(r: dict) -> list[str]:
     return lines
 
 
+def _cell(cleaning: dict) -> str:
+    width = cleaning.get("cell_width")
+    return "subject x level cell" if width is None else f"subject x m rounded to a multiple of {width:g}"
+
+
 def _data(r: dict) -> list[str]:
     """What the cleaning dropped, the data quality per session, and what was skipped."""
     lines = []
@@ -247,7 +280,7 @@ def _data(r: dict) -> list[str]:
               f"Practice trials dropped: {cl['counts']['practice']}. Main trials: {cl['main_trials']}; without an RT "
               f"(timed out): {cl['counts']['no_rt']}; outliers: {cl['counts']['outliers']} (RT outside "
               f"[{cl['rt_min']}, {cl['rt_max']}] s, then rule '{cl['rule']}' with k = {cl['k']}: log RT residuals "
-              f"from the other trials of each subject x level cell against the subject's spread). "
+              f"from the other trials of each {_cell(cl)} against the subject's spread). "
               f"RT trials: {cl['rt_trials']}, of which correct: {cl['correct_rt_trials']} "
               f"({cl['fitted_correct_rt_trials']} "
               "on the fitted levels). Outliers per subject: " + ", ".join(

@@ -88,7 +88,10 @@ class AnalysisResult:
     counts; effect: the test of an m effect; answer: the best m the study names (None without
     evidence, with why), its confidence set and the digits they are worth; per_subject: each
     subject's own lowest point and its confidence set; subjects_differ: the test of whether subjects
-    differ in how RT depends on m; bootstrap: the lowest point's confidence set in full, and the RT
+    differ in how RT depends on m; method: how the curve was fitted, "level means" (the paper's, a
+    weighted polynomial through the levels' grand means) or "subject curves" (the mean of each
+    subject's own curve, where sessions ran the adaptive design); bootstrap: the lowest point's
+    confidence set in full, and the RT
     differences at it (None for a saturated fit); mixed_model: the MixedLM check."""
 
     data: str
@@ -115,6 +118,7 @@ class AnalysisResult:
     paper_best_m: float
     summary_table: list[dict]
     session_quality: list[dict] = field(default_factory=list)  # analysis/quality.py: per session
+    method: str = "level means"  # or "subject curves" (analysis/curves.py), where sessions ran the adaptive design
 
     def as_dict(self) -> dict:
         """report.json's content."""

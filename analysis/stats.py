@@ -13,13 +13,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy import stats as sstats
 
 # the two models, not statsmodels.api: that loads all of statsmodels (its plots, time series, data
 # sets), 0.45 s more in every command that analyses
 from statsmodels.regression.linear_model import OLS, WLS
 from statsmodels.regression.mixed_linear_model import MixedLM
 
-from .inference import PAPER_BEST_M, design, effect_test, lowest_point_set, resample, usable_levels
+from . import curves as subject_curves
+from .inference import (
+    PAPER_BEST_M,
+    design,
+    effect_test,
+    level_means_functional,
+    lowest_point_set,
+    resample,
+    usable_levels,
+    weighted_coefficients,
+)
 
 
 @dataclass
@@ -165,10 +176,11 @@ class Cleaning:
     rt_max: float
     k: float
     counts: dict = field(default_factory=dict)
+    cell_width: float | None = None  # the outlier rule's cells: subject x level (None), or m rounded to it
 
 
 def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15,
-          *, rt_max: float = 30.0) -> tuple[pd.DataFrame, Cleaning]:
+          *, rt_max: float = 30.0, cell_width: float | None = None) -> tuple[pd.DataFrame, Cleaning]:
     """Drop practice trials and outliers; returns the trials kept for RT analyses (with column
     `outlier` on all main trials) and what was dropped.
 
@@ -179,7 +191,7 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
     others' centre, so that the trial itself does not pull the centre towards it.
     Timed-out trials (no RT) count as errors and are left out of RT means.
     """
-    info = Cleaning(rule, rt_min, rt_max, k)
+    info = Cleaning(rule, rt_min, rt_max, k, cell_width=cell_width)
     main = trials[~trials["practice"]].copy()
     info.counts["practice"] = int(trials["practice"].sum())
     no_rt = main["rt"].isna()
@@ -188,7 +200,7 @@ def clean(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float
     main["outlier"] = bounds.fillna(False)
     if rule != "none":
         log_rt = np.log(main["rt"].where(~no_rt & ~main["outlier"]))
-        cell = [main["subject"], main["m"]]
+        cell = [main["subject"], main["m"] if cell_width is None else (main["m"] / cell_width).round()]
         if rule == "mad":
             resid = log_rt - _others(log_rt, cell, "median")
             spread = 1.4826 * resid.abs().groupby(main["subject"]).transform("median")
@@ -227,9 +239,11 @@ class Estimate:
     main: main trials with `outlier`; usable: with an RT and no outlier; correct_all: of those, first
     click correct; correct: the same on the levels the fit uses; cells, counts: subject x level mean RT and number of
     correct trials there; levels: per-level table; dropped_levels: levels left out and why
-    (analysis/inference.py: usable_levels); fit: the weighted polynomial on the level means; effect:
-    the test of an m effect; bootstrap: the lowest point's confidence set and what it is worth (None
-    for a saturated fit).
+    (analysis/inference.py: usable_levels); fit: the weighted polynomial on the level means (method
+    "level means") or the mean of the subjects' own curves ("subject curves", analysis/curves.py);
+    effect: the test of an m effect; bootstrap: the lowest point's confidence set and what it is
+    worth (None for a saturated fit); dropped_subjects: [{subject, levels, why}] subjects whose own
+    curve could not be fitted (subject curves).
     """
 
     main: pd.DataFrame
@@ -244,6 +258,8 @@ class Estimate:
     fit: PolyFit
     effect: dict
     bootstrap: dict | None
+    method: str = "level means"
+    dropped_subjects: list[dict] = field(default_factory=list)
 
     @property
     def answer(self) -> float | None:
@@ -251,14 +267,25 @@ class Estimate:
         return self.fit.best_m if self.effect.get("evidence") and not self.fit.saturated else None
 
 
+METHODS = ("level means", "subject curves")
+
+
 def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: float = 0.15, *, rt_max: float = 30.0,
-             n_boot: int = 4000, rng: np.random.Generator | None = None, degree: int = 4) -> Estimate:
+             n_boot: int = 4000, rng: np.random.Generator | None = None, degree: int = 4,
+             method: str = "level means") -> Estimate:
     """Clean, average, test and fit exactly as `analyze` does; `simulate power` calls this too.
 
-    trials: one row per trial with subject, m, rt (s), correct, practice. Raises ValueError when no
-    correct trial with an RT is left, or fewer than two levels hold enough of them.
+    trials: one row per trial with subject, m, rt (s), correct, practice. method: "level means"
+    (the paper's: the weighted polynomial through the levels' grand means) or "subject curves"
+    (the mean of each subject's own curve, for levels that differ between subjects). Raises
+    ValueError when no correct trial with an RT is left, or fewer than two levels hold enough of
+    them (no subject has enough levels for its own curve).
     """
-    main, cleaning = clean(trials, rule, k, rt_min, rt_max=rt_max)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    # the subjects' own curves are for levels that differ between subjects: cells of whole levels
+    main, cleaning = clean(trials, rule, k, rt_min, rt_max=rt_max,
+                           cell_width=1.0 if method == "subject curves" else None)
     if main.empty:
         raise ValueError(f"only practice trials ({len(trials)}): no main trial to fit (a session stopped during its "
                          "practice?)")
@@ -266,6 +293,9 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     correct = correct_all = usable[usable["correct"]]
     if correct.empty:
         raise ValueError("no correct trials with a reaction time remain after cleaning")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    if method == "subject curves":
+        return _by_subject_curves(main, cleaning, usable, correct, degree=degree, n_boot=n_boot, rng=rng)
     # every level with main trials, so a level without one correct trial is left out by name, not lost
     every = sorted(main["m"].unique())
     cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean").reindex(columns=every)
@@ -284,9 +314,46 @@ def estimate(trials: pd.DataFrame, rule: str = "mad", k: float = 3.0, rt_min: fl
     effect = effect_test(cells, correct)
     boot = None
     if not fit.saturated:
-        rng = rng if rng is not None else np.random.default_rng(0)
-        boot = lowest_point_set(levels["mean_rt"].to_numpy(), weights, m, fit.degree, best_m=fit.best_m,
-                                boot=resample(cells, counts, correct, n_boot, rng=rng), n_subjects=len(cells),
-                                paper_m=PAPER_BEST_M,
-                                cells=cells, correct=correct)
+        drawn = resample(cells, counts, correct, n_boot, rng=rng)
+        coef = weighted_coefficients(levels["mean_rt"].to_numpy()[None], weights[None], m, fit.degree)[0]
+        boot = lowest_point_set(coef, level_means_functional(cells, correct, weights, m, degree=fit.degree),
+                                float(m.min()), float(m.max()), best_m=fit.best_m,
+                                boot_coefs=weighted_coefficients(drawn.means, drawn.weights, m, fit.degree),
+                                boot_info=drawn.info, paper_m=PAPER_BEST_M)
     return Estimate(main, cleaning, usable, correct_all, correct, cells, counts, levels, dropped, fit, effect, boot)
+
+
+def _by_subject_curves(main: pd.DataFrame, cleaning: Cleaning, usable: pd.DataFrame, correct_all: pd.DataFrame, *,
+                       degree: int, n_boot: int, rng: np.random.Generator) -> Estimate:
+    """estimate() by the subjects' own curves (analysis/curves.py): every level kept, subjects
+    without enough levels for a curve of their own left out by name."""
+    curves = subject_curves.fit_subject_curves(correct_all, degree)
+    correct = correct_all[correct_all["subject"].astype(str).isin(curves.subjects)]
+    cells = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="mean")
+    counts = correct.pivot_table(index="subject", columns="m", values="rt", aggfunc="size").reindex_like(cells)
+    counts = counts.fillna(0)
+    fit = curves_fit(curves)
+    shown = correct_all.groupby("m")["rt"].size().reindex(sorted(main["m"].unique()), fill_value=0)
+    dropped = [{"m": float(m), "correct_trials": 0, "subjects": 0, "why": "no correct trial with an RT"}
+               for m, n in shown.items() if n == 0]
+    coefs, info = subject_curves.resample(curves, n_boot, rng=rng)
+    lo, hi = fit.tested_range
+    boot = lowest_point_set(np.asarray(fit.coef), subject_curves.functional(curves), lo, hi, best_m=fit.best_m,
+                            boot_coefs=coefs, boot_info=info, paper_m=PAPER_BEST_M)
+    return Estimate(main, cleaning, usable, correct_all, correct, cells, counts, per_level(cells, correct), dropped,
+                    fit, subject_curves.effect_test(curves, correct), boot, "subject curves", curves.dropped)
+
+
+def curves_fit(curves: subject_curves.SubjectCurves) -> PolyFit:
+    """The group curve (the mean of the subjects' own curves) as a PolyFit: its coefficients' SEs and
+    limits by Student's t over the subjects (one subject: over its trials); no R^2, AIC or BIC (it
+    is fitted to no one table of means)."""
+    coef, se, df = subject_curves.group_coefficients(curves)
+    t = sstats.t.ppf(0.975, df)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = 2 * sstats.t.sf(np.abs(coef / se), df)
+    lo, hi = float(curves.levels.min()), float(curves.levels.max())
+    best, boundary, crit = lowest_in_range(coef, lo, hi)
+    return PolyFit(curves.degree, coef.tolist(), se.tolist(), (coef - t * se).tolist(), (coef + t * se).tolist(),
+                   p.tolist(), float("nan"), float("nan"), float("nan"), int(len(curves.levels)), crit, best,
+                   float(np.polynomial.Polynomial(coef)(best)), boundary, (lo, hi))

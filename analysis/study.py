@@ -10,11 +10,12 @@ import pandas as pd
 
 from core.commands import CommandError
 
+from . import curves as subject_curves
 from .inference import PAPER_BEST_M, digits_for, per_subject, subjects_differ
 from .load import ORIGINS, SessionFileError, load_results
 from .quality import session_quality
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
-from .stats import estimate, fit_polynomial, leave_one_level_out, mixed_model
+from .stats import curves_fit, estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
 
 
@@ -112,18 +113,28 @@ def analyze(folder: str | Path, exclude: list[str] = (), *, rt_max: float = 30.0
     back stands where its stimuli are."""
     loaded, trials, dropped, all_sessions, data_kind, notes, achieved, nominal_levels = _to_fit(
         folder, list(exclude), include_simulated, level)
+    method, method_notes = _method_for(trials)
     try:
-        est = estimate(trials, rule, k, rt_min, rt_max=rt_max, n_boot=n_boot, rng=np.random.default_rng(seed))
+        est = estimate(trials, rule, k, rt_min, rt_max=rt_max, n_boot=n_boot, rng=np.random.default_rng(seed),
+                       method=method)
     except ValueError as err:
         raise AnalysisError(str(err)) from None
+    notes = notes + method_notes + [f"sub-{d['subject']} left out of the fit: {d['why']}" for d in est.dropped_subjects]
     quartic = est.fit
     levels = _level_means(est)
     m = np.array([lv.m for lv in levels if lv.fitted])
     rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
     weights = est.counts.sum(axis=0).to_numpy(float)
     lo, hi = quartic.tested_range
-    comparison = _degree_comparison(m, rt, weights)
-    ranked = [c for c in comparison if not c.saturated]
+    if method == "subject curves":
+        comparison = _curves_comparison(est.correct)
+        own_curves = subject_curves.per_subject(est.correct, quartic.degree)
+        all_trials = curves_fit(subject_curves.fit_subject_curves(est.usable, quartic.degree))
+    else:
+        comparison = _degree_comparison(m, rt, weights)
+        own_curves = per_subject(est.cells, est.counts, est.correct, quartic.degree)
+        all_trials = fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4)
+    ranked = [c for c in comparison if c.aic is not None]
     planned = _planned_levels(loaded.files) or sorted(m.tolist())
     sessions = trials.groupby(["subject", "session"])["simulated"].any()
     origins, origin_notes = _origins(trials)
@@ -145,11 +156,11 @@ def analyze(folder: str | Path, exclude: list[str] = (), *, rt_max: float = 30.0
                       est.dropped_levels, level, achieved),
         effect=est.effect,
         answer=_with_other_scale(_answer(est), achieved, level),
-        per_subject=per_subject(est.cells, est.counts, est.correct, quartic.degree),
+        per_subject=own_curves,
         subjects_differ=subjects_differ(est.correct),
         per_level=levels,
         quartic=quartic,
-        quartic_all_trials=fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4),
+        quartic_all_trials=all_trials,
         bootstrap=est.bootstrap,
         mixed_model=mixed_model(est.correct, quartic.degree, lo, hi) if not quartic.saturated else
         {"fitted": False, "note": "not fitted: the polynomial has as many coefficients as there are levels"},
@@ -158,6 +169,7 @@ def analyze(folder: str | Path, exclude: list[str] = (), *, rt_max: float = 30.0
         paper_best_m=PAPER_BEST_M,
         summary_table=_summary(est.main, est.usable, est.correct_all),
         session_quality=session_quality(trials),
+        method=method,
     )
 
 
@@ -178,7 +190,6 @@ def _to_fit(folder, exclude: list[str], include_simulated: bool, level: str):
     trials, dropped = _exclude(loaded.trials, list(exclude))
     if trials.empty:
         raise AnalysisError("every session was excluded")
-    _refuse_adaptive(trials)
     all_sessions = trials.groupby(["subject", "session"])["simulated"].any()
     trials, data_kind, split_notes = _split_simulated(trials, include_simulated)
     split_notes = split_notes + _off_design(trials, _planned_levels(loaded.files))
@@ -190,21 +201,26 @@ def _to_fit(folder, exclude: list[str], include_simulated: bool, level: str):
     return loaded, trials, dropped, all_sessions, data_kind, split_notes, achieved, nominal_levels
 
 
-def _refuse_adaptive(trials: pd.DataFrame) -> None:
-    """AnalysisError naming the sessions that ran the adaptive design: their levels are uneven and
-    chosen from their own RTs, which the weighted quartic on level means does not allow for (the
-    analysis of adaptive sessions is still to come, issue 47)."""
+def adaptive_sessions(trials: pd.DataFrame) -> list[str]:
+    """The sessions ('sub-03/ses-1') that ran the adaptive design (their rows' level_rule)."""
     if "level_rule" not in trials:  # the earlier layout's tables: no adaptive design then
-        return
+        return []
     rule = trials["level_rule"].astype(str)
-    adaptive = trials.loc[rule.isin(["burn_in", "fixed", "adaptive"]), ["subject", "session"]].drop_duplicates()
-    if len(adaptive):
-        names = ", ".join(f"sub-{r.subject}/ses-{r.session}" for r in adaptive.itertuples())
-        raise AnalysisError(f"{len(adaptive)} sessions ran the adaptive design ({names}): their levels were chosen "
-                            "from their own reaction times, which this version's analysis of fixed levels does not "
-                            "allow for; their rows are kept as recorded. Leave them out with --exclude to analyse "
-                            "the others; each row's lowest_median, lowest_lo and lowest_hi give that participant's "
-                            "posterior of the lowest point as the session saw it")
+    ran = trials.loc[rule.isin(["burn_in", "fixed", "adaptive"]), ["subject", "session"]].drop_duplicates()
+    return [f"sub-{r.subject}/ses-{r.session}" for r in ran.itertuples()]
+
+
+def _method_for(trials: pd.DataFrame) -> tuple[str, list[str]]:
+    """How the curve is fitted, and a note saying why: each subject's own curve where any session ran
+    the adaptive design (its levels differ between subjects and were chosen from their own RTs),
+    else the paper's level means."""
+    adaptive = adaptive_sessions(trials)
+    if not adaptive:
+        return "level means", []
+    fixed = trials.groupby(["subject", "session"]).ngroups - len(adaptive)
+    mix = f" and {fixed} of the fixed design" if fixed else ""
+    return "subject curves", [f"{len(adaptive)} sessions of the adaptive design{mix}: fitted by each subject's own "
+                              "curve (the answer's first note says how)"]
 
 
 def _degree_comparison(m: np.ndarray, rt: np.ndarray, weights: np.ndarray) -> list[DegreeFit]:
@@ -216,6 +232,19 @@ def _degree_comparison(m: np.ndarray, rt: np.ndarray, weights: np.ndarray) -> li
             comparison.append(DegreeFit(degree, None if f.saturated else f.aic, None if f.saturated else f.bic, f.r2,
                                         f.saturated, leave_one_level_out(m, rt, degree), f.best_m))
     return comparison
+
+
+def _curves_comparison(correct: pd.DataFrame) -> list[DegreeFit]:
+    """The subjects' own curves of degree 2-4: where each puts the group's lowest point (no AIC or
+    leave-one-level-out: there is no one table of level means to fit)."""
+    out = []
+    for degree in (2, 3, 4):
+        try:
+            fit = curves_fit(subject_curves.fit_subject_curves(correct, degree))
+        except ValueError:
+            continue
+        out.append(DegreeFit(degree, None, None, float("nan"), False, float("nan"), fit.best_m))
+    return out
 
 
 def _origins(trials: pd.DataFrame) -> tuple[dict, list[str]]:

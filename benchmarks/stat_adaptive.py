@@ -103,23 +103,23 @@ def interval(history: list, seed: int, draws: int = 512) -> tuple[float, float, 
     return float(np.median(low)), float(low[int(0.025 * draws)]), float(low[math.ceil(0.975 * draws) - 1])
 
 
-def run_arm(arm: str, p: Participant) -> list[tuple]:
-    """The arm's trials on participant p: (m, rt) up to MOST."""
+def run_arm(arm: str, p: Participant, *, trials: int = MOST) -> list[tuple]:
+    """The arm's first `trials` trials on participant p: (m, rt)."""
     rng = np.random.default_rng(p.seed)
     history: list[tuple[float, float]] = []
     if arm in ("paper 9 x 16", "fine, even"):
         levels = PAPER if arm.startswith("paper") else FINE
-        order = np.concatenate([rng.permutation(levels) for _ in range(MOST // len(levels) + 1)])
-        return [(float(m), p.rt(float(m), k)) for k, m in enumerate(order[:MOST])]
+        order = np.concatenate([rng.permutation(levels) for _ in range(trials // len(levels) + 1)])
+        return [(float(m), p.rt(float(m), k)) for k, m in enumerate(order[:trials])]
     if arm.startswith("adaptive"):
         s = AdaptiveSettings() if arm == "adaptive" else replace(AdaptiveSettings(), burn_in=0, fixed_share=0.0,
                                                                  pick_among=1, max_run=50)
-        for k in range(MOST):
+        for k in range(trials):
             m = choose(history, p.seed, s).m
             history.append((m, p.rt(m, k)))
         return history
     m_t = 0.0  # Kiefer-Wolfowitz, on the grid of the stimuli
-    for t in range(1, MOST // 2 + 1):
+    for t in range(1, trials // 2 + 1):
         c = 1.5 * t ** (-1 / 6)
         lo, hi = (float(np.clip(round((m_t + s * c) * 4) / 4, -4, 4)) for s in (-1, 1))
         y_lo, y_hi = math.log(p.rt(lo, len(history))), math.log(p.rt(hi, len(history) + 1))

@@ -81,6 +81,12 @@ class AdaptiveSettings:
         d["levels"], d["fixed_levels"] = list(self.levels), list(self.fixed_levels)
         return d
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "AdaptiveSettings":
+        """The settings as_dict() gave (a sidecar's, study.json's)."""
+        return cls(**{**d, "levels": tuple(float(m) for m in d["levels"]),
+                      "fixed_levels": tuple(float(m) for m in d["fixed_levels"])})
+
 
 @dataclass(frozen=True)
 class Choice:

@@ -50,13 +50,20 @@ def session_sidecar(protocol, stim, seed: int, trials: list, *, simulated: bool,
 
 
 def _design(protocol, seed: int, trials: list) -> dict:
-    """The sidecar's Design: the trials as planned and, for the adaptive design, what chooses their levels."""
-    if protocol.design.kind != "adaptive":
+    """The sidecar's Design of a protocol's session: the trials as planned and, for the adaptive
+    design, what chooses their levels."""
+    from .design import adaptive_settings
+    return design_entry(trials, seed, adaptive_settings(protocol) if protocol.design.kind == "adaptive" else None)
+
+
+def design_entry(trials: list, seed: int, settings=None) -> dict:
+    """The sidecar's Design: the trials as planned and, with the adaptive design's `settings`
+    (experiment.adaptive.AdaptiveSettings; None: the fixed design), what chooses their levels."""
+    if settings is None:
         return {"Kind": "fixed", "Trials": [t.as_dict() for t in trials]}
     from .adaptive import ALGORITHM, VERSION
-    from .design import adaptive_settings
     return {"Kind": "adaptive", "Trials": [t.as_dict() for t in trials],
-            "Adaptive": {"Algorithm": ALGORITHM, "Version": VERSION, "Settings": adaptive_settings(protocol).as_dict(),
+            "Adaptive": {"Algorithm": ALGORITHM, "Version": VERSION, "Settings": settings.as_dict(),
                          "Seed": seed & 0xFFFFFFFF, "SeedFrom": "the session's Seed, its low 32 bits",
                          "Model": "ln RT = quartic in m/4 + trial/100 + normal error; Normal-Inverse-Gamma "
                                   "posterior; next m the candidate expected to shrink the lowest point's posterior "

@@ -54,9 +54,11 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_
     its own random stream, so the table is the same whatever n_jobs is.
     """
     if sim.protocol.design.kind == "adaptive":
-        raise ValueError(f"{sim.protocol.path}: simulate power estimates a fixed design's power through analyze's "
-                         "estimate, which does not yet take adaptive sessions; simulate their sessions instead "
-                         "(simulate --stimuli ... --protocol ...)")
+        raise ValueError(f"{sim.protocol.path}: simulate power estimates a fixed design's power in this version "
+                         "(an adaptive session chooses its levels trial by trial, about 0.5 s a session, too slow "
+                         "for thousands of studies here); STATISTICS.md gives the adaptive design's coverage and "
+                         "width by study size (benchmarks/stat_adaptive_analysis.py), and simulate --stimuli ... "
+                         "--protocol ... writes its sessions for analyze")
     levels = sorted(sim.protocol.stimuli.levels)
     if len(levels) <= DEGREE + 1:
         raise ValueError(f"{sim.protocol.path}: {len(levels)} levels; a quartic through them has no residual degrees "

@@ -38,6 +38,7 @@ import os
 import re
 import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +53,7 @@ from stimuli.protocol import PLATFORM_IDS, protocol_hash
 from stimuli.store import foreign_folder, project
 
 from ..autopilot import Autopilot
-from ..design import check_length, planned_length, session_design
+from ..design import achieved_levels, adaptive_settings, check_length, planned_length, session_design
 from ..records import session_sidecar, validate_label
 from ..task import definition
 
@@ -60,6 +61,10 @@ FORMAT = "gait-online/2"
 # JATOS's worker types a batch allows: what its study links can be (JATOS 3.7+ names)
 WORKER_TYPES = ("Jatos", "PersonalSingle", "PersonalMultiple", "GeneralSingle", "GeneralMultiple")
 WEB = Path(__file__).parent / "web"
+SCRIPTS = ("adaptive.js", "gait-search.js", "experiment.js")  # the page's own, in the order it loads them
+# what a participant's page may download (study.json, its trial list, the clips): about 13 s on a
+# 10 Mbit/s line; the paper's design takes 2.8 MB, the adaptive design's 33 levels about 8 MB
+DOWNLOAD_BUDGET_BYTES = 16_000_000
 JSPSYCH = WEB / "node_modules" / "jspsych"
 
 
@@ -128,19 +133,44 @@ def _clips(stim, protocol) -> tuple[dict, bytes]:
 
 def _autopilot(stim, protocol, observer, sessions: dict) -> dict:
     """The model observer's answers to every planned session, drawn as run_session --autopilot draws
-    them (one stream per session from its seed, one trial after another)."""
+    them (one stream per session from its seed, one trial after another). A trial whose level the
+    page chooses (the adaptive design) has an answer at each candidate level (`by_level`, in the
+    order of the settings' levels), each from its own stream (the session's seed, the trial, the level)."""
     participant = ModelParticipant.create(stim, protocol, observer)
+    levels = adaptive_settings(protocol).levels if protocol.design.kind == "adaptive" else ()
+    achieved = achieved_levels(stim)
+
+    def answer(spec, rng):
+        res = participant.answer([spec], rng)
+        n = int(res["n_clicks"][0])
+        return {"order": [int(v) for v in res["order"][0, :n]],
+                "times": [round(float(v), 6) for v in res["click_times"][0, :n]]}
     out = {}
     for key, (seed, trials) in sessions.items():
         rng = np.random.default_rng(seed)
         plans = {}
         for spec in trials:
-            res = participant.answer([spec], rng)
-            n = int(res["n_clicks"][0])
-            plans[str(spec.trial)] = {"order": [int(v) for v in res["order"][0, :n]],
-                                      "times": [round(float(v), 6) for v in res["click_times"][0, :n]]}
+            if spec.m is None:
+                plans[str(spec.trial)] = {"by_level": [
+                    answer(replace(spec, m=m, achieved_m=achieved.get((spec.target, m))),
+                           np.random.default_rng([seed, spec.trial, k])) for k, m in enumerate(levels)]}
+            else:
+                plans[str(spec.trial)] = answer(spec, rng)
         out[key] = {"observer": observer.model_dump(), "seed": str(seed), "trials": plans}  # 63 bits: a string for JS
     return out
+
+
+def _adaptive(protocol, stim) -> dict | None:
+    """study.json's `adaptive`: what the page's chooser (web/adaptive.js) is given, and for each
+    target the clip and the achieved level at each candidate level (in the settings' order), so the
+    page holds no rule for naming clips; None for a fixed design."""
+    if protocol.design.kind != "adaptive":
+        return None
+    settings = adaptive_settings(protocol)
+    achieved = achieved_levels(stim)
+    return {"settings": settings.as_dict(),
+            "target_clips": {t: [clip_key(t, m) for m in settings.levels] for t in stim.targets},
+            "achieved": {t: [achieved.get((t, m)) for m in settings.levels] for t in stim.targets}}
 
 
 def _copy(src: Path, dst: Path) -> None:
@@ -174,10 +204,6 @@ def export(protocol, stim, out: Path, subjects: list[str], *, sessions: list[str
     missing = [m for m in protocol.stimuli.levels if m not in stim.levels]
     if missing:
         raise ExportError(f"the stimulus set {stim.path} has no stimuli at m = {missing} that the protocol asks for")
-    if protocol.design.kind == "adaptive":
-        raise ExportError(f"{protocol.path}: the adaptive design runs in the lab (run_session) in this version; the "
-                          "page does not yet choose levels (its chooser, web/adaptive.js, is checked against the "
-                          "lab's, but the export does not use it): export a fixed design")
     keys = [(s, ses) for s in subjects for ses in sessions]
     # a study of hundreds of participants takes a while: a bar where someone watches (never in a log)
     bar = tqdm(keys, desc="trial lists", unit="session", disable=not sys.stderr.isatty(), leave=False)
@@ -231,6 +257,11 @@ def _write_export(protocol, stim, out, planned, *, files, put, observer, jatos, 
                    "seeds": {k: seed for k, (seed, _) in planned.items()}}
         put(tmp, "designs.json", json.dumps(designs, separators=(",", ":")).encode())
         own = _own_trial_lists(tmp, designs)
+        if len(clips) > DOWNLOAD_BUDGET_BYTES:
+            raise ExportError(f"the clips every trial can show take {len(clips) / 1e6:.1f} MB, over the page's "
+                              f"budget of {DOWNLOAD_BUDGET_BYTES / 1e6:g} MB (about "
+                              f"{DOWNLOAD_BUDGET_BYTES * 8 / 10e6:.0f} s on a 10 Mbit/s line): fewer targets or levels "
+                              "in the protocol's [stimuli]")
         if observer is not None:
             put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned),
                                                    "space_after_s": Autopilot.SPACE_AFTER_S},
@@ -247,15 +278,20 @@ def _write_export(protocol, stim, out, planned, *, files, put, observer, jatos, 
 
 def _own_trial_lists(tmp: Path, designs: dict) -> dict:
     """Each participant's page downloads its own trial list only: the lists written under sessions/,
-    and {key: {name, sha256, bytes}}."""
+    and {key: {name, sha256, bytes}}. A trial whose level the page chooses (m null: the adaptive
+    design) has no clip at its target's place (study.json's adaptive.target_clips has one per level)
+    and carries the session seed's low 32 bits its chooser starts from."""
     # each participant's page downloads its own trial list only
     (tmp / "sessions").mkdir()
     own = {}
     for key, trials in designs["sessions"].items():
         name = f"sessions/{key.replace('/', '_')}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.json"
+        chooser = {"adaptive_seed": designs["seeds"][key] & 0xFFFFFFFF}
         # each trial names the clips it shows, so the page holds no rule for naming them
         shown = [dict(t, clips={"alone": clip_key(t["target"], None),
-                                "search": [clip_key(w, t["m"] if w == t["target"] else 0.0) for w in t["positions"]]})
+                                "search": [None if w == t["target"] and t["m"] is None else
+                                           clip_key(w, t["m"] if w == t["target"] else 0.0) for w in t["positions"]]},
+                      **(chooser if t["m"] is None else {}))
                  for t in trials]
         data = json.dumps(shown, separators=(",", ":")).encode()
         (tmp / name).write_bytes(data)
@@ -286,7 +322,7 @@ def _study(protocol, stim, planned: dict, index: dict, *, files: dict, testing: 
         "task": task, "language": lang,
         "bones": [[p, c] for c, p in enumerate(parents) if p >= 0],
         "clips": index, "files": files, "sidecar": sidecar,
-        "online": _online(protocol.online), "testing": testing,
+        "online": _online(protocol.online), "testing": testing, "adaptive": _adaptive(protocol, stim),
     }
     # what the results must have been made with: the settings, the set, the trial lists, the clips
     study["export_id"] = hashlib.sha256(json.dumps(
@@ -303,10 +339,9 @@ def _page(tmp: Path, protocol, study: dict) -> None:
     (tmp / "jspsych").mkdir()
     _copy(JSPSYCH / "dist" / "index.browser.min.js", tmp / "jspsych" / "jspsych.js")
     _copy(JSPSYCH / "css" / "jspsych.css", tmp / "jspsych" / "jspsych.css")
-    for name in ("gait-search.js", "experiment.js"):
+    for name in SCRIPTS:
         _copy(WEB / name, tmp / name)
-    sri = {name: _sri((tmp / name).read_bytes())
-           for name in ("jspsych/jspsych.js", "jspsych/jspsych.css", "gait-search.js", "experiment.js")}
+    sri = {name: _sri((tmp / name).read_bytes()) for name in ("jspsych/jspsych.js", "jspsych/jspsych.css") + SCRIPTS}
     bg = "#" + "".join(f"{round(255 * c):02x}" for c in d.background)
     (tmp / "index.html").write_text((WEB / "index.html").read_text().format(
         lang=lang, title=html.escape(protocol.study.name), background=bg, sri=sri,

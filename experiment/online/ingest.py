@@ -32,15 +32,25 @@ from pathlib import Path
 
 from core.commands import CommandError, handle_signals, interrupted, report
 from core.provenance import stamp
-from core.trial_schema import COLUMNS, NAMES, SchemaError, check_table, contradiction, session_paths, validate_row
+from core.trial_schema import (
+    COLUMNS,
+    NAMES,
+    SchemaError,
+    as_recorded,
+    check_table,
+    contradiction,
+    session_paths,
+    validate_row,
+)
 from stimuli.protocol import PLATFORM_IDS
 
+from ..adaptive import AdaptiveSettings, choose
 from ..dataset import DatasetSource, check_study, prepare_dataset
 from ..design import TrialSpec
 from ..locks import session_lock
 from ..participants import add_participant
 from ..record_errors import RecordError
-from ..records import end_session, run_entry, table_text, validate_label, write_session
+from ..records import design_entry, end_session, run_entry, table_text, validate_label, write_session
 from .export import FORMAT
 from .result_files import (
     OnlineImportError,
@@ -89,8 +99,11 @@ def check(session: OnlineSession, export: Export) -> list[TrialSpec]:
     specs = [TrialSpec.from_dict(t) for t in plan]
     by_number = {t["trial"]: t for t in plan}
     seen = set()
+    adaptive = export.study.get("adaptive")
     for k, row in enumerate(session.rows):
-        _check_row(session, k, row, by_number, seen=seen, simulated=simulated)
+        _check_row(session, k, row, by_number, seen=seen, simulated=simulated, adaptive=adaptive)
+    if adaptive:
+        _check_choices(session, AdaptiveSettings.from_dict(adaptive["settings"]), export.designs["seeds"][session.key])
     where = session.source
     try:  # what analyze will read, checked as analyze checks it
         import pandas as pd
@@ -126,7 +139,8 @@ def _checked_start(session: OnlineSession, export: Export) -> bool:
     return simulated
 
 
-def _check_row(session: OnlineSession, k: int, row, by_number: dict, *, seen: set, simulated: bool) -> None:
+def _check_row(session: OnlineSession, k: int, row, by_number: dict, *, seen: set, simulated: bool,
+               adaptive: dict | None) -> None:
     """Trial record k checked as analyze reads it and against the planned trial (`seen` the trials before it)."""
     where = session.row_sources[k] if k < len(session.row_sources) else session.source  # the row's own line
     if isinstance(row, dict):  # a page of an earlier version wrote no column added since
@@ -148,9 +162,12 @@ def _check_row(session: OnlineSession, k: int, row, by_number: dict, *, seen: se
         raise OnlineImportError(f"{where}: trial {row['trial']} says simulated = {row['simulated']} but the "
                                 f"session's start says {'a model observer' if simulated else 'a person'}")
     seen.add(row["trial"])
-    row["achieved_m"] = want.get("achieved_m")  # the export's plan says what each stimulus achieved
+    chosen = want["m"] is None  # the adaptive design: the page chose the level (checked by _check_choices)
+    # the export says what each stimulus achieved: the plan, or for a chosen level the adaptive table
+    row["achieved_m"] = _achieved_at(row, adaptive, where) if chosen else want.get("achieved_m")
     try:
-        bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else abs(float(row[f]) - want[f]) > 1e-9)]
+        bad = [f for f in PLANNED if (row[f] != want[f] if f != "m" else not chosen and
+                                      abs(float(row[f]) - want[f]) > 1e-9)]
     except (TypeError, ValueError):
         bad = ["m"]
     if bad:
@@ -161,6 +178,35 @@ def _check_row(session: OnlineSession, k: int, row, by_number: dict, *, seen: se
 
 
 ADDED = tuple(c.name for c in COLUMNS if c.added and c.nullable)
+
+
+def _achieved_at(row: dict, adaptive: dict, where: str) -> float | None:
+    """What the target's stimulus at the row's chosen level achieved (study.json's adaptive table);
+    OnlineImportError where the level is none of the candidates."""
+    levels = adaptive["settings"]["levels"]
+    m = row["m"]
+    if isinstance(m, bool) or not isinstance(m, (int, float)) or float(m) not in levels:
+        raise OnlineImportError(f"{where}: trial {row['trial']}: m = {m!r} is none of the adaptive design's candidate "
+                                "levels")
+    return adaptive["achieved"][row["target"]][levels.index(float(m))]
+
+
+def _check_choices(session: OnlineSession, settings: AdaptiveSettings, seed: int) -> None:
+    """Each level the page chose is the one the lab's chooser (experiment/adaptive.py) chooses from
+    the rows before it and the session's seed, by the same rule: OnlineImportError naming the first
+    trial where it is not (another page, or rows edited)."""
+    history = []
+    for k, row in enumerate(session.rows):
+        if row["practice"]:
+            continue
+        c = choose(history, seed & 0xFFFFFFFF, settings)
+        if (c.m, c.rule) != (float(row["m"]), row["level_rule"]):
+            where = session.row_sources[k] if k < len(session.row_sources) else session.source
+            raise OnlineImportError(f"{where}: trial {row['trial']}: the page chose m = {row['m']} "
+                                    f"({row['level_rule']}) where the lab's chooser (experiment/adaptive.py) chooses "
+                                    f"m = {c.m:g} ({c.rule}) from the rows before it; refused (another page's "
+                                    "algorithm, or rows edited)")
+        history.append((as_recorded(row["m"]), None if row["rt"] is None else as_recorded(row["rt"])))
 
 
 def write(session: OnlineSession, export: Export, results: Path) -> str:
@@ -255,8 +301,9 @@ def _sidecar(session: OnlineSession, export: Export, specs: list[TrialSpec], sim
         first.append(next((t.trial for t in specs if t.trial not in done), None))
     ends = [r.get("started") for r in session.resumes] + [(session.end or {}).get("ended")]
     meta.update(
-        # the page runs the fixed design only (export_online refuses an adaptive one)
-        Seed=export.designs["seeds"][session.key], Design={"Kind": "fixed", "Trials": [t.as_dict() for t in specs]},
+        Seed=export.designs["seeds"][session.key],
+        Design=design_entry(specs, export.designs["seeds"][session.key], AdaptiveSettings.from_dict(
+            study["adaptive"]["settings"]) if study.get("adaptive") else None),
         Simulated=simulated,
         Speed=s.get("speed"), Autopilot=simulated,
         **({"Observer": s.get("observer"), "ObserverSeed": export.designs["seeds"][session.key]} if simulated else {}),

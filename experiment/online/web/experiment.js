@@ -160,10 +160,11 @@
    * study result (the platform's link again, in another browser) continues their own session in the
    * same chain, and import_online joins the two results' records. who: the platform ID (null for a
    * label from the link). */
-  const carry = { key: null, who: null, done: [], status: null };
+  const carry = { key: null, who: null, done: [], status: null, history: [] };
   async function saveProgress() {
     const batch = jatos.batchSession;
-    const entry = { who: carry.who, prev: prev, done: carry.done.slice(), status: carry.status };
+    const entry = { who: carry.who, prev: prev, done: carry.done.slice(), status: carry.status,
+      history: carry.history.slice() };
     for (let attempt = 0; attempt < 50; attempt++) {
       try {
         await (batch.get("progress") ? batch.add(`/progress/${carry.key}`, entry)
@@ -177,6 +178,8 @@
   }
 
   function record(payload) {
+    // into the history at once: the next trial may choose its level before the line is written
+    if (payload.type === "trial") remember(payload.row);
     chain = chain.then(async () => {
       const body = JSON.stringify(payload);
       const hash = await sha256(prev + body);
@@ -190,7 +193,10 @@
         try {
           await jatos.appendResultData(line + "\n");
           if (carry.key) {
-            if (payload.type === "trial") carry.done.push(payload.row.trial);
+            if (payload.type === "trial") {
+              carry.done.push(payload.row.trial);
+              if (!payload.row.practice) carry.history.push(recorded(payload.row)); // in step with done
+            }
             if (payload.type === "end") carry.status = payload.status;
             await saveProgress();
           }
@@ -202,6 +208,28 @@
     return chain;
   }
   gait.records = () => chain.then(() => lines.join("\n") + "\n");
+
+  /* The adaptive design's history: (m, rt s or null) of each main trial recorded, as the table will
+   * hold them (6 decimals, core/trial_schema.py's as_recorded), so the page chooses from what
+   * run_session would read back after a resume (experiment/design.py's LevelChooser). */
+  gait.history = [];
+  const asRecorded = (v) => Number(v.toFixed(6));
+  const recorded = (row) => [asRecorded(row.m), row.rt === null ? null : asRecorded(row.rt)];
+  function remember(row) {
+    if (!row.practice) gait.history.push(recorded(row));
+  }
+
+  /** A trial the page chooses the level of (m null): chosen as it begins, from the history and the
+   * session seed (web/adaptive.js, the lab's algorithm), its target's clip and achieved level with it. */
+  function chooseLevel(spec, adaptive) {
+    const c = gait.adaptive.choose(gait.history, spec.adaptive_seed, adaptive.settings);
+    const k = adaptive.settings.levels.indexOf(c.m);
+    spec.m = c.m;
+    spec.level_index = k;
+    spec.achieved_m = adaptive.achieved[spec.target][k];
+    spec.clips.search[spec.target_position] = adaptive.target_clips[spec.target][k];
+    spec.choice = c;
+  }
 
   /** The last thing a participant sees: whether the session ended or was stopped, what happens next,
    * and the file where the results were not sent. */
@@ -270,7 +298,8 @@
           return;
         }
         if (name !== "search") return;
-        const plan = plans[String(spec.trial)];
+        const planned = plans[String(spec.trial)];
+        const plan = planned && planned.by_level ? planned.by_level[spec.level_index] : planned;
         if (!plan) return;
         plan.order.forEach((pos, k) => {
           const [x, y] = lay.centres[pos];
@@ -450,6 +479,8 @@
         }
         prev = had.prev;
         carry.done = had.done.slice();
+        carry.history = (had.history || []).slice();
+        gait.history = carry.history.slice();
         done = new Set(had.done);
         carried = true;
       }
@@ -467,6 +498,7 @@
         return;
       }
       done = new Set(bodies.filter((b) => b.type === "trial").map((b) => b.row.trial));
+      bodies.filter((b) => b.type === "trial").forEach((b) => remember(b.row));
     }
     const remaining = trials.filter((t) => !done.has(t.trial));
     const loadingText = document.getElementById("gait-loading");
@@ -526,6 +558,7 @@
       timeline.push({
         type: window.jsPsychGaitSearch, spec: spec, shown_before: begun[spec.trial] || 0,
         begin: () => {
+          if (spec.m === null && !spec.practice) chooseLevel(spec, index.adaptive);
           begun[spec.trial] = (begun[spec.trial] || 0) + 1;
           try {
             localStorage.setItem(begunKey, JSON.stringify(begun));

@@ -512,6 +512,7 @@ class GaitSearchPlugin {
         timed_out: s.timedOut, interruptions: interruptions, disturbances: disturbances.slice(),
         click_clock: "browser-event", frame_timing: "raf",
         simulated: !!gait.simulated,
+        ...levelChoice(spec.choice),
       },
       frame_intervals_ms: intervals.map((v) => Math.round(v * 1000) / 1000),
     };
@@ -528,6 +529,13 @@ GaitSearchPlugin.info = {
   },
   data: { quit: { type: ParameterType.BOOL } },
 };
+
+/** The adaptive columns of a trial whose level the page chose (core/trial_schema.py's _level_choice). */
+function levelChoice(c) {
+  if (!c) return {};
+  return { level_rule: c.rule, lowest_median: c.lowest_median, lowest_lo: c.lowest_lo, lowest_hi: c.lowest_hi,
+    lowest_at_edge: c.lowest_at_edge, level_criterion: c.criterion };
+}
 
 /** The screen between consecutive trials a and b by the task's sequence rules, or null. */
 gait.between = function (a, b) {
