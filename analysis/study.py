@@ -15,7 +15,7 @@ from .inference import PAPER_BEST_M, digits_for, per_subject, subjects_differ
 from .load import ORIGINS, SessionFileError, load_results
 from .quality import session_quality
 from .result import AnalysisResult, DegreeFit, Inputs, LevelMean, Levels, finite_or_none
-from .stats import curves_fit, estimate, fit_polynomial, leave_one_level_out, mixed_model
+from .stats import PolyFit, curves_fit, estimate, fit_polynomial, leave_one_level_out, mixed_model
 from .stats import per_level as per_level_table
 
 
@@ -123,17 +123,9 @@ def analyze(folder: str | Path, exclude: list[str] = (), *, rt_max: float = 30.0
     quartic = est.fit
     levels = _level_means(est)
     m = np.array([lv.m for lv in levels if lv.fitted])
-    rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
     weights = est.counts.sum(axis=0).to_numpy(float)
     lo, hi = quartic.tested_range
-    if method == "subject curves":
-        comparison = _curves_comparison(est.correct)
-        own_curves = subject_curves.per_subject(est.correct, quartic.degree)
-        all_trials = curves_fit(subject_curves.fit_subject_curves(est.usable, quartic.degree))
-    else:
-        comparison = _degree_comparison(m, rt, weights)
-        own_curves = per_subject(est.cells, est.counts, est.correct, quartic.degree)
-        all_trials = fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4)
+    comparison, own_curves, all_trials = _by_method(est, levels, weights)
     ranked = [c for c in comparison if c.aic is not None]
     planned = _planned_levels(loaded.files) or sorted(m.tolist())
     sessions = trials.groupby(["subject", "session"])["simulated"].any()
@@ -232,6 +224,19 @@ def _degree_comparison(m: np.ndarray, rt: np.ndarray, weights: np.ndarray) -> li
             comparison.append(DegreeFit(degree, None if f.saturated else f.aic, None if f.saturated else f.bic, f.r2,
                                         f.saturated, leave_one_level_out(m, rt, degree), f.best_m))
     return comparison
+
+
+def _by_method(est, levels: list[LevelMean], weights: np.ndarray) -> tuple[list[DegreeFit], list[dict], PolyFit]:
+    """What the report adds to the fit, as the estimate's method makes it: the degree comparison,
+    each subject's own curve, and the curve of all trials (right or wrong first click)."""
+    degree = est.fit.degree
+    if est.method == "subject curves":
+        return (_curves_comparison(est.correct), subject_curves.per_subject(est.correct, degree),
+                curves_fit(subject_curves.fit_subject_curves(est.usable, degree)))
+    m = np.array([lv.m for lv in levels if lv.fitted])
+    rt = np.array([lv.mean_rt for lv in levels if lv.fitted])
+    return (_degree_comparison(m, rt, weights), per_subject(est.cells, est.counts, est.correct, degree),
+            fit_polynomial(m, np.array([lv.mean_rt_all for lv in levels if lv.fitted], float), 4))
 
 
 def _curves_comparison(correct: pd.DataFrame) -> list[DegreeFit]:
