@@ -26,10 +26,12 @@ def plot_rt(r: dict, path: Path) -> Path:
         ax.fill_between(b["band_m"], b["band_low"], b["band_high"], color="C0", alpha=0.15,
                         label="bootstrap band (pointwise, 2.5-97.5th percentiles)")
     xs = np.linspace(*q["tested_range"], 400)
+    curves = r.get("method") == "subject curves"
     ax.plot(xs, np.polyval(q["coef"][::-1], xs), c="C0",
-            label=f"degree-{q['degree']} fit" + (" (interpolates the means: no test)" if q["saturated"] else ""))
+            label=(f"mean of the subjects' own degree-{q['degree']} curves" if curves else f"degree-{q['degree']} fit")
+            + (" (interpolates the means: no test)" if q["saturated"] else ""))
     ax.errorbar(m, [p["mean_rt"] for p in lv], yerr=[p["se"] or 0 for p in lv], fmt="o", c="k", capsize=3,
-                label="mean RT ± SE")
+                label="mean RT ± SE (over whoever was shown the level: not fitted)" if curves else "mean RT ± SE")
     out = [p for p in r["per_level"] if not p["fitted"] and p["mean_rt"] is not None]
     if out:  # a level the fit leaves out (too few correct trials) is drawn hollow, never dropped without a mark
         ax.plot([p["m"] for p in out], [p["mean_rt"] for p in out], "o", mec="k", mfc="white",
