@@ -63,7 +63,7 @@ WORKER_TYPES = ("Jatos", "PersonalSingle", "PersonalMultiple", "GeneralSingle", 
 WEB = Path(__file__).parent / "web"
 SCRIPTS = ("adaptive.js", "gait-search.js", "experiment.js")  # the page's own, in the order it loads them
 # what a participant's page may download (study.json, its trial list, the clips): about 13 s on a
-# 10 Mbit/s line; the paper's design takes 2.8 MB, the adaptive design's 33 levels about 8 MB
+# 10 Mbit/s line; protocols/paper.toml takes 2.8 MB, protocols/adaptive.toml (33 levels) 10.0 MB
 DOWNLOAD_BUDGET_BYTES = 16_000_000
 JSPSYCH = WEB / "node_modules" / "jspsych"
 
@@ -257,23 +257,37 @@ def _write_export(protocol, stim, out, planned, *, files, put, observer, jatos, 
                    "seeds": {k: seed for k, (seed, _) in planned.items()}}
         put(tmp, "designs.json", json.dumps(designs, separators=(",", ":")).encode())
         own = _own_trial_lists(tmp, designs)
-        if len(clips) > DOWNLOAD_BUDGET_BYTES:
-            raise ExportError(f"the clips every trial can show take {len(clips) / 1e6:.1f} MB, over the page's "
-                              f"budget of {DOWNLOAD_BUDGET_BYTES / 1e6:g} MB (about "
-                              f"{DOWNLOAD_BUDGET_BYTES * 8 / 10e6:.0f} s on a 10 Mbit/s line): fewer targets or levels "
-                              "in the protocol's [stimuli]")
         if observer is not None:
             put(tmp, "autopilot.json", json.dumps({"sessions": _autopilot(stim, protocol, observer, planned),
                                                    "space_after_s": Autopilot.SPACE_AFTER_S},
                                                   separators=(",", ":")).encode())
         study = _study(protocol, stim, planned, index, files=dict(files, sessions=own), testing=testing)
         _page(tmp, protocol, study)
+        _check_download(page_download_bytes(tmp))
         if jatos:
             archive = jatos_archive(tmp, protocol.study.name, out)
             made(archive)
         out.with_name(out.name + ".jzip").unlink(missing_ok=True)
     if jatos:
         os.replace(archive, out.with_name(out.name + ".jzip"))
+
+
+def page_download_bytes(folder: Path) -> int:
+    """What a participant's page of the export in `folder` downloads at most: the clips, study.json
+    and the longest trial list (bytes)."""
+    study = json.loads((folder / "study.json").read_text())
+    files = study["files"]
+    return (files["clips"]["bytes"] + (folder / "study.json").stat().st_size
+            + max(f["bytes"] for f in files["sessions"].values()))
+
+
+def _check_download(size: int) -> None:
+    """ExportError where what a participant's page downloads (`size` bytes) is over DOWNLOAD_BUDGET_BYTES."""
+    if size > DOWNLOAD_BUDGET_BYTES:
+        raise ExportError(f"a participant's page would download {size / 1e6:.1f} MB (the clips every trial can "
+                          f"show, study.json and its trial list), over its budget of "
+                          f"{DOWNLOAD_BUDGET_BYTES / 1e6:g} MB (about {DOWNLOAD_BUDGET_BYTES * 8 / 10e6:.0f} s on a "
+                          "10 Mbit/s line): fewer targets or levels in the protocol's [stimuli]")
 
 
 def _own_trial_lists(tmp: Path, designs: dict) -> dict:
@@ -426,7 +440,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CommandError, ValueError, OSError) as err:
         return report(err, where=args.out)
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-    print(f"exported {len(subjects)} subjects x {len(sessions)} sessions to {out} ({size / 1e6:.1f} MB)"
+    print(f"exported {len(subjects)} subjects x {len(sessions)} sessions to {out} ({size / 1e6:.1f} MB; a "
+          f"participant's page downloads {page_download_bytes(out) / 1e6:.1f} MB, its budget "
+          f"{DOWNLOAD_BUDGET_BYTES / 1e6:g} MB)"
           f"{' with the model observer answers (autopilot)' if observer is not None else ''}")
     if archive is not None:
         print(f"JATOS study archive: {archive} (JATOS: Study > Import; link participants with ?subject=<label>)")

@@ -79,7 +79,7 @@ def test_an_export_over_the_pages_download_budget_is_refused(adaptive_set, tmp_p
     monkeypatch.setattr(exporting, "DOWNLOAD_BUDGET_BYTES", 100_000)
     assert main(["--protocol", str(proto), "--stimuli", str(stim.path), "--out", str(tmp_path / "export"),
                  "--subjects", "01"]) == 2
-    assert "over the page's budget of 0.1 MB" in capsys.readouterr().err and not (tmp_path / "export").exists()
+    assert "over its budget of 0.1 MB" in capsys.readouterr().err and not (tmp_path / "export").exists()
 
 
 def test_a_participant_returning_under_jatos_goes_on_choosing_from_their_history(adaptive_set, tmp_path):
