@@ -22,14 +22,19 @@ import pandas as pd
 from analysis.stats import estimate
 from core.jobs import map_jobs
 
-from .sessions import Simulator
+from .sessions import Simulator, session_rows
 
 DEGREE = 4
 
 
 def _subject_trials(sim: Simulator, subject: str, rng: np.random.Generator) -> pd.DataFrame:
-    """One simulated subject's trials in the columns `analysis.stats.estimate` reads."""
-    _, specs = sim.trials(subject)
+    """One simulated subject's trials in the columns `analysis.stats.estimate` reads (an adaptive
+    design's trial by trial, each level chosen from the answers before it, as `simulate` writes them)."""
+    seed, specs = sim.trials(subject)
+    if sim.protocol.design.kind == "adaptive":
+        rows = session_rows(sim, specs, seed, rng)
+        return pd.DataFrame({"subject": subject, "m": [r["m"] for r in rows], "rt": [r["rt"] for r in rows],
+                             "correct": [bool(r["correct"]) for r in rows], "practice": [r["practice"] for r in rows]})
     res = sim.answer(specs, rng)
     return pd.DataFrame({"subject": subject, "m": [float(s.m) for s in specs], "rt": res["rt"],
                          "correct": res["correct"].astype(bool), "practice": [s.practice for s in specs]})
@@ -39,7 +44,13 @@ def truth(sim: Simulator, subjects: int, seed: int) -> float:
     """The lowest point the study's fit finds on a large simulated sample: what its estimate aims at."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
     trials = pd.concat([_subject_trials(sim, f"truth{k}", rng) for k in range(subjects)], ignore_index=True)
-    return float(estimate(trials, n_boot=20, rng=rng, degree=DEGREE).fit.best_m)
+    return float(estimate(trials, n_boot=20, rng=rng, degree=DEGREE, method=_method(sim)).fit.best_m)
+
+
+def _method(sim: Simulator) -> str:
+    """How `analyze` fits the protocol's sessions (analysis/study.py: by the subjects' own curves for
+    the adaptive design)."""
+    return "subject curves" if sim.protocol.design.kind == "adaptive" else "level means"
 
 
 def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_boot: int = 4000,
@@ -48,17 +59,13 @@ def power_table(sim: Simulator, subjects: list[int], reps: int, seed: int, *, n_
     truth, how often a named best m's set excludes 0, and the estimate's spread.
 
     Every simulated study goes through `analysis.stats.estimate`, the cleaning, outlier rule, level
-    means, quartic and bootstrap of `analyze`. A protocol whose levels would make the quartic
+    means (the subjects' own curves for an adaptive design), quartic and bootstrap of `analyze`; an
+    adaptive session chooses its levels trial by trial, about 0.5 s a session of 144 trials, so its
+    studies take that much longer. A protocol whose levels would make the quartic
     saturated (as many coefficients as levels) is refused: such a fit tests nothing. The studies run
     on n_jobs workers (joblib's; a Dask cluster through its backend, docs/fast-builds.md), each on
     its own random stream, so the table is the same whatever n_jobs is.
     """
-    if sim.protocol.design.kind == "adaptive":
-        raise ValueError(f"{sim.protocol.path}: simulate power estimates a fixed design's power in this version "
-                         "(an adaptive session chooses its levels trial by trial, about 0.5 s a session, too slow "
-                         "for thousands of studies here); STATISTICS.md gives the adaptive design's coverage and "
-                         "width by study size (benchmarks/stat_adaptive_analysis.py), and simulate --stimuli ... "
-                         "--protocol ... writes its sessions for analyze")
     levels = sorted(sim.protocol.stimuli.levels)
     if len(levels) <= DEGREE + 1:
         raise ValueError(f"{sim.protocol.path}: {len(levels)} levels; a quartic through them has no residual degrees "
@@ -96,7 +103,7 @@ def _study(study: tuple, sim: Simulator, n_boot: int) -> dict | None:
     rng = np.random.default_rng(stream)
     trials = pd.concat([_subject_trials(sim, f"pw{n}r{r}s{k}", rng) for k in range(n)], ignore_index=True)
     try:
-        est = estimate(trials, n_boot=n_boot, rng=rng, degree=DEGREE)
+        est = estimate(trials, n_boot=n_boot, rng=rng, degree=DEGREE, method=_method(sim))
     except ValueError:
         return None
     if est.fit.saturated:

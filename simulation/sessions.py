@@ -74,7 +74,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force
         written = []
         for k, subject in enumerate(names):
             trial_seed, specs = sim.trials(subject)
-            rows = _rows(sim, specs, trial_seed, np.random.default_rng(streams[k]))
+            rows = session_rows(sim, specs, trial_seed, np.random.default_rng(streams[k]))
             started = stamp()
             meta = session_sidecar(sim.protocol, sim.stim, trial_seed, specs, simulated=True,
                                    Observer=sim.params.model_dump(),
@@ -89,7 +89,7 @@ def write_sessions(sim: Simulator, subjects: int, seed: int, out: Path, *, force
         return written
 
 
-def _rows(sim: Simulator, specs: list, seed: int, rng: np.random.Generator) -> list[dict]:
+def session_rows(sim: Simulator, specs: list, seed: int, rng: np.random.Generator) -> list[dict]:
     """The rows of one simulated session: answered all at once, or for an adaptive design trial by
     trial, each level chosen from the answers before it as run_session chooses it."""
     tr = sim.protocol.trial

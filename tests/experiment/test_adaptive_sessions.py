@@ -1,6 +1,6 @@
 """The adaptive design run by run_session and simulate (issue 47): the protocol's keys, the planned
 trials, each level chosen from the rows before it (live, resumed and simulated alike), analyze on
-adaptive and mixed folders, and simulate power saying it takes fixed designs only."""
+adaptive and mixed folders, and simulate power through analyze's fit of them."""
 import json
 import subprocess
 import sys
@@ -100,5 +100,8 @@ def test_simulate_chooses_as_run_session_does(adaptive_set, tmp_path):
     mixed = analyze(tmp_path, include_simulated=True, n_boot=100)
     assert mixed.method == "subject curves" and mixed.sessions == 4
     assert "2 sessions of the adaptive design and 2 of the fixed design" in " ".join(mixed.input.notes)
-    assert main(["power", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "2", "--reps", "2",
-                 "--out", str(tmp_path / "power")]) == 2
+    # power through analyze's own fit of adaptive sessions (the subjects' own curves)
+    assert main(["power", "--stimuli", str(stim.path), "--protocol", str(proto), "--subjects", "6", "--reps", "2",
+                 "--truth-subjects", "6", "--bootstrap", "50", "--jobs", "1", "--out", str(tmp_path / "power")]) == 0
+    power = (tmp_path / "power" / "power.csv").read_text().splitlines()
+    assert power[0].startswith("subjects,reps,studies_without_a_test") and power[1].startswith("6,2,")
