@@ -48,7 +48,7 @@ def min_levels(degree: int) -> int:
 def fit_subject_curves(correct: pd.DataFrame, degree: int) -> SubjectCurves:
     """Each subject's least-squares polynomial through their correct trials (subject, m, rt).
     ValueError when no subject holds min_levels(degree) distinct levels."""
-    coefs, names, dropped, cov, df = [], [], [], None, 0
+    coefs, names, dropped, last = [], [], [], None
     for subject, own in correct.groupby("subject", sort=True):
         m, rt = own["m"].to_numpy(float), own["rt"].to_numpy(float)
         distinct = len(np.unique(m))
@@ -58,17 +58,19 @@ def fit_subject_curves(correct: pd.DataFrame, degree: int) -> SubjectCurves:
                                    f"{min_levels(degree)})"})
             continue
         x = design(m, degree)
-        c, *_ = np.linalg.lstsq(x, rt, rcond=None)
-        coefs.append(c)
+        coefs.append(np.linalg.lstsq(x, rt, rcond=None)[0])
         names.append(str(subject))
-        df = len(rt) - (degree + 1)
-        cov = np.linalg.inv(x.T @ x) * float(np.sum((rt - x @ c) ** 2)) / max(df, 1)
+        last = (x, rt)
     if not coefs:
         raise ValueError(f"no subject has correct trials at {min_levels(degree)} or more levels: no curve of its own "
                          "can be fitted")
+    cov, df = None, 0
+    if len(coefs) == 1:  # one subject: its coefficients' covariance over its trials
+        x, rt = last
+        df = len(rt) - (degree + 1)
+        cov = np.linalg.inv(x.T @ x) * float(np.sum((rt - x @ coefs[0]) ** 2)) / max(df, 1)
     fitted = correct[correct["subject"].astype(str).isin(names)]
-    return SubjectCurves(names, np.array(coefs), cov if len(coefs) == 1 else None, df,
-                         np.unique(fitted["m"].to_numpy(float)), dropped)
+    return SubjectCurves(names, np.array(coefs), cov, df, np.unique(fitted["m"].to_numpy(float)), dropped)
 
 
 def functional(curves: SubjectCurves) -> Functional:

@@ -136,8 +136,12 @@ class LevelChooser:
         """The trial with its level chosen (a practice or fixed design's trial as it is)."""
         if spec.m is not None:
             return spec
-        c = choose(self.history, self.seed, self.settings)
+        c = self.next_choice()
         return replace(spec, m=c.m, achieved_m=self.achieved.get((spec.target, c.m)), choice=c)
+
+    def next_choice(self) -> Choice:
+        """The next main trial's level and the posterior that chose it, from the history so far."""
+        return choose(self.history, self.seed, self.settings)
 
     def add(self, row: dict) -> None:
         """A finished trial's row: a main trial's level and RT go into the history."""

@@ -36,7 +36,6 @@ from core.trial_schema import (
     COLUMNS,
     NAMES,
     SchemaError,
-    as_recorded,
     check_table,
     contradiction,
     session_paths,
@@ -44,9 +43,9 @@ from core.trial_schema import (
 )
 from stimuli.protocol import PLATFORM_IDS
 
-from ..adaptive import AdaptiveSettings, choose
+from ..adaptive import AdaptiveSettings
 from ..dataset import DatasetSource, check_study, prepare_dataset
-from ..design import TrialSpec
+from ..design import LevelChooser, TrialSpec
 from ..locks import session_lock
 from ..participants import add_participant
 from ..record_errors import RecordError
@@ -195,18 +194,17 @@ def _check_choices(session: OnlineSession, settings: AdaptiveSettings, seed: int
     """Each level the page chose is the one the lab's chooser (experiment/adaptive.py) chooses from
     the rows before it and the session's seed, by the same rule: OnlineImportError naming the first
     trial where it is not (another page, or rows edited)."""
-    history = []
+    chooser = LevelChooser(settings, seed, {})
     for k, row in enumerate(session.rows):
-        if row["practice"]:
-            continue
-        c = choose(history, seed & 0xFFFFFFFF, settings)
-        if (c.m, c.rule) != (float(row["m"]), row["level_rule"]):
-            where = session.row_sources[k] if k < len(session.row_sources) else session.source
-            raise OnlineImportError(f"{where}: trial {row['trial']}: the page chose m = {row['m']} "
-                                    f"({row['level_rule']}) where the lab's chooser (experiment/adaptive.py) chooses "
-                                    f"m = {c.m:g} ({c.rule}) from the rows before it; refused (another page's "
-                                    "algorithm, or rows edited)")
-        history.append((as_recorded(row["m"]), None if row["rt"] is None else as_recorded(row["rt"])))
+        if not row["practice"]:
+            c = chooser.next_choice()
+            if (c.m, c.rule) != (float(row["m"]), row["level_rule"]):
+                where = session.row_sources[k] if k < len(session.row_sources) else session.source
+                raise OnlineImportError(f"{where}: trial {row['trial']}: the page chose m = {row['m']} "
+                                        f"({row['level_rule']}) where the lab's chooser (experiment/adaptive.py) "
+                                        f"chooses m = {c.m:g} ({c.rule}) from the rows before it; refused (another "
+                                        "page's algorithm, or rows edited)")
+        chooser.add(row)
 
 
 def write(session: OnlineSession, export: Export, results: Path) -> str:
