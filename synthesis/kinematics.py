@@ -1,10 +1,16 @@
-"""Forward kinematics over frames and joints, compiled (numba, as the DTW is): a numpy loop over
-joints made one small matrix product per joint and per call, and a fit computes the positions of
-every take a dozen times."""
+"""Forward kinematics over frames and joints, and the quaternion products a walk's limits and pose
+vectors are made of, compiled (numba, as the DTW is): a numpy loop over joints made one small matrix
+product per joint and per call, and a fit computes the positions of every take a dozen times; a
+quaternion product in numpy is sixteen array operations and a stack, and a build's limits search
+makes tens of thousands of them on a few thousand rotations each.
+
+The products are numpy generalised ufuncs (they broadcast as numpy does) computing each component
+with the same operations in the same order as the numpy formulas they replace, with no fused
+multiply-add: the same bits (tests/synthesis/test_pose.py)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import guvectorize, njit
 
 
 def forward_kinematics(parents: np.ndarray, rotations: np.ndarray, translations: np.ndarray
@@ -45,3 +51,37 @@ def _chain(parents, rot, trans):
 def end_site_positions(glob_r: np.ndarray, glob_p: np.ndarray, parents: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(F, E, 3) End Site positions from their parents' global transforms and (E, 3) offsets."""
     return glob_p[:, parents] + np.einsum("feab,eb->fea", glob_r[:, parents], offsets)
+
+
+@guvectorize(["void(f8[:], f8[:], f8[:])"], "(n),(n)->(n)", nopython=True, cache=True)
+def quaternion_product(a, b, out):
+    """Unit quaternions (4,) a b, scalar last; the caller checks the last axis is 4."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+
+
+@guvectorize(["void(f8[:], f8[:], f8[:])"], "(n),(n)->(n)", nopython=True, cache=True)
+def cross_product(a, b, out):
+    """a x b of vectors (3,); the caller checks the last axis is 3."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@guvectorize(["void(f8[:], f8[:], f8[:])"], "(k),(n)->(n)", nopython=True, cache=True)
+def quaternion_rotation(q, v, out):
+    """Vector v (3,) turned by unit quaternion q (4,), scalar last: v + 2 w (u x v) + 2 u x (u x v)."""
+    ux, uy, uz, w = q[0], q[1], q[2], q[3]
+    a0 = uy * v[2] - uz * v[1]
+    a1 = uz * v[0] - ux * v[2]
+    a2 = ux * v[1] - uy * v[0]
+    b0 = uy * a2 - uz * a1
+    b1 = uz * a0 - ux * a2
+    b2 = ux * a1 - uy * a0
+    out[0] = v[0] + 2.0 * (w * a0 + b0)
+    out[1] = v[1] + 2.0 * (w * a1 + b1)
+    out[2] = v[2] + 2.0 * (w * a2 + b2)

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .inplace import subtree
+from .limit_speeds import box_within_caps, within_caps
 from .pose import Pose, compose, cross, rotate, tangent
 from .skeleton import Skeleton
 
@@ -342,26 +343,26 @@ class PoseRange:
         bones, cap, bend_cap = self.bones[js][:, None], caps[js][:, None], bend_caps[js][:, None]
         bent = np.linalg.norm(self.bend_out[js], axis=-1) > 1e-9
 
-        def final(sel: np.ndarray, u: np.ndarray, bend: bool = True) -> np.ndarray:
+        def final(sel: np.ndarray, u: np.ndarray) -> np.ndarray:
             """(F, m, K, 4) the joints `sel` (m,) (of js) with shares u (m, K) of their extra deviation,
-            kept within the box and (bend) the bend range: what is shipped."""
+            kept within the box and the bend range: what is shipped."""
             kept = soft_limit(base[:, sel, None] + u[None, :, :, None] * extra[:, sel, None], base[:, sel, None],
                               self.lo[js[sel]][:, None], self.hi[js[sel]][:, None], width=SOFT_DEG)
-            q = self._rotations(kept, js[sel])
-            return self._bend_limited(js[sel], own_bend[:, sel], q) if bend else q
+            return self._bend_limited(js[sel], own_bend[:, sel], self._rotations(kept, js[sel]))
 
         def fits(sel: np.ndarray, q: np.ndarray) -> np.ndarray:
             """(m, K) whether the joints `sel`'s rotations q (F, m, K, 4) keep them within their caps."""
-            w = q if above is None else compose(above[:, sel, None], q)
-            fast = np.concatenate([angular_speeds(w, times).max(axis=0)[..., None],
-                                   direction_speeds(w, bones[sel], times).max(axis=0)], axis=-1)  # (m, K, 1 + C)
-            ok = np.all(fast <= cap[sel] + 1e-9, axis=-1)
-            rate = _bend_rate(q, times, self, js[sel])
-            return ok & (~bent[sel, None] | (rate <= bend_cap[sel] + 1e-9))
+            return within_caps(q, None if above is None else above[:, sel], times, bones=bones[sel, 0],
+                               caps=cap[sel, 0], bend_caps=bend_cap[sel, 0],
+                               bends=(self.bend_in[js[sel]], np.where(bent[sel, None], self.bend_out[js[sel]], 0.0)))
 
         def within(sel: np.ndarray, u: np.ndarray) -> np.ndarray:
             """(m, K) whether the joints `sel` with shares u (m, K), box-limited, stay within their caps."""
-            return fits(sel, final(sel, u, bend=False))
+            j = js[sel]
+            return box_within_caps((base[:, sel], extra[:, sel]), u, None if above is None else above[:, sel], times,
+                                   box=(self.lo[j], self.hi[j], self.axes[j], self.mean_rotations[j], SOFT_DEG),
+                                   bones=bones[sel, 0], caps=cap[sel, 0], bend_caps=bend_cap[sel, 0],
+                                   bends=(self.bend_in[j], np.where(bent[sel, None], self.bend_out[j], 0.0)))
 
         every = np.arange(len(js))
         # none of its extra deviation, and all it may keep, in one test
@@ -434,12 +435,6 @@ def bend_speeds(rotations: np.ndarray, times: np.ndarray, bend_in: np.ndarray, b
     rotations (F, J, 4) at `times` (F,) s; 0 for joints without a bend."""
     size = np.abs(_bend(rotations, bend_in, bend_out, axis))
     return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None]).max(axis=0)
-
-
-def _bend_rate(q: np.ndarray, times: np.ndarray, rng: "PoseRange", js: np.ndarray) -> np.ndarray:
-    """(m, K) the fastest joints js' (m,) bends open or close (deg/s) for rotations q (F, m, K, 4) at `times`."""
-    size = np.abs(_bend(q, rng.bend_in[js][:, None], rng.bend_out[js][:, None], rng.bend_axis[js][:, None]))
-    return (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None, None]).max(axis=0)
 
 
 def _bones(sk: Skeleton) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .kinematics import end_site_positions, forward_kinematics
+from .kinematics import cross_product, end_site_positions, forward_kinematics, quaternion_product, quaternion_rotation
 from .motion import Motion
 from .skeleton import Skeleton
 
@@ -78,29 +78,28 @@ class Pose:
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternion products a b (..., 4), scalar last, broadcast: b turned by a, as scipy's
-    ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-15, tested). numpy's own: scipy
-    1.17's Rotation.__mul__ takes 1.5 ms for 2,000 rotations, and a walk's pose vector, its limits
-    and its seam compose thousands of times in a build."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+    ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-15, tested). Compiled
+    (:func:`synthesis.kinematics.quaternion_product`): scipy 1.17's Rotation.__mul__ takes 1.5 ms for
+    2,000 rotations, and a walk's pose vector, its limits and its seam compose thousands of times in a build."""
+    return quaternion_product(_last(a, 4, "quaternions"), _last(b, 4, "quaternions"))
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors v (..., 3) turned by unit quaternions q (..., 4), scalar last, broadcast (scipy's
     ``Rotation.from_quat(q).apply(v)``): v + 2 w (q x v) + 2 q x (q x v)."""
-    u, w = q[..., :3], q[..., 3:]
-    uv = cross(u, v)
-    return v + 2.0 * (w * uv + cross(u, uv))
+    return quaternion_rotation(_last(q, 4, "quaternions"), _last(v, 3, "vectors"))
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (3), broadcast (numpy's cross, without its overhead in a hot loop)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    return cross_product(_last(a, 3, "vectors"), _last(b, 3, "vectors"))
+
+
+def _last(x: np.ndarray, size: int, what: str) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 0 or x.shape[-1] != size:
+        raise ValueError(f"{what} must have {size} components on their last axis, got shape {x.shape}")
+    return x
 
 
 def inverse(q: np.ndarray) -> np.ndarray:

@@ -210,3 +210,81 @@ def test_without_limits_m4_is_the_maths_alone(real_space):
     syn = s.synthesise(w, 4.0)
     assert not syn.limited.binds and not syn.binds
     assert syn.duration_factor == 2.0 and syn.timing_share == 1.0
+
+
+def test_the_compiled_speed_test_passes_and_fails_as_the_numpy_speeds_say():
+    # the limits' search tests candidates with synthesis.limit_speeds; the speeds it compares are
+    # measured here by the numpy functions the range is fitted with, on random turning joints
+    from synthesis.limit_speeds import within_caps
+    from synthesis.limits import _bend, angular_speeds, direction_speeds
+    from synthesis.pose import compose
+
+    rng = np.random.default_rng(5)
+    frames, m, k = 40, 3, 6
+    times = np.cumsum(rng.uniform(0.02, 0.04, frames))
+    drift = rng.normal(scale=0.05, size=(frames, m, k, 3)).cumsum(axis=0)
+    q = Rotation.from_rotvec(drift.reshape(-1, 3)).as_quat().reshape(frames, m, k, 4)
+    above = Rotation.from_rotvec(rng.normal(scale=0.05, size=(frames, m, 3)).cumsum(axis=0).reshape(-1, 3)
+                                 ).as_quat().reshape(frames, m, 4)
+    bones = rng.normal(size=(m, 2, 3)) * 10
+    bones[1, 1] = 0.0  # a padded bone: no speed
+    bend_in, bend_out = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
+    bend_out[2] = 0.0  # no outgoing bone: no bend
+    world = compose(above[:, :, None], q)
+    fast = np.concatenate([angular_speeds(world, times).max(axis=0)[..., None],
+                           direction_speeds(world, bones[:, None], times).max(axis=0)], axis=-1)  # (m, k, 3)
+    size = np.abs(_bend(q, bend_in[:, None], bend_out[:, None], np.ones((m, 1, 3))))
+    bend_rate = (np.abs(np.diff(size, axis=0)) / np.diff(times)[:, None, None]).max(axis=0)  # (m, k)
+    # caps between the candidates' speeds: some pass, some fail, on each measure in turn
+    for which in range(4):
+        caps = np.full((m, 3), np.inf)
+        bend_caps = np.full(m, np.inf)
+        if which < 3:
+            caps[:, which] = np.median(fast[:, :, which], axis=1)
+            want = fast[:, :, which] <= caps[:, which, None] + 1e-9
+        else:
+            bend_caps[:] = np.median(bend_rate, axis=1)
+            want = (bend_rate <= bend_caps[:, None] + 1e-9) | (np.arange(m) == 2)[:, None]
+        got = within_caps(q, above, times, bones=bones, caps=caps, bends=(bend_in, bend_out), bend_caps=bend_caps)
+        np.testing.assert_array_equal(got, want)
+        assert want.any() and not want.all()
+    # a root (no parent) turns as its own rotations say; a speed that is not a number fails
+    caps = np.full((m, 3), np.inf)
+    caps[:, 0] = np.median(angular_speeds(q, times).max(axis=0), axis=1)
+    got = within_caps(q, None, times, bones=bones, caps=caps, bends=(bend_in, bend_out), bend_caps=np.full(m, np.inf))
+    np.testing.assert_array_equal(got, angular_speeds(q, times).max(axis=0) <= caps[:, :1] + 1e-9)
+    q[5, 0, 0] = np.nan
+    assert not within_caps(q, None, times, bones=bones, caps=np.full((m, 3), np.inf), bends=(bend_in, bend_out),
+                           bend_caps=np.full(m, np.inf))[0, 0]
+
+
+def test_the_compiled_box_search_tests_the_rotations_the_box_gives():
+    # the search's candidates are box-limited rotations never made as arrays: made here in numpy
+    # (soft_limit, scipy's rotation vectors, the quaternion product) and tested as such
+    from synthesis.limit_speeds import box_within_caps, within_caps
+    from synthesis.pose import compose
+
+    rng = np.random.default_rng(8)
+    frames, m = 30, 3
+    times = np.arange(frames) / 30.0
+    base = np.cumsum(rng.normal(scale=1.0, size=(frames, m, 3)), axis=0)
+    extra = np.cumsum(rng.normal(scale=1.5, size=(frames, m, 3)), axis=0)
+    shares = np.tile(np.linspace(0, 1, 9), (m, 1))
+    lo, hi = base.min(axis=0) - 2.0, base.max(axis=0) + 2.0  # a box the walker is inside
+    axes = Rotation.random(m, random_state=rng).as_matrix()
+    means = Rotation.random(m, random_state=rng).as_quat()
+    kept = soft_limit(base[:, :, None] + shares[None, :, :, None] * extra[:, :, None], base[:, :, None],
+                      lo[:, None], hi[:, None], width=5.0)
+    assert (kept != base[:, :, None] + shares[None, :, :, None] * extra[:, :, None]).any()  # the box binds
+    rotvec = np.einsum("fmka,mab->fmkb", kept, axes)
+    q = compose(means[:, None], Rotation.from_rotvec(rotvec.reshape(-1, 3), degrees=True).as_quat().reshape(
+        rotvec.shape[:-1] + (4,)))
+    bones, bends = rng.normal(size=(m, 1, 3)), (rng.normal(size=(m, 3)), rng.normal(size=(m, 3)))
+    speed = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q[:-1] * q[1:], axis=-1)), 0, 1))) * 30.0
+    caps = np.full((m, 2), np.inf)
+    caps[:, 0] = np.median(speed.max(axis=0), axis=1)
+    want = within_caps(q, None, times, bones=bones, caps=caps, bends=bends, bend_caps=np.full(m, np.inf))
+    assert want.any() and not want.all()
+    got = box_within_caps((base, extra), shares, None, times, box=(lo, hi, axes, means, 5.0), bones=bones, caps=caps,
+                          bends=bends, bend_caps=np.full(m, np.inf))
+    np.testing.assert_array_equal(got, want)

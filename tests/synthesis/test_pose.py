@@ -4,7 +4,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from synthesis import Pose, demo_walkers
-from synthesis.pose import compose, inverse, rotate, tangent
+from synthesis.pose import compose, cross, inverse, rotate, tangent
 
 
 def test_the_quaternion_helpers_are_scipys():
@@ -24,6 +24,31 @@ def test_the_quaternion_helpers_are_scipys():
     mean = Rotation.from_quat(np.broadcast_to(per_joint, frames.shape).reshape(-1, 4))
     np.testing.assert_allclose(got, (mean.inv() * Rotation.from_quat(frames.reshape(-1, 4))).as_rotvec(degrees=True),
                                atol=1e-9)
+
+
+def _numpy_product(a, b):
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def test_the_compiled_products_give_the_numpy_formulas_bits_broadcast():
+    # the compiled kernels replaced these array formulas: a set built before and after is the same
+    # file for file only where every bit is
+    rng = np.random.default_rng(11)
+    above, q = rng.normal(size=(30, 4, 1, 4)), rng.normal(size=(30, 4, 17, 4))
+    v = rng.normal(size=(30, 4, 17, 3))
+    assert np.array_equal(compose(above, q), _numpy_product(np.broadcast_to(above, q.shape), q))
+    assert np.array_equal(cross(q[..., :3], v), np.cross(q[..., :3], v))
+    uv = np.cross(above[..., :3], v)
+    want = v + 2.0 * (above[..., 3:] * uv + np.cross(above[..., :3], uv))
+    assert np.array_equal(rotate(above, v), want)
+    assert compose([0, 0, 0, 1], [0, 0, 0, 1]).tolist() == [0.0, 0.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match="4 components on their last axis, got shape \\(5, 3\\)"):
+        compose(np.zeros((5, 3)), np.zeros((5, 4)))
+    with pytest.raises(ValueError, match="vectors must have 3"):
+        rotate(np.zeros(4), np.zeros(4))
 
 
 def test_a_motions_rotations_are_converted_once_and_handed_out_as_copies():
