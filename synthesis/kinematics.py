@@ -6,8 +6,12 @@ makes tens of thousands of them on a few thousand rotations each.
 
 The products are numpy generalised ufuncs (they broadcast as numpy does) computing each component
 with the same operations in the same order as the numpy formulas they replace, with no fused
-multiply-add: the same bits (tests/synthesis/test_pose.py)."""
+multiply-add: the same bits (tests/synthesis/test_pose.py). They are made on first use (loading
+them from numba's cache takes 0.3 s: a command that never turns a joint, a rebuild from the cache,
+never pays it)."""
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 from numba import guvectorize, njit
@@ -53,7 +57,18 @@ def end_site_positions(glob_r: np.ndarray, glob_p: np.ndarray, parents: np.ndarr
     return glob_p[:, parents] + np.einsum("feab,eb->fea", glob_r[:, parents], offsets)
 
 
-@guvectorize(["void(f8[:], f8[:], f8[:])"], "(n),(n)->(n)", nopython=True, cache=True)
+_SIGNATURES = ["void(f8[:], f8[:], f8[:])"]
+
+
+@functools.cache
+def products() -> tuple:
+    """(quaternion_product, cross_product, quaternion_rotation) as gufuncs: (a, b) -> a b for
+    quaternions (..., 4); (a, b) -> a x b for vectors (..., 3); (q, v) -> v turned by q."""
+    make = lambda kernel, layout: guvectorize(_SIGNATURES, layout, nopython=True, cache=True)(kernel)
+    return (make(quaternion_product, "(n),(n)->(n)"), make(cross_product, "(n),(n)->(n)"),
+            make(quaternion_rotation, "(k),(n)->(n)"))
+
+
 def quaternion_product(a, b, out):
     """Unit quaternions (4,) a b, scalar last; the caller checks the last axis is 4."""
     ax, ay, az, aw = a[0], a[1], a[2], a[3]
@@ -64,7 +79,6 @@ def quaternion_product(a, b, out):
     out[3] = aw * bw - ax * bx - ay * by - az * bz
 
 
-@guvectorize(["void(f8[:], f8[:], f8[:])"], "(n),(n)->(n)", nopython=True, cache=True)
 def cross_product(a, b, out):
     """a x b of vectors (3,); the caller checks the last axis is 3."""
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -72,7 +86,6 @@ def cross_product(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@guvectorize(["void(f8[:], f8[:], f8[:])"], "(k),(n)->(n)", nopython=True, cache=True)
 def quaternion_rotation(q, v, out):
     """Vector v (3,) turned by unit quaternion q (4,), scalar last: v + 2 w (u x v) + 2 u x (u x v)."""
     ux, uy, uz, w = q[0], q[1], q[2], q[3]

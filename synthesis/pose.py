@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .kinematics import cross_product, end_site_positions, forward_kinematics, quaternion_product, quaternion_rotation
+from .kinematics import end_site_positions, forward_kinematics, products
 from .motion import Motion
 from .skeleton import Skeleton
 
@@ -79,20 +79,20 @@ class Pose:
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternion products a b (..., 4), scalar last, broadcast: b turned by a, as scipy's
     ``Rotation.from_quat(a) * Rotation.from_quat(b)`` gives it (to 1e-15, tested). Compiled
-    (:func:`synthesis.kinematics.quaternion_product`): scipy 1.17's Rotation.__mul__ takes 1.5 ms for
+    (:func:`synthesis.kinematics.products`): scipy 1.17's Rotation.__mul__ takes 1.5 ms for
     2,000 rotations, and a walk's pose vector, its limits and its seam compose thousands of times in a build."""
-    return quaternion_product(_last(a, 4, "quaternions"), _last(b, 4, "quaternions"))
+    return products()[0](_last(a, 4, "quaternions"), _last(b, 4, "quaternions"))
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors v (..., 3) turned by unit quaternions q (..., 4), scalar last, broadcast (scipy's
     ``Rotation.from_quat(q).apply(v)``): v + 2 w (q x v) + 2 q x (q x v)."""
-    return quaternion_rotation(_last(q, 4, "quaternions"), _last(v, 3, "vectors"))
+    return products()[2](_last(q, 4, "quaternions"), _last(v, 3, "vectors"))
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (3), broadcast (numpy's cross, without its overhead in a hot loop)."""
-    return cross_product(_last(a, 3, "vectors"), _last(b, 3, "vectors"))
+    return products()[1](_last(a, 3, "vectors"), _last(b, 3, "vectors"))
 
 
 def _last(x: np.ndarray, size: int, what: str) -> np.ndarray:
