@@ -5,10 +5,11 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from .kinematics import end_site_positions, forward_kinematics
 from .skeleton import Skeleton
+
+# scipy's rotations and the compiled kinematics are imported where a walk is first posed: a command
+# that only lists or digests takes (a rebuild from the cache) never loads them (0.45 s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,6 +90,7 @@ class Motion:
     # ------------------------------------------------------------------ forward kinematics
     def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """Global rotation matrices (frames, joints, 3, 3) and positions (frames, joints, 3)."""
+        from .kinematics import forward_kinematics
         return forward_kinematics(self.skeleton.parents, self._local_matrices, self.translations())
 
     def positions(self, end_sites: bool = False) -> np.ndarray:
@@ -99,6 +101,7 @@ class Motion:
         glob_r, glob_p = self.global_transforms()
         if not end_sites or len(self.skeleton.end_sites) == 0:
             return glob_p
+        from .kinematics import end_site_positions
         ends = end_site_positions(glob_r, glob_p, self.skeleton.end_sites, self.skeleton.end_offsets)
         return np.concatenate([glob_p, ends], axis=1)
 
@@ -111,6 +114,7 @@ class Motion:
 
         Euler angles are unwrapped over time so that curves in an animation editor stay continuous.
         """
+        from scipy.spatial.transform import Rotation
         rotations = np.asarray(rotations, dtype=float)
         translations = np.asarray(translations, dtype=float)
         n = rotations.shape[0]
