@@ -30,6 +30,7 @@ joint), ``LowerArm`` (elbow), ``Hand`` (wrist), ``UpperLeg`` (hip joint), ``Lowe
 """
 from __future__ import annotations
 
+import functools
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -37,7 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .figure_frames import in_joint_frames, world_frames
 from .joint_map import (
+    END_JOINTS,
     FIGURE_NAMES,
     FIGURE_PARENTS,
     CaptureError,
@@ -61,7 +64,6 @@ TEMPLATE = np.array([
     [-4, 17, 0], [-13, 0, 0], [0, -28, 0], [0, -25, 0],
     [9, -6, 0], [0, -43, 0], [0, -42, 0], [0, -7, 13],
     [-9, -6, 0], [0, -43, 0], [0, -42, 0], [0, -7, 13]], dtype=float)
-END_JOINTS = (4, 8, 12, 16, 20)  # Head, Hand_L, Hand_R, Toes_L, Toes_R
 TEMPLATE_ENDS = np.array([[0, 14, 1], [0, -17, 0], [0, -17, 0], [0, 0, 6], [0, 0, 6]], dtype=float)
 # where a missing joint goes on the line from its figure parent to its figure child (the template's share)
 _FILL_AT = {"Spine": 0.4, "Neck": 0.7, "Shoulder_L": 0.55, "Shoulder_R": 0.55, "Toes_L": 0.7, "Toes_R": 0.7}
@@ -199,21 +201,15 @@ def _figure_points(glob_p: np.ndarray, roles: dict, tips: dict, frames: int) -> 
 def _figure_pose(pose: Pose, point: np.ndarray, end_point: np.ndarray, tips: dict, *, height: float) -> Pose:
     """The figure's pose (its skeleton's bones the median over frames) that puts its joints at `point`."""
     n, frames = len(FIGURE_NAMES), pose.n_frames
-    world = _frames(point, end_point)
-    parents = np.array(FIGURE_PARENTS)
+    local_r, bones, ends = in_joint_frames(_frames(point, end_point), point, end_point)
     offsets, end_offsets = np.zeros((n, 3)), np.zeros((len(END_JOINTS), 3))
     # a bone in its joint's frame: the median over frames (a folded joint may bend)
-    bones = (point[:, 1:] - point[:, parents[1:]])[:, :, None, :] @ world[:, parents[1:]]
-    offsets[1:] = np.median(bones[:, :, 0], axis=0)
+    offsets[1:] = np.median(bones[:, 1:], axis=0)
     for e, f in enumerate(END_JOINTS):
-        if tips[f] is None:  # no End Site: the template's, for the walker's height
-            local = TEMPLATE_ENDS[e] * height / 170.0
-        else:
-            local = np.median(((end_point[:, e] - point[:, f])[:, None, :] @ world[:, f])[:, 0], axis=0)
+        # no End Site: the template's, for the walker's height
+        local = TEMPLATE_ENDS[e] * height / 170.0 if tips[f] is None else np.median(ends[:, e], axis=0)
         # a stub of an End Site is none (synthesis.retarget.STUB_CM)
         end_offsets[e] = local if np.linalg.norm(local) >= STUB_CM else 0.0
-    local_r = world.copy()
-    local_r[:, 1:] = world[:, parents[1:]].transpose(0, 1, 3, 2) @ world[:, 1:]
     trans = np.broadcast_to(offsets, (frames, n, 3)).copy()
     trans[:, 0] = point[:, 0]
     # products of orthonormal frames: scipy's check of each for orthogonality cost 20 times the conversion
@@ -226,9 +222,6 @@ def _figure_pose(pose: Pose, point: np.ndarray, end_point: np.ndarray, tips: dic
 # limb's from the plane it bends in (hip-knee-ankle, shoulder-elbow-wrist), the pelvis's or chest's
 # left-right axis taking over as the limb straightens: the two count alike at a bend whose sine is this
 _PLANE_WEIGHT = np.sin(np.radians(15.0))
-_ARMS = ((5, 6, 7, 8), (9, 10, 11, 12))  # Shoulder, UpperArm, LowerArm, Hand
-_LEGS = ((13, 14, 15, 16), (17, 18, 19, 20))  # UpperLeg, LowerLeg, Foot, Toes
-_HEAD_END = END_JOINTS.index(4)
 
 
 def _check_sides(name: str, point: np.ndarray, fps: float, capture_names: dict) -> None:
@@ -258,81 +251,37 @@ def _frames(point: np.ndarray, end_point: np.ndarray) -> np.ndarray:
     (point (F, 21, 3), end_point (F, 5, 3), NaN where a capture has no End Site), not from the
     file's joint frames: the same movement gives the same rotations whatever the rig, its rest pose
     and joint orients. Each is the turn from the joint's frame in the template's rest pose
-    (:data:`TEMPLATE`, where every rotation is the identity) to its frame now: the pelvis and the
-    chest from their bones (least squares), every other joint from its bone and a twist reference
-    (:func:`_joint_frames`)."""
-    now, follows = _joint_frames(point, end_point)
-    world = now @ _REST_FRAMES.transpose(0, 2, 1)
-    for j in np.flatnonzero(follows.any(axis=0)):  # parents first: a joint with no end to go by turns with its parent
-        world[follows[:, j], j] = world[follows[:, j], FIGURE_PARENTS[j]]
-    return world
+    (:data:`TEMPLATE`, where every rotation is the identity) to its frame now
+    (:func:`_joint_frames`); a joint whose bone has no end to go by turns with its parent."""
+    return _joint_frames(point, end_point, rest=_rest_frames())
 
 
-def _joint_frames(point: np.ndarray, end_point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(F, 21, 3, 3) an orthonormal frame per joint from positions (F, 21, 3) and End Sites
-    (F, 5, 3): the pelvis's and the chest's the least-squares turn of the template's bones onto
-    theirs, every other joint's with columns its twist reference made square to its bone, the bone,
-    their cross product; and (F, 21) where a joint's bone has no end to go by (it turns with its parent)."""
-    out = np.broadcast_to(np.eye(3), (len(point), len(FIGURE_NAMES), 3, 3)).copy()
+def _joint_frames(point: np.ndarray, end_point: np.ndarray, *, rest: np.ndarray) -> np.ndarray:
+    """(F, 21, 3, 3) each joint's orthonormal frame from positions (F, 21, 3) and End Sites (F, 5, 3),
+    turned from its frame in the rest pose `rest` (21, 3, 3): the pelvis's and the chest's the
+    least-squares turn of the template's bones onto theirs; every other joint's columns its twist
+    reference made square to its bone, the bone, their cross product. A limb's twist reference is the
+    unit normal of the plane it bends in, never against the side its knee or elbow bends about (the
+    normal keeps only its part across it), blended into that side as the limb straightens with weight
+    s^2 / (s^2 + w^2) for the normal (s the sine of the bend, w :data:`_PLANE_WEIGHT`), so a bent
+    limb's two bones share the normal and its middle joint turns about it alone; the clavicles' is the
+    chest's up, the spine's the body's left between pelvis and chest, the neck's and head's the
+    chest's left (compiled: :mod:`synthesis.figure_frames`)."""
     hips = best_rotation(TEMPLATE[None, [1, 13, 17]], point[:, [1, 13, 17]] - point[:, :1])
     chest = best_rotation(TEMPLATE[None, [3, 5, 9]], point[:, [3, 5, 9]] - point[:, 2:3])
-    out[:, 0], out[:, 2] = hips, chest
-    across = hips[:, :, 0] + chest[:, :, 0]  # the body's left, between pelvis and chest
-    joints, bones, refs = [1, 3, 4], [point[:, 2] - point[:, 1], point[:, 4] - point[:, 3],
-                                      end_point[:, _HEAD_END] - point[:, 4]], [across, chest[:, :, 0], chest[:, :, 0]]
-    for (clavicle, upper, lower, hand), e in zip(_ARMS, (1, 2)):
-        ref = _bend_plane(point[:, upper], point[:, lower], point[:, hand], -chest[:, :, 0])
-        joints += [clavicle, upper, lower, hand]
-        bones += [point[:, upper] - point[:, clavicle], point[:, lower] - point[:, upper],
-                  point[:, hand] - point[:, lower], end_point[:, e] - point[:, hand]]
-        refs += [chest[:, :, 1], ref, ref, ref]
-    for (thigh, shank, foot, toes), e in zip(_LEGS, (3, 4)):
-        ref = _bend_plane(point[:, thigh], point[:, shank], point[:, foot], hips[:, :, 0])
-        joints += [thigh, shank, foot, toes]
-        bones += [point[:, shank] - point[:, thigh], point[:, foot] - point[:, shank],
-                  point[:, toes] - point[:, foot], end_point[:, e] - point[:, toes]]
-        refs += [ref] * 4
-    bone, ref = np.stack(bones, axis=1), np.stack(refs, axis=1)
-    ok = np.isfinite(bone).all(axis=-1) & (np.linalg.norm(np.nan_to_num(bone), axis=-1) > 1e-9)
-    follows = np.zeros(out.shape[:2], dtype=bool)
-    follows[:, joints] = ~ok
-    out[:, joints] = np.where(ok[..., None, None], _frame(np.where(ok[..., None], bone, [0.0, 1.0, 0.0]), ref),
-                              out[:, joints])
-    return out, follows
+    return world_frames(point, end_point, hips, chest, rest=rest, plane_weight=_PLANE_WEIGHT)
 
 
-def _bend_plane(top: np.ndarray, joint: np.ndarray, end: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """(F, 3) a limb's twist reference: the unit normal of the plane it bends in (top-joint-end),
-    never against `fallback` (F, 3) (the side a knee or elbow bends about: a limb bent the other way
-    keeps only the normal's part across it), blended into `fallback` as the limb straightens, with
-    weight s^2 / (s^2 + w^2) for the normal (s: the sine of the bend, w: :data:`_PLANE_WEIGHT`), so a
-    bent limb's two bones share the normal and its middle joint turns about it alone."""
-    unit = lambda v: v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-    normal = np.cross(unit(joint - top), unit(end - joint))
-    sine2 = np.sum(normal * normal, axis=-1, keepdims=True)
-    fb = unit(fallback)
-    normal = unit(normal)
-    normal = normal - np.minimum(np.sum(normal * fb, axis=-1, keepdims=True), 0.0) * fb
-    weight = sine2 / (sine2 + _PLANE_WEIGHT ** 2)
-    return weight * normal + (1.0 - weight) * fb
-
-
-def _frame(bone: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """(F, 3, 3) orthonormal frames, columns: `ref` (F, 3) made square to `bone` (F, 3), the bone,
-    their cross product."""
-    y = bone / np.linalg.norm(bone, axis=-1, keepdims=True)
-    x = ref - np.sum(ref * y, axis=-1, keepdims=True) * y
-    x /= np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
-    return np.stack([x, y, np.cross(x, y)], axis=-1)
-
-
-def _template_frames() -> np.ndarray:
+@functools.cache
+def _rest_frames() -> np.ndarray:
     """(21, 3, 3) every joint's frame in the template's rest pose (:func:`_joint_frames`)."""
     rest = np.zeros((len(FIGURE_NAMES), 3))
     for f in range(1, len(FIGURE_NAMES)):
         rest[f] = rest[FIGURE_PARENTS[f]] + TEMPLATE[f]
-    return _joint_frames(rest[None], (rest[list(END_JOINTS)] + TEMPLATE_ENDS)[None])[0][0]
-
+    frames = _joint_frames(rest[None], (rest[list(END_JOINTS)] + TEMPLATE_ENDS)[None],
+                           rest=np.broadcast_to(np.eye(3), (len(FIGURE_NAMES), 3, 3)))[0]
+    frames.setflags(write=False)
+    return frames
 
 
 def typical_rotations(poses: list[Pose], filled: list[tuple[str, ...]]) -> np.ndarray:
@@ -442,4 +391,3 @@ def _up_axis(name: str, positions: np.ndarray, roles: dict, up: str) -> tuple[st
     return up, _arc(vec[None], np.array([[0.0, 1.0, 0.0]]))[0].round(12)
 
 
-_REST_FRAMES = _template_frames()  # after the helpers it is computed with

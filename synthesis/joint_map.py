@@ -34,6 +34,7 @@ FIGURE_NAMES = ("Hips", "Spine", "Chest", "Neck", "Head",
                 "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
                 "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R")
 FIGURE_PARENTS = (-1, 0, 1, 2, 3, 2, 5, 6, 7, 2, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19)
+END_JOINTS = (4, 8, 12, 16, 20)  # the figure's joints with an End Site: Head, Hand_L, Hand_R, Toes_L, Toes_R
 # roles a skeleton may lack: the figure places them between their neighbours (toes only where the
 # ankle has an End Site to go by)
 FILLABLE = ("Spine", "Neck", "Shoulder_L", "Shoulder_R", "Toes_L", "Toes_R")

@@ -636,3 +636,28 @@ def test_a_rig_named_mirrored_is_refused_and_a_side_swap_mid_take_is_named(real_
                                             r"in bone\d+ is on the left at .* s and on the right at .* s"):
         by_structure(take.skeleton, points, take.fps, m.name)
     assert by_structure(take.skeleton, points[:half], take.fps, m.name)  # the first half alone is a body
+
+
+def test_the_compiled_joint_frames_are_turns_along_each_bone_and_follow_the_parent_without_one():
+    # synthesis.figure_frames: checked by what a frame must be, not by the arithmetic that makes it
+    from synthesis.figure import _joint_frames
+    from synthesis.joint_map import END_JOINTS, FIGURE_PARENTS
+
+    rng = np.random.default_rng(4)
+    point = rng.normal(size=(40, 21, 3)) * 20
+    ends = point[:, list(END_JOINTS)] + rng.normal(size=(40, 5, 3)) * 5
+    ends[:, 1] = np.nan  # the left hand has no End Site: it turns with its forearm
+    frames = _joint_frames(point, ends, rest=np.broadcast_to(np.eye(3), (21, 3, 3)))
+    np.testing.assert_allclose(frames.transpose(0, 1, 3, 2) @ frames, np.broadcast_to(np.eye(3), frames.shape),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(frames), 1.0, atol=1e-12)
+    hand, forearm = FIGURE_NAMES.index("Hand_L"), FIGURE_NAMES.index("LowerArm_L")
+    np.testing.assert_array_equal(frames[:, hand], frames[:, forearm])
+    children = {p: c for c, p in enumerate(FIGURE_PARENTS) if c and p not in (0, 2)}  # single-bone joints
+    for j, child in children.items():
+        bone = point[:, child] - point[:, j]
+        np.testing.assert_allclose(frames[:, j, :, 1], bone / np.linalg.norm(bone, axis=1, keepdims=True),
+                                   atol=1e-12)
+    toes = FIGURE_NAMES.index("Toes_R")
+    bone = ends[:, 4] - point[:, toes]
+    np.testing.assert_allclose(frames[:, toes, :, 1], bone / np.linalg.norm(bone, axis=1, keepdims=True), atol=1e-12)
