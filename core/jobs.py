@@ -1,10 +1,11 @@
-"""Work spread over cores, or over a cluster: joblib's Parallel, its engine chosen by the caller.
+"""Work spread over cores, or over a cluster: joblib's engines, chosen by the caller.
 
-On one machine joblib runs the jobs in loky's worker processes; in a
-``joblib.parallel_config(backend="dask")`` block (a ``dask.distributed.Client`` made first) the same
-jobs go to a Dask cluster's workers (docs/fast-builds.md). Each job is a pure function of its item
-and the shared arguments, and the results come back in the items' order, so the outcome is the same
-on one core, on several, or on a cluster.
+On one machine the caller computes one batch and loky's worker processes (joblib's engine) the
+others, one process fewer than the workers asked for; in a ``joblib.parallel_config(backend="dask")``
+block (a ``dask.distributed.Client`` made first) the other batches go through joblib's Parallel to a
+Dask cluster's workers (docs/fast-builds.md). Each job is a pure function of its item and the shared
+arguments, and the results come back in the items' order, so the outcome is the same on one core,
+on several, or on a cluster.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pickle
 from collections.abc import Callable, Sequence
 from typing import Any
 
-_warming: list = []  # the warm-up jobs under way (a dropped generator would cancel them)
+_warming: list = []  # the warm-up jobs under way (futures)
 
 
 def one_blas_thread():
@@ -27,15 +28,29 @@ def one_blas_thread():
 
 
 def warm_up(n_jobs: int | None, *modules: str) -> None:
-    """Start the workers now and have each import `modules`, while this process reads its inputs:
-    a worker's start (Python, numpy, scipy, numba's kernels) takes about a second, otherwise spent
-    at the first job. Nothing is started where n_jobs means one worker, or where a warm-up is under way."""
+    """Start the worker processes now and have each import `modules`, while this process reads its
+    inputs: a worker's start (Python, numpy, scipy, numba's kernels) takes about a second, otherwise
+    spent at the first job. Nothing is started where n_jobs means one worker, on a cluster (its
+    workers are running), or where a warm-up is under way."""
     workers = effective_jobs(n_jobs)
-    if workers == 1 or _warming:
+    if workers == 1 or _warming or not _on_this_machine():
         return
-    from joblib import Parallel, delayed
-    _warming.append(Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
-        delayed(_import)(modules) for _ in range(workers)))
+    pool = _processes(workers)
+    _warming.extend(pool.submit(_import, modules) for _ in range(workers - 1))
+
+
+def _on_this_machine() -> bool:
+    """Whether joblib's engine here is loky's processes (no ``parallel_config`` naming another)."""
+    from joblib.parallel import get_active_backend
+    return type(get_active_backend()[0]).__name__ == "LokyBackend"
+
+
+def _processes(workers: int):
+    """loky's reusable pool of one process fewer than `workers`, the caller being one of them
+    (joblib's Parallel would start as many as the workers: one started for nothing costs a second of
+    a core, its imports, while the caller reads its inputs)."""
+    from joblib.externals.loky import get_reusable_executor
+    return get_reusable_executor(max_workers=workers - 1)
 
 
 def _import(modules: tuple[str, ...]) -> None:
@@ -83,20 +98,26 @@ def map_jobs(func: Callable, items: Sequence, *shared: Any, n_jobs: int | None =
     workers = effective_jobs(n_jobs) if len(items) > 1 else 1
     if workers == 1:
         return _run_batch(func, items, shared, done)
-    from joblib import Parallel, delayed
     while _warming:
         with contextlib.suppress(Exception):  # a warm-up that failed leaves the jobs to say why
-            list(_warming.pop())
+            _warming.pop().result()
     batches = _deal(items, min(workers, len(items)), cost or (lambda _: 1.0))
     # the caller computes the first batch itself while the workers compute the others: it would
     # only wait on them, and its batch is neither sent nor sent back. The shared arguments are
-    # pickled here, before it starts: joblib sends the batches from a thread of its own, and would
-    # otherwise pickle them while the caller's batch fills their caches ("dictionary changed size
-    # during iteration"); pickled once, not once for every batch
+    # pickled here, before it starts: the batches are sent from a thread of the engine's own, which
+    # would otherwise pickle them while the caller's batch fills their caches ("dictionary changed
+    # size during iteration"); pickled once, not once for every batch
     import cloudpickle  # joblib's (its dependency): what it would have pickled them with
     sent = cloudpickle.dumps(shared)
-    results = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_run_sent_batch)(func, [items[i] for i in b], sent) for b in batches[1:])
+    sent_batches = [[items[i] for i in b] for b in batches[1:]]
+    if _on_this_machine():
+        pool = _processes(workers)
+        futures = [pool.submit(_run_sent_batch, func, batch, sent) for batch in sent_batches]
+        results = (f.result() for f in futures)
+    else:
+        from joblib import Parallel, delayed
+        results = Parallel(n_jobs=n_jobs, return_as="generator")(
+            delayed(_run_sent_batch)(func, batch, sent) for batch in sent_batches)
     out: list = [None] * len(items)
     own = _run_batch(func, [items[i] for i in batches[0]], shared, done)
     for batch, values in zip(batches, itertools.chain([own], results)):
