@@ -4,12 +4,15 @@ Why not scipy's own: importing scipy.signal takes a second (it loads scipy.stats
 optimize), more than the fit it serves spends finding heel strikes, and every worker of a parallel
 build would pay it again. These are its rules for the two options the project uses, the same peaks
 index for index (tests/synthesis/test_peaks.py compares the two on random and flat-topped signals).
+The per-peak rules are compiled (numba): a fit finds the peaks of some 6,000 signals, and a Python
+loop per peak was a tenth of preparing a take.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numba import njit
 
 
 def find_peaks(x: np.ndarray, *, distance: float | None = None, prominence: float | None = None) -> np.ndarray:
@@ -42,24 +45,49 @@ def _local_maxima(x: np.ndarray) -> np.ndarray:
 def _apart(peaks: np.ndarray, priority: np.ndarray, distance: int) -> np.ndarray:
     """Which peaks are kept: the highest first (scipy's argsort order among equals), each removing
     the peaks nearer than `distance` to it."""
-    keep = np.ones(len(peaks), dtype=bool)
-    for j in np.argsort(priority)[::-1]:
+    return _apart_in_order(peaks, np.argsort(priority)[::-1].copy(), distance)
+
+
+@njit(cache=True, nogil=True)
+def _apart_in_order(peaks, order, distance):
+    keep = np.ones(len(peaks), dtype=np.bool_)
+    for j in order:
         if not keep[j]:
             continue
-        near = np.abs(peaks - peaks[j]) < distance
-        near[j] = False
-        keep &= ~near
+        for k in range(len(peaks)):
+            if k != j and abs(peaks[k] - peaks[j]) < distance:
+                keep[k] = False
     return keep
 
 
 def _prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
     """Each peak's height over the higher of its bases: the lowest sample either side before the
     signal rises above the peak (or ends)."""
+    return _prominences_of(np.ascontiguousarray(x, dtype=float), np.asarray(peaks, dtype=np.intp))
+
+
+@njit(cache=True, nogil=True)
+def _prominences_of(x, peaks):
     out = np.empty(len(peaks))
-    for k, p in enumerate(peaks):
-        higher_left = np.flatnonzero(x[:p] > x[p])
-        higher_right = np.flatnonzero(x[p + 1:] > x[p])
-        lo = higher_left[-1] + 1 if len(higher_left) else 0
-        hi = p + 1 + higher_right[0] if len(higher_right) else len(x)
-        out[k] = x[p] - max(x[lo:p + 1].min(), x[p:hi].min())
+    for k in range(len(peaks)):
+        p = peaks[k]
+        lo = p
+        while lo > 0 and not x[lo - 1] > x[p]:
+            lo -= 1
+        hi = p
+        while hi < len(x) - 1 and not x[hi + 1] > x[p]:
+            hi += 1
+        left, right = _lowest(x, lo, p), _lowest(x, p, hi)
+        out[k] = x[p] - (right if right > left else left)  # Python's max(left, right), NaN as it takes it
     return out
+
+
+@njit(cache=True, nogil=True)
+def _lowest(x, lo, hi):
+    """x[lo:hi + 1].min() as numpy takes it: NaN where any sample is."""
+    low = x[lo]
+    for i in range(lo, hi + 1):
+        if math.isnan(x[i]):
+            return x[i]
+        low = min(low, x[i])
+    return low
