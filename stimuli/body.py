@@ -23,6 +23,7 @@ Measured pairs (each the least clearance over the loop, over both sides):
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -41,28 +42,49 @@ def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndar
     """(...) least distance between segments a0-a1 and b0-b1 (each (..., 3)), frame by frame.
 
     The closest points are found by the usual clamped solution (Ericson, Real-Time Collision
-    Detection, 5.1.9), vectorised; degenerate (zero-length) segments are points.
+    Detection, 5.1.9); degenerate (zero-length) segments are points. Compiled (a numba gufunc,
+    made on first use): a build measures some 9,000 pairs of segments over every frame of a clip.
     """
-    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.sum(d1 * d1, axis=-1)
-    e = np.sum(d2 * d2, axis=-1)
-    f = np.sum(d2 * r, axis=-1)
-    c = np.sum(d1 * r, axis=-1)
-    b = np.sum(d1 * d2, axis=-1)
+    arrays = [np.asarray(x, dtype=float) for x in (a0, a1, b0, b1)]
+    if any(x.ndim == 0 or x.shape[-1] != 3 for x in arrays):
+        raise ValueError(f"segment ends must be points (..., 3), got shapes {[x.shape for x in arrays]}")
+    with np.errstate(invalid="ignore"):  # a NaN point gives NaN, as it did in numpy, unsaid
+        return _segment_distance()(*arrays)
+
+
+@functools.cache
+def _segment_distance():
+    from numba import guvectorize
+    return guvectorize(["void(f8[:], f8[:], f8[:], f8[:], f8[:])"], "(n),(n),(n),(n)->()", nopython=True,
+                       cache=True)(_segments_apart)
+
+
+def _segments_apart(a0, a1, b0, b1, out):  # noqa: PLR0917 (a gufunc's kernel: its arrays, then its output)
+    def unit_clip(x):  # np.clip(x, 0, 1), NaN kept
+        return 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+
+    d1 = (a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2])
+    d2 = (b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2])
+    r = (a0[0] - b0[0], a0[1] - b0[1], a0[2] - b0[2])
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+    c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
     tiny = 1e-12
-    safe = lambda x: np.where(x > tiny, x, 1.0)
     denom = a * e - b * b
-    s = np.where(denom > tiny, np.clip((b * f - c * e) / safe(denom), 0.0, 1.0), 0.0)
-    t = np.where(e > tiny, (b * s + f) / safe(e), 0.0)
+    s = unit_clip((b * f - c * e) / (denom if denom > tiny else 1.0)) if denom > tiny else 0.0
+    t = (b * s + f) / (e if e > tiny else 1.0) if e > tiny else 0.0
     # t outside [0, 1] (or b a point): clamp it and take the nearest s for that end of b
-    t_c = np.clip(t, 0.0, 1.0)
-    redo = (t != t_c) | (e <= tiny)
-    s = np.where(redo, np.clip((b * t_c - c) / safe(a), 0.0, 1.0), s)
-    s = np.where(a > tiny, s, 0.0)
-    t_c = np.where(a > tiny, t_c, np.where(e > tiny, np.clip(f / safe(e), 0.0, 1.0), 0.0))
-    p = a0 + s[..., None] * d1
-    q = b0 + t_c[..., None] * d2
-    return np.linalg.norm(p - q, axis=-1)
+    t_c = unit_clip(t)
+    if t != t_c or e <= tiny:
+        s = unit_clip((b * t_c - c) / (a if a > tiny else 1.0))
+    if not a > tiny:
+        s = 0.0
+        t_c = unit_clip(f / (e if e > tiny else 1.0)) if e > tiny else 0.0
+    g = (a0[0] + s * d1[0] - (b0[0] + t_c * d2[0]), a0[1] + s * d1[1] - (b0[1] + t_c * d2[1]),
+         a0[2] + s * d1[2] - (b0[2] + t_c * d2[2]))
+    out[0] = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
 
 
 @dataclass(frozen=True)

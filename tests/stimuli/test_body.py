@@ -49,3 +49,16 @@ def test_a_forearm_through_the_belly_is_nearer_than_one_beside_it():
     assert c.forearm == forearm.min() and np.isinf(c.hand)  # no hand tip: that segment is not judged
     assert c.as_dict()["hand"] is None
     assert c.shank > 0 and c.thigh > 0  # legs apart
+
+
+def test_segment_distance_broadcasts_says_what_it_needs_and_keeps_a_gap_a_gap():
+    import pytest
+
+    a0, a1 = np.zeros((4, 3)), np.tile([1.0, 0.0, 0.0], (4, 1))
+    b0 = np.array([[0.0, 2.0, 0.0]])  # one segment against four
+    np.testing.assert_allclose(segment_distance(a0, a1, b0, b0 + [1.0, 0.0, 0.0]), 2.0)
+    a0[2] = np.nan  # a point not captured: no distance, not a number
+    got = segment_distance(a0, a1, b0, b0 + [1.0, 0.0, 0.0])
+    assert np.isnan(got[2]) and np.isfinite(np.delete(got, 2)).all()
+    with pytest.raises(ValueError, match="points \\(..., 3\\)"):
+        segment_distance(np.zeros((4, 2)), a1, b0, b0)
