@@ -22,6 +22,7 @@ exact one.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,19 +89,23 @@ class Plausibility:
         lowo = np.concatenate([out._nearest(ref[owner == k], k) for k in range(len(names))])
         return cls(mean, comps, ref, owner, names, lowo)
 
+    @functools.cached_property
+    def _reference_sq(self) -> np.ndarray:
+        """(M,) each reference frame's squared length, float64 (a frame's own sum: the same whatever frames
+        are left out)."""
+        return np.sum(self.reference_.astype(np.float64) ** 2, axis=1)
+
     def _nearest(self, query: np.ndarray, exclude: int) -> np.ndarray:
         """(Q,) distance (cm) of each query (Q, K) to the nearest reference frame not of walker `exclude`."""
-        ref = self.reference_
         keep = self.owner_ != exclude
-        ref = ref[keep]
-        ref_sq = np.sum(ref.astype(np.float64) ** 2, axis=1)
+        ref, ref_sq = self.reference_[keep], self._reference_sq[keep]
         out = np.empty(len(query))
         for i in range(0, len(query), _CHUNK):
             q = query[i:i + _CHUNK]
-            d2 = np.sum(q.astype(np.float64) ** 2, axis=1)[:, None] + ref_sq[None] - 2.0 * (q @ ref.T)
-            # the nearest found in float32, its distance computed again exactly (no cancellation)
-            near = ref[np.argmin(d2, axis=1)].astype(np.float64)
-            out[i:i + _CHUNK] = np.linalg.norm(q.astype(np.float64) - near, axis=1)
+            # the nearest found in float32 (a product BLAS makes), its distance computed again exactly
+            # (no cancellation); the squared distances are never made as a (Q, M) array
+            near = ref[_nearest_index()(np.sum(q.astype(np.float64) ** 2, axis=1), ref_sq, q @ ref.T)]
+            out[i:i + _CHUNK] = np.linalg.norm(q.astype(np.float64) - near.astype(np.float64), axis=1)
         return out
 
     def distances(self, points: np.ndarray, root: int, rate: float, walker: str | None) -> np.ndarray:
@@ -116,3 +121,26 @@ class Plausibility:
                 "limit_cm": round(self.limit_cm, 4), "lowo_median_cm": round(float(np.median(self.lowo_)), 4),
                 "lowo_p99_cm": round(float(np.percentile(self.lowo_, 99)), 4), "tau_s": TAU_S,
                 "every_s": round(EVERY_S, 6)}
+
+
+@functools.cache
+def _nearest_index():
+    """The compiled search (numba, made on first use): (Q,) for each query i the first j where
+    (q_sq[i] + ref_sq[j]) - 2 prod[i, j] is least, as numpy's argmin takes it (the first NaN where
+    there is one), prod (Q, M) float32 the queries' products with the reference frames."""
+    from numba import njit
+    return njit(cache=True, nogil=True)(_first_least)
+
+
+def _first_least(q_sq, ref_sq, prod):
+    out = np.zeros(len(q_sq), dtype=np.intp)
+    for i in range(len(q_sq)):
+        best = np.inf
+        for j in range(len(ref_sq)):
+            d = (q_sq[i] + ref_sq[j]) - 2.0 * np.float64(prod[i, j])
+            if np.isnan(d):
+                out[i] = j
+                break
+            if d < best or j == 0:
+                best, out[i] = d, j
+    return out

@@ -31,3 +31,18 @@ def test_leave_one_walker_out_and_a_pose_nobody_takes(demo_set):
     far = judge.distances(odd, root, rate, names[0])
     assert far.min() > judge.limit_cm
     assert features(first, root, rate).shape[0] == len(own)
+
+
+def test_the_nearest_frame_is_the_nearest_of_the_other_walkers_frames():
+    # the compiled search against a brute force in float64 over every frame of every other walker
+    rng = np.random.default_rng(2)
+    ref = rng.normal(size=(600, 12)).astype(np.float32) * 10
+    owner = np.repeat(np.arange(6), 100)
+    judge = Plausibility(np.zeros(12), np.eye(12), ref, owner, tuple("abcdef"), np.zeros(600))
+    query = (ref[:40] + rng.normal(size=(40, 12)) * 0.5).astype(np.float32)  # near walker 0's own frames
+    for exclude in (0, 3, -1):
+        others = ref[owner != exclude].astype(np.float64)
+        brute = np.linalg.norm(query.astype(np.float64)[:, None] - others[None], axis=-1).min(axis=1)
+        got = judge._nearest(query, exclude)
+        assert np.all(got >= brute - 1e-9) and np.all(got <= brute + 1e-3)
+    assert judge._nearest(query, 0).min() > judge._nearest(query, -1).max()  # its own frames are left out
