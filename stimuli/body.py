@@ -54,9 +54,8 @@ def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndar
 
 @functools.cache
 def _segment_distance():
-    from numba import guvectorize
-    return guvectorize(["void(f8[:], f8[:], f8[:], f8[:], f8[:])"], "(n),(n),(n),(n)->()", nopython=True,
-                       cache=True)(_segments_apart)
+    from core.compiled import gufunc
+    return gufunc(_segments_apart, ["void(f8[:], f8[:], f8[:], f8[:], f8[:])"], "(n),(n),(n),(n)->()")
 
 
 def _segments_apart(a0, a1, b0, b1, out):  # noqa: PLR0917 (a gufunc's kernel: its arrays, then its output)

@@ -8,13 +8,15 @@ The products are numpy generalised ufuncs (they broadcast as numpy does) computi
 with the same operations in the same order as the numpy formulas they replace, with no fused
 multiply-add: the same bits (tests/synthesis/test_pose.py). They are made on first use (loading
 them from numba's cache takes 0.3 s: a command that never turns a joint, a rebuild from the cache,
-never pays it)."""
+never pays it), one process at a time (:mod:`core.compiled`)."""
 from __future__ import annotations
 
 import functools
 
 import numpy as np
-from numba import guvectorize, njit
+from numba import njit
+
+from core.compiled import gufunc
 
 
 def forward_kinematics(parents: np.ndarray, rotations: np.ndarray, translations: np.ndarray
@@ -64,7 +66,7 @@ _SIGNATURES = ["void(f8[:], f8[:], f8[:])"]
 def products() -> tuple:
     """(quaternion_product, cross_product, quaternion_rotation) as gufuncs: (a, b) -> a b for
     quaternions (..., 4); (a, b) -> a x b for vectors (..., 3); (q, v) -> v turned by q."""
-    make = lambda kernel, layout: guvectorize(_SIGNATURES, layout, nopython=True, cache=True)(kernel)
+    make = lambda kernel, layout: gufunc(kernel, _SIGNATURES, layout)
     return (make(quaternion_product, "(n),(n)->(n)"), make(cross_product, "(n),(n)->(n)"),
             make(quaternion_rotation, "(k),(n)->(n)"))
 
