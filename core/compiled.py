@@ -22,7 +22,11 @@ def gufunc(kernel: Callable, signatures: list[str], layout: str) -> Callable:
     from filelock import FileLock
     from numba import guvectorize
 
-    where = f"{inspect.getsourcefile(kernel)}:{kernel.__qualname__}"
-    name = hashlib.sha256(where.encode()).hexdigest()[:16]
-    with FileLock(Path(tempfile.gettempdir()) / f"gait-exaggeration-numba-{name}.lock"):
+    with FileLock(lock_path(kernel)):
         return guvectorize(signatures, layout, nopython=True, cache=True)(kernel)
+
+
+def lock_path(kernel: Callable) -> Path:
+    """The lock file of a kernel: in the temporary folder, named by the kernel's file and name."""
+    name = hashlib.sha256(f"{inspect.getsourcefile(kernel)}:{kernel.__qualname__}".encode()).hexdigest()[:16]
+    return Path(tempfile.gettempdir()) / f"gait-exaggeration-numba-{name}.lock"
