@@ -48,20 +48,22 @@ def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndar
     arrays = [np.asarray(x, dtype=float) for x in (a0, a1, b0, b1)]
     if any(x.ndim == 0 or x.shape[-1] != 3 for x in arrays):
         raise ValueError(f"segment ends must be points (..., 3), got shapes {[x.shape for x in arrays]}")
+    ends = np.stack(np.broadcast_arrays(*arrays), axis=-2)  # (..., 4, 3): a0, a1, b0, b1
     with np.errstate(invalid="ignore"):  # a NaN point gives NaN, as it did in numpy, unsaid
-        return _segment_distance()(*arrays)
+        return _segment_distance()(ends)
 
 
 @functools.cache
 def _segment_distance():
     from core.compiled import gufunc
-    return gufunc(_segments_apart, ["void(f8[:], f8[:], f8[:], f8[:], f8[:])"], "(n),(n),(n),(n)->()")
+    return gufunc(_segments_apart, ["void(f8[:, :], f8[:])"], "(k,n)->()")
 
 
-def _segments_apart(a0, a1, b0, b1, out):  # noqa: PLR0917 (a gufunc's kernel: its arrays, then its output)
+def _segments_apart(ends, out):
     def unit_clip(x):  # np.clip(x, 0, 1), NaN kept
         return 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
 
+    a0, a1, b0, b1 = ends[0], ends[1], ends[2], ends[3]
     d1 = (a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2])
     d2 = (b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2])
     r = (a0[0] - b0[0], a0[1] - b0[1], a0[2] - b0[2])
