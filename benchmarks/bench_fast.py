@@ -15,8 +15,9 @@ Each round, every step in a fresh process, the versions taking turns step by ste
   --jobs 2 to show why);
 - start: `--help` of build_stimuli, exaggerate, analyze and run_session, each a fresh process.
 Before the rounds each version builds the demo set once on one worker, so that numba's kernels are
-compiled and kept before anything is timed. Each build prints the digest of its stimulus files (the manifest apart, which names the code), so
-the table says whether both versions and every way of building made the same set.
+compiled and kept before anything is timed. Each build prints the digest of its stimulus files (the
+manifest apart, which names the code), so the table says whether both versions and every way of
+building made the same set.
 """
 from __future__ import annotations
 
