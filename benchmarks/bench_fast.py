@@ -14,7 +14,7 @@ Each round, every step in a fresh process, the versions taking turns step by ste
 - demo: the demo protocol built from an empty cache (ours on one worker by default, and with
   --jobs 2 to show why);
 - start: `--help` of build_stimuli, exaggerate, analyze and run_session, each a fresh process.
-Before the rounds each version builds the demo set once on one worker, so that numba's kernels are
+Before the rounds each version builds the demo set once (on one worker), so that numba's kernels are
 compiled and kept before anything is timed. Each build prints the digest of its stimulus files (the
 manifest apart, which names the code), so the table says whether both versions and every way of
 building made the same set.
@@ -98,8 +98,9 @@ def main() -> None:
     grid_protocol.write_text((ROOT / "protocols" / "paper.toml").read_text().replace(
         "levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {json.dumps(GRID)}"))
     for name, checkout in versions.items():  # numba compiles each version's kernels once, into its own cache
+        one = ["--jobs", "1"] if (checkout / "core" / "jobs.py").exists() else []  # the version before had one
         command(checkout, "stimuli.build_cli", "--protocol", "protocols/demo.toml", "--dataset", "demo", "--quiet",
-                "--jobs", "1", "--out", str(base / f"warm-{name}"), cache=base / f"warm-cache-{name}")
+                *one, "--out", str(base / f"warm-{name}"), cache=base / f"warm-cache-{name}")
     try:
         for k in range(args.rounds):
             for name, checkout in versions.items():
