@@ -98,7 +98,7 @@ def main() -> None:
     grid_protocol.write_text((ROOT / "protocols" / "paper.toml").read_text().replace(
         "levels = [-4, -3, -2, -1, 0, 1, 2, 3, 4]", f"levels = {json.dumps(GRID)}"))
     for name, checkout in versions.items():  # numba compiles each version's kernels once, into its own cache
-        one = ["--jobs", "1"] if (checkout / "core" / "jobs.py").exists() else []  # the version before had one
+        one = ["--jobs", "1"] if (checkout / "core" / "jobs.py").exists() else []  # c4ce589: one worker, no --jobs
         command(checkout, "stimuli.build_cli", "--protocol", "protocols/demo.toml", "--dataset", "demo", "--quiet",
                 *one, "--out", str(base / f"warm-{name}"), cache=base / f"warm-cache-{name}")
     try:
