@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from .joint_map import END_JOINTS, FIGURE_PARENTS
+from .kinematics import cross_of
 
 # each joint framed from its bone (from one point to another of the points and End Sites, (F, 21 + 5, 3))
 # and a twist reference: 0 the body's left between pelvis and chest, 1 the chest's left, 2 the chest's
@@ -83,15 +84,10 @@ def _unit(x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def _cross(a, b):
-    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
-
-
-@njit(cache=True, nogil=True)
 def _bend_plane(limb, fallback, weight2):
     """A limb's twist reference (:func:`synthesis.figure._joint_frames`), its (top, joint, end) points."""
     top, joint, end = limb
-    normal = _cross(_unit(joint[0] - top[0], joint[1] - top[1], joint[2] - top[2]),
+    normal = cross_of(_unit(joint[0] - top[0], joint[1] - top[1], joint[2] - top[2]),
                     _unit(end[0] - joint[0], end[1] - joint[1], end[2] - joint[2]))
     sine2 = normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2]
     fb = _unit(fallback[0], fallback[1], fallback[2])
@@ -138,7 +134,7 @@ def _world(points, hips, chest, setting):
             ref = refs[_REFS[i]]
             along = ref[0] * y[0] + ref[1] * y[1] + ref[2] * y[2]
             x = _unit(ref[0] - along * y[0], ref[1] - along * y[1], ref[2] - along * y[2])
-            z = _cross(x, y)
+            z = cross_of(x, y)
             for a in range(3):
                 now[j, a, 0], now[j, a, 1], now[j, a, 2] = x[a], y[a], z[a]
         for j in range(21):  # parents first

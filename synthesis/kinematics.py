@@ -73,30 +73,41 @@ def products() -> tuple:
 
 def quaternion_product(a, b, out):
     """Unit quaternions (4,) a b, scalar last; the caller checks the last axis is 4."""
-    ax, ay, az, aw = a[0], a[1], a[2], a[3]
-    bx, by, bz, bw = b[0], b[1], b[2], b[3]
-    out[0] = aw * bx + ax * bw + ay * bz - az * by
-    out[1] = aw * by - ax * bz + ay * bw + az * bx
-    out[2] = aw * bz + ax * by - ay * bx + az * bw
-    out[3] = aw * bw - ax * bx - ay * by - az * bz
+    out[0], out[1], out[2], out[3] = product_of(a, b)
 
 
 def cross_product(a, b, out):
     """a x b of vectors (3,); the caller checks the last axis is 3."""
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+    out[0], out[1], out[2] = cross_of(a, b)
 
 
 def quaternion_rotation(q, v, out):
-    """Vector v (3,) turned by unit quaternion q (4,), scalar last: v + 2 w (u x v) + 2 u x (u x v)."""
-    ux, uy, uz, w = q[0], q[1], q[2], q[3]
-    a0 = uy * v[2] - uz * v[1]
-    a1 = uz * v[0] - ux * v[2]
-    a2 = ux * v[1] - uy * v[0]
-    b0 = uy * a2 - uz * a1
-    b1 = uz * a0 - ux * a2
-    b2 = ux * a1 - uy * a0
-    out[0] = v[0] + 2.0 * (w * a0 + b0)
-    out[1] = v[1] + 2.0 * (w * a1 + b1)
-    out[2] = v[2] + 2.0 * (w * a2 + b2)
+    """Vector v (3,) turned by unit quaternion q (4,), scalar last."""
+    out[0], out[1], out[2] = turned_by(q, v)
+
+
+# the scalar formulas, once: the gufuncs above and the compiled loops of synthesis.limit_speeds and
+# synthesis.figure_frames compute with these (a sequence of 4 or 3 numbers in, a tuple out)
+@njit(cache=True, nogil=True)
+def product_of(a, b):
+    """The quaternion product a b, scalar last."""
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+@njit(cache=True, nogil=True)
+def cross_of(a, b):
+    """The cross product a x b."""
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True, nogil=True)
+def turned_by(q, v):
+    """v turned by the unit quaternion q (scalar last): v + 2 w (u x v) + 2 u x (u x v)."""
+    u = (q[0], q[1], q[2])
+    a = cross_of(u, v)
+    b = cross_of(u, a)
+    w = q[3]
+    return v[0] + 2.0 * (w * a[0] + b[0]), v[1] + 2.0 * (w * a[1] + b[1]), v[2] + 2.0 * (w * a[2] + b[2])

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .kinematics import cross_of, product_of, turned_by
+
 TOLERANCE = 1e-9  # deg/s: a speed this far past its cap still passes (rounding, not motion)
 
 
@@ -50,25 +52,9 @@ def box_within_caps(coords: tuple[np.ndarray, np.ndarray], shares: np.ndarray, a
 
 
 @njit(cache=True, nogil=True)
-def _product(a, b):
-    ax, ay, az, aw = a[0], a[1], a[2], a[3]
-    bx, by, bz, bw = b[0], b[1], b[2], b[3]
-    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
-
-
-@njit(cache=True, nogil=True)
-def _turn(q, v):
-    ux, uy, uz, w = q
-    a0, a1, a2 = uy * v[2] - uz * v[1], uz * v[0] - ux * v[2], ux * v[1] - uy * v[0]
-    b0, b1, b2 = uy * a2 - uz * a1, uz * a0 - ux * a2, ux * a1 - uy * a0
-    return v[0] + 2.0 * (w * a0 + b0), v[1] + 2.0 * (w * a1 + b1), v[2] + 2.0 * (w * a2 + b2)
-
-
-@njit(cache=True, nogil=True)
 def _between(a, b):
     """Degrees between vectors a and b (0 where either is zero)."""
-    c0, c1, c2 = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+    c0, c1, c2 = cross_of(a, b)
     return math.degrees(math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), a[0] * b[0] + a[1] * b[1] + a[2] * b[2]))
 
 
@@ -99,7 +85,7 @@ def _box_within(coords, box, motion, limits):
                                  width)
                     for b in range(3):
                         rotvec[b] += kept * axes[i, a, b]
-                q[f] = _product(means[i], _from_rotvec_degrees(rotvec))
+                q[f] = product_of(means[i], _from_rotvec_degrees(rotvec))
             out[i, k] = _passes(q, (top[:, i], times), i, limits)
     return out
 
@@ -138,19 +124,19 @@ def _passes(q, motion, i, limits):
     top, times = motion
     bones, caps, bend_in, bend_out, bend_caps = limits
     bent = bend_out[i, 0] ** 2 + bend_out[i, 1] ** 2 + bend_out[i, 2] ** 2 > 1e-18
-    w0 = _product(top[0], q[0])
-    size0 = _between(bend_in[i], _turn(q[0], bend_out[i]))
+    w0 = product_of(top[0], q[0])
+    size0 = _between(bend_in[i], turned_by(q[0], bend_out[i]))
     for f in range(1, q.shape[0]):
         dt = times[f] - times[f - 1]
-        w1 = _product(top[f], q[f])
+        w1 = product_of(top[f], q[f])
         dot = abs(w0[0] * w1[0] + w0[1] * w1[1] + w0[2] * w1[2] + w0[3] * w1[3])
         if not 2.0 * math.degrees(math.acos(min(max(dot, 0.0), 1.0))) / dt <= caps[i, 0] + TOLERANCE:
             return False
         for c in range(bones.shape[1]):
-            if not _between(_turn(w0, bones[i, c]), _turn(w1, bones[i, c])) / dt <= caps[i, 1 + c] + TOLERANCE:
+            if not _between(turned_by(w0, bones[i, c]), turned_by(w1, bones[i, c])) / dt <= caps[i, 1 + c] + TOLERANCE:
                 return False
         if bent:
-            size1 = _between(bend_in[i], _turn(q[f], bend_out[i]))
+            size1 = _between(bend_in[i], turned_by(q[f], bend_out[i]))
             if not abs(size1 - size0) / dt <= bend_caps[i] + TOLERANCE:
                 return False
             size0 = size1
